@@ -1,0 +1,134 @@
+"""`pavedesign audit`: dimensional audit of Eq. 6 and static load map, as printed and corrected.
+
+The audit reads the model file twice, once with the units and values as the paper
+prints them and once with the corrected ones, checks every term of the state
+equations with pint (:func:`pavedesign.units.audit_equations`) and computes the
+static map valve voltage -> total load for both, so a reader sees why the
+corrections of the model file are needed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .modelfile import Correction
+from .openloop import static_load_map
+from .plant import load_model
+from .units import TermAudit, audit_equations
+
+
+@dataclass(frozen=True)
+class AuditReport:
+    """Result of :func:`run_audit`.
+
+    Attributes
+    ----------
+    model
+        Model name.
+    printed, corrected
+        Term audits with the printed and with the corrected units.
+    voltages
+        Valve voltages of the static map (V).
+    load_printed_t, load_corrected_t
+        Total load (tonne-force) at each voltage for both variants.
+    corrections
+        The model file's documented corrections.
+    """
+
+    model: str
+    printed: tuple[TermAudit, ...]
+    corrected: tuple[TermAudit, ...]
+    voltages: np.ndarray
+    load_printed_t: np.ndarray
+    load_corrected_t: np.ndarray
+    corrections: tuple[Correction, ...]
+
+    @property
+    def printed_inconsistent(self) -> list[str]:
+        """Labels of the terms that fail the audit with the printed units."""
+        return [a.term for a in self.printed if not a.consistent]
+
+    @property
+    def corrected_consistent(self) -> bool:
+        """Whether every term is consistent with the corrected units."""
+        return all(a.consistent for a in self.corrected)
+
+
+def run_audit(name_or_path: str | Path = "apt_load_system") -> AuditReport:
+    """Run the dimensional audit of Eq. 6 and the static load map for both variants.
+
+    Parameters
+    ----------
+    name_or_path
+        Model name or path of a model file.
+
+    Returns
+    -------
+    AuditReport
+    """
+    printed = load_model(name_or_path, as_printed=True)
+    corrected = load_model(name_or_path)
+    v, load_c = static_load_map(corrected)
+    _, load_p = static_load_map(printed, v)
+    return AuditReport(
+        corrected.spec.name,
+        tuple(audit_equations(printed.spec)),
+        tuple(audit_equations(corrected.spec)),
+        v,
+        load_p,
+        load_c,
+        tuple(corrected.spec.corrections.values()),
+    )
+
+
+def format_audit(report: AuditReport) -> str:
+    """Render an :class:`AuditReport` as plain-text tables."""
+    lines = [f"Dimensional audit of Eq. 6 for model '{report.model}'", ""]
+    for title, rows in (("as printed", report.printed), ("corrected", report.corrected)):
+        lines.append(f"Units {title}:")
+        head = f"  {'equation':<26} {'term':<22} {'expected':<32} {'found':<32} verdict"
+        lines.append(head)
+        lines.append("  " + "-" * (len(head) - 2))
+        for a in rows:
+            verdict = "ok" if a.consistent else "INCONSISTENT"
+            lines.append(
+                f"  {a.equation:<26} {a.term:<22} {a.expected:<32} {a.found:<32} {verdict}"
+            )
+        lines.append("")
+    lines.append("Static load map at nominal pump flow (total load of both cylinders):")
+    lines.append(f"  {'valve V':>8} {'printed t':>12} {'corrected t':>12}")
+    for v, lp, lc in zip(
+        report.voltages, report.load_printed_t, report.load_corrected_t, strict=True
+    ):
+        lines.append(f"  {v:8.1f} {lp:12.4g} {lc:12.4f}")
+    lines.append("")
+    lines.append("Corrections applied (see the model file):")
+    for c in report.corrections:
+        lines.append(f"  - {c.name}: printed {c.printed!r} -> used {c.used!r}")
+    lines.append("")
+    bad = ", ".join(report.printed_inconsistent) or "none"
+    lines.append(f"As printed, inconsistent terms: {bad}.")
+    verdict = "every term consistent" if report.corrected_consistent else "INCONSISTENT TERMS"
+    lines.append(f"Corrected: {verdict}.")
+    return "\n".join(lines)
+
+
+def audit_json(report: AuditReport) -> str:
+    """The audit as JSON (terms of both variants and the load map)."""
+    return json.dumps(
+        {
+            "model": report.model,
+            "printed": [asdict(a) for a in report.printed],
+            "corrected": [asdict(a) for a in report.corrected],
+            "load_map": {
+                "voltage_V": report.voltages.tolist(),
+                "printed_t": report.load_printed_t.tolist(),
+                "corrected_t": report.load_corrected_t.tolist(),
+            },
+        },
+        indent=2,
+    )

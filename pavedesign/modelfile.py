@@ -1,0 +1,363 @@
+"""Model files (TOML) -> validated, SI-valued parameters.
+
+A model file holds every physical parameter of the plant with the value used, its
+unit, a description and the value and unit exactly as the paper prints them, plus
+the valve's input range, the load range and a ``[corrections]`` section that gives
+the reason for every deviation from the print.  See ``models/apt_load_system.toml``.
+
+Validation raises :class:`~pavedesign.errors.ModelFileError` (or its subclass
+:class:`~pavedesign.errors.UnitDimensionError`) naming the file, the field, the value
+and the fix.  Nothing is accepted silently.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import pint
+
+from .errors import ModelFileError, UnitDimensionError
+from .units import ureg
+
+
+@dataclass(frozen=True)
+class ParameterRule:
+    """What a parameter must be: its SI unit and its sign."""
+
+    si_unit: str
+    kind: str
+    positive: bool = True
+    integer: bool = False
+
+
+#: Expected dimension (as an SI unit) and sign of every parameter of Eq. 6.
+PARAMETER_RULES: dict[str, ParameterRule] = {
+    "M": ParameterRule("kg", "mass"),
+    "m": ParameterRule("kg", "mass"),
+    "K_Q": ParameterRule("m^2/s", "flow constant"),
+    "K_l": ParameterRule("m^3/(s*Pa)", "leakage coefficient", positive=False),
+    "V_b": ParameterRule("m^3", "volume"),
+    "beta_e": ParameterRule("Pa", "bulk modulus"),
+    "k_e": ParameterRule("N/m", "stiffness"),
+    "A_2": ParameterRule("m^2", "area"),
+    "B_c": ParameterRule("N*s/m", "damping coefficient", positive=False),
+    "k_q": ParameterRule("m^2/s", "flow constant"),
+    "k_c1": ParameterRule("m^3/(s*Pa)", "discharge coefficient", positive=False),
+    "A": ParameterRule("m^2", "area"),
+    "B_s": ParameterRule("N*s/m", "damping coefficient", positive=False),
+    "k_s": ParameterRule("N/m", "stiffness"),
+    "k_v": ParameterRule("Pa/V", "valve gain"),
+    "Q_B": ParameterRule("m^3/s", "pump flow", positive=False),
+    "n_cylinders": ParameterRule("dimensionless", "count", integer=True),
+}
+
+#: The limits a model file declares, with the SI unit of each.
+LIMIT_RULES: dict[str, str] = {"valve_voltage": "V", "load": "N"}
+
+_TOP_KEYS = ("meta", "parameters", "limits", "corrections", "notes")
+_PARAM_KEYS = ("description", "value", "unit", "printed_value", "printed_unit")
+_LIMIT_KEYS = ("description", "min", "max", "unit", "printed")
+_CORRECTION_KEYS = ("printed", "used", "reason")
+_META_KEYS = ("name", "title", "source")
+
+
+@dataclass(frozen=True)
+class Correction:
+    """A documented deviation from the printed paper."""
+
+    name: str
+    printed: str
+    used: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Validated content of a model file, all values in SI.
+
+    Attributes
+    ----------
+    name, path
+        Model name and the file it was read from.
+    as_printed
+        ``True`` when the printed values and units were used instead of the
+        corrected ones.
+    params
+        Parameter name -> SI magnitude (the values the equations use).
+    units
+        Parameter name -> the unit the values were given in (corrected or printed).
+    printed
+        Parameter name -> ``(value, unit)`` exactly as printed.
+    descriptions
+        Parameter name -> description.
+    valve_range
+        ``(v_min, v_max)`` in volt.
+    load_range
+        ``(F_min, F_max)`` of the total load in newton.
+    corrections
+        Name -> :class:`Correction`.
+    notes
+        Free-text notes of the file.
+    """
+
+    name: str
+    path: Path
+    as_printed: bool
+    params: MappingProxyType
+    units: MappingProxyType
+    printed: MappingProxyType
+    descriptions: MappingProxyType
+    valve_range: tuple[float, float]
+    load_range: tuple[float, float]
+    corrections: MappingProxyType
+    notes: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+
+
+def model_directories() -> list[Path]:
+    """Folders searched for model files by name: the installed copy, then the source tree."""
+    dirs = []
+    try:
+        dirs.append(Path(str(resources.files("pavedesign") / "models")))
+    except (ModuleNotFoundError, TypeError):  # pragma: no cover - odd import setups
+        pass
+    dirs.append(Path(__file__).resolve().parent.parent / "models")
+    return [d for d in dirs if d.is_dir()]
+
+
+def available_models() -> list[str]:
+    """Names of the model files shipped with pavedesign."""
+    names = {p.stem for d in model_directories() for p in d.glob("*.toml")}
+    return sorted(names)
+
+
+def resolve_model_path(name_or_path: str | Path) -> Path:
+    """Turn a model name (``"apt_load_system"``) or a file path into an existing path."""
+    text = str(name_or_path)
+    candidate = Path(text)
+    if candidate.suffix == ".toml" or candidate.parent != Path(".") or candidate.exists():
+        if not candidate.is_file():
+            raise ModelFileError(candidate, None, "no such model file; check the path")
+        return candidate
+    for d in model_directories():
+        path = d / f"{text}.toml"
+        if path.is_file():
+            return path
+    raise ModelFileError(
+        text,
+        None,
+        f"unknown model name {text!r}; available models: {available_models()} "
+        "(or pass the path of a .toml file)",
+    )
+
+
+def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> ModelSpec:
+    """Read and validate a model file.
+
+    Parameters
+    ----------
+    name_or_path
+        A shipped model's name or the path of a TOML file.
+    as_printed
+        Use ``printed_value``/``printed_unit`` (converted to SI) instead of the
+        corrected ``value``/``unit``.  The dimension check is then skipped, since
+        the print is known to be inconsistent; :func:`pavedesign.units.audit_equations`
+        reports it.
+
+    Returns
+    -------
+    ModelSpec
+
+    Raises
+    ------
+    ModelFileError
+        For a missing file, bad TOML, a missing or unknown field, a non-numeric,
+        NaN or infinite value, a non-positive mass/area/stiffness/bulk modulus or an
+        empty range.
+    UnitDimensionError
+        For a unit of the wrong dimension.
+    """
+    path = resolve_model_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise ModelFileError(path, None, f"not valid TOML ({e}); fix the syntax") from e
+    except OSError as e:
+        raise ModelFileError(path, None, f"cannot be read ({e})") from e
+
+    _check_keys(path, "", data, _TOP_KEYS, required=("parameters", "limits"))
+    meta = data.get("meta", {})
+    _check_table(path, "meta", meta)
+    _check_keys(path, "meta", meta, _META_KEYS)
+
+    params_tbl = data["parameters"]
+    _check_table(path, "parameters", params_tbl)
+    _check_keys(path, "parameters", params_tbl, tuple(PARAMETER_RULES), required=PARAMETER_RULES)
+
+    params, units, printed, descriptions = {}, {}, {}, {}
+    for name, rule in PARAMETER_RULES.items():
+        entry = params_tbl[name]
+        where = f"parameters.{name}"
+        _check_table(path, where, entry)
+        _check_keys(path, where, entry, _PARAM_KEYS, required=_PARAM_KEYS)
+        descriptions[name] = _string(path, f"{where}.description", entry["description"])
+        p_value = _number(path, f"{where}.printed_value", entry["printed_value"])
+        p_unit = _string(path, f"{where}.printed_unit", entry["printed_unit"])
+        p_quantity = _quantity(path, f"{where}.printed_unit", p_value, p_unit)
+        printed[name] = (p_value, p_unit)
+        if as_printed:
+            value, unit = p_value, p_unit
+            si = float(p_quantity.to_base_units().magnitude)
+        else:
+            value = _number(path, f"{where}.value", entry["value"])
+            unit = _string(path, f"{where}.unit", entry["unit"])
+            si = _to_si(path, f"{where}.unit", _quantity(path, f"{where}.unit", value, unit), rule)
+        _check_sign(path, f"{where}.value", name, value, rule)
+        params[name] = si
+        units[name] = unit
+
+    limits_tbl = data["limits"]
+    _check_table(path, "limits", limits_tbl)
+    _check_keys(path, "limits", limits_tbl, tuple(LIMIT_RULES), required=LIMIT_RULES)
+    ranges = {}
+    for name, si_unit in LIMIT_RULES.items():
+        where = f"limits.{name}"
+        entry = limits_tbl[name]
+        _check_table(path, where, entry)
+        _check_keys(path, where, entry, _LIMIT_KEYS, required=("min", "max", "unit"))
+        lo = _number(path, f"{where}.min", entry["min"])
+        hi = _number(path, f"{where}.max", entry["max"])
+        unit = _string(path, f"{where}.unit", entry["unit"])
+        q_lo = _quantity(path, f"{where}.unit", lo, unit)
+        q_hi = _quantity(path, f"{where}.unit", hi, unit)
+        rule = ParameterRule(si_unit, name, positive=False)
+        lo_si = _to_si(path, f"{where}.unit", q_lo, rule)
+        hi_si = _to_si(path, f"{where}.unit", q_hi, rule)
+        if not lo_si < hi_si:
+            raise ModelFileError(
+                path,
+                where,
+                f"empty range: min = {lo!r} is not below max = {hi!r} {unit}; give min < max",
+            )
+        ranges[name] = (lo_si, hi_si)
+
+    corrections = {}
+    corr_tbl = data.get("corrections", {})
+    _check_table(path, "corrections", corr_tbl)
+    for name, entry in corr_tbl.items():
+        where = f"corrections.{name}"
+        _check_table(path, where, entry)
+        _check_keys(path, where, entry, _CORRECTION_KEYS, required=_CORRECTION_KEYS)
+        corrections[name] = Correction(
+            name,
+            _string(path, f"{where}.printed", entry["printed"]),
+            _string(path, f"{where}.used", entry["used"]),
+            _string(path, f"{where}.reason", entry["reason"]),
+        )
+    notes = data.get("notes", {})
+    _check_table(path, "notes", notes)
+    for key, text in notes.items():
+        _string(path, f"notes.{key}", text)
+
+    return ModelSpec(
+        name=str(meta.get("name", path.stem)),
+        path=path,
+        as_printed=as_printed,
+        params=MappingProxyType(params),
+        units=MappingProxyType(units),
+        printed=MappingProxyType(printed),
+        descriptions=MappingProxyType(descriptions),
+        valve_range=ranges["valve_voltage"],
+        load_range=ranges["load"],
+        corrections=MappingProxyType(corrections),
+        notes=MappingProxyType(dict(notes)),
+    )
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _check_table(path: Path, where: str, value: Any) -> None:
+    if not isinstance(value, dict):
+        raise ModelFileError(path, where, f"expected a table, got {type(value).__name__} {value!r}")
+
+
+def _check_keys(
+    path: Path,
+    where: str,
+    table: dict,
+    allowed: tuple[str, ...],
+    required: Any = (),
+) -> None:
+    prefix = f"{where}." if where else ""
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"allowed keys: {list(allowed)}"
+            raise ModelFileError(path, f"{prefix}{key}", f"unknown key {key!r}; {hint}")
+    for key in required:
+        if key not in table:
+            raise ModelFileError(path, f"{prefix}{key}", "missing; add this field")
+
+
+def _number(path: Path, where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ModelFileError(
+            path,
+            where,
+            f"expected a number, got {type(value).__name__} {value!r}; "
+            "write a plain number such as 1.5e-3 (no quotes, units go in 'unit')",
+        )
+    if not math.isfinite(value):
+        raise ModelFileError(path, where, f"value {value!r} is not finite; give a finite number")
+    return float(value)
+
+
+def _string(path: Path, where: str, value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ModelFileError(path, where, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _quantity(path: Path, where: str, value: float, unit: str) -> pint.Quantity:
+    try:
+        return ureg.Quantity(value, unit)
+    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, Exception) as e:
+        raise ModelFileError(
+            path, where, f"cannot parse unit {unit!r} ({e}); use a unit such as 'm^3/(s*Pa)'"
+        ) from e
+
+
+def _to_si(path: Path, where: str, quantity: pint.Quantity, rule: ParameterRule) -> float:
+    target = ureg.Unit(rule.si_unit)
+    if quantity.dimensionality != target.dimensionality:
+        raise UnitDimensionError(
+            path,
+            where,
+            f"unit {str(quantity.units)!r} has dimension {quantity.dimensionality}, "
+            f"but a {rule.kind} needs {target.dimensionality} (for example {rule.si_unit!r})",
+        )
+    return float(quantity.to(target).magnitude)
+
+
+def _check_sign(path: Path, where: str, name: str, value: float, rule: ParameterRule) -> None:
+    if rule.positive and not value > 0:
+        raise ModelFileError(
+            path, where, f"{name} = {value!r} but a {rule.kind} must be positive; give a value > 0"
+        )
+    if not rule.positive and value < 0:
+        raise ModelFileError(
+            path,
+            where,
+            f"{name} = {value!r} but a {rule.kind} cannot be negative; give a value >= 0",
+        )
+    if rule.integer and value != int(value):
+        raise ModelFileError(
+            path, where, f"{name} = {value!r} must be a whole number (a {rule.kind})"
+        )

@@ -1,0 +1,78 @@
+import warnings
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from pavedesign.errors import DesignError
+from pavedesign.lti import DiscretizationWarning, StateSpace, discretization_diagnostics
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.01, 0.1])
+def test_zoh_poles_are_exp_lambda_dt(plant_load_t, dt):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        sd = plant_load_t.discretize(dt)
+    expected = np.exp(plant_load_t.poles * dt)
+    np.testing.assert_allclose(
+        np.sort_complex(sd.poles), np.sort_complex(expected), rtol=1e-9, atol=1e-14
+    )
+
+
+def test_zoh_matches_scipy_cont2discrete(plant_load_t):
+    sys = plant_load_t
+    BE = np.hstack([sys.B, sys.E])
+    Ad, BEd, *_ = scipy.signal.cont2discrete((sys.A, BE, sys.C, np.zeros((1, 3))), 0.1, "zoh")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        sd = sys.discretize(0.1)
+    np.testing.assert_allclose(sd.A, Ad, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(
+        np.hstack([sd.B, sd.E]), BEd, rtol=1e-9, atol=1e-12 * np.abs(BEd).max()
+    )
+    assert sd.dt == 0.1
+
+
+def test_zoh_and_cvodes_agree_over_a_step(plant, plant_d01):
+    F = plant.integrator(0.1)
+    x0 = plant.steady_state(5.0)
+    d = plant.nominal_disturbance + np.array([2e-5, 50.0])
+    x_int = np.array(F(x0, 12.0, d)).ravel()
+    x_zoh = plant_d01.A @ x0 + plant_d01.B[:, 0] * 12.0 + plant_d01.E @ d
+    assert np.max(np.abs(x_int - x_zoh) / np.abs(x_zoh)) < 1e-8
+
+
+def test_idas_also_available(plant, plant_d01):
+    F = plant.integrator(0.1, "idas")
+    x0 = plant.steady_state(0.0)
+    x_int = np.array(F(x0, 24.0, plant.nominal_disturbance)).ravel()
+    x_zoh = plant_d01.A @ x0 + plant_d01.B[:, 0] * 24.0 + plant_d01.E @ plant.nominal_disturbance
+    np.testing.assert_allclose(x_int, x_zoh, rtol=1e-7)
+
+
+def test_diagnostics_at_paper_sampling_time(plant_load_t):
+    diag = discretization_diagnostics(plant_load_t, 0.1)
+    assert diag.nyquist == pytest.approx(31.4159, rel=1e-5)
+    assert [round(w, 1) for w, _ in diag.above_nyquist] == [41.3]
+    assert sorted(round(w, 1) for w, _ in diag.lightly_damped) == [19.7, 41.3]
+    assert diag.stiffness_ratio == pytest.approx(4535.76 / 0.0733255, rel=1e-4)
+    with pytest.warns(DiscretizationWarning, match="above Nyquist.*41.3"):
+        plant_load_t.discretize(0.1)
+
+
+def test_no_aliasing_warning_at_fine_sampling(plant_load_t):
+    assert discretization_diagnostics(plant_load_t, 0.01).above_nyquist == ()
+
+
+def test_bad_inputs_named():
+    with pytest.raises(DesignError, match="A must be square"):
+        StateSpace(np.zeros((2, 3)), np.zeros(2), np.zeros((2, 0)), np.zeros(2), 0)
+    with pytest.raises(DesignError, match="B has shape"):
+        StateSpace(np.eye(2), np.zeros((3, 1)), np.zeros((2, 0)), np.zeros(2), 0)
+    with pytest.raises(DesignError, match="NaN or inf"):
+        StateSpace(np.array([[np.nan]]), [1.0], np.zeros((1, 0)), [1.0], 0)
+    sys = StateSpace(-np.eye(1), [1.0], np.zeros((1, 0)), [1.0], 0)
+    with pytest.raises(DesignError, match="dt = -1"):
+        sys.discretize(-1)
+    with pytest.raises(DesignError, match="method = 'tustin'"):
+        sys.discretize(0.1, "tustin")

@@ -1,7 +1,8 @@
 """The small protocol through which simulation knows a controller.
 
-Every controller of pavedesign has ``dt`` (its sampling time in s), ``reset()`` and
-``step(...) -> u``, plus a ``feedback`` attribute that says what it measures:
+Every controller of pavedesign has ``dt`` (its sampling time in s),
+``reset(measurement=None, u0=0.0)`` and ``step(...) -> u``, plus a ``feedback``
+attribute that says what it measures:
 
 - ``feedback = "state"``: ``step(x_m, y, r)`` with the measured plant state ``x_m``
   (full-state feedback, the paper's MPC loop of Fig. 4) and output ``y``;
@@ -12,7 +13,11 @@ MRAC's reference-model output and parameters, or the QP status of the constraine
 DMPC); the simulator records whatever it returns after each step.
 
 :func:`as_loop_controller` turns any of them into the one loop protocol
-``reset()`` / ``step(measurement, r) -> u`` used by :mod:`pavedesign.simulate`.
+``reset(measurement, u0)`` / ``step(measurement, r) -> u`` used by
+:mod:`pavedesign.simulate`.  ``reset`` receives the measurement at the start of a run
+and the valve voltage the plant was held at, so that a controller starts bumpless
+(the DMPC takes ``x_m(k-1)`` and ``u(k-1)`` from them, the MRAC its reference-model
+state, the PID its integrator).
 Inside a loop nothing raises: controllers handle bad measurements themselves and
 report it through their telemetry.
 """
@@ -48,12 +53,12 @@ class Measurement:
 
 @runtime_checkable
 class LoopController(Protocol):
-    """The protocol the simulator uses: ``reset()`` and ``step(measurement, r) -> u``."""
+    """The protocol the simulator uses: ``reset(measurement, u0)``, ``step(measurement, r)``."""
 
     dt: float
 
-    def reset(self) -> None:
-        """Return to the initial run-time state."""
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        """Return to the initial run-time state, starting from ``measurement`` at ``u0``."""
 
     def step(self, measurement: Measurement, r: float) -> float:
         """One sample: measurement and reference in, valve voltage out."""
@@ -68,8 +73,8 @@ class _Adapter:
         self.name = getattr(controller, "name", type(controller).__name__)
         self._state = controller.feedback == "state"
 
-    def reset(self) -> None:
-        self.controller.reset()
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        self.controller.reset(measurement, u0)
 
     def step(self, measurement: Measurement, r: float) -> float:
         if self._state:
@@ -82,7 +87,7 @@ class _Adapter:
 
 
 def as_loop_controller(controller: Any) -> Any:
-    """Return an object with ``dt``, ``reset()``, ``step(measurement, r)`` and ``telemetry()``.
+    """Return an object with ``dt``, ``reset``, ``step(measurement, r)`` and ``telemetry()``.
 
     Parameters
     ----------

@@ -17,6 +17,17 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     return 0 if report.corrected_consistent else 1
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .symbolic import audit_json, format_audit, run_audit
+
+    CLOSING = (".consistent", ".lyapunov")
+
+    results = run_audit()
+    print(audit_json(results) if args.json else format_audit(results))
+    # Exit 1 only if a corrected derivation (the ones that must close) fails to close.
+    return 0 if all(res.holds for res in results if res.name.endswith(CLOSING)) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -30,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_audit)
+
+    p = sub.add_parser("verify", help="sympy audit of the MRAC Lyapunov derivation (Eq. 7-21)")
+    p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    p.set_defaults(func=_cmd_verify)
 
     return parser
 

@@ -1,0 +1,183 @@
+"""Find a C compiler and build generated code with the project's strict flags.
+
+Every generated file must compile with :data:`CFLAGS` (issue 7):
+``-std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off -O2``.
+``-ffp-contract=off`` forbids fused multiply-adds, so the C code rounds exactly as
+the Python controller does; ``-Werror`` makes every warning a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..errors import CodegenError
+
+CFLAGS: tuple[str, ...] = (
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-pedantic",
+    "-ffp-contract=off",
+    "-O2",
+)
+"""The compiler flags every generated file is built and tested with."""
+
+LIBS: tuple[str, ...] = ("-lm",)
+"""Libraries to link (``fmin``/``fmax``/``isfinite`` come from libm)."""
+
+_CANDIDATES = ("gcc", "cc", "clang")
+
+
+def find_compiler(cc: str | None = None) -> str:
+    """Return the path of a C compiler that understands the GCC flags.
+
+    Parameters
+    ----------
+    cc
+        Compiler to use (name or path).  Default: the ``CC`` environment variable,
+        else the first of ``gcc``, ``cc``, ``clang`` found on ``PATH``.
+
+    Raises
+    ------
+    CodegenError
+        When no compiler is found; the message says what was looked for.
+    """
+    wanted = cc or os.environ.get("CC")
+    if wanted:
+        found = shutil.which(wanted)
+        if found is None:
+            raise CodegenError(
+                f"C compiler {wanted!r} (from {'cc=' if cc else 'CC='}) was not found on PATH; "
+                "install gcc or point CC at a C99 compiler"
+            )
+        return found
+    for name in _CANDIDATES:
+        found = shutil.which(name)
+        if found is not None:
+            return found
+    raise CodegenError(
+        f"no C compiler found on PATH (looked for {', '.join(_CANDIDATES)}); "
+        "install gcc (apt-get install gcc) or set CC"
+    )
+
+
+def compile_command(
+    sources: Sequence[str | Path],
+    output: str | Path,
+    *,
+    shared: bool = False,
+    include_dirs: Sequence[str | Path] = (),
+    cc: str = "gcc",
+    extra_flags: Sequence[str] = (),
+) -> list[str]:
+    """The compiler command line for ``sources`` -> ``output`` (not run).
+
+    Parameters
+    ----------
+    sources
+        C files to compile and link.
+    output
+        Executable or shared library to write.
+    shared
+        Build a shared library (``-fPIC -shared``) for ctypes instead of an executable.
+    include_dirs
+        Extra ``-I`` directories.
+    cc
+        Compiler name or path.
+    extra_flags
+        Flags appended after :data:`CFLAGS` (for instance ``-DPAVE_BENCH``).
+    """
+    cmd = [cc, *CFLAGS, *extra_flags]
+    if shared:
+        cmd += ["-fPIC", "-shared"]
+    cmd += [f"-I{d}" for d in include_dirs]
+    cmd += [str(s) for s in sources]
+    cmd += ["-o", str(output), *LIBS]
+    return cmd
+
+
+def format_command(cmd: Sequence[str]) -> str:
+    """A command as one shell line."""
+    return shlex.join(list(cmd))
+
+
+def _run(cmd: list[str], cwd: Path | None) -> None:
+    try:
+        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
+    except OSError as e:
+        raise CodegenError(f"could not run the C compiler {cmd[0]!r}: {e}") from e
+    if proc.returncode != 0:
+        output = (proc.stdout + proc.stderr).strip()
+        raise CodegenError(
+            f"compilation failed (exit {proc.returncode}):\n  {format_command(cmd)}\n"
+            f"compiler output:\n{output}"
+        )
+
+
+def compile_shared(
+    sources: Sequence[str | Path],
+    output: str | Path,
+    *,
+    include_dirs: Sequence[str | Path] = (),
+    cc: str | None = None,
+    extra_flags: Sequence[str] = (),
+) -> Path:
+    """Compile ``sources`` with :data:`CFLAGS` into a shared library (for ctypes).
+
+    Returns
+    -------
+    pathlib.Path
+        The library written.
+
+    Raises
+    ------
+    CodegenError
+        When no compiler is found or compilation fails; the message holds the
+        command and the compiler's output.
+    """
+    out = Path(output)
+    cmd = compile_command(
+        sources,
+        out,
+        shared=True,
+        include_dirs=include_dirs,
+        cc=find_compiler(cc),
+        extra_flags=extra_flags,
+    )
+    _run(cmd, None)
+    return out
+
+
+def compile_executable(
+    sources: Sequence[str | Path],
+    output: str | Path,
+    *,
+    include_dirs: Sequence[str | Path] = (),
+    cc: str | None = None,
+    extra_flags: Sequence[str] = (),
+) -> Path:
+    """Compile and link ``sources`` with :data:`CFLAGS` into an executable.
+
+    Returns
+    -------
+    pathlib.Path
+        The executable written.
+
+    Raises
+    ------
+    CodegenError
+        When no compiler is found or compilation fails; the message holds the
+        command and the compiler's output.
+    """
+    out = Path(output)
+    cmd = compile_command(
+        sources, out, include_dirs=include_dirs, cc=find_compiler(cc), extra_flags=extra_flags
+    )
+    _run(cmd, None)
+    return out

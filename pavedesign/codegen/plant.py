@@ -1,0 +1,165 @@
+"""The generated ZOH plant step ``pave_plant_*`` (the C client's simulation model).
+
+:func:`plant_functions` writes the exact zero-order-hold model of the linear
+plant as CasADi Functions; :func:`generate_plant` turns them into
+``pave_plant.h`` / ``pave_plant.c`` (+ ``pave_plant_casadi.c``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from ..errors import DesignError
+from ..lti import StateSpace
+from .source import c_array, c_double, generate_casadi, render
+
+STEP_FUNCTION = "pave_plant_casadi_step"
+OUTPUT_FUNCTION = "pave_plant_casadi_output"
+
+
+@dataclass(frozen=True)
+class GeneratedModule:
+    """One generated C module.
+
+    Attributes
+    ----------
+    name
+        Symbol prefix and file stem (``"pave_plant"``, ``"pave_dmpc"`` ...).
+    header
+        The API header (``pave_plant.h``).
+    source
+        The wrapper to compile (``pave_plant.c``); it ``#include``s ``casadi_source``.
+    casadi_source
+        The CasADi-generated file (not compiled on its own).
+    """
+
+    name: str
+    header: Path
+    source: Path
+    casadi_source: Path
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """Every file of the module."""
+        return (self.header, self.source, self.casadi_source)
+
+
+def _check_discrete_siso(sys: StateSpace) -> None:
+    if sys.dt is None:
+        raise DesignError(
+            "the plant model is continuous (dt = None); pass sys.discretize(dt), the "
+            "ZOH model at the controller's sampling time"
+        )
+    if sys.n_inputs != 1 or sys.n_outputs != 1:
+        raise DesignError(
+            f"the plant has {sys.n_inputs} inputs and {sys.n_outputs} outputs; the "
+            "generated code is for the valve voltage in and one output (linearize(output=...))"
+        )
+    if np.any(sys.D != 0):
+        raise DesignError(f"D = {sys.D.tolist()} must be zero (the load does not feed through)")
+
+
+def plant_functions(sys: StateSpace) -> tuple[ca.Function, ca.Function]:
+    """The ZOH plant as CasADi Functions ``step(x, u, d) -> x_next`` and ``output(x) -> y``.
+
+    Parameters
+    ----------
+    sys
+        Discrete model (``StateSpace.discretize``) with one input and one output.
+
+    Returns
+    -------
+    tuple of casadi.Function
+        ``pave_plant_casadi_step`` and ``pave_plant_casadi_output``.
+
+    Notes
+    -----
+    The exact discretisation of Eq. 6 (the plant is affine, so the absolute state
+    is used):
+
+    .. math::
+        x(k+1) = A_d x(k) + B_d u(k) + E_d d(k), \\qquad y(k) = C x(k)
+
+    Raises
+    ------
+    DesignError
+        When the model is continuous, not single-input single-output, or has D != 0.
+    """
+    _check_discrete_siso(sys)
+    n, nd = sys.n_states, sys.E.shape[1]
+    x = ca.SX.sym("x", n)
+    u = ca.SX.sym("u")
+    d = ca.SX.sym("d", nd)
+    x_next = ca.mtimes(ca.DM(sys.A), x) + ca.DM(sys.B) * u + ca.mtimes(ca.DM(sys.E), d)
+    y = ca.mtimes(ca.DM(sys.C), x)
+    step = ca.Function(STEP_FUNCTION, [x, u, d], [x_next], ["x", "u", "d"], ["x_next"])
+    output = ca.Function(OUTPUT_FUNCTION, [x], [y], ["x"], ["y"])
+    return step, output
+
+
+def generate_plant(
+    sys: StateSpace,
+    out_dir: str | Path,
+    *,
+    d_nominal: np.ndarray,
+    model: str = "apt_load_system",
+) -> GeneratedModule:
+    """Write ``pave_plant.h``, ``pave_plant.c`` and ``pave_plant_casadi.c`` into ``out_dir``.
+
+    Parameters
+    ----------
+    sys
+        Discrete plant model (see :func:`plant_functions`).
+    out_dir
+        Directory to write (created if missing).
+    d_nominal
+        Nominal disturbance ``[Q_B, F_d]`` (``Plant.nominal_disturbance``), baked
+        in as ``pave_plant_d_nominal``.
+    model
+        Model name, for the header comment.
+
+    Returns
+    -------
+    GeneratedModule
+    """
+    out = Path(out_dir)
+    step, output = plant_functions(sys)
+    d_nominal = np.asarray(d_nominal, dtype=float).reshape(-1)
+    if d_nominal.shape != (sys.E.shape[1],):
+        raise DesignError(
+            f"d_nominal has shape {d_nominal.shape}; expected ({sys.E.shape[1]},) = (Q_B, F_d)"
+        )
+    cas = generate_casadi([step, output], out, "pave_plant_casadi")
+    common = {
+        "VERSION": __version__,
+        "MODEL": model,
+        "OUTPUT": sys.output_names[0] if sys.output_names else "y",
+        "OUTPUT_UNIT": sys.output_units[0] if sys.output_units else "-",
+        "DT": f"{sys.dt:g}",
+        "DT_C": c_double(sys.dt),
+        "NX": sys.n_states,
+        "ND": sys.E.shape[1],
+    }
+    header = out / "pave_plant.h"
+    header.write_text(render("pave_plant.h.tmpl", **common), encoding="utf-8")
+    source = out / "pave_plant.c"
+    include = render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name)
+    source.write_text(
+        render(
+            "pave_plant.c.tmpl",
+            VERSION=__version__,
+            CASADI_INCLUDE=include,
+            D_NOMINAL=c_array(d_nominal),
+            STEP_FUNCTION=STEP_FUNCTION,
+            OUTPUT_FUNCTION=OUTPUT_FUNCTION,
+            **cas.entries[STEP_FUNCTION].sizes("STEP"),
+            **cas.entries[OUTPUT_FUNCTION].sizes("OUTPUT"),
+        ),
+        encoding="utf-8",
+    )
+    return GeneratedModule("pave_plant", header, source, cas.path)

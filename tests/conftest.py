@@ -59,3 +59,58 @@ def model_file(tmp_path: Path) -> Callable[..., Path]:
         return path
 
     return make
+
+
+class IncrementalStateFeedback:
+    """Test controller: Delta u = -K [x - x(k-1); y - r], clamped to [u_min, u_max]."""
+
+    feedback = "state"
+    name = "incremental"
+
+    def __init__(self, K, dt, u_min=0.0, u_max=24.0):
+        import numpy as np
+
+        self.K = np.asarray(K, dtype=float).reshape(-1)
+        self.dt = dt
+        self.u_min, self.u_max = u_min, u_max
+
+    def reset(self, measurement=None, u0=0.0):
+        self.x_prev = None if measurement is None else measurement.x.copy()
+        self.u_prev = u0
+        self.steps = 0
+
+    def step(self, x_m, y, r):
+        n = self.K.size - 1
+        du = -self.K[:n] @ (x_m - self.x_prev) - self.K[n] * (y - r)
+        u = min(max(self.u_prev + du, self.u_min), self.u_max)
+        self.x_prev, self.u_prev = x_m.copy(), u
+        self.steps += 1
+        return u
+
+    def telemetry(self):
+        return {"steps": float(self.steps)}
+
+
+@pytest.fixture(scope="session")
+def incremental_lqr_gain(plant_d01):
+    """LQR gain of Wang's augmented model of ``plant_d01`` (Q = Ce^T Ce, R = 1), (1, 6)."""
+    import numpy as np
+    import scipy.linalg
+
+    A, B, C = plant_d01.A, plant_d01.B, plant_d01.C
+    n = A.shape[0]
+    Ae = np.block([[A, np.zeros((n, 1))], [C @ A, np.eye(1)]])
+    Be = np.vstack([B, C @ B])
+    Ce = np.hstack([np.zeros((1, n)), np.eye(1)])
+    P = scipy.linalg.solve_discrete_are(Ae, Be, Ce.T @ Ce, np.eye(1))
+    return np.linalg.solve(1.0 + Be.T @ P @ Be, Be.T @ P @ Ae)
+
+
+@pytest.fixture()
+def incremental_controller(incremental_lqr_gain):
+    """Factory of :class:`IncrementalStateFeedback` at dt = 0.1 s with the LQR gain."""
+
+    def make(K=None, dt=0.1, **kw):
+        return IncrementalStateFeedback(incremental_lqr_gain if K is None else K, dt, **kw)
+
+    return make

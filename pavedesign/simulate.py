@@ -1,0 +1,294 @@
+"""Closed-loop simulation of a sampled controller on the plant (paper Fig. 4).
+
+:func:`simulate` runs one :class:`~pavedesign.scenarios.Scenario` with one controller
+that follows the protocol of :mod:`pavedesign.control`.  At every sampling instant
+``t_k = k dt`` (``dt`` is the controller's) the simulator
+
+1. measures the plant (the output, and the state for state-feedback controllers),
+   optionally with Gaussian noise on the load sensor;
+2. asks the controller for the valve voltage ``u(k) = step(measurement, r(k))``;
+3. applies it through the valve: clipped to the valve range, a non-finite command
+   holds the previous voltage (the actuator never leaves [0, 24] V);
+4. holds ``u(k)`` and the disturbance ``d(k)`` over the sample and advances the plant
+   by the exact zero-order-hold model of Eq. 6,
+
+   .. math:: x(k+1) = A_d x(k) + B_d u(k) + E_d \\left(d_{nom} + \\Delta d(k)\\right),
+
+   or, with ``method="integrator"``, by the CasADi stiff integrator of
+   :meth:`pavedesign.plant.Plant.integrator` (for nonlinear variants of the plant);
+5. records the controller's telemetry (reference-model output, theta, QP status ...).
+
+With ``substeps > 1`` the plant is also recorded between samples (``dt/substeps``),
+which shows the lightly damped modes that a 0.1 s sampling aliases.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .control import Measurement, as_loop_controller
+from .errors import SettingsError
+from .lti import DiscretizationWarning, StateSpace
+from .plant import Plant
+from .scenarios import Scenario
+
+
+def _frozen(a: Any) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """The record of one closed-loop run.  Arrays are read-only.
+
+    Attributes
+    ----------
+    t
+        Time (s), shape ``(T,)``: the sampling instants, or the finer grid of
+        ``dt/substeps`` when the run was recorded between samples.
+    r
+        Reference (output unit), ``(T,)``.
+    y
+        True plant output (total load in tonne-force by default), ``(T,)``.
+    u
+        Valve voltage commanded by the controller (V), ``(T,)``, held over the sample.
+    x
+        Plant state ``(x, v_x, y, v_y, p)`` in SI, ``(T, 5)``.
+    d
+        Disturbance input applied, ``(Q_B [m^3/s], F_d [N])``, nominal plus the
+        scenario's deviation, ``(T, 2)``.
+    telemetry
+        Controller telemetry by name, each ``(T,)`` (NaN where a step did not report it).
+    controller, scenario
+        Names of the controller and of the scenario.
+    dt
+        Controller sampling time (s).
+    output
+        Name of the controlled output.
+    u_applied
+        Voltage that reached the plant (V): ``u`` clipped to the valve range, a
+        non-finite command replaced by the previous voltage.
+    y_measured
+        Output as the controller measured it (with noise), ``(T,)``.
+    substeps
+        Plant records per controller sample.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    d: np.ndarray
+    telemetry: dict[str, np.ndarray]
+    controller: str
+    scenario: str
+    dt: float
+    output: str = "load_t"
+    u_applied: np.ndarray | None = None
+    y_measured: np.ndarray | None = None
+    substeps: int = 1
+    valve_range: tuple[float, float] = field(default=(0.0, 24.0))
+
+    @property
+    def y_model(self) -> np.ndarray | None:
+        """The reference-model output ``y_m`` (telemetry ``"y_m"``), or ``None``."""
+        return self.telemetry.get("y_m")
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error against the set-point, ``y - r``."""
+        return self.y - self.r
+
+    @property
+    def n_samples(self) -> int:
+        """Number of recorded points ``T``."""
+        return int(self.t.size)
+
+
+def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        return plant.linearize(output).discretize(dt)
+
+
+def _check_positive_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise SettingsError(f"{name} = {value!r} must be an integer >= 1")
+    return int(value)
+
+
+def simulate(
+    plant: Plant,
+    controller: Any,
+    scenario: Scenario,
+    *,
+    output: str = "load_t",
+    noise_std: float = 0.0,
+    seed: int = 0,
+    method: str = "zoh",
+    substeps: int = 1,
+    u0: float | None = None,
+    x0: np.ndarray | None = None,
+) -> SimResult:
+    """Run one scenario in closed loop with a sampled controller (paper Fig. 4).
+
+    Parameters
+    ----------
+    plant
+        The plant of Eq. 6 (:func:`pavedesign.plant.load_model`).
+    controller
+        A pavedesign controller (``dt``, ``feedback``, ``reset``, ``step``; see
+        :mod:`pavedesign.control`).
+    scenario
+        Reference and disturbances (:mod:`pavedesign.scenarios`).
+    output
+        Controlled output (``"load_t"``: total load in tonne-force).
+    noise_std
+        Standard deviation of white Gaussian noise on the load sensor, in the unit of
+        ``output``.  The measured pressure state carries the same sensor noise (the
+        load is the pressure times a constant); other states are measured exactly.
+    seed
+        Seed of the noise generator.
+    method
+        ``"zoh"``: exact zero-order-hold model of the linear plant at ``dt/substeps``;
+        ``"integrator"``: the CasADi cvodes integrator over ``dt/substeps``.
+    substeps
+        Plant steps (and records) per controller sample, u and d held over all of them.
+    u0, x0
+        Initial voltage and state.  Default: ``u0`` = the voltage whose static load is
+        ``r(0)`` (clipped to the valve range), ``x0`` = the equilibrium at ``u0``.
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    SettingsError
+        For a controller that does not follow the protocol or invalid options.
+
+    Notes
+    -----
+    The controller is reset with ``reset(Measurement(0, x0, y0), u0)`` so that it
+    starts bumpless from the equilibrium.  The record at ``t_k`` holds the state at
+    ``t_k`` and the voltage computed from it and held on ``[t_k, t_{k+1})``.
+    """
+    loop = as_loop_controller(controller)
+    dt = float(loop.dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise SettingsError(f"controller dt = {loop.dt!r} must be a positive number of seconds")
+    if not (isinstance(noise_std, int | float) and math.isfinite(noise_std) and noise_std >= 0):
+        raise SettingsError(f"noise_std = {noise_std!r} must be a finite number >= 0")
+    if method not in ("zoh", "integrator"):
+        raise SettingsError(f"method = {method!r}; choose 'zoh' (exact, linear) or 'integrator'")
+    substeps = _check_positive_int("substeps", substeps)
+    n = int(round(scenario.duration_s / dt))
+    if n < 1:
+        raise SettingsError(
+            f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
+        )
+    h = dt / substeps
+    sd = _discrete_model(plant, output, h)
+    c = sd.C[0]
+    c_pinv = np.linalg.pinv(sd.C)[:, 0]
+    lo, hi = plant.valve_range
+
+    t_ctrl = np.arange(n + 1) * dt
+    r_ctrl, d_dev = scenario.signals(t_ctrl)
+    d_all = plant.nominal_disturbance + d_dev
+
+    if u0 is None:
+        u0 = float(np.clip(plant.voltage_for_load(float(r_ctrl[0]), output), lo, hi))
+    elif not (math.isfinite(u0) and lo <= u0 <= hi):
+        raise SettingsError(f"u0 = {u0!r} V must lie in the valve range [{lo}, {hi}] V")
+    if x0 is None:
+        x = plant.steady_state(u0, d_all[0])
+    else:
+        x = np.array(x0, dtype=float).reshape(-1)
+        if x.shape != (sd.n_states,) or not np.all(np.isfinite(x)):
+            raise SettingsError(f"x0 must be a finite vector of {sd.n_states} states, got {x0!r}")
+
+    step_plant: Any
+    if method == "zoh":
+        Ad, Bd, Ed = sd.A, sd.B[:, 0], sd.E
+
+        def step_plant(xk: np.ndarray, uk: float, dk: np.ndarray) -> np.ndarray:
+            return Ad @ xk + Bd * uk + Ed @ dk
+
+    else:
+        F = plant.integrator(h)
+
+        def step_plant(xk: np.ndarray, uk: float, dk: np.ndarray) -> np.ndarray:
+            return np.array(F(xk, uk, dk)).reshape(-1)
+
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0.0, noise_std, n + 1) if noise_std > 0 else np.zeros(n + 1)
+
+    T = n * substeps + 1
+    xs = np.empty((T, sd.n_states))
+    us = np.empty(T)
+    ua = np.empty(T)
+    ym = np.empty(T)
+    ds = np.empty((T, d_all.shape[1]))
+    tele: list[dict[str, float]] = []
+
+    y0 = float(c @ x)
+    loop.reset(Measurement(0.0, x.copy(), y0 + noise[0]), u0)
+    u_prev = u0
+    for k in range(n + 1):
+        yk = float(c @ x) + noise[k]
+        xm = x + c_pinv * noise[k]
+        u_cmd = float(loop.step(Measurement(float(t_ctrl[k]), xm, yk), float(r_ctrl[k])))
+        u_app = min(max(u_cmd, lo), hi) if math.isfinite(u_cmd) else u_prev
+        u_prev = u_app
+        tk = loop.telemetry()
+        last = k == n
+        for j in range(1 if last else substeps):
+            i = k * substeps + j
+            xs[i] = x
+            us[i] = u_cmd
+            ua[i] = u_app
+            ym[i] = yk
+            ds[i] = d_all[k]
+            tele.append(tk)
+            if not last:
+                x = step_plant(x, u_app, d_all[k])
+
+    t = np.arange(T) * h
+    r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
+    keys = sorted({key for entry in tele for key in entry})
+    telemetry = {}
+    for key in keys:
+        vals = np.full(T, np.nan)
+        for i, entry in enumerate(tele):
+            if key in entry:
+                try:
+                    vals[i] = float(entry[key])
+                except (TypeError, ValueError):
+                    vals[i] = np.nan
+        telemetry[key] = _frozen(vals)
+    return SimResult(
+        t=_frozen(t),
+        r=_frozen(r),
+        y=_frozen(xs @ c),
+        u=_frozen(us),
+        x=_frozen(xs),
+        d=_frozen(ds),
+        telemetry=telemetry,
+        controller=str(getattr(controller, "name", type(controller).__name__)),
+        scenario=scenario.name,
+        dt=dt,
+        output=output,
+        u_applied=_frozen(ua),
+        y_measured=_frozen(ym),
+        substeps=substeps,
+        valve_range=(float(lo), float(hi)),
+    )

@@ -1,0 +1,105 @@
+import warnings
+
+import numpy as np
+import pytest
+
+from pavedesign.batch import discrete_models, simulate_batch, simulate_batch_scenario
+from pavedesign.errors import SettingsError
+from pavedesign.lti import DiscretizationWarning
+from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
+from pavedesign.simulate import simulate
+
+
+def test_one_run_equals_the_simulator(plant, incremental_controller):
+    for sc in (step_scenario(duration_s=20.0), disturbance_scenario(duration_s=40.0)):
+        ref = simulate(plant, incremental_controller(), sc)
+        b = simulate_batch_scenario(plant, incremental_controller().K, sc, 0.1)
+        np.testing.assert_allclose(b.y[0], ref.y, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(b.u[0], ref.u, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(b.t, ref.t)
+
+
+def test_many_gains_and_many_plants_equal_separate_runs(plant, incremental_controller):
+    sc = step_scenario(duration_s=15.0)
+    K0 = incremental_controller().K
+    Ks = np.stack([K0 * s for s in (0.5, 1.0, 3.0)])
+    b = simulate_batch_scenario(plant, Ks, sc, 0.1)
+    for i in range(3):
+        ref = simulate(plant, incremental_controller(K=Ks[i]), sc)
+        np.testing.assert_allclose(b.y[i], ref.y, rtol=1e-10, atol=1e-12)
+    plants = perturbed_plants(plant, 3, rel_spread=0.2, seed=1)
+    b = simulate_batch_scenario(plants, K0, disturbance_scenario(duration_s=40.0), 0.1)
+    for i, p in enumerate(plants):
+        ref = simulate(p, incremental_controller(), disturbance_scenario(duration_s=40.0))
+        np.testing.assert_allclose(b.y[i], ref.y, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(b.u[i], ref.u, rtol=1e-10, atol=1e-12)
+
+
+def test_unclamped_law_equals_the_augmented_closed_loop(plant_d01, incremental_lqr_gain):
+    """Without clamp the loop is z(k+1) = (A_e - B_e K) z(k) + B_e K [0; r] (Wang, Eq. 40)."""
+    A, B, C = plant_d01.A, plant_d01.B, plant_d01.C
+    K = incremental_lqr_gain
+    n = 5
+    Ae = np.block([[A, np.zeros((n, 1))], [C @ A, np.eye(1)]])
+    Be = np.vstack([B, C @ B])
+    T = 200
+    r = np.full(T, 2.0)
+    x0 = np.zeros(n)  # start at rest with y = 0, u = 0 (no disturbance)
+    b = simulate_batch(A, B, C, K, r, x0=x0, u0=0.0)
+    z = np.zeros(n + 1)
+    u = 0.0
+    ys = []
+    for k in range(T):
+        ys.append(z[n])
+        du = -(K @ (z - np.r_[np.zeros(n), r[k]]))[0]
+        u += du
+        z = Ae @ z + Be[:, 0] * du
+    np.testing.assert_allclose(b.y[0], ys, rtol=1e-9, atol=1e-12)
+    assert b.y[0, -1] == pytest.approx(2.0, abs=1e-3)  # offset free
+    assert b.n_clamped[0] == 0
+
+
+def test_clamp_keeps_u_in_the_valve_range(plant, incremental_lqr_gain):
+    sc = step_scenario(0.5, 7.5, duration_s=20.0)
+    K = incremental_lqr_gain * np.array([[1.0], [20.0], [100.0]])
+    b = simulate_batch_scenario(plant, K, sc, 0.1)
+    assert b.u.min() >= 0.0 and b.u.max() <= 24.0
+    assert b.n_clamped[0] == 0 and b.n_clamped[2] > 0
+    free = simulate_batch_scenario(plant, K, sc, 0.1, clamp=False)
+    assert free.u.max() > 24.0 or free.u.min() < 0.0
+    assert free.n_clamped.sum() == 0
+
+
+def test_diverging_runs_are_flagged_without_warnings(plant, incremental_lqr_gain):
+    K = np.stack([incremental_lqr_gain[0], -50 * incremental_lqr_gain[0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        b = simulate_batch_scenario(plant, K, step_scenario(duration_s=60.0), 0.1, clamp=False)
+    np.testing.assert_array_equal(b.diverged, [False, True])
+
+
+def test_record_states(plant, incremental_lqr_gain):
+    b = simulate_batch_scenario(
+        plant, incremental_lqr_gain, step_scenario(duration_s=5.0), 0.1, record_states=True
+    )
+    assert b.x.shape == (1, 51, 5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        c = plant.linearize("load_t").C[0]
+    np.testing.assert_allclose(b.x[0] @ c, b.y[0], rtol=1e-12)
+
+
+def test_shape_errors(plant, incremental_lqr_gain):
+    Ad, Bd, Cd, Ed = discrete_models(plant, 0.1)
+    r = np.ones(10)
+    K = incremental_lqr_gain
+    with pytest.raises(SettingsError, match="K has shape"):
+        simulate_batch(Ad[0], Bd[0], Cd[0], np.ones(4), r, x0=np.zeros(5), u0=0.0)
+    with pytest.raises(SettingsError, match="disagree on the number of runs"):
+        simulate_batch(Ad[0], Bd[0], Cd[0], np.ones((3, 6)), np.ones((2, 10)), x0=np.zeros(5), u0=0)
+    with pytest.raises(SettingsError, match="both Ed and d"):
+        simulate_batch(Ad[0], Bd[0], Cd[0], K, r, x0=np.zeros(5), u0=0.0, Ed=Ed[0])
+    with pytest.raises(SettingsError, match="u_min"):
+        simulate_batch(Ad[0], Bd[0], Cd[0], K, r, x0=np.zeros(5), u0=0.0, u_min=5, u_max=1)
+    with pytest.raises(SettingsError, match="NaN"):
+        simulate_batch(Ad[0], Bd[0], Cd[0], K, r * np.nan, x0=np.zeros(5), u0=0.0)

@@ -1,0 +1,34 @@
+"""Laguerre DMPC (paper Section II.C after Wang 2009, ch. 1 and 3).
+
+- :func:`design_dmpc`, :func:`design_for_plant` -> frozen :class:`DMPCDesign`
+  (gain ``K``, ``Omega``, ``Psi``, closed loop, :meth:`DMPCDesign.review`);
+- :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
+- :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
+
+See ``docs/dmpc.md`` for the formulation and where it departs from the paper's print.
+"""
+
+from .augmented import augmented_model
+from .classical import ClassicalDMPC, classical_dmpc
+from .controller import DMPCController
+from .design import (
+    DEFAULT_R_W,
+    DesignReview,
+    DMPCDesign,
+    StepResponse,
+    design_dmpc,
+    design_for_plant,
+)
+
+__all__ = [
+    "DEFAULT_R_W",
+    "ClassicalDMPC",
+    "DMPCController",
+    "DMPCDesign",
+    "DesignReview",
+    "StepResponse",
+    "augmented_model",
+    "classical_dmpc",
+    "design_dmpc",
+    "design_for_plant",
+]

@@ -1,0 +1,167 @@
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pavedesign.errors import SettingsError
+from pavedesign.metrics import (
+    detect_events,
+    ise,
+    overshoot_pct,
+    qp_failures,
+    relief_valve_energy,
+    relief_valve_flow,
+    rise_time,
+    saturated_share,
+    settling_time,
+    steady_state_error,
+    summarize,
+    total_variation,
+)
+
+TAU = 2.0
+
+
+def first_order_run(T=40.0, dt=1e-3, r0=0.5, r1=4.0, t_step=1.0):
+    t = np.arange(0, T + dt / 2, dt)
+    r = np.where(t >= t_step, r1, r0)
+    y = r0 + (r1 - r0) * np.where(t >= t_step, 1 - np.exp(-(t - t_step) / TAU), 0.0)
+    x = np.zeros((t.size, 5))
+    x[:, 2] = 1e-3
+    x[:, 4] = 1e7
+    return SimpleNamespace(
+        t=t,
+        r=r,
+        y=y,
+        u=np.full_like(t, 12.0),
+        u_applied=None,
+        x=x,
+        d=np.zeros((t.size, 2)),
+        telemetry={},
+        y_model=None,
+        valve_range=(0.0, 24.0),
+    )
+
+
+def test_first_order_rise_settling_iae_ise_known_answers():
+    res = first_order_run()
+    row = summarize(res, k_q=0.07, k_c1=8e-9)
+    assert row["rise_time_s"] == pytest.approx(TAU * math.log(9), abs=1e-3)
+    assert row["settling_time_s"] == pytest.approx(TAU * math.log(50), abs=1e-3)
+    assert row["overshoot_pct"] == 0.0
+    step = 3.5
+    decay = 1 - math.exp(-39.0 / TAU)
+    # the trapezoid sees the set-point jump over the half sample before it: + dt/2 * e
+    dt = 1e-3
+    assert row["iae"] == pytest.approx(step * TAU * decay + dt / 2 * step, rel=1e-6)
+    assert row["ise"] == pytest.approx(step**2 * TAU / 2 + dt / 2 * step**2, rel=1e-6)
+    assert row["steady_state_error"] == pytest.approx(0.0, abs=1e-6)
+    assert row["settled"] == 1.0 and row["qp_failures"] == 0
+    # constant p and spool position: E = p (k_q y + k_c1 p) T
+    assert row["energy_kJ"] == pytest.approx(1e7 * (0.07e-3 + 0.08) * 40.0 / 1e3, rel=1e-9)
+    assert math.isnan(row["iae_model"])
+    # against a reference model equal to the response the model error vanishes
+    row2 = summarize(res, k_q=0.07, k_c1=8e-9, y_model=res.y)
+    assert row2["iae_model"] == 0.0 and row2["ise_model"] == 0.0
+    # energy above the ideal: static power equal to the actual one gives zero
+    row3 = summarize(res, k_q=0.07, k_c1=8e-9, static_power=lambda r: np.full_like(r, 0.8007e6))
+    assert row3["energy_excess_kJ"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_second_order_overshoot_known_answer():
+    zeta, wn = 0.3, 2.0
+    t = np.linspace(0, 20, 200001)
+    wd = wn * math.sqrt(1 - zeta**2)
+    y = 1 - np.exp(-zeta * wn * t) * (
+        np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)
+    )
+    expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    assert overshoot_pct(y, y_final=1.0, y_initial=0.0) == pytest.approx(expected, rel=1e-6)
+    # falling step: the same overshoot below the final value
+    assert overshoot_pct(1 - y, y_final=0.0, y_initial=1.0) == pytest.approx(expected, rel=1e-6)
+    assert rise_time(t, 1 - y, y_final=0.0, y_initial=1.0) == pytest.approx(
+        rise_time(t, y, y_final=1.0, y_initial=0.0), rel=1e-9
+    )
+
+
+def test_settling_time_of_a_first_order_step_in_the_old_api():
+    t = np.linspace(0, 30, 30001)
+    assert settling_time(t, 1 - np.exp(-t / TAU), y_final=1.0, y_initial=0.0) == pytest.approx(
+        TAU * math.log(50), abs=1e-5
+    )
+
+
+def test_rise_time_never_reached_is_inf():
+    t = np.linspace(0, 1, 11)
+    assert rise_time(t, 0.5 * t, y_final=1.0, y_initial=0.0) == math.inf
+
+
+def test_steady_state_error_and_ise():
+    t = np.linspace(0, 10, 1001)
+    assert steady_state_error(t, np.where(t > 8, 0.3, 1.0), window_s=1.0) == pytest.approx(0.3)
+    assert ise(t, np.full_like(t, 2.0)) == pytest.approx(40.0)
+
+
+def test_saturation_share_and_total_variation():
+    u = np.array([0.0, 5.0, 24.0, 24.0, 12.0, 30.0, -1.0, 6.0])
+    assert saturated_share(u, 0.0, 24.0) == pytest.approx(5 / 8)
+    t = np.linspace(0, 2 * np.pi, 100001)
+    assert total_variation(3.0 * np.sin(t)) == pytest.approx(12.0, rel=1e-6)
+    with pytest.raises(SettingsError, match="finite"):
+        total_variation(np.array([1.0, np.nan]))
+
+
+def test_relief_flow_and_energy():
+    x = np.zeros((3, 5))
+    x[:, 2] = [0.0, 0.1, 0.2]
+    x[:, 4] = 2.0
+    np.testing.assert_allclose(relief_valve_flow(x, 3.0, 0.5), [1.0, 1.3, 1.6])
+    # trapezoid of p Q_S = [2, 2.6, 3.2] over t = 0, 1, 2: 2.3 + 2.9
+    assert relief_valve_energy(np.array([0.0, 1.0, 2.0]), x, 3.0, 0.5) == pytest.approx(5.2)
+    with pytest.raises(SettingsError, match="shape"):
+        relief_valve_flow(np.zeros((3, 4)), 1.0, 1.0)
+
+
+def test_events_of_block_disturbance_and_wheel_pass():
+    t = np.arange(0, 80.01, 0.1)
+    r = np.where((t >= 1) & (t < 41), 4.0, 0.5)
+    ev = detect_events(t, r)
+    assert [(e.t0, e.r_before, e.r_after, e.kind) for e in ev] == [
+        (pytest.approx(1.0), 0.5, 4.0, "reference"),
+        (pytest.approx(41.0), 4.0, 0.5, "reference"),
+    ]
+    assert ev[0].t1 == pytest.approx(41.0) and ev[1].t1 == pytest.approx(80.0)
+    d = np.zeros((t.size, 2))
+    d[t >= 30, 1] = 2500.0
+    ev = detect_events(t, np.full_like(t, 4.0), d)
+    assert len(ev) == 1 and ev[0].kind == "disturbance" and ev[0].t0 == pytest.approx(30.0)
+    assert detect_events(t, np.sin(t)) == []
+
+
+def test_disturbance_settling_uses_a_band_around_the_set_point():
+    t = np.arange(0, 60.0001, 1e-3)
+    d = np.zeros((t.size, 2))
+    d[t >= 30, 1] = 1.0
+    dev = np.where(t >= 30, 0.4 * np.exp(-(t - 30) / TAU), 0.0)
+    res = first_order_run(T=60.0)
+    res.t, res.r, res.y, res.d = t, np.full_like(t, 4.0), 4.0 - dev, d
+    res.u = np.full_like(t, 12.0)
+    res.x = np.zeros((t.size, 5))
+    row = summarize(res, k_q=0.07, k_c1=8e-9)
+    # |y - r| = 0.4 e^{-t/tau} <= 0.02 * 4  ->  t = tau ln 5
+    assert row["settling_time_s"] == pytest.approx(TAU * math.log(5), abs=1e-3)
+    assert row["max_deviation"] == pytest.approx(0.4, abs=1e-6)
+    assert math.isnan(row["rise_time_s"])
+
+
+def test_qp_failures_from_telemetry():
+    assert qp_failures({"qp_status": np.array([0, 0, 3, np.nan, 1])}) == 2
+    assert qp_failures({"qp_ok": np.array([1, 0, 1, 0])}) == 2
+    assert qp_failures({"y_m": np.zeros(3)}) == 0
+
+
+def test_unsettled_run_is_flagged():
+    res = first_order_run(T=5.0)
+    row = summarize(res, k_q=0.07, k_c1=8e-9)
+    assert row["settling_time_s"] == math.inf and row["settled"] == 0.0

@@ -1,0 +1,210 @@
+"""The paper's MRAC (Eq. 9, 10, 18-21) with the sign that makes the Lyapunov proof close.
+
+Control law, error and adaptation (Lyapunov rule of Section II.B, corrected sign of
+Eq. 9, see ``pavedesign verify``: ``mrac1.consistent`` holds, ``mrac1.paper_sign``
+does not), written in deviations from the operating point :math:`(u_0, y_0)` at which
+the run starts, plus an adaptive bias :math:`\\theta_0`:
+
+.. math::
+    u = u_0 + \\theta_1 (r - y_0) - \\theta_2 (y - y_0) + \\theta_0,\\qquad e = y - y_m,
+
+    \\dot\\theta_1 = -\\gamma_1 (r - y_0) e,\\quad
+    \\dot\\theta_2 = \\gamma_2 (y - y_0) e,\\quad
+    \\dot\\theta_0 = -\\gamma_0 e,
+
+i.e. :math:`\\dot\\theta = -\\Gamma \\varphi e` with :math:`\\varphi = (r - y_0, -(y - y_0), 1)`
+and :math:`\\Gamma = \\mathrm{diag}(\\gamma_1, \\gamma_2, \\gamma_0)`.  Here
+:math:`\\gamma_1, \\gamma_2` are the rates of Eq. 18-19, which Eq. 20-21 write as
+:math:`\\gamma_1/b, \\gamma_2/b` (Table II: 5 and 1).
+
+Why deviations: Eq. 8 has no offset, but the plant has one (-0.0144 t at 0 V, the
+pump term of Eq. 6) and runs start at a load (0.5 t), not at rest.  The plant is
+affine, so deviations from an equilibrium obey Eq. 8 exactly; the reference model
+starts at the measured load :math:`y_0` and the start is bumpless around :math:`u_0`.
+The bias :math:`\\theta_0` (the Lyapunov law for a constant input disturbance)
+absorbs disturbances (pump flow, external force) that would otherwise need
+:math:`r \\ne y_0` for :math:`\\theta_1` to compensate.
+
+Sampled implementation (``step`` at :math:`t_k`):
+
+1. the reference model advances by its exact ZOH over one sample with
+   :math:`r(t_{k-1})` held;
+2. the adaptation integrates over :math:`[t_{k-1}, t_k]` with the **trapezoidal
+   rule** on the sampled products (causal: both samples are known at :math:`t_k`),
+
+   .. math::
+       \\theta_k = \\theta_{k-1} - \\tfrac{\\Delta t}{2}\\Gamma(\\varphi_{k-1} e_{k-1}
+       + \\varphi_k e_k) - \\Delta t\\,\\sigma(\\theta_{k-1} - \\theta(0));
+
+3. **anti-windup** (conditional integration): the update is skipped when the
+   unclipped law lies beyond a valve limit and the update would push it further out;
+4. **projection**: the parameters are clipped to the box :math:`|\\theta_{1,2}| \\le
+   \\theta_{max}`, :math:`|\\theta_0| \\le u_{max} - u_{min}` (the robust modification
+   on by default; :math:`\\sigma`-modification is available, off by default);
+5. :math:`u_k` is clipped to :math:`[u_{min}, u_{max}]`.
+
+A measurement or reference that is not finite makes ``step`` hold the last voltage
+without adapting (telemetry ``fallback = 1``); ``step`` never raises.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control import Measurement
+from ._common import anti_windup_update, check_bound, check_limits, check_positive, check_vector
+from .reference import ReferenceModel, reference_model
+
+#: Default adaptation rates (gamma_1, gamma_2, gamma_0) for signals in t and V.
+DEFAULT_GAMMA: tuple[float, float, float] = (0.05, 0.01, 0.2)
+
+
+class MRAC:
+    """Lyapunov MRAC of Section II.B as a sampled output-feedback controller.
+
+    Parameters
+    ----------
+    reference
+        Reference model (default Table II: ``reference_model(t_s=20, rho=1)``).
+    dt
+        Sampling time (s).
+    gamma_1, gamma_2
+        Adaptation rates of Eq. 18-19 (``gamma_i/b`` of Eq. 20-21), in V/(t^2 s).
+    gamma_0
+        Rate of the adaptive bias (V/(t s)); 0 disables it.
+    theta_init
+        Initial ``(theta_1, theta_2)`` in V/t (default 0: nothing known).
+    theta_max
+        Half-width of the projection box of ``theta_1, theta_2`` (V/t).  The static
+        inverse gain of the plant is about 3 V/t; the default 10 V/t is a generous bound.
+    sigma
+        Leakage of the sigma-modification (1/s); 0 (default) disables it.
+    u_min, u_max
+        Valve limits (V).
+    name
+        Controller name in results.
+
+    Raises
+    ------
+    SettingsError
+        For a non-positive ``dt``, negative rates, limits out of order or initial
+        parameters outside the projection box.
+    """
+
+    feedback = "output"
+
+    def __init__(
+        self,
+        reference: ReferenceModel | None = None,
+        *,
+        dt: float = 0.1,
+        gamma_1: float = DEFAULT_GAMMA[0],
+        gamma_2: float = DEFAULT_GAMMA[1],
+        gamma_0: float = DEFAULT_GAMMA[2],
+        theta_init: tuple[float, float] = (0.0, 0.0),
+        theta_max: float = 10.0,
+        sigma: float = 0.0,
+        u_min: float = 0.0,
+        u_max: float = 24.0,
+        name: str = "mrac",
+    ) -> None:
+        self.reference = reference_model() if reference is None else reference
+        self.dt = check_positive("dt", dt)
+        self.Gamma = np.array(
+            [
+                check_positive("gamma_1", gamma_1, allow_zero=True),
+                check_positive("gamma_2", gamma_2, allow_zero=True),
+                check_positive("gamma_0", gamma_0, allow_zero=True),
+            ]
+        )
+        self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.u_min, self.u_max = check_limits(u_min, u_max)
+        init = check_vector("theta_init", theta_init, 2)
+        self.theta_max = check_bound(theta_max, init)
+        self.theta_init = np.array([init[0], init[1], 0.0])
+        self._bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
+        self.name = str(name)
+        self.Ad, self.Bd = self.reference.discretize(self.dt)
+        self.reset()
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        """Start a run at the operating point ``(u0, measurement.y)``.
+
+        The reference model starts at rest at the measured load, the parameters at
+        ``theta_init``, so the first command equals ``u0`` when ``r = y``.  Without a
+        measurement the first finite ``y`` given to :meth:`step` is the operating point.
+        """
+        u0 = float(u0) if math.isfinite(float(u0)) else self.u_min
+        self.u0 = min(max(u0, self.u_min), self.u_max)
+        y = None if measurement is None else float(measurement.y)
+        self.y0 = y if y is not None and math.isfinite(y) else None
+        self.x_m = np.zeros(2)
+        self.theta = self.theta_init.copy()
+        self._g_prev: np.ndarray | None = None
+        self._r_prev: float | None = None
+        self._u = self.u0
+        self._tele = self._telemetry(0.0, 0.0, 0.0, 0.0)
+
+    def step(self, y: float, r: float) -> float:
+        """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
+        y, r = float(y), float(r)
+        if not math.isfinite(r):
+            r = self._r_prev if self._r_prev is not None else y
+            bad_r = True
+        else:
+            bad_r = False
+        if self.y0 is None and math.isfinite(y):
+            self.y0 = y
+        if self._r_prev is not None:  # 1. reference model over [t_{k-1}, t_k]
+            self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - (self.y0 or 0.0))
+        if not math.isfinite(y) or not math.isfinite(r) or self.y0 is None or bad_r:
+            self._r_prev = r if math.isfinite(r) else self._r_prev
+            self._g_prev = None
+            self._tele = self._telemetry(self._tele["saturated"], 0.0, 1.0, self._tele["e"])
+            return self._u
+        rt, yt = r - self.y0, y - self.y0
+        e = yt - self.x_m[0]
+        phi = np.array([rt, -yt, 1.0])
+        g = -self.Gamma * phi * e
+        # 2. trapezoidal rule over the sample (rectangle on the first sample of a run).
+        if self._g_prev is None:
+            delta = np.zeros(3) if self._r_prev is None else self.dt * g
+        else:
+            delta = 0.5 * self.dt * (self._g_prev + g)
+        delta = delta - self.dt * self.sigma * (self.theta - self.theta_init)
+        # 3.-4. anti-windup (judged on the law with theta_{k-1}) and projection.
+        u_before = self.u0 + float(self.theta @ phi)
+        self.theta, frozen = anti_windup_update(
+            self.theta, delta, phi, u_before, self.u_min, self.u_max, self._bound
+        )
+        self._g_prev, self._r_prev = g, r
+        # 5. the law with theta_k, clipped to the valve range.
+        u = self.u0 + float(self.theta @ phi)
+        if not math.isfinite(u):  # cannot happen with a bounded theta; kept as a guard
+            u = self._u
+        sat = u > self.u_max or u < self.u_min
+        self._u = min(max(u, self.u_min), self.u_max)
+        self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
+        return self._u
+
+    def telemetry(self) -> dict[str, float]:
+        """``y_m`` (t), ``theta_1``, ``theta_2`` (V/t), ``theta_0`` (V), ``e`` (t),
+        ``saturated``, ``frozen`` (adaptation skipped by anti-windup), ``fallback``
+        (measurement not finite: last voltage held) as floats."""
+        return dict(self._tele)
+
+    def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
+        y_m = (self.y0 if self.y0 is not None else math.nan) + self.x_m[0]
+        return {
+            "y_m": float(y_m) if math.isfinite(y_m) else 0.0,
+            "theta_1": float(self.theta[0]),
+            "theta_2": float(self.theta[1]),
+            "theta_0": float(self.theta[2]),
+            "e": float(e),
+            "saturated": float(saturated),
+            "frozen": float(frozen),
+            "fallback": float(fallback),
+        }

@@ -1,0 +1,210 @@
+"""State-space Lyapunov MRAC of the second-order model (finding 3 of the audit).
+
+The paper's second-order derivation does not close (``mrac2.paper``: a ``-e e''``
+term remains).  The textbook design that does (``mrac_ss.lyapunov``: ``dV/dt = -e^T Q e``)
+works on the state :math:`x = (y - y_0, \\dot y)` of Eq. 8 and the state
+:math:`x_m = (y_m - y_0, \\dot y_m)` of the reference model Eq. 7 / 22:
+
+.. math::
+    u = u_0 + K_x^T x + K_r (r - y_0) + K_0,\\qquad e = x - x_m,\\qquad
+    A_m^T P + P A_m = -Q,
+
+    \\dot K_x = -\\Gamma_x x\\, e^T P B\\,\\mathrm{sgn}(b),\\quad
+    \\dot K_r = -\\gamma_r (r - y_0)\\, e^T P B\\,\\mathrm{sgn}(b),\\quad
+    \\dot K_0 = -\\gamma_0\\, e^T P B\\,\\mathrm{sgn}(b),
+
+with :math:`B = (0, 1)^T` and the bias :math:`K_0` for constant input disturbances.
+Only the load is measured, so :math:`\\dot y` comes from a filtered derivative,
+:math:`\\tau \\ddot y_f + \\dot y_f = \\dot y`, discretised by backward Euler:
+
+.. math:: \\dot y_{f,k} = \\frac{\\tau\\,\\dot y_{f,k-1} + (y_k - y_{k-1})}{\\tau + \\Delta t}.
+
+The sampled implementation (reference model by exact ZOH, trapezoidal
+adaptation, conditional-integration anti-windup, box projection, clipped output,
+hold-last-voltage fallback) is the one of :class:`pavedesign.mrac.MRAC`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+
+from ..control import Measurement
+from ..errors import SettingsError
+from ._common import anti_windup_update, check_bound, check_limits, check_positive, check_vector
+from .reference import ReferenceModel, reference_model
+
+#: Default rates (Gamma_x diagonal (2), gamma_r, gamma_0) for signals in t, t/s and V.
+DEFAULT_SS_GAMMA: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.005)
+
+
+class StateSpaceMRAC:
+    """State-space Lyapunov MRAC with a filtered derivative of the load.
+
+    Parameters
+    ----------
+    reference
+        Reference model (default Table II: ``reference_model(t_s=20, rho=1)``).
+    dt
+        Sampling time (s).
+    gamma_x
+        Diagonal of :math:`\\Gamma_x` (two rates, for the load and its derivative).
+    gamma_r, gamma_0
+        Rates of the reference gain and the bias (0 disables the bias).
+    Q
+        Positive definite weight of the Lyapunov equation, shape (2, 2) (default I).
+    tau
+        Time constant of the derivative filter (s).
+    sign_b
+        Sign of the plant's input gain (+1: more voltage, more load).
+    K_init
+        Initial ``(K_x1, K_x2, K_r)``.
+    K_max
+        Half-width of the projection box of ``K_x1, K_x2, K_r``.
+    sigma
+        Leakage of the sigma-modification (1/s), 0 (default) disables it.
+    u_min, u_max
+        Valve limits (V).
+    name
+        Controller name.
+
+    Raises
+    ------
+    SettingsError
+        For invalid settings (non-positive dt or tau, Q not positive definite ...).
+    """
+
+    feedback = "output"
+
+    def __init__(
+        self,
+        reference: ReferenceModel | None = None,
+        *,
+        dt: float = 0.1,
+        gamma_x: tuple[float, float] = DEFAULT_SS_GAMMA[:2],
+        gamma_r: float = DEFAULT_SS_GAMMA[2],
+        gamma_0: float = DEFAULT_SS_GAMMA[3],
+        Q: np.ndarray | None = None,
+        tau: float = 2.0,
+        sign_b: float = 1.0,
+        K_init: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        K_max: float = 10.0,
+        sigma: float = 0.0,
+        u_min: float = 0.0,
+        u_max: float = 24.0,
+        name: str = "mrac_ss",
+    ) -> None:
+        self.reference = reference_model() if reference is None else reference
+        self.dt = check_positive("dt", dt)
+        gx = check_vector("gamma_x", gamma_x, 2)
+        if np.any(gx < 0):
+            raise SettingsError(f"gamma_x = {gamma_x!r} must be two rates >= 0")
+        self.Gamma = np.array(
+            [
+                gx[0],
+                gx[1],
+                check_positive("gamma_r", gamma_r, allow_zero=True),
+                check_positive("gamma_0", gamma_0, allow_zero=True),
+            ]
+        )
+        Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
+        if Q.shape != (2, 2) or not np.all(np.isfinite(Q)) or not np.allclose(Q, Q.T):
+            raise SettingsError(f"Q = {Q.tolist()!r} must be a symmetric finite 2x2 matrix")
+        if np.min(np.linalg.eigvalsh(Q)) <= 0:
+            raise SettingsError(f"Q = {Q.tolist()!r} must be positive definite")
+        self.Q = Q
+        #: Solution of A_m^T P + P A_m = -Q.
+        self.P = scipy.linalg.solve_continuous_lyapunov(self.reference.A_m.T, -Q)
+        self.PB = self.P[:, 1]
+        self.tau = check_positive("tau", tau)
+        if sign_b not in (1, -1, 1.0, -1.0):
+            raise SettingsError(f"sign_b = {sign_b!r} must be +1 or -1")
+        self.sign_b = float(sign_b)
+        self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.u_min, self.u_max = check_limits(u_min, u_max)
+        init = check_vector("K_init", K_init, 3)
+        self.K_max = check_bound(K_max, init, "K_max")
+        self.K_init = np.append(init, 0.0)
+        self._bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
+        self.name = str(name)
+        self.Ad, self.Bd = self.reference.discretize(self.dt)
+        self.reset()
+
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        """Start at the operating point ``(u0, measurement.y)`` with the filter at rest."""
+        u0 = float(u0) if math.isfinite(float(u0)) else self.u_min
+        self.u0 = min(max(u0, self.u_min), self.u_max)
+        y = None if measurement is None else float(measurement.y)
+        self.y0 = y if y is not None and math.isfinite(y) else None
+        self.x_m = np.zeros(2)
+        self.K = self.K_init.copy()
+        self._y_prev: float | None = None
+        self._dy = 0.0
+        self._g_prev: np.ndarray | None = None
+        self._r_prev: float | None = None
+        self._u = self.u0
+        self._tele = self._telemetry(0.0, 0.0, 0.0, 0.0)
+
+    def step(self, y: float, r: float) -> float:
+        """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
+        y, r = float(y), float(r)
+        bad = not (math.isfinite(y) and math.isfinite(r))
+        if self.y0 is None and math.isfinite(y):
+            self.y0 = y
+        if self._r_prev is not None and self.y0 is not None:
+            self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - self.y0)
+        if bad or self.y0 is None:
+            self._r_prev = r if math.isfinite(r) else self._r_prev
+            self._g_prev = None
+            self._tele = self._telemetry(self._tele["saturated"], 0.0, 1.0, self._tele["e"])
+            return self._u
+        if self._y_prev is not None:
+            self._dy = (self.tau * self._dy + (y - self._y_prev)) / (self.tau + self.dt)
+        self._y_prev = y
+        rt = r - self.y0
+        x = np.array([y - self.y0, self._dy])
+        e = x - self.x_m
+        s = float(e @ self.PB)
+        phi = np.array([x[0], x[1], rt, 1.0])
+        g = -self.Gamma * phi * s * self.sign_b
+        if self._g_prev is None:
+            delta = np.zeros(4) if self._r_prev is None else self.dt * g
+        else:
+            delta = 0.5 * self.dt * (self._g_prev + g)
+        delta = delta - self.dt * self.sigma * (self.K - self.K_init)
+        u_before = self.u0 + float(self.K @ phi)
+        self.K, frozen = anti_windup_update(
+            self.K, delta, phi, u_before, self.u_min, self.u_max, self._bound
+        )
+        self._g_prev, self._r_prev = g, r
+        u = self.u0 + float(self.K @ phi)
+        if not math.isfinite(u):
+            u = self._u
+        sat = u > self.u_max or u < self.u_min
+        self._u = min(max(u, self.u_min), self.u_max)
+        self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))
+        return self._u
+
+    def telemetry(self) -> dict[str, float]:
+        """``y_m``, ``theta_1`` (= K_r), ``theta_2`` (= -K_x1, so that ``u`` reads
+        ``theta_1 r - theta_2 y`` as in :class:`~pavedesign.mrac.MRAC`), ``k_x2``,
+        ``theta_0`` (= K_0), ``dy_f`` (filtered derivative, t/s), ``e``, ``saturated``,
+        ``frozen``, ``fallback`` as floats."""
+        return dict(self._tele)
+
+    def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
+        y_m = (self.y0 if self.y0 is not None else 0.0) + self.x_m[0]
+        return {
+            "y_m": float(y_m),
+            "theta_1": float(self.K[2]),
+            "theta_2": float(-self.K[0]),
+            "k_x2": float(self.K[1]),
+            "theta_0": float(self.K[3]),
+            "dy_f": float(self._dy),
+            "e": float(e),
+            "saturated": float(saturated),
+            "frozen": float(frozen),
+            "fallback": float(fallback),
+        }

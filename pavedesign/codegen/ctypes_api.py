@@ -73,3 +73,68 @@ class CPlant:
     def output(self, x: np.ndarray) -> float:
         """``y = C x`` computed by the C code."""
         return float(self.lib.pave_plant_output(_ptr(_vec(x, self.nx, "x"))))
+
+
+def _nan_vector_or(v: object | None, n: int, name: str) -> np.ndarray | None:
+    if v is None:
+        return None
+    a = np.ascontiguousarray(np.asarray(v, dtype=float).reshape(-1))
+    if a.shape != (n,):
+        raise CodegenError(f"{name} has shape {a.shape}; the generated code expects ({n},)")
+    return a
+
+
+class CDmpc:
+    """``pave_dmpc_init`` / ``pave_dmpc_step`` of a compiled ``pave_dmpc.c``.
+
+    Holds one ``pave_dmpc_state`` (as a ctypes structure) like the C caller would.
+
+    Parameters
+    ----------
+    lib
+        A library (path or loaded) that contains ``pave_dmpc.c``.
+    nx
+        ``PAVE_DMPC_NX``.
+    prefix
+        Symbol prefix (``"pave_dmpc"``; ``"pave_cdmpc"`` for the constrained one).
+    """
+
+    def __init__(
+        self, lib: str | Path | ctypes.CDLL, nx: int = 5, prefix: str = "pave_dmpc"
+    ) -> None:
+        self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
+        self.nx = nx
+
+        class State(ctypes.Structure):
+            _fields_ = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
+
+        self.State = State
+        self.state = State()
+        self._init = getattr(self.lib, f"{prefix}_init")
+        self._init.argtypes = [ctypes.POINTER(State), _PD, _D]
+        self._init.restype = None
+        self._step = getattr(self.lib, f"{prefix}_step")
+        self._step.argtypes = [ctypes.POINTER(State), _PD, _D, _D]
+        self._step.restype = _D
+
+    def init(self, xm0: np.ndarray | None, u0: float) -> None:
+        """``pave_dmpc_init(&s, xm0, u0)`` (``None`` passes ``NULL``)."""
+        a = _nan_vector_or(xm0, self.nx, "xm0")
+        self._init(ctypes.byref(self.state), None if a is None else _ptr(a), float(u0))
+
+    def step(self, xm: np.ndarray | None, y: float, r: float) -> float:
+        """``pave_dmpc_step(&s, xm, y, r)`` (``None`` passes ``NULL``)."""
+        a = _nan_vector_or(xm, self.nx, "xm")
+        return float(
+            self._step(ctypes.byref(self.state), None if a is None else _ptr(a), float(y), float(r))
+        )
+
+    @property
+    def xm_prev(self) -> np.ndarray:
+        """``s.xm_prev`` (NaN entries: no previous state)."""
+        return np.array(self.state.xm_prev[:], dtype=float)
+
+    @property
+    def u_prev(self) -> float:
+        """``s.u_prev``."""
+        return float(self.state.u_prev)

@@ -1,0 +1,52 @@
+"""How a generated controller module is called from C (example, bench harness, README)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .plant import GeneratedModule
+
+
+@dataclass(frozen=True)
+class ControllerBinding:
+    """A generated controller module and the C calls that drive it.
+
+    Attributes
+    ----------
+    module
+        The generated files.
+    kind
+        ``"dmpc"``, ``"cdmpc"``, ``"mrac"`` or ``"pid"``.
+    title
+        One line for the README.
+    state_type
+        C type of the run-time state (``pave_dmpc_state``).
+    feedback
+        ``"state"`` (the step takes ``xm``, ``y``, ``r``) or ``"output"`` (``y``, ``r``).
+    api
+        Markdown text listing the API (for the README).
+    """
+
+    module: GeneratedModule
+    kind: str
+    title: str
+    state_type: str
+    feedback: str
+    api: str
+
+    @property
+    def header(self) -> str:
+        """File name of the API header."""
+        return self.module.header.name
+
+    def init_call(self, x: str, y: str, u: str) -> str:
+        """C expression that initialises ``s`` from state ``x``, output ``y``, voltage ``u``."""
+        if self.feedback == "state":
+            return f"{self.module.name}_init(&s, {x}, {u})"
+        return f"{self.module.name}_init(&s, {y}, {u})"
+
+    def step_call(self, x: str, y: str, r: str) -> str:
+        """C expression of one step with measurement ``x``/``y`` and reference ``r``."""
+        if self.feedback == "state":
+            return f"{self.module.name}_step(&s, {x}, {y}, {r})"
+        return f"{self.module.name}_step(&s, {y}, {r})"

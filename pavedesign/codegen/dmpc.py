@@ -1,0 +1,227 @@
+"""C code for the unconstrained Laguerre DMPC: ``pave_dmpc.h`` / ``pave_dmpc.c``.
+
+The whole step of :class:`pavedesign.dmpc.DMPCController` with ``clamp=True`` --
+the gain law with its internal :math:`x_m(k-1)`, :math:`u(k-1)`, the valve clamp
+and the bad-measurement fallback -- is one CasADi Function
+(:func:`dmpc_step_function`), generated as C and wrapped by the hand-written API of
+``templates/pave_dmpc.h.tmpl``.  The gains are baked in as constants.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from ..dmpc import DMPCController, DMPCDesign
+from ..errors import CodegenError
+from .binding import ControllerBinding
+from .plant import GeneratedModule
+from .source import c_double, generate_casadi, render
+
+STEP_FUNCTION = "pave_dmpc_casadi_step"
+
+
+def _finite(v: ca.SX) -> ca.SX:
+    """``1`` where ``v`` is finite, ``0`` for NaN and +-inf (``|v| < inf`` is false for both)."""
+    return ca.fabs(v) < ca.inf
+
+
+def _all(flags: ca.SX) -> ca.SX:
+    out = flags[0]
+    for i in range(1, flags.numel()):
+        out = ca.logic_and(out, flags[i])
+    return out
+
+
+def _resolve(controller: DMPCController | DMPCDesign) -> tuple[DMPCDesign, float, float]:
+    if isinstance(controller, DMPCController):
+        if not controller.clamp:
+            raise CodegenError(
+                "the controller has clamp=False; generated code always clamps the valve "
+                "voltage: build it with DMPCController(design, clamp=True)"
+            )
+        design, lo, hi = controller.design, controller.u_min, controller.u_max
+    elif isinstance(controller, DMPCDesign):
+        design = controller
+        lo, hi = design.valve_range
+    else:
+        raise CodegenError(
+            f"expected a DMPCDesign or DMPCController, got {type(controller).__name__}"
+        )
+    if design.n_u != 1 or design.n_y != 1:
+        raise CodegenError(
+            f"the design has {design.n_u} inputs and {design.n_y} outputs; the generated "
+            "C API is for one valve voltage and one load"
+        )
+    if design.dt is None:
+        raise CodegenError("the design has dt = None; design it with dt= (design_for_plant)")
+    return design, float(lo), float(hi)
+
+
+def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
+    """The DMPC step as a CasADi Function, equal to ``DMPCController(clamp=True).step``.
+
+    Parameters
+    ----------
+    controller
+        A design (clamped to its ``valve_range``) or a controller with ``clamp=True``
+        (clamped to its ``u_min``, ``u_max``).
+
+    Returns
+    -------
+    casadi.Function
+        ``pave_dmpc_casadi_step(xm_prev[n], u_prev, xm[n], y, r) ->
+        (u, xm_prev_next[n], u_prev_next)``.
+
+    Notes
+    -----
+    Eq. 39 in incremental form, with the valve clamp (anti-windup: the applied
+    voltage is stored as :math:`u(k-1)`):
+
+    .. math::
+        \\Delta u(k) = -K_x (x_m(k) - x_m(k-1)) - K_y (y(k) - r(k)), \\qquad
+        u(k) = \\mathrm{clip}(u(k-1) + \\Delta u(k), u_{min}, u_{max}).
+
+    When :math:`x_m(k)`, :math:`y - r` or the unclamped :math:`u` is not finite the
+    step returns :math:`\\mathrm{clip}(u(k-1))` and keeps :math:`x_m(k-1)`; a
+    non-finite :math:`x_m(k-1)` means "no previous state" (the Python
+    ``x_prev = None``) and gives :math:`x_m(k) - x_m(k-1) = 0`.  Finiteness is tested
+    as :math:`|v| < \\infty` (false for NaN and inf); the branches are selected,
+    never blended, so a NaN in the unused branch does not leak.
+    """
+    design, lo, hi = _resolve(controller)
+    n = design.n_x
+    xp = ca.SX.sym("xm_prev", n)
+    up = ca.SX.sym("u_prev")
+    x = ca.SX.sym("xm", n)
+    y = ca.SX.sym("y")
+    r = ca.SX.sym("r")
+    Kx = np.asarray(design.Kx, dtype=float)[0]
+    Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
+
+    e = y - r
+    ok_meas = ca.logic_and(_all(_finite(x)), _finite(e))
+    known = _all(_finite(xp))
+    dx = ca.if_else(known, x - xp, ca.SX.zeros(n))
+    # Same order of operations as the Python step: -(Kx @ dx + Ky @ e), then u_prev + du.
+    s = Kx[0] * dx[0]
+    for i in range(1, n):
+        s = s + Kx[i] * dx[i]
+    du = -(s + Ky * e)
+    u_raw = up + du
+    ok = ca.logic_and(ok_meas, _finite(u_raw))
+
+    def clamp(v: ca.SX) -> ca.SX:
+        return ca.fmin(ca.fmax(v, lo), hi)
+
+    u = ca.if_else(ok, clamp(u_raw), clamp(up))
+    xp_next = ca.if_else(ok, x, xp)
+    return ca.Function(
+        STEP_FUNCTION,
+        [xp, up, x, y, r],
+        [u, xp_next, u],
+        ["xm_prev", "u_prev", "xm", "y", "r"],
+        ["u", "xm_prev_next", "u_prev_next"],
+    )
+
+
+def generate_dmpc(
+    controller: DMPCController | DMPCDesign,
+    out_dir: str | Path,
+    *,
+    model: str = "apt_load_system",
+) -> GeneratedModule:
+    """Write ``pave_dmpc.h``, ``pave_dmpc.c`` and ``pave_dmpc_casadi.c`` into ``out_dir``.
+
+    Parameters
+    ----------
+    controller
+        The design or clamped controller to generate (see :func:`dmpc_step_function`).
+    out_dir
+        Directory to write (created if missing).
+    model
+        Model name, for the header comment.
+
+    Returns
+    -------
+    GeneratedModule
+
+    Raises
+    ------
+    CodegenError
+        For an unclamped controller, a design that is not SISO or has no ``dt``.
+    """
+    design, lo, hi = _resolve(controller)
+    out = Path(out_dir)
+    cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi")
+    Kx = np.asarray(design.Kx, dtype=float)[0]
+    Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
+    header = out / "pave_dmpc.h"
+    header.write_text(
+        render(
+            "pave_dmpc.h.tmpl",
+            VERSION=__version__,
+            MODEL=model,
+            OUTPUT=design.output_name,
+            OUTPUT_UNIT="t" if design.output_name == "load_t" else design.output_name,
+            DT=f"{design.dt:g}",
+            DT_C=c_double(design.dt),
+            A=f"{design.a:g}",
+            N=design.N,
+            NP=design.Np,
+            R_W=f"{design.r_w:g}",
+            RHO=f"{design.spectral_radius:.6f}",
+            KX="[" + ", ".join(f"{v:.17g}" for v in Kx) + "]",
+            KY=f"{Ky:.17g}",
+            NX=design.n_x,
+            U_MIN=c_double(lo),
+            U_MAX=c_double(hi),
+            U_MIN_TXT=f"{lo:g}",
+            U_MAX_TXT=f"{hi:g}",
+        ),
+        encoding="utf-8",
+    )
+    source = out / "pave_dmpc.c"
+    source.write_text(
+        render(
+            "pave_dmpc.c.tmpl",
+            VERSION=__version__,
+            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
+            NAN_VECTOR="{" + ", ".join(["NAN"] * design.n_x) + "}",
+            STEP_FUNCTION=STEP_FUNCTION,
+            **cas.entries[STEP_FUNCTION].sizes("STEP"),
+        ),
+        encoding="utf-8",
+    )
+    return GeneratedModule("pave_dmpc", header, source, cas.path)
+
+
+API_TEXT = """\
+```c
+#define PAVE_DMPC_NX 5
+typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; } pave_dmpc_state;
+void pave_dmpc_init(pave_dmpc_state *s, const double xm0[PAVE_DMPC_NX], double u0);
+double pave_dmpc_step(pave_dmpc_state *s, const double xm[PAVE_DMPC_NX], double y, double r);
+```
+
+Call `pave_dmpc_init` once with the measured state and the voltage the plant is held
+at, then `pave_dmpc_step` every `PAVE_DMPC_DT` s with the measured state `xm` (SI),
+the measured load `y` and the reference `r` (t)."""
+
+
+def dmpc_binding(module: GeneratedModule) -> ControllerBinding:
+    """How ``pave_dmpc`` is called from C."""
+    return ControllerBinding(
+        module,
+        "dmpc",
+        "unconstrained Laguerre DMPC (pave_dmpc)",
+        "pave_dmpc_state",
+        "state",
+        API_TEXT,
+    )
+
+
+__all__ = ["STEP_FUNCTION", "dmpc_binding", "dmpc_step_function", "generate_dmpc"]

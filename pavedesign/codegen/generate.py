@@ -1,0 +1,267 @@
+"""``pavedesign codegen``: a controller, the ZOH plant, an example client and a README.
+
+:func:`generate_code` is the function behind the CLI: it writes the generated
+controller module (``pave_dmpc``, ``pave_mrac`` or ``pave_pid``), the generated plant
+(``pave_plant``), ``example_main.c`` (a closed loop of the two that prints
+``t,r,y,u`` as CSV, the same loop as :func:`pavedesign.simulate.simulate`) and a
+``README.md`` with the one-line build command.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..errors import CodegenError
+from ..lti import DiscretizationWarning
+from ..plant import Plant, load_model
+from ..scenarios import Scenario, step_scenario
+from .binding import ControllerBinding
+from .build import CFLAGS, LIBS, compile_executable, format_command
+from .plant import GeneratedModule, generate_plant
+from .source import c_array, c_double, render
+
+CONTROLLERS: tuple[str, ...] = ("dmpc", "mrac", "pid")
+"""Controller names accepted by :func:`generate_code` and ``pavedesign codegen``."""
+
+
+@dataclass(frozen=True)
+class CodegenResult:
+    """What :func:`generate_code` wrote.
+
+    Attributes
+    ----------
+    out_dir
+        The directory.
+    controller
+        The generated controller (:class:`~pavedesign.codegen.binding.ControllerBinding`).
+    plant
+        The generated plant module.
+    example, readme
+        ``example_main.c`` and ``README.md``.
+    build_command
+        The one-line gcc command that builds ``example`` (run it in ``out_dir``).
+    """
+
+    out_dir: Path
+    controller: ControllerBinding
+    plant: GeneratedModule
+    example: Path
+    readme: Path
+    build_command: str
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """Every file written."""
+        return (*self.controller.module.files, *self.plant.files, self.example, self.readme)
+
+    def build_example(self, output: str | Path | None = None, cc: str | None = None) -> Path:
+        """Compile ``example`` with :data:`~pavedesign.codegen.build.CFLAGS`; return its path."""
+        exe = Path(output) if output is not None else self.out_dir / "example"
+        return compile_executable(
+            [self.example, self.controller.module.source, self.plant.source],
+            exe,
+            include_dirs=[self.out_dir],
+            cc=cc,
+        )
+
+
+def _wrap(values: list[str], per_line: int = 4, indent: str = "  ") -> str:
+    lines = [", ".join(values[i : i + per_line]) for i in range(0, len(values), per_line)]
+    return "{\n" + ",\n".join(indent + line for line in lines) + "}"
+
+
+def default_controller(kind: str, plant: Plant) -> Any:
+    """The controller ``pavedesign codegen --controller KIND`` generates by default.
+
+    - ``dmpc``: :func:`pavedesign.dmpc.design_for_plant` (paper's Table II: a = 0.5,
+      N = 5, Np = 120, dt = 0.1 s) in :class:`~pavedesign.dmpc.DMPCController` with
+      ``clamp=True``;
+    - ``mrac``: the MRAC of :mod:`pavedesign.mrac` with its default design;
+    - ``pid``: :class:`pavedesign.pid.PID` with its MIGO-tuned default gains.
+
+    Raises
+    ------
+    CodegenError
+        For an unknown ``kind``.
+    """
+    if kind == "dmpc":
+        from ..dmpc import DMPCController, design_for_plant
+
+        return DMPCController(design_for_plant(plant), clamp=True)
+    if kind == "mrac":
+        from .mrac import default_mrac
+
+        return default_mrac(plant)
+    if kind == "pid":
+        from ..pid import PID
+
+        return PID()
+    raise CodegenError(f"controller = {kind!r} is not known; choose one of {list(CONTROLLERS)}")
+
+
+def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> ControllerBinding:
+    """Generate the C module of a controller object (dispatch on its class).
+
+    Raises
+    ------
+    CodegenError
+        When no generator exists for the controller's class.
+    """
+    from ..dmpc import DMPCController
+
+    if isinstance(controller, DMPCController):
+        from .dmpc import dmpc_binding, generate_dmpc
+
+        return dmpc_binding(generate_dmpc(controller, out_dir, model=model))
+    from ..pid import PID
+
+    if isinstance(controller, PID):
+        from .pid import generate_pid, pid_binding
+
+        return pid_binding(generate_pid(controller, out_dir, model=model))
+    from .mrac import is_mrac
+
+    if is_mrac(controller):
+        from .mrac import generate_mrac, mrac_binding
+
+        return mrac_binding(generate_mrac(controller, out_dir, model=model))
+    raise CodegenError(
+        f"no C generator for {type(controller).__name__}; generate a DMPCController "
+        "(clamp=True), an MRAC controller or a PID"
+    )
+
+
+def _scenario_tables(
+    plant: Plant, scenario: Scenario, dt: float
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Reference, disturbance, u0 and x0 exactly as :func:`pavedesign.simulate.simulate`."""
+    n = int(round(scenario.duration_s / dt))
+    if n < 1:
+        raise CodegenError(f"scenario {scenario.name!r} is shorter than dt = {dt} s")
+    t = np.arange(n + 1) * dt
+    r, d_dev = scenario.signals(t)
+    d = plant.nominal_disturbance + d_dev
+    lo, hi = plant.valve_range
+    u0 = float(np.clip(plant.voltage_for_load(float(r[0])), lo, hi))
+    x0 = plant.steady_state(u0, d[0])
+    return np.asarray(r, float), np.asarray(d, float), u0, x0
+
+
+def generate_code(
+    controller: str | Any = "dmpc",
+    out_dir: str | Path = "pave_codegen",
+    *,
+    plant: Plant | None = None,
+    scenario: Scenario | None = None,
+    model: str = "apt_load_system",
+) -> CodegenResult:
+    """Generate a controller in C with the plant, an example client and a README.
+
+    Parameters
+    ----------
+    controller
+        ``"dmpc"``, ``"mrac"``, ``"pid"`` (the defaults of :func:`default_controller`)
+        or a controller object (``DMPCController(clamp=True)``, an MRAC controller,
+        ``PID``) whose design is baked in.
+    out_dir
+        Directory to write (created if missing; files of the same name are replaced).
+    plant
+        The plant (default :func:`pavedesign.plant.load_model` of ``model``).
+    scenario
+        Closed loop run by ``example_main.c`` (default
+        :func:`pavedesign.scenarios.step_scenario`: 0.5 t -> 4 t at 1 s, 60 s).
+    model
+        Model name or TOML path, used when ``plant`` is not given.
+
+    Returns
+    -------
+    CodegenResult
+
+    Raises
+    ------
+    CodegenError
+        For an unknown controller or one that cannot be generated.
+    """
+    plant = load_model(model) if plant is None else plant
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    obj = default_controller(controller, plant) if isinstance(controller, str) else controller
+    binding = generate_controller(obj, out, model=str(model))
+    dt = float(obj.dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise CodegenError(f"controller dt = {obj.dt!r} must be a positive number of seconds")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        sys_d = plant.linearize("load_t").discretize(dt)
+    plant_mod = generate_plant(sys_d, out, d_nominal=plant.nominal_disturbance, model=str(model))
+
+    scenario = step_scenario() if scenario is None else scenario
+    r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
+    lo, hi = plant.valve_range
+    sources = ["example_main.c", binding.module.source.name, plant_mod.source.name]
+    build = format_command(["gcc", *CFLAGS, *sources, "-o", "example", *LIBS])
+    example = out / "example_main.c"
+    example.write_text(
+        render(
+            "example_main.c.tmpl",
+            VERSION=__version__,
+            CONTROLLER=binding.kind,
+            CONTROLLER_HEADER=binding.header,
+            BUILD_COMMAND=build,
+            SCENARIO=scenario.name,
+            SCENARIO_DESCRIPTION=scenario.description or scenario.name,
+            OUTPUT_UNIT="t",
+            U0_TXT=f"{u0:.6g}",
+            N_SAMPLES=r.size,
+            R_TABLE=_wrap([c_double(v) for v in r]),
+            D_TABLE=_wrap([c_array(row) for row in d], per_line=2),
+            U_MIN=c_double(lo),
+            U_MAX=c_double(hi),
+            U_MIN_TXT=f"{lo:g}",
+            U_MAX_TXT=f"{hi:g}",
+            X0=c_array(x0),
+            U0=c_double(u0),
+            STATE_TYPE=binding.state_type,
+            INIT_CALL=binding.init_call("x", "pave_plant_output(x)", "u_plant"),
+            STEP_CALL=binding.step_call("x", "y", "r"),
+        ),
+        encoding="utf-8",
+    )
+    files = [
+        (binding.module.header.name, f"API of the {binding.title} (read this)"),
+        (binding.module.source.name, "wrapper: the API around the CasADi-generated step"),
+        (binding.module.casadi_source.name, "CasADi-generated step (included by the wrapper)"),
+        ("pave_plant.h", "API of the zero-order-hold plant model"),
+        ("pave_plant.c", "wrapper of the generated plant step"),
+        ("pave_plant_casadi.c", "CasADi-generated plant step (included by the wrapper)"),
+        ("example_main.c", "closed-loop example, prints t,r,y,u as CSV"),
+    ]
+    readme = out / "README.md"
+    kind_arg = controller if isinstance(controller, str) else binding.kind
+    readme.write_text(
+        render(
+            "README.md.tmpl",
+            VERSION=__version__,
+            CONTROLLER_TITLE=binding.title,
+            COMMAND=f"pavedesign codegen --controller {kind_arg} --out {out}",
+            FILE_TABLE="\n".join(f"| `{name}` | {what} |" for name, what in files),
+            BUILD_COMMAND=build,
+            SCENARIO=scenario.name,
+            SCENARIO_DESCRIPTION=scenario.description or scenario.name,
+            N_SAMPLES=r.size,
+            DT=f"{dt:g}",
+            OUTPUT_UNIT="in t",
+            API=binding.api,
+            U_MIN_TXT=f"{lo:g}",
+            U_MAX_TXT=f"{hi:g}",
+        ),
+        encoding="utf-8",
+    )
+    return CodegenResult(out, binding, plant_mod, example, readme, build)

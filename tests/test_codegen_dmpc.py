@@ -1,0 +1,235 @@
+"""Generated C of the unconstrained DMPC against pavedesign.dmpc.DMPCController(clamp=True)."""
+
+from __future__ import annotations
+
+import io
+import re
+import subprocess
+
+import numpy as np
+import pytest
+
+from pavedesign.codegen.build import compile_shared, find_compiler
+from pavedesign.codegen.ctypes_api import CDmpc
+from pavedesign.codegen.dmpc import dmpc_step_function
+from pavedesign.codegen.generate import default_controller, generate_code
+from pavedesign.control import Measurement
+from pavedesign.dmpc import DMPCController, design_for_plant
+from pavedesign.errors import CodegenError
+from pavedesign.scenarios import Scenario, step_scenario
+from pavedesign.simulate import simulate
+
+
+def _compiler_or_skip() -> str:
+    try:
+        return find_compiler()
+    except CodegenError as e:
+        pytest.skip(f"no C compiler: {e}")
+
+
+def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
+    """1e4 samples at 0.1 s: steps, an unreachable 9 t (24 V held), -0.5 t (0 V held),
+    a ramp and a pump-flow drop -- the clamp and its anti-windup are exercised."""
+    t_lv = np.array([0.0, 1.0, 100.0, 250.0, 400.0, 550.0, 700.0])
+    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 6.0, 1.0, 3.0])
+
+    def reference(t):
+        t = np.asarray(t, dtype=float)
+        r = r_lv[np.searchsorted(t_lv, t, side="right") - 1]
+        ramp = (t >= 850.0) & (t < 950.0)
+        return np.where(ramp, 3.0 + 0.05 * (t - 850.0), r).astype(float)
+
+    def disturbance(t):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, 2))
+        out[:, 0] = np.where((t >= 600.0) & (t < 650.0), -0.18e-3, 0.0)
+        out[:, 1] = np.where((t >= 300.0) & (t < 320.0), 2500.0, 0.0)
+        return out
+
+    return Scenario("saturating", duration_s, reference, disturbance, "steps with saturation")
+
+
+@pytest.fixture(scope="module")
+def controller(plant):
+    return DMPCController(design_for_plant(plant), clamp=True)
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory, plant, controller):
+    """Generate once, compile once: a ctypes library and the 1e4-step example."""
+    _compiler_or_skip()
+    out = tmp_path_factory.mktemp("dmpc")
+    res = generate_code(controller, out, plant=plant, scenario=saturating_scenario())
+    lib = compile_shared([res.controller.module.source], out / "libpave_dmpc.so")
+    exe = res.build_example()
+    return res, lib, exe
+
+
+def test_header_declares_the_contract(generated):
+    res, _, _ = generated
+    h = res.controller.module.header.read_text(encoding="utf-8")
+    for line in (
+        "#define PAVE_DMPC_NX 5",
+        "typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; } pave_dmpc_state;",
+        "void pave_dmpc_init(pave_dmpc_state *s, const double xm0[PAVE_DMPC_NX], double u0);",
+        "double pave_dmpc_step(pave_dmpc_state *s, const double xm[PAVE_DMPC_NX], double y, "
+        "double r);",
+    ):
+        assert line in h
+    names = {p.name for p in res.files}
+    assert {"pave_dmpc.h", "pave_dmpc.c", "pave_dmpc_casadi.c", "example_main.c"} <= names
+    for p in res.files:
+        if p.suffix in (".c", ".h"):
+            assert not re.search(r"\b(malloc|calloc|realloc|free)\s*\(", p.read_text("utf-8"))
+
+
+def test_readme_gives_the_one_line_build(generated):
+    res, _, _ = generated
+    text = res.readme.read_text(encoding="utf-8")
+    assert res.build_command in text
+    assert res.build_command.startswith(
+        "gcc -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off -O2 example_main.c"
+    )
+
+
+def test_gains_are_baked_in(generated, controller):
+    res, _, _ = generated
+    h = res.controller.module.header.read_text(encoding="utf-8")
+    assert f"{float(controller.design.Ky[0, 0]):.17g}" in h
+    src = res.controller.module.casadi_source.read_text(encoding="utf-8")
+    assert f"{float(controller.design.Kx[0, 0]):.16e}" in src
+
+
+def _random_walk(rng, plant, n):
+    """Measurements near the plant's range with saturating jumps and bad samples."""
+    x_0, x_1 = plant.steady_state(0.0), plant.steady_state(1.0)  # x_ss(v) is affine in v
+    c = plant.linearize("load_t").C[0]
+    scale = np.abs(plant.steady_state(24.0)) / 24.0
+    for k in range(n):
+        v = rng.uniform(-4.0, 28.0)
+        x = x_0 + v * (x_1 - x_0) + rng.normal(size=5) * scale * rng.choice([0.01, 0.3, 3.0])
+        y = float(c @ x) + rng.normal() * 0.05
+        r = rng.choice([rng.uniform(0.0, 8.0), 9.5, -1.0, 0.5])
+        kind = rng.random()
+        if kind < 0.01:
+            x = x.copy()
+            x[rng.integers(5)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif kind < 0.015:
+            y = float(rng.choice([np.nan, np.inf]))
+        elif kind < 0.02:
+            r = float("nan")
+        elif kind < 0.022:
+            x = x * 1e300  # finite measurement whose increment overflows
+        yield k, x, y, float(r)
+
+
+def test_step_matches_python_on_1e4_random_inputs(generated, controller, plant):
+    """Same sequence through both (state carried), resets included: <= 1e-12 relative."""
+    _, lib, _ = generated
+    c = CDmpc(lib)
+    py = controller
+    rng = np.random.default_rng(2024)
+    u0 = 5.0
+    py.reset(None, u0)
+    c.init(None, u0)
+    worst, n_sat, n_bad = 0.0, 0, 0
+    for k, x, y, r in _random_walk(rng, plant, 10_000):
+        if k % 997 == 0:
+            u0 = rng.uniform(-3.0, 27.0)
+            x0 = plant.steady_state(rng.uniform(0, 24))
+            py.reset(Measurement(0.0, x0, 0.0), u0)
+            c.init(x0, u0)
+        u_py = py.step(x, y, r)
+        u_c = c.step(x, y, r)
+        tele = py.telemetry()
+        n_sat += int(tele["clamped"])
+        n_bad += int(not tele["input_ok"])
+        assert 0.0 <= u_c <= 24.0
+        worst = max(worst, abs(u_c - u_py) / max(abs(u_py), 1e-300) if u_py else abs(u_c))
+        if py.x_prev is not None:
+            np.testing.assert_array_equal(c.xm_prev, py.x_prev)
+        else:
+            assert np.all(np.isnan(c.xm_prev))
+        assert c.u_prev == u_c
+    assert worst <= 1e-12, worst
+    assert n_sat > 1000 and n_bad > 100  # both paths were exercised
+
+
+def test_step_function_matches_python_in_casadi(controller, plant):
+    """The CasADi Function itself (before C) equals the Python step."""
+    f = dmpc_step_function(controller)
+    rng = np.random.default_rng(3)
+    controller.reset(None, 3.0)
+    xp, up = np.full(5, np.nan), 3.0
+    for _, x, y, r in _random_walk(rng, plant, 500):
+        u, xp_next, up_next = (np.array(v, dtype=float).ravel() for v in f(xp, up, x, y, r))
+        assert u[0] == pytest.approx(controller.step(x, y, r), rel=1e-13, abs=0.0)
+        xp, up = xp_next, float(up_next[0])
+
+
+def test_closed_loop_example_matches_simulate(generated, controller, plant):
+    """The C example (1e4 samples, saturating both ends) against pavedesign.simulate."""
+    _, _, exe = generated
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    assert out.startswith("t,r,y,u\n")
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    sim = simulate(plant, controller, saturating_scenario())
+    assert data.shape == (sim.t.size, 4) and data.shape[0] >= 10_000
+    np.testing.assert_array_equal(data[:, 0], sim.t)
+    np.testing.assert_array_equal(data[:, 1], sim.r)
+    du = float(np.max(np.abs(data[:, 3] - sim.u)))
+    assert du <= 1e-9, du
+    assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
+    assert np.all((data[:, 3] >= 0.0) & (data[:, 3] <= 24.0))
+
+
+def test_default_example_runs_the_paper_step(tmp_path, plant):
+    """`generate_code("dmpc")` with the defaults: the paper's 0.5 t -> 4 t step settles."""
+    _compiler_or_skip()
+    res = generate_code("dmpc", tmp_path, plant=plant)
+    exe = res.build_example()
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    assert data.shape == (601, 4)
+    assert data[0, 2] == pytest.approx(0.5, abs=1e-9)
+    assert data[-1, 2] == pytest.approx(4.0, abs=1e-6)
+    sim = simulate(plant, default_controller("dmpc", plant), step_scenario())
+    assert float(np.max(np.abs(data[:, 3] - sim.u))) <= 1e-9
+
+
+def test_init_and_step_guard_bad_arguments(generated):
+    """Non-finite u0 starts at U_MIN; a NULL measurement holds u; output stays in range."""
+    _, lib, _ = generated
+    c = CDmpc(lib)
+    c.init(np.zeros(5), float("nan"))
+    assert c.u_prev == 0.0
+    c.init(np.zeros(5), 30.0)
+    assert c.u_prev == 24.0
+    assert c.step(None, 1.0, 2.0) == 24.0
+    np.testing.assert_array_equal(c.xm_prev, np.zeros(5))
+    c.state.u_prev = float("nan")  # a caller that corrupted its struct
+    assert c.step(np.zeros(5), 0.0, 0.0) == 0.0
+
+
+def test_two_instances_do_not_share_state(generated, plant):
+    """Reentrancy: interleaved instances give the same answers as separate runs."""
+    _, lib, _ = generated
+    a, b, solo = CDmpc(lib), CDmpc(lib), CDmpc(lib)
+    xa, xb = plant.steady_state(3.0), plant.steady_state(15.0)
+    a.init(xa, 3.0)
+    b.init(xb, 15.0)
+    solo.init(xa, 3.0)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        xa = xa * (1 + 1e-3 * rng.normal(size=5))
+        xb = xb * (1 + 1e-3 * rng.normal(size=5))
+        ua = a.step(xa, float(plant.output("load_t", xa)), 4.0)
+        b.step(xb, float(plant.output("load_t", xb)), 1.0)
+        assert ua == solo.step(xa, float(plant.output("load_t", xa)), 4.0)
+
+
+def test_unclamped_controller_is_refused(plant, tmp_path):
+    ctrl = DMPCController(design_for_plant(plant), clamp=False)
+    with pytest.raises(CodegenError, match="clamp=True"):
+        generate_code(ctrl, tmp_path, plant=plant)

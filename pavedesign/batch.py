@@ -30,6 +30,7 @@ import numpy as np
 
 from .errors import SettingsError
 from .lti import DiscretizationWarning, StateSpace
+from .pid import PIDGains
 from .plant import Plant
 from .scenarios import Scenario
 
@@ -362,4 +363,95 @@ def simulate_batch_scenario(
         u_max=hi if clamp else None,
         dt=dt,
         record_states=record_states,
+    )
+
+
+def simulate_pid_batch(
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    Cd: np.ndarray,
+    gains: PIDGains,
+    r: np.ndarray,
+    *,
+    dt: float,
+    u0: float | np.ndarray,
+    y0: float | np.ndarray,
+    b: float = 1.0,
+    u_min: float = 0.0,
+    u_max: float = 24.0,
+) -> BatchResult:
+    """Many runs of the linear PID loop of :func:`pavedesign.pid.pid_loop` at once.
+
+    Each run starts in the equilibrium of its plant at ``u0`` (output ``y0``) and is
+    simulated in deviation variables ``s = (x - x_0, I - u_0, D, y(k-1) - y_0)``:
+
+    .. math::
+        s(k+1) = \\Phi_{cl} s(k) + N_r (r(k) - y_0), \\qquad
+        u(k) = u_0 + \\ell^T s(k) + K_p b\\,(r(k) - y_0)
+
+    This is exactly :class:`pavedesign.pid.PID` on the plant while ``u`` stays inside
+    ``[u_min, u_max]`` (the anti-windup term is then zero); ``n_clamped`` counts the
+    samples at which it did not, where the result is only the linear loop's.
+
+    Parameters
+    ----------
+    Ad, Bd, Cd
+        Discrete plants at ``dt``: ``(R, n, n)``, ``(R, n)``, ``(R, n)`` (or shared).
+    gains
+        PID gains.
+    r
+        Reference ``(T,)``.
+    dt
+        PID sampling time (s).
+    u0, y0
+        Equilibrium input and output of each run (scalars or ``(R,)``).
+    b
+        Set-point weight of the proportional term.
+    u_min, u_max
+        Valve range, for the saturation count.
+
+    Returns
+    -------
+    BatchResult
+        ``x`` is ``None``.
+    """
+    from .pid import pid_loop
+
+    if not isinstance(gains, PIDGains):
+        raise SettingsError(f"gains = {gains!r} must be a PIDGains")
+    Ad_b = np.asarray(Ad, float)
+    Ad_b = Ad_b[None] if Ad_b.ndim == 2 else Ad_b
+    n = Ad_b.shape[-1]
+    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)
+    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)
+    r = np.asarray(r, float).reshape(-1)
+    R = max(Ad_b.shape[0], Bd_b.shape[0], Cd_b.shape[0], np.size(u0), np.size(y0))
+    u0_b = np.broadcast_to(np.asarray(u0, float), (R,))
+    y0_b = np.broadcast_to(np.asarray(y0, float), (R,))
+    Ad_b = np.broadcast_to(Ad_b, (R, n, n))
+    Bd_b = np.broadcast_to(Bd_b, (R, n))
+    Cd_b = np.broadcast_to(Cd_b, (R, n))
+    M = np.stack([pid_loop(gains, Ad_b[i], Bd_b[i], Cd_b[i], dt) for i in range(R)])
+    a = gains.Tf / (gains.Tf + dt)
+    bd = gains.Kd / (gains.Tf + dt)
+    ell = np.zeros((R, n + 3))
+    ell[:, :n] = -(gains.Kp + bd) * Cd_b
+    ell[:, n], ell[:, n + 1], ell[:, n + 2] = 1.0, a, bd
+    Nr = np.zeros((R, n + 3))
+    Nr[:, :n] = Bd_b * gains.Kp * b
+    Nr[:, n] = gains.Ki * dt
+    T = r.size
+    S = np.zeros((R, n + 3))
+    Y = np.empty((R, T))
+    U = np.empty((R, T))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(T):
+            rd = r[k] - y0_b
+            Y[:, k] = y0_b + np.einsum("rn,rn->r", Cd_b, S[:, :n])
+            U[:, k] = u0_b + np.einsum("rn,rn->r", ell, S) + gains.Kp * b * rd
+            S = np.einsum("rij,rj->ri", M, S) + Nr * rd[:, None]
+    n_clamped = np.count_nonzero((U < u_min) | (U > u_max), axis=1)
+    diverged = ~np.all(np.isfinite(Y), axis=1)
+    return BatchResult(
+        np.arange(T) * dt, Y, U, np.broadcast_to(r, (R, T)), None, n_clamped, diverged
     )

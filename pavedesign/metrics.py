@@ -302,8 +302,7 @@ def summarize(
     Notes
     -----
     ``qp_failures`` counts the samples whose telemetry ``qp_ok`` is 0 or whose
-    ``qp_status`` is non-zero (the constrained DMPC's convention: 0 = solved), and the
-    ``fallback`` flags; 0 for controllers without a QP.
+    ``qp_status`` is non-zero (see :func:`qp_failures`); 0 for controllers without a QP.
     """
     t = np.asarray(result.t, float)
     y = np.asarray(result.y, float)
@@ -365,16 +364,18 @@ def summarize(
 def qp_failures(telemetry: dict[str, np.ndarray]) -> int:
     """Samples at which a QP-based controller reported a failed solve.
 
-    Reads ``qp_ok`` (0 = failure), ``qp_status`` (non-zero = failure) or ``fallback``
-    (non-zero = the fallback law was used), whichever the controller reports.
+    Reads ``qp_status`` with the codes of :class:`pavedesign.dmpc.qp.QPStatus`
+    (0 not run / skipped because no constraint was active, 1 solved, 2 solved
+    inaccurately: usable; 3-8 max iterations, infeasible, time limit, non-finite input,
+    solver error: failures, the fallback law is applied), or ``qp_ok`` (0 = failure).
+    Returns 0 for a controller that reports neither.
     """
-    for key, bad in (
-        ("qp_ok", lambda a: a == 0),
-        ("qp_status", lambda a: a != 0),
-        ("fallback", lambda a: a != 0),
-    ):
-        if key in telemetry:
-            a = np.asarray(telemetry[key], float)
-            a = a[np.isfinite(a)]
-            return int(np.count_nonzero(bad(a)))
+    if "qp_status" in telemetry:
+        a = np.asarray(telemetry["qp_status"], float)
+        a = a[np.isfinite(a)]
+        return int(np.count_nonzero(a >= 3))
+    if "qp_ok" in telemetry:
+        a = np.asarray(telemetry["qp_ok"], float)
+        a = a[np.isfinite(a)]
+        return int(np.count_nonzero(a == 0))
     return 0

@@ -113,6 +113,13 @@ class SimResult:
         return int(self.t.size)
 
 
+def _as_float(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)
@@ -216,79 +223,80 @@ def simulate(
         if x.shape != (sd.n_states,) or not np.all(np.isfinite(x)):
             raise SettingsError(f"x0 must be a finite vector of {sd.n_states} states, got {x0!r}")
 
+    W = d_all @ sd.E.T  # disturbance term E_d d(k), held over sample k
     step_plant: Any
     if method == "zoh":
-        Ad, Bd, Ed = sd.A, sd.B[:, 0], sd.E
+        Ad, Bd = sd.A, sd.B[:, 0]
 
-        def step_plant(xk: np.ndarray, uk: float, dk: np.ndarray) -> np.ndarray:
-            return Ad @ xk + Bd * uk + Ed @ dk
+        def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
+            xn = Ad @ xk
+            xn += Bd * uk
+            xn += W[k]
+            return xn
 
     else:
         F = plant.integrator(h)
 
-        def step_plant(xk: np.ndarray, uk: float, dk: np.ndarray) -> np.ndarray:
-            return np.array(F(xk, uk, dk)).reshape(-1)
+        def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
+            return np.array(F(xk, uk, d_all[k])).reshape(-1)
 
     rng = np.random.default_rng(seed)
-    noise = rng.normal(0.0, noise_std, n + 1) if noise_std > 0 else np.zeros(n + 1)
+    noisy = noise_std > 0
+    noise = rng.normal(0.0, noise_std, n + 1) if noisy else np.zeros(n + 1)
 
     T = n * substeps + 1
     xs = np.empty((T, sd.n_states))
-    us = np.empty(T)
-    ua = np.empty(T)
-    ym = np.empty(T)
-    ds = np.empty((T, d_all.shape[1]))
+    us = np.empty(n + 1)
+    ua = np.empty(n + 1)
+    ym = np.empty(n + 1)
     tele: list[dict[str, float]] = []
 
     y0 = float(c @ x)
     loop.reset(Measurement(0.0, x.copy(), y0 + noise[0]), u0)
     u_prev = u0
+    ctrl_step = loop.step
+    ctrl_tele = loop.telemetry
+    r_list = r_ctrl.tolist()
+    t_list = t_ctrl.tolist()
     for k in range(n + 1):
+        i = k * substeps
+        xs[i] = x
         yk = float(c @ x) + noise[k]
-        xm = x + c_pinv * noise[k]
-        u_cmd = float(loop.step(Measurement(float(t_ctrl[k]), xm, yk), float(r_ctrl[k])))
+        xm = x + c_pinv * noise[k] if noisy else x.copy()
+        u_cmd = float(ctrl_step(Measurement(t_list[k], xm, yk), r_list[k]))
         u_app = min(max(u_cmd, lo), hi) if math.isfinite(u_cmd) else u_prev
         u_prev = u_app
-        tk = loop.telemetry()
-        last = k == n
-        for j in range(1 if last else substeps):
-            i = k * substeps + j
-            xs[i] = x
-            us[i] = u_cmd
-            ua[i] = u_app
-            ym[i] = yk
-            ds[i] = d_all[k]
-            tele.append(tk)
-            if not last:
-                x = step_plant(x, u_app, d_all[k])
+        us[k], ua[k], ym[k] = u_cmd, u_app, yk
+        tele.append(ctrl_tele())
+        if k < n:
+            for j in range(substeps):
+                x = step_plant(x, u_app, k)
+                if j < substeps - 1:
+                    xs[i + j + 1] = x
 
     t = np.arange(T) * h
     r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
+    # sample k's values are held over its substeps; the last sample has one record
+    hold = np.minimum(np.arange(T) // substeps, n)
     keys = sorted({key for entry in tele for key in entry})
     telemetry = {}
     for key in keys:
-        vals = np.full(T, np.nan)
-        for i, entry in enumerate(tele):
-            if key in entry:
-                try:
-                    vals[i] = float(entry[key])
-                except (TypeError, ValueError):
-                    vals[i] = np.nan
-        telemetry[key] = _frozen(vals)
+        vals = np.array([_as_float(entry.get(key, math.nan)) for entry in tele])
+        telemetry[key] = _frozen(vals[hold])
     return SimResult(
         t=_frozen(t),
         r=_frozen(r),
         y=_frozen(xs @ c),
-        u=_frozen(us),
+        u=_frozen(us[hold]),
         x=_frozen(xs),
-        d=_frozen(ds),
+        d=_frozen(d_all[hold]),
         telemetry=telemetry,
         controller=str(getattr(controller, "name", type(controller).__name__)),
         scenario=scenario.name,
         dt=dt,
         output=output,
-        u_applied=_frozen(ua),
-        y_measured=_frozen(ym),
+        u_applied=_frozen(ua[hold]),
+        y_measured=_frozen(ym[hold]),
         substeps=substeps,
         valve_range=(float(lo), float(hi)),
     )

@@ -103,3 +103,22 @@ def test_shape_errors(plant, incremental_lqr_gain):
         simulate_batch(Ad[0], Bd[0], Cd[0], K, r, x0=np.zeros(5), u0=0.0, u_min=5, u_max=1)
     with pytest.raises(SettingsError, match="NaN"):
         simulate_batch(Ad[0], Bd[0], Cd[0], K, r * np.nan, x0=np.zeros(5), u0=0.0)
+
+
+def test_pid_batch_equals_the_pid_on_perturbed_plants(plant):
+    from pavedesign.batch import simulate_pid_batch
+    from pavedesign.pid import DEFAULT_GAINS, PID, PIDGains
+
+    plants = perturbed_plants(plant, 3, rel_spread=0.1, seed=2)
+    sc = step_scenario(duration_s=8.0)
+    Ad, Bd, Cd, _ = discrete_models(plants, 0.01)
+    t = np.arange(801) * 0.01
+    r = sc.signals(t)[0]
+    u0 = np.array([p.voltage_for_load(0.5) for p in plants])
+    for gains in (DEFAULT_GAINS, PIDGains(0.05, 0.5, 0.004)):
+        b = simulate_pid_batch(Ad, Bd, Cd, gains, r, dt=0.01, u0=u0, y0=0.5)
+        assert b.n_clamped.sum() == 0
+        for i, p in enumerate(plants):
+            ref = simulate(p, PID(gains), sc)
+            np.testing.assert_allclose(b.y[i], ref.y, rtol=1e-9, atol=1e-10)
+            np.testing.assert_allclose(b.u[i], ref.u, rtol=1e-9, atol=1e-10)

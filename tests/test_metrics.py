@@ -156,7 +156,8 @@ def test_disturbance_settling_uses_a_band_around_the_set_point():
 
 
 def test_qp_failures_from_telemetry():
-    assert qp_failures({"qp_status": np.array([0, 0, 3, np.nan, 1])}) == 2
+    # QPStatus codes: 0 not run, 1 solved, 2 inaccurate (usable); 3.. failures
+    assert qp_failures({"qp_status": np.array([0, 1, 2, 3, np.nan, 4, 8, 1])}) == 3
     assert qp_failures({"qp_ok": np.array([1, 0, 1, 0])}) == 2
     assert qp_failures({"y_m": np.zeros(3)}) == 0
 

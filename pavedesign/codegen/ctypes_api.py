@@ -138,3 +138,45 @@ class CDmpc:
     def u_prev(self) -> float:
         """``s.u_prev``."""
         return float(self.state.u_prev)
+
+
+class _OutputFeedback:
+    """Common part of the output-feedback controllers (``init(y0, u0)``, ``step(y, r)``)."""
+
+    prefix = ""
+    fields: list[tuple[str, object]] = []
+
+    def __init__(self, lib: str | Path | ctypes.CDLL) -> None:
+        self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
+
+        class State(ctypes.Structure):
+            _fields_ = self.fields
+
+        self.State = State
+        self.state = State()
+        self._init = getattr(self.lib, f"{self.prefix}_init")
+        self._init.argtypes = [ctypes.POINTER(State), _D, _D]
+        self._init.restype = None
+        self._step = getattr(self.lib, f"{self.prefix}_step")
+        self._step.argtypes = [ctypes.POINTER(State), _D, _D]
+        self._step.restype = _D
+
+    def init(self, y0: float, u0: float) -> None:
+        """``<prefix>_init(&s, y0, u0)`` (NaN ``y0``: no measurement)."""
+        self._init(ctypes.byref(self.state), float(y0), float(u0))
+
+    def step(self, y: float, r: float) -> float:
+        """``<prefix>_step(&s, y, r)``."""
+        return float(self._step(ctypes.byref(self.state), float(y), float(r)))
+
+
+class CPid(_OutputFeedback):
+    """``pave_pid_init`` / ``pave_pid_step`` of a compiled ``pave_pid.c``."""
+
+    prefix = "pave_pid"
+    fields = [
+        ("I", ctypes.c_double),
+        ("D", ctypes.c_double),
+        ("y_prev", ctypes.c_double),
+        ("u", ctypes.c_double),
+    ]

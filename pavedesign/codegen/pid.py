@@ -1,0 +1,154 @@
+"""C code for the PID baseline: ``pave_pid.h`` / ``pave_pid.c``.
+
+The step of :class:`pavedesign.pid.PID` -- filtered derivative on the measurement,
+back-calculation anti-windup, valve clamp and the hold on a non-finite input -- is
+one CasADi Function (:func:`pid_step_function`) generated as C; the gains are baked
+in as constants.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+
+from .. import __version__
+from ..errors import CodegenError
+from ..pid import PID
+from .binding import ControllerBinding
+from .plant import GeneratedModule
+from .source import c_double, generate_casadi, render
+
+STEP_FUNCTION = "pave_pid_casadi_step"
+
+
+def pid_step_function(pid: PID) -> ca.Function:
+    """The PID step as a CasADi Function, equal to :meth:`pavedesign.pid.PID.step`.
+
+    Parameters
+    ----------
+    pid
+        The controller whose gains, limits, ``Tt`` and ``b`` are baked in.
+
+    Returns
+    -------
+    casadi.Function
+        ``pave_pid_casadi_step(I, D, y_prev, u_prev, y, r) -> (u, I_next, D_next,
+        y_prev_next)``.
+
+    Notes
+    -----
+    With :math:`h` the sampling time and :math:`e = r - y` (the operations in the
+    order of the Python step, so that the rounding is the same):
+
+    .. math::
+        P = K_p (b r - y), \\quad D^+ = \\frac{T_f D - K_d (y - y^-)}{T_f + h}, \\quad
+        v = P + I + D^+,
+
+        u = \\min(\\max(v, u_{min}), u_{max}), \\quad
+        I^+ = I + \\left(K_i h\\, e + \\frac{h}{T_t}(u - v)\\right).
+
+    A non-finite ``y`` or ``r`` (tested as :math:`|v| < \\infty`) returns
+    ``u_prev`` and leaves the state unchanged.
+    """
+    if not isinstance(pid, PID):
+        raise CodegenError(f"expected a pavedesign.pid.PID, got {type(pid).__name__}")
+    g, h = pid.gains, pid.dt
+    Ik, D, yp, up, y, r = (ca.SX.sym(n) for n in ("I", "D", "y_prev", "u_prev", "y", "r"))
+    ok = ca.logic_and(ca.fabs(y) < ca.inf, ca.fabs(r) < ca.inf)
+    e = r - y
+    P = g.Kp * (pid.b * r - y)
+    D_new = (g.Tf * D - g.Kd * (y - yp)) / (g.Tf + h)
+    v = P + Ik + D_new
+    u = ca.fmin(ca.fmax(v, pid.u_min), pid.u_max)
+    aw = 0.0 if math.isinf(pid.Tt) else (h / pid.Tt) * (u - v)
+    I_new = Ik + ((g.Ki * h) * e + aw)
+    return ca.Function(
+        STEP_FUNCTION,
+        [Ik, D, yp, up, y, r],
+        [
+            ca.if_else(ok, u, up),
+            ca.if_else(ok, I_new, Ik),
+            ca.if_else(ok, D_new, D),
+            ca.if_else(ok, y, yp),
+        ],
+        ["I", "D", "y_prev", "u_prev", "y", "r"],
+        ["u", "I_next", "D_next", "y_prev_next"],
+    )
+
+
+def generate_pid(
+    pid: PID, out_dir: str | Path, *, model: str = "apt_load_system"
+) -> GeneratedModule:
+    """Write ``pave_pid.h``, ``pave_pid.c`` and ``pave_pid_casadi.c`` into ``out_dir``.
+
+    Parameters
+    ----------
+    pid
+        The controller to generate.
+    out_dir
+        Directory to write (created if missing).
+    model
+        Model name of the closed loop, for the header comment.
+
+    Returns
+    -------
+    GeneratedModule
+    """
+    out = Path(out_dir)
+    cas = generate_casadi([pid_step_function(pid)], out, "pave_pid_casadi")
+    g = pid.gains
+    values = {
+        "VERSION": __version__,
+        "MODEL": model,
+        "KP": f"{g.Kp:.17g}",
+        "KI": f"{g.Ki:.17g}",
+        "KD": f"{g.Kd:.17g}",
+        "TF": f"{g.Tf:.17g}",
+        "TT": f"{pid.Tt:.17g}",
+        "B": f"{pid.b:.17g}",
+        "DT": f"{pid.dt:g}",
+        "DT_C": c_double(pid.dt),
+        "U_MIN": c_double(pid.u_min),
+        "U_MAX": c_double(pid.u_max),
+        "U_MIN_TXT": f"{pid.u_min:g}",
+        "U_MAX_TXT": f"{pid.u_max:g}",
+    }
+    header = out / "pave_pid.h"
+    header.write_text(render("pave_pid.h.tmpl", **values), encoding="utf-8")
+    source = out / "pave_pid.c"
+    source.write_text(
+        render(
+            "pave_pid.c.tmpl",
+            VERSION=__version__,
+            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
+            KP_B1=c_double(g.Kp * (pid.b - 1.0)),
+            STEP_FUNCTION=STEP_FUNCTION,
+            **cas.entries[STEP_FUNCTION].sizes("STEP"),
+        ),
+        encoding="utf-8",
+    )
+    return GeneratedModule("pave_pid", header, source, cas.path)
+
+
+API_TEXT = """\
+```c
+typedef struct { double I; double D; double y_prev; double u; } pave_pid_state;
+void pave_pid_init(pave_pid_state *s, double y0, double u0);
+double pave_pid_step(pave_pid_state *s, double y, double r);
+```
+
+Call `pave_pid_init` once with the measured load and the voltage the plant is held
+at, then `pave_pid_step` every `PAVE_PID_DT` s with the measured load `y` and the
+reference `r` (t)."""
+
+
+def pid_binding(module: GeneratedModule) -> ControllerBinding:
+    """How ``pave_pid`` is called from C."""
+    return ControllerBinding(
+        module, "pid", "PID baseline (pave_pid)", "pave_pid_state", "output", API_TEXT
+    )
+
+
+__all__ = ["STEP_FUNCTION", "generate_pid", "pid_binding", "pid_step_function"]

@@ -1,0 +1,131 @@
+"""Generated C of the PID baseline against pavedesign.pid.PID."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+
+import numpy as np
+import pytest
+
+from pavedesign.codegen.build import compile_shared, find_compiler
+from pavedesign.codegen.ctypes_api import CPid
+from pavedesign.codegen.generate import generate_code
+from pavedesign.control import Measurement
+from pavedesign.errors import CodegenError
+from pavedesign.pid import PID, PIDGains
+from pavedesign.scenarios import Scenario
+from pavedesign.simulate import simulate
+
+
+def _compiler_or_skip() -> str:
+    try:
+        return find_compiler()
+    except CodegenError as e:
+        pytest.skip(f"no C compiler: {e}")
+
+
+def saturating_scenario(duration_s: float = 100.0) -> Scenario:
+    """1e4 samples at 0.01 s: 0.5 -> 4 t, an unreachable 9 t (24 V), -0.5 t (0 V), 3 t,
+    with a 2500 N force and a pump-flow drop."""
+    t_lv = np.array([0.0, 1.0, 20.0, 45.0, 70.0])
+    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 3.0])
+
+    def reference(t):
+        t = np.asarray(t, dtype=float)
+        return r_lv[np.searchsorted(t_lv, t, side="right") - 1].astype(float)
+
+    def disturbance(t):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, 2))
+        out[:, 0] = np.where((t >= 80.0) & (t < 90.0), -0.18e-3, 0.0)
+        out[:, 1] = np.where((t >= 10.0) & (t < 15.0), 2500.0, 0.0)
+        return out
+
+    return Scenario("saturating", duration_s, reference, disturbance, "PID saturation test")
+
+
+@pytest.fixture(scope="module")
+def pid():
+    # Kp and b != 1 so that every term of the law is exercised (the default Kp is 0).
+    return PID(PIDGains(Kp=0.4, Ki=0.525, Kd=0.0038, Tf=0.05), b=0.8)
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory, plant, pid):
+    _compiler_or_skip()
+    out = tmp_path_factory.mktemp("pid")
+    res = generate_code(pid, out, plant=plant, scenario=saturating_scenario())
+    lib = compile_shared([res.controller.module.source], out / "libpave_pid.so")
+    return res, lib, res.build_example()
+
+
+def test_header_and_files(generated, pid):
+    res, _, _ = generated
+    h = res.controller.module.header.read_text(encoding="utf-8")
+    assert "void pave_pid_init(pave_pid_state *s, double y0, double u0);" in h
+    assert "double pave_pid_step(pave_pid_state *s, double y, double r);" in h
+    assert f"Ki = {pid.gains.Ki:.17g}" in h
+    assert res.build_command.endswith("example_main.c pave_pid.c pave_plant.c -o example -lm")
+
+
+def test_step_matches_python_on_1e4_random_inputs(generated, pid):
+    _, lib, _ = generated
+    c = CPid(lib)
+    rng = np.random.default_rng(11)
+    worst, n_sat, n_bad = 0.0, 0, 0
+    for k in range(10_000):
+        if k % 1000 == 0:
+            y0, u0 = rng.uniform(-0.1, 8.0), rng.uniform(-2.0, 26.0)
+            pid.reset(Measurement(0.0, np.zeros(5), y0), u0)
+            c.init(y0, u0)
+        y = rng.uniform(-0.2, 8.2)
+        r = float(rng.choice([rng.uniform(0.0, 8.0), 12.0, -3.0]))
+        if rng.random() < 0.02:
+            y = float(rng.choice([np.nan, np.inf, -np.inf]))
+        elif rng.random() < 0.01:
+            r = float("nan")
+        u_py = pid.step(y, r)
+        u_c = c.step(y, r)
+        tele = pid.telemetry()
+        n_sat += int(tele["saturated"])
+        n_bad += int(not (np.isfinite(y) and np.isfinite(r)))
+        assert 0.0 <= u_c <= 24.0
+        worst = max(worst, abs(u_c - u_py) / abs(u_py) if u_py else abs(u_c))
+        s = c.state
+        assert (s.I, s.D, s.y_prev, s.u) == pytest.approx(
+            (pid._I, pid._D, pid._y_prev, pid._u), rel=1e-12, abs=1e-300
+        )
+    assert worst <= 1e-12, worst
+    assert n_sat > 300 and n_bad > 100  # both paths were exercised
+
+
+def test_init_matches_reset(generated, pid):
+    _, lib, _ = generated
+    c = CPid(lib)
+    for y0, u0 in [(2.0, 7.0), (float("nan"), 30.0), (1.0, float("inf")), (3.0, -1.0)]:
+        pid.reset(Measurement(0.0, np.zeros(5), y0), u0)
+        c.init(y0, u0)
+        s = c.state
+        assert (s.I, s.D, s.y_prev, s.u) == (pid._I, pid._D, pid._y_prev, pid._u)
+
+
+def test_closed_loop_example_matches_simulate(generated, pid, plant):
+    _, _, exe = generated
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    sim = simulate(plant, pid, saturating_scenario())
+    assert data.shape == (sim.t.size, 4) and data.shape[0] >= 10_000
+    du = float(np.max(np.abs(data[:, 3] - sim.u)))
+    assert du <= 1e-9, du
+    assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
+
+
+def test_default_pid_generates_and_runs(tmp_path, plant):
+    """`pavedesign codegen --controller pid` defaults: the paper's step reaches 4 t."""
+    _compiler_or_skip()
+    res = generate_code("pid", tmp_path, plant=plant)
+    out = subprocess.run([str(res.build_example())], capture_output=True, text=True).stdout
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    assert data[-1, 2] == pytest.approx(4.0, abs=1e-3)

@@ -3,6 +3,8 @@
 - :func:`design_dmpc`, :func:`design_for_plant` -> frozen :class:`DMPCDesign`
   (gain ``K``, ``Omega``, ``Psi``, closed loop, :meth:`DMPCDesign.review`);
 - :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
+- :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP or
+  qpsolvers back ends, :class:`QPStatus`), the valve range never left;
 - :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
 
 See ``docs/dmpc.md`` for the formulation and where it departs from the paper's print.
@@ -10,6 +12,7 @@ See ``docs/dmpc.md`` for the formulation and where it departs from the paper's p
 
 from .augmented import augmented_model
 from .classical import ClassicalDMPC, classical_dmpc
+from .constrained import ConstrainedDMPC, QPRecord
 from .controller import DMPCController
 from .design import (
     DEFAULT_R_W,
@@ -19,13 +22,22 @@ from .design import (
     design_dmpc,
     design_for_plant,
 )
+from .qp import OSQPBackend, QPBackend, QPResult, QPSettings, QpsolversBackend, QPStatus
 
 __all__ = [
     "DEFAULT_R_W",
     "ClassicalDMPC",
+    "ConstrainedDMPC",
     "DMPCController",
     "DMPCDesign",
     "DesignReview",
+    "OSQPBackend",
+    "QPBackend",
+    "QPRecord",
+    "QPResult",
+    "QPSettings",
+    "QPStatus",
+    "QpsolversBackend",
     "StepResponse",
     "augmented_model",
     "classical_dmpc",

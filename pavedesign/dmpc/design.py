@@ -341,6 +341,36 @@ class DMPCDesign:
         out[:, self._owner, cols] = seq
         return out
 
+    def prediction_matrices(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """Output predictions over ``m = 1 .. n_samples`` (Eq. 32 on the augmented model).
+
+        Returns
+        -------
+        G, H : numpy.ndarray
+            ``(n_samples, n_y, N_total)`` and ``(n_samples, n_y, n_e)`` with
+            :math:`g_m = C_e \\phi(m)^T`, :math:`h_m = C_e A_e^m`, so that
+
+            .. math:: e(k+m \\mid k) = h_m x(k) + g_m \\eta,
+
+            where :math:`e = y - r` is the error state of :math:`x(k)`; computed with the
+            recursions :math:`\\phi(m+1)^T = A_e \\phi(m)^T + B_e L(m)^T`,
+            :math:`h_{m+1} = h_m A_e`.
+        """
+        n_samples = int(n_samples)
+        if n_samples < 1:
+            raise DesignError(f"n_samples = {n_samples} must be >= 1")
+        Lm = self.laguerre_matrices(n_samples)
+        G = np.empty((n_samples, self.n_y, self.N_total))
+        H = np.empty((n_samples, self.n_y, self.n_e))
+        phiT = np.zeros((self.n_e, self.N_total))
+        h = np.array(self.Ce)
+        for m in range(n_samples):
+            phiT = self.Ae @ phiT + self.Be @ Lm[m]
+            h = h @ self.Ae
+            G[m] = self.Ce @ phiT
+            H[m] = h
+        return G, H
+
     # ------------------------------------------------------------------ closed loop
     def _closed_loop_xi(self) -> tuple[np.ndarray, np.ndarray]:
         """Closed loop in ``xi = [x_m(k); x_m(k-1); u(k-1)]`` with input ``r``."""

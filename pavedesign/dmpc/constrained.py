@@ -1,0 +1,580 @@
+"""Constrained Laguerre DMPC: the QP in the coefficients solved every sample.
+
+The paper's controller (Eq. 39) is unconstrained, but the valve accepts only 0-24 V.
+Following Wang (2009), Section 3.6, each sample solves
+
+.. math::
+    \\min_{\\eta, s}\\ \\tfrac12\\eta^T\\Omega\\eta + \\eta^T\\Psi x(k)
+    + \\rho\\, s + \\tfrac12 w_s s^2
+
+subject to, for :math:`i = 0 \\dots N_w - 1` (the constraint window),
+
+.. math::
+    u_{min} \\le u(k-1) + \\sum_{j=0}^{i} L(j)^T\\eta \\le u_{max}, \\qquad
+    \\Delta u_{min} \\le L(i)^T\\eta \\le \\Delta u_{max} \\ \\text{(optional)},
+
+and, optionally, the output (load) limit as a *soft* constraint for
+:math:`m = 1 \\dots N_y`,
+
+.. math::
+    y_{min} - s \\le r(k) + h_m x(k) + g_m \\eta \\le y_{max} + s, \\qquad s \\ge 0,
+
+with :math:`x(k) = [x_m(k) - x_m(k-1);\\ y(k) - r(k)]` and :math:`g_m, h_m` of
+:meth:`~pavedesign.dmpc.design.DMPCDesign.prediction_matrices`.  The linear penalty
+:math:`\\rho s` is exact: when the hard problem is feasible and :math:`\\rho` exceeds
+the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied input is
+:math:`u(k) = u(k-1) + L(0)^T\\eta^*`.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import Measurement
+from ..errors import SettingsError
+from .controller import check_valve_limits
+from .design import DMPCDesign
+from .qp import OSQP_INFTY, QPBackend, QPResult, QPSettings, QPStatus, make_backend
+
+__all__ = ["ConstrainedDMPC", "QPRecord"]
+
+_INF = OSQP_INFTY  # absent bounds are +-1e30, OSQP's infinity (no inf arithmetic)
+
+
+@dataclass(frozen=True)
+class QPRecord:
+    """The last step's QP data and solution (for audits and KKT checks).
+
+    Attributes
+    ----------
+    q, lb, ub
+        Linear cost and lower/upper bounds of the QP at that step (``P``, ``A`` are fixed:
+        :attr:`ConstrainedDMPC.P`, :attr:`ConstrainedDMPC.A`).
+    z, y
+        Primal solution ``[eta; s]`` and duals (OSQP sign convention), or ``None``
+        when no solution was available.
+    status
+        :class:`~pavedesign.dmpc.qp.QPStatus`.
+    iterations
+        Solver iterations (0 when the QP was skipped).
+    skipped
+        The unconstrained optimum satisfied every constraint, so it *is* the QP's
+        optimum (zero multipliers) and the solver was not called.
+    """
+
+    q: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    z: np.ndarray | None
+    y: np.ndarray | None
+    status: QPStatus
+    iterations: int
+    skipped: bool
+
+
+def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
+    if value is None:
+        return np.full(size, default)
+    arr = np.array(value, dtype=float).ravel()
+    if arr.size == 1:
+        arr = np.full(size, arr[0])
+    if arr.size != size:
+        raise SettingsError(f"{name} has {arr.size} entries; give one number or {size}")
+    if not np.all(np.isfinite(arr)):
+        raise SettingsError(f"{name} = {value!r} must be finite (or None for no limit)")
+    return arr
+
+
+def _positive_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 1:
+        raise SettingsError(f"{name} = {value!r} must be an integer >= 1 (samples)")
+    return int(value)
+
+
+class ConstrainedDMPC:
+    """Laguerre DMPC with input, rate and soft output constraints, one QP per sample.
+
+    Parameters
+    ----------
+    design
+        A :class:`~pavedesign.dmpc.design.DMPCDesign` with ``dt``.
+    u_min, u_max
+        Valve range (V), scalars or one per input; ``u_min < u_max``.
+    window
+        Constraint window :math:`N_w` (samples, >= 1; default 10 = 1 s at 0.1 s): the
+        input (and rate) limits are imposed on :math:`u(k), \\dots, u(k+N_w-1)`.  The
+        first row is the applied input itself, so :math:`u(k)` is always constrained;
+        the later rows keep the predicted trajectory admissible while the Laguerre
+        increments decay (with a = 0.5 they are below 1 % after about 10 samples).
+    du_min, du_max
+        Optional limits on :math:`\\Delta u` per sample (V), with
+        ``du_min <= 0 <= du_max`` so that holding the input is always allowed.
+    y_min, y_max
+        Optional output (load) limits, soft, over :math:`m = 1 \\dots N_y`.
+    y_window
+        :math:`N_y` (default ``window``).
+    output_penalty
+        Exact-penalty weight :math:`\\rho` of the slack (> 0; default 1e4, well above
+        the multipliers of this plant's output rows, which are of order 1-100).
+    slack_weight
+        Quadratic weight :math:`w_s` of the slack (> 0, default 1; keeps ``P`` positive
+        definite for dual active-set solvers such as DAQP).
+    backend
+        ``"osqp"`` (default, persistent workspace), ``"qpsolvers:<solver>"`` or an
+        object following :class:`~pavedesign.dmpc.qp.QPBackend`.
+    settings
+        :class:`~pavedesign.dmpc.qp.QPSettings` for OSQP.
+    skip_inactive
+        When the unconstrained optimum :math:`\\eta^* = -\\Omega^{-1}\\Psi x(k)` satisfies
+        every constraint it is the QP's optimum; return it without calling the solver
+        (status ``SOLVED``, ``qp_skipped = 1``).  ``False`` always calls the solver.
+    fallback
+        What to apply when the solver fails (any status but ``SOLVED`` /
+        ``SOLVED_INACCURATE``): ``"unconstrained"`` (default) the unconstrained law with
+        the rate limits, clamped to the valve range; ``"hold"`` the previous input.
+        NaN/inf in the measurement or reference always holds the previous input.
+
+    Attributes
+    ----------
+    dt, name, feedback
+        Sampling time (s), ``"dmpc_constrained"``, ``"state"``.
+    P, A
+        Fixed QP matrices (dense): ``P = blockdiag(Omega, w_s)``, rows of ``A``: input
+        window, rate window, output rows, slack.
+    status
+        :class:`~pavedesign.dmpc.qp.QPStatus` of the last step.
+    last_qp
+        :class:`QPRecord` of the last step.
+    clamp_count, fallback_count, step_count
+        How often the final clamp changed the input, the fallback was used, and steps.
+
+    Notes
+    -----
+    Guarantees: :meth:`step` never raises and returns a finite input inside
+    ``[u_min, u_max]`` (a final clamp after the QP, counted in ``clamp_count``).  On a
+    fallback or a non-finite input the warm start is discarded, and the next QP starts
+    cold (primal from the unconstrained optimum, zero duals, OSQP's ``rho`` reset), so
+    the first clean step after a fault equals the step of a fresh controller reset at
+    the same ``x_m(k-1)``, ``u(k-1)``.  A non-finite input keeps the last valid
+    ``x_m(k-1)``.
+    """
+
+    name = "dmpc_constrained"
+    feedback = "state"
+
+    def __init__(
+        self,
+        design: DMPCDesign,
+        u_min: float | np.ndarray = 0.0,
+        u_max: float | np.ndarray = 24.0,
+        *,
+        window: int = 10,
+        du_min: float | np.ndarray | None = None,
+        du_max: float | np.ndarray | None = None,
+        y_min: float | np.ndarray | None = None,
+        y_max: float | np.ndarray | None = None,
+        y_window: int | None = None,
+        output_penalty: float = 1e4,
+        slack_weight: float = 1.0,
+        backend: str | QPBackend = "osqp",
+        settings: QPSettings | None = None,
+        skip_inactive: bool = True,
+        fallback: str = "unconstrained",
+    ) -> None:
+        if not isinstance(design, DMPCDesign):
+            raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
+        if design.dt is None:
+            raise SettingsError(
+                "design.dt is None; pass dt= to design_dmpc or use design_for_plant"
+            )
+        for i, rw in enumerate(design.r_w_i):
+            if not (math.isfinite(rw) and rw > 0):
+                raise SettingsError(f"design r_w[{i}] = {rw!r} must be > 0 (Omega must be PD)")
+        m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
+        lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
+        hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
+        for i in range(m):
+            check_valve_limits(lo[i], hi[i])
+        self.u_min, self.u_max = lo, hi
+        self._ulo, self._uhi = float(lo[0]), float(hi[0])
+        self.window = _positive_int("window", window)
+        self.y_window = self.window if y_window is None else _positive_int("y_window", y_window)
+        du_lo = _limits("du_min", du_min, m, -math.inf)
+        du_hi = _limits("du_max", du_max, m, math.inf)
+        if np.any(du_lo > 0) or np.any(du_hi < 0):
+            raise SettingsError(
+                f"du_min = {du_min!r}, du_max = {du_max!r}: need du_min <= 0 <= du_max so "
+                "that holding the input is always admissible"
+            )
+        self.du_min, self.du_max = du_lo, du_hi
+        has_du = du_min is not None or du_max is not None
+        y_lo = _limits("y_min", y_min, q, -math.inf)
+        y_hi = _limits("y_max", y_max, q, math.inf)
+        if np.any(y_lo >= y_hi):
+            raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
+        has_y = y_min is not None or y_max is not None
+        for name, v in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, numbers.Real)
+                or not (math.isfinite(v) and v > 0)
+            ):
+                raise SettingsError(f"{name} = {v!r} must be a positive finite number")
+        if fallback not in ("unconstrained", "hold"):
+            raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
+        self.fallback = fallback
+        self.skip_inactive = bool(skip_inactive)
+        self.design = design
+        self.dt = float(design.dt)
+        self.output_penalty = float(output_penalty)
+        self._m, self._q, self._n, self._ne, self._Nt = m, q, n, ne, Nt
+        self._soft = has_y
+        nz = Nt + (1 if has_y else 0)
+        self._nz = nz
+
+        # ---------------------------------------------------------- constraint rows
+        w = self.window
+        Lm = design.laguerre_matrices(max(w, 1))  # (w, m, Nt)
+        np_ = ne + m + q  # parameter vector p = [x_e; u_prev; r]
+        ix, iu, ir = slice(0, ne), slice(ne, ne + m), slice(ne + m, np_)
+        A_rows, Lp_rows, Up_rows, l0, u0 = [], [], [], [], []
+
+        def block(Aeta, slack, l_const, u_const, Lp=None, Up=None):
+            r = Aeta.shape[0]
+            Ab = np.zeros((r, nz))
+            Ab[:, :Nt] = Aeta
+            if has_y:
+                Ab[:, Nt] = slack
+            A_rows.append(Ab)
+            l0.append(l_const)
+            u0.append(u_const)
+            Lp_rows.append(np.zeros((r, np_)) if Lp is None else Lp)
+            Up_rows.append(np.zeros((r, np_)) if Up is None else Up)
+
+        # input window: u_min - u_prev <= cumsum(L^T) eta <= u_max - u_prev
+        Ccum = np.cumsum(Lm, axis=0).reshape(w * m, Nt)
+        P_u = np.zeros((w * m, np_))
+        P_u[:, iu] = -np.tile(np.eye(m), (w, 1))
+        block(Ccum, 0.0, np.tile(lo, w), np.tile(hi, w), P_u, P_u)
+        if has_du:
+            block(Lm.reshape(w * m, Nt), 0.0, np.tile(du_lo, w), np.tile(du_hi, w))
+        if has_y:
+            G, H = design.prediction_matrices(self.y_window)
+            Gf = G.reshape(-1, Nt)
+            Hf = H.reshape(-1, ne)
+            P_y = np.zeros((Gf.shape[0], np_))
+            P_y[:, ix] = -Hf
+            P_y[:, ir] = -np.tile(np.eye(q), (self.y_window, 1))
+            inf = np.full(Gf.shape[0], _INF)
+            if y_max is not None:
+                block(Gf, -1.0, -inf, np.tile(y_hi, self.y_window), None, P_y)
+            if y_min is not None:
+                block(Gf, 1.0, np.tile(y_lo, self.y_window), inf, P_y, None)
+            sl = np.zeros((1, Nt))
+            block(sl, 1.0, np.zeros(1), np.full(1, _INF))
+        self.A = np.vstack(A_rows)
+        self.P = np.zeros((nz, nz))
+        self.P[:Nt, :Nt] = design.Omega
+        if has_y:
+            self.P[Nt, Nt] = float(slack_weight)
+        nc = self.A.shape[0]
+        self._nc = nc
+        Lp = np.vstack(Lp_rows)
+        Up = np.vstack(Up_rows)
+        l0v = np.concatenate(l0)
+        u0v = np.concatenate(u0)
+
+        # One stacked map v = S p1 with p1 = [x_e; u_prev; r; 1]:
+        #   v = [q_eta; margins = [c* - l; u - c*]; l; u; du*; eta*]
+        # c* are the constraint values at the unconstrained optimum eta* = -K_eta x_e
+        # (slack 0): eta* is the QP's optimum iff min(margins) >= 0.
+        K_eta = np.asarray(design.K_eta)
+        np1 = np_ + 1
+        ione = np_
+        Cstar = np.zeros((nc, np1))
+        Cstar[:, ix] = -self.A[:, :Nt] @ K_eta
+        Lfull = np.zeros((nc, np1))
+        Lfull[:, :np_] = Lp
+        Lfull[:, ione] = np.clip(l0v, -_INF, _INF)
+        Ufull = np.zeros((nc, np1))
+        Ufull[:, :np_] = Up
+        Ufull[:, ione] = np.clip(u0v, -_INF, _INF)
+        Qp = np.zeros((Nt, np1))
+        Qp[:, ix] = design.Psi
+        Kp = np.zeros((m, np1))
+        Kp[:, ix] = -np.asarray(design.K)
+        Ep = np.zeros((Nt, np1))
+        Ep[:, ix] = -K_eta
+        self._S = np.ascontiguousarray(
+            np.vstack([Qp, Cstar - Lfull, Ufull - Cstar, Lfull, Ufull, Kp, Ep])
+        )
+        v = np.empty(self._S.shape[0])
+        self._v = v
+        o = 0
+        views = {}
+        for key, size in (("q", Nt), ("mg", 2 * nc), ("l", nc), ("u", nc), ("du", m), ("eta", Nt)):
+            views[key] = v[o : o + size]
+            o += size
+        self._vq, self._vmg, self._vl, self._vu = views["q"], views["mg"], views["l"], views["u"]
+        self._vdu, self._veta = views["du"], views["eta"]
+        self._p = np.zeros(np1)
+        self._p[ione] = 1.0
+        self._p_dx = self._p[:n]
+        self._p_e = self._p[n:ne]
+        self._p_u = self._p[ne : ne + m]
+        self._p_r = self._p[ne + m : np_]
+        self._qfull = np.zeros(nz)
+        if has_y:
+            self._qfull[Nt] = self.output_penalty
+        self._L0T = np.ascontiguousarray(np.asarray(design.L0_matrix).T)  # (m, Nt)
+        self._siso = m == 1 and q == 1
+
+        # ---------------------------------------------------------- solver
+        self.backend = make_backend(backend, settings)
+        self._has_polish = callable(getattr(self.backend, "set_polishing", None))
+        np.dot(self._S, self._p, out=v)
+        self._qfull[:Nt] = self._vq
+        self.backend.setup(self.P, self.A, self._qfull, self._vl.copy(), self._vu.copy())
+        self.clamp_count = 0
+        self.fallback_count = 0
+        self.step_count = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, measurement: Measurement | None = None, u0: float | np.ndarray = 0.0) -> None:
+        """Start a run: ``x_m(k-1) := measurement.x``, ``u(k-1) := u0``; cold start.
+
+        Parameters
+        ----------
+        measurement
+            Measurement at the start (``None``: the first step takes
+            :math:`\\Delta x_m = 0`).
+        u0
+            Input the plant was held at (V), inside ``[u_min, u_max]``.
+
+        Raises
+        ------
+        SettingsError
+            For a wrong size, a non-finite value, or ``u0`` outside the valve range.
+        """
+        u = np.array(u0, dtype=float).ravel()
+        if u.size == 1:
+            u = np.full(self._m, u[0])
+        if u.size != self._m or not np.all(np.isfinite(u)):
+            raise SettingsError(f"u0 = {u0!r} must be {self._m} finite value(s) (V)")
+        if np.any(u < self.u_min - 1e-9) or np.any(u > self.u_max + 1e-9):
+            raise SettingsError(
+                f"u0 = {u0!r} lies outside [u_min, u_max] = [{self.u_min}, {self.u_max}] V; "
+                "the valve cannot have been held there"
+            )
+        self._u_prev = np.clip(u, self.u_min, self.u_max)
+        if measurement is None:
+            self._x_prev = None
+        else:
+            x = np.array(measurement.x, dtype=float).ravel()
+            if x.size != self._n or not np.all(np.isfinite(x)):
+                raise SettingsError(
+                    f"measurement.x must be {self._n} finite values, got {measurement.x!r}"
+                )
+            self._x_prev = x
+        self._cold = True  # next QP: primal eta*, zero duals, rho reset
+        self._last_z: np.ndarray | None = None
+        self.status = QPStatus.NOT_RUN
+        self._rec: tuple | None = None
+        self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0)
+
+    def _finish(
+        self, u: np.ndarray, status: QPStatus, iters: int, skipped: bool, fb: bool,
+        u_unc: float, slack: float,
+    ) -> float | np.ndarray:  # fmt: skip
+        if self._m == 1:
+            u0 = float(u[0])
+            lo, hi = self._ulo, self._uhi
+            uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
+            if not math.isfinite(uc0):  # cannot happen with finite data; be safe
+                uc0, fb = float(self._u_prev[0]), True
+            clamp = uc0 != u0
+            du = uc0 - float(self._u_prev[0])
+            self._u_prev = np.array([uc0])
+            out: float | np.ndarray = uc0
+        else:
+            uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
+            if not np.all(np.isfinite(uc)):
+                uc, fb = self._u_prev.copy(), True
+            clamp = bool(np.any(uc != u))
+            du = float(uc[0] - self._u_prev[0])
+            self._u_prev = uc
+            out = uc.copy()
+        self.clamp_count += clamp
+        self.fallback_count += fb
+        self.step_count += 1
+        self.status = status
+        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack)
+        return out
+
+    def _fallback_u(self, du_star: np.ndarray) -> np.ndarray:
+        if self.fallback == "hold":
+            return self._u_prev.copy()
+        du = np.minimum(np.maximum(du_star, self.du_min), self.du_max)
+        return self._u_prev + du
+
+    def step(
+        self, x_m: np.ndarray, y: float | np.ndarray, r: float | np.ndarray
+    ) -> float | np.ndarray:
+        """One sample: build the QP from the measurement, solve, apply; never raises.
+
+        Parameters
+        ----------
+        x_m
+            Measured plant state ``(n,)``.
+        y
+            Measured output.
+        r
+            Reference (held over the horizon).
+
+        Returns
+        -------
+        float or numpy.ndarray
+            :math:`u(k)` inside ``[u_min, u_max]``.
+        """
+        v = self._v
+        try:
+            x = np.asarray(x_m, dtype=float)
+            if x.shape != (self._n,):
+                x = x.reshape(self._n)
+            ok = all(map(math.isfinite, x.tolist()))
+            if self._siso:
+                rf = float(r)
+                ef = float(y) - rf
+                ok = ok and math.isfinite(ef) and math.isfinite(rf)
+            else:
+                rv = np.asarray(r, dtype=float).reshape(self._q)
+                ev = np.asarray(y, dtype=float).reshape(self._q) - rv
+                ok = ok and bool(np.isfinite(ev).all() and np.isfinite(rv).all())
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if ok:
+            if self._siso:
+                self._p_e[0] = ef
+                self._p_r[0] = rf
+            else:
+                self._p_e[:] = ev
+                self._p_r[:] = rv
+            if self._x_prev is None:
+                self._p_dx[:] = 0.0
+            else:
+                np.subtract(x, self._x_prev, out=self._p_dx)
+            self._p_u[:] = self._u_prev
+            np.dot(self._S, self._p, out=v)
+        if not ok:
+            self._cold = True
+            self._rec = None
+            u_hold = self._u_prev.copy()
+            return self._finish(
+                u_hold, QPStatus.NON_FINITE_INPUT, 0, False, True, float(u_hold[0]), 0.0
+            )
+        self._x_prev = x.copy()
+        mg = self._vmg
+        u_unc = self._u_prev + self._vdu
+        feasible = mg[mg.argmin()] >= 0.0
+        if feasible and self.skip_inactive:
+            self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True)
+            return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, float(u_unc[0]), 0.0)
+        Nt = self._Nt
+        qv = self._qfull
+        qv[:Nt] = self._vq
+        cold = self._cold
+        if cold:
+            x0 = np.zeros(self._nz)
+            x0[:Nt] = self._veta
+            y0 = np.zeros(self._nc)
+        else:
+            x0, y0 = self._last_z, None
+        if self._has_polish:  # polishing a solution without active set makes OSQP print
+            self.backend.set_polishing(not feasible)
+        try:
+            res = self.backend.solve(qv, self._vl, self._vu, x0, y0, cold)
+        except Exception:  # a foreign back end must not stop the loop
+            res = None
+        if isinstance(res, QPResult) and isinstance(res.status, QPStatus):
+            status, z, yd, iters = res.status, res.x, res.y, res.iterations
+        else:  # a foreign back end broke the protocol
+            status, z, yd, iters = QPStatus.SOLVER_ERROR, None, None, 0
+        good = False
+        if status.usable:
+            try:
+                z = np.asarray(z, dtype=float).reshape(self._nz)
+                yd = np.asarray(yd, dtype=float).reshape(self._nc)
+                good = math.isfinite(float(z @ z) + float(yd @ yd))
+            except (TypeError, ValueError, AttributeError):
+                good = False
+            if not good:
+                status = QPStatus.SOLVER_ERROR
+        try:
+            iters = int(iters)
+        except (TypeError, ValueError):
+            iters = 0
+        self._rec = (v.copy(), z, yd, status, iters, False)
+        if good:
+            self._cold = False
+            self._last_z = z
+            slack = float(z[Nt]) if self._soft else 0.0
+            u_new = self._u_prev + self._L0T @ z[:Nt]
+            return self._finish(u_new, status, iters, False, False, float(u_unc[0]), slack)
+        self._cold = True
+        self._last_z = None
+        u_fb = self._fallback_u(self._vdu.copy())
+        return self._finish(u_fb, status, iters, False, True, float(u_unc[0]), 0.0)
+
+    @property
+    def last_qp(self) -> QPRecord | None:
+        """The QP of the last step (``None`` before the first step or after a bad input)."""
+        if self._rec is None:
+            return None
+        vcopy, z, yd, status, iters, skipped = self._rec
+        Nt, nc = self._Nt, self._nc
+        q = self._qfull.copy()
+        o = 0
+        q[:Nt] = vcopy[:Nt]
+        o = Nt + 2 * nc
+        lo = vcopy[o : o + nc].copy()
+        hi = vcopy[o + nc : o + 2 * nc].copy()
+        if skipped:
+            eta = vcopy[o + 2 * nc + self._m : o + 2 * nc + self._m + Nt]
+            z = np.zeros(self._nz)
+            z[:Nt] = eta
+            yd = np.zeros(nc)
+        return QPRecord(q, lo, hi, z, yd, status, iters, skipped)
+
+    def telemetry(self) -> dict[str, float]:
+        """Last step: ``qp_status`` (code of :class:`QPStatus`), ``qp_iterations``,
+        ``qp_skipped``, ``clamp_used``, ``fallback_used`` (0/1), cumulative
+        ``clamp_count``/``fallback_count``, ``du`` (V, applied increment),
+        ``u_unconstrained`` (V, the unconstrained law's input), ``slack``."""
+        status, iters, skipped, clamp, fb, du, u_unc, slack = self._tele_vals
+        return {
+            "qp_status": float(int(status)),
+            "qp_iterations": float(iters),
+            "qp_skipped": float(skipped),
+            "clamp_used": float(clamp),
+            "fallback_used": float(fb),
+            "clamp_count": float(self.clamp_count),
+            "fallback_count": float(self.fallback_count),
+            "du": float(du),
+            "u_unconstrained": float(u_unc),
+            "slack": float(slack),
+        }
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """The input applied at the last step, :math:`u(k-1)`."""
+        return self._u_prev.copy()
+
+    @property
+    def x_prev(self) -> np.ndarray | None:
+        """The last valid measured state :math:`x_m(k-1)`."""
+        return None if self._x_prev is None else self._x_prev.copy()

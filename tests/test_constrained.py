@@ -1,0 +1,346 @@
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pavedesign.control import Measurement, as_loop_controller
+from pavedesign.dmpc import (
+    ConstrainedDMPC,
+    DMPCController,
+    QPResult,
+    QpsolversBackend,
+    QPStatus,
+    design_for_plant,
+)
+from pavedesign.errors import SettingsError
+from pavedesign.lti import DiscretizationWarning
+
+HYP = settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+
+
+@pytest.fixture(scope="module")
+def designs(plant):
+    """Paper design (constraints rarely active) and a fast aggressive one (often active)."""
+    out = {}
+    for key, dt, r_w in (("paper", 0.1, 1.0), ("fast", 0.01, 1e-3)):
+        d = design_for_plant(plant, dt=dt, r_w=r_w)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DiscretizationWarning)
+            sd = plant.linearize("load_t").discretize(dt)
+        out[key] = (d, sd)
+    return out
+
+
+def kkt_residuals(ctrl):
+    """Stationarity, primal feasibility, complementarity of the last QP (numpy only)."""
+    rec = ctrl.last_qp
+    P, A = ctrl.P, ctrl.A
+    z, y = rec.z, rec.y
+    Az = A @ z
+    stat = np.max(np.abs(P @ z + rec.q + A.T @ y))
+    prim = max(0.0, np.max(rec.lb - Az), np.max(Az - rec.ub))
+    gap_u = np.where(y > 0, y * (rec.ub - Az), 0.0)
+    gap_l = np.where(y < 0, -y * (Az - rec.lb), 0.0)
+    comp = max(np.max(np.abs(gap_u)), np.max(np.abs(gap_l)))
+    return stat, prim, comp
+
+
+def random_point(plant, sd, u_prev, u_before, dq, fd):
+    """x_m(k-1) in equilibrium at u_before, then one sample with u_prev and a disturbance."""
+    x_prev = plant.steady_state(u_before)
+    d = plant.nominal_disturbance + np.array([dq, fd])
+    x = sd.A @ x_prev + sd.B[:, 0] * u_prev + sd.E @ d
+    return x_prev, x, float(sd.C[0] @ x)
+
+
+point = st.fixed_dictionaries(
+    {
+        "u_prev": st.floats(0.0, 24.0),
+        "u_before": st.floats(0.0, 24.0),
+        "r": st.floats(0.0, 8.0),
+        "dq": st.floats(-2e-5, 2e-5),
+        "fd": st.floats(-5e3, 5e3),
+        "key": st.sampled_from(["paper", "fast"]),
+        "skip": st.booleans(),
+    }
+)
+
+
+@HYP
+@given(pt=point)
+def test_u_in_range_and_kkt_hold(plant, designs, pt):
+    d, sd = designs[pt["key"]]
+    ctrl = ConstrainedDMPC(d, skip_inactive=pt["skip"])
+    x_prev, x, y = random_point(plant, sd, pt["u_prev"], pt["u_before"], pt["dq"], pt["fd"])
+    ctrl.reset(Measurement(0.0, x_prev, y), pt["u_prev"])
+    u = ctrl.step(x, y, pt["r"])
+    assert math.isfinite(u) and 0.0 <= u <= 24.0
+    assert ctrl.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
+    stat, prim, comp = kkt_residuals(ctrl)
+    scale = 1.0 + np.max(np.abs(ctrl.last_qp.q))
+    assert stat < 1e-5 * scale and prim < 1e-5 and comp < 1e-5 * scale
+    # the applied input is the QP's: u(k-1) + L(0)^T eta, up to the final clamp
+    eta = ctrl.last_qp.z[: d.N_total]
+    assert u == pytest.approx(np.clip(pt["u_prev"] + d.L0 @ eta, 0.0, 24.0), abs=1e-9)
+
+
+@HYP
+@given(pt=point)
+def test_qp_optimum_matches_an_independent_solver(plant, designs, pt):
+    d, sd = designs[pt["key"]]
+    a = ConstrainedDMPC(d, skip_inactive=False)
+    b = ConstrainedDMPC(d, skip_inactive=False, backend=QpsolversBackend("daqp"))
+    x_prev, x, y = random_point(plant, sd, pt["u_prev"], pt["u_before"], pt["dq"], pt["fd"])
+    for c in (a, b):
+        c.reset(Measurement(0.0, x_prev, y), pt["u_prev"])
+    ua, ub = a.step(x, y, pt["r"]), b.step(x, y, pt["r"])
+    assert b.status == QPStatus.SOLVED
+    assert ua == pytest.approx(ub, abs=1e-5)
+
+
+@HYP
+@given(
+    u_prev=st.floats(4.0, 20.0),
+    dr=st.floats(-0.2, 0.2),
+    skip=st.booleans(),
+)
+def test_inactive_constraints_give_the_unconstrained_law(plant, designs, u_prev, dr, skip):
+    d, _ = designs["paper"]
+    x = plant.steady_state(u_prev)
+    y = plant.output("load_t", x)
+    free = DMPCController(d)
+    ctrl = ConstrainedDMPC(d, skip_inactive=skip)
+    for c in (free, ctrl):
+        c.reset(Measurement(0.0, x, y), u_prev)
+    u_free = free.step(x, y, y + dr)
+    u = ctrl.step(x, y, y + dr)
+    assert 0.0 < u_free < 24.0
+    assert abs(u - u_free) < 1e-6
+    assert ctrl.telemetry()["qp_skipped"] == float(skip)
+
+
+BAD = [
+    QPStatus.MAX_ITER,
+    QPStatus.PRIMAL_INFEASIBLE,
+    QPStatus.DUAL_INFEASIBLE,
+    QPStatus.TIME_LIMIT,
+    QPStatus.SOLVER_ERROR,
+    "nan_solution",
+    "raises",
+    "not_a_result",
+]
+
+
+class FakeBackend:
+    """Returns a chosen bad outcome; counts the cold starts it is asked for."""
+
+    name = "fake"
+
+    def __init__(self, outcome):
+        self.outcome = outcome
+        self.colds = []
+
+    def setup(self, P, A, q, lb, ub):
+        self.nz, self.nc = P.shape[0], A.shape[0]
+
+    def solve(self, q, lb, ub, x0, y0, cold):
+        self.colds.append(cold)
+        if self.outcome == "raises":
+            raise RuntimeError("injected")
+        if self.outcome == "not_a_result":
+            return "garbage"
+        if self.outcome == "nan_solution":
+            return QPResult(np.full(self.nz, np.nan), np.zeros(self.nc), QPStatus.SOLVED, 3)
+        return QPResult(np.zeros(self.nz), np.zeros(self.nc), self.outcome, 7)
+
+
+@pytest.mark.parametrize("outcome", BAD)
+@pytest.mark.parametrize("fallback", ["unconstrained", "hold"])
+def test_solver_failure_takes_the_fallback(plant, designs, outcome, fallback):
+    d, sd = designs["fast"]
+    fake = FakeBackend(outcome)
+    ctrl = ConstrainedDMPC(d, backend=fake, fallback=fallback)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    ctrl.reset(Measurement(0.0, x, 0.5), u0)
+    u = ctrl.step(x, 0.5, 4.0)  # the unconstrained law asks for > 24 V: QP needed
+    tele = ctrl.telemetry()
+    assert tele["fallback_used"] == 1.0 and ctrl.fallback_count == 1
+    expected_status = outcome if isinstance(outcome, QPStatus) else QPStatus.SOLVER_ERROR
+    assert ctrl.status == expected_status and tele["qp_status"] == float(expected_status)
+    assert tele["u_unconstrained"] > 24.0
+    if fallback == "unconstrained":
+        assert u == 24.0 and tele["clamp_used"] == 1.0
+    else:
+        assert u == pytest.approx(u0, abs=0.0)
+    ctrl.step(x, 0.5, 4.0)
+    assert fake.colds == [True, True]  # no warm start from a failed solve
+
+
+@pytest.mark.parametrize("bad", ["x", "y", "r", "inf", "shape", "text"])
+def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, bad):
+    d, sd = designs["fast"]
+    ctrl = ConstrainedDMPC(d, skip_inactive=False)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    ctrl.reset(Measurement(0.0, x, 0.5), u0)
+    for _ in range(5):  # build up a warm start and an adapted rho
+        u = ctrl.step(x, 0.5, 4.0)
+        y = float(sd.C[0] @ x)
+        x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
+    y = float(sd.C[0] @ x)
+    args = [x.copy(), y, 4.0]
+    if bad == "x":
+        args[0][1] = np.nan
+    elif bad == "y":
+        args[1] = np.nan
+    elif bad == "r":
+        args[2] = np.nan
+    elif bad == "inf":
+        args[0][4] = np.inf
+    elif bad == "shape":
+        args[0] = x[:2]
+    else:
+        args[1] = "abc"
+    u_prev = ctrl.u_prev[0]
+    assert ctrl.step(*args) == u_prev
+    assert ctrl.status == QPStatus.NON_FINITE_INPUT
+    assert ctrl.telemetry()["fallback_used"] == 1.0
+    fresh = ConstrainedDMPC(d, skip_inactive=False)
+    fresh.reset(Measurement(0.0, ctrl.x_prev, y), u_prev)
+    assert ctrl.step(x, y, 4.0) == fresh.step(x, y, 4.0)
+
+
+def test_closed_loop_never_leaves_the_valve_range(plant, designs):
+    d, sd = designs["fast"]
+    free = DMPCController(d)
+    ctrl = ConstrainedDMPC(d)
+    loop = as_loop_controller(ctrl)
+    assert (ctrl.name, ctrl.feedback, loop.dt) == ("dmpc_constrained", "state", 0.01)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    loop.reset(Measurement(0.0, x, 0.5), u0)
+    free.reset(Measurement(0.0, x, 0.5), u0)
+    assert free.step(x, 0.5, 4.0) > 24.0  # the unconstrained law would saturate
+    us, ys = [], []
+    for k in range(1500):
+        y = float(sd.C[0] @ x)
+        r = 4.0 if k < 1000 else 0.5
+        u = loop.step(Measurement(k * 0.01, x, y), r)
+        us.append(u)
+        ys.append(y)
+        x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
+    tele = loop.telemetry()
+    assert set(tele) >= {"qp_status", "qp_iterations", "clamp_used", "fallback_used"}
+    assert min(us) >= 0.0 and max(us) <= 24.0
+    assert max(us) > 20.0 and min(us) == 0.0  # the limits were reached and respected
+    assert abs(ys[999] - 4.0) < 1e-3 and abs(ys[-1] - 0.5) < 1e-3
+    assert ctrl.fallback_count == 0
+
+
+def test_rate_limit(plant, designs):
+    d, sd = designs["fast"]
+    ctrl = ConstrainedDMPC(d, du_min=-0.5, du_max=0.5)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    ctrl.reset(Measurement(0.0, x, 0.5), u0)
+    u_prev = u0
+    for _ in range(200):
+        u = ctrl.step(x, float(sd.C[0] @ x), 4.0)
+        assert abs(u - u_prev) <= 0.5 + 1e-6 and 0.0 <= u <= 24.0
+        u_prev = u
+        x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
+    assert ctrl.fallback_count == 0
+
+
+def run_soft(plant, sd, ctrl, n=400):
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    ctrl.reset(Measurement(0.0, x, 0.5), u0)
+    ys, us, slacks = [], [], []
+    for _ in range(n):
+        y = float(sd.C[0] @ x)
+        u = ctrl.step(x, y, 4.0)
+        ys.append(y)
+        us.append(u)
+        slacks.append(ctrl.telemetry()["slack"])
+        rec = ctrl.last_qp
+        if ctrl.status.usable and not rec.skipped:
+            Az = ctrl.A @ rec.z
+            assert np.all(Az <= rec.ub + 1e-6) and np.all(Az >= rec.lb - 1e-6)
+        x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
+    return np.array(ys), np.array(us), np.array(slacks)
+
+
+def test_soft_output_limit_slack_zero_when_feasible(plant, designs):
+    """Exact penalty: the hard problem is feasible along the run, so the slack stays 0."""
+    d, sd = designs["fast"]
+    ys_free, _, _ = run_soft(plant, sd, ConstrainedDMPC(d))
+    assert ys_free.max() > 4.3  # without the output limit the aggressive design overshoots
+    soft = ConstrainedDMPC(d, y_max=4.05, backend=QpsolversBackend("daqp"))
+    ys, us, slacks = run_soft(plant, sd, soft)
+    assert soft.fallback_count == 0
+    assert slacks.max() < 1e-9
+    assert ys.max() <= 4.05 + 1e-6 and abs(ys[-1] - 4.0) < 1e-3
+    assert us.min() >= 0.0 and us.max() <= 24.0
+
+
+def test_soft_output_limit_with_osqp_keeps_the_guarantees(plant, designs):
+    """OSQP converges slowly on the soft-output QP (docs/dmpc.md); u stays admissible."""
+    d, sd = designs["fast"]
+    ctrl = ConstrainedDMPC(d, y_max=4.05)
+    ys, us, _ = run_soft(plant, sd, ctrl, n=150)
+    assert us.min() >= 0.0 and us.max() <= 24.0 and np.all(np.isfinite(us))
+    assert ctrl.telemetry()["fallback_count"] == ctrl.fallback_count
+
+
+def test_soft_output_limit_infeasible_uses_slack(plant, designs):
+    d, sd = designs["fast"]
+    u_hi = plant.voltage_for_load(5.0)
+    x = plant.steady_state(u_hi)
+    # the load cannot drop from 5 t to 3 t within 0.01 s: hard problem infeasible
+    ctrl = ConstrainedDMPC(d, y_max=3.0, backend=QpsolversBackend("daqp"))
+    ctrl.reset(Measurement(0.0, x, 5.0), u_hi)
+    u = ctrl.step(x, 5.0, 2.9)
+    assert ctrl.status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
+    assert ctrl.telemetry()["slack"] > 0.1 and 0.0 <= u <= 24.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"u_min": 24.0, "u_max": 0.0}, "u_min"),
+        ({"u_min": 5.0, "u_max": 5.0}, "u_min"),
+        ({"window": 0}, "window"),
+        ({"window": 2.5}, "window"),
+        ({"du_min": 0.1}, "du_min"),
+        ({"y_min": 3.0, "y_max": 2.0}, "y_min"),
+        ({"output_penalty": 0.0}, "output_penalty"),
+        ({"backend": "cplex"}, "backend"),
+        ({"backend": object()}, "backend"),
+        ({"fallback": "panic"}, "fallback"),
+    ],
+)
+def test_bad_settings_raise(designs, kwargs, match):
+    with pytest.raises(SettingsError, match=match):
+        ConstrainedDMPC(designs["paper"][0], **kwargs)
+
+
+def test_non_positive_r_w_raises(designs):
+    bad = dataclasses.replace(designs["paper"][0], r_w_i=(0.0,))
+    with pytest.raises(SettingsError, match="r_w"):
+        ConstrainedDMPC(bad)
+
+
+def test_reset_checks_u0(designs, plant):
+    ctrl = ConstrainedDMPC(designs["paper"][0])
+    with pytest.raises(SettingsError, match="outside"):
+        ctrl.reset(None, 30.0)
+    with pytest.raises(SettingsError, match="finite"):
+        ctrl.reset(None, math.nan)

@@ -28,6 +28,24 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0 if all(res.holds for res in results if res.name.endswith(CLOSING)) else 1
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .report import ReproduceSettings, reproduce
+
+    settings = ReproduceSettings(
+        model=args.model,
+        monte_carlo_runs=args.monte_carlo,
+        wheel_pass=not args.no_wheel_pass,
+        noise_std=args.noise,
+    )
+    summary = reproduce(args.out, settings, progress=not args.no_progress)
+    held = sum(c.holds for c in summary.claims)
+    print(f"wrote {len(summary.files)} files to {summary.out} in {summary.runtime_s:.1f} s")
+    print(f"claims of Section III that hold on the model: {held} of {len(summary.claims)}")
+    for c in summary.claims:
+        print(f"  [{'holds' if c.holds else 'fails'}] {c.claim}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -45,6 +63,24 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", help="sympy audit of the MRAC Lyapunov derivation (Eq. 7-21)")
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="re-run the paper's Section III: figures, metrics.csv and report.md",
+    )
+    p.add_argument("--out", default="results", help="output directory (default ./results)")
+    p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
+    p.add_argument(
+        "--monte-carlo",
+        type=int,
+        default=100,
+        metavar="N",
+        help="perturbed plants of the Monte Carlo (default 100; 0 skips it)",
+    )
+    p.add_argument("--no-wheel-pass", action="store_true", help="skip the wheel-pass scenario")
+    p.add_argument("--noise", type=float, default=0.0, help="load-sensor noise std (t)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reproduce)
 
     return parser
 

@@ -56,12 +56,14 @@ CONTROLLER_STYLE: dict[str, dict[str, str]] = {
     "pid": {"color": "C0", "label": "PID (baseline)"},
     "mrac": {"color": "C2", "label": "MRAC"},
     "dmpc": {"color": "C1", "label": "DMPC (unconstrained)"},
-    "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)"},
+    "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)", "ls": "--"},
 }
 
 
 def _style(name: str, i: int) -> dict[str, str]:
-    return CONTROLLER_STYLE.get(name, {"color": f"C{4 + i % 6}", "label": name})
+    st = {"ls": "-"}
+    st.update(CONTROLLER_STYLE.get(name, {"color": f"C{4 + i % 6}", "label": name}))
+    return st
 
 
 def _output_label(result) -> str:
@@ -93,7 +95,7 @@ def plot_responses(results, *, title: str, show_model: bool = False) -> Figure:
     ax.plot(ref.t, ref.r, color="k", ls="--", lw=1.2, label="set-point r")
     for i, res in enumerate(results):
         st = _style(res.controller, i)
-        ax.plot(res.t, res.y, color=st["color"], lw=1.4, label=st["label"])
+        ax.plot(res.t, res.y, color=st["color"], ls=st["ls"], lw=1.4, label=st["label"])
         if show_model and res.y_model is not None:
             ax.plot(res.t, res.y_model, color=st["color"], ls=":", label=f"{st['label']}: y_m")
     ax.set_xlabel("time (s)")
@@ -114,12 +116,14 @@ def plot_controls(results, *, title: str) -> Figure:
     results = list(results)
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     lo, hi = results[0].valve_range
-    ax.axhspan(lo, hi, color="0.92", zorder=0, label=f"valve range {lo:g}-{hi:g} V")
+    ax.axhspan(lo, hi, color="C2", alpha=0.08, zorder=0, label=f"valve range {lo:g}-{hi:g} V")
     for v in (lo, hi):
-        ax.axhline(v, color="0.4", lw=0.8, ls="--", zorder=1)
+        ax.axhline(v, color="C3", lw=1.0, ls=":", zorder=1)
     for i, res in enumerate(results):
         st = _style(res.controller, i)
-        ax.step(res.t, res.u, where="post", color=st["color"], lw=1.2, label=st["label"])
+        ax.step(
+            res.t, res.u, where="post", color=st["color"], ls=st["ls"], lw=1.2, label=st["label"]
+        )
     u_all = np.concatenate([np.asarray(r.u)[np.isfinite(r.u)] for r in results])
     ax.set_ylim(min(lo, float(u_all.min())) - 1.0, max(hi, float(u_all.max())) + 1.0)
     ax.set_xlabel("time (s)")
@@ -159,7 +163,7 @@ def plot_errors(results, *, title: str, against: str = "setpoint") -> Figure:
             e, lab = res.y - res.y_model, f"{st['label']}: y - y_m"
         else:
             e, lab = res.y - res.r, f"{st['label']}: y - r"
-        ax.plot(res.t, e, color=st["color"], lw=1.2, label=lab)
+        ax.plot(res.t, e, color=st["color"], ls=st["ls"], lw=1.2, label=lab)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"error ({unit})")

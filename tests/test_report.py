@@ -1,0 +1,158 @@
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from pavedesign.cli import main
+from pavedesign.errors import SettingsError
+from pavedesign.report import (
+    BEYOND_FIGURES,
+    CONTROLLERS,
+    FIGURES,
+    METRIC_COLUMNS,
+    SCENARIOS,
+    ReproduceSettings,
+    controller_factories,
+    reference_model_output,
+    static_power_function,
+)
+from pavedesign.scenarios import paper_scenarios
+from pavedesign.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    rc = main(["reproduce", "--out", str(out), "--monte-carlo", "4", "--no-progress"])
+    assert rc == 0
+    return out
+
+
+def test_every_figure_and_table_is_written(reproduced):
+    for name in FIGURES + BEYOND_FIGURES:
+        path = reproduced / name
+        assert path.exists(), name
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert path.stat().st_size > 20_000, name  # a real plot, not an empty canvas
+    for name in ("metrics.csv", "report.md", "metrics_beyond.csv", "monte_carlo.csv"):
+        assert (reproduced / name).exists(), name
+
+
+def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
+    with (reproduced / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == METRIC_COLUMNS
+    assert {(r["controller"], r["scenario"]) for r in rows} == {
+        (c, s) for c in CONTROLLERS for s in SCENARIOS
+    }
+    assert len(rows) == 12
+    for r in rows:
+        for col in METRIC_COLUMNS[2:]:
+            assert math.isfinite(float(r[col])), (r["controller"], r["scenario"], col)
+        # every controller keeps the commanded voltage in the valve range
+        assert 0.0 <= float(r["u_min_V"]) <= float(r["u_max_V"]) <= 24.0
+        assert float(r["energy_kJ"]) > 0
+    step = {r["controller"]: r for r in rows if r["scenario"] == "step"}
+    # a 4 t load needs 12.22 V in steady state: every controller reaches it
+    for r in step.values():
+        assert float(r["u_max_V"]) >= 12.2
+        assert abs(float(r["steady_state_error"])) < 0.01
+    assert float(step["dmpc_constrained"]["qp_failures"]) == 0
+
+
+def test_report_holds_the_claims_table_and_the_figures(reproduced):
+    text = (reproduced / "report.md").read_text()
+    assert "| paper's claim | measured here | holds? |" in text
+    for key in ("settles in about 12 s", "18 s", "24 V", "disturbance", "smoothly", "power"):
+        assert key in text, key
+    for name in FIGURES:
+        assert f"]({name})" in text, name
+    assert "Monte Carlo" in text and "Wheel passes" in text
+    # the open-loop claim is measured and found not to hold (42 s on the model)
+    line = next(ln for ln in text.splitlines() if ln.startswith("| Open loop"))
+    assert "42.4 s" in line and line.endswith("**no** |")
+
+
+def test_monte_carlo_csv(reproduced):
+    with (reproduced / "monte_carlo.csv").open() as fh:
+        rows = {r["controller"]: r for r in csv.DictReader(fh)}
+    assert set(rows) == set(CONTROLLERS)
+    for r in rows.values():
+        assert float(r["runs"]) == 4
+        assert 0 <= float(r["u_min_V"]) and float(r["u_max_V"]) <= 24
+
+
+def test_every_controller_keeps_u_in_the_valve_range_in_every_scenario(plant):
+    factories, notes = controller_factories(plant)
+    assert set(factories) == set(CONTROLLERS) == set(notes)
+    for name, make in factories.items():
+        for sc in paper_scenarios().values():
+            res = simulate(plant, make(), sc)
+            assert res.controller == name
+            assert res.u.min() >= 0.0 and res.u.max() <= 24.0, (name, sc.name)
+            assert np.all(np.isfinite(res.y))
+
+
+def test_reference_model_output_is_the_table_ii_model():
+    from pavedesign.mrac import reference_model
+
+    t = np.arange(0, 60.0001, 0.01)
+    r = np.where(t >= 1.0, 4.0, 0.5)
+    ym = reference_model_output(t, r)
+    # exact ZOH of the model with r held over each record step: the continuous step response
+    expected = 0.5 + 3.5 * reference_model().step_response(np.maximum(t - 1.0, 0.0))
+    np.testing.assert_allclose(ym, expected, atol=1e-9)
+
+
+def test_static_power_matches_the_equilibrium(plant):
+    power = static_power_function(plant)
+    v = plant.voltage_for_load(4.0)
+    x = plant.steady_state(v)
+    k_q, k_c1 = plant.params["k_q"], plant.params["k_c1"]
+    assert power(np.array([4.0]))[0] == pytest.approx(x[4] * (k_q * x[2] + k_c1 * x[4]))
+
+
+def test_bad_settings_raise():
+    with pytest.raises(SettingsError, match="monte_carlo_runs"):
+        ReproduceSettings(monte_carlo_runs=-1)
+    with pytest.raises(SettingsError, match="monte_carlo_spread"):
+        ReproduceSettings(monte_carlo_spread=1.5)
+
+
+def test_cli_reports_a_bad_output_directory(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc = main(["reproduce", "--out", str(blocker / "sub"), "--monte-carlo", "0", "--no-progress"])
+    assert rc == 2
+    assert "cannot create output directory" in capsys.readouterr().err
+
+
+def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):
+    import matplotlib.pyplot as plt
+
+    from pavedesign.pid import PID
+    from pavedesign.plots import plot_controls, plot_envelope, plot_errors, plot_responses
+    from pavedesign.scenarios import step_scenario
+
+    res = simulate(plant, PID(), step_scenario(duration_s=5.0))
+    for fig in (
+        plot_responses([res], title="r"),
+        plot_controls([res], title="u"),
+        plot_errors([res], title="e"),
+        plot_envelope(res.t, np.stack([res.y, res.y]), res.r, title="mc", label="PID"),
+    ):
+        ax = fig.axes[0]
+        assert "time (s)" == ax.get_xlabel()
+        assert "(" in ax.get_ylabel() and ax.get_ylabel().endswith(")")  # unit given
+        assert ax.get_legend() is not None and ax.get_title()
+        plt.close(fig)
+    fig = plot_controls([res], title="u")
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "valve range 0-24 V" in labels and "PID (baseline)" in labels
+    lo, hi = ax.get_ylim()
+    assert lo < 0 and hi > 24  # the whole band is visible
+    plt.close(fig)
+    with pytest.raises(ValueError, match="against"):
+        plot_errors([res], title="e", against="nothing")

@@ -180,3 +180,21 @@ class CPid(_OutputFeedback):
         ("y_prev", ctypes.c_double),
         ("u", ctypes.c_double),
     ]
+
+
+class CMrac(_OutputFeedback):
+    """``pave_mrac_init`` / ``pave_mrac_step`` of a compiled ``pave_mrac.c``."""
+
+    prefix = "pave_mrac"
+    fields = [
+        ("u0", ctypes.c_double),
+        ("y0", ctypes.c_double),
+        ("x_m", ctypes.c_double * 2),
+        ("theta", ctypes.c_double * 3),
+        ("g_prev", ctypes.c_double * 3),
+        ("r_prev", ctypes.c_double),
+        ("u", ctypes.c_double),
+        ("has_y0", ctypes.c_int),
+        ("has_g_prev", ctypes.c_int),
+        ("has_r_prev", ctypes.c_int),
+    ]

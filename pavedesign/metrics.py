@@ -291,7 +291,9 @@ def summarize(
     Returns
     -------
     dict
-        ``rise_time_s``, ``settling_time_s`` (worst over the events, from each event),
+        ``rise_time_s``, ``settling_time_s`` (worst over the events, from each event;
+        ``inf`` if the run did not settle after an event), ``settling_lower_bound_s``
+        (the same, with the length of the window for an event that did not settle),
         ``overshoot_pct`` (worst over set-point steps), ``max_deviation`` (largest
         ``|y - r|`` after a disturbance), ``steady_state_error``, ``iae``, ``ise``,
         ``iae_model``, ``ise_model`` (against the reference model, NaN without one),
@@ -326,9 +328,14 @@ def summarize(
             settle.append(_band_settling(ti, yi, ev.r_after, band * abs(ev.r_after)))
             dev.append(float(np.max(np.abs(yi - ev.r_after))))
     settled = all(math.isfinite(s) for s in settle)
+    # a run that did not settle after an event took at least the rest of that window
+    bound = [
+        (ev.t1 - ev.t0) if not math.isfinite(s) else s for ev, s in zip(events, settle, strict=True)
+    ]
     row: dict[str, float] = {
         "rise_time_s": max(rise) if rise else math.nan,
         "settling_time_s": max(settle) if settle else math.nan,
+        "settling_lower_bound_s": max(bound) if bound else math.nan,
         "overshoot_pct": max(over) if over else 0.0,
         "max_deviation": max(dev) if dev else 0.0,
         "steady_state_error": steady_state_error(t, r - y, window_s=ss_window_s),

@@ -385,10 +385,23 @@ def _monte_carlo(
     sc = step_scenario()
     batch = None
     ctrl = factory()
-    if name == "dmpc":
+    full = 0  # runs that needed the full closed-loop simulation
+    if name in ("dmpc", "dmpc_constrained"):
+        # The paper's unclamped gain law for all plants at once.  Where its u stays in
+        # the valve range it is exact for both controllers (the valve does not clip and
+        # the constrained DMPC's QP is inactive: it equals the gain law); elsewhere the
+        # controller itself is simulated.
         K = np.hstack([np.asarray(ctrl.design.Kx)[0], np.asarray(ctrl.design.Ky)[0]])
-        batch = simulate_batch_scenario(plants, K, sc, ctrl.dt, clamp=True)
-        t, Ys, Us = batch.t, list(batch.y), list(batch.u)
+        b = simulate_batch_scenario(plants, K, sc, ctrl.dt, clamp=False)
+        t, Ys, Us = b.t, list(b.y), list(b.u)
+        lo, hi = nominal.valve_range
+        outside = np.nonzero(np.any((b.u < lo) | (b.u > hi), axis=1) | b.diverged)[0]
+        for i in outside:
+            res = simulate(plants[i], factory(), sc)
+            Ys[i], Us[i] = res.y, res.u
+            full += 1
+        if name == "dmpc":
+            batch = b
     elif name == "pid":
         # the linear PID loop, exact while u stays in the valve range (checked below)
         Ad, Bd, Cd, _ = discrete_models(plants, ctrl.dt)
@@ -400,6 +413,7 @@ def _monte_carlo(
         for i in np.nonzero(b.n_clamped)[0]:  # saturated: run the real PID instead
             res = simulate(plants[i], factory(), sc)
             Ys[i], Us[i] = res.y, res.u
+            full += 1
     else:
         Ys, Us = [], []
         for p in plants:
@@ -407,6 +421,7 @@ def _monte_carlo(
             t = res.t
             Ys.append(res.y)
             Us.append(res.u)
+            full += 1
     ts, over, sse, umax, umin, finite = [], [], [], [], [], 0
     i = t >= 1.0
     for y, u in zip(Ys, Us, strict=True):
@@ -422,6 +437,7 @@ def _monte_carlo(
     settled = np.isfinite(ts_arr)
     row = {
         "runs": float(len(Ys)),
+        "full_simulations": float(full),
         "finite_runs": float(finite),
         "settled_runs": float(np.count_nonzero(settled)),
         "settling_median_s": float(np.median(ts_arr[settled])) if settled.any() else math.nan,
@@ -490,9 +506,11 @@ def evaluate_claims(study: Study) -> list[Claim]:
             "Same response for positive and negative errors (block, Fig. 6)",
             "; ".join(sym),
             sym_ok,
-            "Within 15 % for every controller is required.  The plant is linear, so a "
-            "linear loop responds symmetrically unless the valve limits (0 V on the way "
-            "down) or the adaptation make it nonlinear.",
+            "Rise and fall settling times within 15 % of each other for every controller "
+            "is required.  The plant is linear, so a linear loop (PID, DMPC) responds "
+            "symmetrically while the valve limits stay inactive.  The MRAC is not linear: "
+            "the parameters adapted during the rise multiply r - y_0 and y - y_0 on the "
+            "way down, so its fall differs from its rise (Fig. 6, 8).",
         )
     )
     u_rows = [(c, s) for c in model_based for s in SCENARIOS if (c, s) in M]
@@ -533,8 +551,10 @@ def evaluate_claims(study: Study) -> list[Claim]:
             "integral action); the model-based designs account for it.",
         )
     )
-    tv = {c: M[(c, "step")]["u_total_variation_V"] + M[(c, "block")]["u_total_variation_V"]
-          for c in have}  # fmt: skip
+    tv = {
+        c: M[(c, "step")]["u_total_variation_V"] + M[(c, "block")]["u_total_variation_V"]
+        for c in have
+    }
     em = {c: M[(c, "step")]["iae_model"] for c in have}
     smooth = min(tv, key=tv.get)
     claims.append(
@@ -664,9 +684,10 @@ def _finite(value: float, fallback: float) -> float:
 def metrics_table(study: Study) -> list[dict[str, float | str]]:
     """Rows of ``metrics.csv``: finite numbers only.
 
-    A run that did not settle gets the time left after its last event as
-    ``settling_time_s`` and ``settled = 0``; a metric without a reference model or
-    step (``iae_model``, ``rise_time_s``) is 0 with the meaning stated in the docs.
+    A run that did not settle gets the time from the unsettled event to the end of
+    the run as ``settling_time_s`` (a lower bound) and ``settled = 0``.  A metric that
+    does not apply (``rise_time_s`` of the disturbance scenario, which has no set-point
+    step) is 0.
     """
     rows: list[dict[str, float | str]] = []
     for s in SCENARIOS:
@@ -674,8 +695,7 @@ def metrics_table(study: Study) -> list[dict[str, float | str]]:
             if (c, s) not in study.metrics:
                 continue
             m = dict(study.metrics[(c, s)])
-            res = study.results[(c, s)]
-            m["settling_time_s"] = _finite(m["settling_time_s"], float(res.t[-1]))
+            m["settling_time_s"] = _finite(m["settling_time_s"], m["settling_lower_bound_s"])
             m["rise_time_s"] = _finite(m["rise_time_s"], 0.0)
             row: dict[str, float | str] = {"controller": c, "scenario": s}
             for col in METRIC_COLUMNS[2:]:
@@ -723,7 +743,7 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                 f.format(float(r[k]))
                 + ("" if k != "settling_time_s" or r["settled"] else " (not settled)")
                 for k, _, f in show
-            ]  # fmt: skip
+            ]
             for r in rows
         ],
     )
@@ -761,7 +781,7 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                     "u min (V)",
                     "TV(u) (V)",
                     "energy (kJ)",
-                ],  # fmt: skip
+                ],
                 [
                     [
                         c,
@@ -771,7 +791,7 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                         f"{m['u_min_V']:.2f}",
                         f"{m['u_total_variation_V']:.2f}",
                         f"{m['energy_kJ']:.0f}",
-                    ]  # fmt: skip
+                    ]
                     for (c, _), m in study.beyond_metrics.items()
                 ],
             )
@@ -783,12 +803,17 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             f"every Table I value multiplied by an independent factor from "
             f"U(1 - {s.monte_carlo_spread:g}, 1 + {s.monte_carlo_spread:g}) (seed "
             f"{s.monte_carlo_seed}); each controller designed on the nominal plant; step "
-            "0.5 t -> 4 t.  The DMPC runs through the vectorised batch path.\n"
+            "0.5 t -> 4 t.  Vectorised paths (pavedesign.batch): the DMPC gain law and the "
+            "linear PID loop run for all plants at once; they are exact while u stays "
+            "inside 0-24 V (then the valve does not clip, the PID's anti-windup and the "
+            "constrained DMPC's QP are inactive); runs that leave the range, and every "
+            "MRAC run, are simulated with the controller itself ('full sims').\n"
         )
         beyond.append(
             _md_table(
                 [
                     "controller",
+                    "full sims",
                     "finite runs",
                     "settled runs",
                     "t_s median (s)",
@@ -796,10 +821,11 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                     "max OS (%)",
                     "max |e_ss| (t)",
                     "u range (V)",
-                ],  # fmt: skip
+                ],
                 [
                     [
                         c,
+                        f"{m['full_simulations']:.0f}",
                         f"{m['finite_runs']:.0f}/{m['runs']:.0f}",
                         f"{m['settled_runs']:.0f}",
                         f"{m['settling_median_s']:.1f}",
@@ -807,7 +833,7 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                         f"{m['overshoot_max_pct']:.1f}",
                         f"{m['steady_state_error_max_t']:.4f}",
                         f"{m['u_min_V']:.2f} to {m['u_max_V']:.2f}",
-                    ]  # fmt: skip
+                    ]
                     for c, m in study.monte_carlo.items()
                 ],
             )

@@ -166,3 +166,8 @@ def test_unsettled_run_is_flagged():
     res = first_order_run(T=5.0)
     row = summarize(res, k_q=0.07, k_c1=8e-9)
     assert row["settling_time_s"] == math.inf and row["settled"] == 0.0
+
+
+def test_unsettled_run_has_a_lower_bound():
+    row = summarize(first_order_run(T=5.0), k_q=0.07, k_c1=8e-9)
+    assert row["settling_lower_bound_s"] == pytest.approx(4.0)  # step at 1 s, run ends at 5 s

@@ -569,6 +569,24 @@ def evaluate_claims(study: Study) -> list[Claim]:
             "against the Table II reference model, both required.",
         )
     )
+    R = study.results
+    if ("mrac", "step") in R and R[("mrac", "step")].y_model is not None:
+        mr = R[("mrac", "step")]
+        e_m = float(np.max(np.abs(mr.y - mr.y_model)))
+        peaks = {c: float(np.max(np.abs(R[(c, "step")].error))) for c in have if c != "mrac"}
+        claims.append(
+            Claim(
+                "MPC and PID see the set-point step as an error peak (Fig. 11); the MRAC's "
+                "error against its model suppresses the jump (Fig. 10, 12)",
+                f"step: peak |y - y_m| of the MRAC {e_m:.3f} t; peak |y - r| "
+                + ", ".join(f"{c} {v:.3f} t" for c, v in peaks.items()),
+                all(e_m < v for v in peaks.values()),
+                "Holds by construction: the MRAC's error (Eq. 10) is measured against a "
+                "reference model that starts from the old load, not against the step.  "
+                "It says nothing about how fast the load follows the set-point (see the "
+                "IAE against r in the metrics).",
+            )
+        )
     en = {c: sum(M[(c, s)]["energy_excess_kJ"] for s in SCENARIOS) for c in have}
     tot = {c: sum(M[(c, s)]["energy_kJ"] for s in SCENARIOS) for c in have}
     claims.append(
@@ -713,8 +731,11 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...])
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")  # a pipe inside a cell would split it
+
+    lines = ["| " + " | ".join(map(cell, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(cell, r)) + " |" for r in rows]
     return "\n".join(lines)
 
 

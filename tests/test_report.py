@@ -156,3 +156,19 @@ def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):
     plt.close(fig)
     with pytest.raises(ValueError, match="against"):
         plot_errors([res], title="e", against="nothing")
+
+
+def test_markdown_tables_have_a_constant_number_of_columns(reproduced):
+    text = (reproduced / "report.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("|")]
+    blocks, current = [], []
+    for ln in text.splitlines():
+        if ln.startswith("|"):
+            current.append(ln)
+        elif current:
+            blocks.append(current)
+            current = []
+    assert rows and blocks
+    for block in blocks:
+        widths = {len(ln.replace("\\|", "").split("|")) for ln in block}
+        assert len(widths) == 1, block[0]

@@ -1,0 +1,319 @@
+"""pavedesign against its peers, side by side in one run (issue 9).
+
+Usage::
+
+    python benchmarks/run.py [--quick] [--output benchmarks/results.md]
+                             [--plot benchmarks/scale.png]
+
+Writes a markdown table (task, pavedesign, peer, ratio, answer check, problem size,
+versions, goal) to ``--output`` and prints it.  Tasks:
+
+1. gain design: Laguerre DMPC (N = 5, Np = 120) vs classical DMPC (Nc = Np = 120);
+2. constrained step: ConstrainedDMPC vs the same QP solved cold by qpsolvers (DAQP,
+   OSQP), a cvxpy formulation of the classical constrained DMPC, do-mpc's MPC and
+   python-control's optimal module, each on the same problem (see
+   ``benchmarks/peers/constrained.py``), first inputs compared;
+3. closed-loop simulation of 600 steps: the vectorised simulator vs scipy.signal.dlsim
+   and control.forced_response in a Python loop (runs per second);
+4. the generated C step vs the Python step (when the codegen package provides it);
+5. scale: the figures of 1 and 2 against Np (60, 120, 240, 480) and N (3, 5, 10, 20),
+   a table and a log-log plot.
+
+``--quick`` uses reduced sizes (under a minute).  Peers are the optional ``bench``
+extra (``pip install 'pavedesign[bench]'``); a missing peer gives a row that says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import platform
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import numpy as np  # noqa: E402
+import suite  # noqa: E402
+from suite import Config, Row, ScalePoint, fmt_time  # noqa: E402
+
+import pavedesign  # noqa: E402
+
+__all__ = ["main", "render", "run"]
+
+COLUMNS = (
+    "task",
+    "case",
+    "pavedesign",
+    "peer",
+    "ratio",
+    "ratio, active steps",
+    "answer check",
+    "problem size",
+    "versions",
+    "goal",
+)
+
+
+def _ratio(r: float | None, missing: bool, agree: bool | None) -> str:
+    if missing:
+        return "n/a (peer missing)"
+    if r is None:
+        return "void (answers differ)" if agree is False else "n/a"
+    return f"{r:,.3g}x"
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def table(rows: Sequence[Row]) -> str:
+    """The results as a markdown table."""
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in rows:
+        ra = "" if r.ratio_active is None else f"{r.ratio_active:,.3g}x"
+        cells = (r.task, r.case, r.pavedesign, r.peer, _ratio(r.ratio, r.missing, r.agree),
+                 ra, r.check, r.size, r.versions, r.goal)  # fmt: skip
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def scale_tables(points: Sequence[ScalePoint]) -> str:
+    """Task 5 as two markdown tables (design time; constrained step time)."""
+    if not points:
+        return "(not run)"
+    Ns = list(points[0].design_laguerre)
+    head = ["Np"] + [f"design_dmpc N = {N}" for N in Ns] + ["classical Nc = Np"]
+    lines = ["Design time (median):", "", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]  # fmt: skip
+    for p in points:
+        cells = [str(p.Np)] + [fmt_time(p.design_laguerre[N]) for N in Ns]
+        cells.append(fmt_time(p.design_classical))
+        lines.append("| " + " | ".join(cells) + " |")
+    head = (
+        ["Np"]
+        + [f"Laguerre N = {N} all / active" for N in Ns]
+        + ["pulse N = Np all / active", "DAQP cold (pulse)", "do-mpc (pulse)",
+           "worst abs(du) / tol"]
+    )  # fmt: skip
+    lines += ["", "Constrained step, median per step over samples 10-24 (all steps / steps "
+              "with an active limit):", "", "| " + " | ".join(head) + " |",
+              "|" + "---|" * len(head)]  # fmt: skip
+
+    def opt(v: float | None) -> str:
+        return "missing" if v is None else fmt_time(v)
+
+    for p in points:
+        cells = [str(p.Np)]
+        cells += [f"{fmt_time(p.step_laguerre[N])} / {fmt_time(p.step_laguerre_active[N])}"
+                  for N in Ns]  # fmt: skip
+        cells += [f"{fmt_time(p.step_pulse)} / {fmt_time(p.step_pulse_active)}",
+                  opt(p.daqp_pulse), opt(p.dompc_pulse), f"{p.max_err:.2g}"]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_scale(points: Sequence[ScalePoint], path: Path) -> Path | None:
+    """Log-log figure of task 5 (design time and step time against Np)."""
+    if not points:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    Np = np.array([p.Np for p in points])
+    Ns = list(points[0].design_laguerre)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for N in Ns:
+        ax1.loglog(Np, [p.design_laguerre[N] for p in points], "o-", label=f"Laguerre N = {N}")
+    ax1.loglog(Np, [p.design_classical for p in points], "s--k", label="classical Nc = Np")
+    ax1.set(xlabel="prediction horizon Np", ylabel="design time (s, median)",
+            title="Gain design")  # fmt: skip
+    for N in Ns:
+        ax2.loglog(Np, [p.step_laguerre_active[N] for p in points], "o-",
+                   label=f"pavedesign Laguerre N = {N} (active steps)")  # fmt: skip
+    ax2.loglog(Np, [p.step_pulse_active for p in points], "s-k",
+               label="pavedesign pulse N = Np (active steps)")  # fmt: skip
+    for attr, style, label in (("daqp_pulse", "^--", "qpsolvers DAQP cold (pulse)"),
+                               ("dompc_pulse", "v--", "do-mpc IPOPT (pulse)")):  # fmt: skip
+        vals = [getattr(p, attr) for p in points]
+        if all(v is not None for v in vals):
+            ax2.loglog(Np, vals, style, label=label)
+    ax2.set(xlabel="prediction horizon Np", ylabel="time per step (s, median)",
+            title="Constrained step (dt = 0.01 s, 0-24 V)")  # fmt: skip
+    for ax in (ax1, ax2):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_xticks(Np, [str(v) for v in Np])
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def goals(rows: Sequence[Row]) -> list[str]:
+    """The issue's goals, each with met / MISSED and the ratios behind it."""
+
+    def find(pred) -> list[Row]:
+        return [r for r in rows if pred(r)]
+
+    out = []
+    for peer, need in (("do-mpc", 100.0), ("python-control", 100.0)):
+        rs = find(lambda r, peer=peer: r.task.startswith("2") and r.peer.startswith(peer))
+        for r in rs:
+            if r.missing or r.ratio is None:
+                out.append(f"constrained step >= {need:g}x faster than {peer}: not measured "
+                           f"({r.peer})")  # fmt: skip
+                continue
+            met = r.ratio >= need
+            act = (
+                ""
+                if r.ratio_active is None
+                else (f", {r.ratio_active:,.3g}x on the constraint-active samples")
+            )
+            alt = r.data.get("ratio_alt")
+            if alt is not None:
+                act += f"; {alt:,.3g}x against pavedesign with backend='qpsolvers:daqp'"
+            out.append(f"constrained step >= {need:g}x faster than {peer}: "
+                       f"{'met' if met else 'MISSED'} ({r.ratio:,.3g}x over the timed samples"
+                       f"{act}; case {r.case[0]})")  # fmt: skip
+    for r in find(lambda r: r.task.startswith("2") and r.peer.startswith("qpsolvers")):
+        if r.missing or r.ratio is None:
+            out.append(f"constrained step faster than cold qpsolvers: not measured ({r.peer})")
+            continue
+        met = r.ratio > 1.0
+        act = r.ratio_active
+        act_txt = ("" if act is None else f"; on the constraint-active samples "
+                   f"{act:,.3g}x ({'faster' if act > 1 else 'SLOWER'})")  # fmt: skip
+        out.append(f"constrained step faster than {r.peer.split(':')[0]}: "
+                   f"{'met' if met else 'MISSED'} ({r.ratio:,.3g}x over the step's samples"
+                   f"{act_txt}; case {r.case[0]})")  # fmt: skip
+    for r in find(lambda r: r.task.startswith("3") and "dlsim" in r.peer):
+        if r.missing or r.ratio is None:
+            out.append(f"simulation >= 10x faster than a dlsim loop: not measured ({r.peer})")
+        else:
+            out.append(f"simulation >= 10x faster than a dlsim loop: "
+                       f"{'met' if r.ratio >= 10 else 'MISSED'} ({r.ratio:,.3g}x)")  # fmt: skip
+    return out
+
+
+EQUIVALENCE = """\
+How the problems were made the same (a ratio is shown only when the answers agree):
+
+- Task 1: the two designs are different parameterisations on purpose (5 Laguerre
+  coefficients vs 120 pulses); that both are the same DMPC is checked by the Laguerre
+  design with a = 0, N = Nc = 120, whose gain equals the classical one.
+- Task 2, every peer: the plant's exact ZOH model at dt = 0.01 s (the CasADi plant of
+  Eq. 6 is affine, so the ZOH model is exact), the cost
+  J = sum_{m=1..Np} (y(k+m) - r)^2 + r_w sum (increments)^2 with r_w = 1e-3, the valve
+  limits 0 <= u(k+i) <= 24 V, the reference held over the horizon, the state
+  x(k) = [x_m(k) - x_m(k-1); y(k) - r(k)] and u(k-1) of pavedesign's closed loop at
+  each sample.  The peers re-solve at the states of pavedesign's run and their first
+  input u(k) is compared with pavedesign's.
+- Case A (the paper's Laguerre parameterisation): only the identical QP can be
+  compared - qpsolvers solves the controller's own QP (its P, A; q, l, u rebuilt
+  from the state each sample), cold.
+- Case B: with a = 0 and N = Np the Laguerre functions are the unit pulses, so
+  pavedesign's QP is Wang's classical constrained DMPC with Nc = Np, window Np.  cvxpy
+  states it as ||F x + Phi dU||^2 + r_w ||dU||^2 with u(k-1) + cumsum(dU) in the
+  limits (F, Phi from pavedesign.dmpc.classical_dmpc; parameters for x and u(k-1)).
+  do-mpc and python-control get the 7-state discrete model [dx_m (scaled); e; u_last]
+  with input u: do-mpc lterm = mterm = e^2 (its k = 0 term is a constant), rterm r_w
+  on u_k - u_{k-1} with u_{-1} = u(k-1), bounds on u over n_horizon = Np stages, IPOPT
+  tol 1e-10; python-control Np + 1 time points, stage and terminal cost
+  e^2 + r_w (u - u_last)^2 (the terminal input term pins the extra last input and
+  changes nothing), input range constraints, SLSQP ftol 1e-12, warm started with the
+  shifted previous solution.  No residual difference in the formulation; what remains
+  is each solver's tolerance, the tol column.
+- Task 3: the batch simulator runs the clamped incremental law; no run touched the
+  clamp (counted), so each run is the linear closed loop that dlsim / forced_response
+  simulate from xi = [x; x(k-1); u(k-1)] with inputs [r; 1].
+- Timings: wall clock, garbage collector off while timing, median and p99 over the
+  timed samples; the machine is shared (2 cores), so p99 carries other processes' noise.
+"""
+
+
+def render(rows: Sequence[Row], points: Sequence[ScalePoint], *, quick: bool, duration: float,
+           plot: Path | None, notes: Sequence[str] = ()) -> str:  # fmt: skip
+    """The whole ``results.md``."""
+    mode = "--quick (reduced sizes)" if quick else "full"
+    when = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    head = [
+        "# pavedesign against peers (issue 9)",
+        "",
+        f"Generated by `python benchmarks/run.py{' --quick' if quick else ''}` ({mode}) on "
+        f"{when}; {platform.platform()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, pavedesign {pavedesign.__version__}.",
+        f"**Duration of this run: {duration:.1f} s.**",
+        "",
+        "Ratio = peer time / pavedesign time (> 1: pavedesign faster); in task 3 the ratio "
+        "of runs per second.  'active steps': only the samples where a limit was binding "
+        "(pavedesign's solver was called).",
+        "",
+        table(rows),
+        "",
+        "## Goals",
+        "",
+        *[f"- {g}" for g in goals(rows)],
+        "",
+        "## Scale (task 5)",
+        "",
+        scale_tables(points),
+        "",
+    ]
+    if plot is not None:
+        head += [f"![scale]({plot.name})", ""]
+    head += ["## Method", "", EQUIVALENCE]
+    if notes:
+        head += ["## Notes", "", *[f"- {n}" for n in notes], ""]
+    return "\n".join(head)
+
+
+def run(quick: bool = False, *, scale: bool = True, log=print) -> tuple[list[Row], list, list]:
+    """Run the tasks; returns (rows, scale points, notes)."""
+    cfg = Config(quick=quick)
+    plant = pavedesign.load_model()
+    rows: list[Row] = []
+    notes: list[str] = []
+    tasks = [suite.task1_design, suite.task2_constrained, suite.task3_simulation]
+    task4 = getattr(suite, "task4_codegen", None)
+    if task4 is not None:
+        tasks.append(task4)
+    else:
+        notes.append("task 4 (generated C step) is not available in this checkout")
+    for task in tasks:
+        t0 = time.perf_counter()
+        rows += task(plant, cfg)
+        log(f"{task.__name__}: {time.perf_counter() - t0:.1f} s")
+    points = suite.task5_scale(plant, cfg, log) if scale else []
+    return rows, points, notes
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes, under a minute")
+    ap.add_argument("--output", type=Path, default=HERE / "results.md")
+    ap.add_argument("--plot", type=Path, default=HERE / "scale.png")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # peers' import-time notices; not results
+        rows, points, notes = run(args.quick, log=lambda s: print(s, file=sys.stderr))
+        plot = plot_scale(points, args.plot)
+    duration = time.perf_counter() - t0
+    text = render(rows, points, quick=args.quick, duration=duration, plot=plot, notes=notes)
+    args.output.write_text(text, encoding="utf-8")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

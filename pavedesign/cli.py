@@ -28,6 +28,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0 if all(res.holds for res in results if res.name.endswith(CLOSING)) else 1
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .tuning.command import tune_command
+
+    return tune_command(args)
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .report import ReproduceSettings, reproduce
 
@@ -63,6 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", help="sympy audit of the MRAC Lyapunov derivation (Eq. 7-21)")
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=_cmd_verify)
+
+    from .tuning.command import add_tune_arguments
+
+    p = sub.add_parser("tune", help="Optuna study: multi-objective, constraint-aware tuning")
+    add_tune_arguments(p)
+    p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser(
         "reproduce",

@@ -1,0 +1,175 @@
+"""``pavedesign tune dmpc|dmpc_constrained|mrac|pid --trials N [--storage URL] [--study NAME]
+[--jobs K]``: the arguments and the command (thin: it calls :func:`run_study` and
+:func:`~pavedesign.tuning.outputs.write_outputs`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import SettingsError
+from .config import (
+    CONTROLLERS,
+    DEFAULT_OBJECTIVES,
+    DEFAULT_STORAGE,
+    OBJECTIVES,
+    SAMPLERS,
+    SCENARIOS,
+    StudyConfig,
+)
+
+__all__ = ["add_tune_arguments", "tune_command"]
+
+
+def add_tune_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``pavedesign tune`` to a (sub)parser."""
+    p.add_argument("controller", choices=list(CONTROLLERS), help="controller to tune")
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        help="trials to add to the study (a grid sweep defaults to the grid size)",
+    )
+    p.add_argument(
+        "--storage",
+        default=DEFAULT_STORAGE,
+        help=f"SQLAlchemy URL of the study storage (default {DEFAULT_STORAGE}; "
+        "e.g. postgresql://user:pw@host/db to share it between machines)",
+    )
+    p.add_argument("--study", default=None, help="study name (default: the controller)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish the trials an interrupted run still owed, with its stored "
+        "settings (trials left running by a killed worker are run again)",
+    )
+    p.add_argument(
+        "--objectives",
+        default=",".join(DEFAULT_OBJECTIVES),
+        help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)} "
+        f"(default {','.join(DEFAULT_OBJECTIVES)})",
+    )
+    p.add_argument(
+        "--sampler",
+        choices=list(SAMPLERS),
+        default="tpe",
+        help="tpe (default) and nsga2 handle the constraints; grid sweeps the space",
+    )
+    p.add_argument(
+        "--grid-points", type=int, default=3, help="values per range of a grid sweep (default 3)"
+    )
+    p.add_argument(
+        "--space",
+        action="append",
+        default=[],
+        metavar="NAME=SPEC",
+        help="change the search space: NAME=low:high[:log], NAME=low:high:step "
+        "(integers), NAME=v1,v2,... or NAME=value (fixed); repeatable",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=list(SCENARIOS),
+        default="step",
+        help="evaluation scenario (default: the paper's 0.5 t -> 4 t step)",
+    )
+    p.add_argument("--duration", type=float, default=None, help="run length in s")
+    p.add_argument(
+        "--plants",
+        type=int,
+        default=1,
+        help="evaluate on the nominal plant and PLANTS - 1 perturbed ones",
+    )
+    p.add_argument(
+        "--spread",
+        type=float,
+        default=0.1,
+        help="relative perturbation of Table I for the extra plants (default 0.1)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="directory of trials.csv and the figures (default tuning_<study>)",
+    )
+    p.add_argument(
+        "--map-points",
+        type=int,
+        default=7,
+        help="mrac: grid points per axis of the stable-region map (0: none)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _overrides(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        if not sep or not name.strip() or not spec.strip():
+            raise SettingsError(f"--space {item!r}: write NAME=SPEC, e.g. --space r_w=0.01:10:log")
+        out[name.strip()] = spec.strip()
+    return out
+
+
+def config_from_args(args: argparse.Namespace) -> StudyConfig:
+    """The :class:`StudyConfig` of the command line (the stored one with ``--resume``)."""
+    from .study import load_config, make_storage
+
+    if args.resume:
+        config = load_config(make_storage(args.storage), args.study or args.controller)
+        if config.controller != args.controller:
+            raise SettingsError(
+                f"study {args.study or args.controller!r} tunes {config.controller!r}, not "
+                f"{args.controller!r}"
+            )
+        return config
+    space = CONTROLLERS[args.controller]().with_overrides(_overrides(args.space))
+    return StudyConfig(
+        args.controller,
+        space,
+        objectives=tuple(o.strip() for o in args.objectives.split(",") if o.strip()),
+        scenario=args.scenario,
+        duration_s=args.duration,
+        n_plants=args.plants,
+        rel_spread=args.spread,
+        sampler=args.sampler,
+        grid_points=args.grid_points,
+        seed=args.seed,
+    )
+
+
+def tune_command(args: argparse.Namespace) -> int:
+    """Run ``pavedesign tune``; print the summary and the files written."""
+    from .outputs import write_outputs
+    from .results import format_summary
+    from .study import run_study
+
+    config = config_from_args(args)
+    n_trials = args.trials
+    if n_trials is None and not args.resume:
+        if config.sampler != "grid":
+            raise SettingsError("give --trials N (or --resume to finish an interrupted run)")
+        n_trials = config.space.grid_size(config.grid_points)
+    result = run_study(
+        config,
+        n_trials,
+        storage=args.storage,
+        study_name=args.study,
+        jobs=args.jobs,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    if result.recovered:
+        print(f"re-enqueued interrupted trials {list(result.recovered)}")
+    print(
+        f"ran {result.n_run} trials in {result.elapsed_s:.1f} s ({result.n_done} of "
+        f"{result.target} done{'' if result.complete else '; the grid is exhausted'})"
+    )
+    print(format_summary(result.study))
+    out = Path(args.out or f"tuning_{result.study.study_name}")
+    files, skipped = write_outputs(result.study, out, map_points=args.map_points)
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    for key, why in skipped.items():
+        print(f"no {key} figure: {why}", file=sys.stderr)
+    return 0

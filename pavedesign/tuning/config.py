@@ -1,0 +1,279 @@
+"""Settings of a tuning study: :class:`StudyConfig` (a frozen dataclass, one docstring per field).
+
+A study is identified by its name in an Optuna storage; the configuration that
+defines what its objective values *mean* (controller, objectives, scenario, plant
+set, classification tolerances) is stored with it (:meth:`StudyConfig.to_dict`), so
+that a later run on the same study cannot silently mix incomparable trials, and
+``pavedesign tune ... --resume`` continues with exactly the stored settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import SettingsError
+from ..scenarios import (
+    Scenario,
+    block_scenario,
+    disturbance_scenario,
+    step_scenario,
+    wheel_pass_scenario,
+)
+from .spaces import ConstrainedDMPCSpace, DMPCSpace, MRACSpace, PIDSpace, SearchSpace
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_OBJECTIVES",
+    "DEFAULT_STORAGE",
+    "OBJECTIVES",
+    "SAMPLERS",
+    "SCENARIOS",
+    "StudyConfig",
+    "default_space",
+]
+
+#: Default storage of the studies: an SQLite file in the working directory.
+DEFAULT_STORAGE = "sqlite:///tuning.db"
+
+#: Controllers a study can tune, with their search-space classes.
+CONTROLLERS: Mapping[str, type[SearchSpace]] = {
+    "dmpc": DMPCSpace,
+    "dmpc_constrained": ConstrainedDMPCSpace,
+    "mrac": MRACSpace,
+    "pid": PIDSpace,
+}
+
+#: Objectives (all minimised), with their unit for tables and plot labels.
+OBJECTIVES: Mapping[str, str] = {
+    "iae": "IAE of y - r (t s)",
+    "ise": "ISE of y - r (t^2 s)",
+    "tv": "total variation of u (V)",
+    "energy": "relief-valve energy, Eq. 5 (kJ)",
+}
+
+#: Default objectives: tracking (IAE) against smoothness of the valve command.
+DEFAULT_OBJECTIVES: tuple[str, ...] = ("iae", "tv")
+
+#: Samplers: ``tpe`` (multi-objective TPE, constraint-aware), ``nsga2`` (NSGA-II,
+#: constraint-aware), ``random``, ``grid`` (Optuna's GridSampler over
+#: :meth:`~pavedesign.tuning.spaces.SearchSpace.grid`).
+SAMPLERS: tuple[str, ...] = ("tpe", "nsga2", "random", "grid")
+
+#: The scenario factories of :mod:`pavedesign.scenarios` by name.
+SCENARIOS: Mapping[str, Callable[..., Scenario]] = {
+    "step": step_scenario,
+    "block": block_scenario,
+    "disturbance": disturbance_scenario,
+    "wheel_pass": wheel_pass_scenario,
+}
+
+#: Fields of :class:`StudyConfig` that define what the objective values mean; a stored
+#: study accepts a new run only when they are unchanged.
+EVALUATION_FIELDS: tuple[str, ...] = (
+    "controller",
+    "objectives",
+    "scenario",
+    "duration_s",
+    "n_plants",
+    "rel_spread",
+    "plant_seed",
+    "tol",
+    "window_s",
+    "model",
+    "output",
+    "max_qp_failure_rate",
+    "ms_max",
+)
+
+
+def default_space(controller: str) -> SearchSpace:
+    """The default search space of ``controller`` (see :data:`CONTROLLERS`)."""
+    if controller not in CONTROLLERS:
+        raise SettingsError(f"controller = {controller!r}; choose one of {list(CONTROLLERS)}")
+    return CONTROLLERS[controller]()
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What a tuning study searches, how a trial is evaluated, and how it is sampled.
+
+    Change it with :func:`dataclasses.replace`; every field is checked on construction.
+    """
+
+    controller: str
+    """``"dmpc"`` (unconstrained Laguerre DMPC, vectorised evaluation),
+    ``"dmpc_constrained"`` (OSQP every sample), ``"mrac"`` or ``"pid"``."""
+    space: SearchSpace | None = None
+    """Search space (default: :func:`default_space` of the controller)."""
+    objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
+    """Objectives to minimise, from :data:`OBJECTIVES` (one or more: multi-objective)."""
+    scenario: str = "step"
+    """Evaluation scenario, a name of :data:`SCENARIOS` (default: the paper's
+    0.5 t -> 4 t step; with dt = 0.1 s a 60 s run has 600 steps)."""
+    duration_s: float | None = None
+    """Length of the evaluation run (s); ``None`` keeps the scenario's default."""
+    n_plants: int = 1
+    """Plants each trial is evaluated on: the nominal one plus ``n_plants - 1`` with
+    Table I perturbed (:func:`pavedesign.scenarios.perturbed_plants`).  Objectives are
+    averaged over them, constraints take the worst plant."""
+    rel_spread: float = 0.1
+    """Relative half-width of the parameter perturbation of the extra plants."""
+    plant_seed: int = 0
+    """Seed of the perturbed plants (the same plants for every trial)."""
+    tol: float = 0.02
+    """Tracking tolerance of the stability classification, as a fraction of the
+    reference step (the criterion of :func:`pavedesign.mrac.stability.stability_map`)."""
+    window_s: float = 10.0
+    """Final window of the run over which tracking is judged (s)."""
+    model: str = "apt_load_system"
+    """Model name or TOML path (:func:`pavedesign.plant.load_model`)."""
+    output: str = "load_t"
+    """Controlled output."""
+    max_qp_failure_rate: float = 0.0
+    """Constrained DMPC: admissible share of samples whose QP failed (0: none)."""
+    ms_max: float | None = 1.4
+    """PID: robustness constraint on the maximum sensitivity (``None``: none)."""
+    sampler: str = "tpe"
+    """One of :data:`SAMPLERS`."""
+    grid_points: int = 3
+    """Values per range of a grid sweep (``sampler = "grid"``); choices give all theirs."""
+    population_size: int = 20
+    """NSGA-II population size."""
+    seed: int | None = 0
+    """Seed of the sampler (each worker and each run derives its own from it);
+    ``None``: not reproducible."""
+    extra: Mapping[str, Any] = field(default_factory=dict)
+    """Free-form notes stored with the study (not used by the evaluation)."""
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise SettingsError(
+                f"controller = {self.controller!r}; choose one of {list(CONTROLLERS)}"
+            )
+        space = default_space(self.controller) if self.space is None else self.space
+        if not isinstance(space, CONTROLLERS[self.controller]):
+            raise SettingsError(
+                f"space = {type(space).__name__} does not fit controller {self.controller!r}; "
+                f"use {CONTROLLERS[self.controller].__name__}"
+            )
+        object.__setattr__(self, "space", space)
+        objectives = (self.objectives,) if isinstance(self.objectives, str) else self.objectives
+        objectives = tuple(objectives)
+        if not objectives or any(o not in OBJECTIVES for o in objectives):
+            raise SettingsError(
+                f"objectives = {self.objectives!r}; choose one or more of {list(OBJECTIVES)}"
+            )
+        if len(set(objectives)) != len(objectives):
+            raise SettingsError(f"objectives = {self.objectives!r} lists an objective twice")
+        object.__setattr__(self, "objectives", objectives)
+        if self.scenario not in SCENARIOS:
+            raise SettingsError(f"scenario = {self.scenario!r}; choose one of {list(SCENARIOS)}")
+        if self.duration_s is not None:
+            _positive("duration_s", self.duration_s)
+        _positive_int("n_plants", self.n_plants)
+        if not (_finite(self.rel_spread) and 0 <= self.rel_spread < 1):
+            raise SettingsError(f"rel_spread = {self.rel_spread!r} must lie in [0, 1)")
+        if isinstance(self.plant_seed, bool) or not isinstance(self.plant_seed, numbers.Integral):
+            raise SettingsError(f"plant_seed = {self.plant_seed!r} must be an integer")
+        if not (_finite(self.tol) and 0 < self.tol < 1):
+            raise SettingsError(f"tol = {self.tol!r} must be a fraction in (0, 1), e.g. 0.02")
+        _positive("window_s", self.window_s)
+        if not (_finite(self.max_qp_failure_rate) and 0 <= self.max_qp_failure_rate < 1):
+            raise SettingsError(
+                f"max_qp_failure_rate = {self.max_qp_failure_rate!r} must lie in [0, 1)"
+            )
+        if self.ms_max is not None and not (_finite(self.ms_max) and self.ms_max > 1):
+            raise SettingsError(f"ms_max = {self.ms_max!r} must be > 1 (e.g. 1.4) or None")
+        if self.sampler not in SAMPLERS:
+            raise SettingsError(f"sampler = {self.sampler!r}; choose one of {list(SAMPLERS)}")
+        if self.sampler == "grid":
+            space.grid(self.grid_points)  # raises for a bad grid
+        _positive_int("population_size", self.population_size, minimum=2)
+        if self.seed is not None and (
+            isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral)
+        ):
+            raise SettingsError(f"seed = {self.seed!r} must be an integer or None")
+        dur = self.make_scenario().duration_s
+        if self.window_s >= dur:
+            raise SettingsError(
+                f"window_s = {self.window_s} s must be shorter than the run ({dur} s)"
+            )
+        object.__setattr__(self, "extra", dict(self.extra))
+
+    # ------------------------------------------------------------------ derived
+    def make_scenario(self) -> Scenario:
+        """The evaluation scenario (:data:`SCENARIOS` with ``duration_s`` if given)."""
+        factory = SCENARIOS[self.scenario]
+        return factory() if self.duration_s is None else factory(duration_s=self.duration_s)
+
+    @property
+    def directions(self) -> list[str]:
+        """Optuna directions: every objective is minimised."""
+        return ["minimize"] * len(self.objectives)
+
+    # ------------------------------------------------------------------ storage
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (stored in the study's user attributes)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "space":
+                v = v.describe()
+            elif f.name == "objectives":
+                v = list(v)
+            elif f.name == "extra":
+                v = dict(v)
+            out[f.name] = v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> StudyConfig:
+        """Rebuild a configuration from :meth:`to_dict` (the search space from its text)."""
+        data = dict(data)
+        controller = data.get("controller")
+        if controller not in CONTROLLERS:
+            raise SettingsError(
+                f"stored controller = {controller!r} is not one of {list(CONTROLLERS)}"
+            )
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise SettingsError(f"stored configuration has unknown fields {sorted(unknown)}")
+        space_text = data.pop("space", None)
+        space = default_space(controller)
+        if space_text is not None:
+            space = space.with_overrides(dict(space_text))
+        if "objectives" in data:
+            data["objectives"] = tuple(data["objectives"])
+        return cls(space=space, **data)
+
+    def mismatch(self, stored: Mapping[str, Any]) -> list[str]:
+        """Fields of :data:`EVALUATION_FIELDS` that differ from a stored configuration."""
+        mine = self.to_dict()
+        out = []
+        for name in EVALUATION_FIELDS:
+            a, b = mine.get(name), stored.get(name)
+            if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+                a, b = list(a), list(b)
+            if a != b:
+                out.append(f"{name}: stored {b!r}, now {a!r}")
+        return out
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _positive(name: str, v: object) -> None:
+    if not (_finite(v) and float(v) > 0):  # type: ignore[arg-type]
+        raise SettingsError(f"{name} = {v!r} must be a positive finite number")
+
+
+def _positive_int(name: str, v: object, minimum: int = 1) -> None:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or int(v) < minimum:
+        raise SettingsError(f"{name} = {v!r} must be an integer >= {minimum}")

@@ -1,0 +1,578 @@
+"""Evaluation of a trial: design, closed-loop runs, objectives and constraints.
+
+This module knows nothing of Optuna.  An *evaluator* turns one parameter set of a
+search space into an :class:`Evaluation`: objective values (minimised) and
+constraint values in Optuna's convention (``c <= 0`` is feasible), all finite.
+
+Objectives (:data:`~pavedesign.tuning.config.OBJECTIVES`), over the run of the
+scenario, averaged over the plant set:
+
+.. math::
+    \\mathrm{IAE} = \\int |y - r|\\,dt,\\quad \\mathrm{ISE} = \\int (y - r)^2 dt,\\quad
+    \\mathrm{TV} = \\sum_k |u(k+1) - u(k)|,\\quad
+    E = \\int p\\,(k_q y + k_{c1} p)\\,dt \\ \\text{(Eq. 5)}
+
+(trapezoidal rule, as :func:`pavedesign.metrics.iae`).
+
+Constraints, dimensionless, worst plant of the set:
+
+``voltage``
+    Unconstrained DMPC, run **unclamped** (the paper's law, Eq. 39): how far the
+    command leaves the valve range, as a fraction of the range,
+    :math:`\\max(u_{peak} - u_{max},\\ u_{min} - u_{low}) / (u_{max} - u_{min})`.
+``instability``
+    The tracking criterion of :func:`pavedesign.mrac.stability.stability_map`:
+    :math:`\\max_{t \\ge T - T_w} |y - y_{ref}| / |\\Delta r| - \\mathrm{tol}`, with
+    :math:`y_{ref} = r` (DMPC, PID) or the reference-model output :math:`y_m` (MRAC);
+    for the MRAC also the share of the final window with the valve saturated (as
+    there, a saturated final window is unstable); for the designs with a linear closed
+    loop (DMPC, PID) also :math:`\\rho(\\Phi_{cl}) - 1`.
+``qp_failures``
+    Constrained DMPC: share of samples whose QP failed (status >= 3, the fallback law
+    was applied) minus ``max_qp_failure_rate``.
+``robustness``
+    PID: :math:`(M_s - M_{s,max}) / M_{s,max}` (the MIGO constraint of
+    :mod:`pavedesign.pid`).
+
+A diverging run (an unstable design) has non-finite signals; errors are capped at
+ten reference steps and voltages at :data:`U_CAP` before integration, so that such a
+trial is a finite, clearly infeasible point and never a NaN.
+
+The unconstrained DMPC is evaluated through the vectorised closed loop of
+:func:`pavedesign.batch.simulate_batch` (all plants of the set in one call, the
+discrete models cached per sampling time); :meth:`DMPCEvaluator.evaluate_gains`
+runs many candidate gains at once.  The other controllers run through
+:func:`pavedesign.simulate.simulate`, one plant after the other.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..batch import simulate_batch
+from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
+from ..errors import SettingsError
+from ..lti import DiscretizationWarning
+from ..metrics import qp_failures
+from ..mrac import MRAC, reference_model
+from ..pid import PID, PIDGains, max_sensitivity, pid_loop
+from ..plant import Plant, load_model
+from ..scenarios import perturbed_plants
+from ..simulate import SimResult, simulate
+from .config import StudyConfig
+
+__all__ = [
+    "U_CAP",
+    "ConstrainedDMPCEvaluator",
+    "DMPCEvaluator",
+    "Evaluation",
+    "Evaluator",
+    "MRACEvaluator",
+    "PIDEvaluator",
+    "make_evaluator",
+    "run_metrics",
+]
+
+#: Cap (V) of the command of a diverging run before its metrics are taken.
+U_CAP = 1e3
+#: Cap of the tracking error of a diverging run, in reference steps.
+ERROR_CAP_STEPS = 10.0
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of one trial.
+
+    Attributes
+    ----------
+    objectives
+        Objective name -> value (minimised), finite.
+    constraints
+        Constraint name -> value; ``<= 0`` is feasible (Optuna's convention), finite.
+    info
+        Further figures of the trial (peak voltage, spectral radius ...), finite.
+    """
+
+    objectives: Mapping[str, float]
+    constraints: Mapping[str, float]
+    info: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        """Every constraint ``<= 0``."""
+        return all(v <= 0.0 for v in self.constraints.values())
+
+
+@runtime_checkable
+class Evaluator(Protocol):
+    """What a study needs of an evaluator (the four below, or a user's own)."""
+
+    controller: str
+    objectives: tuple[str, ...]
+    constraint_names: tuple[str, ...]
+
+    def evaluate(self, params: Mapping[str, float]) -> Evaluation:
+        """Evaluate one parameter set of the search space."""
+
+
+# --------------------------------------------------------------------------- metrics
+def _finite_capped(a: np.ndarray, cap: float | np.ndarray) -> np.ndarray:
+    """``a`` clipped to ``[-cap, cap]``, NaN replaced by ``cap``."""
+    a = np.asarray(a, dtype=float)
+    return np.clip(np.where(np.isnan(a), cap, a), -cap, cap)
+
+
+def _step_scale(r: np.ndarray) -> np.ndarray:
+    """Per run: the reference step ``max r - min r``, else ``max |r|``, else 1."""
+    step = np.ptp(r, axis=-1)
+    level = np.max(np.abs(r), axis=-1)
+    return np.where(step > 0, step, np.where(level > 0, level, 1.0))
+
+
+def run_metrics(
+    t: np.ndarray,
+    r: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    *,
+    valve_range: tuple[float, float],
+    window_s: float,
+    y_ref: np.ndarray | None = None,
+    x: np.ndarray | None = None,
+    k_q: float | np.ndarray | None = None,
+    k_c1: float | np.ndarray | None = None,
+    saturated: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Per-run metrics of ``R`` runs at once (rows of ``(R, T)`` arrays).
+
+    .. math::
+        \\mathrm{IAE}_i = \\int |y_i - r_i|\\,dt,\\quad
+        \\mathrm{TV}_i = \\sum_k |u_i(k+1) - u_i(k)|,\\quad
+        \\mathrm{tracking}_i = \\max_{t \\ge T - T_w} \\frac{|y_i - y_{ref,i}|}{|\\Delta r_i|}
+
+    Parameters
+    ----------
+    t
+        Time ``(T,)`` (s).
+    r, y, u
+        Reference, output and command, ``(R, T)`` (or ``(T,)`` for one run).
+    valve_range
+        ``(u_min, u_max)`` (V).
+    window_s
+        Final window of the tracking criterion (s).
+    y_ref
+        What the output should track (default ``r``; the MRAC's ``y_m``).
+    x
+        States ``(R, T, 5)`` for the relief-valve energy (Eq. 5); ``None``: no energy.
+    k_q, k_c1
+        Valve coefficients of Eq. 5 (scalars or ``(R,)``), with ``x``.
+    saturated
+        ``(R, T)`` flags of a saturated valve, for ``saturated_late``.
+
+    Returns
+    -------
+    dict
+        ``iae``, ``ise``, ``tv``, ``u_peak``, ``u_low``, ``voltage`` (excess beyond the
+        range, fraction of the range), ``tracking``, ``diverged`` (0/1), and
+        ``energy`` (kJ) with ``x``, ``saturated_late`` (share) with ``saturated``;
+        each ``(R,)`` and finite.
+    """
+    t = np.asarray(t, dtype=float)
+    r2, y2, u2 = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (r, y, u))
+    if not (r2.shape == y2.shape == u2.shape and r2.shape[-1] == t.size):
+        raise SettingsError(
+            f"r, y, u must share the shape (R, {t.size}); got {r2.shape}, {y2.shape}, {u2.shape}"
+        )
+    lo, hi = (float(v) for v in valve_range)
+    scale = _step_scale(r2)
+    diverged = ~(np.all(np.isfinite(y2), axis=1) & np.all(np.isfinite(u2), axis=1))
+    with np.errstate(invalid="ignore", over="ignore"):
+        e = _finite_capped(y2 - r2, ERROR_CAP_STEPS * scale[:, None])
+        dev = np.abs(y2 - (r2 if y_ref is None else np.atleast_2d(np.asarray(y_ref, float))))
+    uc = _finite_capped(u2, U_CAP)
+    out: dict[str, np.ndarray] = {
+        "iae": np.trapezoid(np.abs(e), t, axis=1),
+        "ise": np.trapezoid(e**2, t, axis=1),
+        "tv": np.sum(np.abs(np.diff(uc, axis=1)), axis=1),
+        "u_peak": np.max(uc, axis=1),
+        "u_low": np.min(uc, axis=1),
+    }
+    out["voltage"] = np.maximum(out["u_peak"] - hi, lo - out["u_low"]) / (hi - lo)
+    late = t >= t[-1] - float(window_s)
+    track = np.max(np.where(np.isnan(dev), np.inf, dev)[:, late], axis=1) / scale
+    out["tracking"] = np.minimum(track, ERROR_CAP_STEPS)
+    out["diverged"] = diverged.astype(float)
+    if saturated is not None:
+        sat = np.atleast_2d(np.asarray(saturated, dtype=float)) > 0.5
+        out["saturated_late"] = np.mean(sat[:, late], axis=1)
+    if x is not None:
+        xs = np.asarray(x, dtype=float)
+        if xs.ndim == 2:
+            xs = xs[None]
+        if k_q is None or k_c1 is None:
+            raise SettingsError("the energy needs k_q and k_c1 (Eq. 5) with the states x")
+        kq = np.reshape(np.asarray(k_q, dtype=float), (-1, 1))
+        kc = np.reshape(np.asarray(k_c1, dtype=float), (-1, 1))
+        p, yv = xs[:, :, 4], xs[:, :, 2]
+        with np.errstate(over="ignore", invalid="ignore"):
+            power = p * (kq * yv + kc * p)
+            energy = np.trapezoid(power, t, axis=1) / 1e3
+        out["energy"] = np.where(np.isfinite(energy), np.minimum(energy, 1e12), 1e12)
+    return out
+
+
+def _aggregate(
+    per_run: Mapping[str, np.ndarray], objectives: Sequence[str]
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Objectives: mean over the plants; info: worst case (peak, low, tracking)."""
+    obj = {name: float(np.mean(per_run[name])) for name in objectives}
+    info = {
+        "u_peak_V": float(np.max(per_run["u_peak"])),
+        "u_low_V": float(np.min(per_run["u_low"])),
+        "tracking": float(np.max(per_run["tracking"])),
+        "diverged_runs": float(np.sum(per_run["diverged"])),
+    }
+    for name in ("iae", "tv"):
+        info[f"{name}_worst"] = float(np.max(per_run[name]))
+    return obj, info
+
+
+# --------------------------------------------------------------------------- evaluators
+class _Base:
+    """Plant set, scenario and cached discrete models shared by the evaluators."""
+
+    controller = ""
+    constraint_names: tuple[str, ...] = ()
+
+    def __init__(self, config: StudyConfig, plants: Sequence[Plant] | None = None) -> None:
+        if config.controller != self.controller:
+            raise SettingsError(
+                f"config.controller = {config.controller!r}, but this evaluator is for "
+                f"{self.controller!r}; use make_evaluator(config)"
+            )
+        self.config = config
+        self.objectives = tuple(config.objectives)
+        self.scenario = config.make_scenario()
+        if plants is None:
+            nominal = load_model(config.model)
+            extra = (
+                perturbed_plants(
+                    nominal,
+                    config.n_plants - 1,
+                    rel_spread=config.rel_spread,
+                    seed=config.plant_seed,
+                )
+                if config.n_plants > 1
+                else []
+            )
+            plants = [nominal, *extra]
+        self.plants = list(plants)
+        if not self.plants:
+            raise SettingsError("plants is empty; give at least the nominal plant")
+        self.valve_range = tuple(float(v) for v in self.plants[0].valve_range)
+        self.k_q = np.array([p.params["k_q"] for p in self.plants])
+        self.k_c1 = np.array([p.params["k_c1"] for p in self.plants])
+        self._continuous = [p.linearize(config.output) for p in self.plants]
+        r0 = float(self.scenario.signals(np.zeros(1))[0][0])
+        lo, hi = self.valve_range
+        self.u0 = np.array(
+            [float(np.clip(p.voltage_for_load(r0, config.output), lo, hi)) for p in self.plants]
+        )
+        self.x0 = np.stack([p.steady_state(u) for p, u in zip(self.plants, self.u0, strict=True)])
+        self._cache: dict[float, dict[str, np.ndarray]] = {}
+
+    @property
+    def needs_states(self) -> bool:
+        """Whether an objective needs the plant states (the energy)."""
+        return "energy" in self.objectives
+
+    def models(self, dt: float) -> dict[str, np.ndarray]:
+        """Stacked exact ZOH models ``Ad, Bd, Cd, Ed`` of the plant set at ``dt``, the time
+        grid ``t``, the reference ``r`` and the total disturbance ``d`` ``(R, T, 2)``."""
+        dt = float(dt)
+        if dt in self._cache:
+            return self._cache[dt]
+        if not (math.isfinite(dt) and dt > 0):
+            raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DiscretizationWarning)
+            disc = [m.discretize(dt) for m in self._continuous]
+        n_steps = int(round(self.scenario.duration_s / dt))
+        t = np.arange(n_steps + 1) * dt
+        r, d_dev = self.scenario.signals(t)
+        nominal = np.stack([p.nominal_disturbance for p in self.plants])
+        entry = {
+            "Ad": np.stack([m.A for m in disc]),
+            "Bd": np.stack([m.B[:, 0] for m in disc]),
+            "Cd": np.stack([m.C[0] for m in disc]),
+            "Ed": np.stack([m.E for m in disc]),
+            "t": t,
+            "r": r,
+            "d": nominal[:, None, :] + d_dev[None],
+        }
+        if len(self._cache) > 16:
+            self._cache.clear()
+        self._cache[dt] = entry
+        return entry
+
+    def design(self, params: Mapping[str, float]) -> DMPCDesign:
+        """Laguerre DMPC design on the nominal plant (same as
+        :func:`pavedesign.dmpc.design_for_plant`, with the ZOH model cached)."""
+        dt = float(params["dt"])
+        m = self.models(dt)
+        return design_dmpc(
+            m["Ad"][0],
+            m["Bd"][0][:, None],
+            m["Cd"][0][None, :],
+            a=float(params["a"]),
+            N=int(params["N"]),
+            Np=int(params["Np"]),
+            r_w=float(params["r_w"]),
+            dt=dt,
+            valve_range=self.valve_range,
+            y_offset=float(np.ravel(self.plants[0].static_load(0.0, self.config.output))[0]),
+            output_name=self.config.output,
+        )
+
+    def _simulate_all(self, make: Any) -> list[SimResult]:
+        return [simulate(p, make(), self.scenario, output=self.config.output) for p in self.plants]
+
+    def _sim_metrics(
+        self,
+        results: Sequence[SimResult],
+        *,
+        y_ref: str | None = None,
+        saturated: str | None = None,
+    ) -> dict[str, np.ndarray]:
+        t = results[0].t
+        stack = lambda get: np.stack([get(res) for res in results])  # noqa: E731
+        return run_metrics(
+            t,
+            stack(lambda s: s.r),
+            stack(lambda s: s.y),
+            stack(lambda s: s.u),
+            valve_range=self.valve_range,
+            window_s=self.config.window_s,
+            y_ref=None if y_ref is None else stack(lambda s: s.telemetry[y_ref]),
+            x=stack(lambda s: s.x) if self.needs_states else None,
+            k_q=self.k_q,
+            k_c1=self.k_c1,
+            saturated=None if saturated is None else stack(lambda s: s.telemetry[saturated]),
+        )
+
+
+class DMPCEvaluator(_Base):
+    """Unconstrained Laguerre DMPC (Eq. 39), evaluated unclamped on the vectorised loop.
+
+    Parameters
+    ----------
+    config
+        A :class:`~pavedesign.tuning.config.StudyConfig` with ``controller = "dmpc"``.
+    plants
+        The plant set (default: built from the configuration).
+
+    Notes
+    -----
+    Constraints ``voltage`` and ``instability`` (module docstring); info
+    ``spectral_radius``, ``u_peak_V``, ``u_low_V``, ``tracking``.
+    """
+
+    controller = "dmpc"
+    constraint_names = ("voltage", "instability")
+
+    def evaluate_gains(
+        self, K: np.ndarray, dt: float, *, all_plants: bool = False
+    ) -> dict[str, np.ndarray]:
+        """Run many gains at once on the nominal plant (or every gain on every plant).
+
+        Parameters
+        ----------
+        K
+            Gains ``[K_x, K_y]`` of the incremental law, ``(R, n + 1)`` or ``(n + 1,)``.
+        dt
+            Sampling time of the gains (s).
+        all_plants
+            With one gain: run it on every plant of the set (``R`` = number of plants).
+
+        Returns
+        -------
+        dict
+            :func:`run_metrics` of the ``R`` runs.
+        """
+        m = self.models(dt)
+        K = np.atleast_2d(np.asarray(K, dtype=float))
+        if all_plants:
+            if K.shape[0] != 1:
+                raise SettingsError("all_plants=True takes one gain (n + 1,)")
+            sl = slice(None)
+        else:
+            sl = slice(0, 1)
+        Ad, Bd, Cd, Ed = m["Ad"][sl], m["Bd"][sl], m["Cd"][sl], m["Ed"][sl]
+        x0, u0, d = self.x0[sl], self.u0[sl], m["d"][sl]
+        if Ad.shape[0] == 1:  # shared plant: the fast path of simulate_batch
+            Ad, Bd, Cd, Ed, x0, u0, d = Ad[0], Bd[0], Cd[0], Ed[0], x0[0], u0[0], d[0]
+        res = simulate_batch(
+            Ad,
+            Bd,
+            Cd,
+            K,
+            m["r"],
+            x0=x0,
+            u0=u0,
+            Ed=Ed,
+            d=d,
+            dt=dt,
+            record_states=self.needs_states,
+        )
+        return run_metrics(
+            m["t"],
+            res.r,
+            res.y,
+            res.u,
+            valve_range=self.valve_range,
+            window_s=self.config.window_s,
+            x=res.x,
+            k_q=self.k_q[sl],
+            k_c1=self.k_c1[sl],
+        )
+
+    def evaluate(self, params: Mapping[str, float]) -> Evaluation:
+        """Design on the nominal plant, run on the plant set (one vectorised call)."""
+        design = self.design(params)
+        per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
+        obj, info = _aggregate(per_run, self.objectives)
+        rho = design.spectral_radius
+        info["spectral_radius"] = rho
+        cons = {
+            "voltage": float(np.max(per_run["voltage"])),
+            "instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol),
+        }
+        return Evaluation(obj, cons, info)
+
+
+class ConstrainedDMPCEvaluator(_Base):
+    """Constrained Laguerre DMPC (:class:`~pavedesign.dmpc.ConstrainedDMPC`, OSQP).
+
+    Constraints ``qp_failures`` and ``instability``; info ``qp_active_share`` (share of
+    samples at which a constraint was active and the QP was solved),
+    ``u_unconstrained_peak_V`` (the peak of the unconstrained law it replaced).
+    """
+
+    controller = "dmpc_constrained"
+    constraint_names = ("qp_failures", "instability")
+
+    def evaluate(self, params: Mapping[str, float]) -> Evaluation:
+        """Design on the nominal plant, one :func:`~pavedesign.simulate.simulate` per plant."""
+        design = self.design(params)
+        lo, hi = self.valve_range
+        window = int(params.get("window", 10))
+        results = self._simulate_all(lambda: ConstrainedDMPC(design, lo, hi, window=window))
+        per_run = self._sim_metrics(results)
+        obj, info = _aggregate(per_run, self.objectives)
+        fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)
+        active = [np.mean(res.telemetry["qp_skipped"] == 0.0) for res in results]
+        u_unc = np.concatenate([res.telemetry["u_unconstrained"] for res in results])
+        info.update(
+            spectral_radius=design.spectral_radius,
+            qp_failure_rate=float(fail_rate),
+            qp_active_share=float(np.max(active)),
+            u_unconstrained_peak_V=float(np.max(_finite_capped(u_unc, U_CAP))),
+        )
+        cons = {
+            "qp_failures": float(fail_rate) - self.config.max_qp_failure_rate,
+            "instability": float(np.max(per_run["tracking"])) - self.config.tol,
+        }
+        return Evaluation(obj, cons, info)
+
+
+class MRACEvaluator(_Base):
+    """Lyapunov MRAC (:class:`~pavedesign.mrac.MRAC`) with the reference model of Eq. 22-23.
+
+    Constraint ``instability``: the classification of
+    :func:`pavedesign.mrac.stability.stability_map` (tracking of ``y_m`` within ``tol``
+    over the final window and no saturation there).
+    """
+
+    controller = "mrac"
+    constraint_names = ("instability",)
+
+    def make_controller(self, params: Mapping[str, float]) -> MRAC:
+        """The MRAC of a parameter set."""
+        return MRAC(
+            reference_model(float(params["t_s"]), float(params["rho"])),
+            dt=float(params["dt"]),
+            gamma_1=float(params["gamma_1"]),
+            gamma_2=float(params["gamma_2"]),
+            gamma_0=float(params["gamma_0"]),
+        )
+
+    def evaluate(self, params: Mapping[str, float]) -> Evaluation:
+        """One :func:`~pavedesign.simulate.simulate` per plant."""
+        self.make_controller(params)  # settings errors raise before any run
+        results = self._simulate_all(lambda: self.make_controller(params))
+        per_run = self._sim_metrics(results, y_ref="y_m", saturated="saturated")
+        obj, info = _aggregate(per_run, self.objectives)
+        sat_late = float(np.max(per_run["saturated_late"]))
+        info["saturated_late"] = sat_late
+        track = float(np.max(per_run["tracking"])) - self.config.tol
+        cons = {"instability": max(track, sat_late) if sat_late > 0 else track}
+        return Evaluation(obj, cons, info)
+
+
+class PIDEvaluator(_Base):
+    """PID baseline (:class:`~pavedesign.pid.PID`).
+
+    Constraints ``instability`` (closed-loop spectral radius of the linear loop on every
+    plant, :func:`pavedesign.pid.pid_loop`, and tracking) and ``robustness``
+    (:func:`pavedesign.pid.max_sensitivity` on the nominal plant against ``ms_max``).
+    """
+
+    controller = "pid"
+
+    @property
+    def constraint_names(self) -> tuple[str, ...]:  # type: ignore[override]
+        """``("instability", "robustness")``, or without robustness when ``ms_max`` is None."""
+        return ("instability",) if self.config.ms_max is None else ("instability", "robustness")
+
+    def evaluate(self, params: Mapping[str, float]) -> Evaluation:
+        """Linear-loop checks, then one :func:`~pavedesign.simulate.simulate` per plant."""
+        gains = PIDGains(
+            float(params["Kp"]), float(params["Ki"]), float(params["Kd"]), Tf=float(params["Tf"])
+        )
+        dt = float(params["dt"])
+        PID(gains, dt)  # settings errors raise before any run
+        m = self.models(dt)
+        rho = max(
+            float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, Ad, Bd, Cd, dt)))))
+            for Ad, Bd, Cd in zip(m["Ad"], m["Bd"], m["Cd"], strict=True)
+        )
+        results = self._simulate_all(lambda: PID(gains, dt))
+        per_run = self._sim_metrics(results)
+        obj, info = _aggregate(per_run, self.objectives)
+        info["spectral_radius"] = rho
+        cons = {"instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol)}
+        if self.config.ms_max is not None:
+            ms = max_sensitivity(gains, m["Ad"][0], m["Bd"][0], m["Cd"][0], dt)
+            ms = ms if math.isfinite(ms) else 1e6
+            info["ms"] = ms
+            cons["robustness"] = (ms - self.config.ms_max) / self.config.ms_max
+        return Evaluation(obj, cons, info)
+
+
+_EVALUATORS: dict[str, type[_Base]] = {
+    "dmpc": DMPCEvaluator,
+    "dmpc_constrained": ConstrainedDMPCEvaluator,
+    "mrac": MRACEvaluator,
+    "pid": PIDEvaluator,
+}
+
+
+def make_evaluator(config: StudyConfig, plants: Sequence[Plant] | None = None) -> Any:
+    """The evaluator of ``config.controller`` (plants built from the configuration)."""
+    return _EVALUATORS[config.controller](config, plants)

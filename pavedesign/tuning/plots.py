@@ -1,0 +1,218 @@
+"""Figures of a tuning study (matplotlib).  Imported only by the CLI, the notebooks and
+:mod:`pavedesign.tuning.outputs` -- never by the study logic."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import optuna  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from optuna.trial import TrialState  # noqa: E402
+
+from ..mrac.stability import StabilityMap  # noqa: E402
+from .config import OBJECTIVES  # noqa: E402
+from .results import is_feasible, objective_names, pareto_front  # noqa: E402
+
+__all__ = ["plot_param_importances", "plot_pareto_front", "plot_stability_region"]
+
+
+def _label(name: str) -> str:
+    return OBJECTIVES.get(name, name)
+
+
+def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 1)) -> Figure:
+    """Trials in the plane of two objectives with the feasible Pareto front.
+
+    Feasible trials are dots, infeasible ones (a constraint > 0) grey crosses, the
+    feasible non-dominated trials (:func:`~pavedesign.tuning.results.pareto_front`)
+    a red staircase labelled with their trial numbers.  A single-objective study is
+    drawn as its history (value per trial, best feasible so far).
+
+    Parameters
+    ----------
+    study
+        A pavedesign tuning study.
+    objectives
+        Indices of the two objectives on the x and y axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    names = objective_names(study)
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    feas = [t for t in trials if is_feasible(t)]
+    infeas = [t for t in trials if not is_feasible(t)]
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    if len(names) == 1:
+        groups = (
+            (feas, {"marker": "o", "color": "C0", "label": "feasible"}),
+            (infeas, {"marker": "x", "color": "0.6", "label": "infeasible"}),
+        )
+        for group, style in groups:
+            if group:
+                ax.plot([t.number for t in group], [t.values[0] for t in group], ls="", **style)
+        if feas:
+            order = sorted(feas, key=lambda t: t.number)
+            best = np.minimum.accumulate([t.values[0] for t in order])
+            ax.step(
+                [t.number for t in order], best, where="post", color="C3", label="best feasible"
+            )
+        ax.set_xlabel("trial")
+        ax.set_ylabel(_label(names[0]))
+        ax.set_title(f"Study '{study.study_name}': history of {names[0]}")
+    else:
+        i, j = objectives
+        if infeas:
+            ax.scatter(
+                [t.values[i] for t in infeas],
+                [t.values[j] for t in infeas],
+                marker="x",
+                color="0.6",
+                label=f"infeasible ({len(infeas)})",
+            )
+        if feas:
+            ax.scatter(
+                [t.values[i] for t in feas],
+                [t.values[j] for t in feas],
+                color="C0",
+                s=18,
+                label=f"feasible ({len(feas)})",
+            )
+        front = sorted(pareto_front(study), key=lambda t: t.values[i])
+        if front:
+            fx = [t.values[i] for t in front]
+            fy = [t.values[j] for t in front]
+            ax.step(fx, fy, where="post", color="C3", lw=1.2)
+            ax.scatter(fx, fy, color="C3", s=30, zorder=3, label=f"Pareto front ({len(front)})")
+            for t, x, y in zip(front, fx, fy, strict=True):
+                ax.annotate(
+                    str(t.number),
+                    (x, y),
+                    textcoords="offset points",
+                    xytext=(4, 4),
+                    fontsize=7,
+                    color="C3",
+                )
+        ax.set_xlabel(_label(names[i]))
+        ax.set_ylabel(_label(names[j]))
+        if infeas and feas:  # infeasible trials can be orders of magnitude off
+            values = np.array([[t.values[i], t.values[j]] for t in feas])
+            if np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2:
+                ax.set_xscale("log")
+                ax.set_yscale("log")
+        ax.set_title(f"Study '{study.study_name}': feasible Pareto front")
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best")
+    return fig
+
+
+def plot_param_importances(
+    importances: Mapping[str, Mapping[str, float]], *, title: str = "Parameter importance"
+) -> Figure:
+    """Horizontal bars: importance of each parameter, one group per objective.
+
+    Parameters
+    ----------
+    importances
+        :func:`~pavedesign.tuning.results.param_importances` (objective -> parameter ->
+        importance).
+    title
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    objs = list(importances)
+    params = sorted({p for imp in importances.values() for p in imp})
+    if objs:  # most important first (of the first objective)
+        params.sort(key=lambda p: -importances[objs[0]].get(p, 0.0))
+    fig, ax = plt.subplots(figsize=(7, 1.2 + 0.45 * max(len(params), 1)), layout="constrained")
+    height = 0.8 / max(len(objs), 1)
+    y = np.arange(len(params))
+    for k, obj in enumerate(objs):
+        vals = [importances[obj].get(p, 0.0) for p in params]
+        offset = (k - (len(objs) - 1) / 2) * height
+        ax.barh(y + offset, vals, height=height, color=f"C{k}", label=_label(obj))
+    ax.set_yticks(y, params)
+    ax.invert_yaxis()
+    ax.set_xlabel("importance (PED-ANOVA, normalised per objective)")
+    ax.set_ylabel("parameter")
+    ax.set_title(title)
+    ax.grid(True, axis="x", alpha=0.3)
+    if objs:
+        ax.legend(loc="lower right")
+    return fig
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] / 1.5, v[0] * 1.5])
+    lv = np.log(v)
+    mid = (lv[1:] + lv[:-1]) / 2
+    return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
+
+
+def plot_stability_region(smap: StabilityMap, study: optuna.Study | None = None) -> Figure:
+    """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
+
+    Cells are the grid of :func:`pavedesign.mrac.stability.stability_map` (green:
+    stable, red: not); a study's trials are overlaid (dots: feasible, crosses: not).
+
+    Parameters
+    ----------
+    smap
+        :func:`~pavedesign.tuning.results.stability_region` or
+        :func:`~pavedesign.mrac.stability.stability_map`.
+    study
+        Optional MRAC study whose trials are drawn on the map.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    cmap = ListedColormap(["#e6a1a1", "#9fd39f"])
+    ax.pcolormesh(
+        _edges(smap.gamma_2),
+        _edges(smap.gamma_1),
+        smap.stable.astype(float),
+        cmap=cmap,
+        vmin=0,
+        vmax=1,
+        edgecolors="w",
+        linewidth=0.5,
+    )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.plot([], [], "s", color="#9fd39f", label="stable (map)")
+    ax.plot([], [], "s", color="#e6a1a1", label="not stable (map)")
+    if study is not None:
+        trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in trials]
+        pts = [p for p in pts if p[0] is not None and p[1] is not None]
+        styles = (
+            (True, {"marker": "o", "ms": 4, "label": "trial, feasible"}),
+            (False, {"marker": "x", "ms": 5, "label": "trial, infeasible"}),
+        )
+        for flag, style in styles:
+            sel = [(x, y) for x, y, f in pts if f == flag]
+            if sel:
+                ax.plot(*zip(*sel, strict=True), color="k", ls="", **style)
+    ax.set_xlabel("gamma_2 (V/(t^2 s)), Eq. 19")
+    ax.set_ylabel("gamma_1 (V/(t^2 s)), Eq. 18")
+    ax.set_title(
+        f"MRAC stable region: tracks y_m within {100 * smap.tol:g} % over the last "
+        f"{smap.window_s:g} s ({smap.scenario})"
+    )
+    ax.legend(loc="upper right", fontsize=8)
+    return fig

@@ -1,0 +1,317 @@
+"""Results of a study as data: trial table and CSV, feasible Pareto front, importances,
+and the MRAC's stable region over the adaptation gains.
+
+No plotting here (see :mod:`pavedesign.tuning.plots`).
+"""
+
+from __future__ import annotations
+
+import csv
+import inspect
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.trial import FrozenTrial, TrialState
+
+from ..errors import SettingsError
+from ..mrac import reference_model
+from ..mrac.stability import StabilityMap, stability_map
+from ..plant import load_model
+from .config import StudyConfig
+from .spaces import Choice, FloatRange, IntRange
+
+__all__ = [
+    "best_trial",
+    "constraint_names",
+    "format_summary",
+    "is_feasible",
+    "objective_names",
+    "param_importances",
+    "pareto_front",
+    "stability_region",
+    "study_config",
+    "summary_rows",
+    "trial_rows",
+    "write_trials_csv",
+]
+
+
+def study_config(study: optuna.Study) -> StudyConfig:
+    """The :class:`~pavedesign.tuning.config.StudyConfig` stored with a study."""
+    stored = study.user_attrs.get("pavedesign_config")
+    if stored is None:
+        raise SettingsError(f"study {study.study_name!r} was not created by pavedesign tune")
+    return StudyConfig.from_dict(stored)
+
+
+def objective_names(study: optuna.Study) -> list[str]:
+    """Names of the objectives, in the order of ``trial.values``."""
+    stored = study.user_attrs.get("pavedesign_config", {})
+    names = list(stored.get("objectives", []))
+    return (
+        names
+        if len(names) == len(study.directions)
+        else [f"objective_{i}" for i in range(len(study.directions))]
+    )
+
+
+def constraint_names(study: optuna.Study) -> list[str]:
+    """Names of the constraints stored with each trial."""
+    return list(study.user_attrs.get("constraint_names", []))
+
+
+def is_feasible(trial: FrozenTrial) -> bool:
+    """A complete trial whose stored constraints are all ``<= 0``."""
+    cons = trial.user_attrs.get("constraints")
+    return (
+        trial.state == TrialState.COMPLETE
+        and isinstance(cons, list)
+        and all(float(c) <= 0.0 for c in cons)
+    )
+
+
+def _complete(study: optuna.Study) -> list[FrozenTrial]:
+    return list(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+
+
+def pareto_front(study: optuna.Study, *, feasible_only: bool = True) -> list[FrozenTrial]:
+    """Non-dominated trials (all objectives minimised), sorted by the first objective.
+
+    Trial ``a`` dominates ``b`` when :math:`f_i(a) \\le f_i(b)` for every objective
+    and :math:`f_j(a) < f_j(b)` for one.  With ``feasible_only`` only trials whose
+    constraints hold take part (constraint-dominance as in NSGA-II: a feasible trial
+    beats every infeasible one).
+    """
+    trials = [t for t in _complete(study) if (is_feasible(t) or not feasible_only)]
+    if not trials:
+        return []
+    F = np.array([t.values for t in trials], dtype=float)
+    le = np.all(F[:, None, :] <= F[None, :, :], axis=2)
+    lt = np.any(F[:, None, :] < F[None, :, :], axis=2)
+    dominated = np.any(le & lt, axis=0)  # column j dominated by some row i
+    front = [t for t, d in zip(trials, dominated, strict=True) if not d]
+    return sorted(front, key=lambda t: (t.values[0], t.number))
+
+
+def best_trial(study: optuna.Study, objective: int | str = 0) -> FrozenTrial | None:
+    """The feasible trial with the smallest value of one objective (``None`` if none)."""
+    names = objective_names(study)
+    i = names.index(objective) if isinstance(objective, str) else int(objective)
+    feas = [t for t in _complete(study) if is_feasible(t)]
+    return min(feas, key=lambda t: (t.values[i], t.number)) if feas else None
+
+
+def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
+    """One dict per trial: number, state, objectives, parameters, constraints, figures.
+
+    Columns: ``number``, ``state``, ``<objective>``, ``param_<name>``,
+    ``c_<constraint>``, ``feasible``, ``pareto``, ``info_<name>``, ``duration_s``,
+    ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``.
+    """
+    objs = objective_names(study)
+    cons = constraint_names(study)
+    front = {t.number for t in pareto_front(study)}
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        row: dict[str, Any] = {"number": t.number, "state": t.state.name}
+        for i, name in enumerate(objs):
+            row[name] = t.values[i] if t.values is not None else ""
+        for k, v in t.params.items():
+            row[f"param_{k}"] = v
+        stored = t.user_attrs.get("constraints") or []
+        for i, name in enumerate(cons):
+            row[f"c_{name}"] = stored[i] if i < len(stored) else ""
+        row["feasible"] = int(is_feasible(t))
+        row["pareto"] = int(t.number in front)
+        for k, v in (t.user_attrs.get("info") or {}).items():
+            row[f"info_{k}"] = v
+        dur = t.duration
+        row["duration_s"] = "" if dur is None else dur.total_seconds()
+        row["worker"] = t.user_attrs.get("worker", "")
+        row["retry_of"] = t.system_attrs.get("failed_trial", "")
+        row["error"] = t.user_attrs.get("error", "")
+        rows.append(row)
+    return rows
+
+
+def write_trials_csv(study: optuna.Study, path: str | Path) -> Path:
+    """Write :func:`trial_rows` as CSV (columns: the union over trials, in order)."""
+    rows = trial_rows(study)
+    columns: list[str] = []
+    for row in rows:
+        columns.extend(k for k in row if k not in columns)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def _ped_anova(quantile: float) -> optuna.importance.BaseImportanceEvaluator:
+    cls = optuna.importance.PedAnovaImportanceEvaluator
+    params = inspect.signature(cls).parameters
+    for key in ("target_quantile", "baseline_quantile"):  # Optuna >= 4 / 3.6
+        if key in params:
+            return cls(**{key: quantile})
+    return cls()  # pragma: no cover
+
+
+def param_importances(
+    study: optuna.Study, *, quantile: float = 0.25
+) -> dict[str, dict[str, float]]:
+    """PED-ANOVA importance of each searched parameter for each objective.
+
+    Uses :class:`optuna.importance.PedAnovaImportanceEvaluator` (Watanabe et al.,
+    IJCAI 2023; no scikit-learn needed) on the complete trials: how much each
+    parameter's distribution among the best ``quantile`` of the trials differs from its
+    distribution over all of them, normalised to sum to one.
+
+    Parameters
+    ----------
+    study
+        The study.
+    quantile
+        Share of the best trials that defines "good" (0.25: the best quarter; the
+        method wants at least about 5 trials there).
+
+    Returns
+    -------
+    dict
+        Objective name -> {parameter -> importance}.
+
+    Raises
+    ------
+    SettingsError
+        With fewer than two complete trials or no parameter that varies.
+    """
+    if not (isinstance(quantile, float | int) and 0 < quantile <= 1):
+        raise SettingsError(f"quantile = {quantile!r} must lie in (0, 1], e.g. 0.25")
+    trials = _complete(study)
+    if len(trials) < 2:
+        raise SettingsError(
+            f"study {study.study_name!r} has {len(trials)} complete trial(s); parameter "
+            "importances need at least 2 (run more trials)"
+        )
+    varying = sorted(
+        {k for t in trials for k in t.params if len({u.params.get(k) for u in trials}) > 1}
+    )
+    if not varying:
+        raise SettingsError("no parameter varies across the complete trials; nothing to rank")
+    out: dict[str, dict[str, float]] = {}
+    for i, name in enumerate(objective_names(study)):
+        evaluator = _ped_anova(quantile)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                imp = optuna.importance.get_param_importances(
+                    study, evaluator=evaluator, target=lambda t, i=i: t.values[i]
+                )
+            except (ValueError, RuntimeError) as e:
+                raise SettingsError(f"importance of {name!r} failed: {e}") from e
+        out[name] = {k: (float(v) if math.isfinite(v) else 0.0) for k, v in imp.items()}
+    return out
+
+
+def _axis(spec: object, points: int) -> np.ndarray:
+    if isinstance(spec, FloatRange):
+        return np.asarray(spec.grid(points))
+    if isinstance(spec, IntRange | Choice):
+        return np.asarray(spec.grid(points), dtype=float)
+    return np.array([float(spec)])  # type: ignore[arg-type]
+
+
+def stability_region(
+    study_or_config: optuna.Study | StudyConfig,
+    points: int = 7,
+    *,
+    at: dict[str, float] | None = None,
+) -> StabilityMap:
+    """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
+
+    Calls :func:`pavedesign.mrac.stability.stability_map` on a ``points x points`` grid
+    spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
+    with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
+    (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the
+    feasible trial with the smallest first objective, else the space's fixed values or
+    Table II (t_s = 20 s, rho = 1).
+
+    Raises
+    ------
+    SettingsError
+        For a study that is not an MRAC study.
+    """
+    if isinstance(study_or_config, StudyConfig):
+        config, study = study_or_config, None
+    else:
+        study, config = study_or_config, study_config(study_or_config)
+    if config.controller != "mrac":
+        raise SettingsError(
+            f"the stable region over (gamma_1, gamma_2) is an MRAC map; this study tunes "
+            f"{config.controller!r}"
+        )
+    if isinstance(points, bool) or not isinstance(points, int) or points < 2:
+        raise SettingsError(f"points = {points!r} must be an integer >= 2")
+    space = config.space
+    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0}
+    base.update({k: float(v) for k, v in space.fixed().items()})
+    best = best_trial(study) if study is not None else None
+    if best is not None:
+        base.update({k: float(v) for k, v in best.params.items()})
+    if at:
+        base.update({k: float(v) for k, v in at.items()})
+    plant = load_model(config.model)
+    return stability_map(
+        plant,
+        _axis(space.gamma_1, points),
+        _axis(space.gamma_2, points),
+        scenario=config.make_scenario(),
+        tol=config.tol,
+        window_s=config.window_s,
+        reference=reference_model(base["t_s"], base["rho"]),
+        dt=base.get("dt", 0.1),
+        gamma_0=base.get("gamma_0", 0.2),
+    )
+
+
+def summary_rows(study: optuna.Study, limit: int = 10) -> list[dict[str, Any]]:
+    """The Pareto-front rows of :func:`trial_rows` (at most ``limit``), for printing."""
+    front = [t.number for t in pareto_front(study)][:limit]
+    rows = {r["number"]: r for r in trial_rows(study)}
+    return [rows[n] for n in front]
+
+
+def format_summary(study: optuna.Study, limit: int = 10) -> str:
+    """A short text report: counts and the feasible Pareto front."""
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    feas = [t for t in complete if is_feasible(t)]
+    objs = objective_names(study)
+    lines = [
+        f"study {study.study_name!r}: {len(trials)} trials, {len(complete)} complete, "
+        f"{len(feas)} feasible, "
+        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted",
+    ]
+    front = summary_rows(study, limit)
+    if not front:
+        lines.append("no feasible trial yet: widen the search space or relax the constraints")
+        return "\n".join(lines)
+    params = [k for k in front[0] if k.startswith("param_")]
+    header = ["trial", *objs, *(p[len("param_") :] for p in params)]
+    lines.append(f"feasible Pareto front ({len(pareto_front(study))} trials):")
+    lines.append("  " + "  ".join(f"{h:>10}" for h in header))
+    for row in front:
+        cells = [str(row["number"]), *(_fmt(row[o]) for o in objs), *(_fmt(row[p]) for p in params)]
+        lines.append("  " + "  ".join(f"{c:>10}" for c in cells))
+    return "\n".join(lines)
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)

@@ -1,0 +1,505 @@
+"""Search spaces of the tuning studies, as frozen dataclasses a user can change.
+
+A search space has one field per design parameter.  Each field holds a
+*parameter specification*:
+
+- :class:`FloatRange` ``(low, high, log)``: a continuous parameter;
+- :class:`IntRange` ``(low, high, step, log)``: an integer parameter;
+- :class:`Choice` ``(values)``: one of a few values (categorical);
+- a plain number: the parameter is **fixed** (not searched, but passed to the design).
+
+Change a space with :func:`dataclasses.replace` or, from text (the CLI's
+``--space NAME=SPEC``), with :meth:`SearchSpace.with_overrides`, where ``SPEC`` is
+``low:high`` or ``low:high:log`` (a range), ``low:high:step`` for integers,
+``v1,v2,...`` (a choice) or ``v`` (fixed)::
+
+    space = DMPCSpace().with_overrides({"r_w": "0.01:10:log", "dt": "0.1"})
+
+Every specification is checked against the domain of its parameter when the space is
+built (for instance ``0 <= a < 1`` for the Laguerre pole, Eq. 26), so a space that
+could propose an impossible design raises :class:`~pavedesign.errors.SettingsError`
+at once instead of failing trials later.
+
+The same space drives random/TPE/NSGA-II sampling (:meth:`SearchSpace.suggest`) and
+grid sweeps (:meth:`SearchSpace.grid`, for Optuna's ``GridSampler``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Union
+
+import numpy as np
+
+from ..errors import SettingsError
+from ..mrac import DEFAULT_GAMMA
+from ..pid import DEFAULT_DT as PID_DEFAULT_DT
+from ..pid import DEFAULT_GAINS
+
+__all__ = [
+    "Choice",
+    "ConstrainedDMPCSpace",
+    "DMPCSpace",
+    "Domain",
+    "FloatRange",
+    "IntRange",
+    "MRACSpace",
+    "PIDSpace",
+    "ParamSpec",
+    "SearchSpace",
+    "parse_spec",
+]
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise SettingsError(f"{name} = {value!r} must be a number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise SettingsError(f"{name} = {value!r} must be finite")
+    return v
+
+
+@dataclass(frozen=True)
+class FloatRange:
+    """A continuous parameter sampled on ``[low, high]``."""
+
+    low: float
+    """Lower bound."""
+    high: float
+    """Upper bound (``> low``)."""
+    log: bool = False
+    """Sample uniformly in ``log`` (needs ``low > 0``); grids are then geometric."""
+
+    def __post_init__(self) -> None:
+        lo, hi = _real("low", self.low), _real("high", self.high)
+        if not lo < hi:
+            raise SettingsError(f"FloatRange low = {lo!r} must be < high = {hi!r}")
+        if self.log and lo <= 0:
+            raise SettingsError(f"FloatRange(log=True) needs low > 0, got low = {lo!r}")
+        object.__setattr__(self, "low", lo)
+        object.__setattr__(self, "high", hi)
+
+    def suggest(self, trial: Any, name: str) -> float:
+        """Ask an Optuna trial for a value (``trial.suggest_float``)."""
+        return float(trial.suggest_float(name, self.low, self.high, log=self.log))
+
+    def grid(self, points: int) -> tuple[float, ...]:
+        """``points`` values from ``low`` to ``high`` (geometric when ``log``)."""
+        make = np.geomspace if self.log else np.linspace
+        vals = np.clip(make(self.low, self.high, points), self.low, self.high)
+        return tuple(float(v) for v in vals)
+
+    def values(self) -> tuple[float, ...]:
+        """The two bounds (checked against the parameter's domain)."""
+        return (self.low, self.high)
+
+    def __str__(self) -> str:
+        return f"{self.low:g}:{self.high:g}" + (":log" if self.log else "")
+
+
+@dataclass(frozen=True)
+class IntRange:
+    """An integer parameter sampled from ``low, low + step, ..., <= high``."""
+
+    low: int
+    """Lower bound."""
+    high: int
+    """Upper bound (``>= low + step``)."""
+    step: int = 1
+    """Spacing of the admissible values (Optuna needs ``step = 1`` with ``log``)."""
+    log: bool = False
+    """Sample uniformly in ``log`` (needs ``low >= 1``)."""
+
+    def __post_init__(self) -> None:
+        for name in ("low", "high", "step"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                raise SettingsError(f"IntRange {name} = {v!r} must be an integer")
+            object.__setattr__(self, name, int(v))
+        if self.step < 1:
+            raise SettingsError(f"IntRange step = {self.step} must be >= 1")
+        if self.low + self.step > self.high:
+            raise SettingsError(
+                f"IntRange low = {self.low}, high = {self.high}, step = {self.step} holds a "
+                "single value; give a wider range or a fixed integer"
+            )
+        if self.log and (self.low < 1 or self.step != 1):
+            raise SettingsError("IntRange(log=True) needs low >= 1 and step = 1")
+
+    def suggest(self, trial: Any, name: str) -> int:
+        """Ask an Optuna trial for a value (``trial.suggest_int``)."""
+        return int(trial.suggest_int(name, self.low, self.high, step=self.step, log=self.log))
+
+    def admissible(self) -> np.ndarray:
+        """All admissible values."""
+        return np.arange(self.low, self.high + 1, self.step)
+
+    def grid(self, points: int) -> tuple[int, ...]:
+        """Up to ``points`` admissible values spread from ``low`` to the largest one."""
+        vals = self.admissible()
+        if vals.size <= points:
+            return tuple(int(v) for v in vals)
+        idx = np.unique(np.round(np.linspace(0, vals.size - 1, points)).astype(int))
+        return tuple(int(v) for v in vals[idx])
+
+    def values(self) -> tuple[int, ...]:
+        """The smallest and largest admissible values."""
+        vals = self.admissible()
+        return (int(vals[0]), int(vals[-1]))
+
+    def __str__(self) -> str:
+        text = f"{self.low}:{self.high}"
+        if self.step != 1:
+            text += f":{self.step}"
+        return text + (":log" if self.log else "")
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A parameter that takes one of a few values (Optuna's categorical distribution)."""
+
+    options: tuple[float | int, ...]
+    """The values, at least two (give a plain number to fix a parameter)."""
+
+    def __init__(self, *values: float | int) -> None:
+        if len(values) == 1 and isinstance(values[0], list | tuple):
+            values = tuple(values[0])
+        vals = []
+        for v in values:
+            if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+                vals.append(int(v))
+            else:
+                vals.append(_real("Choice value", v))
+        if len(set(vals)) < 2:
+            raise SettingsError(
+                f"Choice{tuple(values)!r} needs at least two different values; "
+                "give a plain number to fix the parameter"
+            )
+        object.__setattr__(self, "options", tuple(vals))
+
+    def suggest(self, trial: Any, name: str) -> float | int:
+        """Ask an Optuna trial for one of the values (``trial.suggest_categorical``)."""
+        return trial.suggest_categorical(name, list(self.options))
+
+    def grid(self, points: int) -> tuple[float | int, ...]:
+        """All values (``points`` is ignored)."""
+        return self.options
+
+    def values(self) -> tuple[float | int, ...]:
+        """All values."""
+        return self.options
+
+    def __str__(self) -> str:
+        return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.options)
+
+
+#: A parameter specification: a range, a choice, or a fixed number.
+ParamSpec = Union[FloatRange, IntRange, Choice, float, int]  # noqa: UP007 (runtime alias)
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Admissible values of one design parameter (checked when a space is built).
+
+    Attributes
+    ----------
+    low, high
+        Bounds (``None``: unbounded).
+    low_open, high_open
+        Whether the bound itself is excluded.
+    integer
+        Whether the parameter is an integer.
+    meaning
+        Short description for error messages.
+    """
+
+    low: float | None
+    high: float | None
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+    meaning: str = ""
+
+    def check(self, name: str, value: object) -> None:
+        """Raise :class:`SettingsError` naming ``name`` when ``value`` is outside."""
+        if self.integer and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+            raise SettingsError(f"{name} = {value!r} must be an integer ({self.meaning})")
+        v = _real(name, value)
+        bad_lo = self.low is not None and (v <= self.low if self.low_open else v < self.low)
+        bad_hi = self.high is not None and (v >= self.high if self.high_open else v > self.high)
+        if bad_lo or bad_hi:
+            lo = "-inf" if self.low is None else f"{self.low:g}"
+            hi = "inf" if self.high is None else f"{self.high:g}"
+            interval = f"{'(' if self.low_open else '['}{lo}, {hi}{')' if self.high_open else ']'}"
+            raise SettingsError(
+                f"{name} = {value!r} lies outside {interval} ({self.meaning}); "
+                f"change the search space so that every value of {name} is admissible"
+            )
+
+
+def _is_fixed(spec: object) -> bool:
+    return not isinstance(spec, FloatRange | IntRange | Choice)
+
+
+def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpec:
+    """Parse a ``--space`` specification.
+
+    Parameters
+    ----------
+    text
+        ``low:high`` / ``low:high:log`` (range), ``low:high:step`` (integer range),
+        ``v1,v2,...`` (choice) or ``v`` (fixed value).
+    integer
+        Whether the parameter is an integer.
+    name
+        Parameter name for error messages.
+
+    Returns
+    -------
+    FloatRange, IntRange, Choice, float or int
+
+    Raises
+    ------
+    SettingsError
+        For text that is none of these forms.
+    """
+    s = str(text).strip()
+    conv = int if integer else float
+    hint = (
+        f"write {name}=low:high, {name}=low:high:log"
+        + (f", {name}=low:high:step" if integer else "")
+        + f", {name}=v1,v2,... or {name}=value"
+    )
+    try:
+        if ":" in s:
+            parts = [p.strip() for p in s.split(":")]
+            if len(parts) == 2:
+                lo, hi = conv(parts[0]), conv(parts[1])
+                return IntRange(lo, hi) if integer else FloatRange(lo, hi)
+            if len(parts) == 3 and parts[2].lower() == "log":
+                lo, hi = conv(parts[0]), conv(parts[1])
+                return IntRange(lo, hi, log=True) if integer else FloatRange(lo, hi, log=True)
+            if len(parts) == 3 and integer:
+                return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
+            raise ValueError(s)
+        if "," in s:
+            return Choice(*(conv(p.strip()) for p in s.split(",") if p.strip()))
+        return conv(s)
+    except ValueError as e:
+        if isinstance(e, SettingsError):
+            raise SettingsError(f"{name} = {text!r}: {e}") from e
+        raise SettingsError(f"cannot read {name} = {text!r}; {hint}") from e
+
+
+class SearchSpace:
+    """Common behaviour of the search-space dataclasses (see the module docstring).
+
+    Subclasses are frozen dataclasses whose fields are :data:`ParamSpec` and that set
+    the class variable ``domains`` (one :class:`Domain` per field).
+    """
+
+    domains: ClassVar[Mapping[str, Domain]] = {}
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            spec = getattr(self, f.name)
+            dom = self.domains[f.name]
+            if _is_fixed(spec):
+                if dom.integer and isinstance(spec, float) and spec.is_integer():
+                    spec = int(spec)
+                    object.__setattr__(self, f.name, spec)
+                elif not dom.integer and isinstance(spec, numbers.Integral):
+                    if not isinstance(spec, bool):
+                        spec = float(spec)
+                        object.__setattr__(self, f.name, spec)
+                dom.check(f.name, spec)
+                continue
+            if dom.integer and isinstance(spec, FloatRange):
+                raise SettingsError(
+                    f"{f.name} is an integer ({dom.meaning}); use IntRange, not FloatRange"
+                )
+            for v in spec.values():
+                dom.check(f.name, v)
+
+    # ------------------------------------------------------------------ views
+    def parameters(self) -> dict[str, ParamSpec]:
+        """Every field and its specification."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
+    def searched(self) -> dict[str, ParamSpec]:
+        """The fields that are searched (ranges and choices)."""
+        return {k: v for k, v in self.parameters().items() if not _is_fixed(v)}
+
+    def fixed(self) -> dict[str, float | int]:
+        """The fields held at a fixed value."""
+        return {k: v for k, v in self.parameters().items() if _is_fixed(v)}  # type: ignore[misc]
+
+    def describe(self) -> dict[str, str]:
+        """Each field as ``--space`` text (stored with the study)."""
+        return {
+            k: (f"{v:g}" if isinstance(v, float) else str(v)) for k, v in self.parameters().items()
+        }
+
+    # ------------------------------------------------------------------ sampling
+    def suggest(self, trial: Any) -> dict[str, float | int]:
+        """Ask an Optuna trial for every searched field; add the fixed ones.
+
+        Returns
+        -------
+        dict
+            Parameter name -> value, ready for the design function.
+        """
+        out: dict[str, float | int] = {}
+        for name, spec in self.parameters().items():
+            out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)  # type: ignore[union-attr]
+        return out
+
+    def grid(self, points: int = 3) -> dict[str, list[float | int]]:
+        """Grid for Optuna's ``GridSampler``: ``points`` values per range, all choices.
+
+        Raises
+        ------
+        SettingsError
+            When ``points < 2`` or no field is searched.
+        """
+        if isinstance(points, bool) or not isinstance(points, numbers.Integral) or points < 2:
+            raise SettingsError(f"grid points = {points!r} must be an integer >= 2")
+        grid = {k: list(v.grid(int(points))) for k, v in self.searched().items()}  # type: ignore[union-attr]
+        if not grid:
+            raise SettingsError("every parameter of the search space is fixed; nothing to sweep")
+        return grid
+
+    def grid_size(self, points: int = 3) -> int:
+        """Number of points of :meth:`grid`."""
+        return int(np.prod([len(v) for v in self.grid(points).values()]))
+
+    # ------------------------------------------------------------------ changes
+    def with_overrides(self, overrides: Mapping[str, str | ParamSpec]) -> SearchSpace:
+        """A copy with some fields replaced; text values are read by :func:`parse_spec`.
+
+        Raises
+        ------
+        SettingsError
+            For an unknown field name or an unreadable / inadmissible specification.
+        """
+        names = [f.name for f in dataclasses.fields(self)]  # type: ignore[arg-type]
+        changes: dict[str, Any] = {}
+        for name, value in overrides.items():
+            if name not in names:
+                raise SettingsError(
+                    f"unknown parameter {name!r} for {type(self).__name__}; choose from {names}"
+                )
+            if isinstance(value, str):
+                value = parse_spec(value, integer=self.domains[name].integer, name=name)
+            changes[name] = value
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+# --------------------------------------------------------------------------- spaces
+_DMPC_DOMAINS = {
+    "a": Domain(0.0, 1.0, high_open=True, meaning="Laguerre pole, Eq. 26: 0 <= a < 1"),
+    "N": Domain(1, None, integer=True, meaning="number of Laguerre functions, >= 1"),
+    "Np": Domain(1, None, integer=True, meaning="prediction horizon in samples, >= 1"),
+    "r_w": Domain(0.0, None, low_open=True, meaning="weight R_L = r_w I of Eq. 33, > 0"),
+    "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+}
+
+
+@dataclass(frozen=True)
+class DMPCSpace(SearchSpace):
+    """Search space of the Laguerre DMPC (paper Eq. 28-39, Table II: a = 0.5, N = 5, Np = 120).
+
+    The defaults bracket the paper's design (and ``docs/dmpc.md``'s dt = 0.1 s,
+    r_w = 1) widely enough to contain designs that violate the valve's 0-24 V range
+    (fast sampling with a small weight) and designs that are sluggish.
+    """
+
+    domains: ClassVar[Mapping[str, Domain]] = _DMPC_DOMAINS
+
+    a: ParamSpec = FloatRange(0.0, 0.9)
+    """Laguerre pole ``a`` (Eq. 26-30); ``a = 0`` is the classical DMPC."""
+    N: ParamSpec = IntRange(1, 8)
+    """Number of Laguerre functions ``N`` (Table II's "N_C = 5")."""
+    Np: ParamSpec = IntRange(20, 200, step=10)
+    """Prediction horizon ``Np`` in samples (Table II: 120)."""
+    r_w: ParamSpec = FloatRange(1e-3, 10.0, log=True)
+    """Weight of the Laguerre coefficients, ``R_L = r_w I`` (V^-2 t^2 in the units used)."""
+    dt: ParamSpec = Choice(0.01, 0.02, 0.05, 0.1, 0.2)
+    """Sampling time (s); a choice so that the discrete plant models are cached."""
+
+
+@dataclass(frozen=True)
+class ConstrainedDMPCSpace(DMPCSpace):
+    """Search space of the constrained DMPC: the DMPC's and the constraint window."""
+
+    domains: ClassVar[Mapping[str, Domain]] = {
+        **_DMPC_DOMAINS,
+        "window": Domain(1, None, integer=True, meaning="constraint window N_w in samples"),
+    }
+
+    window: ParamSpec = 10
+    """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
+
+
+@dataclass(frozen=True)
+class MRACSpace(SearchSpace):
+    """Search space of the Lyapunov MRAC (Eq. 9-23; Table II: t_s = 20 s, rho = 1).
+
+    The adaptation-rate ranges span the stable region of ``docs/mrac.md`` and well
+    beyond it (at dt = 0.1 s the loop loses stability near gamma_1 = 1), so that the
+    instability constraint is active in part of the space.
+    """
+
+    domains: ClassVar[Mapping[str, Domain]] = {
+        "gamma_1": Domain(0.0, None, meaning="adaptation rate of Eq. 18, >= 0"),
+        "gamma_2": Domain(0.0, None, meaning="adaptation rate of Eq. 19, >= 0"),
+        "t_s": Domain(0.0, None, low_open=True, meaning="reference-model settling time, Eq. 23"),
+        "rho": Domain(0.0, None, low_open=True, meaning="reference-model damping, Eq. 23"),
+        "gamma_0": Domain(0.0, None, meaning="rate of the adaptive bias, >= 0"),
+        "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+    }
+
+    gamma_1: ParamSpec = FloatRange(1e-3, 2.0, log=True)
+    """Adaptation rate ``gamma_1`` of Eq. 18 (V/(t^2 s))."""
+    gamma_2: ParamSpec = FloatRange(1e-4, 1.0, log=True)
+    """Adaptation rate ``gamma_2`` of Eq. 19 (V/(t^2 s))."""
+    t_s: ParamSpec = FloatRange(5.0, 30.0)
+    """Settling time of the reference model, Eq. 23 (s)."""
+    rho: ParamSpec = FloatRange(0.6, 1.5)
+    """Damping ratio of the reference model, Eq. 23."""
+    gamma_0: ParamSpec = DEFAULT_GAMMA[2]
+    """Rate of the adaptive bias ``theta_0`` (V/(t s)); fixed by default."""
+    dt: ParamSpec = 0.1
+    """Sampling time (s); fixed by default."""
+
+
+@dataclass(frozen=True)
+class PIDSpace(SearchSpace):
+    """Search space of the PID baseline (:class:`~pavedesign.pid.PID`).
+
+    Around the MIGO tuning ``K_p = 0, K_i = 0.525, K_d = 0.0038`` at dt = 0.01 s.
+    """
+
+    domains: ClassVar[Mapping[str, Domain]] = {
+        "Kp": Domain(0.0, None, meaning="proportional gain in V/t, >= 0"),
+        "Ki": Domain(0.0, None, meaning="integral gain in V/(t s), >= 0"),
+        "Kd": Domain(0.0, None, meaning="derivative gain in V s/t, >= 0"),
+        "Tf": Domain(0.0, None, low_open=True, meaning="derivative filter time constant, > 0"),
+        "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+    }
+
+    Kp: ParamSpec = FloatRange(0.0, 0.5)
+    """Proportional gain (V/t)."""
+    Ki: ParamSpec = FloatRange(0.01, 3.0, log=True)
+    """Integral gain (V/(t s))."""
+    Kd: ParamSpec = FloatRange(0.0, 0.02)
+    """Derivative gain on the measurement (V s/t)."""
+    Tf: ParamSpec = DEFAULT_GAINS.Tf
+    """Derivative filter time constant (s); fixed by default."""
+    dt: ParamSpec = PID_DEFAULT_DT
+    """Sampling time (s); fixed by default (a 100 Hz PLC loop)."""

@@ -1,0 +1,468 @@
+"""Tuning studies: search spaces, evaluations, Optuna studies on SQLite, resume after a kill."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from pavedesign.dmpc import DMPCController, design_for_plant
+from pavedesign.errors import SettingsError
+from pavedesign.lti import DiscretizationWarning
+from pavedesign.metrics import iae, total_variation
+from pavedesign.mrac import MRAC, reference_model
+from pavedesign.mrac.stability import stability_map
+from pavedesign.simulate import simulate
+from pavedesign.tuning import (
+    Choice,
+    DMPCSpace,
+    FloatRange,
+    IntRange,
+    MRACSpace,
+    StudyConfig,
+    count_done,
+    make_evaluator,
+    make_storage,
+    param_importances,
+    pareto_front,
+    parse_spec,
+    recover_interrupted_trials,
+    run_metrics,
+    run_study,
+    trial_rows,
+    write_trials_csv,
+)
+
+# A cheap study: 15 s runs at dt = 0.1 s (150 steps), three searched parameters.
+FAST_SPACE = DMPCSpace(dt=0.1, Np=IntRange(40, 120, step=20))
+
+
+def fast_config(**kw) -> StudyConfig:
+    kw.setdefault("space", FAST_SPACE)
+    return StudyConfig("dmpc", duration_s=15.0, window_s=5.0, **kw)
+
+
+@pytest.fixture(scope="module")
+def dmpc_eval():
+    return make_evaluator(StudyConfig("dmpc", duration_s=20.0))
+
+
+# --------------------------------------------------------------------------- spaces
+def test_parse_spec_forms():
+    assert parse_spec("0.01:10:log", integer=False) == FloatRange(0.01, 10.0, log=True)
+    assert parse_spec("2:8:2", integer=True) == IntRange(2, 8, step=2)
+    assert parse_spec("0.05,0.1", integer=False) == Choice(0.05, 0.1)
+    assert parse_spec("5", integer=True) == 5
+    with pytest.raises(SettingsError, match="cannot read N = '2.5'"):
+        parse_spec("2.5", integer=True, name="N")
+
+
+def test_space_domains_are_checked_at_once():
+    with pytest.raises(SettingsError, match=r"a = 1.0 lies outside \[0, 1\)"):
+        DMPCSpace().with_overrides({"a": "0:1"})
+    with pytest.raises(SettingsError, match="r_w = 0.0"):
+        DMPCSpace(r_w=0.0)
+    with pytest.raises(SettingsError, match="unknown parameter 'gamma'"):
+        MRACSpace().with_overrides({"gamma": "1"})
+    with pytest.raises(SettingsError, match="integer"):
+        DMPCSpace(N=FloatRange(1.0, 5.0))
+
+
+def test_space_suggests_searched_and_fixed_values():
+    space = DMPCSpace(dt=0.1, a=Choice(0.3, 0.5), N=IntRange(2, 6, step=2))
+    assert space.fixed() == {"dt": 0.1}
+    trial = optuna.trial.FixedTrial({"a": 0.5, "N": 4, "Np": 60, "r_w": 0.5})
+    assert space.suggest(trial) == {"a": 0.5, "N": 4, "Np": 60, "r_w": 0.5, "dt": 0.1}
+    grid = space.grid(3)
+    assert grid["a"] == [0.3, 0.5] and grid["N"] == [2, 4, 6]
+    assert grid["r_w"] == pytest.approx([1e-3, 0.1, 10.0])
+    assert space.grid_size(3) == 2 * 3 * 3 * 3
+
+
+def test_config_round_trip_and_checks():
+    cfg = fast_config(objectives=("iae", "energy"), n_plants=3)
+    back = StudyConfig.from_dict(cfg.to_dict())
+    assert back == cfg
+    assert cfg.mismatch(cfg.to_dict()) == []
+    other = dataclasses.replace(cfg, scenario="block", duration_s=50.0)
+    assert [d.split(":")[0] for d in cfg.mismatch(other.to_dict())] == ["scenario", "duration_s"]
+    with pytest.raises(SettingsError, match="objectives"):
+        StudyConfig("dmpc", objectives=("iae", "speed"))
+    with pytest.raises(SettingsError, match="controller"):
+        StudyConfig("lqr")
+    with pytest.raises(SettingsError, match="window_s"):
+        StudyConfig("dmpc", duration_s=5.0, window_s=10.0)
+    with pytest.raises(SettingsError, match="does not fit"):
+        StudyConfig("mrac", space=DMPCSpace())
+
+
+# --------------------------------------------------------------------------- evaluation
+def test_dmpc_batch_evaluation_equals_simulate(plant, dmpc_eval):
+    """The vectorised evaluation reproduces simulate() with the controller (unclamped)."""
+    params = {"a": 0.5, "N": 5, "Np": 120, "r_w": 1.0, "dt": 0.1}
+    ev = dmpc_eval.evaluate(params)
+    design = design_for_plant(plant, **params)
+    res = simulate(plant, DMPCController(design), dmpc_eval.scenario)
+    assert ev.objectives["iae"] == pytest.approx(iae(res.t, res.y - res.r), rel=1e-9)
+    assert ev.objectives["tv"] == pytest.approx(total_variation(res.u), rel=1e-9)
+    assert ev.info["u_peak_V"] == pytest.approx(res.u.max(), rel=1e-9)
+    assert ev.info["spectral_radius"] == pytest.approx(design.spectral_radius, rel=1e-12)
+    excess = max(res.u.max() - 24.0, 0.0 - res.u.min()) / 24.0  # the nearer limit: 0 V
+    assert ev.constraints["voltage"] == pytest.approx(excess, rel=1e-9) and excess < 0
+    assert ev.feasible
+
+
+def test_voltage_constraint_of_a_fast_unconstrained_design(dmpc_eval):
+    """dt = 0.01 s with r_w = 1e-3: the unclamped law asks for about 52 V (docs/dmpc.md)."""
+    ev = dmpc_eval.evaluate({"a": 0.5, "N": 5, "Np": 120, "r_w": 1e-3, "dt": 0.01})
+    assert 50.0 < ev.info["u_peak_V"] < 55.0
+    assert ev.constraints["voltage"] == pytest.approx((ev.info["u_peak_V"] - 24.0) / 24.0)
+    assert not ev.feasible
+
+
+def test_evaluate_gains_runs_many_gains_at_once(dmpc_eval):
+    designs = [
+        dmpc_eval.design({"a": a, "N": 5, "Np": 120, "r_w": 1.0, "dt": 0.1})
+        for a in (0.2, 0.5, 0.8)
+    ]
+    K = np.vstack([d.K for d in designs])
+    batch = dmpc_eval.evaluate_gains(K, 0.1)
+    for i, d in enumerate(designs):
+        one = dmpc_eval.evaluate_gains(d.K[0], 0.1)
+        assert batch["iae"][i] == pytest.approx(one["iae"][0], rel=1e-12)
+        assert batch["tv"][i] == pytest.approx(one["tv"][0], rel=1e-12)
+
+
+def test_unstable_gain_gives_finite_infeasible_values(dmpc_eval):
+    d = dmpc_eval.design({"a": 0.5, "N": 5, "Np": 120, "r_w": 1.0, "dt": 0.1})
+    m = dmpc_eval.evaluate_gains(-20.0 * d.K[0], 0.1)  # wrong sign: diverges
+    assert m["diverged"][0] == 1.0 or m["tracking"][0] > 1.0
+    for key in ("iae", "tv", "voltage", "tracking"):
+        assert np.isfinite(m[key][0])
+    assert m["voltage"][0] > 0
+
+
+def test_run_metrics_caps_non_finite_runs():
+    t = np.arange(5) * 0.1
+    r = np.ones((2, 5))
+    y = np.array([[1.0, 1.0, 1.0, 1.0, 1.0], [1.0, np.nan, np.inf, -np.inf, 1.0]])
+    u = np.array([[1.0, 2.0, 3.0, 4.0, 5.0], [1.0, np.inf, 2.0, np.nan, 1.0]])
+    m = run_metrics(t, r, y, u, valve_range=(0.0, 24.0), window_s=0.2)
+    assert all(np.all(np.isfinite(v)) for v in m.values())
+    assert m["diverged"].tolist() == [0.0, 1.0]
+    assert m["iae"][0] == 0.0 and m["tv"][0] == pytest.approx(4.0)
+    assert m["iae"][1] > 0 and m["tracking"][1] == 10.0
+
+
+def test_mrac_constraint_matches_the_stability_map(plant):
+    cfg = StudyConfig("mrac", duration_s=40.0)
+    ev = make_evaluator(cfg)
+    g = [(0.05, 0.01), (5.0, 1.0)]  # docs/mrac.md: the default is stable, Table II's is not
+    smap = stability_map(
+        plant, [g[0][0], g[1][0]], [g[0][1], g[1][1]], scenario=cfg.make_scenario(),
+        tol=cfg.tol, window_s=cfg.window_s,
+    )  # fmt: skip
+    for i, (g1, g2) in enumerate(g):
+        res = ev.evaluate({"gamma_1": g1, "gamma_2": g2, "t_s": 20.0, "rho": 1.0,
+                           "gamma_0": 0.2, "dt": 0.1})  # fmt: skip
+        assert ev_feasible(res) == bool(smap.stable[i, i])
+        capped = min(smap.tracking_error[i, i], 10.0)  # diverged runs are capped at 10 steps
+        assert res.info["tracking"] == pytest.approx(capped, abs=1e-9)
+    assert bool(smap.stable[0, 0]) and not bool(smap.stable[1, 1])
+
+
+def ev_feasible(ev) -> bool:
+    return all(v <= 0 for v in ev.constraints.values())
+
+
+def test_pid_evaluation_migo_is_robust_aggressive_is_not():
+    ev = make_evaluator(StudyConfig("pid", duration_s=15.0, window_s=5.0))
+    migo = ev.evaluate({"Kp": 0.0, "Ki": 0.525, "Kd": 0.0038, "Tf": 0.05, "dt": 0.01})
+    assert migo.info["ms"] == pytest.approx(1.4, abs=2e-3)
+    assert migo.info["spectral_radius"] < 1.0
+    hot = ev.evaluate({"Kp": 0.5, "Ki": 3.0, "Kd": 0.0, "Tf": 0.05, "dt": 0.01})
+    assert hot.constraints["robustness"] > 1.0 and hot.constraints["instability"] > 0
+    assert migo.objectives["tv"] < hot.objectives["tv"]  # the unstable loop chatters
+
+
+def test_constrained_dmpc_evaluation_keeps_the_valve_range():
+    ev = make_evaluator(StudyConfig("dmpc_constrained", duration_s=8.0, window_s=3.0))
+    res = ev.evaluate({"a": 0.5, "N": 5, "Np": 120, "r_w": 1e-3, "dt": 0.01, "window": 10})
+    assert res.info["u_unconstrained_peak_V"] > 24.0  # the law it replaced leaves the range
+    assert 0.0 <= res.info["u_low_V"] and res.info["u_peak_V"] <= 24.0
+    assert res.info["qp_active_share"] > 0
+    assert res.constraints["qp_failures"] == 0.0 and res.feasible
+
+
+# --------------------------------------------------------------------------- studies
+def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
+    url = f"sqlite:///{tmp_path / 'tuning.db'}"
+    cfg = fast_config()
+    first = run_study(cfg, 3, storage=url, progress=False)
+    first_params = [t.params for t in first.study.trials]
+    second = run_study(cfg, 2, storage=url, progress=False)
+    assert (first.n_before, first.n_done) == (0, 3)
+    assert (second.n_before, second.n_done, second.target) == (3, 5, 5)
+    study = optuna.load_study(study_name="dmpc", storage=url)
+    trials = study.get_trials(states=(TrialState.COMPLETE,))
+    assert [t.number for t in trials] == [0, 1, 2, 3, 4]
+    workers = {t.user_attrs["worker"] for t in trials}
+    assert len(workers) == 1 and workers.pop().endswith(f":{os.getpid()}")
+    for t in trials:  # constraints stored for the samplers and for the CSV
+        assert len(t.user_attrs["constraints"]) == 2
+        assert set(t.params) == {"a", "N", "Np", "r_w"}
+    # the first run's trials are unchanged by the second
+    assert first_params == [t.params for t in trials[:3]]
+    with pytest.raises(SettingsError, match="other settings"):
+        run_study(dataclasses.replace(cfg, scenario="block", duration_s=50.0), 1, storage=url,
+                  progress=False)  # fmt: skip
+
+
+def test_grid_sweep_covers_the_grid_and_stops(tmp_path):
+    space = dataclasses.replace(FAST_SPACE, a=Choice(0.3, 0.6), r_w=Choice(0.1, 1.0), N=5, Np=80)
+    cfg = fast_config(space=space, sampler="grid")
+    res = run_study(cfg, 10, storage=f"sqlite:///{tmp_path / 'g.db'}", progress=False)
+    assert res.n_done == 4 and not res.complete
+    seen = sorted((t.params["a"], t.params["r_w"]) for t in res.study.trials)
+    assert seen == [(0.3, 0.1), (0.3, 1.0), (0.6, 0.1), (0.6, 1.0)]
+
+
+def test_two_worker_processes_share_one_study(tmp_path):
+    url = f"sqlite:///{tmp_path / 'jobs.db'}"
+    res = run_study(fast_config(), 4, storage=url, jobs=2, progress=False)
+    assert res.exit_codes == (0, 0) and res.n_done == 4
+    workers = {t.user_attrs["worker"] for t in res.study.trials}
+    assert len(workers) == 2 and all(not w.endswith(f":{os.getpid()}") for w in workers)
+
+
+KILL_SCRIPT = """
+import sys, time
+from pavedesign.tuning import StudyConfig, DMPCSpace, IntRange, make_evaluator, run_study
+
+class Slow:
+    def __init__(self, inner):
+        self.inner = inner
+        self.controller = inner.controller
+        self.objectives = inner.objectives
+        self.constraint_names = inner.constraint_names
+    def evaluate(self, params):
+        out = self.inner.evaluate(params)
+        time.sleep(0.6)
+        return out
+
+cfg = StudyConfig("dmpc", duration_s=15.0, window_s=5.0,
+                  space=DMPCSpace(dt=0.1, Np=IntRange(40, 120, step=20)))
+run_study(cfg, 8, storage=sys.argv[1], study_name="kill", progress=False,
+          evaluator=Slow(make_evaluator(cfg)))
+"""
+
+
+def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
+    url = f"sqlite:///{tmp_path / 'kill.db'}"
+    script = tmp_path / "worker.py"
+    script.write_text(textwrap.dedent(KILL_SCRIPT), encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, str(script), url])
+    storage = make_storage(url, heartbeat_interval=None)
+    running = None
+    deadline = time.monotonic() + 90
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                study = optuna.load_study(study_name="kill", storage=storage)
+            except KeyError:
+                time.sleep(0.1)
+                continue
+            trials = study.get_trials(deepcopy=False)
+            done = [t for t in trials if t.state == TrialState.COMPLETE]
+            run = [t for t in trials if t.state == TrialState.RUNNING and t.params]
+            if len(done) >= 2 and run and "worker" in run[0].user_attrs:
+                running = run[0]
+                break
+            time.sleep(0.05)
+        assert running is not None, "the worker never reached a running trial"
+        proc.send_signal(signal.SIGKILL)  # mid-trial: it sleeps inside the evaluation
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+    study = optuna.load_study(study_name="kill", storage=storage)
+    left = study.get_trials(states=(TrialState.RUNNING,))
+    assert [t.number for t in left] == [running.number]
+    n_complete = len(study.get_trials(states=(TrialState.COMPLETE,)))
+    assert count_done(study) == n_complete < 8
+
+    cfg = fast_config()
+    res = run_study(cfg, storage=url, study_name="kill", resume=True, progress=False)
+    assert running.number in res.recovered
+    assert res.n_done == res.target == 8
+    study = res.study
+    killed = study.trials[running.number]
+    assert killed.state == TrialState.FAIL
+    retry = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
+    assert len(retry) == 1 and retry[0].state == TrialState.COMPLETE
+    assert retry[0].params == running.params  # the interrupted trial was run again
+    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 8
+    assert not study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
+
+
+def test_heartbeat_retries_a_trial_of_another_host(tmp_path):
+    url = f"sqlite:///{tmp_path / 'hb.db'}"
+    cfg = fast_config()
+    run_study(cfg, 1, storage=url, progress=False)
+    storage = make_storage(url, heartbeat_interval=1, grace_period=1)
+    study = optuna.load_study(study_name="dmpc", storage=storage)
+    with pytest.warns(UserWarning, match="Heartbeat"):  # Optuna: ask() outside optimize()
+        trial = study.ask()
+    trial.suggest_float("a", 0.0, 0.9)
+    trial.set_user_attr("worker", "another-machine:12345")
+    storage.record_heartbeat(trial._trial_id)
+    assert recover_interrupted_trials(study) == []  # its heartbeat is fresh
+    time.sleep(2.2)
+    assert recover_interrupted_trials(study) == [trial.number]
+    waiting = study.get_trials(states=(TrialState.WAITING,))
+    assert len(waiting) == 1 and waiting[0].system_attrs["failed_trial"] == trial.number
+
+
+def test_resume_without_a_run_and_bad_arguments(tmp_path):
+    url = f"sqlite:///{tmp_path / 'r.db'}"
+    with pytest.raises(SettingsError, match="no interrupted run"):
+        run_study(fast_config(), storage=url, resume=True, progress=False)
+    with pytest.raises(SettingsError, match="jobs"):
+        run_study(fast_config(), 1, storage=url, jobs=0, progress=False)
+    with pytest.raises(SettingsError, match="SQLAlchemy URL"):
+        run_study(fast_config(), 1, storage="tuning.db", progress=False)
+    with pytest.raises(SettingsError, match="cannot open storage"):
+        make_storage("nosuchdialect://x/y")
+
+
+# --------------------------------------------------------------------------- results
+def _synthetic_study(points, constraints):
+    study = optuna.create_study(directions=["minimize", "minimize"])
+    study.set_user_attr("pavedesign_config", fast_config().to_dict())
+    study.set_user_attr("constraint_names", ["voltage"])
+    dist = {"a": optuna.distributions.FloatDistribution(0, 100)}
+    for k, (p, c) in enumerate(zip(points, constraints, strict=True)):
+        study.add_trial(optuna.trial.create_trial(
+            params={"a": float(k)}, distributions=dist, values=list(p),
+            user_attrs={"constraints": [c]},
+        ))  # fmt: skip
+    return study
+
+
+def test_pareto_front_is_the_feasible_non_dominated_set():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 1, (30, 2))
+    cons = rng.uniform(-1, 0.5, 30)
+    study = _synthetic_study(pts, cons)
+    front = {t.number for t in pareto_front(study)}
+    brute = set()
+    for i in range(30):
+        if cons[i] > 0:
+            continue
+        dominated = any(
+            cons[j] <= 0 and np.all(pts[j] <= pts[i]) and np.any(pts[j] < pts[i]) for j in range(30)
+        )
+        if not dominated:
+            brute.add(i)
+    assert front == brute and front
+
+
+def test_csv_and_importances_of_a_study(tmp_path):
+    res = run_study(fast_config(), 6, storage=f"sqlite:///{tmp_path / 'c.db'}", progress=False)
+    path = write_trials_csv(res.study, tmp_path / "trials.csv")
+    lines = path.read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(",")
+    for col in ("number", "iae", "tv", "param_a", "param_r_w", "c_voltage", "c_instability",
+                "feasible", "pareto", "info_u_peak_V"):  # fmt: skip
+        assert col in header
+    assert len(lines) == 7
+    rows = trial_rows(res.study)
+    assert sum(r["pareto"] for r in rows) == len(pareto_front(res.study)) >= 1
+    imp = param_importances(res.study)
+    assert set(imp) == {"iae", "tv"}
+    for values in imp.values():
+        assert set(values) <= {"a", "N", "Np", "r_w"}
+        assert sum(values.values()) == pytest.approx(1.0)
+
+
+# --------------------------------------------------------------------------- plots and CLI
+def test_plots_are_labelled(tmp_path):
+    from pavedesign.tuning.plots import (
+        plot_param_importances,
+        plot_pareto_front,
+        plot_stability_region,
+    )
+    from pavedesign.tuning.results import stability_region
+
+    study = _synthetic_study([(1.0, 3.0), (2.0, 1.0), (3.0, 3.5)], [-1.0, -0.5, 0.2])
+    ax = plot_pareto_front(study).axes[0]
+    assert ax.get_xlabel() == "IAE of y - r (t s)"
+    assert ax.get_ylabel() == "total variation of u (V)"
+    assert "Pareto front" in ax.get_title()
+    labels = ax.get_legend_handles_labels()[1]
+    assert "Pareto front (2)" in labels and "infeasible (1)" in labels
+
+    ax = plot_param_importances({"iae": {"a": 0.7, "r_w": 0.3}, "tv": {"a": 0.1, "r_w": 0.9}}).axes[
+        0
+    ]
+    assert "importance" in ax.get_xlabel() and ax.get_ylabel() == "parameter"
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "r_w"]
+
+    space = MRACSpace(
+        gamma_1=FloatRange(0.01, 5.0, log=True), gamma_2=FloatRange(0.005, 1.0, log=True)
+    )
+    cfg = StudyConfig("mrac", space=space)  # the paper's 60 s step
+    smap = stability_region(cfg, points=2)
+    assert smap.stable.shape == (2, 2) and smap.stable[0, 0] and not smap.stable[1, 1]
+    ax = plot_stability_region(smap).axes[0]
+    assert ax.get_xlabel().startswith("gamma_2") and ax.get_ylabel().startswith("gamma_1")
+    assert ax.get_xscale() == "log" and "stable region" in ax.get_title()
+
+
+def test_cli_tune_writes_csv_and_figures(tmp_path, capsys):
+    from pavedesign.cli import main
+
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    out = tmp_path / "out"
+    args = ["tune", "dmpc", "--trials", "3", "--storage", url, "--out", str(out), "--duration",
+            "15", "--space", "dt=0.1", "--space", "Np=40:120:20", "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "ran 3 trials" in text and "feasible" in text
+    assert (out / "trials.csv").exists() and (out / "pareto.png").exists()
+    assert (out / "importance.png").exists()
+    assert main(["tune", "dmpc", "--resume", "--storage", url, "--out", str(out),
+                 "--no-progress"]) == 0  # fmt: skip
+    assert "ran 0 trials" in capsys.readouterr().out
+    assert main(["tune", "dmpc", "--trials", "1", "--storage", url, "--space", "a=2"]) == 2
+    assert "a = 2.0 lies outside" in capsys.readouterr().err
+    assert main(["tune", "pid", "--storage", url]) == 2
+    assert "--trials" in capsys.readouterr().err
+
+
+def test_discretisation_warning_silenced_in_evaluation():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DiscretizationWarning)
+        ev = make_evaluator(fast_config())
+        assert math.isfinite(ev.evaluate({"a": 0.5, "N": 5, "Np": 60, "r_w": 1.0, "dt": 0.1})
+                             .objectives["iae"])  # fmt: skip
+
+
+def test_mrac_controller_of_a_trial_uses_the_reference_model():
+    ev = make_evaluator(StudyConfig("mrac"))
+    c = ev.make_controller({"gamma_1": 0.1, "gamma_2": 0.02, "t_s": 10.0, "rho": 0.8,
+                            "gamma_0": 0.2, "dt": 0.1})  # fmt: skip
+    ref = reference_model(10.0, 0.8)
+    assert isinstance(c, MRAC) and c.reference == ref
+    assert c.Gamma.tolist() == [0.1, 0.02, 0.2]

@@ -158,6 +158,26 @@ def plot_scale(points: Sequence[ScalePoint], path: Path) -> Path | None:
     return path
 
 
+def _verdict(r: Row, need: float, strict: bool) -> str:
+    """``met (...)`` / ``MISSED (...)`` for one peer row against a speed-up ``need``."""
+
+    def ok(x: float) -> bool:
+        return x > need if strict else x >= need
+
+    n, na = r.data.get("n", 0), r.data.get("n_active", 0)
+    parts = [f"over the {n} samples of the step response {'met' if ok(r.ratio) else 'MISSED'} "
+             f"({r.ratio:,.3g}x)"]  # fmt: skip
+    act, alt_act = r.ratio_active, r.data.get("ratio_alt_active")
+    if act is not None:
+        text = (f"on the {na} samples where a limit binds {'met' if ok(act) else 'MISSED'} "
+                f"({act:,.3g}x) with the default OSQP back end")  # fmt: skip
+        if alt_act is not None:
+            text += (f", {'met' if ok(alt_act) else 'MISSED'} ({alt_act:,.3g}x) with "
+                     "backend='qpsolvers:daqp'")  # fmt: skip
+        parts.append(text)
+    return "; ".join(parts)
+
+
 def goals(rows: Sequence[Row]) -> list[str]:
     """The issue's goals, each with met / MISSED and the ratios behind it."""
 
@@ -165,37 +185,20 @@ def goals(rows: Sequence[Row]) -> list[str]:
         return [r for r in rows if pred(r)]
 
     out = []
-    for peer, need in (("do-mpc", 100.0), ("python-control", 100.0)):
-        rs = find(lambda r, peer=peer: r.task.startswith("2") and r.peer.startswith(peer))
-        for r in rs:
+    for key, peer, need in (("do-mpc", "do-mpc", 100.0), ("control", "python-control", 100.0)):
+        for r in find(lambda r, key=key: r.task.startswith("2") and r.peer_key == key):
+            head = f"constrained step >= {need:g}x faster than {peer} (case {r.case[0]}): "
             if r.missing or r.ratio is None:
-                out.append(f"constrained step >= {need:g}x faster than {peer}: not measured "
-                           f"({r.peer})")  # fmt: skip
-                continue
-            met = r.ratio >= need
-            act = (
-                ""
-                if r.ratio_active is None
-                else (f", {r.ratio_active:,.3g}x on the constraint-active samples")
-            )
-            alt = r.data.get("ratio_alt")
-            if alt is not None:
-                act += f"; {alt:,.3g}x against pavedesign with backend='qpsolvers:daqp'"
-            out.append(f"constrained step >= {need:g}x faster than {peer}: "
-                       f"{'met' if met else 'MISSED'} ({r.ratio:,.3g}x over the timed samples"
-                       f"{act}; case {r.case[0]})")  # fmt: skip
-    for r in find(lambda r: r.task.startswith("2") and r.peer.startswith("qpsolvers")):
+                out.append(head + f"not measured ({r.peer})")
+            else:
+                out.append(head + _verdict(r, need, strict=False))
+    for r in find(lambda r: r.task.startswith("2") and r.peer_key == "qpsolvers"):
+        head = f"constrained step faster than {r.peer.split(':')[0]} (case {r.case[0]}): "
         if r.missing or r.ratio is None:
-            out.append(f"constrained step faster than cold qpsolvers: not measured ({r.peer})")
-            continue
-        met = r.ratio > 1.0
-        act = r.ratio_active
-        act_txt = ("" if act is None else f"; on the constraint-active samples "
-                   f"{act:,.3g}x ({'faster' if act > 1 else 'SLOWER'})")  # fmt: skip
-        out.append(f"constrained step faster than {r.peer.split(':')[0]}: "
-                   f"{'met' if met else 'MISSED'} ({r.ratio:,.3g}x over the step's samples"
-                   f"{act_txt}; case {r.case[0]})")  # fmt: skip
-    for r in find(lambda r: r.task.startswith("3") and "dlsim" in r.peer):
+            out.append(head + f"not measured ({r.peer})")
+        else:
+            out.append(head + _verdict(r, 1.0, strict=True))
+    for r in find(lambda r: r.task.startswith("3") and r.peer_key == "scipy"):
         if r.missing or r.ratio is None:
             out.append(f"simulation >= 10x faster than a dlsim loop: not measured ({r.peer})")
         else:
@@ -231,7 +234,11 @@ How the problems were made the same (a ratio is shown only when the answers agre
   e^2 + r_w (u - u_last)^2 (the terminal input term pins the extra last input and
   changes nothing), input range constraints, SLSQP ftol 1e-12, warm started with the
   shifted previous solution.  No residual difference in the formulation; what remains
-  is each solver's tolerance, the tol column.
+  is each solver's tolerance: the tol column is the peer's tolerance plus 1e-5 V for
+  pavedesign's own OSQP answer (eps 1e-7).
+- pavedesign skips the solver when the unconstrained optimum is admissible (it then is
+  the QP's optimum); the peers always solve.  Hence two ratios: over all samples of the
+  step response, and over the samples where a limit binds (the solver runs).
 - Task 3: the batch simulator runs the clamped incremental law; no run touched the
   clamp (counted), so each run is the linear closed loop that dlsim / forced_response
   simulate from xi = [x; x(k-1); u(k-1)] with inputs [r; 1].

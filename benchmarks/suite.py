@@ -28,6 +28,7 @@ from peers.constrained import (
 )
 from peers.simulation import dlsim_runs, forced_response_runs
 
+import pavedesign
 from pavedesign.batch import simulate_batch
 from pavedesign.control import Measurement
 from pavedesign.dmpc import (
@@ -49,8 +50,17 @@ __all__ = [
     "task1_design",
     "task2_constrained",
     "task3_simulation",
+    "task4_codegen",
     "task5_scale",
 ]
+
+
+#: Accuracy of pavedesign's own answer in task 2 (V): OSQP with eps 1e-7 (the
+#: controller's default QPSettings) stays within about 1e-6 V of the exact optimum on
+#: the 5-variable QP and within a few 1e-6 V on the 480-variable pulse problem of the
+#: scale study (measured against DAQP); a peer agrees when its first input is within
+#: its own tolerance plus this.
+PD_TOL = 1e-5
 
 
 # --------------------------------------------------------------------------- settings
@@ -132,6 +142,7 @@ class Row:
     goal: str = ""
     agree: bool | None = None
     ratio_active: float | None = None
+    peer_key: str = ""  # distribution of the peer ("do-mpc", "control", "qpsolvers" ...)
     missing: bool = False
     data: dict = field(default_factory=dict)
 
@@ -145,6 +156,8 @@ def fmt_time(s: float) -> str:
     """Seconds as µs / ms / s with three significant digits."""
     if not math.isfinite(s):
         return "n/a"
+    if s < 1e-6:
+        return f"{s * 1e9:.3g} ns"
     if s < 1e-3:
         return f"{s * 1e6:.3g} µs"
     if s < 1.0:
@@ -324,6 +337,8 @@ def _peer_rows(
             peer = make()
         except PeerMissingError as e:
             rows.append(missing_row(task, case, pd_text, e, size))
+            rows[-1].peer_key = dists[0]
+            rows[-1].goal = f">= {goal}x: not measured" if goal else ""
             continue
         t, u = [], []
         with no_gc():
@@ -337,7 +352,8 @@ def _peer_rows(
             float(np.median(t[act]) / np.median(rec.times[:, idx[act]])) if act.any() else None
         )
         err = float(np.max(np.abs(np.array(u) - rec.u[idx])))
-        ok = bool(np.isfinite(err) and err <= peer.tol)
+        tol = peer.tol + PD_TOL
+        ok = bool(np.isfinite(err) and err <= tol)
         ratio = float(np.median(t) / np.median(pd_t)) if ok else None
         goal_text = ""
         if goal:
@@ -353,12 +369,13 @@ def _peer_rows(
                 f"{peer.name}: {med_p99(t)}",
                 ratio,
                 f"max |u - u_pd| = {err:.1e} V over {idx.size} steps ({active} with active "
-                f"limits), tol {peer.tol:g} V" + ("" if ok else ": ANSWERS DIFFER, ratio void"),
+                f"limits), tol {tol:.2g} V" + ("" if ok else ": ANSWERS DIFFER, ratio void"),
                 size,
                 versions(*dists),
                 goal_text,
                 agree=ok,
                 ratio_active=ratio_act if ok else None,
+                peer_key=dists[0],
                 data={
                     "pd": pd_t,
                     "peer": t,
@@ -368,6 +385,13 @@ def _peer_rows(
                         if ok and alt is not None
                         else None
                     ),
+                    "ratio_alt_active": (
+                        float(np.median(t[act]) / np.median(alt.times[:, idx[act]]))
+                        if ok and alt is not None and act.any()
+                        else None
+                    ),
+                    "n": int(idx.size),
+                    "n_active": int(act.sum()),
                 },
             )
         )
@@ -529,6 +553,7 @@ def task3_simulation(plant, cfg: Config) -> list[Row]:
             el = time.perf_counter() - t0
         except PeerMissingError as e:
             rows.append(missing_row("3 simulation", "600-step closed loop", pd_text, e, size))
+            rows[-1].peer_key = dists[0]
             continue
         err = float(np.max(np.abs(y - res.y[pick])))
         ok = err <= 1e-9 and clamped == 0
@@ -550,6 +575,7 @@ def task3_simulation(plant, cfg: Config) -> list[Row]:
                 versions("numpy", *dists),
                 goal_text,
                 agree=ok,
+                peer_key=dists[0],
             )  # fmt: skip
         )
     # the general per-sample simulator, one run at a time (context, nominal gain)
@@ -650,7 +676,7 @@ def task5_scale(plant, cfg: Config, log: Callable[[str], None] = print) -> list[
                     t0 = time.perf_counter()
                     u = peer.solve(rec.x_e[k], rec.u_prev[k])
                     ts.append(time.perf_counter() - t0)
-                    errs.append(abs(u - rec.u[k]) / max(peer.tol, 1e-12))
+                    errs.append(abs(u - rec.u[k]) / (peer.tol + PD_TOL))
             if isinstance(peer, QpsolversCold):
                 t_daqp = float(np.median(ts))
             else:
@@ -659,3 +685,149 @@ def task5_scale(plant, cfg: Config, log: Callable[[str], None] = print) -> list[
                               t_daqp, t_dompc, float(max(errs))))  # fmt: skip
         log(f"scale Np = {Np} done")
     return out
+
+
+# --------------------------------------------------------------------------- task 4
+def task4_codegen(plant, cfg: Config) -> list[Row]:
+    """The generated C DMPC step (``pave_dmpc``) against the Python step.
+
+    Paper design (dt = 0.1 s), valve clamp on: :class:`DMPCController` ``(clamp=True)``
+    and the C module of :func:`pavedesign.codegen.dmpc.generate_dmpc` built with the
+    project's flags, fed the same 600 measurements of a closed-loop step.  The C step
+    is timed twice: called from Python through ctypes
+    (:class:`pavedesign.codegen.ctypes_api.CDmpc`) and in a C loop (the package's bench
+    harness template ``bench_main.c``; its checksum over one pass must equal the sum of
+    the Python inputs).
+    """
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    try:
+        from pavedesign.codegen.build import compile_executable, compile_shared
+        from pavedesign.codegen.ctypes_api import CDmpc
+        from pavedesign.codegen.dmpc import dmpc_binding, generate_dmpc
+        from pavedesign.codegen.source import c_array, c_double, render
+        from pavedesign.errors import CodegenError
+    except ImportError as e:  # an older checkout without the codegen DMPC
+        return [Row("4 C step", "generated C DMPC step vs Python step", "n/a",
+                    f"not available: {e}", None, "skipped", "", versions(),
+                    missing=True)]  # fmt: skip
+    design = design_for_plant(plant)
+    ctrl = DMPCController(design, clamp=True)
+    sim = simulate(plant, DMPCController(design, clamp=True), step_scenario(duration_s=59.9))
+    X, Y, R, U = sim.x, sim.y, sim.r, sim.u
+    T = U.size
+    u0 = float(np.clip(plant.voltage_for_load(float(R[0])), *plant.valve_range))
+    size = f"{T} steps, n = 5, dt = 0.1 s (paper design, clamp 0-24 V)"
+    case = "generated C DMPC step (pave_dmpc) vs DMPCController(clamp=True).step"
+    reps = 20 if cfg.quick else 200
+
+    def replay_py() -> np.ndarray:
+        out = np.empty(T)
+        ctrl.reset(Measurement(0.0, X[0], Y[0]), u0)
+        for k in range(T):
+            out[k] = ctrl.step(X[k], Y[k], R[k])
+        return out
+
+    u_py = replay_py()
+    t_py = np.empty((reps, T))
+    with no_gc():
+        for rep in range(reps):
+            ctrl.reset(Measurement(0.0, X[0], Y[0]), u0)
+            for k in range(T):
+                t0 = time.perf_counter()
+                ctrl.step(X[k], Y[k], R[k])
+                t_py[rep, k] = time.perf_counter() - t0
+    py_text = med_p99(t_py.ravel())
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="pave_bench_") as tmp:
+        out = Path(tmp)
+        try:
+            module = generate_dmpc(ctrl, out)
+            lib = compile_shared([module.source], out / "libpave_dmpc.so", include_dirs=[out])
+        except CodegenError as e:
+            return [Row("4 C step", case, py_text, f"C build failed: {e}", None, "skipped",
+                        size, versions(), missing=True)]  # fmt: skip
+        c = CDmpc(lib, nx=design.n_x)
+        t_c = np.empty((reps, T))
+        u_c = np.empty(T)
+        with no_gc():
+            for rep in range(reps):
+                c.init(X[0], u0)
+                for k in range(T):
+                    t0 = time.perf_counter()
+                    u = c.step(X[k], Y[k], R[k])
+                    t_c[rep, k] = time.perf_counter() - t0
+                    if rep == 0:
+                        u_c[k] = u
+        err = float(np.max(np.abs(u_c - u_py)))
+        ok = err <= 1e-12
+        rows.append(
+            Row(
+                "4 C step",
+                case,
+                py_text,
+                f"C step via ctypes (CDmpc): {med_p99(t_c.ravel())}",
+                float(np.median(t_py) / np.median(t_c)) if ok else None,
+                f"max |u_C - u_py| = {err:.1e} V over {T} steps"
+                + ("" if ok else ": ANSWERS DIFFER, ratio void"),
+                size,
+                versions("casadi"),
+                agree=ok,
+            )  # fmt: skip
+        )
+        # the C loop of the bench harness: measurements [x (5), y] cycled, ns per step
+        binding = dmpc_binding(module)
+        meas = np.column_stack([X, Y])
+        bench = out / "bench_main.c"
+        bench.write_text(
+            render(
+                "bench_main.c.tmpl",
+                VERSION=pavedesign.__version__,
+                STEP_NAME=f"{module.name}_step",
+                CONTROLLER_HEADER=binding.header,
+                N_INPUTS=T,
+                N_MEAS=meas.shape[1],
+                MEASUREMENTS="{" + ",\n".join(c_array(m) for m in meas) + "}",
+                REFERENCES=c_array(R),
+                N_STEPS=T,
+                STATE_TYPE=binding.state_type,
+                INIT_CALL=binding.init_call("meas[0]", "meas[0][5]", c_double(u0)),
+                STEP_CALL=binding.step_call("m", "m[5]", "r"),
+            ),
+            encoding="utf-8",
+        )
+        try:
+            exe = compile_executable([bench, module.source], out / "bench", include_dirs=[out])
+        except CodegenError as e:
+            rows.append(Row("4 C step", case, py_text, f"C bench harness failed: {e}", None,
+                            "skipped", size, versions(), missing=True))  # fmt: skip
+            return rows
+
+        def run_bench(n: int) -> dict[str, float]:
+            res = subprocess.run([str(exe), str(n)], capture_output=True, text=True, check=True)
+            return {k: float(v) for k, v in (ln.split() for ln in res.stdout.splitlines())}
+
+        one = run_bench(T)
+        err_sum = abs(one["checksum"] - float(np.sum(u_py)))
+        ok = err_sum <= 1e-9 * max(1.0, float(np.sum(np.abs(u_py))))
+        n_loop = 200_000 if cfg.quick else 2_000_000
+        ns = [run_bench(n_loop)["ns_per_step"] for _ in range(3)]
+        t_loop = float(np.median(ns)) * 1e-9
+        rows.append(
+            Row(
+                "4 C step",
+                case,
+                py_text,
+                f"C step in a C loop (bench_main.c, {n_loop:,} steps, median of 3): "
+                f"{fmt_time(t_loop)}",
+                float(np.median(t_py) / t_loop) if ok else None,
+                f"checksum over one pass = sum of Python inputs (diff {err_sum:.1e} V)"
+                + ("" if ok else ": ANSWERS DIFFER, ratio void"),
+                size,
+                versions("casadi"),
+                agree=ok,
+            )  # fmt: skip
+        )
+    return rows

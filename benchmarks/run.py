@@ -35,6 +35,11 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+# One BLAS thread: the machine is shared, and a multithreaded BLAS on two busy cores
+# turns small dense products into noise; every library below then runs single-threaded.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
@@ -259,6 +264,8 @@ def render(rows: Sequence[Row], points: Sequence[ScalePoint], *, quick: bool, du
         f"{when}; {platform.platform()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}, pavedesign {pavedesign.__version__}.",
         f"**Duration of this run: {duration:.1f} s.**",
+        "",
+        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'default')} (set by run.py).",
         "",
         "Ratio = peer time / pavedesign time (> 1: pavedesign faster); in task 3 the ratio "
         "of runs per second.  'active steps': only the samples where a limit was binding "

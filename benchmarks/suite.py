@@ -197,6 +197,21 @@ def time_calls(fn: Callable[[], object], repeat: int, warmup: int = 5) -> np.nda
     return out
 
 
+def time_interleaved(fns: Sequence[Callable[[], object]], repeat: int) -> list[np.ndarray]:
+    """Time several functions call by call in turn, so that load changes hit all alike."""
+    for fn in fns:
+        for _ in range(5):
+            fn()
+    out = [np.empty(repeat) for _ in fns]
+    with no_gc():
+        for i in range(repeat):
+            for fn, t in zip(fns, out, strict=True):
+                t0 = time.perf_counter()
+                fn()
+                t[i] = time.perf_counter() - t0
+    return out
+
+
 def missing_row(task: str, case: str, pd_text: str, err: PeerMissingError, size: str) -> Row:
     """The row of a peer that is not installed."""
     return Row(task, case, pd_text, f"not installed: {err.pip_name}", None,
@@ -223,8 +238,13 @@ def task1_design(plant, cfg: Config) -> list[Row]:
     r_w = DEFAULT_R_W
     d = design_dmpc(A, B, C, a=0.5, N=5, Np=120, r_w=r_w, dt=0.1)
     rep = cfg.design_repeat
-    t_lag = time_calls(lambda: design_dmpc(A, B, C, a=0.5, N=5, Np=120, r_w=r_w, dt=0.1), rep)
-    t_cls = time_calls(lambda: classical_dmpc(d.Ae, d.Be, d.Ce, Nc=120, Np=120, r_w=r_w), rep)
+    t_lag, t_cls = time_interleaved(
+        [
+            lambda: design_dmpc(A, B, C, a=0.5, N=5, Np=120, r_w=r_w, dt=0.1),
+            lambda: classical_dmpc(d.Ae, d.Be, d.Ce, Nc=120, Np=120, r_w=r_w),
+        ],
+        rep,
+    )
     k0 = design_dmpc(A, B, C, a=0.0, N=120, Np=120, r_w=r_w).K
     kc = classical_dmpc(d.Ae, d.Be, d.Ce, Nc=120, Np=120, r_w=r_w).K
     err = float(np.max(np.abs(k0 - kc)) / np.max(np.abs(kc)))
@@ -484,7 +504,7 @@ def _self_row(
     t_v = rec_v.times[:, idx].ravel()
     act = ~rec.skipped[idx]
     err = float(np.max(np.abs(rec.u[idx] - rec_v.u[idx])))
-    ok = err <= 1e-3
+    ok = err <= PD_TOL
     ratio_act = (
         float(np.median(rec_v.times[:, idx[act]]) / np.median(rec.times[:, idx[act]]))
         if act.any()
@@ -495,12 +515,13 @@ def _self_row(
         case,
         med_p99(t_def),
         f"{label}: {med_p99(t_v)}",
-        float(np.median(t_v) / np.median(t_def)),
-        f"max |u - u_pd| = {err:.1e} V over {idx.size} steps (OSQP eps 1e-7)",
+        float(np.median(t_v) / np.median(t_def)) if ok else None,
+        f"max |u - u_pd| = {err:.1e} V over {idx.size} steps, tol {PD_TOL:g} V"
+        + ("" if ok else ": ANSWERS DIFFER (OSQP eps 1e-7 on every step), ratio void"),
         size,
         versions(*dists),
         agree=ok,
-        ratio_active=ratio_act,
+        ratio_active=ratio_act if ok else None,
     )
 
 

@@ -73,6 +73,15 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
     # every comparison that ran compares equal answers (and then has a ratio)
     ran = [r for r in rows if not r.missing]
     assert len(ran) >= 14
+    # pavedesign's own variant with OSQP on every step: its accuracy is measured and
+    # stated (eps 1e-7 leaves up to ~1e-3 V on this problem); a void ratio says so
+    osqp_always = [r for r in ran if "skip_inactive=False" in r.peer]
+    assert len(osqp_always) == 2
+    for r in osqp_always:
+        assert "max |u - u_pd| =" in r.check
+        assert (r.ratio is None) == ("ANSWERS DIFFER" in r.check) == (r.agree is False)
+    skip = {id(r) for r in osqp_always}
+    ran = [r for r in ran if id(r) not in skip]
     for r in ran:
         assert r.agree is True, (r.case, r.peer, r.check)
         assert r.ratio is not None and np.isfinite(r.ratio) and r.ratio > 0, r.peer

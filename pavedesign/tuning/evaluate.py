@@ -128,11 +128,39 @@ def _finite_capped(a: np.ndarray, cap: float | np.ndarray) -> np.ndarray:
     return np.clip(np.where(np.isnan(a), cap, a), -cap, cap)
 
 
-def _step_scale(r: np.ndarray) -> np.ndarray:
-    """Per run: the reference step ``max r - min r``, else ``max |r|``, else 1."""
-    step = np.ptp(r, axis=-1)
-    level = np.max(np.abs(r), axis=-1)
+def _step_scale(rT: np.ndarray) -> np.ndarray:
+    """Per run (columns of ``(T, R)``): the step ``max r - min r``, else ``max |r|``, else 1."""
+    step = np.ptp(rT, axis=0)
+    level = np.max(np.abs(rT), axis=0)
     return np.where(step > 0, step, np.where(level > 0, level, 1.0))
+
+
+def _core(
+    rT: np.ndarray,
+    yT: np.ndarray,
+    uT: np.ndarray,
+    ref: np.ndarray,
+    w: np.ndarray,
+    late: np.ndarray,
+    scale: np.ndarray,
+    robust: bool = False,
+) -> dict[str, np.ndarray]:
+    """IAE, ISE, TV, peak, low and tracking of ``(T, R)`` columns (``robust``: NaN/inf)."""
+    cap = ERROR_CAP_STEPS * scale
+    eT = yT - rT
+    if robust:
+        eT = np.where(np.isnan(eT), cap, eT)
+        uT = _finite_capped(uT, U_CAP)
+    np.clip(eT, -cap, cap, out=eT)
+    out = {"ise": w @ (eT * eT), "iae": w @ np.abs(eT, out=eT)}
+    out["tv"] = np.sum(np.abs(np.diff(uT, axis=0)), axis=0)
+    out["u_peak"] = np.max(uT, axis=0)
+    out["u_low"] = np.min(uT, axis=0)
+    dev = np.abs(yT[late] - ref[late])
+    if robust:
+        dev = np.where(np.isnan(dev), np.inf, dev)
+    out["tracking"] = np.minimum(np.max(dev, axis=0) / scale, ERROR_CAP_STEPS)
+    return out
 
 
 def run_metrics(
@@ -190,24 +218,28 @@ def run_metrics(
             f"r, y, u must share the shape (R, {t.size}); got {r2.shape}, {y2.shape}, {u2.shape}"
         )
     lo, hi = (float(v) for v in valve_range)
-    scale = _step_scale(r2)
-    diverged = ~(np.all(np.isfinite(y2), axis=1) & np.all(np.isfinite(u2), axis=1))
-    with np.errstate(invalid="ignore", over="ignore"):
-        e = _finite_capped(y2 - r2, ERROR_CAP_STEPS * scale[:, None])
-        dev = np.abs(y2 - (r2 if y_ref is None else np.atleast_2d(np.asarray(y_ref, float))))
-    uc = _finite_capped(u2, U_CAP)
-    out: dict[str, np.ndarray] = {
-        "iae": np.trapezoid(np.abs(e), t, axis=1),
-        "ise": np.trapezoid(e**2, t, axis=1),
-        "tv": np.sum(np.abs(np.diff(uc, axis=1)), axis=1),
-        "u_peak": np.max(uc, axis=1),
-        "u_low": np.min(uc, axis=1),
-    }
-    out["voltage"] = np.maximum(out["u_peak"] - hi, lo - out["u_low"]) / (hi - lo)
+    # Time-major (T, R): the batch path records (T, R) buffers, whose transposes these are,
+    # so the reductions below run over contiguous rows.
+    rT, yT, uT = r2.T, y2.T, u2.T
+    scale = _step_scale(rT)
+    h = np.diff(t)
+    w = np.zeros(t.size)  # trapezoidal weights: int f dt = w @ f
+    w[:-1] += 0.5 * h
+    w[1:] += 0.5 * h
     late = t >= t[-1] - float(window_s)
-    track = np.max(np.where(np.isnan(dev), np.inf, dev)[:, late], axis=1) / scale
-    out["tracking"] = np.minimum(track, ERROR_CAP_STEPS)
-    out["diverged"] = diverged.astype(float)
+    ref = rT if y_ref is None else np.atleast_2d(np.asarray(y_ref, dtype=float)).T
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = _core(rT, yT, uT, ref, w, late, scale)
+        # Columns with NaN/inf (a diverged run) or beyond the voltage cap: again, capped.
+        finite = np.isfinite(yT.sum(axis=0)) & np.isfinite(out["u_peak"] + out["u_low"])
+        redo = ~finite | (out["u_peak"] > U_CAP) | (out["u_low"] < -U_CAP)
+        if np.any(redo):
+            sub = _core(rT[:, redo], yT[:, redo], uT[:, redo], ref[:, redo], w, late,
+                        scale[redo], robust=True)  # fmt: skip
+            for key, val in sub.items():
+                out[key][redo] = val
+    out["voltage"] = np.maximum(out["u_peak"] - hi, lo - out["u_low"]) / (hi - lo)
+    out["diverged"] = (~finite).astype(float)
     if saturated is not None:
         sat = np.atleast_2d(np.asarray(saturated, dtype=float)) > 0.5
         out["saturated_late"] = np.mean(sat[:, late], axis=1)

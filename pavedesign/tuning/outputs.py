@@ -5,9 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import optuna
-
 from ..errors import SettingsError
+from ._optuna import optuna
 from .results import param_importances, stability_region, study_config, write_trials_csv
 
 __all__ = ["write_outputs"]

@@ -10,12 +10,11 @@ import numpy as np
 
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
-import optuna  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from optuna.trial import TrialState  # noqa: E402
 
 from ..mrac.stability import StabilityMap  # noqa: E402
+from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import is_feasible, objective_names, pareto_front  # noqa: E402
 

@@ -14,13 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import optuna
-from optuna.trial import FrozenTrial, TrialState
 
 from ..errors import SettingsError
 from ..mrac import reference_model
 from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
+from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
 from .spaces import Choice, FloatRange, IntRange
 

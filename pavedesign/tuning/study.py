@@ -47,10 +47,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import optuna
-from optuna.trial import FrozenTrial, TrialState
-
 from ..errors import PavedesignError, SettingsError
+from ._optuna import FrozenTrial, TrialState, optuna
 from .config import DEFAULT_STORAGE, StudyConfig
 from .evaluate import make_evaluator
 

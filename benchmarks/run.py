@@ -129,6 +129,7 @@ def plot_scale(points: Sequence[ScalePoint], path: Path) -> Path | None:
     if not points:
         return None
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -142,8 +143,16 @@ def plot_scale(points: Sequence[ScalePoint], path: Path) -> Path | None:
     ax1.set(xlabel="prediction horizon Np", ylabel="design time (s, median)",
             title="Gain design")  # fmt: skip
     for N in Ns:
-        ax2.loglog(Np, [p.step_laguerre_active[N] for p in points], "o-",
-                   label=f"pavedesign Laguerre N = {N} (active steps)")  # fmt: skip
+        vals = np.array([p.step_laguerre_active[N] for p in points])
+        if np.all(np.isnan(vals)):  # the limits never bind with this N: all-steps median
+            ax2.loglog(
+                Np,
+                [p.step_laguerre[N] for p in points],
+                "o:",
+                label=f"pavedesign Laguerre N = {N} (limits never bind; all steps)",
+            )
+        else:
+            ax2.loglog(Np, vals, "o-", label=f"pavedesign Laguerre N = {N} (active steps)")
     ax2.loglog(Np, [p.step_pulse_active for p in points], "s-k",
                label="pavedesign pulse N = Np (active steps)")  # fmt: skip
     for attr, style, label in (("daqp_pulse", "^--", "qpsolvers DAQP cold (pulse)"),
@@ -157,6 +166,7 @@ def plot_scale(points: Sequence[ScalePoint], path: Path) -> Path | None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
         ax.set_xticks(Np, [str(v) for v in Np])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -196,6 +196,19 @@ def test_pid_evaluation_migo_is_robust_aggressive_is_not():
     assert migo.objectives["tv"] < hot.objectives["tv"]  # the unstable loop chatters
 
 
+def test_pid_vectorised_evaluation_equals_simulate(plant):
+    from pavedesign.pid import PID, PIDGains
+
+    ev = make_evaluator(StudyConfig("pid", duration_s=15.0, window_s=5.0))
+    out = ev.evaluate({"Kp": 0.0, "Ki": 0.525, "Kd": 0.0038, "Tf": 0.05, "dt": 0.01})
+    assert out.info["vectorised"] == 1.0  # inside the valve range: the linear loop is exact
+    res = simulate(plant, PID(PIDGains(0.0, 0.525, 0.0038, 0.05), 0.01), ev.scenario)
+    assert out.objectives["iae"] == pytest.approx(iae(res.t, res.y - res.r), rel=1e-9)
+    assert out.objectives["tv"] == pytest.approx(total_variation(res.u), rel=1e-9)
+    hot = ev.evaluate({"Kp": 0.5, "Ki": 3.0, "Kd": 0.0, "Tf": 0.05, "dt": 0.01})
+    assert hot.info["vectorised"] == 0.0  # unstable: simulated with the clamp
+
+
 def test_constrained_dmpc_evaluation_keeps_the_valve_range():
     ev = make_evaluator(StudyConfig("dmpc_constrained", duration_s=8.0, window_s=3.0))
     res = ev.evaluate({"a": 0.5, "N": 5, "Np": 120, "r_w": 1e-3, "dt": 0.01, "window": 10})

@@ -41,8 +41,12 @@ trial is a finite, clearly infeasible point and never a NaN.
 The unconstrained DMPC is evaluated through the vectorised closed loop of
 :func:`pavedesign.batch.simulate_batch` (all plants of the set in one call, the
 discrete models cached per sampling time); :meth:`DMPCEvaluator.evaluate_gains`
-runs many candidate gains at once.  The other controllers run through
-:func:`pavedesign.simulate.simulate`, one plant after the other.
+runs many candidate gains at once.  The PID runs the plant set through
+:func:`pavedesign.batch.simulate_pid_batch` when that linear loop is exact (no
+disturbance, the valve never saturated, a stable loop) and through
+:func:`pavedesign.simulate.simulate` otherwise; the constrained DMPC and the MRAC
+(a QP, an adaptive law) always through :func:`~pavedesign.simulate.simulate`, one
+plant after the other.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..batch import simulate_batch
+from ..batch import simulate_batch, simulate_pid_batch
 from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
 from ..errors import SettingsError
 from ..lti import DiscretizationWarning
@@ -572,8 +576,35 @@ class PIDEvaluator(_Base):
         """``("instability", "robustness")``, or without robustness when ``ms_max`` is None."""
         return ("instability",) if self.config.ms_max is None else ("instability", "robustness")
 
+    def _batch_metrics(
+        self, gains: PIDGains, dt: float, m: Mapping[str, np.ndarray]
+    ) -> dict[str, np.ndarray] | None:
+        """The plant set in one call of :func:`pavedesign.batch.simulate_pid_batch`.
+
+        That linear loop is exactly :class:`~pavedesign.pid.PID` while the valve is not
+        saturated and without disturbances; ``None`` (simulate instead) otherwise, or
+        when an objective needs the plant states.
+        """
+        nominal = np.stack([p.nominal_disturbance for p in self.plants])[:, None, :]
+        if self.needs_states or np.any(m["d"] != nominal):
+            return None
+        lo, hi = self.valve_range
+        y0 = np.einsum("rn,rn->r", m["Cd"], self.x0)
+        res = simulate_pid_batch(
+            m["Ad"], m["Bd"], m["Cd"], gains, m["r"], dt=dt, u0=self.u0, y0=y0,
+            u_min=lo, u_max=hi,
+        )  # fmt: skip
+        if np.any(res.n_clamped) or np.any(res.diverged):
+            return None
+        return run_metrics(
+            m["t"], res.r, res.y, res.u, valve_range=self.valve_range,
+            window_s=self.config.window_s,
+        )  # fmt: skip
+
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """Linear-loop checks, then one :func:`~pavedesign.simulate.simulate` per plant."""
+        """Linear-loop checks, then the plant set in one vectorised call
+        (:func:`pavedesign.batch.simulate_pid_batch`) when that is exact, else one
+        :func:`~pavedesign.simulate.simulate` per plant."""
         gains = PIDGains(
             float(params["Kp"]), float(params["Ki"]), float(params["Kd"]), Tf=float(params["Tf"])
         )
@@ -584,10 +615,13 @@ class PIDEvaluator(_Base):
             float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, Ad, Bd, Cd, dt)))))
             for Ad, Bd, Cd in zip(m["Ad"], m["Bd"], m["Cd"], strict=True)
         )
-        results = self._simulate_all(lambda: PID(gains, dt))
-        per_run = self._sim_metrics(results)
+        per_run = self._batch_metrics(gains, dt, m) if rho < 1.0 else None
+        vectorised = per_run is not None
+        if per_run is None:
+            per_run = self._sim_metrics(self._simulate_all(lambda: PID(gains, dt)))
         obj, info = _aggregate(per_run, self.objectives)
         info["spectral_radius"] = rho
+        info["vectorised"] = float(vectorised)
         cons = {"instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol)}
         if self.config.ms_max is not None:
             ms = max_sensitivity(gains, m["Ad"][0], m["Bd"][0], m["Cd"][0], dt)

@@ -7,7 +7,13 @@ from pathlib import Path
 
 from ..errors import SettingsError
 from ._optuna import optuna
-from .results import param_importances, stability_region, study_config, write_trials_csv
+from .results import (
+    map_parameters,
+    param_importances,
+    stability_region,
+    study_config,
+    write_trials_csv,
+)
 
 __all__ = ["write_outputs"]
 
@@ -60,7 +66,12 @@ def write_outputs(
         save("importance", plot_param_importances(imp, title=title))
     if study_config(study).controller == "mrac":
         if map_points >= 2:
-            save("stability_map", plot_stability_region(stability_region(study, map_points), study))
+            at = map_parameters(study)
+            note = f"reference model t_s = {at['t_s']:.3g} s, rho = {at['rho']:.3g}" + (
+                f" (best feasible trial {int(at['trial'])})" if "trial" in at else ""
+            )
+            smap = stability_region(study, map_points)
+            save("stability_map", plot_stability_region(smap, study, note=note))
         else:
             skipped["stability_map"] = "map_points < 2"
     return files, skipped

@@ -161,7 +161,9 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
 
 
-def plot_stability_region(smap: StabilityMap, study: optuna.Study | None = None) -> Figure:
+def plot_stability_region(
+    smap: StabilityMap, study: optuna.Study | None = None, *, note: str | None = None
+) -> Figure:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
 
     Cells are the grid of :func:`pavedesign.mrac.stability.stability_map` (green:
@@ -174,6 +176,8 @@ def plot_stability_region(smap: StabilityMap, study: optuna.Study | None = None)
         :func:`~pavedesign.mrac.stability.stability_map`.
     study
         Optional MRAC study whose trials are drawn on the map.
+    note
+        Second title line, e.g. the reference model the map was computed with.
 
     Returns
     -------
@@ -209,9 +213,10 @@ def plot_stability_region(smap: StabilityMap, study: optuna.Study | None = None)
                 ax.plot(*zip(*sel, strict=True), color="k", ls="", **style)
     ax.set_xlabel("gamma_2 (V/(t^2 s)), Eq. 19")
     ax.set_ylabel("gamma_1 (V/(t^2 s)), Eq. 18")
-    ax.set_title(
+    title = (
         f"MRAC stable region: tracks y_m within {100 * smap.tol:g} % over the last "
         f"{smap.window_s:g} s ({smap.scenario})"
     )
+    ax.set_title(title if note is None else f"{title}\n{note}", fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
     return fig

@@ -28,6 +28,7 @@ __all__ = [
     "constraint_names",
     "format_summary",
     "is_feasible",
+    "map_parameters",
     "objective_names",
     "param_importances",
     "pareto_front",
@@ -225,6 +226,27 @@ def _axis(spec: object, points: int) -> np.ndarray:
     return np.array([float(spec)])  # type: ignore[arg-type]
 
 
+def map_parameters(
+    study_or_config: optuna.Study | StudyConfig, *, at: dict[str, float] | None = None
+) -> dict[str, float]:
+    """The MRAC parameters other than the gains at which :func:`stability_region` maps:
+    ``at``, else the feasible trial with the smallest first objective, else the search
+    space's fixed values and Table II (t_s = 20 s, rho = 1), dt = 0.1 s, gamma_0 = 0.2."""
+    if isinstance(study_or_config, StudyConfig):
+        config, study = study_or_config, None
+    else:
+        study, config = study_or_config, study_config(study_or_config)
+    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
+    base.update({k: float(v) for k, v in config.space.fixed().items()})
+    best = best_trial(study) if study is not None else None
+    if best is not None:
+        base.update({k: float(v) for k, v in best.params.items()})
+        base["trial"] = float(best.number)
+    if at:
+        base.update({k: float(v) for k, v in at.items()})
+    return base
+
+
 def stability_region(
     study_or_config: optuna.Study | StudyConfig,
     points: int = 7,
@@ -245,10 +267,11 @@ def stability_region(
     SettingsError
         For a study that is not an MRAC study.
     """
-    if isinstance(study_or_config, StudyConfig):
-        config, study = study_or_config, None
-    else:
-        study, config = study_or_config, study_config(study_or_config)
+    config = (
+        study_or_config
+        if isinstance(study_or_config, StudyConfig)
+        else study_config(study_or_config)
+    )
     if config.controller != "mrac":
         raise SettingsError(
             f"the stable region over (gamma_1, gamma_2) is an MRAC map; this study tunes "
@@ -257,13 +280,7 @@ def stability_region(
     if isinstance(points, bool) or not isinstance(points, int) or points < 2:
         raise SettingsError(f"points = {points!r} must be an integer >= 2")
     space = config.space
-    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0}
-    base.update({k: float(v) for k, v in space.fixed().items()})
-    best = best_trial(study) if study is not None else None
-    if best is not None:
-        base.update({k: float(v) for k, v in best.params.items()})
-    if at:
-        base.update({k: float(v) for k, v in at.items()})
+    base = map_parameters(study_or_config, at=at)
     plant = load_model(config.model)
     return stability_map(
         plant,
@@ -273,8 +290,8 @@ def stability_region(
         tol=config.tol,
         window_s=config.window_s,
         reference=reference_model(base["t_s"], base["rho"]),
-        dt=base.get("dt", 0.1),
-        gamma_0=base.get("gamma_0", 0.2),
+        dt=base["dt"],
+        gamma_0=base["gamma_0"],
     )
 
 

@@ -1,0 +1,71 @@
+"""``pavedesign reproduce``: re-run the paper's study and compare it with its claims.
+
+:func:`reproduce` runs the four controllers (``pid``, ``mrac``, ``dmpc``,
+``dmpc_constrained``) on the three scenarios of Section III (``step``, ``block``,
+``disturbance``), plus two studies beyond the paper (haversine wheel passes and a
+Monte Carlo over perturbed Table I parameters), and writes into one directory:
+
+- the figures ``fig03_open_loop.png``, ``fig05_step.png``, ``fig06_block.png``,
+  ``fig07_step_control.png``, ``fig08_block_control.png``, ``fig09_disturbance.png``,
+  ``fig10_mrac_error.png``, ``fig11_mpc_error.png``, ``fig12_mrac_tracking.png``
+  (and ``fig13_wheel_pass.png``, ``fig14_monte_carlo.png``);
+- ``metrics.csv``: one row per controller x scenario (finite numbers);
+- ``metrics_beyond.csv`` (wheel passes) and ``monte_carlo.csv`` (one row per
+  controller: the distribution over the perturbed plants);
+- ``report.md``: a table "paper's claim | measured here | holds?" for the claims of
+  Section III, the metrics, every figure, and why the model disagrees where it does.
+
+The controllers are the packages' defaults (see ``docs/simulation.md``): the PID of
+:mod:`pavedesign.pid` (MIGO tuning, 0.01 s), the MRAC of :mod:`pavedesign.mrac`
+(Table II reference model, 0.1 s), the Laguerre DMPC with Table II settings (a = 0.5,
+N = 5, Np = 120, 0.1 s) unconstrained and constrained to 0-24 V with OSQP.  Every run
+is recorded every 0.01 s (the plant between samples by exact ZOH), so the figures and
+metrics see the lightly damped modes that a 0.1 s sampling would alias.
+
+Modules: :mod:`~pavedesign.report.study` (settings, controllers, the runs),
+:mod:`~pavedesign.report.monte_carlo` (perturbed plants),
+:mod:`~pavedesign.report.claims` (Section III measured),
+:mod:`~pavedesign.report.figures` (through :mod:`pavedesign.plots`),
+:mod:`~pavedesign.report.writer` (CSV files, ``report.md``),
+:mod:`~pavedesign.report.pipeline` (:func:`reproduce`).
+"""
+
+from .claims import PAPER_CLOSED_LOOP_SETTLING_S, PAPER_OPEN_LOOP_SETTLING_S, Claim, evaluate_claims
+from .figures import BEYOND_FIGURES, FIGURES, write_figures
+from .pipeline import ReproduceSummary, reproduce
+from .study import (
+    CONTROLLERS,
+    RECORD_DT,
+    SCENARIOS,
+    ReproduceSettings,
+    Study,
+    controller_factories,
+    reference_model_output,
+    run_study,
+    static_power_function,
+)
+from .writer import METRIC_COLUMNS, metrics_table, write_report
+
+__all__ = [
+    "BEYOND_FIGURES",
+    "CONTROLLERS",
+    "FIGURES",
+    "METRIC_COLUMNS",
+    "PAPER_CLOSED_LOOP_SETTLING_S",
+    "PAPER_OPEN_LOOP_SETTLING_S",
+    "RECORD_DT",
+    "SCENARIOS",
+    "Claim",
+    "ReproduceSettings",
+    "ReproduceSummary",
+    "Study",
+    "controller_factories",
+    "evaluate_claims",
+    "metrics_table",
+    "reference_model_output",
+    "reproduce",
+    "run_study",
+    "static_power_function",
+    "write_figures",
+    "write_report",
+]

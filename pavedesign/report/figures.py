@@ -1,0 +1,106 @@
+"""The figures of ``pavedesign reproduce``, drawn by :mod:`pavedesign.plots`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..simulate import SimResult
+from .study import CONTROLLERS, Study
+
+#: The paper's figures written by :func:`write_figures`, with their captions in report.md.
+PAPER_FIGURE_CAPTIONS: dict[str, str] = {
+    "fig03_open_loop.png": "Open loop (Fig. 3)",
+    "fig05_step.png": "Step (Fig. 5)",
+    "fig06_block.png": "Block (Fig. 6)",
+    "fig07_step_control.png": "Control signal, step (Fig. 7)",
+    "fig08_block_control.png": "Control signal, block (Fig. 8)",
+    "fig09_disturbance.png": "Disturbance (Fig. 9)",
+    "fig10_mrac_error.png": "MRAC error (Fig. 10)",
+    "fig11_mpc_error.png": "MPC error (Fig. 11)",
+    "fig12_mrac_tracking.png": "MRAC tracking (Fig. 12)",
+}
+#: The paper's figures written by :func:`write_figures`.
+FIGURES: tuple[str, ...] = tuple(PAPER_FIGURE_CAPTIONS)
+#: The figures of the studies beyond the paper.
+BEYOND_FIGURES: tuple[str, ...] = ("fig13_wheel_pass.png", "fig14_monte_carlo.png")
+
+
+def write_figures(study: Study, out: Path) -> list[Path]:
+    """Write the paper's figures (and the two beyond it) into ``out``.
+
+    Returns
+    -------
+    list of Path
+        The PNG files written.
+    """
+    import matplotlib.pyplot as plt
+
+    from ..plots import (
+        plot_controls,
+        plot_envelope,
+        plot_errors,
+        plot_open_loop,
+        plot_responses,
+        plot_tracking,
+    )
+
+    R = study.results
+    have = [c for c in CONTROLLERS if (c, "step") in R]
+
+    def runs(s: str, names: tuple[str, ...] | list[str] = tuple(have)) -> list[SimResult]:
+        return [R[(c, s)] for c in names if (c, s) in R]
+
+    figs = {
+        "fig03_open_loop.png": plot_open_loop(study.open_loop),
+        "fig05_step.png": plot_responses(
+            runs("step"), title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)"
+        ),
+        "fig06_block.png": plot_responses(
+            runs("block"), title="Block 0.5 t -> 4 t -> 0.5 t (paper Fig. 6)"
+        ),
+        "fig07_step_control.png": plot_controls(
+            runs("step"), title="Valve voltage, step (paper Fig. 7)"
+        ),
+        "fig08_block_control.png": plot_controls(
+            runs("block"), title="Valve voltage, block (paper Fig. 8)"
+        ),
+        "fig09_disturbance.png": plot_responses(
+            runs("disturbance"),
+            title="4 t held; pump flow -50 % at 5 s, 2500 N reaction force at 30 s (Fig. 9)",
+        ),
+        "fig10_mrac_error.png": plot_errors(
+            runs("step", ["mrac"]),
+            title="MRAC error against its reference model, step (paper Fig. 10)",
+            against="model",
+        ),
+        "fig11_mpc_error.png": plot_errors(
+            runs("step", ["dmpc", "dmpc_constrained", "pid"]),
+            title="Error against the set-point, step (paper Fig. 11)",
+        ),
+    }
+    if ("mrac", "step") in R:
+        figs["fig12_mrac_tracking.png"] = plot_tracking(
+            R[("mrac", "step")], title="MRAC: set-point, reference model, load (paper Fig. 12)"
+        )
+    if study.beyond:
+        figs["fig13_wheel_pass.png"] = plot_responses(
+            [study.beyond[(c, "wheel_pass")] for c in have if (c, "wheel_pass") in study.beyond],
+            title="Wheel passes: haversine 0.5 t -> 4 t, 5 s wide, every 10 s (beyond the paper)",
+        )
+    b = study.monte_carlo_batch
+    if b is not None:
+        spread = study.settings.monte_carlo_spread
+        figs["fig14_monte_carlo.png"] = plot_envelope(
+            b.t,
+            b.y,
+            b.r[0],
+            title=f"DMPC on {b.n_runs} plants, Table I values +-{spread * 100:g} %",
+            label="DMPC",
+        )
+    paths = []
+    for name, fig in figs.items():
+        path = out / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -88,7 +88,17 @@ def plain_numpy_loop(Ad, Bd, Cd, K, r, x0, u0, w):
     return Y, U
 
 
-def bench_unconstrained(R: int, single: int) -> dict[str, float]:
+def best_of(repeat: int, fn):
+    """Smallest wall-clock time of ``repeat`` calls (the machine is shared) and a result."""
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def bench_unconstrained(R: int, single: int, repeat: int = 3) -> dict[str, float]:
     from pavedesign.dmpc import DMPCController
     from pavedesign.metrics import iae, total_variation
     from pavedesign.simulate import simulate
@@ -100,22 +110,18 @@ def bench_unconstrained(R: int, single: int) -> dict[str, float]:
     print(f"unconstrained DMPC, {T - 1}-step runs (dt = 0.1 s), {R} runs, each its own design")
     ev.evaluate_gains(K[:8], 0.1)  # warm up
 
-    t0 = time.perf_counter()
-    res = ev.evaluate_gains(K, 0.1)
-    t_vec = time.perf_counter() - t0
+    t_vec, res = best_of(repeat, lambda: ev.evaluate_gains(K, 0.1))
     assert np.all(np.isfinite(res["iae"]))
 
     with multiprocessing.get_context("spawn").Pool(2, initializer=_init_worker) as pool:
         pool.map(_chunk, [K[:4], K[4:8]])  # start-up and warm-up outside the timing
-        t0 = time.perf_counter()
-        total = sum(pool.map(_chunk, np.array_split(K, 2)))
-        t_two = time.perf_counter() - t0
+        t_two, parts = best_of(repeat, lambda: pool.map(_chunk, np.array_split(K, 2)))
+    total = sum(parts)
     assert abs(total - float(np.sum(res["iae"]))) <= 1e-9 * abs(total)
 
     w = m["d"][0] @ m["Ed"][0].T
-    t0 = time.perf_counter()
-    Y, U = plain_numpy_loop(m["Ad"][0], m["Bd"][0], m["Cd"][0], K, m["r"], ev.x0[0], ev.u0[0], w)
-    t_plain = time.perf_counter() - t0
+    args = (m["Ad"][0], m["Bd"][0], m["Cd"][0], K, m["r"], ev.x0[0], ev.u0[0], w)
+    t_plain, (Y, U) = best_of(repeat, lambda: plain_numpy_loop(*args))
     iae_plain = np.trapezoid(np.abs(Y.T - m["r"]), m["t"], axis=1)
     assert np.allclose(iae_plain, res["iae"], rtol=1e-9, atol=1e-12)
 
@@ -215,12 +221,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=8192, help="runs of the vectorised path")
     p.add_argument("--single", type=int, default=20, help="runs of the per-run loop")
+    p.add_argument("--repeat", type=int, default=3, help="repeats (the best is reported)")
     p.add_argument("--trials", type=int, default=24, help="trials of the constrained study")
     p.add_argument("--jobs", default="1,2", help="worker counts of the constrained study")
     p.add_argument("--runs-per-job", type=int, default=12, help="constrained runs per process")
     args = p.parse_args()
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    bench_unconstrained(args.runs, args.single)
+    bench_unconstrained(args.runs, args.single, args.repeat)
     bench_constrained(args.trials, [int(j) for j in args.jobs.split(",")], args.runs_per_job)
 
 

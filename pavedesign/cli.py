@@ -52,6 +52,23 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from .codegen import generate_code
+
+    result = generate_code(
+        args.controller, args.out, model=args.model, constrained=args.constrained
+    )
+    print(f"wrote {len(result.files)} files to {result.out_dir}:")
+    for path in result.files:
+        print(f"  {path.name}")
+    print(f"build the example (in {result.out_dir}):")
+    print(f"  {result.build_command}")
+    if args.build:
+        exe = result.build_example()
+        print(f"built {exe}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -93,6 +110,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=float, default=0.0, help="load-sensor noise std (t)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser(
+        "codegen",
+        help="generate C for a controller (CasADi codegen), the ZOH plant and an example",
+    )
+    p.add_argument("--controller", required=True, choices=["dmpc", "mrac", "pid"])
+    p.add_argument("--out", default="pave_codegen", help="output directory")
+    p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
+    p.add_argument(
+        "--constrained",
+        action="store_true",
+        help="dmpc only: generate the constrained DMPC (pave_cdmpc, QP solved by CasADi's "
+        "generated qrqp) instead of the unconstrained one",
+    )
+    p.add_argument("--build", action="store_true", help="also compile the example with gcc")
+    p.set_defaults(func=_cmd_codegen)
 
     return parser
 

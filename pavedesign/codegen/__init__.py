@@ -1,1 +1,35 @@
-"""C code generation for the controllers (issue 7)."""
+"""C code generation for the controllers (issue 7): CasADi codegen + C wrappers.
+
+Each controller's step -- the law with its internal state, the 0-24 V clamp, the
+anti-windup and the bad-measurement fallback of the Python class -- is written as a
+CasADi Function, generated as C by CasADi and wrapped in a small hand-written,
+documented, reentrant and allocation-free C API (templates in
+``pavedesign/codegen/templates``):
+
+- ``pave_dmpc_*``: unconstrained Laguerre DMPC (:mod:`.dmpc`);
+- ``pave_cdmpc_*``: constrained Laguerre DMPC, QP by CasADi's qrqp (:mod:`.cdmpc`);
+- ``pave_mrac_*``: the paper's MRAC (:mod:`.mrac`);
+- ``pave_pid_*``: the PID baseline (:mod:`.pid`);
+- ``pave_plant_*``: the zero-order-hold plant (:mod:`.plant`).
+
+:func:`generate_code` (``pavedesign codegen``) writes one controller, the plant,
+``example_main.c`` and a README; :mod:`.build` compiles with the project's strict
+flags; :mod:`.ctypes_api` loads compiled code into Python.  See ``docs/codegen.md``.
+"""
+
+from .build import CFLAGS, compile_executable, compile_shared, find_compiler
+from .generate import CONTROLLERS, CodegenResult, default_controller, generate_code
+from .plant import GeneratedModule, generate_plant
+
+__all__ = [
+    "CFLAGS",
+    "CONTROLLERS",
+    "CodegenResult",
+    "GeneratedModule",
+    "compile_executable",
+    "compile_shared",
+    "default_controller",
+    "find_compiler",
+    "generate_code",
+    "generate_plant",
+]

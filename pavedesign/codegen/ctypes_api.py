@@ -96,7 +96,8 @@ class CDmpc:
     nx
         ``PAVE_DMPC_NX``.
     prefix
-        Symbol prefix (``"pave_dmpc"``; ``"pave_cdmpc"`` for the constrained one).
+        Symbol prefix (``"pave_dmpc"``; ``"pave_cdmpc"`` for the constrained one, whose
+        state also has ``status``, ``skipped`` and ``stage``).
     """
 
     def __init__(
@@ -105,8 +106,12 @@ class CDmpc:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
         self.nx = nx
 
+        fields = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
+        if prefix == "pave_cdmpc":
+            fields += [("status", ctypes.c_int), ("skipped", ctypes.c_int), ("stage", ctypes.c_int)]
+
         class State(ctypes.Structure):
-            _fields_ = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
+            _fields_ = fields
 
         self.State = State
         self.state = State()

@@ -77,24 +77,36 @@ def _wrap(values: list[str], per_line: int = 4, indent: str = "  ") -> str:
     return "{\n" + ",\n".join(indent + line for line in lines) + "}"
 
 
-def default_controller(kind: str, plant: Plant) -> Any:
+def default_controller(kind: str, plant: Plant, *, constrained: bool = False) -> Any:
     """The controller ``pavedesign codegen --controller KIND`` generates by default.
 
     - ``dmpc``: :func:`pavedesign.dmpc.design_for_plant` (paper's Table II: a = 0.5,
       N = 5, Np = 120, dt = 0.1 s) in :class:`~pavedesign.dmpc.DMPCController` with
-      ``clamp=True``;
+      ``clamp=True``, or with ``constrained=True`` in
+      :class:`~pavedesign.dmpc.ConstrainedDMPC` (its defaults: window 10, the plant's
+      valve range);
     - ``mrac``: the MRAC of :mod:`pavedesign.mrac` with its default design;
     - ``pid``: :class:`pavedesign.pid.PID` with its MIGO-tuned default gains.
 
     Raises
     ------
     CodegenError
-        For an unknown ``kind``.
+        For an unknown ``kind``, or ``constrained`` with another kind than ``dmpc``.
     """
+    if constrained and kind != "dmpc":
+        raise CodegenError(
+            f"constrained=True applies to the dmpc only, not to controller = {kind!r}"
+        )
     if kind == "dmpc":
         from ..dmpc import DMPCController, design_for_plant
 
-        return DMPCController(design_for_plant(plant), clamp=True)
+        design = design_for_plant(plant)
+        if constrained:
+            from ..dmpc.constrained import ConstrainedDMPC
+
+            lo, hi = plant.valve_range
+            return ConstrainedDMPC(design, float(lo), float(hi))
+        return DMPCController(design, clamp=True)
     if kind == "mrac":
         from .mrac import default_mrac
 
@@ -115,7 +127,12 @@ def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> 
         When no generator exists for the controller's class.
     """
     from ..dmpc import DMPCController
+    from ..dmpc.constrained import ConstrainedDMPC
 
+    if isinstance(controller, ConstrainedDMPC):
+        from .cdmpc import cdmpc_binding, generate_cdmpc
+
+        return cdmpc_binding(generate_cdmpc(controller, out_dir, model=model))
     if isinstance(controller, DMPCController):
         from .dmpc import dmpc_binding, generate_dmpc
 
@@ -134,7 +151,7 @@ def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> 
         return mrac_binding(generate_mrac(controller, out_dir, model=model))
     raise CodegenError(
         f"no C generator for {type(controller).__name__}; generate a DMPCController "
-        "(clamp=True), an MRAC controller or a PID"
+        "(clamp=True), a ConstrainedDMPC, an MRAC or a PID"
     )
 
 
@@ -161,6 +178,7 @@ def generate_code(
     plant: Plant | None = None,
     scenario: Scenario | None = None,
     model: str = "apt_load_system",
+    constrained: bool = False,
 ) -> CodegenResult:
     """Generate a controller in C with the plant, an example client and a README.
 
@@ -179,6 +197,9 @@ def generate_code(
         :func:`pavedesign.scenarios.step_scenario`: 0.5 t -> 4 t at 1 s, 60 s).
     model
         Model name or TOML path, used when ``plant`` is not given.
+    constrained
+        With ``controller="dmpc"``: generate the constrained DMPC (``pave_cdmpc``, QP
+        solved by CasADi's generated qrqp) instead of the unconstrained one.
 
     Returns
     -------
@@ -192,7 +213,10 @@ def generate_code(
     plant = load_model(model) if plant is None else plant
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    obj = default_controller(controller, plant) if isinstance(controller, str) else controller
+    if isinstance(controller, str):
+        obj = default_controller(controller, plant, constrained=constrained)
+    else:
+        obj = controller
     binding = generate_controller(obj, out, model=str(model))
     dt = float(obj.dt)
     if not (math.isfinite(dt) and dt > 0):
@@ -244,13 +268,14 @@ def generate_code(
         ("example_main.c", "closed-loop example, prints t,r,y,u as CSV"),
     ]
     readme = out / "README.md"
-    kind_arg = controller if isinstance(controller, str) else binding.kind
+    kind_arg = "dmpc" if binding.kind == "cdmpc" else binding.kind
+    flag = " --constrained" if binding.kind == "cdmpc" else ""
     readme.write_text(
         render(
             "README.md.tmpl",
             VERSION=__version__,
             CONTROLLER_TITLE=binding.title,
-            COMMAND=f"pavedesign codegen --controller {kind_arg} --out {out}",
+            COMMAND=f"pavedesign codegen --controller {kind_arg}{flag} --out {out}",
             FILE_TABLE="\n".join(f"| `{name}` | {what} |" for name, what in files),
             BUILD_COMMAND=build,
             SCENARIO=scenario.name,

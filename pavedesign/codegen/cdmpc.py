@@ -1,0 +1,424 @@
+"""C code for the constrained Laguerre DMPC: ``pave_cdmpc.h`` / ``pave_cdmpc.c``.
+
+QP solver: CasADi's own active-set solver **qrqp** (``casadi.conic(..., "qrqp")``),
+generated as C by CasADi together with the rest of the step.  Why qrqp and not
+OSQP's code generation (both were tried with osqp 1.1.3 and casadi 3.8.2):
+
+- qrqp's generated code is plain C99 that compiles with the project's
+  ``-Wall -Wextra -Werror -pedantic`` (only CasADi's unused arguments are silenced),
+  keeps all its work in caller-provided arrays (reentrant, allocation-free) and,
+  being an active-set method, returns the QP's exact optimum: it agrees with a
+  machine-precision active-set solver (DAQP) to about 1e-13 V;
+- OSQP's generated solver (``OSQP.codegen``, offline) keeps its workspace in static
+  globals (one controller per program, not reentrant), its sources fail
+  ``-Werror`` on several warnings (parentheses, unused functions, empty bodies), and
+  the embedded ADMM has no solution polishing, so it would agree with the Python
+  controller (OSQP with polishing) only to its tolerance.
+
+qrqp alone is not enough: it cycles (and stops at its iteration limit) on about
+0.2 % of random QPs with an active constraint -- near-parallel rows of the
+constraint window -- and in a closed loop too (``docs/codegen.md``).  CasADi's
+interior-point ipqp would find the active set but cannot be code-generated, so the C
+step recovers with Hildreth's dual coordinate ascent (Wang 2009, Section 2.4; a
+CasADi Function, :func:`hildreth_function`) for the multipliers, and qrqp started
+from them returns the exact optimum.  Measured on 24655 random active QPs: cold
+qrqp failed 43 times, the recovery never.  When both fail, the C step takes the
+Python controller's documented solver-failure fallback (the unconstrained law,
+rate-limited, clamped) and reports ``PAVE_CDMPC_SOLVER_ERROR``.  The QP is given to
+the solvers in the equivalent form with ``H = I`` (``z = R eta``,
+``Omega = R^T R``) and unit-norm rows, which has the fewest qrqp failures of the
+forms tried.
+
+The step is four CasADi Functions: ``pre`` (measurement checks, the QP data
+``q, l, u`` from the same stacked map as :class:`~pavedesign.dmpc.ConstrainedDMPC`,
+the skip test and the unconstrained and fallback candidates), ``qp`` (qrqp and
+``u = u(k-1) + L(0)^T eta``), ``ip`` (Hildreth) and ``polish`` (qrqp from its
+multipliers); the hand-written wrapper chooses between them as the Python step does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from ..dmpc.constrained import ConstrainedDMPC
+from ..dmpc.qp import OSQP_INFTY
+from ..errors import CodegenError
+from .binding import ControllerBinding
+from .plant import GeneratedModule
+from .source import CasadiEntry, c_double, generate_casadi, render
+
+PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
+QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
+IP_FUNCTION = "pave_cdmpc_casadi_fn_ip"
+POLISH_FUNCTION = "pave_cdmpc_casadi_fn_polish"
+
+QRQP_OPTIONS: dict[str, object] = {
+    "print_iter": False,
+    "print_header": False,
+    "print_info": False,
+    "error_on_fail": False,
+    "max_iter": 50,
+}
+"""qrqp options: silent, and an iteration limit that bounds the worst-case step time
+(a successful solve takes 2-8 iterations on this problem; a cycling one never ends,
+and every iteration costs about 1 us)."""
+
+RECOVERY_SWEEPS = 300
+"""Sweeps of Hildreth's dual coordinate ascent in the recovery stage (measured: with
+300 sweeps qrqp started from its multipliers solved all 43 QPs on which cold qrqp
+failed among 24655 random active QPs; 100 sweeps left 3 unsolved)."""
+
+POLISH_OPTIONS: dict[str, object] = {**QRQP_OPTIONS, "min_lam": 1e-6}
+"""qrqp started from Hildreth's multipliers: those below 1e-6 count as inactive."""
+
+
+def _check(ctrl: ConstrainedDMPC) -> None:
+    if not isinstance(ctrl, ConstrainedDMPC):
+        raise CodegenError(f"expected a ConstrainedDMPC, got {type(ctrl).__name__}")
+    if ctrl._m != 1 or ctrl._q != 1:
+        raise CodegenError(
+            f"the controller has {ctrl._m} inputs and {ctrl._q} outputs; the generated C "
+            "API is for one valve voltage and one load"
+        )
+    if ctrl._soft:
+        raise CodegenError(
+            "soft output limits (y_min/y_max) are not generated: with an active soft limit "
+            "(a reference beyond y_max) the generated QP path failed on 15 % of the steps of "
+            "a closed loop (and OSQP in the Python controller on 44 %); generate the "
+            "controller without y_min/y_max (input window and rate limits are supported)"
+        )
+    if not ctrl.skip_inactive:
+        raise CodegenError(
+            "skip_inactive=False is not generated: the C step returns the unconstrained "
+            "optimum when it is feasible (it is the QP's optimum); use skip_inactive=True"
+        )
+
+
+def qp_transform(ctrl: ConstrainedDMPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The form of the QP given to qrqp: ``(R_inv, A3, row_norms)``.
+
+    With :math:`P = R^T R` (Cholesky), :math:`z = R\\eta`, the QP
+    :math:`\\min \\tfrac12\\eta^T P\\eta + q^T\\eta,\\ l \\le A\\eta \\le u` is
+    :math:`\\min \\tfrac12 z^T z + (R^{-T}q)^T z,\\ l/s \\le A_3 z \\le u/s` with
+    :math:`A_3 = \\mathrm{diag}(s)^{-1} A R^{-1}` and :math:`s` the row norms of
+    :math:`A R^{-1}`: the same optimum, better conditioned for the active set.
+    """
+    P = np.asarray(ctrl.P, dtype=float)
+    R = np.linalg.cholesky(P).T
+    R_inv = np.linalg.inv(R)
+    A2 = np.asarray(ctrl.A, dtype=float) @ R_inv
+    s = np.linalg.norm(A2, axis=1)
+    if np.any(s == 0):
+        raise CodegenError("the constrained DMPC has an all-zero constraint row")
+    return R_inv, A2 / s[:, None], s
+
+
+def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Function:
+    r"""Hildreth's dual coordinate ascent for ``min 1/2 z'z + g'z, lb <= A3 z <= ub``.
+
+    The recovery stage's active-set finder (Wang 2009, Section 2.4, the QP method of
+    the DMPC textbook the paper follows), as a CasADi Function whose sweeps are a
+    loop in the generated C (``Function.fold``).
+
+    Returns
+    -------
+    casadi.Function
+        ``pave_cdmpc_casadi_fn_ip(g, lb, ub) -> (z, lam_a)`` with CasADi's sign
+        convention for ``lam_a`` (positive: upper bound active).
+
+    Notes
+    -----
+    With the one-sided rows :math:`M = [A_3; -A_3]`, :math:`\gamma = [u_b; -l_b]`,
+    the dual is :math:`\min_{\lambda \ge 0} \tfrac12\lambda^T M M^T\lambda +
+    \lambda^T(\gamma + M g)`; each sweep updates every multiplier in turn,
+
+    .. math::
+        \lambda_i \leftarrow \max\left(0, -\frac{k_i + \sum_{j \ne i} h_{ij}
+        \lambda_j}{h_{ii}}\right),
+
+    and :math:`z = -g - M^T\lambda`.
+    """
+    nc, nz = A3.shape
+    M = np.vstack([A3, -A3])
+    Hd = M @ M.T
+    lam = ca.SX.sym("lam", 2 * nc)
+    K = ca.SX.sym("K", 2 * nc)
+    cur = [lam[i] for i in range(2 * nc)]
+    for i in range(2 * nc):
+        acc = K[i]
+        for j in range(2 * nc):
+            if j != i and Hd[i, j] != 0.0:
+                acc = acc + float(Hd[i, j]) * cur[j]
+        cur[i] = ca.fmax(0.0, -acc / float(Hd[i, i]))
+    sweep = ca.Function("pave_cdmpc_casadi_sweep", [lam, K], [ca.vertcat(*cur)])
+    loop = sweep.fold(int(sweeps))
+    gm = ca.MX.sym("g", nz)
+    lbm = ca.MX.sym("lb", nc)
+    ubm = ca.MX.sym("ub", nc)
+    Kv = ca.vertcat(ubm, -lbm) + ca.mtimes(ca.DM(M), gm)
+    lam_all = loop(ca.DM.zeros(2 * nc), ca.repmat(Kv, 1, int(sweeps)))[:, -1]
+    z = -gm - ca.mtimes(ca.DM(M.T), lam_all)
+    lam_a = lam_all[:nc] - lam_all[nc:]
+    return ca.Function(IP_FUNCTION, [gm, lbm, ubm], [z, lam_a], ["g", "lb", "ub"], ["z", "lam_a"])
+
+
+def cdmpc_functions(
+    ctrl: ConstrainedDMPC,
+) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    """The constrained DMPC step as CasADi Functions ``pre``, ``qp``, ``ip``, ``polish``.
+
+    Parameters
+    ----------
+    ctrl
+        A single-input :class:`~pavedesign.dmpc.ConstrainedDMPC` with
+        ``skip_inactive=True`` and no output limits (any window, rate limits, either
+        fallback).
+
+    Returns
+    -------
+    tuple of casadi.Function
+        ``pave_cdmpc_casadi_fn_pre(xm_prev, u_prev, xm, y, r) -> (ok, feasible, u_unc,
+        u_fb, g, lb, ub, xm_prev_next)``; ``..._fn_qp(g, lb, ub, u_prev) -> u`` (qrqp
+        from a cold start); ``..._fn_ip(g, lb, ub) -> (z, lam_a)`` (Hildreth, see
+        :func:`hildreth_function`) and ``..._fn_polish(g, lb, ub, u_prev, z0, lam0) ->
+        u`` (qrqp started from those multipliers).  A solver failure is a nonzero
+        return of the generated C.
+
+    Notes
+    -----
+    Wang (2009), Section 3.6, in the form of :class:`ConstrainedDMPC` (one stacked
+    linear map of :math:`p = [x_e; u(k-1); r; 1]`, :math:`x_e = [\\Delta x_m; y - r]`):
+
+    .. math::
+        \\min_\\eta\\ \\tfrac12\\eta^T\\Omega\\eta + \\eta^T\\Psi x_e \\quad
+        \\text{s.t.}\\quad u_{min} \\le u(k-1) + \\textstyle\\sum_{j=0}^{i} L(j)^T\\eta
+        \\le u_{max},\\ i < N_w,
+
+    :math:`u(k) = u(k-1) + L(0)^T\\eta^*`.  The unconstrained optimum
+    :math:`\\eta^* = -\\Omega^{-1}\\Psi x_e` is returned without a QP when it satisfies
+    every constraint (then it is the QP's optimum).
+    """
+    _check(ctrl)
+    n, Nt, nz, nc = ctrl._n, ctrl._Nt, ctrl._nz, ctrl._nc
+    S = np.asarray(ctrl._S, dtype=float)  # v = S p1, p1 = [dx; e; u_prev; r; 1]
+    if S.shape != (Nt + 4 * nc + 1 + Nt, n + 4):
+        raise CodegenError(
+            f"ConstrainedDMPC's stacked map has shape {S.shape}; this generator expects "
+            f"({Nt + 4 * nc + 1 + Nt}, {n + 4}) -- pavedesign.codegen.cdmpc needs updating"
+        )
+    R_inv, A3, s = qp_transform(ctrl)
+
+    xp = ca.SX.sym("xm_prev", n)
+    up = ca.SX.sym("u_prev")
+    x = ca.SX.sym("xm", n)
+    y = ca.SX.sym("y")
+    r = ca.SX.sym("r")
+
+    def finite(v: ca.SX) -> ca.SX:
+        return ca.fabs(v) < ca.inf
+
+    ok = finite(y - r)
+    ok = ca.logic_and(ok, finite(r))
+    for i in range(n):
+        ok = ca.logic_and(ok, finite(x[i]))
+    known = finite(xp[0])
+    for i in range(1, n):
+        known = ca.logic_and(known, finite(xp[i]))
+    dx = ca.if_else(known, x - xp, ca.SX.zeros(n))
+    p1 = ca.vertcat(dx, y - r, up, r, 1.0)
+    v = ca.mtimes(ca.DM(S), p1)
+    o = 0
+    q = v[o : o + Nt]
+    o += Nt
+    mg = v[o : o + 2 * nc]
+    o += 2 * nc
+    lb = v[o : o + nc]
+    o += nc
+    ub = v[o : o + nc]
+    o += nc
+    du_star = v[o]
+    feasible = ca.mmin(mg) >= 0.0
+    u_unc = up + du_star
+    if ctrl.fallback == "hold":
+        u_fb = up
+    else:
+        du = ca.fmin(ca.fmax(du_star, float(ctrl.du_min[0])), float(ctrl.du_max[0]))
+        u_fb = up + du
+    extra = np.asarray(ctrl._qfull[Nt:], dtype=float)  # slack penalty (soft output limits)
+    q_full = ca.vertcat(q, ca.DM(extra.reshape(-1, 1))) if extra.size else q
+    g = ca.mtimes(ca.DM(R_inv.T), q_full)
+    # Absent bounds are +-1e30 in the Python QP (OSQP's infinity); the solvers get +-inf.
+    l_rows = S[Nt + 2 * nc : Nt + 3 * nc]
+    u_rows = S[Nt + 3 * nc : Nt + 4 * nc]
+    l_absent = np.all(l_rows[:, :-1] == 0.0, axis=1) & (l_rows[:, -1] <= -OSQP_INFTY)
+    u_absent = np.all(u_rows[:, :-1] == 0.0, axis=1) & (u_rows[:, -1] >= OSQP_INFTY)
+    lb_s = ca.vertcat(*[-ca.inf if l_absent[i] else lb[i] / s[i] for i in range(nc)])
+    ub_s = ca.vertcat(*[ca.inf if u_absent[i] else ub[i] / s[i] for i in range(nc)])
+    pre = ca.Function(
+        PRE_FUNCTION,
+        [xp, up, x, y, r],
+        [ok, feasible, u_unc, u_fb, g, lb_s, ub_s, ca.if_else(ok, x, xp)],
+        ["xm_prev", "u_prev", "xm", "y", "r"],
+        ["ok", "feasible", "u_unc", "u_fb", "g", "lb", "ub", "xm_prev_next"],
+    )
+
+    H = ca.DM.eye(nz)
+    A = ca.DM(A3)
+    sp = {"h": H.sparsity(), "a": A.sparsity()}
+    cold = ca.conic("pave_cdmpc_casadi_qrqp", "qrqp", sp, QRQP_OPTIONS)
+    polish = ca.conic("pave_cdmpc_casadi_polish", "qrqp", sp, POLISH_OPTIONS)
+    gm = ca.MX.sym("g", nz)
+    lbm = ca.MX.sym("lb", nc)
+    ubm = ca.MX.sym("ub", nc)
+    upm = ca.MX.sym("u_prev")
+    z0 = ca.MX.sym("z0", nz)
+    lam0 = ca.MX.sym("lam0", nc)
+    w_u = ca.DM(R_inv[:Nt, :].T @ np.asarray(ctrl._L0T, dtype=float)[0])  # u = u_prev + w^T z
+    sol = cold(h=H, g=gm, a=A, lba=lbm, uba=ubm)
+    qp = ca.Function(
+        QP_FUNCTION,
+        [gm, lbm, ubm, upm],
+        [upm + ca.dot(w_u, sol["x"])],
+        ["g", "lb", "ub", "u_prev"],
+        ["u"],
+    )
+    ip = hildreth_function(A3)
+    sol = polish(h=H, g=gm, a=A, lba=lbm, uba=ubm, x0=z0, lam_a0=lam0)
+    pol = ca.Function(
+        POLISH_FUNCTION,
+        [gm, lbm, ubm, upm, z0, lam0],
+        [upm + ca.dot(w_u, sol["x"])],
+        ["g", "lb", "ub", "u_prev", "z0", "lam0"],
+        ["u"],
+    )
+    return pre, qp, ip, pol
+
+
+def generate_cdmpc(
+    ctrl: ConstrainedDMPC, out_dir: str | Path, *, model: str = "apt_load_system"
+) -> GeneratedModule:
+    """Write ``pave_cdmpc.h``, ``pave_cdmpc.c`` and ``pave_cdmpc_casadi.c`` into ``out_dir``.
+
+    Parameters
+    ----------
+    ctrl
+        The controller to generate (see :func:`cdmpc_functions`).
+    out_dir
+        Directory to write (created if missing).
+    model
+        Model name, for the header comment.
+
+    Returns
+    -------
+    GeneratedModule
+    """
+    functions = cdmpc_functions(ctrl)
+    out = Path(out_dir)
+    cas = generate_casadi(functions, out, "pave_cdmpc_casadi")
+    entries = list(cas.entries.values())
+    work = CasadiEntry(
+        "work",
+        max(e.sz_arg for e in entries),
+        max(e.sz_res for e in entries),
+        max(e.sz_iw for e in entries),
+        max(e.sz_w for e in entries),
+    )
+    design = ctrl.design
+    limits = []
+    if np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]):
+        limits.append(f"rate limits [{ctrl.du_min[0]:g}, {ctrl.du_max[0]:g}] V/sample")
+    stack_kb = (8 * (work.sz_w + work.sz_arg + work.sz_res) + 8 * work.sz_iw) / 1024
+    header = out / "pave_cdmpc.h"
+    header.write_text(
+        render(
+            "pave_cdmpc.h.tmpl",
+            VERSION=__version__,
+            MODEL=model,
+            DT=f"{design.dt:g}",
+            DT_C=c_double(design.dt),
+            A=f"{design.a:g}",
+            N=design.N,
+            NP=design.Np,
+            R_W=f"{design.r_w:g}",
+            WINDOW=ctrl.window,
+            EXTRA_LIMITS=", ".join(limits) if limits else "no rate or output limits",
+            FALLBACK=ctrl.fallback,
+            FALLBACK_TXT=", rate-limited, clamped" if ctrl.fallback == "unconstrained" else
+            "; here: hold u_prev",
+            NZ=ctrl._nz,
+            NC=ctrl._nc,
+            NX=ctrl._n,
+            SWEEPS=RECOVERY_SWEEPS,
+            STACK_KB=f"{stack_kb:.1f}",
+            U_MIN=c_double(ctrl._ulo),
+            U_MAX=c_double(ctrl._uhi),
+            U_MIN_TXT=f"{ctrl._ulo:g}",
+            U_MAX_TXT=f"{ctrl._uhi:g}",
+        ),
+        encoding="utf-8",
+    )  # fmt: skip
+    source = out / "pave_cdmpc.c"
+    source.write_text(
+        render(
+            "pave_cdmpc.c.tmpl",
+            VERSION=__version__,
+            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
+            NZ=ctrl._nz,
+            NC=ctrl._nc,
+            NAN_VECTOR="{" + ", ".join(["NAN"] * ctrl._n) + "}",
+            PRE_FUNCTION=PRE_FUNCTION,
+            QP_FUNCTION=QP_FUNCTION,
+            IP_FUNCTION=IP_FUNCTION,
+            POLISH_FUNCTION=POLISH_FUNCTION,
+            **work.sizes("WORK"),
+        ),
+        encoding="utf-8",
+    )
+    return GeneratedModule("pave_cdmpc", header, source, cas.path)
+
+
+API_TEXT = """\
+```c
+#define PAVE_CDMPC_NX 5
+typedef struct {
+  double xm_prev[PAVE_CDMPC_NX]; double u_prev; int status; int skipped; int stage;
+} pave_cdmpc_state;
+void pave_cdmpc_init(pave_cdmpc_state *s, const double xm0[PAVE_CDMPC_NX], double u0);
+double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX], double y, double r);
+```
+
+Same use as `pave_dmpc`; after each step `s.status` holds the QP status
+(`PAVE_CDMPC_SOLVED`, `PAVE_CDMPC_NON_FINITE_INPUT`, `PAVE_CDMPC_SOLVER_ERROR`) and
+`s.stage` the path taken (0 no QP, 1 qrqp, 2 Hildreth + qrqp, 3 fallback)."""
+
+
+def cdmpc_binding(module: GeneratedModule) -> ControllerBinding:
+    """How ``pave_cdmpc`` is called from C."""
+    return ControllerBinding(
+        module,
+        "cdmpc",
+        "constrained Laguerre DMPC (pave_cdmpc, QP by qrqp)",
+        "pave_cdmpc_state",
+        "state",
+        API_TEXT,
+    )
+
+
+__all__ = [
+    "RECOVERY_SWEEPS",
+    "IP_FUNCTION",
+    "POLISH_FUNCTION",
+    "POLISH_OPTIONS",
+    "PRE_FUNCTION",
+    "QP_FUNCTION",
+    "QRQP_OPTIONS",
+    "cdmpc_binding",
+    "cdmpc_functions",
+    "generate_cdmpc",
+    "hildreth_function",
+    "qp_transform",
+]

@@ -1,0 +1,231 @@
+"""Generated C of the constrained DMPC (qrqp) against pavedesign.dmpc.ConstrainedDMPC."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+
+import numpy as np
+import pytest
+
+from pavedesign.codegen.build import compile_shared, find_compiler
+from pavedesign.codegen.cdmpc import cdmpc_functions
+from pavedesign.codegen.ctypes_api import CDmpc
+from pavedesign.codegen.generate import generate_code
+from pavedesign.control import Measurement
+from pavedesign.dmpc import design_for_plant
+from pavedesign.dmpc.constrained import ConstrainedDMPC
+from pavedesign.dmpc.qp import QPResult, QPStatus
+from pavedesign.errors import CodegenError
+from pavedesign.scenarios import Scenario
+from pavedesign.simulate import simulate
+
+SOLVED, NON_FINITE, SOLVER_ERROR = 1, 7, 8
+
+
+def _compiler_or_skip() -> str:
+    try:
+        return find_compiler()
+    except CodegenError as e:
+        pytest.skip(f"no C compiler: {e}")
+
+
+class FailingBackend:
+    """A QP back end that always fails: ConstrainedDMPC then takes its fallback."""
+
+    name = "failing"
+
+    def setup(self, P, A, q, lb, ub):
+        pass
+
+    def solve(self, q, lb, ub, x0, y0, cold):
+        return QPResult(None, None, QPStatus.MAX_ITER, 0)
+
+
+def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
+    t_lv = np.array([0.0, 1.0, 100.0, 250.0, 400.0, 550.0, 700.0])
+    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 6.0, 1.0, 7.5])
+
+    def reference(t):
+        t = np.asarray(t, dtype=float)
+        return r_lv[np.searchsorted(t_lv, t, side="right") - 1].astype(float)
+
+    def disturbance(t):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, 2))
+        out[:, 0] = np.where((t >= 600.0) & (t < 650.0), -0.18e-3, 0.0)
+        out[:, 1] = np.where((t >= 300.0) & (t < 320.0), 2500.0, 0.0)
+        return out
+
+    return Scenario("saturating", duration_s, reference, disturbance, "cdmpc saturation test")
+
+
+@pytest.fixture(scope="module")
+def design(plant):
+    return design_for_plant(plant)
+
+
+@pytest.fixture(scope="module", params=["plain", "rate_hold"])
+def case(request, tmp_path_factory, plant, design):
+    """Two configurations, each generated and compiled once: the default controller, and
+    one with rate limits and the 'hold' fallback."""
+    _compiler_or_skip()
+    if request.param == "plain":
+        kw = {}
+    else:
+        kw = {"du_min": -3.0, "du_max": 2.0, "fallback": "hold"}
+    ctrl = ConstrainedDMPC(design, 0.0, 24.0, **kw)
+    out = tmp_path_factory.mktemp(f"cdmpc_{request.param}")
+    res = generate_code(ctrl, out, plant=plant, scenario=saturating_scenario())
+    lib = compile_shared([res.controller.module.source], out / "libpave_cdmpc.so")
+    return request.param, kw, res, lib
+
+
+def _inputs(rng, plant, n):
+    x_0, x_1 = plant.steady_state(0.0), plant.steady_state(1.0)
+    c = plant.linearize("load_t").C[0]
+    for k in range(n):
+        x = (x_0 + rng.uniform(-2.0, 26.0) * (x_1 - x_0)) * (1 + rng.normal(size=5) * 0.05)
+        y = float(c @ x)
+        r = float(rng.choice([rng.uniform(0.0, 8.0), 9.0, -1.0]))
+        if rng.random() < 0.01:
+            x = x.copy()
+            x[rng.integers(5)] = np.nan
+        elif rng.random() < 0.005:
+            r = float("inf")
+        yield k, x, y, r
+
+
+def test_step_matches_python_on_1e4_random_inputs(case, plant, design):
+    """C vs the Python controller with DAQP (exact active set) and with OSQP (default).
+
+    Every step where qrqp solved: <= 1e-12 relative to max(|u|, 1 V) against DAQP and
+    <= 1e-9 V against OSQP with polishing.  Where qrqp failed (status 8) the C took
+    the fallback: it equals the Python controller whose solver failed.
+    """
+    name, kw, _, lib = case
+    c = CDmpc(lib, prefix="pave_cdmpc")
+    daqp = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
+    osqp = ConstrainedDMPC(design, 0.0, 24.0, **kw)
+    failing = ConstrainedDMPC(design, 0.0, 24.0, backend=FailingBackend(), **kw)
+    rng = np.random.default_rng(23)
+    worst_daqp = worst_osqp = 0.0
+    n_qp = n_fail = n_bad = 0
+
+    def restart(x_prev, u_prev):
+        m = None if x_prev is None else Measurement(0.0, x_prev, 0.0)
+        for ctrl in (daqp, osqp, failing):
+            ctrl.reset(m, u_prev)
+        c.init(x_prev, u_prev)
+
+    for k, x, y, r in _inputs(rng, plant, 10_000):
+        if k % 100 == 0:
+            restart(plant.steady_state(rng.uniform(0.0, 24.0)), rng.uniform(0.0, 24.0))
+        x_prev, u_prev = daqp.x_prev, float(daqp.u_prev[0])
+        # the failing controller restarts from the same state every step
+        failing.reset(None if x_prev is None else Measurement(0.0, x_prev, 0.0), u_prev)
+        u_d, u_o, u_f = daqp.step(x, y, r), osqp.step(x, y, r), failing.step(x, y, r)
+        u_c = c.step(x, y, r)
+        assert 0.0 <= u_c <= 24.0
+        status = c.state.status
+        if status == NON_FINITE:
+            n_bad += 1
+            assert daqp.status == QPStatus.NON_FINITE_INPUT and u_d == u_prev
+            assert u_c == pytest.approx(u_d, rel=1e-12)  # held: the previous step's value
+            continue
+        if not c.state.skipped:
+            n_qp += 1
+        if status == SOLVER_ERROR:
+            n_fail += 1
+            assert u_c == pytest.approx(u_f, rel=1e-13, abs=1e-13)
+            restart(x, u_c)  # the Python controllers solved; resynchronise
+            continue
+        assert status == SOLVED
+        worst_daqp = max(worst_daqp, abs(u_c - u_d) / max(abs(u_d), 1.0))
+        worst_osqp = max(worst_osqp, abs(u_c - u_o))
+        np.testing.assert_array_equal(c.xm_prev, x)
+    assert worst_daqp <= 1e-12, worst_daqp
+    assert worst_osqp <= 1e-9, worst_osqp
+    assert n_qp > 2000 and n_bad > 50
+    assert n_fail <= 0.005 * n_qp, (n_fail, n_qp)  # qrqp's measured failure rate ~0.1 %
+
+
+def test_closed_loop_example_matches_simulate(case, plant, design):
+    """The C example over 1e4 samples (24 V and 0 V held) against pavedesign.simulate."""
+    name, kw, res, _ = case
+    exe = res.build_example()
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    sim = simulate(plant, ConstrainedDMPC(design, 0.0, 24.0, **kw), saturating_scenario())
+    assert data.shape == (sim.t.size, 4) and data.shape[0] >= 10_000
+    du = float(np.max(np.abs(data[:, 3] - sim.u)))
+    assert du <= 1e-9, du
+    assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    assert np.sum(data[:, 3] == 24.0) > 50 and np.sum(data[:, 3] == 0.0) > 50
+    assert np.sum(sim.telemetry["qp_skipped"] == 0) > 20  # the QP really was solved
+
+
+@pytest.mark.parametrize("kw", [{}, {"du_min": -3.0, "du_max": 2.0}, {"fallback": "hold"}])
+def test_fallback_candidate_is_the_python_fallback(plant, design, kw):
+    """What the C applies when every QP stage fails equals the Python controller whose
+    solver failed (the unconstrained law, rate-limited; or hold)."""
+    failing = ConstrainedDMPC(design, 0.0, 24.0, backend=FailingBackend(), **kw)
+    pre = cdmpc_functions(ConstrainedDMPC(design, 0.0, 24.0, **kw))[0]
+    rng = np.random.default_rng(8)
+    n = 0
+    for _, x, y, r in _inputs(rng, plant, 300):
+        if not (np.all(np.isfinite(x)) and np.isfinite(r)):
+            continue
+        xp, up = plant.steady_state(rng.uniform(0, 24)), rng.uniform(0, 24)
+        failing.reset(Measurement(0.0, xp, 0.0), up)
+        u_py = failing.step(x, y, r)
+        outs = [np.array(v, float).ravel() for v in pre(xp, up, x, y, r)]
+        if outs[1][0] or failing.telemetry()["fallback_used"] == 0.0:
+            continue  # the unconstrained optimum was feasible: no QP, no fallback
+        n += 1
+        u_fb = outs[3][0]
+        assert min(max(u_fb, 0.0), 24.0) == pytest.approx(u_py, rel=1e-13, abs=1e-13)
+    assert n > 50
+
+
+def test_qp_functions_in_python_match_daqp(plant, design):
+    """The CasADi pre/qp Functions themselves (before C) give the QP's optimum."""
+    ctrl = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp")
+    pre, qp, _, _ = cdmpc_functions(ctrl)
+    rng = np.random.default_rng(4)
+    checked = 0
+    for _, x, y, r in _inputs(rng, plant, 400):
+        if not (np.all(np.isfinite(x)) and np.isfinite(r)):
+            continue
+        xp, up = plant.steady_state(rng.uniform(0, 24)), rng.uniform(0, 24)
+        ctrl.reset(Measurement(0.0, xp, 0.0), up)
+        u_ref = ctrl.step(x, y, r)
+        ok, feas, u_unc, _, g, lb, ub, _ = (
+            np.array(v, float).ravel() for v in pre(xp, up, x, y, r)
+        )
+        assert ok[0] == 1.0
+        if feas[0]:
+            assert u_unc[0] == pytest.approx(u_ref, rel=1e-12, abs=1e-12)
+            continue
+        u_qp = float(qp(g, lb, ub, up))
+        if qp.stats()["success"]:
+            checked += 1
+            assert min(max(u_qp, 0.0), 24.0) == pytest.approx(u_ref, rel=1e-12, abs=1e-12)
+    assert checked > 100
+
+
+def test_header_declares_status_and_api(case):
+    _, _, res, _ = case
+    h = res.controller.module.header.read_text(encoding="utf-8")
+    assert "double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX]" in h
+    assert "#define PAVE_CDMPC_SOLVER_ERROR 8" in h and "qrqp" in h
+    assert "--constrained" in res.readme.read_text(encoding="utf-8")
+
+
+def test_unsupported_settings_are_refused(plant, design, tmp_path):
+    ctrl = ConstrainedDMPC(design, 0.0, 24.0, skip_inactive=False)
+    with pytest.raises(CodegenError, match="skip_inactive"):
+        generate_code(ctrl, tmp_path, plant=plant)
+    ctrl = ConstrainedDMPC(design, 0.0, 24.0, y_max=7.0)
+    with pytest.raises(CodegenError, match="soft output limits"):
+        generate_code(ctrl, tmp_path, plant=plant)

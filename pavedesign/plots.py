@@ -57,6 +57,13 @@ CONTROLLER_STYLE: dict[str, dict[str, str]] = {
     "mrac": {"color": "C2", "label": "MRAC"},
     "dmpc": {"color": "C1", "label": "DMPC (unconstrained)"},
     "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)", "ls": "--"},
+    "dmpc_fast": {"color": "C1", "label": "(a) fast DMPC, unconstrained law"},
+    "dmpc_fast_clamped": {"color": "C4", "label": "(b) fast DMPC, law clamped to the range"},
+    "dmpc_fast_constrained": {
+        "color": "C3",
+        "label": "(c) fast DMPC, constrained (QP)",
+        "ls": "--",
+    },
 }
 
 
@@ -106,6 +113,13 @@ def plot_responses(results, *, title: str, show_model: bool = False) -> Figure:
     return fig
 
 
+def _valve_band(ax, lo: float, hi: float) -> None:
+    """Shade the valve range and draw its limits (every voltage plot)."""
+    ax.axhspan(lo, hi, color="C2", alpha=0.08, zorder=0, label=f"valve range {lo:g}-{hi:g} V")
+    for v in (lo, hi):
+        ax.axhline(v, color="C3", lw=1.0, ls=":", zorder=1)
+
+
 def plot_controls(results, *, title: str) -> Figure:
     """Valve voltage of several runs with the valve's 0-24 V range shaded (Fig. 7, 8).
 
@@ -116,9 +130,7 @@ def plot_controls(results, *, title: str) -> Figure:
     results = list(results)
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     lo, hi = results[0].valve_range
-    ax.axhspan(lo, hi, color="C2", alpha=0.08, zorder=0, label=f"valve range {lo:g}-{hi:g} V")
-    for v in (lo, hi):
-        ax.axhline(v, color="C3", lw=1.0, ls=":", zorder=1)
+    _valve_band(ax, lo, hi)
     for i, res in enumerate(results):
         st = _style(res.controller, i)
         ax.step(
@@ -224,4 +236,79 @@ def plot_envelope(
     ax.set_title(f"{title} ({int(ok.sum())} of {Y.shape[0]} runs finite)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
+    return fig
+
+
+def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -> Figure:
+    """Load and valve voltage of runs that differ in how they meet the 0-24 V limit.
+
+    Left column: the time ``window`` (the transient); right column: the whole run.  Top:
+    load with its set-point; bottom: the voltage that reached the plant (solid) with the
+    valve range shaded, and for a run whose command left the range also the commanded
+    voltage (dotted; the valve clipped it).  The bottom-right axis is symmetric-log so
+    that a wound-up command and the 0-24 V band are both readable.  Used by the
+    constraint study of ``pavedesign reproduce``.
+
+    Parameters
+    ----------
+    results
+        :class:`pavedesign.simulate.SimResult` of the same scenario.
+    title
+        Figure title.
+    window
+        ``(t0, t1)`` of the left column (s).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        With one figure legend below the axes.
+    """
+    results = list(results)
+    t0, t1 = window
+    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
+        raise ValueError(f"window = {window!r} must be (t0, t1) with t0 < t1")
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), layout="constrained", sharex="col")
+    lo, hi = results[0].valve_range
+    ref = results[0]
+    left_range = [not np.all((r.u >= lo) & (r.u <= hi)) for r in results]
+    for col, (a, b) in enumerate(((t0, t1), (float(ref.t[0]), float(ref.t[-1])))):
+        ax_y, ax_u = axes[0, col], axes[1, col]
+        ax_y.plot(ref.t, ref.r, color="k", ls="--", lw=1.2, label="set-point r", zorder=3)
+        _valve_band(ax_u, lo, hi)
+        for i, res in enumerate(results):
+            st = _style(res.controller, i)
+            tag = st["label"].split(")")[0] + ")" if st["label"].startswith("(") else st["label"]
+            kw = {"color": st["color"], "ls": st["ls"], "alpha": 0.6 if left_range[i] else 1.0}
+            ax_y.plot(res.t, res.y, lw=1.3, label=st["label"], **kw)
+            applied = res.u if res.u_applied is None else res.u_applied
+            ax_u.step(res.t, applied, where="post", lw=1.3, **kw)
+            if left_range[i]:
+                lab = (
+                    f"{tag} commanded ({np.nanmin(res.u):.4g} to {np.nanmax(res.u):.4g} V; "
+                    "the valve clips it)"
+                )
+                ax_u.step(res.t, res.u, where="post", color=st["color"], ls=":", lw=1.0, label=lab)
+        ax_y.set_xlim(a, b)
+        ax_u.set_xlabel("time (s)")
+        ax_y.set_ylabel(_output_label(ref))
+        ax_u.set_ylabel("valve voltage u (V)")
+        ax_y.grid(True, alpha=0.3)
+        ax_u.grid(True, alpha=0.3)
+    span = hi - lo
+    # left: the transient of the runs that stay in range; a run that leaves it is cut
+    inside = [r for r, out in zip(results, left_range, strict=True) if not out] or results
+    ys = np.concatenate([np.asarray(r.y)[(r.t >= t0) & (r.t <= t1)] for r in inside])
+    pad = 0.1 * (float(ys.max()) - float(ys.min()) or 1.0)
+    axes[0, 0].set_ylim(float(ys.min()) - pad, float(ys.max()) + pad)
+    axes[1, 0].set_ylim(lo - 1.25 * span, hi + 1.5 * span)
+    axes[1, 1].set_yscale("symlog", linthresh=max(abs(lo), abs(hi), 1.0))
+    axes[0, 0].set_title(f"{t0:g}-{t1:g} s (traces beyond the axes are cut)")
+    axes[0, 1].set_title("whole run")
+    axes[1, 0].set_title("voltage reaching the plant (as the load), commanded (dotted)")
+    axes[1, 1].set_title("the same, symmetric-log scale")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    more = axes[1, 0].get_legend_handles_labels()
+    fig.legend(handles + more[0], labels + more[1], loc="outside lower center", ncol=3,
+               fontsize="small")  # fmt: skip
+    fig.suptitle(title)
     return fig

@@ -172,3 +172,25 @@ def test_markdown_tables_have_a_constant_number_of_columns(reproduced):
     for block in blocks:
         widths = {len(ln.replace("\\|", "").split("|")) for ln in block}
         assert len(widths) == 1, block[0]
+
+
+def test_constraint_study_files(reproduced):
+    from pavedesign.report import CONSTRAINT_COLUMNS, CONSTRAINT_FIGURE, CONSTRAINT_VARIANTS
+
+    assert CONSTRAINT_FIGURE in BEYOND_FIGURES  # checked as a PNG above
+    with (reproduced / "metrics_constraints.csv").open() as fh:
+        rows = {r["controller"]: r for r in csv.DictReader(fh)}
+    assert list(rows) == list(CONSTRAINT_VARIANTS)
+    for r in rows.values():
+        assert tuple(r) == CONSTRAINT_COLUMNS and r["scenario"] == "step"
+        assert all(math.isfinite(float(r[col])) for col in CONSTRAINT_COLUMNS[2:])
+    c = rows["dmpc_fast_constrained"]
+    assert 0.0 <= float(c["u_min_V"]) <= float(c["u_max_V"]) <= 24.0
+    assert float(c["settled"]) == 1 and abs(float(c["steady_state_error"])) < 0.08
+    assert float(c["qp_solved"]) == float(c["samples"])  # no failed or inaccurate QP
+    a = rows["dmpc_fast"]
+    assert float(a["u_max_V"]) > 24.0 and float(a["u_applied_max_V"]) <= 24.0
+    text = (reproduced / "report.md").read_text()
+    assert f"]({CONSTRAINT_FIGURE})" in text and "**Verdict:**" in text
+    section = text[text.index("### Why the constrained DMPC exists") :]
+    assert "QP solver ran on 0 of" in section  # the paper's design never needs the QP

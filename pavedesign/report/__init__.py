@@ -3,15 +3,20 @@
 :func:`reproduce` runs the four controllers (``pid``, ``mrac``, ``dmpc``,
 ``dmpc_constrained``) on the three scenarios of Section III (``step``, ``block``,
 ``disturbance``), plus two studies beyond the paper (haversine wheel passes and a
-Monte Carlo over perturbed Table I parameters), and writes into one directory:
+Monte Carlo over perturbed Table I parameters), and a constraint study (a fast DMPC
+design whose unconstrained law leaves 0-24 V, run unclamped, clamped and constrained),
+and writes into one directory:
 
 - the figures ``fig03_open_loop.png``, ``fig05_step.png``, ``fig06_block.png``,
   ``fig07_step_control.png``, ``fig08_block_control.png``, ``fig09_disturbance.png``,
   ``fig10_mrac_error.png``, ``fig11_mpc_error.png``, ``fig12_mrac_tracking.png``
-  (and ``fig13_wheel_pass.png``, ``fig14_monte_carlo.png``);
+  (and ``fig13_wheel_pass.png``, ``fig14_monte_carlo.png``,
+  ``fig15_constraints.png``);
 - ``metrics.csv``: one row per controller x scenario (finite numbers);
 - ``metrics_beyond.csv`` (wheel passes) and ``monte_carlo.csv`` (one row per
-  controller: the distribution over the perturbed plants);
+  controller: the distribution over the perturbed plants), ``metrics_constraints.csv``
+  (the constraint study: the columns of ``metrics.csv`` plus valve, clamp and QP-status
+  counts);
 - ``report.md``: a table "paper's claim | measured here | holds?" for the claims of
   Section III, the metrics, every figure, and why the model disagrees where it does.
 
@@ -22,8 +27,10 @@ N = 5, Np = 120, 0.1 s) unconstrained and constrained to 0-24 V with OSQP.  Ever
 is recorded every 0.01 s (the plant between samples by exact ZOH), so the figures and
 metrics see the lightly damped modes that a 0.1 s sampling would alias.
 
-Modules: :mod:`~pavedesign.report.study` (settings, controllers, the runs),
+Modules: :mod:`~pavedesign.report.study` (settings, controllers, the study),
+:mod:`~pavedesign.report.runs` (one run and its metrics),
 :mod:`~pavedesign.report.monte_carlo` (perturbed plants),
+:mod:`~pavedesign.report.constraints` (the constraint study),
 :mod:`~pavedesign.report.claims` (Section III measured),
 :mod:`~pavedesign.report.figures` (through :mod:`pavedesign.plots`),
 :mod:`~pavedesign.report.writer` (CSV files, ``report.md``),
@@ -31,23 +38,31 @@ Modules: :mod:`~pavedesign.report.study` (settings, controllers, the runs),
 """
 
 from .claims import PAPER_CLOSED_LOOP_SETTLING_S, PAPER_OPEN_LOOP_SETTLING_S, Claim, evaluate_claims
-from .figures import BEYOND_FIGURES, FIGURES, write_figures
+from .constraints import (
+    CONSTRAINT_VARIANTS,
+    ConstraintStudy,
+    ConstraintStudySettings,
+    qp_counts,
+    run_constraint_study,
+)
+from .figures import BEYOND_FIGURES, CONSTRAINT_FIGURE, FIGURES, write_figures
 from .pipeline import ReproduceSummary, reproduce
+from .runs import RECORD_DT, reference_model_output, static_power_function
 from .study import (
     CONTROLLERS,
-    RECORD_DT,
     SCENARIOS,
     ReproduceSettings,
     Study,
     controller_factories,
-    reference_model_output,
     run_study,
-    static_power_function,
 )
-from .writer import METRIC_COLUMNS, metrics_table, write_report
+from .writer import CONSTRAINT_COLUMNS, METRIC_COLUMNS, metrics_table, write_report
 
 __all__ = [
     "BEYOND_FIGURES",
+    "CONSTRAINT_COLUMNS",
+    "CONSTRAINT_FIGURE",
+    "CONSTRAINT_VARIANTS",
     "CONTROLLERS",
     "FIGURES",
     "METRIC_COLUMNS",
@@ -56,14 +71,18 @@ __all__ = [
     "RECORD_DT",
     "SCENARIOS",
     "Claim",
+    "ConstraintStudy",
+    "ConstraintStudySettings",
     "ReproduceSettings",
     "ReproduceSummary",
     "Study",
     "controller_factories",
     "evaluate_claims",
     "metrics_table",
+    "qp_counts",
     "reference_model_output",
     "reproduce",
+    "run_constraint_study",
     "run_study",
     "static_power_function",
     "write_figures",

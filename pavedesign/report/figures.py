@@ -21,12 +21,20 @@ PAPER_FIGURE_CAPTIONS: dict[str, str] = {
 }
 #: The paper's figures written by :func:`write_figures`.
 FIGURES: tuple[str, ...] = tuple(PAPER_FIGURE_CAPTIONS)
+#: The figure of the constraint study (:mod:`pavedesign.report.constraints`).
+CONSTRAINT_FIGURE = "fig15_constraints.png"
 #: The figures of the studies beyond the paper.
-BEYOND_FIGURES: tuple[str, ...] = ("fig13_wheel_pass.png", "fig14_monte_carlo.png")
+BEYOND_FIGURES: tuple[str, ...] = (
+    "fig13_wheel_pass.png",
+    "fig14_monte_carlo.png",
+    CONSTRAINT_FIGURE,
+)
+#: Time window (s) of the transient panels of the constraint figure (the step is at 1 s).
+CONSTRAINT_WINDOW_S = (0.9, 2.0)
 
 
 def write_figures(study: Study, out: Path) -> list[Path]:
-    """Write the paper's figures (and the two beyond it) into ``out``.
+    """Write the paper's figures (and those of the studies beyond it) into ``out``.
 
     Returns
     -------
@@ -36,6 +44,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from ..plots import (
+        plot_constraint_study,
         plot_controls,
         plot_envelope,
         plot_errors,
@@ -96,6 +105,14 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             b.r[0],
             title=f"DMPC on {b.n_runs} plants, Table I values +-{spread * 100:g} %",
             label="DMPC",
+        )
+    cs = study.constraints
+    if cs is not None:
+        figs[CONSTRAINT_FIGURE] = plot_constraint_study(
+            cs.results.values(),
+            title=f"Step 0.5 t -> 4 t with a fast DMPC design ({cs.settings.description}): "
+            "how the 0-24 V limit is met (beyond the paper)",
+            window=CONSTRAINT_WINDOW_S,
         )
     paths = []
     for name, fig in figs.items():

@@ -13,22 +13,24 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from ..errors import SettingsError
-from ..metrics import detect_events, iae, ise, settling_time, summarize
 from ..openloop import OpenLoopResponse, open_loop_step
 from ..plant import Plant, load_model
-from ..scenarios import Scenario, paper_scenarios, perturbed_plants, wheel_pass_scenario
-from ..simulate import SimResult, simulate
+from ..scenarios import paper_scenarios, perturbed_plants, wheel_pass_scenario
+from ..simulate import SimResult
+from .constraints import (
+    CONSTRAINT_VARIANTS,
+    ConstraintStudy,
+    ConstraintStudySettings,
+    run_constraint_study,
+)
 from .monte_carlo import monte_carlo_step
+from .runs import event_settling, named, run_scenario, scenario_metrics
 
 #: Controller names, in the order of the tables.
 CONTROLLERS: tuple[str, ...] = ("pid", "mrac", "dmpc", "dmpc_constrained")
 #: Scenario names of the paper, in the order of the tables.
 SCENARIOS: tuple[str, ...] = ("step", "block", "disturbance")
-#: Recording step of every run (s).
-RECORD_DT = 0.01
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,9 @@ class ReproduceSettings:
         Run the wheel-pass scenario.
     noise_std
         Load-sensor noise (t) in every run (default 0: the paper's noise-free study).
+    constraint_study
+        The aggressive DMPC design run unconstrained, clamped and constrained on the
+        step (:mod:`pavedesign.report.constraints`); ``None`` skips it.
     """
 
     model: str = "apt_load_system"
@@ -57,6 +62,9 @@ class ReproduceSettings:
     monte_carlo_seed: int = 0
     wheel_pass: bool = True
     noise_std: float = 0.0
+    constraint_study: ConstraintStudySettings | None = field(
+        default_factory=ConstraintStudySettings
+    )
 
     def __post_init__(self) -> None:
         if isinstance(self.monte_carlo_runs, bool) or not isinstance(self.monte_carlo_runs, int):
@@ -69,6 +77,11 @@ class ReproduceSettings:
             )
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
             raise SettingsError(f"noise_std = {self.noise_std!r} must be >= 0")
+        cs = self.constraint_study
+        if cs is not None and not isinstance(cs, ConstraintStudySettings):
+            raise SettingsError(
+                f"constraint_study = {cs!r} must be a ConstraintStudySettings or None"
+            )
 
 
 @dataclass
@@ -94,6 +107,8 @@ class Study:
         ``controller -> settings and gains`` (text of the report).
     event_settling
         ``(controller, scenario) -> 2 % settling time after each set-point step`` (s).
+    constraints
+        The constraint study (``None`` when not run).
     """
 
     plant: Plant
@@ -107,6 +122,7 @@ class Study:
     monte_carlo_batch: Any = None
     controller_notes: dict[str, str] = field(default_factory=dict)
     event_settling: dict[tuple[str, str], list[float]] = field(default_factory=dict)
+    constraints: ConstraintStudy | None = None
 
 
 # --------------------------------------------------------------------------- controllers
@@ -161,93 +177,6 @@ def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], di
     return factories, notes
 
 
-def named(controller: Any, name: str) -> Any:
-    """Give ``controller`` the run name ``name`` (recorded as ``SimResult.controller``)."""
-    controller.name = name
-    return controller
-
-
-# --------------------------------------------------------------------------- yardsticks
-def reference_model_output(t: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Output of the paper's reference model (Eq. 22-23, Table II) driven by ``r(t)``.
-
-    The model starts at rest at ``r(0)`` and sees ``r`` held over each record step, as
-    the MRAC does; it is the common yardstick of ``iae_model`` for every controller:
-
-    .. math:: x_m(k+1) = A_d x_m(k) + B_d (r(k) - r(0)), \\quad y_m(k) = r(0) + x_{m,1}(k)
-    """
-    from ..mrac import reference_model
-
-    dt = float(t[1] - t[0])
-    Ad, Bd = reference_model().discretize(dt)
-    xm = np.zeros(2)
-    out = np.empty_like(r, dtype=float)
-    for k in range(r.size):
-        out[k] = r[0] + xm[0]
-        xm = Ad @ xm + Bd * (r[k] - r[0])
-    return out
-
-
-def static_power_function(plant: Plant) -> Callable[[np.ndarray], np.ndarray]:
-    """``r -> p Q_S`` (W) at the equilibrium whose static load is ``r`` (Eq. 5).
-
-    .. math:: P(r) = p\\,(k_q y + k_{c1} p) \\text{ at } x_{ss}(v(r))
-
-    The equilibrium is affine in the voltage, so it is interpolated between the
-    equilibria at 0 V and 1 V.
-    """
-    k_q, k_c1 = plant.params["k_q"], plant.params["k_c1"]
-    x0 = plant.steady_state(0.0)
-    x1 = plant.steady_state(1.0)
-
-    def power(r: np.ndarray) -> np.ndarray:
-        v = (np.asarray(r, float) - plant.static_load(0.0)) / (
-            plant.static_load(1.0) - plant.static_load(0.0)
-        )
-        x = x0[None, :] + v[:, None] * (x1 - x0)[None, :]
-        return x[:, 4] * (k_q * x[:, 2] + k_c1 * x[:, 4])
-
-    return power
-
-
-# --------------------------------------------------------------------------- one run
-def run_scenario(plant: Plant, controller: Any, scenario: Scenario, noise_std: float) -> SimResult:
-    """Simulate one run, recorded every :data:`RECORD_DT` (plant between samples by ZOH)."""
-    substeps = max(1, int(round(controller.dt / RECORD_DT)))
-    return simulate(plant, controller, scenario, substeps=substeps, noise_std=noise_std)
-
-
-def scenario_metrics(plant: Plant, res: SimResult) -> dict[str, float]:
-    """One metrics row (:func:`pavedesign.metrics.summarize`) of a run.
-
-    ``iae_model`` is against the Table II reference model driven by ``r``
-    (:func:`reference_model_output`); for the MRAC against its own model output
-    ``y_m`` (its error of Eq. 10).
-    """
-    row = summarize(
-        res,
-        k_q=plant.params["k_q"],
-        k_c1=plant.params["k_c1"],
-        y_model=reference_model_output(res.t, res.r),
-        static_power=static_power_function(plant),
-    )
-    if res.controller == "mrac" and res.y_model is not None:
-        row["iae_model"] = iae(res.t, res.y - res.y_model)
-        row["ise_model"] = ise(res.t, res.y - res.y_model)
-    return row
-
-
-def event_settling(res: SimResult) -> list[float]:
-    """2 % settling time (s) after each set-point step of a run, in order."""
-    out = []
-    for ev in detect_events(res.t, res.r, res.d):
-        if ev.kind != "reference":
-            continue
-        i = (res.t >= ev.t0) & (res.t <= ev.t1)
-        out.append(settling_time(res.t[i], res.y[i], y_final=ev.r_after, y_initial=ev.r_before))
-    return out
-
-
 # --------------------------------------------------------------------------- the study
 @contextmanager
 def _task(bar: Any, label: str) -> Iterator[None]:
@@ -279,6 +208,7 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
     n_tasks = 1 + len(CONTROLLERS) * (
         len(SCENARIOS) + bool(settings.wheel_pass) + bool(settings.monte_carlo_runs)
     )
+    n_tasks += len(CONSTRAINT_VARIANTS) if settings.constraint_study is not None else 0
     bar = tqdm(total=n_tasks, desc="reproduce", unit="run", disable=not progress, leave=False)
     with _task(bar, "open loop"):
         open_loop = open_loop_step(plant)
@@ -310,5 +240,12 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
                 study.monte_carlo[c] = row
                 if batch is not None:
                     study.monte_carlo_batch = batch
+    if settings.constraint_study is not None:
+        study.constraints = run_constraint_study(
+            plant,
+            settings.constraint_study,
+            noise_std=settings.noise_std,
+            task=lambda label: _task(bar, label),
+        )
     bar.close()
     return study

@@ -7,10 +7,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..dmpc import QPStatus
 from ..scenarios import paper_scenarios, wheel_pass_scenario
 from .claims import Claim
-from .figures import PAPER_FIGURE_CAPTIONS
-from .study import CONTROLLERS, RECORD_DT, SCENARIOS, Study
+from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design_difference
+from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
+from .runs import RECORD_DT
+from .study import CONTROLLERS, SCENARIOS, Study
 
 #: Columns of ``metrics.csv``.
 METRIC_COLUMNS: tuple[str, ...] = (
@@ -34,14 +37,36 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "energy_excess_kJ",
     "settled",
 )
+#: Columns of ``metrics_constraints.csv``: those of ``metrics.csv``, then the valve,
+#: clamp and QP-status counts of :func:`pavedesign.report.constraints.qp_counts`.
+CONSTRAINT_COLUMNS: tuple[str, ...] = METRIC_COLUMNS + CONSTRAINT_EXTRA_COLUMNS
+#: Columns of the metrics tables of report.md: (key, header, format).
+_SHOWN_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("settling_time_s", "t_s (s)", "{:.1f}"),
+    ("overshoot_pct", "OS (%)", "{:.1f}"),
+    ("iae", "IAE (t s)", "{:.3f}"),
+    ("iae_model", "IAE vs model (t s)", "{:.3f}"),
+    ("u_max_V", "u max (V)", "{:.2f}"),
+    ("u_min_V", "u min (V)", "{:.2f}"),
+    ("saturated_pct", "sat. (%)", "{:.1f}"),
+    ("u_total_variation_V", "TV(u) (V)", "{:.2f}"),
+    ("qp_failures", "QP fail", "{:.0f}"),
+    ("energy_kJ", "energy (kJ)", "{:.0f}"),
+    ("energy_excess_kJ", "above ideal (kJ)", "{:+.1f}"),
+)
 
 
 def _finite(value: float, fallback: float) -> float:
     return value if math.isfinite(value) else fallback
 
 
-def metrics_row(controller: str, scenario: str, m: dict[str, float]) -> dict[str, float | str]:
-    """One row of ``metrics.csv`` (columns :data:`METRIC_COLUMNS`), finite numbers only.
+def metrics_row(
+    controller: str,
+    scenario: str,
+    m: dict[str, float],
+    columns: tuple[str, ...] = METRIC_COLUMNS,
+) -> dict[str, float | str]:
+    """One row of ``metrics.csv`` (``columns`` after the first two), finite numbers only.
 
     A run that did not settle gets the time from the unsettled event to the end of
     the run as ``settling_time_s`` (a lower bound) and ``settled = 0``.  A metric that
@@ -51,7 +76,7 @@ def metrics_row(controller: str, scenario: str, m: dict[str, float]) -> dict[str
     m["settling_time_s"] = _finite(m["settling_time_s"], m["settling_lower_bound_s"])
     m["rise_time_s"] = _finite(m["rise_time_s"], 0.0)
     row: dict[str, float | str] = {"controller": controller, "scenario": scenario}
-    for col in METRIC_COLUMNS[2:]:
+    for col in columns[2:]:
         row[col] = _finite(float(m[col]), 0.0)
     return row
 
@@ -66,6 +91,11 @@ def metrics_table(study: Study) -> list[dict[str, float | str]]:
     ]
 
 
+def constraints_table(cs: ConstraintStudy) -> list[dict[str, float | str]]:
+    """Rows of ``metrics_constraints.csv`` (:data:`CONSTRAINT_COLUMNS`), scenario ``step``."""
+    return [metrics_row(name, "step", m, CONSTRAINT_COLUMNS) for name, m in cs.metrics.items()]
+
+
 def write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) -> Path:
     """Write ``rows`` with ``columns`` (floats with 6 significant digits); return ``path``."""
     with path.open("w", newline="", encoding="utf-8") as fh:
@@ -77,8 +107,8 @@ def write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) 
 
 
 def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) -> list[Path]:
-    """Write ``metrics.csv`` (``rows``) and, where run, ``metrics_beyond.csv`` and
-    ``monte_carlo.csv``; return the paths."""
+    """Write ``metrics.csv`` (``rows``) and, where run, ``metrics_beyond.csv``,
+    ``monte_carlo.csv`` and ``metrics_constraints.csv``; return the paths."""
     files = [write_csv(out / "metrics.csv", rows, METRIC_COLUMNS)]
     if study.beyond_metrics:
         brows = [
@@ -89,6 +119,9 @@ def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) ->
     if study.monte_carlo:
         mrows = [{"controller": c, **m} for c, m in study.monte_carlo.items()]
         files.append(write_csv(out / "monte_carlo.csv", mrows, tuple(mrows[0])))
+    if study.constraints is not None:
+        crows = constraints_table(study.constraints)
+        files.append(write_csv(out / "metrics_constraints.csv", crows, CONSTRAINT_COLUMNS))
     return files
 
 
@@ -103,24 +136,13 @@ def md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float) -> Path:
-    """Write ``report.md`` (claims, metrics, figures, explanations)."""
-    s = study.settings
-    rows = metrics_table(study)
-    show = (
-        ("settling_time_s", "t_s (s)", "{:.1f}"),
-        ("overshoot_pct", "OS (%)", "{:.1f}"),
-        ("iae", "IAE (t s)", "{:.3f}"),
-        ("iae_model", "IAE vs model (t s)", "{:.3f}"),
-        ("u_max_V", "u max (V)", "{:.2f}"),
-        ("u_min_V", "u min (V)", "{:.2f}"),
-        ("saturated_pct", "sat. (%)", "{:.1f}"),
-        ("u_total_variation_V", "TV(u) (V)", "{:.2f}"),
-        ("qp_failures", "QP fail", "{:.0f}"),
-        ("energy_kJ", "energy (kJ)", "{:.0f}"),
-        ("energy_excess_kJ", "above ideal (kJ)", "{:+.1f}"),
-    )
-    mt = md_table(
+def metrics_markdown(
+    rows: list[dict[str, float | str]],
+    show: tuple[tuple[str, str, str], ...] = _SHOWN_METRICS,
+) -> str:
+    """Markdown table of metrics rows (:func:`metrics_row`): ``(key, header, format)``
+    columns after controller and scenario; an unsettled run's t_s says so."""
+    return md_table(
         ["controller", "scenario"] + [h for _, h, _ in show],
         [
             [str(r["controller"]), str(r["scenario"])]
@@ -132,6 +154,148 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             for r in rows
         ],
     )
+
+
+def _qp_statuses(m: dict[str, float]) -> str:
+    counts = [(st.name, int(m[f"qp_{st.name.lower()}"])) for st in QPStatus]
+    return ", ".join(f"{name} {n}" for name, n in counts if n) or "none (no QP)"
+
+
+def _settles(row: dict[str, float | str]) -> str:
+    t_s = float(row["settling_time_s"])
+    return f"settles in {t_s:.2f} s" if row["settled"] else f"has not settled after {t_s:.1f} s"
+
+
+def constraints_section(cs: ConstraintStudy, study: Study) -> str:
+    """The constraint study's section of report.md: setting, table, figure and verdict.
+
+    ``study`` gives the paper's-design runs of ``dmpc`` and ``dmpc_constrained`` (how
+    far apart they are).
+    """
+    lo, hi = cs.design.valve_range
+    M = cs.metrics
+    rows = {r["controller"]: r for r in constraints_table(cs)}
+    du, calls, samples = paper_design_difference(study.results, SCENARIOS)
+    paper_u = [
+        study.metrics[("dmpc", x)]["u_max_V"] for x in SCENARIOS if ("dmpc", x) in study.metrics
+    ]
+    paper_line = (
+        f"On the paper's design (dt = 0.1 s, r_w = 1) the unconstrained law asks for at most "
+        f"{max(paper_u):.2f} V over the three scenarios, so the 0-24 V limit is never touched "
+        f"and `dmpc` and `dmpc_constrained` above are the same runs: their voltages differ "
+        f"by at most {du:.2g} V, and the QP solver ran on {calls} of {samples} samples (where it "
+        "did not run, the unconstrained optimum was admissible and was applied as the QP's "
+        "solution).\n"
+        if paper_u
+        else ""
+    )
+    shown = (
+        ("settling_time_s", "t_s (s)", "{:.2f}"),
+        ("overshoot_pct", "OS (%)", "{:.1f}"),
+        ("iae", "IAE (t s)", "{:.3f}"),
+        ("u_max_V", "u cmd max (V)", "{:.4g}"),
+        ("u_min_V", "u cmd min (V)", "{:.4g}"),
+        ("u_applied_max_V", "u applied max (V)", "{:.2f}"),
+        ("u_applied_min_V", "u applied min (V)", "{:.2f}"),
+        ("valve_clipped_samples", "valve clipped", "{:.0f}"),
+        ("clamp_uses", "clamp uses", "{:.0f}"),
+        ("qp_solver_calls", "QP solved by OSQP", "{:.0f}"),
+        ("qp_skipped", "QP skipped", "{:.0f}"),
+        ("fallback_uses", "fallbacks", "{:.0f}"),
+    )
+    table = metrics_markdown(list(rows.values()), shown)
+    statuses = "\n".join(f"- `{name}`: {_qp_statuses(m)}" for name, m in M.items())
+    a, b, c = (M[name] for name in ("dmpc_fast", "dmpc_fast_clamped", "dmpc_fast_constrained"))
+    res_a = cs.results["dmpc_fast"]
+    tail = res_a.t >= res_a.t[-1] - 10.0
+    a_left = a["u_max_V"] > hi or a["u_min_V"] < lo
+    a_text = (
+        f"(a) The paper's law asks for {a['u_min_V']:.4g} to {a['u_max_V']:.4g} V; the valve "
+        f"clipped it on {a['valve_clipped_samples'] / a['samples'] * 100:.0f} % of the samples. "
+        + (
+            "It does not settle: the law's u(k-1) is its own unclipped command, so its "
+            "integral action winds up while the valve holds 0 or 24 V, and over the last "
+            f"10 s the load swings between {float(res_a.y[tail].min()):.1f} and "
+            f"{float(res_a.y[tail].max()):.1f} t (the linear model has no end stops)."
+            if not a["settled"]
+            else f"It still settles, in {a['settling_time_s']:.2f} s."
+        )
+    )
+    c_in = lo <= c["u_min_V"] and c["u_max_V"] <= hi
+    b_text = (
+        f"(b) Clamped, the same law {_settles(rows['dmpc_fast_clamped'])} "
+        f"with {b['overshoot_pct']:.1f} % overshoot (IAE {b['iae']:.3f} t s); the clamp "
+        f"acted on {b['clamp_uses']:.0f} samples."
+    )
+    c_text = (
+        f"(c) The constrained DMPC keeps u in [{c['u_min_V']:.2f}, {c['u_max_V']:.2f}] V "
+        f"{'(inside' if c_in else '(OUTSIDE'} {lo:g}-{hi:g} V) and "
+        f"{_settles(rows['dmpc_fast_constrained'])} with "
+        f"{c['overshoot_pct']:.1f} % overshoot (IAE {c['iae']:.3f} t s).  It called OSQP on "
+        f"{c['qp_solver_calls']:.0f} of {c['samples']:.0f} samples and skipped the QP on "
+        f"{c['qp_skipped']:.0f} (the unconstrained optimum respected every limit of the "
+        f"window); QP failures {c['qp_failures']:.0f}, fallbacks {c['fallback_uses']:.0f}, "
+        f"final-clamp uses {c['clamp_uses']:.0f}."
+    )
+    needed = a_left and not a["settled"] and c_in and bool(c["settled"])
+    verdict = (
+        "**Verdict:** the constraint handling is what makes a fast design usable on the "
+        "0-24 V valve: the paper's unconstrained law, harmless with the paper's settings, "
+        "fails once the design asks for more than the valve gives, while the constrained "
+        "DMPC stays inside the range and settles."
+        if needed
+        else "**Verdict:** on this design the unconstrained law does not fail on the valve; "
+        "the constrained DMPC is not needed here."
+    )
+    verdict += (
+        f"  Against a plain clamp of the law the QP plans the limit over its window: "
+        f"overshoot {c['overshoot_pct']:.1f} % instead of {b['overshoot_pct']:.1f} %, IAE "
+        f"{c['iae'] / b['iae']:.2f} times the clamp's, t_s "
+        f"{rows['dmpc_fast_constrained']['settling_time_s']:.3f} s instead of "
+        f"{rows['dmpc_fast_clamped']['settling_time_s']:.3f} s."
+    )
+    lin = cs.linear
+    fast_line = (
+        f"A fast design ({cs.settings.description}; closed-loop spectral radius "
+        f"{cs.design.spectral_radius:.4f}): on the linear plant without a valve its "
+        f"unconstrained law asks for {float(lin.u.max()):.1f} V peak and "
+        f"{float(lin.u.min()):.1f} V minimum on the step 0.5 t -> 4 t.  The same step on "
+        "the plant (metrics_constraints.csv):"
+    )
+    return f"""### Why the constrained DMPC exists: a fast design on the 0-24 V valve
+
+{paper_line}
+{fast_line}
+
+- (a) `dmpc_fast`: the paper's law (Eq. 39), unclamped; the valve clips what reaches the
+  plant, the law does not know it;
+- (b) `dmpc_fast_clamped`: the law clamped to {lo:g}-{hi:g} V (its u(k-1) is the applied
+  voltage);
+- (c) `dmpc_fast_constrained`: ConstrainedDMPC, the {lo:g}-{hi:g} V limit on a window of
+  future inputs in a QP (OSQP).
+
+{table}
+
+QP statuses per sample (telemetry `qp_status`; a skipped QP reports SOLVED):
+
+{statuses}
+
+{a_text}
+
+{b_text}
+
+{c_text}
+
+{verdict}
+
+![Constraint study]({CONSTRAINT_FIGURE})
+"""
+
+
+def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float) -> Path:
+    """Write ``report.md`` (claims, metrics, figures, explanations)."""
+    s = study.settings
+    mt = metrics_markdown(metrics_table(study))
     ct = md_table(
         ["paper's claim", "measured here", "holds?"],
         [[c.claim, c.measured, "yes" if c.holds else "**no**"] for c in claims],
@@ -216,6 +380,8 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
         )
         if study.monte_carlo_batch is not None:
             beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
+    if study.constraints is not None:
+        beyond.append(constraints_section(study.constraints, study))
     text = f"""# pavedesign reproduce: the paper's Section III on the model
 
 Reyes Ortiz et al., "MRAC and MPC Controllers for Load Application System of the

@@ -14,6 +14,7 @@ NAMES = [
     "02_laguerre_dmpc",
     "03_constrained_dmpc",
     "04_mrac_lyapunov",
+    "05_codegen",
     "06_tuning_study",
 ]
 
@@ -24,7 +25,7 @@ def _read(name: str):
     return nbformat.read(path, as_version=4)
 
 
-def test_the_notebooks_and_nothing_else():
+def test_the_six_notebooks_and_nothing_else():
     assert sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb")) == NAMES
 
 
@@ -41,6 +42,14 @@ def test_notebook_is_stored_without_outputs(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs_headless(name, tmp_path, monkeypatch):
     book = _read(name)
+    if name == "05_codegen":
+        from pavedesign.codegen import find_compiler
+        from pavedesign.errors import CodegenError
+
+        try:
+            find_compiler()
+        except CodegenError as e:  # like tests/test_codegen_*.py
+            pytest.skip(f"no C compiler: {e}")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("PYDEVD_DISABLE_FILE_VALIDATION", "1")
     client = nbclient.NotebookClient(

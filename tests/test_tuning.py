@@ -11,6 +11,7 @@ import sys
 import textwrap
 import time
 import warnings
+from datetime import datetime
 
 import numpy as np
 import optuna
@@ -271,7 +272,7 @@ class Slow:
         self.constraint_names = inner.constraint_names
     def evaluate(self, params):
         out = self.inner.evaluate(params)
-        time.sleep(0.6)
+        time.sleep(1.0)
         return out
 
 cfg = StudyConfig("dmpc", duration_s=15.0, window_s=5.0,
@@ -299,8 +300,14 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
             trials = study.get_trials(deepcopy=False)
             done = [t for t in trials if t.state == TrialState.COMPLETE]
             run = [t for t in trials if t.state == TrialState.RUNNING and t.params]
-            if len(done) >= 2 and run and "worker" in run[0].user_attrs:
-                running = run[0]
+            fresh = [  # well inside its 1 s evaluation, so the kill lands mid-trial
+                t
+                for t in run
+                if "worker" in t.user_attrs
+                and (datetime.now() - t.datetime_start).total_seconds() < 0.5
+            ]
+            if len(done) >= 2 and fresh:
+                running = fresh[0]
                 break
             time.sleep(0.05)
         assert running is not None, "the worker never reached a running trial"

@@ -154,13 +154,15 @@ def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Funct
             if j != i and Hd[i, j] != 0.0:
                 acc = acc + float(Hd[i, j]) * cur[j]
         cur[i] = ca.fmax(0.0, -acc / float(Hd[i, i]))
-    sweep = ca.Function("pave_cdmpc_casadi_sweep", [lam, K], [ca.vertcat(*cur)])
+    # One accumulated state [lam; K] (K passes through), so the loop stores nothing per sweep.
+    state = ca.vertcat(lam, K)
+    sweep = ca.Function("pave_cdmpc_casadi_sweep", [state], [ca.vertcat(*cur, K)])
     loop = sweep.fold(int(sweeps))
     gm = ca.MX.sym("g", nz)
     lbm = ca.MX.sym("lb", nc)
     ubm = ca.MX.sym("ub", nc)
     Kv = ca.vertcat(ubm, -lbm) + ca.mtimes(ca.DM(M), gm)
-    lam_all = loop(ca.DM.zeros(2 * nc), ca.repmat(Kv, 1, int(sweeps)))[:, -1]
+    lam_all = loop(ca.vertcat(ca.DM.zeros(2 * nc), Kv))[: 2 * nc]
     z = -gm - ca.mtimes(ca.DM(M.T), lam_all)
     lam_a = lam_all[:nc] - lam_all[nc:]
     return ca.Function(IP_FUNCTION, [gm, lbm, ubm], [z, lam_a], ["g", "lb", "ub"], ["z", "lam_a"])
@@ -182,10 +184,11 @@ def cdmpc_functions(
     -------
     tuple of casadi.Function
         ``pave_cdmpc_casadi_fn_pre(xm_prev, u_prev, xm, y, r) -> (ok, feasible, u_unc,
-        u_fb, g, lb, ub, xm_prev_next)``; ``..._fn_qp(g, lb, ub, u_prev) -> u`` (qrqp
-        from a cold start); ``..._fn_ip(g, lb, ub) -> (z, lam_a)`` (Hildreth, see
+        u_fb, g, lb, ub, xm_prev_next)``; ``..._fn_qp(g, lb, ub, u_prev, lam0) -> (u,
+        lam_a)`` (qrqp, warm-started from the multipliers ``lam0`` of the previous
+        step, or cold with ``lam0 = 0``); ``..._fn_ip(g, lb, ub) -> (z, lam_a)`` (Hildreth, see
         :func:`hildreth_function`) and ``..._fn_polish(g, lb, ub, u_prev, z0, lam0) ->
-        u`` (qrqp started from those multipliers).  A solver failure is a nonzero
+        (u, lam_a)`` (qrqp started from those multipliers).  A solver failure is a nonzero
         return of the generated C.
 
     Notes
@@ -269,7 +272,7 @@ def cdmpc_functions(
     H = ca.DM.eye(nz)
     A = ca.DM(A3)
     sp = {"h": H.sparsity(), "a": A.sparsity()}
-    cold = ca.conic("pave_cdmpc_casadi_qrqp", "qrqp", sp, QRQP_OPTIONS)
+    qrqp = ca.conic("pave_cdmpc_casadi_qrqp", "qrqp", sp, QRQP_OPTIONS)
     polish = ca.conic("pave_cdmpc_casadi_polish", "qrqp", sp, POLISH_OPTIONS)
     gm = ca.MX.sym("g", nz)
     lbm = ca.MX.sym("lb", nc)
@@ -278,22 +281,22 @@ def cdmpc_functions(
     z0 = ca.MX.sym("z0", nz)
     lam0 = ca.MX.sym("lam0", nc)
     w_u = ca.DM(R_inv[:Nt, :].T @ np.asarray(ctrl._L0T, dtype=float)[0])  # u = u_prev + w^T z
-    sol = cold(h=H, g=gm, a=A, lba=lbm, uba=ubm)
+    sol = qrqp(h=H, g=gm, a=A, lba=lbm, uba=ubm, lam_a0=lam0)
     qp = ca.Function(
         QP_FUNCTION,
-        [gm, lbm, ubm, upm],
-        [upm + ca.dot(w_u, sol["x"])],
-        ["g", "lb", "ub", "u_prev"],
-        ["u"],
+        [gm, lbm, ubm, upm, lam0],
+        [upm + ca.dot(w_u, sol["x"]), sol["lam_a"]],
+        ["g", "lb", "ub", "u_prev", "lam0"],
+        ["u", "lam_a"],
     )
     ip = hildreth_function(A3)
     sol = polish(h=H, g=gm, a=A, lba=lbm, uba=ubm, x0=z0, lam_a0=lam0)
     pol = ca.Function(
         POLISH_FUNCTION,
         [gm, lbm, ubm, upm, z0, lam0],
-        [upm + ca.dot(w_u, sol["x"])],
+        [upm + ca.dot(w_u, sol["x"]), sol["lam_a"]],
         ["g", "lb", "ub", "u_prev", "z0", "lam0"],
-        ["u"],
+        ["u", "lam_a"],
     )
     return pre, qp, ip, pol
 
@@ -386,6 +389,7 @@ API_TEXT = """\
 #define PAVE_CDMPC_NX 5
 typedef struct {
   double xm_prev[PAVE_CDMPC_NX]; double u_prev; int status; int skipped; int stage;
+  double lam_prev[PAVE_CDMPC_NC];
 } pave_cdmpc_state;
 void pave_cdmpc_init(pave_cdmpc_state *s, const double xm0[PAVE_CDMPC_NX], double u0);
 double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX], double y, double r);

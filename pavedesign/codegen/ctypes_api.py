@@ -95,26 +95,41 @@ class CDmpc:
         A library (path or loaded) that contains ``pave_dmpc.c``.
     nx
         ``PAVE_DMPC_NX``.
+    nc
+        ``PAVE_CDMPC_NC`` (constrained DMPC only; 10 for the default window).
     prefix
         Symbol prefix (``"pave_dmpc"``; ``"pave_cdmpc"`` for the constrained one, whose
         state also has ``status``, ``skipped`` and ``stage``).
     """
 
     def __init__(
-        self, lib: str | Path | ctypes.CDLL, nx: int = 5, prefix: str = "pave_dmpc"
+        self, lib: str | Path | ctypes.CDLL, nx: int = 5, prefix: str = "pave_dmpc", nc: int = 10
     ) -> None:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
         self.nx = nx
 
         fields = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
         if prefix == "pave_cdmpc":
-            fields += [("status", ctypes.c_int), ("skipped", ctypes.c_int), ("stage", ctypes.c_int)]
+            fields += [
+                ("status", ctypes.c_int),
+                ("skipped", ctypes.c_int),
+                ("stage", ctypes.c_int),
+                ("lam_prev", ctypes.c_double * nc),
+            ]
 
         class State(ctypes.Structure):
             _fields_ = fields
 
         self.State = State
         self.state = State()
+        if prefix == "pave_cdmpc":
+            size = self.lib.pave_cdmpc_state_size
+            size.restype = ctypes.c_int
+            if size() != ctypes.sizeof(State):
+                raise CodegenError(
+                    f"pave_cdmpc_state has {size()} bytes in the library but {ctypes.sizeof(State)}"
+                    f" with nc = {nc}; pass nc = PAVE_CDMPC_NC of the generated header"
+                )
         self._init = getattr(self.lib, f"{prefix}_init")
         self._init.argtypes = [ctypes.POINTER(State), _PD, _D]
         self._init.restype = None

@@ -122,7 +122,7 @@ def bench_harness(out: Path, binding, rows, refs, init_x, init_u, reset, n_steps
     fb_state = binding.feedback == "state"
     n_meas = len(rows[0])
     text = render(
-        "bench_main.c.tmpl",
+        "bench_reset_main.c.tmpl",
         STEP_NAME=f"{binding.module.name}_step ({label})",
         VERSION=pavedesign.__version__,
         CONTROLLER_HEADER=binding.header,

@@ -482,7 +482,10 @@ class MRACSpace(SearchSpace):
 class PIDSpace(SearchSpace):
     """Search space of the PID baseline (:class:`~pavedesign.pid.PID`).
 
-    Around the MIGO tuning ``K_p = 0, K_i = 0.525, K_d = 0.0038`` at dt = 0.01 s.
+    Around the MIGO tuning ``K_p = 0, K_i = 0.525, K_d = 0.0038`` at dt = 0.01 s.  The
+    robustness constraint ``M_s <= 1.4`` holds only in a small corner (``K_p`` of a few
+    hundredths at most: a proportional gain excites the 19.7 rad/s resonance), so the
+    default ranges stay near it; widen them to see the constraint bite harder.
     """
 
     domains: ClassVar[Mapping[str, Domain]] = {
@@ -493,11 +496,11 @@ class PIDSpace(SearchSpace):
         "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
     }
 
-    Kp: ParamSpec = FloatRange(0.0, 0.5)
+    Kp: ParamSpec = FloatRange(0.0, 0.05)
     """Proportional gain (V/t)."""
-    Ki: ParamSpec = FloatRange(0.01, 3.0, log=True)
+    Ki: ParamSpec = FloatRange(0.01, 1.0, log=True)
     """Integral gain (V/(t s))."""
-    Kd: ParamSpec = FloatRange(0.0, 0.02)
+    Kd: ParamSpec = FloatRange(0.0, 0.01)
     """Derivative gain on the measurement (V s/t)."""
     Tf: ParamSpec = DEFAULT_GAINS.Tf
     """Derivative filter time constant (s); fixed by default."""

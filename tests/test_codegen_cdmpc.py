@@ -106,7 +106,7 @@ def test_step_matches_python_on_1e4_random_inputs(case, plant, design):
     controller whose solver failed.
     """
     name, kw, _, lib = case
-    c = CDmpc(lib, prefix="pave_cdmpc", nc=ConstrainedDMPC(design, **kw)._nc)
+    c = CDmpc(lib, prefix="pave_cdmpc", nc=ConstrainedDMPC(design, **kw).A.shape[0])
     daqp = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
     # OSQP (the Python default back end) is compared on the default configuration only
     osqp = ConstrainedDMPC(design, 0.0, 24.0, **kw) if name == "plain" else None

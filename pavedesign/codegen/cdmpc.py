@@ -30,7 +30,8 @@ the solvers in the equivalent form with ``H = I`` (``z = R eta``,
 forms tried.
 
 The step is four CasADi Functions: ``pre`` (measurement checks, the QP data
-``q, l, u`` from the same stacked map as :class:`~pavedesign.dmpc.ConstrainedDMPC`,
+``q, l, u`` of :class:`~pavedesign.dmpc.ConstrainedDMPC` built from its public
+``design``, ``A``, ``P``, limits and window,
 the skip test and the unconstrained and fallback candidates), ``qp`` (qrqp and
 ``u = u(k-1) + L(0)^T eta``), ``ip`` (Hildreth) and ``polish`` (qrqp from its
 multipliers); the hand-written wrapper chooses between them as the Python step does.
@@ -45,7 +46,6 @@ import numpy as np
 
 from .. import __version__
 from ..dmpc.constrained import ConstrainedDMPC
-from ..dmpc.qp import OSQP_INFTY
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule
@@ -76,21 +76,32 @@ POLISH_OPTIONS: dict[str, object] = {**QRQP_OPTIONS, "min_lam": 1e-6}
 """qrqp started from Hildreth's multipliers: those below 1e-6 count as inactive."""
 
 
+def _sizes(ctrl: ConstrainedDMPC) -> tuple[int, int]:
+    """``(nz, nc)``: QP variables and constraint rows of the controller."""
+    A = np.asarray(ctrl.A)
+    return int(A.shape[1]), int(A.shape[0])
+
+
 def _check(ctrl: ConstrainedDMPC) -> None:
     if not isinstance(ctrl, ConstrainedDMPC):
         raise CodegenError(f"expected a ConstrainedDMPC, got {type(ctrl).__name__}")
-    if ctrl._m != 1 or ctrl._q != 1:
+    design = ctrl.design
+    if design.n_u != 1 or design.n_y != 1:
         raise CodegenError(
-            f"the controller has {ctrl._m} inputs and {ctrl._q} outputs; the generated C "
-            "API is for one valve voltage and one load"
+            f"the controller has {design.n_u} inputs and {design.n_y} outputs; the generated "
+            "C API is for one valve voltage and one load"
         )
-    if ctrl._soft:
+    nz, nc = _sizes(ctrl)
+    w = int(ctrl.window)
+    if nz != design.N_total or nc not in (w, 2 * w):
         raise CodegenError(
             "soft output limits (y_min/y_max) are not generated: with an active soft limit "
             "(a reference beyond y_max) the generated QP path failed on 15 % of the steps of "
             "a closed loop (and OSQP in the Python controller on 44 %); generate the "
             "controller without y_min/y_max (input window and rate limits are supported)"
         )
+    if nc == 2 * w and not (np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0])):
+        raise CodegenError(f"unexpected QP layout: {nc} rows for window {w} without rate limits")
     if not ctrl.skip_inactive:
         raise CodegenError(
             "skip_inactive=False is not generated: the C step returns the unconstrained "
@@ -206,14 +217,17 @@ def cdmpc_functions(
     every constraint (then it is the QP's optimum).
     """
     _check(ctrl)
-    n, Nt, nz, nc = ctrl._n, ctrl._Nt, ctrl._nz, ctrl._nc
-    S = np.asarray(ctrl._S, dtype=float)  # v = S p1, p1 = [dx; e; u_prev; r; 1]
-    if S.shape != (Nt + 4 * nc + 1 + Nt, n + 4):
-        raise CodegenError(
-            f"ConstrainedDMPC's stacked map has shape {S.shape}; this generator expects "
-            f"({Nt + 4 * nc + 1 + Nt}, {n + 4}) -- pavedesign.codegen.cdmpc needs updating"
-        )
+    design = ctrl.design
+    n, Nt = design.n_x, design.N_total
+    nz, nc = _sizes(ctrl)
+    w = int(ctrl.window)
     R_inv, A3, s = qp_transform(ctrl)
+    A_eta = np.asarray(ctrl.A, dtype=float)[:, :Nt]
+    Psi = np.asarray(design.Psi, dtype=float)
+    K_eta = np.asarray(design.K_eta, dtype=float)
+    K = np.asarray(design.K, dtype=float)[0]
+    lo, hi = float(ctrl.u_min[0]), float(ctrl.u_max[0])
+    du_lo, du_hi = float(ctrl.du_min[0]), float(ctrl.du_max[0])
 
     xp = ca.SX.sym("xm_prev", n)
     up = ca.SX.sym("u_prev")
@@ -232,35 +246,28 @@ def cdmpc_functions(
     for i in range(1, n):
         known = ca.logic_and(known, finite(xp[i]))
     dx = ca.if_else(known, x - xp, ca.SX.zeros(n))
-    p1 = ca.vertcat(dx, y - r, up, r, 1.0)
-    v = ca.mtimes(ca.DM(S), p1)
-    o = 0
-    q = v[o : o + Nt]
-    o += Nt
-    mg = v[o : o + 2 * nc]
-    o += 2 * nc
-    lb = v[o : o + nc]
-    o += nc
-    ub = v[o : o + nc]
-    o += nc
-    du_star = v[o]
-    feasible = ca.mmin(mg) >= 0.0
+    x_e = ca.vertcat(dx, y - r)
+    # The QP data of ConstrainedDMPC (input window, then the optional rate window):
+    #   q = Psi x_e,  u_min - u_prev <= sum_{j<=i} L(j)' eta <= u_max - u_prev,
+    #   du_min <= L(i)' eta <= du_max;  eta* = -K_eta x_e,  du* = -K x_e.
+    q = ca.mtimes(ca.DM(Psi), x_e)
+    eta_star = -ca.mtimes(ca.DM(K_eta), x_e)
+    du_star = -ca.dot(ca.DM(K), x_e)
+    lb_rows = [lo - up] * w + [ca.SX(du_lo)] * (nc - w)
+    ub_rows = [hi - up] * w + [ca.SX(du_hi)] * (nc - w)
+    c_star = ca.mtimes(ca.DM(A_eta), eta_star)
+    margins = ca.vertcat(*[c_star[i] - lb_rows[i] for i in range(nc)],
+                         *[ub_rows[i] - c_star[i] for i in range(nc)])  # fmt: skip
+    feasible = ca.mmin(margins) >= 0.0
     u_unc = up + du_star
     if ctrl.fallback == "hold":
         u_fb = up
     else:
-        du = ca.fmin(ca.fmax(du_star, float(ctrl.du_min[0])), float(ctrl.du_max[0]))
-        u_fb = up + du
-    extra = np.asarray(ctrl._qfull[Nt:], dtype=float)  # slack penalty (soft output limits)
-    q_full = ca.vertcat(q, ca.DM(extra.reshape(-1, 1))) if extra.size else q
-    g = ca.mtimes(ca.DM(R_inv.T), q_full)
-    # Absent bounds are +-1e30 in the Python QP (OSQP's infinity); the solvers get +-inf.
-    l_rows = S[Nt + 2 * nc : Nt + 3 * nc]
-    u_rows = S[Nt + 3 * nc : Nt + 4 * nc]
-    l_absent = np.all(l_rows[:, :-1] == 0.0, axis=1) & (l_rows[:, -1] <= -OSQP_INFTY)
-    u_absent = np.all(u_rows[:, :-1] == 0.0, axis=1) & (u_rows[:, -1] >= OSQP_INFTY)
-    lb_s = ca.vertcat(*[-ca.inf if l_absent[i] else lb[i] / s[i] for i in range(nc)])
-    ub_s = ca.vertcat(*[ca.inf if u_absent[i] else ub[i] / s[i] for i in range(nc)])
+        u_fb = up + ca.fmin(ca.fmax(du_star, du_lo), du_hi)
+    g = ca.mtimes(ca.DM(R_inv.T), q)
+    # Absent rate bounds are +-inf (the Python QP stores OSQP's 1e30): the solvers get inf.
+    lb_s = ca.vertcat(*[lb_rows[i] / s[i] for i in range(nc)])
+    ub_s = ca.vertcat(*[ub_rows[i] / s[i] for i in range(nc)])
     pre = ca.Function(
         PRE_FUNCTION,
         [xp, up, x, y, r],
@@ -280,7 +287,8 @@ def cdmpc_functions(
     upm = ca.MX.sym("u_prev")
     z0 = ca.MX.sym("z0", nz)
     lam0 = ca.MX.sym("lam0", nc)
-    w_u = ca.DM(R_inv[:Nt, :].T @ np.asarray(ctrl._L0T, dtype=float)[0])  # u = u_prev + w^T z
+    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
+    w_u = ca.DM(R_inv[:Nt, :].T @ L0)  # u = u_prev + L(0)' eta = u_prev + w' z
     sol = qrqp(h=H, g=gm, a=A, lba=lbm, uba=ubm, lam_a0=lam0)
     qp = ca.Function(
         QP_FUNCTION,
@@ -352,15 +360,15 @@ def generate_cdmpc(
             FALLBACK=ctrl.fallback,
             FALLBACK_TXT=", rate-limited, clamped" if ctrl.fallback == "unconstrained" else
             "; here: hold u_prev",
-            NZ=ctrl._nz,
-            NC=ctrl._nc,
-            NX=ctrl._n,
+            NZ=_sizes(ctrl)[0],
+            NC=_sizes(ctrl)[1],
+            NX=design.n_x,
             SWEEPS=RECOVERY_SWEEPS,
             STACK_KB=f"{stack_kb:.1f}",
-            U_MIN=c_double(ctrl._ulo),
-            U_MAX=c_double(ctrl._uhi),
-            U_MIN_TXT=f"{ctrl._ulo:g}",
-            U_MAX_TXT=f"{ctrl._uhi:g}",
+            U_MIN=c_double(ctrl.u_min[0]),
+            U_MAX=c_double(ctrl.u_max[0]),
+            U_MIN_TXT=f"{ctrl.u_min[0]:g}",
+            U_MAX_TXT=f"{ctrl.u_max[0]:g}",
         ),
         encoding="utf-8",
     )  # fmt: skip
@@ -370,9 +378,9 @@ def generate_cdmpc(
             "pave_cdmpc.c.tmpl",
             VERSION=__version__,
             CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
-            NZ=ctrl._nz,
-            NC=ctrl._nc,
-            NAN_VECTOR="{" + ", ".join(["NAN"] * ctrl._n) + "}",
+            NZ=_sizes(ctrl)[0],
+            NC=_sizes(ctrl)[1],
+            NAN_VECTOR="{" + ", ".join(["NAN"] * ctrl.design.n_x) + "}",
             PRE_FUNCTION=PRE_FUNCTION,
             QP_FUNCTION=QP_FUNCTION,
             IP_FUNCTION=IP_FUNCTION,

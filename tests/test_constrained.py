@@ -4,6 +4,7 @@ import warnings
 
 import numpy as np
 import pytest
+import qpsolvers
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -11,11 +12,14 @@ from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
     ConstrainedDMPC,
     DMPCController,
+    OSQPBackend,
     QPResult,
+    QPSettings,
     QpsolversBackend,
     QPStatus,
     design_for_plant,
 )
+from pavedesign.dmpc.qp import OSQP_INFTY
 from pavedesign.errors import SettingsError
 from pavedesign.lti import DiscretizationWarning
 
@@ -344,3 +348,237 @@ def test_reset_checks_u0(designs, plant):
         ctrl.reset(None, 30.0)
     with pytest.raises(SettingsError, match="finite"):
         ctrl.reset(None, math.nan)
+
+
+# ------------------------------------------------ OSQP path: certificate, preconditioning
+
+
+def daqp_u(d, ctrl, u_prev):
+    """u(k) = u(k-1) + L(0)^T eta of the last step's QP solved by DAQP (from last_qp)."""
+    rec = ctrl.last_qp
+    up, lo = np.abs(rec.ub) < 1e30, np.abs(rec.lb) < 1e30
+    G = np.vstack([ctrl.A[up], -ctrl.A[lo]])
+    h = np.concatenate([rec.ub[up], -rec.lb[lo]])
+    z = qpsolvers.solve_qp(ctrl.P, rec.q, G, h, solver="daqp")
+    return u_prev + float(d.L0 @ z[: d.N_total])
+
+
+def active_run(plant, sd, ctrl, n=300, seed=0):
+    """Closed loop with a new reference every 0.5 s (0.3-7.5 t): limits often active."""
+    rng = np.random.default_rng(seed)
+    refs = np.repeat(rng.uniform(0.3, 7.5, size=n // 50 + 1), 50)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    ctrl.reset(Measurement(0.0, x, 0.5), u0)
+    out = []
+    for k in range(n):
+        y = float(sd.C[0] @ x)
+        u = ctrl.step(x, y, refs[k])
+        out.append((u, ctrl.telemetry(), ctrl.last_qp))
+        x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
+    return out
+
+
+@HYP
+@given(pt=point)
+def test_osqp_solution_is_certified_exact(plant, designs, pt):
+    """SOLVED from OSQP means the KKT certificate passed: u equals DAQP's to 1e-8 V."""
+    d, sd = designs[pt["key"]]
+    ctrl = ConstrainedDMPC(d, skip_inactive=pt["skip"])
+    x_prev, x, y = random_point(plant, sd, pt["u_prev"], pt["u_before"], pt["dq"], pt["fd"])
+    ctrl.reset(Measurement(0.0, x_prev, y), pt["u_prev"])
+    u = ctrl.step(x, y, pt["r"])
+    rec, tele = ctrl.last_qp, ctrl.telemetry()
+    assert rec.certified == (ctrl.status == QPStatus.SOLVED)
+    assert tele["qp_certified"] == float(rec.certified)
+    if rec.certified:
+        stat, prim, comp = kkt_residuals(ctrl)
+        scale = 1.0 + np.max(np.abs(rec.q))
+        assert stat < 1e-8 * scale and prim < 1e-9 and comp < 1e-8 * scale
+        assert abs(np.clip(pt["u_prev"] + d.L0 @ rec.z[: d.N_total], 0, 24) - u) < 1e-12
+        assert abs(u - np.clip(daqp_u(d, ctrl, pt["u_prev"]), 0.0, 24.0)) < 1e-8
+
+
+def test_wrong_polish_is_caught_by_the_certificate(plant, designs):
+    """Stage 1 at eps 0.5 stops after 5 ADMM iterations; OSQP then reports polishing as
+    successful on some wrong active sets (residuals ~0.5).  The certificate rejects them,
+    stage 2 finds the optimum, and every applied u equals DAQP's."""
+    d, sd = designs["fast"]
+    ctrl = ConstrainedDMPC(d, settings=QPSettings(eps_abs=0.5, eps_rel=0.5))
+    ws = ctrl.backend._ws
+    log = []
+
+    class Recording:  # the workspace, logging OSQP's own polish verdict of each solve
+        def __getattr__(self, k):
+            return getattr(ws, k)
+
+        def solve(self):
+            ws.solve()
+            log.append((ws.info.status_polish, max(ws.info.prim_res, ws.info.dual_res)))
+
+    ctrl.backend._ws = Recording()
+    n_active = 0
+    for _u, tele, rec in active_run(plant, sd, ctrl, n=400):
+        if tele["qp_skipped"] == 0.0:
+            n_active += 1
+            assert rec.certified and tele["qp_status"] == float(QPStatus.SOLVED)
+    fooled = [res for status_polish, res in log if status_polish == 1 and res > 1e-3]
+    assert len(fooled) >= 1  # OSQP said "polish successful" on a wrong active set
+    assert ctrl.backend.refine_count >= len(fooled)
+    assert ctrl.backend.uncertified_count == 0 and ctrl.fallback_count == 0
+    # the same run with default settings gives the same inputs (both exact)
+    ref = ConstrainedDMPC(d)
+    for (ua, ta, _), (ub, tb, _) in zip(
+        active_run(plant, sd, ctrl, n=400), active_run(plant, sd, ref, n=400), strict=True
+    ):
+        assert abs(ua - ub) < 1e-8 and ta["qp_certified"] == tb["qp_certified"] == 1.0
+    assert n_active >= 10
+
+
+def test_uncertified_solution_is_reported_inaccurate(plant, designs):
+    """A solution whose residuals fail the certificate is applied as SOLVED_INACCURATE."""
+    d, sd = designs["fast"]
+    strict = ConstrainedDMPC(d, settings=QPSettings(exact_tol=1e-300))
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    strict.reset(Measurement(0.0, x, 0.5), u0)
+    u = strict.step(x, 0.5, 4.0)  # the unconstrained law asks for > 24 V
+    tele = strict.telemetry()
+    assert strict.status == QPStatus.SOLVED_INACCURATE
+    assert tele["qp_status"] == 2.0 and tele["qp_certified"] == 0.0
+    assert tele["fallback_used"] == 0.0 and not strict.last_qp.certified
+    assert strict.backend.refine_count == 1 and strict.backend.uncertified_count == 1
+    assert abs(u - np.clip(daqp_u(d, strict, u0), 0.0, 24.0)) < 1e-5 and 0.0 <= u <= 24.0
+
+
+def test_osqp_never_prints(plant, designs, capsys):
+    """OSQP prints "no active set detected" when it polishes an iterate without one; the
+    equality row of the workspace prevents it (skip_inactive=False sends feasible QPs)."""
+    d, sd = designs["fast"]
+    for skip in (False, True):
+        active_run(plant, sd, ConstrainedDMPC(d, skip_inactive=skip), n=300)
+    assert capsys.readouterr().out == ""
+
+
+def test_skip_false_feasible_qp_is_certified_unconstrained_law(plant, designs):
+    d, _ = designs["paper"]
+    x = plant.steady_state(8.0)
+    y = plant.output("load_t", x)
+    free = DMPCController(d)
+    ctrl = ConstrainedDMPC(d, skip_inactive=False)
+    for c in (free, ctrl):
+        c.reset(Measurement(0.0, x, y), 8.0)
+    u_free, u = free.step(x, y, y + 0.1), ctrl.step(x, y, y + 0.1)
+    tele = ctrl.telemetry()
+    assert tele["qp_skipped"] == 0.0 and tele["qp_certified"] == 1.0
+    assert abs(u - u_free) < 1e-9
+    assert np.max(np.abs(ctrl.last_qp.y)) < 1e-9  # no active constraint
+
+
+class Delegating:
+    """An OSQPBackend behind the plain QPBackend protocol (the controller's generic path)."""
+
+    name = "osqp-delegating"
+
+    def __init__(self, **kw):
+        self.inner = OSQPBackend(**kw)
+
+    def setup(self, P, A, q, lb, ub):
+        self.inner.setup(P, A, q, lb, ub)
+
+    def solve(self, q, lb, ub, x0, y0, cold):
+        return self.inner.solve(q, lb, ub, x0, y0, cold)
+
+
+@pytest.mark.parametrize("variant", ["public_api", "generic_path"])
+def test_osqp_paths_agree(plant, designs, variant):
+    """Direct workspace calls and the public osqp.OSQP API give the same inputs bit for bit;
+    the generic QPBackend path (original coordinates, mapped by OSQPBackend.solve) the
+    same up to rounding."""
+    d, sd = designs["fast"]
+    fast = ConstrainedDMPC(d)
+    assert fast.backend.extension
+    if variant == "public_api":
+        other = ConstrainedDMPC(d, backend=OSQPBackend(use_extension=False))
+        assert not other.backend.extension
+    else:
+        other = ConstrainedDMPC(d, backend=Delegating())
+    n_active = 0
+    for (ua, ta, ra), (ub, tb, rb) in zip(
+        active_run(plant, sd, fast, n=250), active_run(plant, sd, other, n=250), strict=True
+    ):
+        assert abs(ua - ub) <= (0.0 if variant == "public_api" else 1e-10)
+        assert ta["qp_status"] == tb["qp_status"] and ta["qp_certified"] == tb["qp_certified"]
+        if variant == "public_api":  # the same data bit for bit: the same iterates
+            assert ta["qp_iterations"] == tb["qp_iterations"]
+        if not ra.skipped:
+            n_active += 1
+            np.testing.assert_allclose(ra.z, rb.z, atol=1e-10)
+            np.testing.assert_allclose(ra.y, rb.y, atol=1e-8)
+    assert n_active >= 10
+
+
+def test_preconditioning_off_gives_the_same_optimum(plant, designs):
+    d, sd = designs["fast"]
+    a = ConstrainedDMPC(d)
+    b = ConstrainedDMPC(d, settings=QPSettings(precondition=False))
+    assert np.allclose(b.backend.R, np.eye(d.N_total)) and np.all(b.backend.row_scale == 1)
+    n_active = 0
+    for (ua, ta, _), (ub, tb, _) in zip(
+        active_run(plant, sd, a, n=200), active_run(plant, sd, b, n=200), strict=True
+    ):
+        assert ta["qp_certified"] == 1.0
+        if tb["qp_skipped"] == 0.0:
+            n_active += 1
+        if tb["qp_certified"] == 1.0:
+            assert abs(ua - ub) < 1e-8
+        else:  # not certified: ADMM at eps_refine on the unpreconditioned QP
+            assert tb["qp_status"] == float(QPStatus.SOLVED_INACCURATE) and abs(ua - ub) < 1e-3
+    assert n_active >= 10
+
+
+def test_osqp_backend_known_answer_and_psd_hessian():
+    """min x0^2/2 - x0 - x1, x0 <= 0.5, 2 x1 <= 4: x = (0.5, 2), y = (0.5, 0.5, 0).
+
+    P is only semidefinite: no Cholesky factor, the row scaling alone is applied."""
+    P = np.diag([1.0, 0.0])
+    A = np.array([[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]])
+    q = np.array([-1.0, -1.0])
+    lb = np.array([-OSQP_INFTY, -OSQP_INFTY, -OSQP_INFTY])
+    ub = np.array([0.5, 4.0, OSQP_INFTY])
+    be = OSQPBackend()
+    be.setup(P, A, q, lb, ub)
+    assert np.allclose(be.R, np.eye(2))  # PSD: not factorised
+    np.testing.assert_allclose(be.row_scale, [1.0, 0.5, 1 / np.sqrt(2.0)])
+    res = be.solve(q, lb, ub, cold=True)
+    assert res.status == QPStatus.SOLVED and res.certified
+    np.testing.assert_allclose(res.x, [0.5, 2.0], atol=1e-10)
+    # KKT: P x + q + A^T y = 0 with y >= 0 on the two active upper bounds
+    np.testing.assert_allclose(P @ res.x + q + A.T @ res.y, 0.0, atol=1e-10)
+    np.testing.assert_allclose(res.y, [0.5, 0.5, 0.0], atol=1e-10)
+    # positive definite P: the workspace sees the identity Hessian
+    be2 = OSQPBackend()
+    P2 = np.array([[4.0, 1.0], [1.0, 3.0]])
+    be2.setup(P2, A, q, lb, ub)
+    np.testing.assert_allclose(be2.R.T @ be2.R, P2, atol=1e-12)
+    res2 = be2.solve(q, lb, ub, cold=True)
+    ref = qpsolvers.solve_qp(P2, q, A[:2], ub[:2], solver="daqp")
+    assert res2.certified
+    np.testing.assert_allclose(res2.x, ref, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"eps_refine": 0.0}, "eps_refine"),
+        ({"exact_tol": -1e-9}, "exact_tol"),
+        ({"eps_abs": math.nan}, "eps_abs"),
+        ({"max_iter": 0}, "max_iter"),
+        ({"check_termination": True}, "check_termination"),
+        ({"scaling": -1}, "scaling"),
+        ({"scaling": 2.5}, "scaling"),
+    ],
+)
+def test_bad_qp_settings_raise(kwargs, match):
+    with pytest.raises(SettingsError, match=match):
+        QPSettings(**kwargs)

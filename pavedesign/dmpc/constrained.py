@@ -38,11 +38,20 @@ from ..control import Measurement
 from ..errors import SettingsError
 from .controller import check_valve_limits
 from .design import DMPCDesign
-from .qp import OSQP_INFTY, QPBackend, QPResult, QPSettings, QPStatus, make_backend
+from .qp import (
+    OSQP_INFTY,
+    OSQPBackend,
+    QPBackend,
+    QPResult,
+    QPSettings,
+    QPStatus,
+    make_backend,
+)
 
 __all__ = ["ConstrainedDMPC", "QPRecord"]
 
 _INF = OSQP_INFTY  # absent bounds are +-1e30, OSQP's infinity (no inf arithmetic)
+_FROM_BACKEND = object()  # QPRecord marker: the solution is read from the back end on demand
 
 
 @dataclass(frozen=True)
@@ -64,6 +73,11 @@ class QPRecord:
     skipped
         The unconstrained optimum satisfied every constraint, so it *is* the QP's
         optimum (zero multipliers) and the solver was not called.
+    certified
+        The solution carries a KKT certificate: a skipped step (the unconstrained optimum
+        is admissible, so the multipliers are zero), or an OSQP solution whose residuals
+        passed the check of :class:`~pavedesign.dmpc.qp.QPSettings`.  ``False`` for
+        uncertified ADMM solutions and for other back ends (not checked).
     """
 
     q: np.ndarray
@@ -74,6 +88,7 @@ class QPRecord:
     status: QPStatus
     iterations: int
     skipped: bool
+    certified: bool = False
 
 
 def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
@@ -127,7 +142,8 @@ class ConstrainedDMPC:
         ``"osqp"`` (default, persistent workspace), ``"qpsolvers:<solver>"`` or an
         object following :class:`~pavedesign.dmpc.qp.QPBackend`.
     settings
-        :class:`~pavedesign.dmpc.qp.QPSettings` for OSQP.
+        :class:`~pavedesign.dmpc.qp.QPSettings` for OSQP (tolerances, the two-stage
+        solve and its KKT certificate, preconditioning).
     skip_inactive
         When the unconstrained optimum :math:`\\eta^* = -\\Omega^{-1}\\Psi x(k)` satisfies
         every constraint it is the QP's optimum; return it without calling the solver
@@ -160,7 +176,16 @@ class ConstrainedDMPC:
     cold (primal from the unconstrained optimum, zero duals, OSQP's ``rho`` reset), so
     the first clean step after a fault equals the step of a fresh controller reset at
     the same ``x_m(k-1)``, ``u(k-1)``.  A non-finite input keeps the last valid
-    ``x_m(k-1)``.
+    ``x_m(k-1)``.  Between active steps OSQP keeps its own last iterate as the warm
+    start (including across samples where the solver was skipped).
+
+    Hot path with the built-in :class:`~pavedesign.dmpc.qp.OSQPBackend`: one product
+    with a precomputed stacked matrix gives ``q``, all constraint margins, ``l``, ``u``,
+    the unconstrained increment and optimum (the skip test); only on an active sample a
+    second product gives the back end's preconditioned ``q~, D l, D u`` (and the cold
+    start ``R [eta*; 0]``), which go straight into the OSQP workspace, and the input is
+    :math:`u(k-1) + L(0)^T R^{-1}\\tilde x`; ``last_qp`` maps the solution back on
+    demand.  Other back ends get ``q``, ``l``, ``u`` in the original coordinates.
     """
 
     name = "dmpc_constrained"
@@ -335,10 +360,34 @@ class ConstrainedDMPC:
 
         # ---------------------------------------------------------- solver
         self.backend = make_backend(backend, settings)
-        self._has_polish = callable(getattr(self.backend, "set_polishing", None))
         np.dot(self._S, self._p, out=v)
         self._qfull[:Nt] = self._vq
         self.backend.setup(self.P, self.A, self._qfull, self._vl.copy(), self._vu.copy())
+
+        # OSQP fast path: a second stacked map gives the workspace's preconditioned data
+        #   vt = St p1 = [q~ = R^-T q; D l; D u; x0~ = R [eta*; 0]]   (OSQPBackend.scaled_map)
+        # and u(k) = u(k-1) + W x~ with W = L(0)^T R^-1: no QPResult, no back-mapping.
+        be = self.backend
+        self._fast = isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None
+        if self._fast:
+            Qfull = np.zeros((nz, np1))
+            Qfull[:Nt] = Qp
+            if has_y:
+                Qfull[Nt, ione] = self.output_penalty
+            X0 = np.zeros((nz, np1))
+            X0[:Nt] = Ep
+            self._St = be.scaled_map(Qfull, Lfull, Ufull, X0, ione)
+            self._vt = np.empty(self._St.shape[0])
+            self._vtq, self._vtl, self._vtu, self._vtx = be.split_scaled(self._vt)
+            R_inv = be.R_inv
+            self._W = np.ascontiguousarray(self._L0T @ R_inv[:Nt, :])  # (m, nz)
+            self._w0 = self._W[0].copy()
+            self._slack_row = R_inv[Nt].copy() if has_y else None
+        # index of du* (first input) in v, of the parameters in p
+        self._i_du = Nt + 4 * nc
+        self._ie, self._iu, self._ir = n, ne, ne + m
+        self._xshape = (n,)
+        self._du_lo0, self._du_hi0 = float(du_lo[0]), float(du_hi[0])
         self.clamp_count = 0
         self.fallback_count = 0
         self.step_count = 0
@@ -372,6 +421,7 @@ class ConstrainedDMPC:
                 "the valve cannot have been held there"
             )
         self._u_prev = np.clip(u, self.u_min, self.u_max)
+        self._u0 = float(self._u_prev[0])
         if measurement is None:
             self._x_prev = None
         else:
@@ -385,21 +435,23 @@ class ConstrainedDMPC:
         self._last_z: np.ndarray | None = None
         self.status = QPStatus.NOT_RUN
         self._rec: tuple | None = None
-        self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0)
+        self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0, False)
 
     def _finish(
-        self, u: np.ndarray, status: QPStatus, iters: int, skipped: bool, fb: bool,
-        u_unc: float, slack: float,
+        self, u: float | np.ndarray, status: QPStatus, iters: int, skipped: bool, fb: bool,
+        u_unc: float, slack: float, certified: bool,
     ) -> float | np.ndarray:  # fmt: skip
         if self._m == 1:
-            u0 = float(u[0])
+            u0 = float(u[0]) if isinstance(u, np.ndarray) else float(u)
             lo, hi = self._ulo, self._uhi
             uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
             if not math.isfinite(uc0):  # cannot happen with finite data; be safe
-                uc0, fb = float(self._u_prev[0]), True
+                uc0, fb = self._u0, True
             clamp = uc0 != u0
-            du = uc0 - float(self._u_prev[0])
-            self._u_prev = np.array([uc0])
+            du = uc0 - self._u0
+            self._u0 = uc0
+            if not self._siso:
+                self._u_prev = np.array([uc0])
             out: float | np.ndarray = uc0
         else:
             uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
@@ -408,18 +460,26 @@ class ConstrainedDMPC:
             clamp = bool(np.any(uc != u))
             du = float(uc[0] - self._u_prev[0])
             self._u_prev = uc
+            self._u0 = float(uc[0])
             out = uc.copy()
         self.clamp_count += clamp
         self.fallback_count += fb
         self.step_count += 1
         self.status = status
-        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack)
+        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
         return out
 
-    def _fallback_u(self, du_star: np.ndarray) -> np.ndarray:
+    def _fallback_u(self) -> float | np.ndarray:
+        """The fallback input (before the final clamp): hold, or the rate-limited law."""
+        if self._m == 1:
+            if self.fallback == "hold":
+                return self._u0
+            du = float(self._v[self._i_du])
+            lo, hi = self._du_lo0, self._du_hi0
+            return self._u0 + (lo if du < lo else (hi if du > hi else du))
         if self.fallback == "hold":
             return self._u_prev.copy()
-        du = np.minimum(np.maximum(du_star, self.du_min), self.du_max)
+        du = np.minimum(np.maximum(self._vdu, self.du_min), self.du_max)
         return self._u_prev + du
 
     def step(
@@ -441,49 +501,95 @@ class ConstrainedDMPC:
         float or numpy.ndarray
             :math:`u(k)` inside ``[u_min, u_max]``.
         """
-        v = self._v
+        isfinite = math.isfinite
+        siso = self._siso
         try:
             x = np.asarray(x_m, dtype=float)
-            if x.shape != (self._n,):
+            if x.shape != self._xshape:
                 x = x.reshape(self._n)
-            ok = all(map(math.isfinite, x.tolist()))
-            if self._siso:
+            if siso:
                 rf = float(r)
                 ef = float(y) - rf
-                ok = ok and math.isfinite(ef) and math.isfinite(rf)
+                ok = isfinite(ef) and isfinite(rf) and all(map(isfinite, x.tolist()))
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
                 ev = np.asarray(y, dtype=float).reshape(self._q) - rv
-                ok = ok and bool(np.isfinite(ev).all() and np.isfinite(rv).all())
+                ok = bool(np.isfinite(ev).all() and np.isfinite(rv).all()) and all(
+                    map(isfinite, x.tolist())
+                )
         except (TypeError, ValueError, OverflowError):
             ok = False
-        if ok:
-            if self._siso:
-                self._p_e[0] = ef
-                self._p_r[0] = rf
-            else:
-                self._p_e[:] = ev
-                self._p_r[:] = rv
-            if self._x_prev is None:
-                self._p_dx[:] = 0.0
-            else:
-                np.subtract(x, self._x_prev, out=self._p_dx)
-            self._p_u[:] = self._u_prev
-            np.dot(self._S, self._p, out=v)
         if not ok:
             self._cold = True
             self._rec = None
-            u_hold = self._u_prev.copy()
+            u_hold = self._u0 if siso else self._u_prev.copy()
             return self._finish(
-                u_hold, QPStatus.NON_FINITE_INPUT, 0, False, True, float(u_hold[0]), 0.0
+                u_hold, QPStatus.NON_FINITE_INPUT, 0, False, True, self._u0, 0.0, False
             )
+        p, v = self._p, self._v
+        if siso:
+            p[self._ie] = ef
+            p[self._ir] = rf
+            p[self._iu] = self._u0
+        else:
+            self._p_e[:] = ev
+            self._p_r[:] = rv
+            self._p_u[:] = self._u_prev
+        if self._x_prev is None:
+            self._p_dx[:] = 0.0
+        else:
+            np.subtract(x, self._x_prev, out=self._p_dx)
+        self._S.dot(p, out=v)
         self._x_prev = x.copy()
         mg = self._vmg
-        u_unc = self._u_prev + self._vdu
-        feasible = mg[mg.argmin()] >= 0.0
+        feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
+        u_unc0 = self._u0 + float(v[self._i_du])
         if feasible and self.skip_inactive:
-            self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True)
-            return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, float(u_unc[0]), 0.0)
+            self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True, True)
+            u_unc = u_unc0 if siso else self._u_prev + self._vdu
+            return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
+        if self._fast:
+            return self._step_osqp(u_unc0)
+        return self._step_backend(u_unc0)
+
+    def _step_osqp(self, u_unc0: float) -> float | np.ndarray:
+        """The QP with the built-in OSQP back end, on the preconditioned data."""
+        be = self.backend
+        self._St.dot(self._p, out=self._vt)
+        cold = self._cold
+        status, iters, certified = be.solve_scaled(
+            self._vtq, self._vtl, self._vtu, cold, self._vtx if cold else None
+        )
+        good = False
+        if status.usable:
+            try:
+                xt = be.solution_scaled()
+                if self._siso:
+                    du = float(self._w0.dot(xt))
+                    good = math.isfinite(du)
+                else:
+                    du = self._W.dot(xt)
+                    good = bool(np.isfinite(du).all())
+                if good and not certified:  # no KKT certificate: check the whole solution
+                    z, yd = be.solution()
+                    good = math.isfinite(float(z @ z) + float(yd @ yd))
+            except Exception:
+                good = False
+            if not good:
+                status = QPStatus.SOLVER_ERROR
+        certified = certified and good
+        self._rec = (self._v.copy(), _FROM_BACKEND, None, status, iters, False, certified)
+        if good:
+            self._cold = False
+            slack = float(self._slack_row.dot(xt)) if self._soft else 0.0
+            u_new = self._u0 + du if self._siso else self._u_prev + du
+            return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
+        self._cold = True
+        return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
+
+    def _step_backend(self, u_unc0: float) -> float | np.ndarray:
+        """The QP with any :class:`~pavedesign.dmpc.qp.QPBackend` (original coordinates)."""
+        v = self._v
         Nt = self._Nt
         qv = self._qfull
         qv[:Nt] = self._vq
@@ -494,16 +600,15 @@ class ConstrainedDMPC:
             y0 = np.zeros(self._nc)
         else:
             x0, y0 = self._last_z, None
-        if self._has_polish:  # polishing a solution without active set makes OSQP print
-            self.backend.set_polishing(not feasible)
         try:
             res = self.backend.solve(qv, self._vl, self._vu, x0, y0, cold)
         except Exception:  # a foreign back end must not stop the loop
             res = None
         if isinstance(res, QPResult) and isinstance(res.status, QPStatus):
             status, z, yd, iters = res.status, res.x, res.y, res.iterations
+            certified = res.certified is True
         else:  # a foreign back end broke the protocol
-            status, z, yd, iters = QPStatus.SOLVER_ERROR, None, None, 0
+            status, z, yd, iters, certified = QPStatus.SOLVER_ERROR, None, None, 0, False
         good = False
         if status.usable:
             try:
@@ -518,27 +623,28 @@ class ConstrainedDMPC:
             iters = int(iters)
         except (TypeError, ValueError):
             iters = 0
-        self._rec = (v.copy(), z, yd, status, iters, False)
+        if not good:
+            certified = False
+        self._rec = (v.copy(), z, yd, status, iters, False, certified)
         if good:
             self._cold = False
             self._last_z = z
             slack = float(z[Nt]) if self._soft else 0.0
-            u_new = self._u_prev + self._L0T @ z[:Nt]
-            return self._finish(u_new, status, iters, False, False, float(u_unc[0]), slack)
+            du = self._L0T @ z[:Nt]
+            u_new = self._u0 + float(du[0]) if self._siso else self._u_prev + du
+            return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
         self._cold = True
         self._last_z = None
-        u_fb = self._fallback_u(self._vdu.copy())
-        return self._finish(u_fb, status, iters, False, True, float(u_unc[0]), 0.0)
+        return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
 
     @property
     def last_qp(self) -> QPRecord | None:
         """The QP of the last step (``None`` before the first step or after a bad input)."""
         if self._rec is None:
             return None
-        vcopy, z, yd, status, iters, skipped = self._rec
+        vcopy, z, yd, status, iters, skipped, certified = self._rec
         Nt, nc = self._Nt, self._nc
         q = self._qfull.copy()
-        o = 0
         q[:Nt] = vcopy[:Nt]
         o = Nt + 2 * nc
         lo = vcopy[o : o + nc].copy()
@@ -548,18 +654,25 @@ class ConstrainedDMPC:
             z = np.zeros(self._nz)
             z[:Nt] = eta
             yd = np.zeros(nc)
-        return QPRecord(q, lo, hi, z, yd, status, iters, skipped)
+        elif z is _FROM_BACKEND:  # OSQP fast path: the workspace still holds this solution
+            try:
+                z, yd = self.backend.solution()
+            except Exception:
+                z, yd = None, None
+        return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)
 
     def telemetry(self) -> dict[str, float]:
         """Last step: ``qp_status`` (code of :class:`QPStatus`), ``qp_iterations``,
-        ``qp_skipped``, ``clamp_used``, ``fallback_used`` (0/1), cumulative
+        ``qp_skipped``, ``qp_certified`` (the solution carries a KKT certificate,
+        :attr:`QPRecord.certified`), ``clamp_used``, ``fallback_used`` (0/1), cumulative
         ``clamp_count``/``fallback_count``, ``du`` (V, applied increment),
         ``u_unconstrained`` (V, the unconstrained law's input), ``slack``."""
-        status, iters, skipped, clamp, fb, du, u_unc, slack = self._tele_vals
+        status, iters, skipped, clamp, fb, du, u_unc, slack, certified = self._tele_vals
         return {
             "qp_status": float(int(status)),
             "qp_iterations": float(iters),
             "qp_skipped": float(skipped),
+            "qp_certified": float(certified),
             "clamp_used": float(clamp),
             "fallback_used": float(fb),
             "clamp_count": float(self.clamp_count),
@@ -572,6 +685,8 @@ class ConstrainedDMPC:
     @property
     def u_prev(self) -> np.ndarray:
         """The input applied at the last step, :math:`u(k-1)`."""
+        if self._m == 1:
+            return np.array([self._u0])
         return self._u_prev.copy()
 
     @property

@@ -93,15 +93,19 @@ def _check(ctrl: ConstrainedDMPC) -> None:
         )
     nz, nc = _sizes(ctrl)
     w = int(ctrl.window)
-    if nz != design.N_total or nc not in (w, 2 * w):
+    if nz > design.N_total:  # the slack variable of the soft output limits
         raise CodegenError(
             "soft output limits (y_min/y_max) are not generated: with an active soft limit "
             "(a reference beyond y_max) the generated QP path failed on 15 % of the steps of "
             "a closed loop (and OSQP in the Python controller on 44 %); generate the "
             "controller without y_min/y_max (input window and rate limits are supported)"
         )
-    if nc == 2 * w and not (np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0])):
-        raise CodegenError(f"unexpected QP layout: {nc} rows for window {w} without rate limits")
+    has_du = bool(np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]))
+    if nz != design.N_total or nc != (2 * w if has_du else w):
+        raise CodegenError(
+            f"unexpected QP layout of the ConstrainedDMPC: {nz} variables, {nc} rows for "
+            f"window {w} (rate limits: {has_du}); pavedesign.codegen.cdmpc needs updating"
+        )
     if not ctrl.skip_inactive:
         raise CodegenError(
             "skip_inactive=False is not generated: the C step returns the unconstrained "

@@ -168,12 +168,19 @@ class PID:
         g, h = self.gains, self.dt
         e = r - y
         P = g.Kp * (self.b * r - y)
-        self._D = (g.Tf * self._D - g.Kd * (y - self._y_prev)) / (g.Tf + h)
-        v = P + self._I + self._D
+        D = (g.Tf * self._D - g.Kd * (y - self._y_prev)) / (g.Tf + h)
+        v = P + self._I + D
         u = min(max(v, self.u_min), self.u_max)
         aw = 0.0 if math.isinf(self.Tt) else h / self.Tt * (u - v)
-        self._tele = {"P": P, "I": self._I, "D": self._D, "e": e, "saturated": float(u != v)}
-        self._I += g.Ki * h * e + aw
+        I_next = self._I + (g.Ki * h * e + aw)
+        if not (math.isfinite(v) and math.isfinite(I_next)):
+            # finite but huge inputs overflow (e.g. 0 * inf with Kp = 0): a bad sample too
+            self._bad += 1
+            self._tele = dict(self._tele, saturated=0.0)
+            return self._u
+        self._tele = {"P": P, "I": self._I, "D": D, "e": e, "saturated": float(u != v)}
+        self._D = D
+        self._I = I_next
         self._y_prev = y
         self._u = u
         return u

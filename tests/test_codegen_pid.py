@@ -100,6 +100,19 @@ def test_step_matches_python_on_1e4_random_inputs(generated, pid):
     assert n_sat > 300 and n_bad > 100  # both paths were exercised
 
 
+def test_overflowing_inputs_hold_like_python(generated, pid):
+    _, lib, _ = generated
+    c = CPid(lib)
+    pid.reset(Measurement(0.0, np.zeros(5), 2.0), 7.0)
+    c.init(2.0, 7.0)
+    assert c.step(2.0, 2.5) == pid.step(2.0, 2.5)
+    for y, r in [(1e308, -1e308), (-1e308, 1e308), (1e300, 1e300)]:
+        u_py, u_c = pid.step(y, r), c.step(y, r)
+        assert u_c == u_py and 0.0 <= u_c <= 24.0
+        s = c.state
+        assert (s.I, s.D, s.y_prev, s.u) == (pid._I, pid._D, pid._y_prev, pid._u)
+
+
 def test_init_matches_reset(generated, pid):
     _, lib, _ = generated
     c = CPid(lib)

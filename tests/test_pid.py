@@ -71,6 +71,16 @@ def test_bad_measurement_holds_the_voltage():
     assert pid.telemetry()["bad_inputs"] == 2.0
 
 
+def test_overflowing_inputs_hold_the_voltage():
+    """Finite but huge inputs overflow the law (0 * inf with the default Kp = 0)."""
+    pid = PID()
+    pid.reset(m(2.0), 7.0)
+    u = pid.step(2.0, 2.5)
+    assert pid.step(1e308, -1e308) == u and 0 <= u <= 24
+    assert pid.telemetry()["bad_inputs"] == 1.0
+    assert pid.step(2.0, 2.5) == pytest.approx(u + pid.gains.Ki * pid.dt * 0.5, rel=1e-9)
+
+
 def test_default_gains_are_the_migo_tuning(plant):
     tu = tune_pid(plant)
     assert tu.gains.Kp == pytest.approx(DEFAULT_GAINS.Kp, abs=1e-6)

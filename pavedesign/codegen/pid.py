@@ -49,14 +49,14 @@ def pid_step_function(pid: PID) -> ca.Function:
         u = \\min(\\max(v, u_{min}), u_{max}), \\quad
         I^+ = I + \\left(K_i h\\, e + \\frac{h}{T_t}(u - v)\\right).
 
-    A non-finite ``y`` or ``r`` (tested as :math:`|v| < \\infty`) returns
-    ``u_prev`` and leaves the state unchanged.
+    A non-finite ``y`` or ``r``, or inputs so large that ``v`` or :math:`I^+`
+    overflow (tested as :math:`|s| < \\infty`), return ``u_prev`` and leave the state
+    unchanged, as the Python step does.
     """
     if not isinstance(pid, PID):
         raise CodegenError(f"expected a pavedesign.pid.PID, got {type(pid).__name__}")
     g, h = pid.gains, pid.dt
     Ik, D, yp, up, y, r = (ca.SX.sym(n) for n in ("I", "D", "y_prev", "u_prev", "y", "r"))
-    ok = ca.logic_and(ca.fabs(y) < ca.inf, ca.fabs(r) < ca.inf)
     e = r - y
     P = g.Kp * (pid.b * r - y)
     D_new = (g.Tf * D - g.Kd * (y - yp)) / (g.Tf + h)
@@ -64,6 +64,9 @@ def pid_step_function(pid: PID) -> ca.Function:
     u = ca.fmin(ca.fmax(v, pid.u_min), pid.u_max)
     aw = 0.0 if math.isinf(pid.Tt) else (h / pid.Tt) * (u - v)
     I_new = Ik + ((g.Ki * h) * e + aw)
+    # a bad sample: non-finite y or r, or finite inputs so large that v or I overflow
+    finite = [ca.fabs(s) < ca.inf for s in (y, r, v, I_new)]
+    ok = ca.logic_and(ca.logic_and(finite[0], finite[1]), ca.logic_and(finite[2], finite[3]))
     return ca.Function(
         STEP_FUNCTION,
         [Ik, D, yp, up, y, r],

@@ -10,7 +10,7 @@
 - :mod:`.study`: storages (SQLite by default, any SQLAlchemy URL), samplers with
   ``constraints_func``, worker processes, resumption after a kill
   (:func:`run_study`);
-- :mod:`.results`: CSV of trials, feasible Pareto front, fANOVA importances, the MRAC's
+- :mod:`.results`: CSV of trials, feasible Pareto front, PED-ANOVA importances, the MRAC's
   stable region.
 
 Figures are in :mod:`pavedesign.tuning.plots` (matplotlib; not imported here) and

@@ -250,7 +250,7 @@ How the problems were made the same (a ratio is shown only when the answers agre
   changes nothing), input range constraints, SLSQP ftol 1e-12, warm started with the
   shifted previous solution.  No residual difference in the formulation; what remains
   is each solver's tolerance: the tol column is the peer's tolerance plus 1e-5 V for
-  pavedesign's own OSQP answer (eps 1e-7).
+  pavedesign's own OSQP answer (certified by its KKT residuals, docs/dmpc.md).
 - pavedesign skips the solver when the unconstrained optimum is admissible (it then is
   the QP's optimum); the peers always solve.  Hence two ratios: over all samples of the
   step response, and over the samples where a limit binds (the solver runs).

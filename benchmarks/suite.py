@@ -55,11 +55,11 @@ __all__ = [
 ]
 
 
-#: Accuracy of pavedesign's own answer in task 2 (V): OSQP with eps 1e-7 (the
-#: controller's default QPSettings) stays within about 1e-6 V of the exact optimum on
-#: the 5-variable QP and within a few 1e-6 V on the 480-variable pulse problem of the
-#: scale study (measured against DAQP); a peer agrees when its first input is within
-#: its own tolerance plus this.
+#: Allowance for pavedesign's own answer in task 2 (V).  Its OSQP path applies a solution
+#: only once the KKT residuals certify it (a second, tighter stage and polishing
+#: otherwise; docs/dmpc.md), measured within about 1e-11 V of DAQP on the active steps;
+#: 1e-5 V is a loose bound.  A peer agrees when its first input is within its own
+#: tolerance plus this.
 PD_TOL = 1e-5
 
 
@@ -517,7 +517,7 @@ def _self_row(
         f"{label}: {med_p99(t_v)}",
         float(np.median(t_v) / np.median(t_def)) if ok else None,
         f"max |u - u_pd| = {err:.1e} V over {idx.size} steps, tol {PD_TOL:g} V"
-        + ("" if ok else ": ANSWERS DIFFER (OSQP eps 1e-7 on every step), ratio void"),
+        + ("" if ok else ": ANSWERS DIFFER, ratio void"),
         size,
         versions(*dists),
         agree=ok,

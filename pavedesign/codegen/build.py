@@ -107,17 +107,36 @@ def format_command(cmd: Sequence[str]) -> str:
     return shlex.join(list(cmd))
 
 
-def _run(cmd: list[str], cwd: Path | None) -> None:
+def _compile(
+    sources: Sequence[str | Path],
+    output: str | Path,
+    *,
+    shared: bool,
+    include_dirs: Sequence[str | Path],
+    cc: str | None,
+    extra_flags: Sequence[str],
+) -> Path:
+    """Find the compiler, run :func:`compile_command` and return ``output`` as a path."""
+    out = Path(output)
+    cmd = compile_command(
+        sources,
+        out,
+        shared=shared,
+        include_dirs=include_dirs,
+        cc=find_compiler(cc),
+        extra_flags=extra_flags,
+    )
     try:
-        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     except OSError as e:
         raise CodegenError(f"could not run the C compiler {cmd[0]!r}: {e}") from e
     if proc.returncode != 0:
-        output = (proc.stdout + proc.stderr).strip()
+        log = (proc.stdout + proc.stderr).strip()
         raise CodegenError(
             f"compilation failed (exit {proc.returncode}):\n  {format_command(cmd)}\n"
-            f"compiler output:\n{output}"
+            f"compiler output:\n{log}"
         )
+    return out
 
 
 def compile_shared(
@@ -141,17 +160,9 @@ def compile_shared(
         When no compiler is found or compilation fails; the message holds the
         command and the compiler's output.
     """
-    out = Path(output)
-    cmd = compile_command(
-        sources,
-        out,
-        shared=True,
-        include_dirs=include_dirs,
-        cc=find_compiler(cc),
-        extra_flags=extra_flags,
+    return _compile(
+        sources, output, shared=True, include_dirs=include_dirs, cc=cc, extra_flags=extra_flags
     )
-    _run(cmd, None)
-    return out
 
 
 def compile_executable(
@@ -175,9 +186,6 @@ def compile_executable(
         When no compiler is found or compilation fails; the message holds the
         command and the compiler's output.
     """
-    out = Path(output)
-    cmd = compile_command(
-        sources, out, include_dirs=include_dirs, cc=find_compiler(cc), extra_flags=extra_flags
+    return _compile(
+        sources, output, shared=False, include_dirs=include_dirs, cc=cc, extra_flags=extra_flags
     )
-    _run(cmd, None)
-    return out

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..control import Measurement
 from ..errors import SettingsError
 
 
@@ -73,3 +74,55 @@ def anti_windup_update(
     if frozen or not np.all(np.isfinite(delta)):
         return theta, True
     return np.clip(theta + delta, -bound, bound), False
+
+
+def start_point(
+    measurement: Measurement | None, u0: float, u_min: float, u_max: float
+) -> tuple[float, float | None]:
+    """Operating point ``(u_0, y_0)`` of a run for ``reset``.
+
+    ``u0`` is clipped to the valve range (``u_min`` when not finite); ``y_0`` is the
+    measured load, or ``None`` when there is no finite measurement (then the first
+    finite ``y`` given to ``step`` is used).
+    """
+    u0 = float(u0) if math.isfinite(float(u0)) else u_min
+    y = None if measurement is None else float(measurement.y)
+    return min(max(u0, u_min), u_max), (y if y is not None and math.isfinite(y) else None)
+
+
+def trapezoid_update(
+    g_prev: np.ndarray | None,
+    g: np.ndarray,
+    first_sample: bool,
+    dt: float,
+    sigma: float,
+    theta: np.ndarray,
+    theta_init: np.ndarray,
+) -> np.ndarray:
+    """Parameter increment over one sample: trapezoidal rule plus sigma-leakage.
+
+    .. math::
+        \\Delta\\theta_k = \\tfrac{\\Delta t}{2}(g_{k-1} + g_k)
+        - \\Delta t\\,\\sigma(\\theta_{k-1} - \\theta(0)),
+
+    with the rectangle :math:`\\Delta t\\, g_k` when the previous rate is unknown
+    (``g_prev`` is ``None``, after a fallback) and no integration on the
+    ``first_sample`` of a run.
+    """
+    if g_prev is None:
+        delta = np.zeros_like(g) if first_sample else dt * g
+    else:
+        delta = 0.5 * dt * (g_prev + g)
+    return delta - dt * sigma * (theta - theta_init)
+
+
+def clip_output(u: float, u_hold: float, u_min: float, u_max: float) -> tuple[float, bool]:
+    """The law's voltage clipped to ``[u_min, u_max]`` (``u_hold`` if not finite).
+
+    Returns
+    -------
+    (u_clipped, saturated)
+    """
+    if not math.isfinite(u):  # cannot happen with a bounded theta; kept as a guard
+        u = u_hold
+    return min(max(u, u_min), u_max), bool(u > u_max or u < u_min)

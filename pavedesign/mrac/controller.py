@@ -54,7 +54,16 @@ import math
 import numpy as np
 
 from ..control import Measurement
-from ._common import anti_windup_update, check_bound, check_limits, check_positive, check_vector
+from ._common import (
+    anti_windup_update,
+    check_bound,
+    check_limits,
+    check_positive,
+    check_vector,
+    clip_output,
+    start_point,
+    trapezoid_update,
+)
 from .reference import ReferenceModel, reference_model
 
 #: Default adaptation rates (gamma_1, gamma_2, gamma_0) for signals in t and V.
@@ -137,10 +146,7 @@ class MRAC:
         ``theta_init``, so the first command equals ``u0`` when ``r = y``.  Without a
         measurement the first finite ``y`` given to :meth:`step` is the operating point.
         """
-        u0 = float(u0) if math.isfinite(float(u0)) else self.u_min
-        self.u0 = min(max(u0, self.u_min), self.u_max)
-        y = None if measurement is None else float(measurement.y)
-        self.y0 = y if y is not None and math.isfinite(y) else None
+        self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
         self.x_m = np.zeros(2)
         self.theta = self.theta_init.copy()
         self._g_prev: np.ndarray | None = None
@@ -170,11 +176,9 @@ class MRAC:
         phi = np.array([rt, -yt, 1.0])
         g = -self.Gamma * phi * e
         # 2. trapezoidal rule over the sample (rectangle on the first sample of a run).
-        if self._g_prev is None:
-            delta = np.zeros(3) if self._r_prev is None else self.dt * g
-        else:
-            delta = 0.5 * self.dt * (self._g_prev + g)
-        delta = delta - self.dt * self.sigma * (self.theta - self.theta_init)
+        delta = trapezoid_update(
+            self._g_prev, g, self._r_prev is None, self.dt, self.sigma, self.theta, self.theta_init
+        )
         # 3.-4. anti-windup (judged on the law with theta_{k-1}) and projection.
         u_before = self.u0 + float(self.theta @ phi)
         self.theta, frozen = anti_windup_update(
@@ -183,10 +187,7 @@ class MRAC:
         self._g_prev, self._r_prev = g, r
         # 5. the law with theta_k, clipped to the valve range.
         u = self.u0 + float(self.theta @ phi)
-        if not math.isfinite(u):  # cannot happen with a bounded theta; kept as a guard
-            u = self._u
-        sat = u > self.u_max or u < self.u_min
-        self._u = min(max(u, self.u_min), self.u_max)
+        self._u, sat = clip_output(u, self._u, self.u_min, self.u_max)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
         return self._u
 

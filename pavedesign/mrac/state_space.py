@@ -33,7 +33,16 @@ import scipy.linalg
 
 from ..control import Measurement
 from ..errors import SettingsError
-from ._common import anti_windup_update, check_bound, check_limits, check_positive, check_vector
+from ._common import (
+    anti_windup_update,
+    check_bound,
+    check_limits,
+    check_positive,
+    check_vector,
+    clip_output,
+    start_point,
+    trapezoid_update,
+)
 from .reference import ReferenceModel, reference_model
 
 #: Default rates (Gamma_x diagonal (2), gamma_r, gamma_0) for signals in t, t/s and V.
@@ -134,10 +143,7 @@ class StateSpaceMRAC:
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
         """Start at the operating point ``(u0, measurement.y)`` with the filter at rest."""
-        u0 = float(u0) if math.isfinite(float(u0)) else self.u_min
-        self.u0 = min(max(u0, self.u_min), self.u_max)
-        y = None if measurement is None else float(measurement.y)
-        self.y0 = y if y is not None and math.isfinite(y) else None
+        self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
         self.x_m = np.zeros(2)
         self.K = self.K_init.copy()
         self._y_prev: float | None = None
@@ -169,21 +175,16 @@ class StateSpaceMRAC:
         s = float(e @ self.PB)
         phi = np.array([x[0], x[1], rt, 1.0])
         g = -self.Gamma * phi * s * self.sign_b
-        if self._g_prev is None:
-            delta = np.zeros(4) if self._r_prev is None else self.dt * g
-        else:
-            delta = 0.5 * self.dt * (self._g_prev + g)
-        delta = delta - self.dt * self.sigma * (self.K - self.K_init)
+        delta = trapezoid_update(
+            self._g_prev, g, self._r_prev is None, self.dt, self.sigma, self.K, self.K_init
+        )
         u_before = self.u0 + float(self.K @ phi)
         self.K, frozen = anti_windup_update(
             self.K, delta, phi, u_before, self.u_min, self.u_max, self._bound
         )
         self._g_prev, self._r_prev = g, r
         u = self.u0 + float(self.K @ phi)
-        if not math.isfinite(u):
-            u = self._u
-        sat = u > self.u_max or u < self.u_min
-        self._u = min(max(u, self.u_min), self.u_max)
+        self._u, sat = clip_output(u, self._u, self.u_min, self.u_max)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))
         return self._u
 

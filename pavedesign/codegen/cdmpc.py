@@ -44,12 +44,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import __version__
 from ..dmpc.constrained import ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
-from .plant import GeneratedModule
-from .source import CasadiEntry, c_double, generate_casadi, render
+from .plant import GeneratedModule, write_module
+from .source import CasadiEntry, c_array, c_double, generate_casadi, valve_values
 
 PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
 QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
@@ -313,6 +312,44 @@ def cdmpc_functions(
     return pre, qp, ip, pol
 
 
+DENSE_MAX_ITER = 40
+"""Iteration limit of the dense dual active set (each iteration adds or drops one row;
+measured: at most 4 on the test's random QPs and closed loops)."""
+
+DENSE_TOL = 1e-10
+"""Primal tolerance of the dense dual active set and of its KKT certificate (rows of
+unit norm, so a distance in ``z``)."""
+
+DENSE_PIVOT = 1e-12
+"""Smallest squared Cholesky pivot of ``N^T N`` accepted by the dense active set: below
+it the active rows count as dependent and the step goes on to qrqp."""
+
+
+def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str]:
+    """Template values of the C step's dense dual active set (``pave_cdmpc_dense_qp``).
+
+    The QP of :func:`qp_transform` baked in: ``A3`` (unit rows), its Gram matrix
+    :math:`G = A_3 A_3^T` and :math:`w` with :math:`u = u(k-1) + w^T z`
+    (:math:`w = R^{-T} L(0)`), and the solver's limits.
+    """
+    design = ctrl.design
+    R_inv, A3, _ = qp_transform(ctrl)
+    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
+    w_u = R_inv[: design.N_total, :].T @ L0
+
+    def matrix(M: np.ndarray) -> str:
+        return "{" + ",\n  ".join(c_array(row) for row in M) + "}"
+
+    return {
+        "A3": matrix(A3),
+        "GRAM": matrix(A3 @ A3.T),
+        "W_U": c_array(w_u),
+        "AS_MAX_ITER": DENSE_MAX_ITER,
+        "AS_TOL": c_double(DENSE_TOL),
+        "AS_PIVOT": c_double(DENSE_PIVOT),
+    }
+
+
 def generate_cdmpc(
     ctrl: ConstrainedDMPC, out_dir: str | Path, *, model: str = "apt_load_system"
 ) -> GeneratedModule:
@@ -347,53 +384,44 @@ def generate_cdmpc(
     if np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]):
         limits.append(f"rate limits [{ctrl.du_min[0]:g}, {ctrl.du_max[0]:g}] V/sample")
     stack_kb = (8 * (work.sz_w + work.sz_arg + work.sz_res) + 8 * work.sz_iw) / 1024
-    header = out / "pave_cdmpc.h"
-    header.write_text(
-        render(
-            "pave_cdmpc.h.tmpl",
-            VERSION=__version__,
-            MODEL=model,
-            DT=f"{design.dt:g}",
-            DT_C=c_double(design.dt),
-            A=f"{design.a:g}",
-            N=design.N,
-            NP=design.Np,
-            R_W=f"{design.r_w:g}",
-            WINDOW=ctrl.window,
-            EXTRA_LIMITS=", ".join(limits) if limits else "no rate or output limits",
-            FALLBACK=ctrl.fallback,
-            FALLBACK_TXT=", rate-limited, clamped" if ctrl.fallback == "unconstrained" else
-            "; here: hold u_prev",
-            NZ=_sizes(ctrl)[0],
-            NC=_sizes(ctrl)[1],
-            NX=design.n_x,
-            SWEEPS=RECOVERY_SWEEPS,
-            STACK_KB=f"{stack_kb:.1f}",
-            U_MIN=c_double(ctrl.u_min[0]),
-            U_MAX=c_double(ctrl.u_max[0]),
-            U_MIN_TXT=f"{ctrl.u_min[0]:g}",
-            U_MAX_TXT=f"{ctrl.u_max[0]:g}",
-        ),
-        encoding="utf-8",
-    )  # fmt: skip
-    source = out / "pave_cdmpc.c"
-    source.write_text(
-        render(
-            "pave_cdmpc.c.tmpl",
-            VERSION=__version__,
-            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
-            NZ=_sizes(ctrl)[0],
-            NC=_sizes(ctrl)[1],
-            NAN_VECTOR="{" + ", ".join(["NAN"] * ctrl.design.n_x) + "}",
-            PRE_FUNCTION=PRE_FUNCTION,
-            QP_FUNCTION=QP_FUNCTION,
-            IP_FUNCTION=IP_FUNCTION,
-            POLISH_FUNCTION=POLISH_FUNCTION,
+    nz, nc = _sizes(ctrl)
+    header = {
+        "MODEL": model,
+        "DT": f"{design.dt:g}",
+        "DT_C": c_double(design.dt),
+        "A": f"{design.a:g}",
+        "N": design.N,
+        "NP": design.Np,
+        "R_W": f"{design.r_w:g}",
+        "WINDOW": ctrl.window,
+        "EXTRA_LIMITS": ", ".join(limits) if limits else "no rate or output limits",
+        "FALLBACK": ctrl.fallback,
+        "FALLBACK_TXT": ", rate-limited, clamped" if ctrl.fallback == "unconstrained" else
+        "; here: hold u_prev",
+        "NZ": nz,
+        "NC": nc,
+        "NX": design.n_x,
+        "SWEEPS": RECOVERY_SWEEPS,
+        "STACK_KB": f"{stack_kb:.1f}",
+        **valve_values(ctrl.u_min[0], ctrl.u_max[0]),
+    }  # fmt: skip
+    return write_module(
+        out,
+        "pave_cdmpc",
+        cas,
+        header,
+        {
+            "NZ": nz,
+            "NC": nc,
+            "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
+            "PRE_FUNCTION": PRE_FUNCTION,
+            "QP_FUNCTION": QP_FUNCTION,
+            "IP_FUNCTION": IP_FUNCTION,
+            "POLISH_FUNCTION": POLISH_FUNCTION,
+            **dense_qp_values(ctrl),
             **work.sizes("WORK"),
-        ),
-        encoding="utf-8",
+        },
     )
-    return GeneratedModule("pave_cdmpc", header, source, cas.path)
 
 
 API_TEXT = """\

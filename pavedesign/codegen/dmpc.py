@@ -14,12 +14,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import __version__
 from ..dmpc import DMPCController, DMPCDesign
 from ..errors import CodegenError
 from .binding import ControllerBinding
-from .plant import GeneratedModule
-from .source import c_double, generate_casadi, render
+from .plant import GeneratedModule, write_module
+from .source import c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_dmpc_casadi_step"
 
@@ -159,44 +158,33 @@ def generate_dmpc(
     cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi")
     Kx = np.asarray(design.Kx, dtype=float)[0]
     Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
-    header = out / "pave_dmpc.h"
-    header.write_text(
-        render(
-            "pave_dmpc.h.tmpl",
-            VERSION=__version__,
-            MODEL=model,
-            OUTPUT=design.output_name,
-            OUTPUT_UNIT="t" if design.output_name == "load_t" else design.output_name,
-            DT=f"{design.dt:g}",
-            DT_C=c_double(design.dt),
-            A=f"{design.a:g}",
-            N=design.N,
-            NP=design.Np,
-            R_W=f"{design.r_w:g}",
-            RHO=f"{design.spectral_radius:.6f}",
-            KX="[" + ", ".join(f"{v:.17g}" for v in Kx) + "]",
-            KY=f"{Ky:.17g}",
-            NX=design.n_x,
-            U_MIN=c_double(lo),
-            U_MAX=c_double(hi),
-            U_MIN_TXT=f"{lo:g}",
-            U_MAX_TXT=f"{hi:g}",
-        ),
-        encoding="utf-8",
-    )
-    source = out / "pave_dmpc.c"
-    source.write_text(
-        render(
-            "pave_dmpc.c.tmpl",
-            VERSION=__version__,
-            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
-            NAN_VECTOR="{" + ", ".join(["NAN"] * design.n_x) + "}",
-            STEP_FUNCTION=STEP_FUNCTION,
+    header = {
+        "MODEL": model,
+        "OUTPUT": design.output_name,
+        "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
+        "DT": f"{design.dt:g}",
+        "DT_C": c_double(design.dt),
+        "A": f"{design.a:g}",
+        "N": design.N,
+        "NP": design.Np,
+        "R_W": f"{design.r_w:g}",
+        "RHO": f"{design.spectral_radius:.6f}",
+        "KX": "[" + ", ".join(f"{v:.17g}" for v in Kx) + "]",
+        "KY": f"{Ky:.17g}",
+        "NX": design.n_x,
+        **valve_values(lo, hi),
+    }
+    return write_module(
+        out,
+        "pave_dmpc",
+        cas,
+        header,
+        {
+            "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
+            "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        ),
-        encoding="utf-8",
+        },
     )
-    return GeneratedModule("pave_dmpc", header, source, cas.path)
 
 
 API_TEXT = """\

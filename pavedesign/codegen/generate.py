@@ -25,7 +25,7 @@ from ..scenarios import Scenario, step_scenario
 from .binding import ControllerBinding
 from .build import CFLAGS, LIBS, compile_executable, format_command
 from .plant import GeneratedModule, generate_plant
-from .source import c_array, c_double, render
+from .source import c_array, c_double, render, valve_values
 
 CONTROLLERS: tuple[str, ...] = ("dmpc", "mrac", "pid")
 """Controller names accepted by :func:`generate_code` and ``pavedesign codegen``."""
@@ -246,10 +246,7 @@ def generate_code(
             N_SAMPLES=r.size,
             R_TABLE=_wrap([c_double(v) for v in r]),
             D_TABLE=_wrap([c_array(row) for row in d], per_line=2),
-            U_MIN=c_double(lo),
-            U_MAX=c_double(hi),
-            U_MIN_TXT=f"{lo:g}",
-            U_MAX_TXT=f"{hi:g}",
+            **valve_values(lo, hi),
             X0=c_array(x0),
             U0=c_double(u0),
             STATE_TYPE=binding.state_type,
@@ -284,8 +281,7 @@ def generate_code(
             DT=f"{dt:g}",
             OUTPUT_UNIT="in t",
             API=binding.api,
-            U_MIN_TXT=f"{lo:g}",
-            U_MAX_TXT=f"{hi:g}",
+            **valve_values(lo, hi),
         ),
         encoding="utf-8",
     )

@@ -17,13 +17,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .. import __version__
 from ..errors import CodegenError
 from ..mrac import MRAC
 from ..plant import Plant
 from .binding import ControllerBinding
-from .plant import GeneratedModule
-from .source import c_array, c_double, generate_casadi, render
+from .plant import GeneratedModule, write_module
+from .source import c_array, c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_mrac_casadi_step"
 
@@ -197,45 +196,34 @@ def generate_mrac(
     out = Path(out_dir)
     cas = generate_casadi([mrac_step_function(mrac)], out, "pave_mrac_casadi")
     ref = mrac.reference
-    header = out / "pave_mrac.h"
-    header.write_text(
-        render(
-            "pave_mrac.h.tmpl",
-            VERSION=__version__,
-            DT=f"{mrac.dt:g}",
-            DT_C=c_double(mrac.dt),
-            TS=f"{ref.t_s:g}",
-            RHO=f"{ref.rho:g}",
-            WN=f"{ref.w_n:.6g}",
-            G1=f"{mrac.Gamma[0]:.17g}",
-            G2=f"{mrac.Gamma[1]:.17g}",
-            G0=f"{mrac.Gamma[2]:.17g}",
-            SIGMA=f"{mrac.sigma:.17g}",
-            TH1=f"{mrac.theta_init[0]:.17g}",
-            TH2=f"{mrac.theta_init[1]:.17g}",
-            THMAX=f"{mrac.theta_max:.17g}",
-            THMAX0=f"{mrac.u_max - mrac.u_min:.17g}",
-            U_MIN=c_double(mrac.u_min),
-            U_MAX=c_double(mrac.u_max),
-            U_MIN_TXT=f"{mrac.u_min:g}",
-            U_MAX_TXT=f"{mrac.u_max:g}",
-        )
-        + f"/* plant model of the closed loop: {model} */\n",
-        encoding="utf-8",
-    )
-    source = out / "pave_mrac.c"
-    source.write_text(
-        render(
-            "pave_mrac.c.tmpl",
-            VERSION=__version__,
-            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
-            THETA_INIT=c_array(mrac.theta_init),
-            STEP_FUNCTION=STEP_FUNCTION,
+    header = {
+        "MODEL": model,
+        "DT": f"{mrac.dt:g}",
+        "DT_C": c_double(mrac.dt),
+        "TS": f"{ref.t_s:g}",
+        "RHO": f"{ref.rho:g}",
+        "WN": f"{ref.w_n:.6g}",
+        "G1": f"{mrac.Gamma[0]:.17g}",
+        "G2": f"{mrac.Gamma[1]:.17g}",
+        "G0": f"{mrac.Gamma[2]:.17g}",
+        "SIGMA": f"{mrac.sigma:.17g}",
+        "TH1": f"{mrac.theta_init[0]:.17g}",
+        "TH2": f"{mrac.theta_init[1]:.17g}",
+        "THMAX": f"{mrac.theta_max:.17g}",
+        "THMAX0": f"{mrac.u_max - mrac.u_min:.17g}",
+        **valve_values(mrac.u_min, mrac.u_max),
+    }
+    return write_module(
+        out,
+        "pave_mrac",
+        cas,
+        header,
+        {
+            "THETA_INIT": c_array(mrac.theta_init),
+            "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        ),
-        encoding="utf-8",
+        },
     )
-    return GeneratedModule("pave_mrac", header, source, cas.path)
 
 
 API_TEXT = """\

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import casadi as ca
 
-from .. import __version__
 from ..errors import CodegenError
 from ..pid import PID
 from .binding import ControllerBinding
-from .plant import GeneratedModule
-from .source import c_double, generate_casadi, render
+from .plant import GeneratedModule, write_module
+from .source import c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_pid_casadi_step"
 
@@ -103,7 +102,6 @@ def generate_pid(
     cas = generate_casadi([pid_step_function(pid)], out, "pave_pid_casadi")
     g = pid.gains
     values = {
-        "VERSION": __version__,
         "MODEL": model,
         "KP": f"{g.Kp:.17g}",
         "KI": f"{g.Ki:.17g}",
@@ -113,26 +111,19 @@ def generate_pid(
         "B": f"{pid.b:.17g}",
         "DT": f"{pid.dt:g}",
         "DT_C": c_double(pid.dt),
-        "U_MIN": c_double(pid.u_min),
-        "U_MAX": c_double(pid.u_max),
-        "U_MIN_TXT": f"{pid.u_min:g}",
-        "U_MAX_TXT": f"{pid.u_max:g}",
+        **valve_values(pid.u_min, pid.u_max),
     }
-    header = out / "pave_pid.h"
-    header.write_text(render("pave_pid.h.tmpl", **values), encoding="utf-8")
-    source = out / "pave_pid.c"
-    source.write_text(
-        render(
-            "pave_pid.c.tmpl",
-            VERSION=__version__,
-            CASADI_INCLUDE=render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name),
-            KP_B1=c_double(g.Kp * (pid.b - 1.0)),
-            STEP_FUNCTION=STEP_FUNCTION,
+    return write_module(
+        out,
+        "pave_pid",
+        cas,
+        values,
+        {
+            "KP_B1": c_double(g.Kp * (pid.b - 1.0)),
+            "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        ),
-        encoding="utf-8",
+        },
     )
-    return GeneratedModule("pave_pid", header, source, cas.path)
 
 
 API_TEXT = """\

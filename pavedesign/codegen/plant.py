@@ -16,7 +16,7 @@ import numpy as np
 from .. import __version__
 from ..errors import DesignError
 from ..lti import StateSpace
-from .source import c_array, c_double, generate_casadi, render
+from .source import CasadiSource, c_array, c_double, generate_casadi, render
 
 STEP_FUNCTION = "pave_plant_casadi_step"
 OUTPUT_FUNCTION = "pave_plant_casadi_output"
@@ -47,6 +47,31 @@ class GeneratedModule:
     def files(self) -> tuple[Path, ...]:
         """Every file of the module."""
         return (self.header, self.source, self.casadi_source)
+
+
+def write_module(
+    out: Path,
+    name: str,
+    cas: CasadiSource,
+    header_values: dict[str, object],
+    source_values: dict[str, object],
+) -> GeneratedModule:
+    """Write ``name.h`` and ``name.c`` from their templates next to ``cas``.
+
+    Both templates get ``VERSION``; the wrapper ``name.c`` also gets
+    ``CASADI_INCLUDE``, the ``#include`` of the CasADi-generated file.
+    """
+    header = out / f"{name}.h"
+    header.write_text(
+        render(f"{name}.h.tmpl", VERSION=__version__, **header_values), encoding="utf-8"
+    )
+    source = out / f"{name}.c"
+    include = render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name)
+    source.write_text(
+        render(f"{name}.c.tmpl", VERSION=__version__, CASADI_INCLUDE=include, **source_values),
+        encoding="utf-8",
+    )
+    return GeneratedModule(name, header, source, cas.path)
 
 
 def _check_discrete_siso(sys: StateSpace) -> None:
@@ -136,7 +161,6 @@ def generate_plant(
         )
     cas = generate_casadi([step, output], out, "pave_plant_casadi")
     common = {
-        "VERSION": __version__,
         "MODEL": model,
         "OUTPUT": sys.output_names[0] if sys.output_names else "y",
         "OUTPUT_UNIT": sys.output_units[0] if sys.output_units else "-",
@@ -145,21 +169,16 @@ def generate_plant(
         "NX": sys.n_states,
         "ND": sys.E.shape[1],
     }
-    header = out / "pave_plant.h"
-    header.write_text(render("pave_plant.h.tmpl", **common), encoding="utf-8")
-    source = out / "pave_plant.c"
-    include = render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name)
-    source.write_text(
-        render(
-            "pave_plant.c.tmpl",
-            VERSION=__version__,
-            CASADI_INCLUDE=include,
-            D_NOMINAL=c_array(d_nominal),
-            STEP_FUNCTION=STEP_FUNCTION,
-            OUTPUT_FUNCTION=OUTPUT_FUNCTION,
+    return write_module(
+        out,
+        "pave_plant",
+        cas,
+        common,
+        {
+            "D_NOMINAL": c_array(d_nominal),
+            "STEP_FUNCTION": STEP_FUNCTION,
+            "OUTPUT_FUNCTION": OUTPUT_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
             **cas.entries[OUTPUT_FUNCTION].sizes("OUTPUT"),
-        ),
-        encoding="utf-8",
+        },
     )
-    return GeneratedModule("pave_plant", header, source, cas.path)

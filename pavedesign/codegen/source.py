@@ -80,6 +80,17 @@ def c_array(values: Iterable[float]) -> str:
     return "{" + ", ".join(c_double(v) for v in values) + "}"
 
 
+def valve_values(u_min: float, u_max: float) -> dict[str, str]:
+    """Template values of the valve range: ``U_MIN``/``U_MAX`` as exact C doubles
+    (:func:`c_double`) and ``U_MIN_TXT``/``U_MAX_TXT`` as short text for comments."""
+    return {
+        "U_MIN": c_double(u_min),
+        "U_MAX": c_double(u_max),
+        "U_MIN_TXT": f"{u_min:g}",
+        "U_MAX_TXT": f"{u_max:g}",
+    }
+
+
 @dataclass(frozen=True)
 class CasadiEntry:
     """One entry point of a generated file and the work arrays it needs.

@@ -59,16 +59,7 @@ def settling_time(
     tol = band * abs(yf - y0)
     if tol == 0:
         return 0.0
-    outside = np.nonzero(np.abs(y - yf) > tol)[0]
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    if last == y.size - 1:
-        return math.inf
-    # linear interpolation of the last crossing into the band
-    e0, e1 = abs(y[last] - yf) - tol, abs(y[last + 1] - yf) - tol
-    frac = e0 / (e0 - e1) if e0 != e1 else 1.0
-    return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])
+    return _band_settling(t, y, yf, tol)
 
 
 def overshoot_pct(y: np.ndarray, *, y_final: float, y_initial: float) -> float:
@@ -248,12 +239,14 @@ def detect_events(
 
 
 def _band_settling(t: np.ndarray, y: np.ndarray, target: float, tol: float) -> float:
+    """Time from ``t[0]`` until ``y`` stays within ``target +- tol`` (inf if it never does)."""
     outside = np.nonzero(np.abs(y - target) > tol)[0]
     if outside.size == 0:
         return 0.0
     last = outside[-1]
     if last == y.size - 1:
         return math.inf
+    # linear interpolation of the last crossing into the band
     e0, e1 = abs(y[last] - target) - tol, abs(y[last + 1] - target) - tol
     frac = e0 / (e0 - e1) if e0 != e1 else 1.0
     return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])

@@ -114,3 +114,36 @@ def incremental_controller(incremental_lqr_gain):
         return IncrementalStateFeedback(incremental_lqr_gain if K is None else K, dt, **kw)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def c_compiler() -> str:
+    """Path of the C compiler :func:`pavedesign.codegen.build.find_compiler` picks;
+    skips the requesting test when the machine has none."""
+    from pavedesign.codegen.build import find_compiler
+    from pavedesign.errors import CodegenError
+
+    try:
+        return find_compiler()
+    except CodegenError as e:
+        pytest.skip(f"no C compiler: {e}")
+
+
+@pytest.fixture(scope="session")
+def generate_and_compile(tmp_path_factory, plant, c_compiler):
+    """Factory: ``make(controller, scenario, dirname) -> (CodegenResult, library)``.
+
+    Runs ``generate_code(controller, ...)`` with ``scenario`` into a fresh temporary
+    directory ``dirname`` and compiles the controller's wrapper into
+    ``lib<module>.so`` (``libpave_dmpc.so`` ...) for ctypes.
+    """
+    from pavedesign.codegen.build import compile_shared
+    from pavedesign.codegen.generate import generate_code
+
+    def make(controller, scenario, dirname: str):
+        out = tmp_path_factory.mktemp(dirname)
+        res = generate_code(controller, out, plant=plant, scenario=scenario)
+        module = res.controller.module
+        return res, compile_shared([module.source], out / f"lib{module.name}.so")
+
+    return make

@@ -25,17 +25,9 @@ from pavedesign.errors import CodegenError, DesignError
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _compiler_or_skip() -> str:
-    try:
-        return find_compiler()
-    except CodegenError as e:
-        pytest.skip(f"no C compiler: {e}")
-
-
 @pytest.fixture(scope="module")
-def plant_lib(tmp_path_factory, plant, plant_d01):
+def plant_lib(c_compiler, tmp_path_factory, plant, plant_d01):
     """The generated plant, compiled once for this module with the issue's flags."""
-    _compiler_or_skip()
     out = tmp_path_factory.mktemp("plant")
     mod = generate_plant(plant_d01, out, d_nominal=plant.nominal_disturbance)
     lib = compile_shared([mod.source], out / "libpave_plant.so")
@@ -62,8 +54,8 @@ def test_missing_compiler_is_a_clear_error():
         find_compiler("no-such-cc-4711")
 
 
+@pytest.mark.usefixtures("c_compiler")
 def test_compile_failure_names_the_compiler_output(tmp_path):
-    _compiler_or_skip()
     bad = tmp_path / "bad.c"
     bad.write_text("int f(int x) { int unused; return x; }\n", encoding="utf-8")
     with pytest.raises(CodegenError, match="compilation failed") as info:

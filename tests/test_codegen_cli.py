@@ -9,24 +9,15 @@ import numpy as np
 import pytest
 
 from pavedesign.cli import main
-from pavedesign.codegen.build import find_compiler
-from pavedesign.errors import CodegenError
-
-
-def _compiler_or_skip() -> str:
-    try:
-        return find_compiler()
-    except CodegenError as e:
-        pytest.skip(f"no C compiler: {e}")
 
 
 @pytest.mark.parametrize(
     ("args", "module"),
     [(["--controller", "mrac"], "pave_mrac"), (["--controller", "dmpc"], "pave_dmpc")],
 )
+@pytest.mark.usefixtures("c_compiler")
 def test_codegen_writes_files_and_the_printed_command_builds(tmp_path, capsys, args, module):
     """The command the CLI prints (and the README holds) builds and runs as is."""
-    _compiler_or_skip()
     out = tmp_path / "gen"
     assert main(["codegen", *args, "--out", str(out)]) == 0
     printed = capsys.readouterr().out
@@ -43,8 +34,8 @@ def test_codegen_writes_files_and_the_printed_command_builds(tmp_path, capsys, a
     assert abs(rows[-1, 2] - 4.0) < 0.05  # the 0.5 t -> 4 t step is followed
 
 
+@pytest.mark.usefixtures("c_compiler")
 def test_codegen_build_flag_compiles(tmp_path, capsys):
-    _compiler_or_skip()
     args = ["--controller", "dmpc", "--constrained", "--out", str(tmp_path), "--build"]
     assert main(["codegen", *args]) == 0
     assert "built" in capsys.readouterr().out

@@ -9,7 +9,6 @@ import subprocess
 import numpy as np
 import pytest
 
-from pavedesign.codegen.build import compile_shared, find_compiler
 from pavedesign.codegen.ctypes_api import CDmpc
 from pavedesign.codegen.dmpc import dmpc_step_function
 from pavedesign.codegen.generate import default_controller, generate_code
@@ -18,13 +17,6 @@ from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import CodegenError
 from pavedesign.scenarios import Scenario, step_scenario
 from pavedesign.simulate import simulate
-
-
-def _compiler_or_skip() -> str:
-    try:
-        return find_compiler()
-    except CodegenError as e:
-        pytest.skip(f"no C compiler: {e}")
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
@@ -55,12 +47,9 @@ def controller(plant):
 
 
 @pytest.fixture(scope="module")
-def generated(tmp_path_factory, plant, controller):
+def generated(generate_and_compile, controller):
     """Generate once, compile once: a ctypes library and the 1e4-step example."""
-    _compiler_or_skip()
-    out = tmp_path_factory.mktemp("dmpc")
-    res = generate_code(controller, out, plant=plant, scenario=saturating_scenario())
-    lib = compile_shared([res.controller.module.source], out / "libpave_dmpc.so")
+    res, lib = generate_and_compile(controller, saturating_scenario(), "dmpc")
     exe = res.build_example()
     return res, lib, exe
 
@@ -184,9 +173,9 @@ def test_closed_loop_example_matches_simulate(generated, controller, plant):
     assert np.all((data[:, 3] >= 0.0) & (data[:, 3] <= 24.0))
 
 
+@pytest.mark.usefixtures("c_compiler")
 def test_default_example_runs_the_paper_step(tmp_path, plant):
     """`generate_code("dmpc")` with the defaults: the paper's 0.5 t -> 4 t step settles."""
-    _compiler_or_skip()
     res = generate_code("dmpc", tmp_path, plant=plant)
     exe = res.build_example()
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout

@@ -8,7 +8,6 @@ import subprocess
 import numpy as np
 import pytest
 
-from pavedesign.codegen.build import compile_shared, find_compiler
 from pavedesign.codegen.ctypes_api import CMrac
 from pavedesign.codegen.generate import generate_code
 from pavedesign.codegen.mrac import mrac_step_function
@@ -17,13 +16,6 @@ from pavedesign.errors import CodegenError
 from pavedesign.mrac import MRAC, StateSpaceMRAC
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
-
-
-def _compiler_or_skip() -> str:
-    try:
-        return find_compiler()
-    except CodegenError as e:
-        pytest.skip(f"no C compiler: {e}")
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
@@ -55,11 +47,8 @@ def mrac():
 
 
 @pytest.fixture(scope="module")
-def generated(tmp_path_factory, plant, mrac):
-    _compiler_or_skip()
-    out = tmp_path_factory.mktemp("mrac")
-    res = generate_code(mrac, out, plant=plant, scenario=saturating_scenario())
-    lib = compile_shared([res.controller.module.source], out / "libpave_mrac.so")
+def generated(generate_and_compile, mrac):
+    res, lib = generate_and_compile(mrac, saturating_scenario(), "mrac")
     return res, lib, res.build_example()
 
 

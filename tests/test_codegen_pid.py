@@ -8,21 +8,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from pavedesign.codegen.build import compile_shared, find_compiler
 from pavedesign.codegen.ctypes_api import CPid
 from pavedesign.codegen.generate import generate_code
 from pavedesign.control import Measurement
-from pavedesign.errors import CodegenError
 from pavedesign.pid import PID, PIDGains
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
-
-
-def _compiler_or_skip() -> str:
-    try:
-        return find_compiler()
-    except CodegenError as e:
-        pytest.skip(f"no C compiler: {e}")
 
 
 def saturating_scenario(duration_s: float = 100.0) -> Scenario:
@@ -52,11 +43,8 @@ def pid():
 
 
 @pytest.fixture(scope="module")
-def generated(tmp_path_factory, plant, pid):
-    _compiler_or_skip()
-    out = tmp_path_factory.mktemp("pid")
-    res = generate_code(pid, out, plant=plant, scenario=saturating_scenario())
-    lib = compile_shared([res.controller.module.source], out / "libpave_pid.so")
+def generated(generate_and_compile, pid):
+    res, lib = generate_and_compile(pid, saturating_scenario(), "pid")
     return res, lib, res.build_example()
 
 
@@ -135,9 +123,9 @@ def test_closed_loop_example_matches_simulate(generated, pid, plant):
     assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
 
 
+@pytest.mark.usefixtures("c_compiler")
 def test_default_pid_generates_and_runs(tmp_path, plant):
     """`pavedesign codegen --controller pid` defaults: the paper's step reaches 4 t."""
-    _compiler_or_skip()
     res = generate_code("pid", tmp_path, plant=plant)
     out = subprocess.run([str(res.build_example())], capture_output=True, text=True).stdout
     data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)

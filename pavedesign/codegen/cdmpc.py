@@ -48,7 +48,7 @@ from ..dmpc.constrained import ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import CasadiEntry, c_array, c_double, generate_casadi, valve_values
+from .source import CasadiEntry, c_double, generate_casadi, valve_values
 
 PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
 QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
@@ -312,44 +312,6 @@ def cdmpc_functions(
     return pre, qp, ip, pol
 
 
-DENSE_MAX_ITER = 40
-"""Iteration limit of the dense dual active set (each iteration adds or drops one row;
-measured: at most 4 on the test's random QPs and closed loops)."""
-
-DENSE_TOL = 1e-10
-"""Primal tolerance of the dense dual active set and of its KKT certificate (rows of
-unit norm, so a distance in ``z``)."""
-
-DENSE_PIVOT = 1e-12
-"""Smallest squared Cholesky pivot of ``N^T N`` accepted by the dense active set: below
-it the active rows count as dependent and the step goes on to qrqp."""
-
-
-def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str]:
-    """Template values of the C step's dense dual active set (``pave_cdmpc_dense_qp``).
-
-    The QP of :func:`qp_transform` baked in: ``A3`` (unit rows), its Gram matrix
-    :math:`G = A_3 A_3^T` and :math:`w` with :math:`u = u(k-1) + w^T z`
-    (:math:`w = R^{-T} L(0)`), and the solver's limits.
-    """
-    design = ctrl.design
-    R_inv, A3, _ = qp_transform(ctrl)
-    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
-    w_u = R_inv[: design.N_total, :].T @ L0
-
-    def matrix(M: np.ndarray) -> str:
-        return "{" + ",\n  ".join(c_array(row) for row in M) + "}"
-
-    return {
-        "A3": matrix(A3),
-        "GRAM": matrix(A3 @ A3.T),
-        "W_U": c_array(w_u),
-        "AS_MAX_ITER": DENSE_MAX_ITER,
-        "AS_TOL": c_double(DENSE_TOL),
-        "AS_PIVOT": c_double(DENSE_PIVOT),
-    }
-
-
 def generate_cdmpc(
     ctrl: ConstrainedDMPC, out_dir: str | Path, *, model: str = "apt_load_system"
 ) -> GeneratedModule:
@@ -418,7 +380,6 @@ def generate_cdmpc(
             "QP_FUNCTION": QP_FUNCTION,
             "IP_FUNCTION": IP_FUNCTION,
             "POLISH_FUNCTION": POLISH_FUNCTION,
-            **dense_qp_values(ctrl),
             **work.sizes("WORK"),
         },
     )

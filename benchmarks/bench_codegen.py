@@ -9,9 +9,14 @@ Run:  /work/venv/bin/python benchmarks/bench_codegen.py [--quick]
      example_main.c against pavedesign.simulate), saturating at 0 and 24 V.
 2. Per-step time of the generated C step (a generated timing harness, clock()),
    next to the Python step on the same inputs (time.perf_counter_ns), and the ratio.
-   For the constrained DMPC two figures: a closed-loop mix (most steps need no QP:
-   the unconstrained optimum is feasible) and steps whose QP has an active
-   constraint (the controller re-initialised before each step, init included).
+   For the constrained DMPC: a closed-loop mix (most steps need no QP: the
+   unconstrained optimum is feasible); the same loop timed step by step (each step
+   repeated from its stored state, bench_steps_main.c), median and p99 of the steps
+   that solve a QP and median of the skipped ones, next to the Python controller's
+   steps of the same kind (perf_counter_ns per step); and steps whose QP has an
+   active constraint started cold (the controller re-initialised before each step,
+   init included).  Instruction counts of the QP steps:
+   valgrind --tool=callgrind <harness> 1 (functions bench_qp_step, bench_other_step).
 
 Targets (issue 7): unconstrained DMPC under 100 ns/step; constrained a few us.
 Everything is compiled with -std=c99 -Wall -Wextra -Werror -pedantic
@@ -149,6 +154,37 @@ def bench_harness(out: Path, binding, rows, refs, init_x, init_u, reset, n_steps
     return best
 
 
+def step_times(out: Path, binding, rows, refs, x0, u0, reps: int):
+    """Time every step of a closed loop of the generated constrained DMPC on its own.
+
+    Returns ``(stage, ns, exe)``: the QP stage of each step (0: no QP) and its time in
+    ns (best of three runs of ``reps`` repetitions from the stored state), and the
+    harness (``exe 1`` under ``valgrind --tool=callgrind`` counts the instructions of
+    the QP steps, function ``bench_qp_step``, and of the others, ``bench_other_step``).
+    """
+    text = render(
+        "bench_steps_main.c.tmpl",
+        VERSION=pavedesign.__version__,
+        N_INPUTS=len(rows),
+        N_MEAS=len(rows[0]),
+        MEASUREMENTS="{" + ",\n".join(c_array(r) for r in rows) + "}",
+        REFERENCES=c_array(refs),
+        INIT_X=c_array(x0),
+        INIT_U=repr(float(u0)),
+        REPS=reps,
+    )
+    src = out / "bench_steps_cdmpc.c"
+    src.write_text(text, encoding="utf-8")
+    exe = compile_executable([src, binding.module.source], out / src.stem, include_dirs=[out])
+    best = None
+    for _ in range(3):
+        lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+        data = np.array([[float(v) for v in ln.split()[1:]] for ln in lines.splitlines()
+                         if ln.startswith("step ")])  # fmt: skip
+        best = data if best is None else np.minimum(best, data)
+    return best[:, 1].astype(int), best[:, 3], exe
+
+
 def python_ns(py, steps, state_feedback, reset_rows=None) -> float:
     best = np.inf
     for _ in range(3):
@@ -244,6 +280,27 @@ def main() -> int:
                       False, int(2e6 * scale), "loop"),
         python_ns(py, c_steps, True),
     )  # fmt: skip
+    # the same closed loop step by step: QP steps and skipped steps apart, C and Python
+    reps = max(int(200 * scale), 20)
+    stage, c_ns, _ = step_times(tmp / "cdmpc", gens["cdmpc"].controller, c_rows, c_refs,
+                                list(csim.x[0]), float(csim.u[0]), reps)  # fmt: skip
+    py.reset(Measurement(0.0, csim.x[0], 0.0), float(csim.u[0]))
+    py_ns, py_qp = [], []
+    for x, y, r in c_steps:
+        t0 = time.perf_counter_ns()
+        py.step(x, y, r)
+        py_ns.append(time.perf_counter_ns() - t0)
+        py_qp.append(py.last_qp is not None and not py.last_qp.skipped)
+    py_ns, py_qp, qp = np.array(py_ns, float), np.array(py_qp), stage != 0
+    for label, cm, pm in (
+        (f"cdmpc loop QP steps ({qp.sum()}) median", np.median(c_ns[qp]), np.median(py_ns[py_qp])),
+        ("cdmpc loop QP steps p99", np.percentile(c_ns[qp], 99), np.percentile(py_ns[py_qp], 99)),
+        (f"cdmpc loop skipped ({(~qp).sum()}) median", np.median(c_ns[~qp]),
+         np.median(py_ns[~py_qp])),
+    ):  # fmt: skip
+        report(label, cm, pm)
+    print(f"  (stages of the C loop's QP steps, 1 dense / 2 qrqp / 3 recovery / 4 fallback: "
+          f"{np.bincount(stage[qp], minlength=5)[1:].tolist()})")  # fmt: skip
     # steps whose QP has an active constraint (from the random inputs)
     chk = ConstrainedDMPC(design, 0.0, 24.0)
     qrng = np.random.default_rng(5)

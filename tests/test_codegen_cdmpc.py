@@ -225,3 +225,38 @@ def test_unsupported_settings_are_refused(plant, design, tmp_path):
     ctrl = ConstrainedDMPC(design, 0.0, 24.0, y_max=7.0)
     with pytest.raises(CodegenError, match="soft output limits"):
         generate_code(ctrl, tmp_path, plant=plant)
+
+
+def test_dense_active_set_solves_the_qp_steps_from_any_warm_start(case, plant, design):
+    """The primary QP solver of the C step (the dense dual active set, stage 1) solves
+    nearly every QP step on its own, exactly (<= 1e-12 against DAQP), also when the
+    warm start in ``lam_prev`` is garbage (random signs and sizes on every other step:
+    a wrong active set must only cost iterations, never the optimum)."""
+    name, kw, _, lib = case
+    nc = ConstrainedDMPC(design, **kw).A.shape[0]
+    c = CDmpc(lib, prefix="pave_cdmpc", nc=nc)
+    daqp = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
+    rng = np.random.default_rng(31)
+    worst, stages = 0.0, np.zeros(5, int)
+    for k, x, y, r in _inputs(rng, plant, 3000):
+        if k % 100 == 0:
+            xp, up = plant.steady_state(rng.uniform(0.0, 24.0)), rng.uniform(0.0, 24.0)
+            daqp.reset(Measurement(0.0, xp, 0.0), up)
+            c.init(xp, up)
+        if k % 2:
+            for i in range(nc):
+                c.state.lam_prev[i] = float(rng.choice([-1.0, 0.0, 1.0]) * rng.uniform(0, 5))
+        u_d = daqp.step(x, y, r)
+        u_c = c.step(x, y, r)
+        assert 0.0 <= u_c <= 24.0
+        if c.state.status != SOLVED or c.state.skipped:
+            if c.state.status == SOLVER_ERROR:  # resynchronise after the fallback
+                daqp.reset(Measurement(0.0, x, 0.0), u_c)
+            continue
+        stages[c.state.stage] += 1
+        worst = max(worst, abs(u_c - u_d) / max(abs(u_d), 1.0))
+        lam = np.array(c.state.lam_prev[:])
+        assert np.count_nonzero(lam) <= design.N_total  # at most nz rows active
+    assert worst <= 1e-12, worst
+    assert stages[1] >= 1000, stages
+    assert stages[1] >= 0.99 * stages.sum(), stages  # measured: 100 % / 99.99 %

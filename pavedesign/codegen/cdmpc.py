@@ -1,6 +1,17 @@
 """C code for the constrained Laguerre DMPC: ``pave_cdmpc.h`` / ``pave_cdmpc.c``.
 
-QP solver: CasADi's own active-set solver **qrqp** (``casadi.conic(..., "qrqp")``),
+Primary QP solver: a **dense dual active-set method** written in the C wrapper
+(``pave_cdmpc_dense_qp`` in ``templates/pave_cdmpc.c.tmpl``: Goldfarb-Idnani in the
+form of DAQP, on the baked-in Gram matrix of the unit rows, warm-started from the
+previous step's active set, its answer accepted only with a KKT certificate; values
+from :func:`dense_qp_values`).  Why hand-written: CasADi's qrqp (below) spends about
+2 us per sparse QR factorisation and 3-4 per solve, so a QP step took 7.7 us median
+and 228 us p99 in the benchmark's closed loop; the dense method needs about 4000
+instructions (0.5 us) and solves every QP step of the benchmark and of the tests'
+random inputs but one in 10^4 (``docs/codegen.md``).  When it fails (iteration
+limit, dependent rows, certificate), the step goes on to qrqp as before.
+
+Recovery QP solver: CasADi's own active-set solver **qrqp** (``casadi.conic(..., "qrqp")``),
 generated as C by CasADi together with the rest of the step.  Why qrqp and not
 OSQP's code generation (both were tried with osqp 1.1.3 and casadi 3.8.2):
 
@@ -34,7 +45,8 @@ The step is four CasADi Functions: ``pre`` (measurement checks, the QP data
 ``design``, ``A``, ``P``, limits and window,
 the skip test and the unconstrained and fallback candidates), ``qp`` (qrqp and
 ``u = u(k-1) + L(0)^T eta``), ``ip`` (Hildreth) and ``polish`` (qrqp from its
-multipliers); the hand-written wrapper chooses between them as the Python step does.
+multipliers); the hand-written wrapper runs the dense active set and chooses between
+them as the Python step does.
 """
 
 from __future__ import annotations
@@ -48,7 +60,7 @@ from ..dmpc.constrained import ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import CasadiEntry, c_double, generate_casadi, valve_values
+from .source import CasadiEntry, c_array, c_double, generate_casadi, valve_values
 
 PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
 QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
@@ -312,6 +324,44 @@ def cdmpc_functions(
     return pre, qp, ip, pol
 
 
+DENSE_MAX_ITER = 40
+"""Iteration limit of the dense dual active set (each iteration adds or drops one row
+and costs well under 0.1 us; a step that reaches the limit goes on to qrqp)."""
+
+DENSE_TOL = 1e-10
+"""Primal tolerance of the dense dual active set and of its KKT certificate (rows of
+unit norm, so a distance in ``z``)."""
+
+DENSE_PIVOT = 1e-12
+"""Smallest squared Cholesky pivot of ``N^T N`` accepted by the dense active set: below
+it the active rows count as dependent and the step goes on to qrqp."""
+
+
+def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str]:
+    """Template values of the C step's dense dual active set (``pave_cdmpc_dense_qp``).
+
+    The QP of :func:`qp_transform` baked in: ``A3`` (unit rows), its Gram matrix
+    :math:`G = A_3 A_3^T` and :math:`w` with :math:`u = u(k-1) + w^T z`
+    (:math:`w = R^{-T} L(0)`), and the solver's limits.
+    """
+    design = ctrl.design
+    R_inv, A3, _ = qp_transform(ctrl)
+    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
+    w_u = R_inv[: design.N_total, :].T @ L0
+
+    def matrix(M: np.ndarray) -> str:
+        return "{" + ",\n  ".join(c_array(row) for row in M) + "}"
+
+    return {
+        "A3": matrix(A3),
+        "GRAM": matrix(A3 @ A3.T),
+        "W_U": c_array(w_u),
+        "AS_MAX_ITER": DENSE_MAX_ITER,
+        "AS_TOL": c_double(DENSE_TOL),
+        "AS_PIVOT": c_double(DENSE_PIVOT),
+    }
+
+
 def generate_cdmpc(
     ctrl: ConstrainedDMPC, out_dir: str | Path, *, model: str = "apt_load_system"
 ) -> GeneratedModule:
@@ -380,6 +430,7 @@ def generate_cdmpc(
             "QP_FUNCTION": QP_FUNCTION,
             "IP_FUNCTION": IP_FUNCTION,
             "POLISH_FUNCTION": POLISH_FUNCTION,
+            **dense_qp_values(ctrl),
             **work.sizes("WORK"),
         },
     )
@@ -398,7 +449,8 @@ double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX], doub
 
 Same use as `pave_dmpc`; after each step `s.status` holds the QP status
 (`PAVE_CDMPC_SOLVED`, `PAVE_CDMPC_NON_FINITE_INPUT`, `PAVE_CDMPC_SOLVER_ERROR`) and
-`s.stage` the path taken (0 no QP, 1 qrqp, 2 Hildreth + qrqp, 3 fallback)."""
+`s.stage` the path taken (0 no QP, 1 dense active set, 2 qrqp, 3 Hildreth + qrqp,
+4 fallback)."""
 
 
 def cdmpc_binding(module: GeneratedModule) -> ControllerBinding:
@@ -406,7 +458,7 @@ def cdmpc_binding(module: GeneratedModule) -> ControllerBinding:
     return ControllerBinding(
         module,
         "cdmpc",
-        "constrained Laguerre DMPC (pave_cdmpc, QP by qrqp)",
+        "constrained Laguerre DMPC (pave_cdmpc, QP: dense dual active set, qrqp recovery)",
         "pave_cdmpc_state",
         "state",
         API_TEXT,
@@ -414,6 +466,9 @@ def cdmpc_binding(module: GeneratedModule) -> ControllerBinding:
 
 
 __all__ = [
+    "DENSE_MAX_ITER",
+    "DENSE_PIVOT",
+    "DENSE_TOL",
     "RECOVERY_SWEEPS",
     "IP_FUNCTION",
     "POLISH_FUNCTION",
@@ -423,6 +478,7 @@ __all__ = [
     "QRQP_OPTIONS",
     "cdmpc_binding",
     "cdmpc_functions",
+    "dense_qp_values",
     "generate_cdmpc",
     "hildreth_function",
     "qp_transform",

@@ -16,7 +16,6 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import DesignError
-from .augmented import augmented_model
 
 __all__ = ["ClassicalDMPC", "classical_dmpc"]
 
@@ -98,11 +97,3 @@ def classical_dmpc(
     H = Phi.T @ Phi + r_w * np.eye(Nc)
     gain = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), Phi.T @ F)
     return ClassicalDMPC(F, Phi, H, gain[:1].copy(), Nc, Np, float(r_w))
-
-
-def classical_dmpc_for_plant(
-    Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, *, Nc: int, Np: int, r_w: float
-) -> ClassicalDMPC:
-    """:func:`classical_dmpc` on the augmented model of a discrete plant."""
-    Ae, Be, Ce = augmented_model(Ad, Bd, Cd)
-    return classical_dmpc(Ae, Be, Ce, Nc=Nc, Np=Np, r_w=r_w)

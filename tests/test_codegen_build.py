@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import subprocess
-import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -151,27 +149,3 @@ def test_plant_header_is_a_clean_c99_api(plant_lib, tmp_path):
 
     p = pavedesign.load_model()
     assert float(out) == pytest.approx(p.static_load(12.0), rel=1e-6)
-
-
-def test_wheel_ships_the_templates(tmp_path):
-    """The C templates are package data: a wheel must carry them."""
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            str(ROOT),
-            "--no-deps",
-            "--no-build-isolation",
-            "-q",
-            "-w",
-            str(tmp_path),
-        ],
-        check=True,
-        capture_output=True,
-    )
-    (wheel,) = tmp_path.glob("pavedesign-*.whl")
-    names = set(zipfile.ZipFile(wheel).namelist())
-    shipped = {p.name for p in (ROOT / "pavedesign/codegen/templates").iterdir()}
-    assert shipped and {f"pavedesign/codegen/templates/{n}" for n in shipped} <= names

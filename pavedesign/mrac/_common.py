@@ -126,3 +126,37 @@ def clip_output(u: float, u_hold: float, u_min: float, u_max: float) -> tuple[fl
     if not math.isfinite(u):  # cannot happen with a bounded theta; kept as a guard
         u = u_hold
     return min(max(u, u_min), u_max), bool(u > u_max or u < u_min)
+
+
+def adaptation_step(
+    theta: np.ndarray,
+    g: np.ndarray,
+    g_prev: np.ndarray | None,
+    first_sample: bool,
+    phi: np.ndarray,
+    *,
+    dt: float,
+    sigma: float,
+    theta_init: np.ndarray,
+    bound: float | np.ndarray,
+    u0: float,
+    u_hold: float,
+    u_min: float,
+    u_max: float,
+) -> tuple[np.ndarray, float, bool, bool]:
+    """One sample of a Lyapunov MRAC with regressor ``phi`` and adaptation rate ``g``.
+
+    The order both MRACs of this package share: the trapezoidal increment
+    (:func:`trapezoid_update`), conditional integration judged on the law with
+    :math:`\\theta_{k-1}` and projection (:func:`anti_windup_update`), then the law
+    :math:`u = u_0 + \\theta_k^T \\phi` clipped to the valve range (:func:`clip_output`).
+
+    Returns
+    -------
+    (theta_new, u, saturated, frozen)
+    """
+    delta = trapezoid_update(g_prev, g, first_sample, dt, sigma, theta, theta_init)
+    u_before = u0 + float(theta @ phi)
+    theta, frozen = anti_windup_update(theta, delta, phi, u_before, u_min, u_max, bound)
+    u, saturated = clip_output(u0 + float(theta @ phi), u_hold, u_min, u_max)
+    return theta, u, saturated, frozen

@@ -55,14 +55,12 @@ import numpy as np
 
 from ..control import Measurement
 from ._common import (
-    anti_windup_update,
+    adaptation_step,
     check_bound,
     check_limits,
     check_positive,
     check_vector,
-    clip_output,
     start_point,
-    trapezoid_update,
 )
 from .reference import ReferenceModel, reference_model
 
@@ -175,19 +173,15 @@ class MRAC:
         e = yt - self.x_m[0]
         phi = np.array([rt, -yt, 1.0])
         g = -self.Gamma * phi * e
-        # 2. trapezoidal rule over the sample (rectangle on the first sample of a run).
-        delta = trapezoid_update(
-            self._g_prev, g, self._r_prev is None, self.dt, self.sigma, self.theta, self.theta_init
-        )
-        # 3.-4. anti-windup (judged on the law with theta_{k-1}) and projection.
-        u_before = self.u0 + float(self.theta @ phi)
-        self.theta, frozen = anti_windup_update(
-            self.theta, delta, phi, u_before, self.u_min, self.u_max, self._bound
-        )
+        # 2.-5. trapezoidal rule over the sample (rectangle on the first sample of a run),
+        # anti-windup judged on the law with theta_{k-1}, projection, the law with theta_k
+        # clipped to the valve range.
+        self.theta, self._u, sat, frozen = adaptation_step(
+            self.theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt,
+            sigma=self.sigma, theta_init=self.theta_init, bound=self._bound, u0=self.u0,
+            u_hold=self._u, u_min=self.u_min, u_max=self.u_max,
+        )  # fmt: skip
         self._g_prev, self._r_prev = g, r
-        # 5. the law with theta_k, clipped to the valve range.
-        u = self.u0 + float(self.theta @ phi)
-        self._u, sat = clip_output(u, self._u, self.u_min, self.u_max)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
         return self._u
 

@@ -34,14 +34,12 @@ import scipy.linalg
 from ..control import Measurement
 from ..errors import SettingsError
 from ._common import (
-    anti_windup_update,
+    adaptation_step,
     check_bound,
     check_limits,
     check_positive,
     check_vector,
-    clip_output,
     start_point,
-    trapezoid_update,
 )
 from .reference import ReferenceModel, reference_model
 
@@ -175,16 +173,12 @@ class StateSpaceMRAC:
         s = float(e @ self.PB)
         phi = np.array([x[0], x[1], rt, 1.0])
         g = -self.Gamma * phi * s * self.sign_b
-        delta = trapezoid_update(
-            self._g_prev, g, self._r_prev is None, self.dt, self.sigma, self.K, self.K_init
-        )
-        u_before = self.u0 + float(self.K @ phi)
-        self.K, frozen = anti_windup_update(
-            self.K, delta, phi, u_before, self.u_min, self.u_max, self._bound
-        )
+        self.K, self._u, sat, frozen = adaptation_step(
+            self.K, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
+            theta_init=self.K_init, bound=self._bound, u0=self.u0, u_hold=self._u,
+            u_min=self.u_min, u_max=self.u_max,
+        )  # fmt: skip
         self._g_prev, self._r_prev = g, r
-        u = self.u0 + float(self.K @ phi)
-        self._u, sat = clip_output(u, self._u, self.u_min, self.u_max)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))
         return self._u
 

@@ -15,6 +15,36 @@ from pavedesign.modelfile import resolve_model_path
 
 DEFAULT_MODEL_TEXT = resolve_model_path("apt_load_system").read_text(encoding="utf-8")
 
+# The numerical dependencies whose releases can move a result; their versions head every
+# test run (and so the CI log), so that a failure caused by a new release is diagnosed there.
+NUMERICAL_DEPENDENCIES = (
+    "numpy",
+    "scipy",
+    "casadi",
+    "osqp",
+    "qpsolvers",
+    "daqp",
+    "sympy",
+    "optuna",
+    "matplotlib",
+)
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """Print the installed version of every numerical dependency before the tests run."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return [
+        "numerical dependencies: "
+        + ", ".join(f"{name} {installed(name)}" for name in NUMERICAL_DEPENDENCIES)
+    ]
+
 
 @pytest.fixture(scope="session")
 def plant() -> pavedesign.Plant:

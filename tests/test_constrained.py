@@ -242,8 +242,12 @@ def test_closed_loop_never_leaves_the_valve_range(plant, designs):
         x = sd.A @ x + sd.B[:, 0] * u + sd.E @ plant.nominal_disturbance
     tele = loop.telemetry()
     assert set(tele) >= {"qp_status", "qp_iterations", "clamp_used", "fallback_used"}
+    # The final clamp is exact arithmetic (min/max), so the range holds with no tolerance.
     assert min(us) >= 0.0 and max(us) <= 24.0
-    assert max(us) > 20.0 and min(us) == 0.0  # the limits were reached and respected
+    # Reaching the lower limit is a solver answer: OSQP's polished optimum or the clamp can
+    # land a few ulps above 0 V (8.2e-16 V was seen on another CPU).  1e-9 V is six orders
+    # below the valve's resolution and far above rounding, so "reached" means within 1e-9 V.
+    assert max(us) > 20.0 and min(us) <= 1e-9  # the limits were reached and respected
     assert abs(ys[999] - 4.0) < 1e-3 and abs(ys[-1] - 0.5) < 1e-3
     assert ctrl.fallback_count == 0
 

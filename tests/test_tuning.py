@@ -300,10 +300,15 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
             trials = study.get_trials(deepcopy=False)
             done = [t for t in trials if t.state == TrialState.COMPLETE]
             run = [t for t in trials if t.state == TrialState.RUNNING and t.params]
-            fresh = [  # well inside its 1 s evaluation, so the kill lands mid-trial
+            # Well inside its 1 s evaluation, so the kill lands mid-trial: every parameter
+            # of the space is already suggested (a trial whose sampling is still under way
+            # would be caught with half its parameters, and its retry would not match).
+            names = set(done[0].params) if done else None
+            fresh = [
                 t
                 for t in run
                 if "worker" in t.user_attrs
+                and set(t.params) == names
                 and (datetime.now() - t.datetime_start).total_seconds() < 0.5
             ]
             if len(done) >= 2 and fresh:
@@ -331,7 +336,7 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     assert killed.state == TrialState.FAIL
     retry = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
     assert len(retry) == 1 and retry[0].state == TrialState.COMPLETE
-    assert retry[0].params == running.params  # the interrupted trial was run again
+    assert retry[0].params == running.params == killed.params  # the interrupted trial ran again
     assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 8
     assert not study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
 

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 from collections.abc import Sequence
+from typing import Any
 
+from .argtypes import HELP_FORMATTER, nonnegative_float, nonnegative_int
 from .errors import PavedesignError
+
+__all__ = ["build_parser", "main"]
 
 
 def _cmd_audit(args: argparse.Namespace) -> int:
@@ -34,7 +40,23 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return tune_command(args)
 
 
+def _print_json(data: Any) -> None:
+    print(json.dumps(data, indent=2, allow_nan=False, default=str))
+
+
+def _finite_or_none(v: Any) -> Any:
+    """JSON has no inf/nan: an unsettled or undefined metric is ``null``."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+#: Columns of ``metrics.csv`` that ``reproduce`` summarises (the step scenario).
+HEADLINE_COLUMNS = ("settling_time_s", "overshoot_pct", "iae", "u_max_V")
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .outdir import output_dir
     from .report import ReproduceSettings, reproduce
 
     settings = ReproduceSettings(
@@ -43,86 +65,118 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         wheel_pass=not args.no_wheel_pass,
         noise_std=args.noise,
     )
-    summary = reproduce(args.out, settings, progress=not args.no_progress)
+    with output_dir(args.out, field="--out") as out:
+        summary = reproduce(out, settings, progress=not args.no_progress)
     held = sum(c.holds for c in summary.claims)
+    step = [row for row in summary.metrics if row.get("scenario") == "step"]
+    headline = {
+        str(row["controller"]): {k: _finite_or_none(row[k]) for k in HEADLINE_COLUMNS if k in row}
+        for row in step
+    }
+    if args.json:
+        _print_json(
+            {
+                "out": str(summary.out),
+                "files": [str(f) for f in summary.files],
+                "runtime_s": round(summary.runtime_s, 3),
+                "claims_held": held,
+                "claims": [{"claim": c.claim, "holds": bool(c.holds)} for c in summary.claims],
+                "step": headline,
+            }
+        )
+        return 0
     print(f"wrote {len(summary.files)} files to {summary.out} in {summary.runtime_s:.1f} s")
+    print(f"  report: {summary.out / 'report.md'}, metrics: {summary.out / 'metrics.csv'}")
     print(f"claims of Section III that hold on the model: {held} of {len(summary.claims)}")
     for c in summary.claims:
         print(f"  [{'holds' if c.holds else 'fails'}] {c.claim}")
+    print("0.5 t -> 4 t step (settling s, overshoot %, IAE t*s, peak V):")
+    for name, m in headline.items():
+        cells = ", ".join("n/a" if m.get(k) is None else f"{m[k]:.4g}" for k in HEADLINE_COLUMNS)
+        print(f"  {name:>17}: {cells}")
     return 0
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from .codegen import generate_code
+    from .outdir import output_dir
 
-    result = generate_code(
-        args.controller, args.out, model=args.model, constrained=args.constrained
-    )
+    with output_dir(args.out, field="--out") as out:
+        result = generate_code(args.controller, out, model=args.model, constrained=args.constrained)
+        exe = result.build_example() if args.build else None
     print(f"wrote {len(result.files)} files to {result.out_dir}:")
     for path in result.files:
         print(f"  {path.name}")
     print(f"build the example (in {result.out_dir}):")
     print(f"  {result.build_command}")
-    if args.build:
-        exe = result.build_example()
+    if exe is not None:
         print(f"built {exe}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand."""
+    """The argument parser with every subcommand (each option's help gives its default)."""
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="pavedesign",
         description="Control design for the load-application system of an accelerated "
         "pavement testing machine (after Reyes Ortiz et al.).",
+        formatter_class=HELP_FORMATTER,
     )
+    parser.add_argument("--version", action="version", version=f"pavedesign {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="command", required=True)
 
-    p = sub.add_parser("audit", help="dimensional audit of Eq. 6 and the static load map")
-    p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=help, formatter_class=HELP_FORMATTER)
+
+    model_help = "model name (see models/) or path of a TOML model file"
+
+    p = command("audit", "dimensional audit of Eq. 6 and the static load map")
+    p.add_argument("--model", default="apt_load_system", help=model_help)
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_audit)
 
-    p = sub.add_parser("verify", help="sympy audit of the MRAC Lyapunov derivation (Eq. 7-21)")
+    p = command("verify", "sympy audit of the MRAC Lyapunov derivation (Eq. 7-21)")
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=_cmd_verify)
 
     from .tuning.command import add_tune_arguments
 
-    p = sub.add_parser("tune", help="Optuna study: multi-objective, constraint-aware tuning")
+    p = command("tune", "Optuna study: multi-objective, constraint-aware tuning")
     add_tune_arguments(p)
     p.set_defaults(func=_cmd_tune)
 
-    p = sub.add_parser(
-        "reproduce",
-        help="re-run the paper's Section III: figures, metrics.csv and report.md",
-    )
-    p.add_argument("--out", default="results", help="output directory (default ./results)")
-    p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
+    p = command("reproduce", "re-run the paper's Section III: figures, metrics.csv and report.md")
+    p.add_argument("--out", default="results", help="output directory")
+    p.add_argument("--model", default="apt_load_system", help=model_help)
     p.add_argument(
         "--monte-carlo",
-        type=int,
+        type=nonnegative_int,
         default=100,
         metavar="N",
-        help="perturbed plants of the Monte Carlo (default 100; 0 skips it)",
+        help="perturbed plants of the Monte Carlo (0 skips it)",
     )
     p.add_argument("--no-wheel-pass", action="store_true", help="skip the wheel-pass scenario")
-    p.add_argument("--noise", type=float, default=0.0, help="load-sensor noise std (t)")
+    p.add_argument("--noise", type=nonnegative_float, default=0.0, help="load-sensor noise std (t)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser(
-        "codegen",
-        help="generate C for a controller (CasADi codegen), the ZOH plant and an example",
+    p = command(
+        "codegen", "generate C for a controller (CasADi codegen), the ZOH plant and an example"
     )
-    p.add_argument("--controller", required=True, choices=["dmpc", "mrac", "pid"])
+    p.add_argument(
+        "--controller", required=True, choices=["dmpc", "mrac", "pid"], help="controller"
+    )
     p.add_argument("--out", default="pave_codegen", help="output directory")
-    p.add_argument("--model", default="apt_load_system", help="model name or TOML path")
+    p.add_argument("--model", default="apt_load_system", help=model_help)
     p.add_argument(
         "--constrained",
         action="store_true",
-        help="dmpc only: generate the constrained DMPC (pave_cdmpc, QP solved by CasADi's "
-        "generated qrqp) instead of the unconstrained one",
+        help="dmpc only: generate the constrained DMPC (pave_cdmpc: its QP solved in C by a "
+        "dense dual active set, warm started and KKT-certified, with CasADi's qrqp as the "
+        "recovery) instead of the unconstrained one",
     )
     p.add_argument("--build", action="store_true", help="also compile the example with gcc")
     p.set_defaults(func=_cmd_codegen)

@@ -1,7 +1,11 @@
+import csv
 import json
 import subprocess
 import sys
 
+import pytest
+
+import pavedesign
 from pavedesign.cli import main
 
 
@@ -47,3 +51,167 @@ def test_audit_from_an_empty_directory(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert "every term consistent" in res.stdout
+
+
+# ----------------------------------------------------------------- the CLI as a tool (issue 18)
+def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    """``pavedesign ARGS`` in a fresh interpreter, as a user runs it."""
+    return subprocess.run(
+        [sys.executable, "-m", "pavedesign.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def assert_clean_error(res: subprocess.CompletedProcess, *needles: str) -> None:
+    """Exit 2, the message on stderr, no traceback, and the message names what is wrong."""
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr and "Traceback" not in res.stdout
+    for needle in needles:
+        assert needle in res.stderr, res.stderr
+
+
+def test_version_prints_the_package_version():
+    from importlib.metadata import version
+
+    res = run_cli("--version")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == f"pavedesign {version('pavedesign')}"
+    assert pavedesign.__version__ == version("pavedesign")
+
+
+def test_every_option_states_its_default():
+    import argparse
+
+    from pavedesign.cli import build_parser
+
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    checked = 0
+    for name, sub in subparsers.choices.items():
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if not action.option_strings or action.help == argparse.SUPPRESS:
+                continue
+            if action.dest == "help":
+                continue
+            assert action.help, f"{name} {action.option_strings[0]} has no help text"
+            text = formatter._get_help_string(action)
+            if not action.required:
+                assert "default" in text, f"{name} {action.option_strings[0]}: {text!r}"
+            checked += 1
+    assert checked >= 30  # audit, verify, tune, reproduce and codegen all have options
+
+
+def test_codegen_help_describes_the_constrained_solver_as_it_is():
+    res = run_cli("codegen", "--help")
+    assert res.returncode == 0
+    text = " ".join(res.stdout.split())
+    assert "dense dual active set" in text and "qrqp as the recovery" in text
+    assert "generated qrqp) instead" not in text
+    assert "(default: pave_codegen)" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "flag", "value"),
+    [
+        (("tune", "dmpc", "--trials", "-1"), "--trials", "-1"),
+        (("tune", "dmpc", "--trials", "two"), "--trials", "two"),
+        (("tune", "dmpc", "--trials", "2", "--jobs", "0"), "--jobs", "0"),
+        (("reproduce", "--monte-carlo", "-5"), "--monte-carlo", "-5"),
+        (("reproduce", "--noise", "-0.1"), "--noise", "-0.1"),
+        (("reproduce", "--noise", "nan"), "--noise", "nan"),
+    ],
+)
+def test_errors_name_the_flag_the_user_typed(tmp_path, args, flag, value):
+    res = run_cli(*args, cwd=tmp_path)
+    assert_clean_error(res, f"argument {flag}: must be", f"got {value}")
+    assert list(tmp_path.iterdir()) == []  # refused before anything was written
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("codegen", "--controller", "dmpc", "--out", "/proc/x"),
+        ("codegen", "--controller", "dmpc", "--out", "afile"),
+        ("tune", "dmpc", "--trials", "1", "--out", "/proc/x", "--no-progress"),
+        ("reproduce", "--out", "afile/sub", "--no-progress"),
+    ],
+)
+def test_a_bad_output_directory_is_one_line_and_exit_2(tmp_path, args):
+    (tmp_path / "afile").write_text("not a directory", encoding="utf-8")
+    res = run_cli(*args, cwd=tmp_path)
+    assert_clean_error(res, "--out")
+    assert len(res.stderr.strip().splitlines()) == 1
+    # tune refused before its study started: no storage was created
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("codegen", "--controller", "mrac", "--constrained", "--out", "X/deep"), "constrained"),
+        (("reproduce", "--model", "/nope.toml", "--out", "Y/deep", "--no-progress"), "nope.toml"),
+    ],
+)
+def test_a_failed_command_leaves_no_directory_behind(tmp_path, args, needle):
+    res = run_cli(*args, cwd=tmp_path)
+    assert_clean_error(res, needle)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_dir_removes_only_what_it_created(tmp_path):
+    from pavedesign.outdir import output_dir
+
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    with pytest.raises(RuntimeError), output_dir(kept / "a" / "b") as out:
+        (out / "partial.txt").write_text("x", encoding="utf-8")
+        raise RuntimeError("the command failed")
+    assert kept.is_dir() and list(kept.iterdir()) == []  # kept stays, a/b is gone
+    with output_dir(kept / "c") as out:
+        (out / "f.txt").write_text("x", encoding="utf-8")
+    assert (kept / "c" / "f.txt").is_file()  # a successful command keeps its files
+
+
+TUNE = ("tune", "dmpc", "--storage", "sqlite:///s.db", "--no-progress", "--duration", "15",
+        "--space", "dt=0.1", "--space", "Np=40:120:20")  # fmt: skip
+
+
+def test_tune_refuses_a_different_search_on_an_existing_study(tmp_path, monkeypatch, capsys):
+    first = run_cli(*TUNE, "--trials", "2", "--json", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    summary = json.loads(first.stdout)
+    assert (summary["study"], summary["trials_run"], summary["trials_done"]) == ("dmpc", 2, 2)
+    assert summary["target"] == 2 and (tmp_path / summary["files"]["trials"]).is_file()
+    res = run_cli(*TUNE, "--trials", "1", "--sampler", "random", cwd=tmp_path)
+    assert_clean_error(res, "sampler: stored 'tpe', now 'random'", "--study NAME")
+    monkeypatch.chdir(tmp_path)  # the other two changes in-process: the same main()
+    for change, differs in [(("--objectives", "iae,energy"), "objectives: stored ['iae', 'tv']"),
+                            (("--space", "a=0.2:0.8"), "space: stored")]:  # fmt: skip
+        assert main([*TUNE, "--trials", "1", *change]) == 2
+        err = capsys.readouterr().err
+        assert differs in err and "--study NAME" in err
+    # the refused runs added nothing; the same settings still extend the study
+    again = run_cli(*TUNE, "--trials", "1", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert "ran 1 trials" in again.stdout and "3 of 3 done" in again.stdout
+    assert "wrote" in again.stdout and "feasible Pareto front" in again.stdout
+
+
+def test_reproduce_ends_with_a_summary_and_json(tmp_path):
+    res = run_cli(
+        "reproduce", "--out", "r", "--monte-carlo", "0", "--no-wheel-pass", "--no-progress",
+        "--json", cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert data["out"] == "r" and (tmp_path / "r" / "report.md").is_file()
+    assert set(data["step"]) >= {"pid", "mrac", "dmpc", "dmpc_constrained"}
+    rows = list(csv.DictReader((tmp_path / "r" / "metrics.csv").open(encoding="utf-8")))
+    step = {row["controller"]: row for row in rows if row["scenario"] == "step"}
+    for name, headline in data["step"].items():  # the summary is metrics.csv's step rows
+        assert headline["iae"] == pytest.approx(float(step[name]["iae"]), rel=1e-5)  # 6 digits
+    assert data["claims_held"] == sum(c["holds"] for c in data["claims"])

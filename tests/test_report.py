@@ -125,7 +125,7 @@ def test_cli_reports_a_bad_output_directory(tmp_path, capsys):
     blocker.write_text("x")
     rc = main(["reproduce", "--out", str(blocker / "sub"), "--monte-carlo", "0", "--no-progress"])
     assert rc == 2
-    assert "cannot create output directory" in capsys.readouterr().err
+    assert "is not a directory" in capsys.readouterr().err  # names --out and the blocker
 
 
 def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
+from ..argtypes import nonnegative_float, nonnegative_int, positive_int
 from ..errors import SettingsError
 from .config import (
     CONTROLLERS,
@@ -27,18 +27,19 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("controller", choices=list(CONTROLLERS), help="controller to tune")
     p.add_argument(
         "--trials",
-        type=int,
+        type=positive_int,
         default=None,
-        help="trials to add to the study (a grid sweep defaults to the grid size)",
+        help="trials to add to the study (required, except for a grid sweep, whose "
+        "default is the grid size, and for --resume)",
     )
     p.add_argument(
         "--storage",
         default=DEFAULT_STORAGE,
-        help=f"SQLAlchemy URL of the study storage (default {DEFAULT_STORAGE}; "
-        "e.g. postgresql://user:pw@host/db to share it between machines)",
+        help="SQLAlchemy URL of the study storage "
+        "(e.g. postgresql://user:pw@host/db to share it between machines)",
     )
-    p.add_argument("--study", default=None, help="study name (default: the controller)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--study", default=None, help="study name (default: the controller's name)")
+    p.add_argument("--jobs", type=positive_int, default=1, help="worker processes")
     p.add_argument(
         "--resume",
         action="store_true",
@@ -48,17 +49,16 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--objectives",
         default=",".join(DEFAULT_OBJECTIVES),
-        help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)} "
-        f"(default {','.join(DEFAULT_OBJECTIVES)})",
+        help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)}",
     )
     p.add_argument(
         "--sampler",
         choices=list(SAMPLERS),
         default="tpe",
-        help="tpe (default) and nsga2 handle the constraints; grid sweeps the space",
+        help="tpe and nsga2 handle the constraints; grid sweeps the space",
     )
     p.add_argument(
-        "--grid-points", type=int, default=3, help="values per range of a grid sweep (default 3)"
+        "--grid-points", type=positive_int, default=3, help="values per range of a grid sweep"
     )
     p.add_argument(
         "--space",
@@ -72,34 +72,40 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
         "--scenario",
         choices=list(SCENARIOS),
         default="step",
-        help="evaluation scenario (default: the paper's 0.5 t -> 4 t step)",
+        help="evaluation scenario (step: the paper's 0.5 t -> 4 t step)",
     )
-    p.add_argument("--duration", type=float, default=None, help="run length in s")
+    p.add_argument(
+        "--duration",
+        type=nonnegative_float,
+        default=None,
+        help="run length in s (default: the scenario's own)",
+    )
     p.add_argument(
         "--plants",
-        type=int,
+        type=positive_int,
         default=1,
         help="evaluate on the nominal plant and PLANTS - 1 perturbed ones",
     )
     p.add_argument(
         "--spread",
-        type=float,
+        type=nonnegative_float,
         default=0.1,
-        help="relative perturbation of Table I for the extra plants (default 0.1)",
+        help="relative perturbation of Table I for the extra plants",
     )
-    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="sampler seed")
     p.add_argument(
         "--out",
         default=None,
-        help="directory of trials.csv and the figures (default tuning_<study>)",
+        help="directory of trials.csv and the figures (default: tuning_<study>)",
     )
     p.add_argument(
         "--map-points",
-        type=int,
+        type=nonnegative_int,
         default=7,
         help="mrac: grid points per axis of the stable-region map (0: none)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
 def _overrides(items: list[str]) -> dict[str, str]:
@@ -140,26 +146,64 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """Run ``pavedesign tune``; print the summary and the files written."""
+    """Run ``pavedesign tune``; print the summary and the files written.
+
+    The output directory is checked before the study starts, and removed again (when this
+    command created it) if the study fails.
+    """
+    from ..outdir import output_dir
     from .outputs import write_outputs
-    from .results import format_summary
+    from .results import format_summary, summary_rows
     from .study import run_study
 
     config = config_from_args(args)
     n_trials = args.trials
     if n_trials is None and not args.resume:
         if config.sampler != "grid":
-            raise SettingsError("give --trials N (or --resume to finish an interrupted run)")
+            raise SettingsError(
+                "--trials is missing: give --trials N (or --resume to finish an interrupted run)"
+            )
         n_trials = config.space.grid_size(config.grid_points)
-    result = run_study(
-        config,
-        n_trials,
-        storage=args.storage,
-        study_name=args.study,
-        jobs=args.jobs,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
+    out_arg = args.out or f"tuning_{args.study or config.controller}"
+    with output_dir(out_arg, field="--out") as out:
+        result = run_study(
+            config,
+            n_trials,
+            storage=args.storage,
+            study_name=args.study,
+            jobs=args.jobs,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
+        files, skipped = write_outputs(result.study, out, map_points=args.map_points)
+    for key, why in skipped.items():
+        print(f"no {key} figure: {why}", file=sys.stderr)
+    if args.json:
+        import json
+
+        front = [
+            {k: (v if not isinstance(v, float) or v == v else None) for k, v in row.items()}
+            for row in summary_rows(result.study, 10)
+        ]
+        print(
+            json.dumps(
+                {
+                    "study": result.study.study_name,
+                    "storage": result.storage,
+                    "trials_run": result.n_run,
+                    "trials_done": result.n_done,
+                    "target": result.target,
+                    "recovered": list(result.recovered),
+                    "elapsed_s": round(result.elapsed_s, 3),
+                    "out": str(out),
+                    "files": {k: str(v) for k, v in files.items()},
+                    "pareto_front": front,
+                },
+                indent=2,
+                default=str,
+            )
+        )
+        return 0
     if result.recovered:
         print(f"re-enqueued interrupted trials {list(result.recovered)}")
     print(
@@ -167,9 +211,5 @@ def tune_command(args: argparse.Namespace) -> int:
         f"{result.target} done{'' if result.complete else '; the grid is exhausted'})"
     )
     print(format_summary(result.study))
-    out = Path(args.out or f"tuning_{result.study.study_name}")
-    files, skipped = write_outputs(result.study, out, map_points=args.map_points)
     print(f"wrote {', '.join(str(p) for p in files.values())}")
-    for key, why in skipped.items():
-        print(f"no {key} figure: {why}", file=sys.stderr)
     return 0

@@ -90,6 +90,11 @@ EVALUATION_FIELDS: tuple[str, ...] = (
     "ms_max",
 )
 
+#: Fields that define how a study searches: a stored study refuses a run that changes them
+#: too, since its trials would mix two searches (its Pareto front and importances would
+#: describe neither).  A new search is a new study (``--study NAME``).
+SEARCH_FIELDS: tuple[str, ...] = ("space", "sampler", "grid_points", "population_size")
+
 
 def default_space(controller: str) -> SearchSpace:
     """The default search space of ``controller`` (see :data:`CONTROLLERS`)."""
@@ -253,10 +258,11 @@ class StudyConfig:
         return cls(space=space, **data)
 
     def mismatch(self, stored: Mapping[str, Any]) -> list[str]:
-        """Fields of :data:`EVALUATION_FIELDS` that differ from a stored configuration."""
+        """Fields of :data:`EVALUATION_FIELDS` and :data:`SEARCH_FIELDS` that differ from a
+        stored configuration, each as ``"name: stored X, now Y"``."""
         mine = self.to_dict()
         out = []
-        for name in EVALUATION_FIELDS:
+        for name in EVALUATION_FIELDS + SEARCH_FIELDS:
             a, b = mine.get(name), stored.get(name)
             if isinstance(a, list | tuple) and isinstance(b, list | tuple):
                 a, b = list(a), list(b)

@@ -221,8 +221,8 @@ def open_study(
     ------
     SettingsError
         When the stored study was run with other evaluation settings (controller,
-        objectives, scenario, plant set ...): their objective values would not be
-        comparable; use another ``study_name``.
+        objectives, scenario, plant set ...) or another search (space, sampler): their
+        trials would not be comparable; use another ``study_name``.
     """
     name = study_name or config.controller
     with warnings.catch_warnings():
@@ -244,10 +244,9 @@ def open_study(
             raise SettingsError(
                 f"study {name!r} in {_storage_url(storage) or 'memory'} was run with other "
                 f"settings ({'; '.join(diff)}); its trials would not be comparable. Use the "
-                "same settings, --resume to continue with the stored ones, or a new --study NAME"
+                "same settings, --resume to continue with the stored ones, or start a new "
+                "study with --study NAME"
             )
-        if stored != config.to_dict():  # the search space or the sampler changed: record it
-            study.set_user_attr(_CONFIG_KEY, config.to_dict())
     if [d.name for d in study.directions] != ["MINIMIZE"] * len(config.objectives):
         raise SettingsError(
             f"study {name!r} has directions {[d.name for d in study.directions]}, not one "

@@ -242,13 +242,13 @@ class ConstrainedDMPC:
         if np.any(y_lo >= y_hi):
             raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
         has_y = y_min is not None or y_max is not None
-        for name, v in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
+        for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
             if (
-                isinstance(v, bool)
-                or not isinstance(v, numbers.Real)
-                or not (math.isfinite(v) and v > 0)
+                isinstance(val, bool)
+                or not isinstance(val, numbers.Real)
+                or not (math.isfinite(val) and val > 0)
             ):
-                raise SettingsError(f"{name} = {v!r} must be a positive finite number")
+                raise SettingsError(f"{name} = {val!r} must be a positive finite number")
         if fallback not in ("unconstrained", "hold"):
             raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
         self.fallback = fallback
@@ -368,8 +368,9 @@ class ConstrainedDMPC:
         #   vt = St p1 = [q~ = R^-T q; D l; D u; x0~ = R [eta*; 0]]   (OSQPBackend.scaled_map)
         # and u(k) = u(k-1) + W x~ with W = L(0)^T R^-1: no QPResult, no back-mapping.
         be = self.backend
-        self._fast = isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None
-        if self._fast:
+        self._osqp: OSQPBackend | None = None  # the back end of the fast path, if it has one
+        if isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None:
+            self._osqp = be
             Qfull = np.zeros((nz, np1))
             Qfull[:Nt] = Qp
             if has_y:
@@ -548,13 +549,12 @@ class ConstrainedDMPC:
             self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True, True)
             u_unc = u_unc0 if siso else self._u_prev + self._vdu
             return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
-        if self._fast:
-            return self._step_osqp(u_unc0)
+        if self._osqp is not None:
+            return self._step_osqp(self._osqp, u_unc0)
         return self._step_backend(u_unc0)
 
-    def _step_osqp(self, u_unc0: float) -> float | np.ndarray:
-        """The QP with the built-in OSQP back end, on the preconditioned data."""
-        be = self.backend
+    def _step_osqp(self, be: OSQPBackend, u_unc0: float) -> float | np.ndarray:
+        """The QP with the built-in OSQP back end ``be``, on the preconditioned data."""
         self._St.dot(self._p, out=self._vt)
         cold = self._cold
         status, iters, certified = be.solve_scaled(
@@ -581,7 +581,8 @@ class ConstrainedDMPC:
         self._rec = (self._v.copy(), _FROM_BACKEND, None, status, iters, False, certified)
         if good:
             self._cold = False
-            slack = float(self._slack_row.dot(xt)) if self._soft else 0.0
+            # the slack row exists exactly when the output limits are soft (self._soft)
+            slack = float(self._slack_row.dot(xt)) if self._slack_row is not None else 0.0
             u_new = self._u0 + du if self._siso else self._u_prev + du
             return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
         self._cold = True
@@ -594,6 +595,8 @@ class ConstrainedDMPC:
         qv = self._qfull
         qv[:Nt] = self._vq
         cold = self._cold
+        x0: np.ndarray | None
+        y0: np.ndarray | None
         if cold:
             x0 = np.zeros(self._nz)
             x0[:Nt] = self._veta
@@ -626,7 +629,7 @@ class ConstrainedDMPC:
         if not good:
             certified = False
         self._rec = (v.copy(), z, yd, status, iters, False, certified)
-        if good:
+        if good and z is not None:  # good: z is the checked (nz,) solution
             self._cold = False
             self._last_z = z
             slack = float(z[Nt]) if self._soft else 0.0
@@ -654,9 +657,11 @@ class ConstrainedDMPC:
             z = np.zeros(self._nz)
             z[:Nt] = eta
             yd = np.zeros(nc)
-        elif z is _FROM_BACKEND:  # OSQP fast path: the workspace still holds this solution
+        elif z is _FROM_BACKEND and self._osqp is not None:
+            # OSQP fast path (the only one that records _FROM_BACKEND): the workspace still
+            # holds this solution
             try:
-                z, yd = self.backend.solution()
+                z, yd = self._osqp.solution()
             except Exception:
                 z, yd = None, None
         return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)

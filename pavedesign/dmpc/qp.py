@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.sparse as sp
@@ -241,6 +241,37 @@ class QPBackend(Protocol):
 _MODE_KEYS = ("eps_abs", "eps_rel", "polishing")
 
 
+class _Workspace(Protocol):
+    """The calls :class:`OSQPBackend` makes of an OSQP workspace (compiled or public).
+
+    osqp ships no type information, so ``info`` (``status_val``, ``iter``, ``prim_res``,
+    ``dual_res``) and ``solution`` (``x``, ``y``) are OSQP's own result objects, typed
+    ``Any`` here.
+    """
+
+    @property
+    def info(self) -> Any: ...
+
+    @property
+    def solution(self) -> Any: ...
+
+    def update_data_vec(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> object: ...  # noqa: E741
+
+    def update_rho(self, rho: float) -> object: ...
+
+    def warm_start(self, x: np.ndarray | None, y: np.ndarray | None) -> object: ...
+
+    def update_settings(self, mode: Any) -> int: ...
+
+    def solve(self) -> object: ...
+
+
+class _ExtensionWorkspace(_Workspace, Protocol):
+    """OSQP's compiled workspace: the calls of :class:`_Workspace` and its settings."""
+
+    def get_settings(self) -> Any: ...
+
+
 class _PublicWorkspace:
     """The few calls of OSQP's compiled workspace, made through the public ``osqp.OSQP``.
 
@@ -249,10 +280,10 @@ class _PublicWorkspace:
     Python work per call.
     """
 
-    def __init__(self, solver: object) -> None:
+    def __init__(self, solver: Any) -> None:  # an osqp.OSQP (osqp ships no types)
         self._s = solver
-        self.info = None
-        self.solution = None
+        self.info: Any = None
+        self.solution: Any = None
 
     def update_data_vec(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:  # noqa: E741
         self._s.update(q=q, l=l, u=u)
@@ -263,7 +294,7 @@ class _PublicWorkspace:
     def warm_start(self, x: np.ndarray | None, y: np.ndarray | None) -> None:
         self._s.warm_start(x=x, y=y)
 
-    def update_settings(self, mode: dict) -> int:
+    def update_settings(self, mode: dict[str, Any]) -> int:
         self._s.update_settings(**mode)
         return 0
 
@@ -273,7 +304,7 @@ class _PublicWorkspace:
         self.solution = res
 
 
-def _extension_workspace(solver: object) -> object | None:
+def _extension_workspace(solver: Any) -> _ExtensionWorkspace | None:
     """OSQP's compiled workspace behind ``osqp.OSQP`` (osqp >= 1.0), if it has the calls."""
     ws = getattr(solver, "_solver", None)
     names = ("update_data_vec", "solve", "update_rho", "warm_start", "update_settings")
@@ -336,8 +367,8 @@ class OSQPBackend:
         if not isinstance(self.settings, QPSettings):
             raise SettingsError(f"settings = {settings!r} must be a QPSettings")
         self.use_extension = bool(use_extension)
-        self._solver = None
-        self._ws: object | None = None
+        self._solver: Any = None  # the osqp.OSQP of setup() (osqp ships no types)
+        self._ws: _Workspace | None = None
         self._polishing = self.settings.polish
         self.refine_count = 0
         self.uncertified_count = 0
@@ -426,10 +457,11 @@ class OSQPBackend:
             "tight": (s.eps_refine, s.eps_refine, True),
             "plain": (s.eps_refine, s.eps_refine, False),
         }
-        ws = _extension_workspace(solver) if self.use_extension else None
-        if ws is not None:
+        ext = _extension_workspace(solver) if self.use_extension else None
+        ws: _Workspace | None = None
+        if ext is not None:
             try:  # one settings object per mode, copies of the workspace's own
-                base = ws.get_settings()
+                base = ext.get_settings()
                 kind = type(base)
                 objs = {}
                 for mode, vals in modes.items():
@@ -439,9 +471,10 @@ class OSQPBackend:
                             setattr(obj, k, getattr(base, k))
                     obj.eps_abs, obj.eps_rel, obj.polishing = vals
                     objs[mode] = obj
-                if ws.update_settings(objs["plain"]) != 0:
+                if ext.update_settings(objs["plain"]) != 0:
                     raise RuntimeError("update_settings refused the settings")
-                self._modes: dict = objs
+                self._modes: dict[str, Any] = objs
+                ws = ext
             except Exception:  # an unexpected osqp build: use the public API
                 ws = None
         if ws is None:
@@ -489,18 +522,31 @@ class OSQPBackend:
             Mt[:-1][absent, one] = sign * OSQP_INFTY
         return np.ascontiguousarray(np.vstack([self.T_q @ Mq, Lt, Ut, self.R @ Mx]))
 
-    def split_scaled(self, vt: np.ndarray) -> tuple[np.ndarray, ...]:
+    def split_scaled(self, vt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Views ``(q~, l~, u~, x0~)`` of a product of :meth:`scaled_map`'s matrix."""
         n, m1 = self._n, self._m + 1
         return vt[:n], vt[n : n + m1], vt[n + m1 : n + 2 * m1], vt[n + 2 * m1 :]
 
+    def _workspace(self) -> _Workspace:
+        """The workspace of :meth:`setup`.
+
+        Raises
+        ------
+        SettingsError
+            Before :meth:`setup` (inside :meth:`solve_scaled` and :meth:`solve` this
+            becomes a ``SOLVER_ERROR`` result, as any other failure).
+        """
+        if self._ws is None:
+            raise SettingsError("OSQPBackend has no workspace yet; call setup() before solving")
+        return self._ws
+
     def _set_mode(self, mode: str) -> None:
         if mode != self._mode:
-            self._ws.update_settings(self._modes[mode])
+            self._workspace().update_settings(self._modes[mode])
             self._mode = mode
 
     # ------------------------------------------------------------------ solve
-    def _certified(self, info: object, q_t: np.ndarray) -> bool:
+    def _certified(self, info: Any, q_t: np.ndarray) -> bool:
         """OSQP's residuals of its returned solution are within the KKT tolerance."""
         pr, dr = info.prim_res, info.dual_res
         tol = self.settings.exact_tol
@@ -530,8 +576,8 @@ class OSQPBackend:
             ``(status, ADMM iterations, certified)``; the solution is
             :meth:`solution_scaled` / :meth:`solution`.
         """
-        ws = self._ws
         try:
+            ws = self._workspace()
             ws.update_data_vec(q_t, l_t, u_t)
             if cold:  # forget the adapted rho and the previous iterate
                 ws.update_rho(self.settings.rho)
@@ -566,11 +612,11 @@ class OSQPBackend:
 
     def solution_scaled(self) -> np.ndarray:
         """Primal solution :math:`\\tilde x` of the last solve (a copy)."""
-        return self._ws.solution.x
+        return self._workspace().solution.x
 
     def solution(self) -> tuple[np.ndarray, np.ndarray]:
         """Primal and dual solution of the last solve, in the original coordinates."""
-        sol = self._ws.solution
+        sol = self._workspace().solution
         x = self.R_inv @ np.asarray(sol.x, dtype=float)
         return x, self.row_scale * np.asarray(sol.y, dtype=float)[: self._m]
 
@@ -613,7 +659,7 @@ class QpsolversBackend:
         Forwarded to :func:`qpsolvers.solve_problem`.
     """
 
-    def __init__(self, solver: str = "daqp", **options: object) -> None:
+    def __init__(self, solver: str = "daqp", **options: Any) -> None:
         import qpsolvers
 
         if solver not in qpsolvers.available_solvers:

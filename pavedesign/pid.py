@@ -334,16 +334,23 @@ def tune_pid(
         return float(np.max(np.abs(1.0 / (1.0 + Cz * G))))
 
     def cost(q: np.ndarray) -> float:
-        g = PIDGains(*(max(float(v), 0.0) for v in q), Tf=Tf)
+        Kp, Ki, Kd = (max(float(v), 0.0) for v in q)
+        g = PIDGains(Kp, Ki, Kd, Tf=Tf)
         rho = float(np.max(np.abs(np.linalg.eigvals(pid_loop(g, Ad, Bd, Cd, dt)))))
         if rho >= 1.0:
             return 10.0 + rho
         return -q[1] + 10.0 * max(0.0, ms_of(q) - ms_max)
 
     res = scipy.optimize.differential_evolution(
-        cost, list(bounds), seed=seed, tol=1e-10, maxiter=300, polish=True
+        cost,
+        scipy.optimize.Bounds([b[0] for b in bounds], [b[1] for b in bounds]),
+        seed=seed,
+        tol=1e-10,
+        maxiter=300,
+        polish=True,
     )
-    gains = PIDGains(*(max(float(v), 0.0) for v in res.x), Tf=Tf)
+    Kp, Ki, Kd = (max(float(v), 0.0) for v in res.x)
+    gains = PIDGains(Kp, Ki, Kd, Tf=Tf)
     rho = float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, Ad, Bd, Cd, dt)))))
     if rho >= 1.0:
         raise DesignError(

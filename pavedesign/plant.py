@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 from types import SimpleNamespace
+from typing import overload
 
 import casadi as ca
 import numpy as np
@@ -129,10 +130,11 @@ class Plant:
         if output not in OUTPUTS:
             raise DesignError(f"output = {output!r} is not known; choose one of {list(OUTPUTS)}")
 
-    def output(self, output: str, x: np.ndarray) -> np.ndarray:
+    def output(self, output: str, x: np.ndarray) -> np.ndarray | float:
         """Evaluate an output (``"pressure"``, ``"force"``, ``"load_kN"``, ``"load_t"``).
 
-        ``x`` may be one state vector (5,) or a batch (T, 5).
+        ``x`` may be one state vector (5,), giving a float, or a batch (T, 5), giving
+        an array (T,).
         """
         self._check_output(output)
         x = np.asarray(x, dtype=float)
@@ -239,11 +241,20 @@ class Plant:
         d = self.nominal_disturbance if d is None else np.asarray(d, float)
         return -np.linalg.solve(sys.A, sys.B[:, 0] * v + sys.E @ d)
 
-    def static_load(self, v: np.ndarray | float, output: str = "load_t") -> np.ndarray:
-        """Static map valve voltage -> output (default total load in t) at nominal pump flow."""
+    @overload
+    def static_load(self, v: float, output: str = "load_t") -> float: ...
+
+    @overload
+    def static_load(self, v: np.ndarray, output: str = "load_t") -> np.ndarray | float: ...
+
+    def static_load(self, v: np.ndarray | float, output: str = "load_t") -> np.ndarray | float:
+        """Static map valve voltage -> output (default total load in t) at nominal pump flow.
+
+        A float for a scalar ``v`` (also a 0-d array), one value per entry of a 1-D ``v``.
+        """
         v_arr = np.atleast_1d(np.asarray(v, dtype=float))
         xs = np.array([self.steady_state(vi) for vi in v_arr])
-        y = self.output(output, xs)
+        y = np.asarray(self.output(output, xs))  # xs is 2-D: already an array
         return y if np.ndim(v) else float(y[0])
 
     def voltage_for_load(self, load: float, output: str = "load_t") -> float:

@@ -26,7 +26,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .modelfile import ModelSpec
 
 #: The one unit registry of pavedesign.  Loads in 't' are tonne-force.
-ureg = pint.UnitRegistry()
+ureg: pint.UnitRegistry = pint.UnitRegistry()
 
 
 @dataclass(frozen=True)

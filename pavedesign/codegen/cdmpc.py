@@ -52,6 +52,7 @@ them as the Python step does.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -67,7 +68,7 @@ QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
 IP_FUNCTION = "pave_cdmpc_casadi_fn_ip"
 POLISH_FUNCTION = "pave_cdmpc_casadi_fn_polish"
 
-QRQP_OPTIONS: dict[str, object] = {
+QRQP_OPTIONS: dict[str, Any] = {  # CasADi option values: bool, int, float, str
     "print_iter": False,
     "print_header": False,
     "print_info": False,
@@ -83,7 +84,7 @@ RECOVERY_SWEEPS = 300
 300 sweeps qrqp started from its multipliers solved all 43 QPs on which cold qrqp
 failed among 24655 random active QPs; 100 sweeps left 3 unsolved)."""
 
-POLISH_OPTIONS: dict[str, object] = {**QRQP_OPTIONS, "min_lam": 1e-6}
+POLISH_OPTIONS: dict[str, Any] = {**QRQP_OPTIONS, "min_lam": 1e-6}
 """qrqp started from Hildreth's multipliers: those below 1e-6 count as inactive."""
 
 
@@ -337,7 +338,7 @@ DENSE_PIVOT = 1e-12
 it the active rows count as dependent and the step goes on to qrqp."""
 
 
-def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str]:
+def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str | int]:
     """Template values of the C step's dense dual active set (``pave_cdmpc_dense_qp``).
 
     The QP of :func:`qp_transform` baked in: ``A3`` (unit rows), its Gram matrix
@@ -399,8 +400,8 @@ def generate_cdmpc(
     nz, nc = _sizes(ctrl)
     header = {
         "MODEL": model,
-        "DT": f"{design.dt:g}",
-        "DT_C": c_double(design.dt),
+        "DT": f"{ctrl.dt:g}",  # float(design.dt), checked by ConstrainedDMPC
+        "DT_C": c_double(ctrl.dt),
         "A": f"{design.a:g}",
         "N": design.N,
         "NP": design.Np,

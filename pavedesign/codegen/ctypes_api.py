@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -108,7 +109,10 @@ class CDmpc:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
         self.nx = nx
 
-        fields = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
+        fields: list[tuple[str, Any]] = [
+            ("xm_prev", ctypes.c_double * nx),
+            ("u_prev", ctypes.c_double),
+        ]
         if prefix == "pave_cdmpc":
             fields += [
                 ("status", ctypes.c_int),
@@ -164,7 +168,7 @@ class _OutputFeedback:
     """Common part of the output-feedback controllers (``init(y0, u0)``, ``step(y, r)``)."""
 
     prefix = ""
-    fields: list[tuple[str, object]] = []
+    fields: list[tuple[str, Any]] = []  # (name, ctypes type) of the C state struct
 
     def __init__(self, lib: str | Path | ctypes.CDLL) -> None:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)

@@ -35,7 +35,10 @@ def _all(flags: ca.SX) -> ca.SX:
     return out
 
 
-def _resolve(controller: DMPCController | DMPCDesign) -> tuple[DMPCDesign, float, float]:
+def _resolve(
+    controller: DMPCController | DMPCDesign,
+) -> tuple[DMPCDesign, float, float, float]:
+    """``(design, u_min, u_max, dt)`` of a clamped controller or a design; raises if unfit."""
     if isinstance(controller, DMPCController):
         if not controller.clamp:
             raise CodegenError(
@@ -57,7 +60,7 @@ def _resolve(controller: DMPCController | DMPCDesign) -> tuple[DMPCDesign, float
         )
     if design.dt is None:
         raise CodegenError("the design has dt = None; design it with dt= (design_for_plant)")
-    return design, float(lo), float(hi)
+    return design, float(lo), float(hi), float(design.dt)
 
 
 def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
@@ -91,7 +94,7 @@ def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
     as :math:`|v| < \\infty` (false for NaN and inf); the branches are selected,
     never blended, so a NaN in the unused branch does not leak.
     """
-    design, lo, hi = _resolve(controller)
+    design, lo, hi, _ = _resolve(controller)
     n = design.n_x
     xp = ca.SX.sym("xm_prev", n)
     up = ca.SX.sym("u_prev")
@@ -153,7 +156,7 @@ def generate_dmpc(
     CodegenError
         For an unclamped controller, a design that is not SISO or has no ``dt``.
     """
-    design, lo, hi = _resolve(controller)
+    design, lo, hi, dt = _resolve(controller)
     out = Path(out_dir)
     cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi")
     Kx = np.asarray(design.Kx, dtype=float)[0]
@@ -162,8 +165,8 @@ def generate_dmpc(
         "MODEL": model,
         "OUTPUT": design.output_name,
         "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
-        "DT": f"{design.dt:g}",
-        "DT_C": c_double(design.dt),
+        "DT": f"{dt:g}",
+        "DT_C": c_double(dt),
         "A": f"{design.a:g}",
         "N": design.N,
         "NP": design.Np,

@@ -123,7 +123,7 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
 
     rt, yt = r1 - y0n, y - y0n
     e = yt - xm1[0]
-    phi = [rt, -yt, 1.0]
+    phi: list[ca.SX | float] = [rt, -yt, 1.0]
     g = [(-G[i] * phi[i]) * e for i in range(3)]
     # 2. trapezoidal rule (rectangle on the first sample of a run, nothing before it).
     delta = [
@@ -147,7 +147,7 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     u_raw = u0 + _dot3(th_new, phi)
     u_new = clamp(ca.if_else(finite(u_raw), u_raw, u_prev))
 
-    def pick(a: ca.SX, b: ca.SX) -> ca.SX:
+    def pick(a: ca.SX | float, b: ca.SX | float) -> ca.SX:
         return ca.if_else(normal, a, b)
 
     # Fallback: r_prev := r1 when finite; g_prev := None; theta, u kept.

@@ -7,6 +7,7 @@ plant as CasADi Functions; :func:`generate_plant` turns them into
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,8 +54,8 @@ def write_module(
     out: Path,
     name: str,
     cas: CasadiSource,
-    header_values: dict[str, object],
-    source_values: dict[str, object],
+    header_values: Mapping[str, object],
+    source_values: Mapping[str, object],
 ) -> GeneratedModule:
     """Write ``name.h`` and ``name.c`` from their templates next to ``cas``.
 
@@ -74,7 +75,8 @@ def write_module(
     return GeneratedModule(name, header, source, cas.path)
 
 
-def _check_discrete_siso(sys: StateSpace) -> None:
+def _check_discrete_siso(sys: StateSpace) -> float:
+    """The sampling time of a discrete SISO model without feedthrough; raises otherwise."""
     if sys.dt is None:
         raise DesignError(
             "the plant model is continuous (dt = None); pass sys.discretize(dt), the "
@@ -87,6 +89,7 @@ def _check_discrete_siso(sys: StateSpace) -> None:
         )
     if np.any(sys.D != 0):
         raise DesignError(f"D = {sys.D.tolist()} must be zero (the load does not feed through)")
+    return float(sys.dt)
 
 
 def plant_functions(sys: StateSpace) -> tuple[ca.Function, ca.Function]:
@@ -153,6 +156,7 @@ def generate_plant(
     GeneratedModule
     """
     out = Path(out_dir)
+    dt = _check_discrete_siso(sys)
     step, output = plant_functions(sys)
     d_nominal = np.asarray(d_nominal, dtype=float).reshape(-1)
     if d_nominal.shape != (sys.E.shape[1],):
@@ -164,8 +168,8 @@ def generate_plant(
         "MODEL": model,
         "OUTPUT": sys.output_names[0] if sys.output_names else "y",
         "OUTPUT_UNIT": sys.output_units[0] if sys.output_units else "-",
-        "DT": f"{sys.dt:g}",
-        "DT_C": c_double(sys.dt),
+        "DT": f"{dt:g}",
+        "DT_C": c_double(dt),
         "NX": sys.n_states,
         "ND": sys.E.shape[1],
     }

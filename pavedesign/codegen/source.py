@@ -20,12 +20,13 @@ import string
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
 from ..errors import CodegenError
 
-CASADI_OPTIONS: dict[str, object] = {
+CASADI_OPTIONS: dict[str, Any] = {  # CasADi option values: bool and str here
     "with_header": False,  # the wrapper's header is the API; CasADi's stays internal
     "with_export": False,  # no CASADI_SYMBOL_EXPORT decorations
     "verbose": False,

@@ -80,7 +80,9 @@ def augmented_model(
     return _augment(*check_plant_matrices(Ad, Bd, Cd))
 
 
-def _augment(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
+def _augment(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`augmented_model` on already validated arrays."""
     n, q = A.shape[0], C.shape[0]
     Ae = np.zeros((n + q, n + q))

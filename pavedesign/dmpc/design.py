@@ -261,7 +261,7 @@ class DMPCDesign:
     valve_range: tuple[float, float] = (0.0, 24.0)
     y_offset: float = 0.0
     output_name: str = "y"
-    _owner: np.ndarray = field(default=None, repr=False)  # input index of each coefficient
+    _owner: np.ndarray | None = field(default=None, repr=False)  # input of each coefficient
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -338,6 +338,11 @@ class DMPCDesign:
             np.dot(seq[i - 1], At, out=seq[i])
         out = np.zeros((n_samples, self.n_u, self.N_total))
         cols = np.arange(self.N_total)
+        if self._owner is None:
+            raise DesignError(
+                "this DMPCDesign has no coefficient-to-input map (_owner); build it with "
+                "design_dmpc() or design_for_plant()"
+            )
         out[:, self._owner, cols] = seq
         return out
 

@@ -119,7 +119,7 @@ def evaluate_claims(study: Study) -> list[Claim]:
         )
     )
     dist = {c: M[(c, "disturbance")]["iae"] for c in have if (c, "disturbance") in M}
-    best = min(dist, key=dist.get)
+    best = min(dist, key=dist.__getitem__)
     claims.append(
         Claim(
             "MPC responds best to external variations (disturbance, Fig. 9)",
@@ -146,7 +146,7 @@ def evaluate_claims(study: Study) -> list[Claim]:
         for c in have
     }
     em = {c: M[(c, "step")]["iae_model"] for c in have}
-    smooth = min(tv, key=tv.get)
+    smooth = min(tv, key=tv.__getitem__)
     claims.append(
         Claim(
             "MRAC tracks its reference model most smoothly (Fig. 10, 12)",
@@ -154,7 +154,7 @@ def evaluate_claims(study: Study) -> list[Claim]:
             + ", ".join(f"{c} {v:.2f}" for c, v in tv.items())
             + "; IAE against the reference model on the step (t s): "
             + ", ".join(f"{c} {v:.3f}" for c, v in em.items()),
-            smooth == "mrac" and min(em, key=em.get) == "mrac",
+            smooth == "mrac" and min(em, key=em.__getitem__) == "mrac",
             "Smoothest = smallest total variation of the valve voltage and smallest error "
             "against the Table II reference model, both required.",
         )

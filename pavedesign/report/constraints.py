@@ -82,9 +82,9 @@ class ConstraintStudySettings:
     def __post_init__(self) -> None:
         for name in ("dt", "r_w"):
             v = getattr(self, name)
-            if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
+            if not (isinstance(v, numbers.Real) and math.isfinite(v) and float(v) > 0):
                 raise SettingsError(f"constraint study {name} = {v!r} must be a number > 0")
-        if not (isinstance(self.a, numbers.Real) and 0 <= self.a < 1):
+        if not (isinstance(self.a, numbers.Real) and 0 <= float(self.a) < 1):
             raise SettingsError(f"constraint study a = {self.a!r} must lie in [0, 1)")
         for name in ("N", "Np"):
             v = getattr(self, name)

@@ -24,7 +24,7 @@ from ..simulate import simulate
 
 def _simulate_runs(
     plants: Sequence[Plant],
-    which: Sequence[int],
+    which: Sequence[int] | np.ndarray,
     factory: Callable[[], Any],
     sc: Scenario,
     Ys: list[np.ndarray],

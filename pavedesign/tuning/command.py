@@ -150,7 +150,7 @@ def tune_command(args: argparse.Namespace) -> int:
     if n_trials is None and not args.resume:
         if config.sampler != "grid":
             raise SettingsError("give --trials N (or --resume to finish an interrupted run)")
-        n_trials = config.space.grid_size(config.grid_points)
+        n_trials = config.search_space.grid_size(config.grid_points)
     result = run_study(
         config,
         n_trials,

@@ -14,7 +14,7 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, cast
 
 from ..errors import SettingsError
 from ..scenarios import (
@@ -212,7 +212,20 @@ class StudyConfig:
         return factory() if self.duration_s is None else factory(duration_s=self.duration_s)
 
     @property
-    def directions(self) -> list[str]:
+    def search_space(self) -> SearchSpace:
+        """:attr:`space`, which ``__post_init__`` has filled with the default if it was None.
+
+        Raises
+        ------
+        SettingsError
+            Only if ``space`` was set to ``None`` behind the frozen dataclass's back.
+        """
+        if self.space is None:
+            raise SettingsError("StudyConfig.space is None; build the configuration normally")
+        return self.space
+
+    @property
+    def directions(self) -> list[Literal["minimize"]]:
         """Optuna directions: every objective is minimised."""
         return ["minimize"] * len(self.objectives)
 
@@ -236,7 +249,7 @@ class StudyConfig:
         """Rebuild a configuration from :meth:`to_dict` (the search space from its text)."""
         data = dict(data)
         controller = data.get("controller")
-        if controller not in CONTROLLERS:
+        if not isinstance(controller, str) or controller not in CONTROLLERS:
             raise SettingsError(
                 f"stored controller = {controller!r} is not one of {list(CONTROLLERS)}"
             )
@@ -270,7 +283,7 @@ def _finite(v: object) -> bool:
 
 
 def _positive(name: str, v: object) -> None:
-    if not (_finite(v) and float(v) > 0):  # type: ignore[arg-type]
+    if not (_finite(v) and float(cast(numbers.Real, v)) > 0):  # _finite: v is a real
         raise SettingsError(f"{name} = {v!r} must be a positive finite number")
 
 

@@ -311,7 +311,8 @@ class _Base:
         self.plants = list(plants)
         if not self.plants:
             raise SettingsError("plants is empty; give at least the nominal plant")
-        self.valve_range = tuple(float(v) for v in self.plants[0].valve_range)
+        lo_v, hi_v = self.plants[0].valve_range
+        self.valve_range = (float(lo_v), float(hi_v))
         self.k_q = np.array([p.params["k_q"] for p in self.plants])
         self.k_c1 = np.array([p.params["k_c1"] for p in self.plants])
         self._continuous = [p.linearize(config.output) for p in self.plants]

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -50,7 +51,7 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
     infeas = [t for t in trials if not is_feasible(t)]
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     if len(names) == 1:
-        groups = (
+        groups: tuple[tuple[list[optuna.trial.FrozenTrial], dict[str, Any]], ...] = (
             (feas, {"marker": "o", "color": "C0", "label": "feasible"}),
             (infeas, {"marker": "x", "color": "0.6", "label": "infeasible"}),
         )
@@ -203,7 +204,7 @@ def plot_stability_region(
         trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in trials]
         pts = [p for p in pts if p[0] is not None and p[1] is not None]
-        styles = (
+        styles: tuple[tuple[bool, dict[str, Any]], ...] = (
             (True, {"marker": "o", "ms": 4, "label": "trial, feasible"}),
             (False, {"marker": "x", "ms": 5, "label": "trial, infeasible"}),
         )

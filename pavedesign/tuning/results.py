@@ -21,7 +21,7 @@ from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
-from .spaces import Choice, FloatRange, IntRange
+from .spaces import Choice, FloatRange, IntRange, MRACSpace, ParamSpec
 
 __all__ = [
     "best_trial",
@@ -158,7 +158,8 @@ def _ped_anova(quantile: float) -> optuna.importance.BaseImportanceEvaluator:
     params = inspect.signature(cls).parameters
     for key in ("target_quantile", "baseline_quantile"):  # Optuna >= 4 / 3.6
         if key in params:
-            return cls(**{key: quantile})
+            kwargs: dict[str, Any] = {key: quantile}  # the name depends on the version
+            return cls(**kwargs)
     return cls()  # pragma: no cover
 
 
@@ -206,11 +207,15 @@ def param_importances(
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(objective_names(study)):
         evaluator = _ped_anova(quantile)
+
+        def target(t: FrozenTrial, i: int = i) -> float:
+            return t.values[i]
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
                 imp = optuna.importance.get_param_importances(
-                    study, evaluator=evaluator, target=lambda t, i=i: t.values[i]
+                    study, evaluator=evaluator, target=target
                 )
             except (ValueError, RuntimeError) as e:
                 raise SettingsError(f"importance of {name!r} failed: {e}") from e
@@ -218,12 +223,12 @@ def param_importances(
     return out
 
 
-def _axis(spec: object, points: int) -> np.ndarray:
+def _axis(spec: ParamSpec, points: int) -> np.ndarray:
     if isinstance(spec, FloatRange):
         return np.asarray(spec.grid(points))
     if isinstance(spec, IntRange | Choice):
         return np.asarray(spec.grid(points), dtype=float)
-    return np.array([float(spec)])  # type: ignore[arg-type]
+    return np.array([float(spec)])
 
 
 def map_parameters(
@@ -237,7 +242,7 @@ def map_parameters(
     else:
         study, config = study_or_config, study_config(study_or_config)
     base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
-    base.update({k: float(v) for k, v in config.space.fixed().items()})
+    base.update({k: float(v) for k, v in config.search_space.fixed().items()})
     best = best_trial(study) if study is not None else None
     if best is not None:
         base.update({k: float(v) for k, v in best.params.items()})
@@ -279,13 +284,15 @@ def stability_region(
         )
     if isinstance(points, bool) or not isinstance(points, int) or points < 2:
         raise SettingsError(f"points = {points!r} must be an integer >= 2")
-    space = config.space
+    space = config.search_space
+    if not isinstance(space, MRACSpace):  # StudyConfig ties the space to the controller
+        raise SettingsError(f"an MRAC study needs an MRACSpace, got {type(space).__name__}")
     base = map_parameters(study_or_config, at=at)
     plant = load_model(config.model)
     return stability_map(
         plant,
-        _axis(space.gamma_1, points),
-        _axis(space.gamma_2, points),
+        _axis(space.gamma_1, points).tolist(),
+        _axis(space.gamma_2, points).tolist(),
         scenario=config.make_scenario(),
         tol=config.tol,
         window_s=config.window_s,

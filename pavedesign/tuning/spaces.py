@@ -31,7 +31,7 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Union
+from typing import TYPE_CHECKING, Any, ClassVar, Union
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from ..errors import SettingsError
 from ..mrac import DEFAULT_GAMMA
 from ..pid import DEFAULT_DT as PID_DEFAULT_DT
 from ..pid import DEFAULT_GAINS
+
+if TYPE_CHECKING:  # typing.TypeIs is Python >= 3.13; only mypy reads this annotation
+    from typing_extensions import TypeIs
 
 __all__ = [
     "Choice",
@@ -242,7 +245,7 @@ class Domain:
             )
 
 
-def _is_fixed(spec: object) -> bool:
+def _is_fixed(spec: object) -> TypeIs[float | int]:
     return not isinstance(spec, FloatRange | IntRange | Choice)
 
 
@@ -279,11 +282,13 @@ def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpe
         if ":" in s:
             parts = [p.strip() for p in s.split(":")]
             if len(parts) == 2:
-                lo, hi = conv(parts[0]), conv(parts[1])
-                return IntRange(lo, hi) if integer else FloatRange(lo, hi)
+                if integer:
+                    return IntRange(int(parts[0]), int(parts[1]))
+                return FloatRange(float(parts[0]), float(parts[1]))
             if len(parts) == 3 and parts[2].lower() == "log":
-                lo, hi = conv(parts[0]), conv(parts[1])
-                return IntRange(lo, hi, log=True) if integer else FloatRange(lo, hi, log=True)
+                if integer:
+                    return IntRange(int(parts[0]), int(parts[1]), log=True)
+                return FloatRange(float(parts[0]), float(parts[1]), log=True)
             if len(parts) == 3 and integer:
                 return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
             raise ValueError(s)
@@ -296,17 +301,20 @@ def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpe
         raise SettingsError(f"cannot read {name} = {text!r}; {hint}") from e
 
 
+@dataclass(frozen=True)
 class SearchSpace:
     """Common behaviour of the search-space dataclasses (see the module docstring).
 
     Subclasses are frozen dataclasses whose fields are :data:`ParamSpec` and that set
-    the class variable ``domains`` (one :class:`Domain` per field).
+    the class variable ``domains`` (one :class:`Domain` per field).  The base is a
+    field-less frozen dataclass itself, so that ``dataclasses.fields`` and
+    ``dataclasses.replace`` apply to ``self`` here.
     """
 
     domains: ClassVar[Mapping[str, Domain]] = {}
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+        for f in dataclasses.fields(self):
             spec = getattr(self, f.name)
             dom = self.domains[f.name]
             if _is_fixed(spec):
@@ -329,7 +337,7 @@ class SearchSpace:
     # ------------------------------------------------------------------ views
     def parameters(self) -> dict[str, ParamSpec]:
         """Every field and its specification."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def searched(self) -> dict[str, ParamSpec]:
         """The fields that are searched (ranges and choices)."""
@@ -337,7 +345,7 @@ class SearchSpace:
 
     def fixed(self) -> dict[str, float | int]:
         """The fields held at a fixed value."""
-        return {k: v for k, v in self.parameters().items() if _is_fixed(v)}  # type: ignore[misc]
+        return {k: v for k, v in self.parameters().items() if _is_fixed(v)}
 
     def describe(self) -> dict[str, str]:
         """Each field as ``--space`` text (stored with the study)."""
@@ -356,7 +364,7 @@ class SearchSpace:
         """
         out: dict[str, float | int] = {}
         for name, spec in self.parameters().items():
-            out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)  # type: ignore[union-attr]
+            out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)
         return out
 
     def grid(self, points: int = 3) -> dict[str, list[float | int]]:
@@ -369,7 +377,7 @@ class SearchSpace:
         """
         if isinstance(points, bool) or not isinstance(points, numbers.Integral) or points < 2:
             raise SettingsError(f"grid points = {points!r} must be an integer >= 2")
-        grid = {k: list(v.grid(int(points))) for k, v in self.searched().items()}  # type: ignore[union-attr]
+        grid = {k: list(v.grid(int(points))) for k, v in self.searched().items()}
         if not grid:
             raise SettingsError("every parameter of the search space is fixed; nothing to sweep")
         return grid
@@ -387,7 +395,7 @@ class SearchSpace:
         SettingsError
             For an unknown field name or an unreadable / inadmissible specification.
         """
-        names = [f.name for f in dataclasses.fields(self)]  # type: ignore[arg-type]
+        names = [f.name for f in dataclasses.fields(self)]
         changes: dict[str, Any] = {}
         for name, value in overrides.items():
             if name not in names:
@@ -397,7 +405,7 @@ class SearchSpace:
             if isinstance(value, str):
                 value = parse_spec(value, integer=self.domains[name].integer, name=name)
             changes[name] = value
-        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+        return dataclasses.replace(self, **changes)
 
 
 # --------------------------------------------------------------------------- spaces

@@ -45,7 +45,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from ..errors import PavedesignError, SettingsError
 from ._optuna import FrozenTrial, TrialState, optuna
@@ -190,20 +190,20 @@ def make_sampler(
     """
     # Optuna >= 5 reads the constraints set by Trial.set_constraint (TrialObjective does);
     # older versions need constraints_func.
-    cons = {} if _HAS_SET_CONSTRAINT else {"constraints_func": StoredConstraints(n_constraints)}
+    cons = None if _HAS_SET_CONSTRAINT else StoredConstraints(n_constraints)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if config.sampler == "tpe":
             return optuna.samplers.TPESampler(
-                seed=seed, multivariate=True, constant_liar=True, **cons
+                seed=seed, multivariate=True, constant_liar=True, constraints_func=cons
             )
         if config.sampler == "nsga2":
             return optuna.samplers.NSGAIISampler(
-                seed=seed, population_size=config.population_size, **cons
+                seed=seed, population_size=config.population_size, constraints_func=cons
             )
         if config.sampler == "random":
             return optuna.samplers.RandomSampler(seed=seed)
-        return optuna.samplers.GridSampler(config.space.grid(config.grid_points), seed=seed)
+        return optuna.samplers.GridSampler(config.search_space.grid(config.grid_points), seed=seed)
 
 
 # --------------------------------------------------------------------------- studies
@@ -367,7 +367,7 @@ class TrialObjective:
 
     def __call__(self, trial: optuna.Trial) -> tuple[float, ...]:
         trial.set_user_attr("worker", self.worker)
-        params = self.config.space.suggest(trial)
+        params = self.config.search_space.suggest(trial)
         try:
             ev = self.evaluator.evaluate(params)
             values = tuple(float(ev.objectives[o]) for o in self.config.objectives)
@@ -617,11 +617,15 @@ def run_study(
                 )
             target = int(target) + (0 if n_trials is None else int(n_trials))
         else:
-            target = done + int(n_trials)  # type: ignore[arg-type]
+            target = done + int(cast(int, n_trials))  # an int >= 1: checked above
         study.set_user_attr(_TARGET_KEY, int(target))
         todo = max(int(target) - done, 0)
         shares = _split(todo, jobs)
         bar = tqdm(total=todo, desc=f"tune {config.controller}", unit="trial", disable=not progress)
+
+        def tick(study: optuna.Study, trial: FrozenTrial) -> None:
+            bar.update(1)
+
         if len(shares) == 1 or (shares and storage is None):
             run_worker(
                 config,
@@ -630,7 +634,7 @@ def run_study(
                 name,
                 seed=_seed(config.seed, 0, done),
                 evaluator=ev,
-                callbacks=[lambda s, t: bar.update(1)],
+                callbacks=[tick],
             )
         elif shares:
             ctx = multiprocessing.get_context("spawn")

@@ -163,7 +163,7 @@ def tune_command(args: argparse.Namespace) -> int:
             raise SettingsError(
                 "--trials is missing: give --trials N (or --resume to finish an interrupted run)"
             )
-        n_trials = config.space.grid_size(config.grid_points)
+        n_trials = config.search_space.grid_size(config.grid_points)
     out_arg = args.out or f"tuning_{args.study or config.controller}"
     with output_dir(out_arg, field="--out") as out:
         result = run_study(

@@ -46,6 +46,64 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
     ]
 
 
+STANDARD_GRAVITY = 9.80665  # m/s^2, the tonne-force of the load_t output (exact, by definition)
+
+
+def _eq6_by_hand(P: dict[str, float]):
+    """Eq. 6 typed in from the paper (spool voltage sign from Eq. 2): ``(A, B, E)``."""
+    import numpy as np
+
+    M, m, KQ, Kl, Vb, be = P["M"], P["m"], P["K_Q"], P["K_l"], P["V_b"], P["beta_e"]
+    ke, A2, Bc, kq, kc1, A = P["k_e"], P["A_2"], P["B_c"], P["k_q"], P["k_c1"], P["A"]
+    Bs, ks, kv = P["B_s"], P["k_s"], P["k_v"]
+    Am = np.array(
+        [
+            [0, 1, 0, 0, 0],
+            [-ke / M, -Bc / M, 0, 0, A2 / M],
+            [0, 0, 0, 1, 0],
+            [0, 0, -ks / m, -Bs / m, -A / m],
+            [be * KQ / Vb, 0, be * kq / Vb, 0, -be * (Kl + kc1) / Vb],
+        ]
+    )
+    Bm = np.array([[0], [0], [0], [A * kv / m], [0]])
+    Em = np.array([[0, 0], [0, -1 / M], [0, 0], [0, 0], [-be / Vb, 0]])
+    return Am, Bm, Em
+
+
+def _static_output_by_hand(P: dict[str, float], v: float, output: str = "load_t") -> float:
+    """Static output at valve voltage ``v`` and the pump's flow ``Q_B`` (no force), from the
+    equilibrium ``0 = A x + B v + E [Q_B, 0]`` of Eq. 6 typed in by hand, solved with numpy,
+    and the output definitions of Section II.A (force ``A_2 p`` of one cylinder; total load
+    ``n A_2 p``, in kN or in tonne-force)."""
+    import numpy as np
+
+    Am, Bm, Em = _eq6_by_hand(P)
+    x = np.linalg.solve(Am, -(Bm[:, 0] * v + Em @ np.array([P["Q_B"], 0.0])))
+    p = x[4]
+    return float(
+        {
+            "pressure": p,
+            "force": P["A_2"] * p,
+            "load_kN": P["n_cylinders"] * P["A_2"] * p / 1000.0,
+            "load_t": P["n_cylinders"] * P["A_2"] * p / (1000.0 * STANDARD_GRAVITY),
+        }[output]
+    )
+
+
+@pytest.fixture(scope="session")
+def eq6_by_hand():
+    """``eq6_by_hand(params) -> (A, B, E)``: Eq. 6 typed in from the paper, independent of
+    the package's CasADi model."""
+    return _eq6_by_hand
+
+
+@pytest.fixture(scope="session")
+def static_output_by_hand():
+    """``static_output_by_hand(params, v, output="load_t") -> float``: the equilibrium of
+    Eq. 6 by hand (numpy), an independent source of the static map."""
+    return _static_output_by_hand
+
+
 @pytest.fixture(scope="session")
 def plant() -> pavedesign.Plant:
     """The corrected plant of the paper (Table I with the model file's corrections)."""

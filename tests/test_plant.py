@@ -1,5 +1,12 @@
 import numpy as np
 import pytest
+from reference_values import (
+    CORRECTED_PLANT_POLES,
+    PRINTED_PLANT_FASTEST_POLE,
+    PRINTED_PLANT_FULL_VOLTAGE_FORCE_N,
+    STATIC_LOAD_24V_T,
+    VOLTAGE_FOR_4T_V,
+)
 
 import pavedesign
 from pavedesign.errors import DesignError
@@ -7,26 +14,7 @@ from pavedesign.errors import DesignError
 G = 9.80665
 
 
-def eq6_by_hand(P):
-    """Eq. 6 typed in from the paper (spool voltage sign from Eq. 2)."""
-    M, m, KQ, Kl, Vb, be = P["M"], P["m"], P["K_Q"], P["K_l"], P["V_b"], P["beta_e"]
-    ke, A2, Bc, kq, kc1, A = P["k_e"], P["A_2"], P["B_c"], P["k_q"], P["k_c1"], P["A"]
-    Bs, ks, kv = P["B_s"], P["k_s"], P["k_v"]
-    Am = np.array(
-        [
-            [0, 1, 0, 0, 0],
-            [-ke / M, -Bc / M, 0, 0, A2 / M],
-            [0, 0, 0, 1, 0],
-            [0, 0, -ks / m, -Bs / m, -A / m],
-            [be * KQ / Vb, 0, be * kq / Vb, 0, -be * (Kl + kc1) / Vb],
-        ]
-    )
-    Bm = np.array([[0], [0], [0], [A * kv / m], [0]])
-    Em = np.array([[0, 0], [0, -1 / M], [0, 0], [0, 0], [-be / Vb, 0]])
-    return Am, Bm, Em
-
-
-def test_linearize_matches_eq6_by_hand(plant):
+def test_linearize_matches_eq6_by_hand(plant, eq6_by_hand):
     sys = plant.linearize("pressure")
     A, B, E = eq6_by_hand(plant.params)
     np.testing.assert_allclose(sys.A, A, rtol=1e-14)
@@ -37,41 +25,50 @@ def test_linearize_matches_eq6_by_hand(plant):
     assert sys.disturbance_names == ("Q_B", "F_d")
 
 
-def test_eigenvalues_of_corrected_model(plant):
+def test_eigenvalues_of_corrected_model(plant, eq6_by_hand):
     lam = np.sort_complex(plant.linearize().poles)
-    expected = np.sort_complex(
-        np.array(
-            [
-                -4535.76187,
-                -0.0733255 + 19.7137887j,
-                -0.0733255 - 19.7137887j,
-                -0.5989711 + 41.3065634j,
-                -0.5989711 - 41.3065634j,
-            ]
-        )
-    )
-    np.testing.assert_allclose(lam, expected, rtol=1e-6)
+    # independent: numpy's eigenvalues of Eq. 6 typed in by hand (LAPACK agrees with itself
+    # to ~1e-14 relative on this matrix; 1e-9 is rounding headroom, not model slack)
+    by_hand = np.sort_complex(np.linalg.eigvals(eq6_by_hand(plant.params)[0]))
+    np.testing.assert_allclose(lam, by_hand, rtol=1e-9)
+    # the model file's modes (-4536 1/s, 19.7 and 41.3 rad/s) as the docs quote them
+    assert tuple(lam) == CORRECTED_PLANT_POLES.approx()
 
 
-def test_full_voltage_gives_the_papers_load_range(plant):
-    assert plant.static_load(24.0) == pytest.approx(7.8687, abs=1e-4)
+def test_full_voltage_gives_the_papers_load_range(plant, static_output_by_hand):
+    P = plant.params
+    # independent: the equilibrium of Eq. 6 by hand; one 5x5 solve each, so the two agree
+    # to rounding (~1e-13); 1e-12 relative
+    load_24 = static_output_by_hand(P, 24.0)
+    assert plant.static_load(24.0) == pytest.approx(load_24, rel=1e-12)
+    assert load_24 == STATIC_LOAD_24V_T.approx()  # the top of the load range, ~7.87 t
     p0 = plant.steady_state(0.0)[4]
-    assert p0 == pytest.approx(-45168.68, rel=1e-5)  # pump term of Eq. 6, kept as printed
-    assert plant.static_load(24.0, "load_kN") == pytest.approx(7.8687 * G, rel=1e-4)
-    assert plant.static_load(24.0, "force") == pytest.approx(7.8687 * G * 1000 / 2, rel=1e-4)
+    # pump term of Eq. 6, kept as printed: a negative pressure at 0 V
+    assert p0 == pytest.approx(static_output_by_hand(P, 0.0, "pressure"), rel=1e-12) and p0 < 0
+    # the outputs differ by exact unit factors (g, 1000 and the two cylinders)
+    assert plant.static_load(24.0, "load_kN") == pytest.approx(load_24 * G, rel=1e-12)
+    force = plant.static_load(24.0, "force")
+    assert force == pytest.approx(load_24 * G * 1000 / P["n_cylinders"], rel=1e-12)
+    assert force == pytest.approx(static_output_by_hand(P, 24.0, "force"), rel=1e-12)
 
 
-def test_printed_values_give_a_useless_plant(plant_printed):
+def test_printed_values_give_a_useless_plant(plant_printed, eq6_by_hand, static_output_by_hand):
+    P = plant_printed.params
     fastest = plant_printed.linearize().poles.real.min()
-    assert fastest == pytest.approx(-4.676e9, rel=1e-3)
+    # independent: numpy's eigenvalues of Eq. 6 by hand with the printed values
+    by_hand = np.linalg.eigvals(eq6_by_hand(P)[0]).real.min()
+    assert fastest == pytest.approx(by_hand, rel=1e-9)
+    assert fastest == PRINTED_PLANT_FASTEST_POLE.approx()  # -4.7e9 1/s
     total_force_N = plant_printed.static_load(24.0, "load_kN") * 1000
-    assert total_force_N == pytest.approx(0.0741, abs=5e-4)
+    by_hand_N = static_output_by_hand(P, 24.0, "load_kN") * 1000
+    assert total_force_N == pytest.approx(by_hand_N, rel=1e-9)
+    assert total_force_N == PRINTED_PLANT_FULL_VOLTAGE_FORCE_N.approx()  # 0.07 N, not 80 kN
 
 
 def test_voltage_for_load_inverts_static_map(plant):
     v = plant.voltage_for_load(4.0)
     assert plant.static_load(v) == pytest.approx(4.0, rel=1e-12)
-    assert v == pytest.approx(12.2218, abs=1e-3)
+    assert v == VOLTAGE_FOR_4T_V.approx()  # the paper's 4 t operating point, 12.22 V
 
 
 def test_parameter_jacobian_matches_finite_differences(plant):

@@ -2,6 +2,8 @@ import json
 import subprocess
 import sys
 
+from reference_values import STATIC_LOAD_24V_T
+
 from pavedesign.cli import main
 
 
@@ -10,7 +12,8 @@ def test_audit_command_tables(capsys):
     out = capsys.readouterr().out
     assert out.count("INCONSISTENT") == 3
     assert "Corrected: every term consistent." in out
-    assert "7.8687" in out
+    # the load map's last row, 24 V, printed to 4 decimals (7.8687 t)
+    assert f"{STATIC_LOAD_24V_T.value:12.4f}" in out
 
 
 def test_audit_json(capsys):
@@ -18,7 +21,7 @@ def test_audit_json(capsys):
     data = json.loads(capsys.readouterr().out)
     assert sum(not t["consistent"] for t in data["printed"]) == 3
     assert all(t["consistent"] for t in data["corrected"])
-    assert abs(data["load_map"]["corrected_t"][-1] - 7.8687) < 1e-4
+    assert data["load_map"]["corrected_t"][-1] == STATIC_LOAD_24V_T.approx()  # at 24 V
 
 
 def test_bad_model_file_gives_error_exit(tmp_path, capsys):

@@ -1,3 +1,4 @@
+import math
 import warnings
 
 import numpy as np
@@ -52,11 +53,20 @@ def test_idas_also_available(plant, plant_d01):
 
 def test_diagnostics_at_paper_sampling_time(plant_load_t):
     diag = discretization_diagnostics(plant_load_t, 0.1)
-    assert diag.nyquist == pytest.approx(31.4159, rel=1e-5)
-    assert [round(w, 1) for w, _ in diag.above_nyquist] == [41.3]
-    assert sorted(round(w, 1) for w, _ in diag.lightly_damped) == [19.7, 41.3]
-    assert diag.stiffness_ratio == pytest.approx(4535.76 / 0.0733255, rel=1e-4)
-    with pytest.warns(DiscretizationWarning, match="above Nyquist.*41.3"):
+    assert diag.nyquist == pytest.approx(math.pi / 0.1, rel=1e-15)  # pi/dt, one division
+    # independent: the modes from numpy's eigenvalues of the continuous A
+    lam = np.linalg.eigvals(plant_load_t.A)
+    upper = lam[lam.imag > 0]  # one of each conjugate pair
+    zeta = -upper.real / np.abs(upper)
+    aliased = np.sort(upper.imag[upper.imag > math.pi / 0.1])
+    light = np.sort(np.abs(upper[zeta < 0.1]))
+    assert aliased.size == 1 and light.size == 2  # 41.3 rad/s aliases; both modes lightly damped
+    # eigenvalues of one matrix by two LAPACK calls: equal to rounding (~1e-14); 1e-9 headroom
+    np.testing.assert_allclose(sorted(w for w, _ in diag.above_nyquist), aliased, rtol=1e-9)
+    np.testing.assert_allclose(sorted(w for w, _ in diag.lightly_damped), light, rtol=1e-9)
+    re = np.abs(lam.real)
+    assert diag.stiffness_ratio == pytest.approx(re.max() / re.min(), rel=1e-9)
+    with pytest.warns(DiscretizationWarning, match=f"above Nyquist.*{aliased[0]:.1f}"):
         plant_load_t.discretize(0.1)
 
 

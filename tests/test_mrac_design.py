@@ -9,6 +9,7 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
+from reference_values import MRAC_FIT_A0, MRAC_FIT_A1, MRAC_FIT_B
 
 from pavedesign.errors import DesignError
 from pavedesign.mrac import (
@@ -32,8 +33,10 @@ def test_reference_model_true_settling_time():
     m = reference_model(20.0, 1.0)
     # Critically damped: (1 + x) e^-x = band, independently solved.
     x2 = scipy.optimize.brentq(lambda x: (1 + x) * math.exp(-x) - 0.02, 1, 20)
-    assert m.settling_time() == pytest.approx(x2 / m.w_n, abs=0.01)
-    assert m.settling_time() == pytest.approx(25.36, abs=0.01)  # not the 20 s of Table II
+    # 25.36 s, not the 20 s of Table II (4.6 / w_n is the underdamped envelope rule).  The
+    # method reads a 2 ms grid with interpolation: 1e-7 s from the root today; 1e-5 s bound
+    assert m.settling_time() == pytest.approx(x2 / m.w_n, abs=1e-5)
+    assert x2 / m.w_n > 1.25 * 20.0
     # An underdamped model settles by the envelope rule 4.6/(rho w_n) within 1 % more closely.
     u = reference_model(20.0, 0.5)
     assert u.settling_time(0.01) < 1.3 * 20.0
@@ -83,9 +86,10 @@ def test_fit_of_the_plant(plant, plant_load_t):
     lam = plant_load_t.poles
     dominant = lam[np.argmin(np.abs(lam.real))]
     assert fit.w_n == pytest.approx(abs(dominant.imag), rel=2e-3)
-    assert fit.a_1 == pytest.approx(0.419, abs=0.005)
-    assert fit.a_0 == pytest.approx(388.7, abs=0.5)
-    assert fit.b == pytest.approx(126.8, abs=0.3)
+    # ... with the values docs/mrac.md and Table II's gains (gamma_2 = b) quote ...
+    assert fit.a_1 == MRAC_FIT_A1.approx()
+    assert fit.a_0 == MRAC_FIT_A0.approx()
+    assert fit.b == MRAC_FIT_B.approx()
     # ... with the plant's static gain to 1 % ...
     gain = plant.static_load(1.0) - plant.static_load(0.0)
     assert fit.dc_gain == pytest.approx(gain, rel=0.01)

@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from reference_values import FAST_DMPC_LINEAR_U_LOW_V, FAST_DMPC_LINEAR_U_PEAK_V
 
 from pavedesign.dmpc import ConstrainedDMPC, QPStatus
 from pavedesign.errors import SettingsError
@@ -42,8 +43,8 @@ def test_the_three_variants_run_the_default_fast_design(study):
 
 def test_the_linear_law_asks_for_more_than_the_valve_gives(study):
     # docs/dmpc.md: 52.2 V peak and -18.7 V minimum on the linear model
-    assert study.linear.u.max() == pytest.approx(52.2, abs=0.05)
-    assert study.linear.u.min() == pytest.approx(-18.7, abs=0.05)
+    assert study.linear.u.max() == FAST_DMPC_LINEAR_U_PEAK_V.approx()
+    assert study.linear.u.min() == FAST_DMPC_LINEAR_U_LOW_V.approx()
 
 
 def test_constrained_run_keeps_u_in_the_valve_range_and_reaches_4_t(study):

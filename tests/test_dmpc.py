@@ -4,6 +4,11 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
+from reference_values import (
+    PAPER_DMPC_OMEGA_CONDITION,
+    PAPER_DMPC_SPECTRAL_RADIUS,
+    PAPER_DMPC_U_PEAK_V,
+)
 
 from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
@@ -143,21 +148,56 @@ def test_mimo_with_one_network_per_input():
 
 
 # ----------------------------------------------------------------- the paper's design
-def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design):
+def paper_design_by_hand(plant_d01):
+    """The paper's design (a = 0.5, N = 5, Np = 120) from the ZOH plant, independent of the
+    package: Wang's augmented model typed in, Omega and Psi by Eq. 35-38 literally, the gain
+    K = L(0)^T Omega^-1 Psi and the closed loop A_e - B_e K."""
+    A, B, C = plant_d01.A, plant_d01.B, plant_d01.C
+    n = A.shape[0]
+    Ae = np.block([[A, np.zeros((n, 1))], [C @ A, np.eye(1)]])
+    Be = np.vstack([B, C @ B])
+    Ce = np.hstack([np.zeros((1, n)), np.eye(1)])
+    A_l, L0 = laguerre_network(PAPER["a"], PAPER["N"])
+    Omega, Psi, L0T = naive_omega_psi(Ae, Be, Ce, [A_l], [L0], PAPER["Np"], [DEFAULT_R_W])
+    K = L0T @ np.linalg.solve(Omega, Psi)
+    return Ae, Be, Ce, Omega, K
+
+
+def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design, plant, plant_d01):
     d = paper_design
     assert (d.a, d.N, d.Np, d.r_w, d.dt) == (0.5, 5, 120, DEFAULT_R_W, 0.1)
     assert d.K.shape == (1, 6)
-    assert d.spectral_radius == pytest.approx(0.940043, abs=1e-5)
+    Ae, Be, Ce, Omega, K = paper_design_by_hand(plant_d01)
+    # Omega (cond 119) and the 6x6 eigenvalues carry ~1e-13 relative rounding; 1e-9 headroom
+    rho = np.max(np.abs(np.linalg.eigvals(Ae - Be @ K)))
+    assert d.spectral_radius == pytest.approx(rho, rel=1e-9)
+    assert rho == PAPER_DMPC_SPECTRAL_RADIUS.approx() and rho < 1.0  # docs: 0.940043
     rev = d.checks(0.5, 4.0)
     assert rev.ok
     assert abs(rev.dc_gain - 1.0) < 1e-9
-    assert rev.u_peak == pytest.approx(12.23, abs=0.01)
+    w = np.linalg.eigvalsh(Omega)
+    assert rev.omega_condition == pytest.approx(w[-1] / w[0], rel=1e-9)
+    assert rev.omega_condition == PAPER_DMPC_OMEGA_CONDITION.approx()  # docs: 119.1
+    # the step 0.5 t -> 4 t on the ZOH plant by hand: bumpless from the equilibrium of
+    # 0.5 t, Delta u = -K [Delta x; y - r], 1200 samples (the review's default length)
+    u = plant.voltage_for_load(0.5)
+    x = np.linalg.solve(np.eye(5) - plant_d01.A, plant_d01.B[:, 0] * u)
+    x_prev, y_off = x.copy(), d.y_offset
+    us = []
+    for _ in range(max(10 * PAPER["Np"], 200)):
+        e = float(plant_d01.C[0] @ x) + y_off - 4.0
+        u = u - float(K[0] @ np.r_[x - x_prev, e])
+        us.append(u)
+        x_prev, x = x, plant_d01.A @ x + plant_d01.B[:, 0] * u
+    # a stable linear recursion: the two loops agree to rounding (~1e-13 V); 1e-9 V bound
+    assert rev.u_peak == pytest.approx(max(us), abs=1e-9)
+    assert rev.u_low == pytest.approx(min(us), abs=1e-9)
+    assert rev.u_peak == PAPER_DMPC_U_PEAK_V.approx()  # docs: 12.23 V
     assert 0.0 <= rev.u_low and rev.u_peak <= 24.0
-    assert rev.omega_condition == pytest.approx(119.1, rel=1e-3)
     buf = io.StringIO()
     d.review(file=buf)
     text = buf.getvalue()
-    assert "spectral radius 0.940043" in text and "FAIL" not in text
+    assert f"spectral radius {rho:.6f}" in text and "FAIL" not in text
 
 
 def test_review_flags_a_design_outside_the_valve(plant):

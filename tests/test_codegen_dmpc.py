@@ -164,11 +164,13 @@ def test_closed_loop_example_matches_simulate(generated, controller, plant):
     data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
     sim = simulate(plant, controller, saturating_scenario())
     assert data.shape == (sim.t.size, 4) and data.shape[0] >= 10_000
+    # exact: both compute t = k * dt by one IEEE multiply, and r is a copied literal
     np.testing.assert_array_equal(data[:, 0], sim.t)
     np.testing.assert_array_equal(data[:, 1], sim.r)
     du = float(np.max(np.abs(data[:, 3] - sim.u)))
     assert du <= 1e-9, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
     assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
     assert np.all((data[:, 3] >= 0.0) & (data[:, 3] <= 24.0))
 
@@ -188,7 +190,9 @@ def test_default_example_runs_the_paper_step(tmp_path, plant):
 
 
 def test_init_and_step_guard_bad_arguments(generated):
-    """Non-finite u0 starts at U_MIN; a NULL measurement holds u; output stays in range."""
+    """Non-finite u0 starts at U_MIN; a NULL measurement holds u; output stays in range.
+
+    Exact comparisons: each value is a literal bound of the clamp or a held copy."""
     _, lib, _ = generated
     c = CDmpc(lib)
     c.init(np.zeros(5), float("nan"))

@@ -120,6 +120,7 @@ def test_closed_loop_example_matches_simulate(generated, pid, plant):
     du = float(np.max(np.abs(data[:, 3] - sim.u)))
     assert du <= 1e-9, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
     assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
 
 

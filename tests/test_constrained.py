@@ -180,9 +180,9 @@ def test_solver_failure_takes_the_fallback(plant, designs, outcome, fallback):
     assert ctrl.status == expected_status and tele["qp_status"] == float(expected_status)
     assert tele["u_unconstrained"] > 24.0
     if fallback == "unconstrained":
-        assert u == 24.0 and tele["clamp_used"] == 1.0
+        assert u == 24.0 and tele["clamp_used"] == 1.0  # exact: the clamp's literal bound
     else:
-        assert u == pytest.approx(u0, abs=0.0)
+        assert u == u0  # exact: "hold" returns the stored u(k-1) itself
     ctrl.step(x, 0.5, 4.0)
     assert fake.colds == [True, True]  # no warm start from a failed solve
 
@@ -213,12 +213,15 @@ def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, 
     else:
         args[1] = "abc"
     u_prev = ctrl.u_prev[0]
-    assert ctrl.step(*args) == u_prev
+    assert ctrl.step(*args) == u_prev  # exact: a bad input holds the stored u(k-1)
     assert ctrl.status == QPStatus.NON_FINITE_INPUT
     assert ctrl.telemetry()["fallback_used"] == 1.0
     fresh = ConstrainedDMPC(d, skip_inactive=False)
     fresh.reset(Measurement(0.0, ctrl.x_prev, y), u_prev)
-    assert ctrl.step(x, y, 4.0) == fresh.step(x, y, 4.0)
+    # The warm-started solve and the cold one are both certified exact (KKT residuals below
+    # 1e-8, see test_osqp_solution_is_certified_exact) but need not share their last bits:
+    # 1e-8 V.  A corrupted warm start or x_prev gives NaN or a volt-sized error.
+    assert ctrl.step(x, y, 4.0) == pytest.approx(fresh.step(x, y, 4.0), abs=1e-8)
 
 
 def test_closed_loop_never_leaves_the_valve_range(plant, designs):

@@ -277,8 +277,9 @@ def test_non_finite_input_holds_previous_u(paper_design, plant, bad):
     else:
         args["x"] = x[:3]
     u2 = ctrl.step(args["x"], args["y"], args["r"])
-    assert u2 == u1 and ctrl.telemetry()["input_ok"] == 0.0
-    # last valid x_m(k-1) is kept: the next clean step equals a fresh controller's
+    assert u2 == u1 and ctrl.telemetry()["input_ok"] == 0.0  # exact: u(k-1) held
+    # last valid x_m(k-1) is kept: the next clean step equals a fresh controller's, bit for
+    # bit (the same arithmetic on the same u(k-1), x_m(k-1) and K; no solver involved)
     fresh = DMPCController(paper_design)
     fresh.reset(Measurement(0.0, x, 1.0), u1)
     assert ctrl.step(x, 1.1, 2.0) == fresh.step(x, 1.1, 2.0)
@@ -292,7 +293,7 @@ def test_clamp_option(plant):
         c.reset(Measurement(0.0, x, 0.5), plant.voltage_for_load(0.5))
     u_free = free.step(x, 0.5, 4.0)
     u_cl = clamped.step(x, 0.5, 4.0)
-    assert u_free > 24.0 and u_cl == 24.0
+    assert u_free > 24.0 and u_cl == 24.0  # exact: the clamp returns the literal bound
     assert clamped.telemetry()["clamped"] == 1.0 and clamped.u_prev[0] == 24.0
     assert free.telemetry()["clamped"] == 0.0
 

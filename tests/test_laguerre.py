@@ -51,6 +51,7 @@ def test_sequences_equal_inverse_z_transform_of_eq26(a):
 
 def test_a_zero_is_a_shift_register():
     seq = laguerre_sequences(0.0, 4, 10)
+    # exact: with a = 0 every entry is a product or sum of 0 and 1 (sqrt(1 - 0) = 1)
     np.testing.assert_array_equal(seq[:4], np.eye(4))
     np.testing.assert_array_equal(seq[4:], 0.0)
 

@@ -31,7 +31,7 @@ def test_zoh_matches_scipy_cont2discrete(plant_load_t):
     np.testing.assert_allclose(
         np.hstack([sd.B, sd.E]), BEd, rtol=1e-9, atol=1e-12 * np.abs(BEd).max()
     )
-    assert sd.dt == 0.1
+    assert sd.dt == 0.1  # stored as given
 
 
 def test_zoh_and_cvodes_agree_over_a_step(plant, plant_d01):

@@ -30,7 +30,7 @@ def test_as_printed_takes_printed_values_literally_in_si():
 
 def test_model_loads_by_path(model_file):
     plant = pavedesign.load_model(model_file())
-    assert plant.params["M"] == 1.63
+    assert plant.params["M"] == pytest.approx(1.63, rel=1e-15)  # kg in the file: factor 1
 
 
 def test_unit_conversion_on_load(model_file):

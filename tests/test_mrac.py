@@ -121,7 +121,7 @@ def test_bad_measurements_take_the_fallback(cls):
     u1 = c.step(0.5, 4.0)
     for bad_y, bad_r in ((math.nan, 4.0), (math.inf, 4.0), (0.5, math.nan)):
         u = c.step(bad_y, bad_r)
-        assert u == u1 and c.telemetry()["fallback"] == 1.0
+        assert u == u1 and c.telemetry()["fallback"] == 1.0  # exact: u(k-1) held
         assert all(math.isfinite(v) for v in c.telemetry().values())
     u = c.step(0.6, 4.0)
     assert math.isfinite(u) and 0.0 <= u <= 24.0 and c.telemetry()["fallback"] == 0.0
@@ -130,6 +130,8 @@ def test_bad_measurements_take_the_fallback(cls):
 def test_reset_without_measurement_takes_first_sample():
     c = MRAC()
     c.reset(None, 2.0)
+    # exact: y = r = y0 gives e = 0 (theta unchanged) and phi = [0, -0, 1] with the bias
+    # starting at 0, so u = u0 + theta^T phi = u0 + 0.0
     assert c.step(1.0, 1.0) == 2.0
     assert c.telemetry()["y_m"] == 1.0
 

@@ -58,7 +58,7 @@ def test_back_calculation_bounds_the_integrator():
     # when the error reverses, the anti-windup PID leaves saturation at once
     u_anti = [anti.step(0.0, -1.0) for _ in range(30)]
     u_wind = [wind.step(0.0, -1.0) for _ in range(30)]
-    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0
+    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0  # exact: the clamp's literal bound
 
 
 def test_bad_measurement_holds_the_voltage():
@@ -134,7 +134,7 @@ def test_closed_loop_on_the_plant_keeps_u_in_the_valve_range(plant):
     assert overshoot_pct(res.y, y_final=4.0, y_initial=0.5) < 1.0
     # an unreachable set-point saturates at 24 V and recovers without windup
     big = simulate(plant, PID(), step_scenario(0.5, 9.0, duration_s=60.0))
-    assert big.u.max() == 24.0 and big.u.min() >= 0.0
+    assert big.u.max() == 24.0 and big.u.min() >= 0.0  # exact: the clamp's literal bound
 
 
 @pytest.mark.parametrize(

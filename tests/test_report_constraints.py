@@ -50,7 +50,8 @@ def test_the_linear_law_asks_for_more_than_the_valve_gives(study):
 def test_constrained_run_keeps_u_in_the_valve_range_and_reaches_4_t(study):
     res = study.results["dmpc_fast_constrained"]
     assert res.u.min() >= 0.0 and res.u.max() <= 24.0
-    np.testing.assert_array_equal(res.u, res.u_applied)  # the valve never clipped it
+    # exact: inside the range the valve's clip returns the command itself: never clipped
+    np.testing.assert_array_equal(res.u, res.u_applied)
     final = res.y[res.t >= res.t[-1] - 5.0]
     assert np.all(np.abs(final - 4.0) <= 0.02 * 4.0)
     m = study.metrics["dmpc_fast_constrained"]

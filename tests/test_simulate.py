@@ -145,6 +145,7 @@ def test_measurement_noise_on_the_load_sensor(plant):
     np.testing.assert_allclose((xm[:, 4] - res.x[:, 4]) * c_p, noise, atol=1e-9)
     np.testing.assert_allclose(xm[:, :4], res.x[:, :4])
     again = simulate(plant, StateRecorder(ctrl.voltages), sc, noise_std=0.01, seed=3)
+    # bit for bit: the same seed draws the same noise and the loop repeats the same arithmetic
     np.testing.assert_array_equal(again.y_measured, res.y_measured)
     other = simulate(plant, StateRecorder(ctrl.voltages), sc, noise_std=0.01, seed=4)
     assert not np.array_equal(other.y_measured, res.y_measured)
@@ -161,7 +162,7 @@ def test_valve_clips_and_holds_on_nan(plant):
 def test_telemetry_and_reference_model(plant):
     ctrl = Scripted([5.0], telemetry=lambda c: {"y_m": c.seen[-1][1], "k": c.k})
     res = simulate(plant, ctrl, step_scenario(duration_s=3.0))
-    np.testing.assert_array_equal(res.y_model, res.r)
+    np.testing.assert_array_equal(res.y_model, res.r)  # exact: the telemetry copies r
     np.testing.assert_array_equal(res.telemetry["k"], np.arange(1, 32))
     assert (
         simulate(plant, Scripted([5.0]), step_scenario(t_step=0.5, duration_s=1.0)).y_model is None

@@ -162,8 +162,8 @@ def test_run_metrics_caps_non_finite_runs():
     m = run_metrics(t, r, y, u, valve_range=(0.0, 24.0), window_s=0.2)
     assert all(np.all(np.isfinite(v)) for v in m.values())
     assert m["diverged"].tolist() == [0.0, 1.0]
-    assert m["iae"][0] == 0.0 and m["tv"][0] == pytest.approx(4.0)
-    assert m["iae"][1] > 0 and m["tracking"][1] == 10.0
+    assert m["iae"][0] == 0.0 and m["tv"][0] == pytest.approx(4.0)  # y = r exactly: IAE 0
+    assert m["iae"][1] > 0 and m["tracking"][1] == 10.0  # exact: the cap's literal
 
 
 def test_mrac_constraint_matches_the_stability_map(plant):

@@ -407,32 +407,39 @@ def test_osqp_solution_is_certified_exact(plant, designs, pt):
 
 
 def test_wrong_polish_is_caught_by_the_certificate(plant, designs):
-    """Stage 1 at eps 0.5 stops after 5 ADMM iterations; OSQP then reports polishing as
-    successful on some wrong active sets (residuals ~0.5).  The certificate rejects them,
-    stage 2 finds the optimum, and every applied u equals DAQP's."""
+    """Stage 1 at eps 0.5 stops after 5 ADMM iterations; its polish fails or (OSQP 1.x) is
+    reported successful on a wrong active set (residuals ~0.5).  The certificate reads the
+    residuals, not OSQP's polish verdict: every loose stage-1 answer goes to stage 2, which
+    finds the optimum, and every applied u equals DAQP's."""
     d, sd = designs["fast"]
     ctrl = ConstrainedDMPC(d, settings=QPSettings(eps_abs=0.5, eps_rel=0.5))
-    ws = ctrl.backend._ws
+    ws, backend = ctrl.backend._ws, ctrl.backend
     log = []
 
-    class Recording:  # the workspace, logging OSQP's own polish verdict of each solve
+    class Recording:  # the workspace, logging the stage and the residual of each solve
         def __getattr__(self, k):
             return getattr(ws, k)
 
         def solve(self):
             ws.solve()
-            log.append((ws.info.status_polish, max(ws.info.prim_res, ws.info.dual_res)))
+            res = max(ws.info.prim_res, ws.info.dual_res)
+            log.append((backend._mode, res))
 
-    ctrl.backend._ws = Recording()
+    backend._ws = Recording()
     n_active = 0
     for _u, tele, rec in active_run(plant, sd, ctrl, n=400):
         if tele["qp_skipped"] == 0.0:
             n_active += 1
             assert rec.certified and tele["qp_status"] == float(QPStatus.SOLVED)
-    fooled = [res for status_polish, res in log if status_polish == 1 and res > 1e-3]
-    assert len(fooled) >= 1  # OSQP said "polish successful" on a wrong active set
-    assert ctrl.backend.refine_count >= len(fooled)
-    assert ctrl.backend.uncertified_count == 0 and ctrl.fallback_count == 0
+    stage1 = [res for mode, res in log if mode == "fast"]
+    loose = [res for res in stage1 if res > 1e-3]  # wrong answers, whatever the polish said
+    assert len(loose) >= 1  # the certificate had work to do
+    # refined: every loose stage-1 answer, and none that met the unscaled certificate
+    exact_tol = QPSettings().exact_tol
+    assert len(loose) <= backend.refine_count <= sum(res > exact_tol for res in stage1)
+    # (OSQP 1.1 calls 2 of the 10 loose answers of this run "polished": they are refined
+    # like the others, since the certificate never reads status_polish)
+    assert backend.uncertified_count == 0 and ctrl.fallback_count == 0
     # the same run with default settings gives the same inputs (both exact)
     ref = ConstrainedDMPC(d)
     for (ua, ta, _), (ub, tb, _) in zip(

@@ -83,9 +83,12 @@ def test_overflowing_inputs_hold_the_voltage():
 
 def test_default_gains_are_the_migo_tuning(plant):
     tu = tune_pid(plant)
+    # DEFAULT_GAINS are this tuning rounded (Kp at its bound 0, Ki = 0.525 to 3 digits, Kd =
+    # 0.0038 to 2): the tolerances are half a unit of the last digit kept (1e-3, 1.4e-2)
     assert tu.gains.Kp == pytest.approx(DEFAULT_GAINS.Kp, abs=1e-6)
-    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=0.01)
-    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=0.05)
+    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=1e-3)
+    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=1.4e-2)
+    # MIGO's constraint Ms <= 1.4 is active at the optimum, met to the optimiser's tolerance
     assert tu.ms == pytest.approx(1.4, abs=1e-6) and tu.spectral_radius < 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)

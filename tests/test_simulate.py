@@ -137,6 +137,8 @@ def test_measurement_noise_on_the_load_sensor(plant):
     sc = step_scenario(1.0, 1.0, duration_s=200.0)
     res = simulate(plant, ctrl, sc, noise_std=0.01, seed=3)
     noise = res.y_measured - res.y
+    # 2001 seeded samples: the sample std has a spread of 1/sqrt(2 n) = 1.6 %, the mean one
+    # of 0.01/sqrt(n) = 2.2e-4 t: the bounds are 6 and 13 of those
     assert np.std(noise) == pytest.approx(0.01, rel=0.1)
     assert abs(np.mean(noise)) < 0.003
     np.testing.assert_allclose(res.y, 1.0, atol=1e-12)  # noise does not reach the plant

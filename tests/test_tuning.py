@@ -190,6 +190,7 @@ def ev_feasible(ev) -> bool:
 def test_pid_evaluation_migo_is_robust_aggressive_is_not():
     ev = make_evaluator(StudyConfig("pid", duration_s=15.0, window_s=5.0))
     migo = ev.evaluate({"Kp": 0.0, "Ki": 0.525, "Kd": 0.0038, "Tf": 0.05, "dt": 0.01})
+    # the MIGO gains rounded to 3 and 2 digits: Ms within 2e-3 of the constraint 1.4
     assert migo.info["ms"] == pytest.approx(1.4, abs=2e-3)
     assert migo.info["spectral_radius"] < 1.0
     hot = ev.evaluate({"Kp": 0.5, "Ki": 3.0, "Kd": 0.0, "Tf": 0.05, "dt": 0.01})
@@ -224,20 +225,20 @@ def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
     url = f"sqlite:///{tmp_path / 'tuning.db'}"
     cfg = fast_config()
     first = run_study(cfg, 3, storage=url, progress=False)
-    first_params = [t.params for t in first.study.trials]
+    first_params = {t.number: t.params for t in first.study.trials}  # by number, not order
     second = run_study(cfg, 2, storage=url, progress=False)
     assert (first.n_before, first.n_done) == (0, 3)
     assert (second.n_before, second.n_done, second.target) == (3, 5, 5)
     study = optuna.load_study(study_name="dmpc", storage=url)
     trials = study.get_trials(states=(TrialState.COMPLETE,))
-    assert [t.number for t in trials] == [0, 1, 2, 3, 4]
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3, 4]
     workers = {t.user_attrs["worker"] for t in trials}
     assert len(workers) == 1 and workers.pop().endswith(f":{os.getpid()}")
     for t in trials:  # constraints stored for the samplers and for the CSV
         assert len(t.user_attrs["constraints"]) == 2
         assert set(t.params) == {"a", "N", "Np", "r_w"}
     # the first run's trials are unchanged by the second
-    assert first_params == [t.params for t in trials[:3]]
+    assert first_params == {t.number: t.params for t in trials if t.number < 3}
     with pytest.raises(SettingsError, match="other settings"):
         run_study(dataclasses.replace(cfg, scenario="block", duration_s=50.0), 1, storage=url,
                   progress=False)  # fmt: skip
@@ -332,7 +333,7 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     assert running.number in res.recovered
     assert res.n_done == res.target == 8
     study = res.study
-    killed = study.trials[running.number]
+    (killed,) = [t for t in study.trials if t.number == running.number]  # not by position
     assert killed.state == TrialState.FAIL
     retry = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
     assert len(retry) == 1 and retry[0].state == TrialState.COMPLETE

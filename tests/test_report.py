@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from reference_values import OPEN_LOOP_SETTLING_TIME_S
 
 from pavedesign.cli import main
 from pavedesign.errors import SettingsError
@@ -71,7 +72,8 @@ def test_report_holds_the_claims_table_and_the_figures(reproduced):
     assert "Monte Carlo" in text and "Wheel passes" in text
     # the open-loop claim is measured and found not to hold (42 s on the model)
     line = next(ln for ln in text.splitlines() if ln.startswith("| Open loop"))
-    assert "42.4 s" in line and line.endswith("**no** |")
+    measured = f"2 % settling {OPEN_LOOP_SETTLING_TIME_S.value:.1f} s"  # 42.4 s
+    assert measured in line and line.endswith("**no** |")
 
 
 def test_monte_carlo_csv(reproduced):

@@ -84,7 +84,7 @@ def test_fit_of_the_plant(plant, plant_load_t):
     fit = fit_second_order(plant)
     # The fit locks onto the dominant lightly damped mode of the full plant ...
     lam = plant_load_t.poles
-    dominant = lam[np.argmin(np.abs(lam.real))]
+    dominant = lam[np.argmin(np.abs(lam.real))]  # either of the pair: only |imag| is used
     assert fit.w_n == pytest.approx(abs(dominant.imag), rel=2e-3)
     # ... with the values docs/mrac.md and Table II's gains (gamma_2 = b) quote ...
     assert fit.a_1 == MRAC_FIT_A1.approx()

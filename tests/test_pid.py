@@ -58,7 +58,7 @@ def test_back_calculation_bounds_the_integrator():
     # when the error reverses, the anti-windup PID leaves saturation at once
     u_anti = [anti.step(0.0, -1.0) for _ in range(30)]
     u_wind = [wind.step(0.0, -1.0) for _ in range(30)]
-    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0
+    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0  # exact: the clamp's literal bound
 
 
 def test_bad_measurement_holds_the_voltage():
@@ -83,9 +83,12 @@ def test_overflowing_inputs_hold_the_voltage():
 
 def test_default_gains_are_the_migo_tuning(plant):
     tu = tune_pid(plant)
+    # DEFAULT_GAINS are this tuning rounded (Kp at its bound 0, Ki = 0.525 to 3 digits, Kd =
+    # 0.0038 to 2): the tolerances are half a unit of the last digit kept (1e-3, 1.4e-2)
     assert tu.gains.Kp == pytest.approx(DEFAULT_GAINS.Kp, abs=1e-6)
-    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=0.01)
-    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=0.05)
+    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=1e-3)
+    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=1.4e-2)
+    # MIGO's constraint Ms <= 1.4 is active at the optimum, met to the optimiser's tolerance
     assert tu.ms == pytest.approx(1.4, abs=1e-6) and tu.spectral_radius < 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)
@@ -134,7 +137,7 @@ def test_closed_loop_on_the_plant_keeps_u_in_the_valve_range(plant):
     assert overshoot_pct(res.y, y_final=4.0, y_initial=0.5) < 1.0
     # an unreachable set-point saturates at 24 V and recovers without windup
     big = simulate(plant, PID(), step_scenario(0.5, 9.0, duration_s=60.0))
-    assert big.u.max() == 24.0 and big.u.min() >= 0.0
+    assert big.u.max() == 24.0 and big.u.min() >= 0.0  # exact: the clamp's literal bound
 
 
 @pytest.mark.parametrize(

@@ -137,6 +137,8 @@ def test_measurement_noise_on_the_load_sensor(plant):
     sc = step_scenario(1.0, 1.0, duration_s=200.0)
     res = simulate(plant, ctrl, sc, noise_std=0.01, seed=3)
     noise = res.y_measured - res.y
+    # 2001 seeded samples: the sample std has a spread of 1/sqrt(2 n) = 1.6 %, the mean one
+    # of 0.01/sqrt(n) = 2.2e-4 t: the bounds are 6 and 13 of those
     assert np.std(noise) == pytest.approx(0.01, rel=0.1)
     assert abs(np.mean(noise)) < 0.003
     np.testing.assert_allclose(res.y, 1.0, atol=1e-12)  # noise does not reach the plant
@@ -145,6 +147,7 @@ def test_measurement_noise_on_the_load_sensor(plant):
     np.testing.assert_allclose((xm[:, 4] - res.x[:, 4]) * c_p, noise, atol=1e-9)
     np.testing.assert_allclose(xm[:, :4], res.x[:, :4])
     again = simulate(plant, StateRecorder(ctrl.voltages), sc, noise_std=0.01, seed=3)
+    # bit for bit: the same seed draws the same noise and the loop repeats the same arithmetic
     np.testing.assert_array_equal(again.y_measured, res.y_measured)
     other = simulate(plant, StateRecorder(ctrl.voltages), sc, noise_std=0.01, seed=4)
     assert not np.array_equal(other.y_measured, res.y_measured)
@@ -161,7 +164,7 @@ def test_valve_clips_and_holds_on_nan(plant):
 def test_telemetry_and_reference_model(plant):
     ctrl = Scripted([5.0], telemetry=lambda c: {"y_m": c.seen[-1][1], "k": c.k})
     res = simulate(plant, ctrl, step_scenario(duration_s=3.0))
-    np.testing.assert_array_equal(res.y_model, res.r)
+    np.testing.assert_array_equal(res.y_model, res.r)  # exact: the telemetry copies r
     np.testing.assert_array_equal(res.telemetry["k"], np.arange(1, 32))
     assert (
         simulate(plant, Scripted([5.0]), step_scenario(t_step=0.5, duration_s=1.0)).y_model is None

@@ -19,6 +19,7 @@ from pavedesign.dmpc import (
     QPStatus,
     design_for_plant,
 )
+from pavedesign.dmpc.constrained import INPUT_LIMIT
 from pavedesign.dmpc.qp import OSQP_INFTY
 from pavedesign.errors import SettingsError
 from pavedesign.lti import DiscretizationWarning
@@ -187,8 +188,12 @@ def test_solver_failure_takes_the_fallback(plant, designs, outcome, fallback):
     assert fake.colds == [True, True]  # no warm start from a failed solve
 
 
-@pytest.mark.parametrize("bad", ["x", "y", "r", "inf", "shape", "text"])
+@pytest.mark.parametrize(
+    "bad", ["x", "y", "r", "inf", "shape", "text", "huge_x", "huge_y", "huge_r", "above_limit"]
+)
 def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, bad):
+    """NaN, inf, garbage, and a huge finite component (beyond INPUT_LIMIT, issue 20: about
+    1e265 broke the generated C) are a bad sample: hold, no QP, warm start dropped."""
     d, sd = designs["fast"]
     ctrl = ConstrainedDMPC(d, skip_inactive=False)
     u0 = plant.voltage_for_load(0.5)
@@ -210,6 +215,14 @@ def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, 
         args[0][4] = np.inf
     elif bad == "shape":
         args[0] = x[:2]
+    elif bad == "huge_x":
+        args[0][4] = 1e265
+    elif bad == "huge_y":
+        args[1] = -1e300
+    elif bad == "huge_r":
+        args[2] = 1.7976931348623157e308
+    elif bad == "above_limit":
+        args[2] = float(np.nextafter(INPUT_LIMIT, np.inf))
     else:
         args[1] = "abc"
     u_prev = ctrl.u_prev[0]

@@ -28,6 +28,15 @@ CFLAGS: tuple[str, ...] = (
 )
 """The compiler flags every generated file is built and tested with."""
 
+SANITIZE_FLAGS: tuple[str, ...] = (
+    "-fsanitize=address,undefined",
+    "-fno-sanitize-recover=all",
+    "-fno-omit-frame-pointer",
+    "-g",
+)
+"""Flags added to :data:`CFLAGS` for the memory-safety tests (issue 20): AddressSanitizer
+and UndefinedBehaviorSanitizer, the first report stops the program with a nonzero exit."""
+
 LIBS: tuple[str, ...] = ("-lm",)
 """Libraries to link (``fmin``/``fmax``/``isfinite`` come from libm)."""
 

@@ -56,7 +56,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..dmpc.constrained import ConstrainedDMPC
+from ..dmpc.constrained import INPUT_LIMIT, ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
@@ -253,10 +253,13 @@ def cdmpc_functions(
     def finite(v: ca.SX) -> ca.SX:
         return ca.fabs(v) < ca.inf
 
-    ok = finite(y - r)
-    ok = ca.logic_and(ok, finite(r))
+    def plausible(v: ca.SX) -> ca.SX:  # the rule of ConstrainedDMPC.step (False for NaN)
+        return ca.fabs(v) <= INPUT_LIMIT
+
+    ok = plausible(y - r)
+    ok = ca.logic_and(ok, plausible(r))
     for i in range(n):
-        ok = ca.logic_and(ok, finite(x[i]))
+        ok = ca.logic_and(ok, plausible(x[i]))
     known = finite(xp[0])
     for i in range(1, n):
         known = ca.logic_and(known, finite(xp[i]))
@@ -324,6 +327,38 @@ def cdmpc_functions(
     return pre, qp, ip, pol
 
 
+QP_DATA_LIMIT = 1e120
+"""Largest magnitude of the QP data ``g``, ``lb``, ``ub`` the C step hands to a solver
+(``PAVE_CDMPC_QP_DATA_LIMIT``; absent bounds are exactly +-inf): beyond it, or NaN, the
+sample is bad (hold, ``PAVE_CDMPC_NON_FINITE_INPUT``) before any solver runs.  With the
+measurement within :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT` and the state as
+``pave_cdmpc_step`` leaves it, the data stay below :func:`qp_data_bound`, which
+:func:`generate_cdmpc` requires to be 1e6 times below this limit: the check then only
+catches a state struct corrupted by its caller (a huge ``xm_prev``, a NaN ``u_prev``),
+and the C and Python steps agree on which samples are bad.  Products of two data values
+(about 1e240 at most) stay far below the double range."""
+
+
+def qp_data_bound(ctrl: ConstrainedDMPC) -> float:
+    r"""Bound on ``|g|``, ``|lb|``, ``|ub|`` (finite ones) of the C step's QP for any sample
+    the step accepts.
+
+    With :math:`|x_m|, |x_m(k-1)|, |y - r| \le` :data:`INPUT_LIMIT` (so
+    :math:`|\Delta x_m| \le 2\,` ``INPUT_LIMIT``) and :math:`u(k-1)` in the valve range:
+    :math:`g = R^{-T}\Psi x_e` and the bounds of :func:`qp_transform` divided by the row
+    norms.
+    """
+    design = ctrl.design
+    n = design.n_x
+    R_inv, _, s = qp_transform(ctrl)
+    Nt = design.N_total
+    Mg = np.abs(R_inv[:Nt, :Nt].T @ np.asarray(design.Psi, dtype=float))
+    g_bound = INPUT_LIMIT * float(np.max(2.0 * Mg[:, :n].sum(axis=1) + Mg[:, n:].sum(axis=1)))
+    lims = [ctrl.u_min[0], ctrl.u_max[0], ctrl.du_min[0], ctrl.du_max[0]]
+    span = 2.0 * max(abs(float(v)) for v in lims if np.isfinite(v))
+    return max(g_bound, span / float(np.min(s)))
+
+
 DENSE_MAX_ITER = 40
 """Iteration limit of the dense dual active set (each iteration adds or drops one row
 and costs well under 0.1 us; a step that reaches the limit goes on to qrqp)."""
@@ -381,6 +416,13 @@ def generate_cdmpc(
     GeneratedModule
     """
     functions = cdmpc_functions(ctrl)
+    data_bound = qp_data_bound(ctrl)
+    if not data_bound <= 1e-6 * QP_DATA_LIMIT:
+        raise CodegenError(
+            f"the QP data of this controller reach {data_bound:.3g} for measurements within "
+            f"INPUT_LIMIT = {INPUT_LIMIT:g}, not 1e6 times below QP_DATA_LIMIT = "
+            f"{QP_DATA_LIMIT:g}; the design's gains are implausibly large (check r_w, a, N)"
+        )
     out = Path(out_dir)
     cas = generate_casadi(functions, out, "pave_cdmpc_casadi")
     entries = list(cas.entries.values())
@@ -413,6 +455,7 @@ def generate_cdmpc(
         "NZ": nz,
         "NC": nc,
         "NX": design.n_x,
+        "INPUT_LIMIT": c_double(INPUT_LIMIT),
         "SWEEPS": RECOVERY_SWEEPS,
         "STACK_KB": f"{stack_kb:.1f}",
         **valve_values(ctrl.u_min[0], ctrl.u_max[0]),
@@ -425,6 +468,7 @@ def generate_cdmpc(
         {
             "NZ": nz,
             "NC": nc,
+            "QP_DATA_LIMIT": c_double(QP_DATA_LIMIT),
             "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
             "PRE_FUNCTION": PRE_FUNCTION,
             "QP_FUNCTION": QP_FUNCTION,
@@ -474,6 +518,7 @@ __all__ = [
     "POLISH_FUNCTION",
     "POLISH_OPTIONS",
     "PRE_FUNCTION",
+    "QP_DATA_LIMIT",
     "QP_FUNCTION",
     "QRQP_OPTIONS",
     "cdmpc_binding",
@@ -481,5 +526,6 @@ __all__ = [
     "dense_qp_values",
     "generate_cdmpc",
     "hildreth_function",
+    "qp_data_bound",
     "qp_transform",
 ]

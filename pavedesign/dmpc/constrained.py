@@ -48,7 +48,18 @@ from .qp import (
     make_backend,
 )
 
-__all__ = ["ConstrainedDMPC", "QPRecord"]
+__all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
+
+INPUT_LIMIT = 1e100
+"""Largest magnitude of a measured state component, of ``y - r`` and of ``r`` that
+:meth:`ConstrainedDMPC.step` accepts: a sample with NaN, inf or a component beyond
++-1e100 is a bad sample (the previous input is held, status ``NON_FINITE_INPUT``).
+Physical values are many orders below it (the largest state, the pressure, is about
+1e7 Pa); it keeps every QP data value (``q``, ``l``, ``u``, a bounded linear map of the
+sample) many orders below overflow, so no solver's arithmetic overflows.  Issue 20: a
+measurement of about 1e265 overflowed the QP data of the generated C step, whose dense
+active set then wrote out of bounds.  The generated C (``PAVE_CDMPC_INPUT_LIMIT``) is
+given this value by :mod:`pavedesign.codegen.cdmpc`: the one rule of both."""
 
 _INF = OSQP_INFTY  # absent bounds are +-1e30, OSQP's infinity (no inf arithmetic)
 _FROM_BACKEND = object()  # QPRecord marker: the solution is read from the back end on demand
@@ -152,7 +163,8 @@ class ConstrainedDMPC:
         What to apply when the solver fails (any status but ``SOLVED`` /
         ``SOLVED_INACCURATE``): ``"unconstrained"`` (default) the unconstrained law with
         the rate limits, clamped to the valve range; ``"hold"`` the previous input.
-        NaN/inf in the measurement or reference always holds the previous input.
+        NaN/inf in the measurement or reference, or a component beyond
+        :data:`INPUT_LIMIT` (1e100) in magnitude, always holds the previous input.
 
     Attributes
     ----------
@@ -175,9 +187,10 @@ class ConstrainedDMPC:
     fallback or a non-finite input the warm start is discarded, and the next QP starts
     cold (primal from the unconstrained optimum, zero duals, OSQP's ``rho`` reset), so
     the first clean step after a fault equals the step of a fresh controller reset at
-    the same ``x_m(k-1)``, ``u(k-1)``.  A non-finite input keeps the last valid
-    ``x_m(k-1)``.  Between active steps OSQP keeps its own last iterate as the warm
-    start (including across samples where the solver was skipped).
+    the same ``x_m(k-1)``, ``u(k-1)``.  A bad input (NaN, inf or beyond
+    :data:`INPUT_LIMIT`) keeps the last valid ``x_m(k-1)``.  Between active steps OSQP
+    keeps its own last iterate as the warm start (including across samples where the
+    solver was skipped).
 
     Hot path with the built-in :class:`~pavedesign.dmpc.qp.OSQPBackend`: one product
     with a precomputed stacked matrix gives ``q``, all constraint margins, ``l``, ``u``,
@@ -502,6 +515,7 @@ class ConstrainedDMPC:
             :math:`u(k)` inside ``[u_min, u_max]``.
         """
         isfinite = math.isfinite
+        lim = INPUT_LIMIT
         siso = self._siso
         try:
             x = np.asarray(x_m, dtype=float)
@@ -510,12 +524,15 @@ class ConstrainedDMPC:
             if siso:
                 rf = float(r)
                 ef = float(y) - rf
-                ok = isfinite(ef) and isfinite(rf) and all(map(isfinite, x.tolist()))
+                xl = x.tolist()
+                # abs(v) <= lim is False for NaN; max(map(abs)) only after all finite
+                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
+                ok = ok and max(map(abs, xl)) <= lim
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
                 ev = np.asarray(y, dtype=float).reshape(self._q) - rv
-                ok = bool(np.isfinite(ev).all() and np.isfinite(rv).all()) and all(
-                    map(isfinite, x.tolist())
+                ok = bool((np.abs(ev) <= lim).all() and (np.abs(rv) <= lim).all()) and bool(
+                    (np.abs(x) <= lim).all()
                 )
         except (TypeError, ValueError, OverflowError):
             ok = False

@@ -53,7 +53,8 @@ class QPStatus(IntEnum):
     ``NOT_RUN`` (0) before the first step; ``SOLVED`` (1); ``SOLVED_INACCURATE`` (2, the
     solution is used); ``MAX_ITER`` (3); ``PRIMAL_INFEASIBLE`` (4); ``DUAL_INFEASIBLE``
     (5); ``TIME_LIMIT`` (6); ``NON_FINITE_INPUT`` (7, NaN/inf in the measurement or the
-    reference: no QP is solved); ``SOLVER_ERROR`` (8, anything else, e.g. an exception
+    reference, or a component beyond :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT`:
+    no QP is solved); ``SOLVER_ERROR`` (8, anything else, e.g. an exception
     in the solver or a non-finite solution).  With OSQP and polishing (the default),
     ``SOLVED`` means the KKT certificate of :class:`QPSettings` passed and
     ``SOLVED_INACCURATE`` that OSQP converged but the certificate did not pass.

@@ -177,3 +177,50 @@ def generate_and_compile(tmp_path_factory, plant, c_compiler):
         return res, compile_shared([module.source], out / f"lib{module.name}.so")
 
     return make
+
+
+# The generated variants the memory-safety tests build with the sanitizers (issue 20):
+# the three default controllers and two constrained DMPCs.
+FUZZ_VARIANTS: tuple[str, ...] = ("dmpc", "cdmpc", "cdmpc_rate_hold", "mrac", "pid")
+
+# keyword arguments of ConstrainedDMPC per constrained variant (test_codegen_cdmpc's cases)
+CDMPC_VARIANT_KW: dict[str, dict] = {
+    "cdmpc": {},
+    "cdmpc_rate_hold": {"du_min": -3.0, "du_max": 2.0, "fallback": "hold"},
+}
+
+
+@pytest.fixture(scope="session")
+def cdmpc_variant_kw() -> dict[str, dict]:
+    """The ConstrainedDMPC keyword arguments of the constrained :data:`FUZZ_VARIANTS`."""
+    return CDMPC_VARIANT_KW
+
+
+@pytest.fixture(scope="session")
+def sanitized_harness(tmp_path_factory, plant, c_compiler):
+    """Factory: ``make(variant) -> (CodegenResult, exe)`` for a name of
+    :data:`FUZZ_VARIANTS`: the variant generated for ``plant`` and the shipped fuzz
+    harness (``pavedesign/codegen/templates/fuzz_main.c``) built against it with
+    :data:`~pavedesign.codegen.build.SANITIZE_FLAGS`; each variant once per session
+    (the constrained step takes most of a minute to compile with the sanitizers)."""
+    from pavedesign.codegen.fuzz import build_fuzz_harness
+    from pavedesign.codegen.generate import generate_code
+    from pavedesign.dmpc import design_for_plant
+    from pavedesign.dmpc.constrained import ConstrainedDMPC
+
+    built: dict[str, tuple] = {}
+
+    def make(variant: str):
+        if variant not in built:
+            if variant in CDMPC_VARIANT_KW:
+                ctrl = ConstrainedDMPC(
+                    design_for_plant(plant), 0.0, 24.0, **CDMPC_VARIANT_KW[variant]
+                )
+            else:
+                ctrl = variant
+            out = tmp_path_factory.mktemp(f"fuzz_{variant}")
+            res = generate_code(ctrl, out, plant=plant)
+            built[variant] = (res, build_fuzz_harness(res, cc=c_compiler))
+        return built[variant]
+
+    return make

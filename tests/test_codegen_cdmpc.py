@@ -262,41 +262,9 @@ def test_dense_active_set_solves_the_qp_steps_from_any_warm_start(case, plant, d
     assert stages[1] >= 0.99 * stages.sum(), stages  # measured: 100 % / 99.99 %
 
 
-# A driver of pave_cdmpc for the sanitizer regression test: one command per stdin line,
-# "i u0 0" (init with xm0 = NULL), "i u0 1 x1 .. xn" (init with xm0) or "s x1 .. xn y r"
-# (step); prints "u status stage" per step.
-_CDMPC_DRIVER = r"""
-#include <stdio.h>
-#include "pave_cdmpc.h"
-int main(void) {
-  pave_cdmpc_state s;
-  double v[PAVE_CDMPC_NX + 2];
-  char cmd[2];
-  int i;
-  pave_cdmpc_init(&s, 0, 0.0);
-  while (scanf("%1s", cmd) == 1) {
-    if (cmd[0] == 'i') {
-      double u0;
-      int has_x;
-      if (scanf("%lf %d", &u0, &has_x) != 2) return 2;
-      for (i = 0; i < (has_x ? PAVE_CDMPC_NX : 0); ++i) {
-        if (scanf("%lf", &v[i]) != 1) return 2;
-      }
-      pave_cdmpc_init(&s, has_x ? v : 0, u0);
-      continue;
-    }
-    for (i = 0; i < PAVE_CDMPC_NX + 2; ++i) {
-      if (scanf("%lf", &v[i]) != 1) return 2;
-    }
-    v[0] = pave_cdmpc_step(&s, v, v[PAVE_CDMPC_NX], v[PAVE_CDMPC_NX + 1]);
-    printf("%.17g %d %d\n", v[0], s.status, s.stage);
-  }
-  return 0;
-}
-"""
-
-
-def test_huge_finite_input_is_a_bad_sample_under_sanitizers(case, plant, design, tmp_path):
+def test_huge_finite_input_is_a_bad_sample_under_sanitizers(
+    case, plant, design, sanitized_harness, cdmpc_variant_kw
+):
     """Issue 20, Found 1: an input component of about 1e265 or more overflowed the QP data,
     the dense active set's multipliers became NaN, no row was dropped and idx[-1] was
     written (ASan: stack-buffer-underflow).  Now, built with ASan and UBSan (the first
@@ -307,18 +275,12 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(case, plant, design,
     after an init at the 0 V equilibrium; this test failed there with "index -1 out of
     bounds") and one huge component (1e265 ... 1.8e308, or just above INPUT_LIMIT) in
     random places."""
-    from pavedesign.codegen.build import SANITIZE_FLAGS, compile_executable
     from pavedesign.dmpc.constrained import INPUT_LIMIT
 
-    _, kw, res, _ = case
-    src = tmp_path / "driver.c"
-    src.write_text(_CDMPC_DRIVER, encoding="utf-8")
-    exe = compile_executable(
-        [src, res.controller.module.source],
-        tmp_path / "driver",
-        include_dirs=[res.out_dir],
-        extra_flags=SANITIZE_FLAGS,
-    )
+    name, kw, _, _ = case
+    variant = {"plain": "cdmpc", "rate_hold": "cdmpc_rate_hold"}[name]
+    assert cdmpc_variant_kw[variant] == kw
+    _, exe = sanitized_harness(variant)  # the shipped fuzz harness, replay mode
     py = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
     x_0, x_24 = plant.steady_state(0.0), plant.steady_state(24.0)
     c = plant.linearize("load_t").C[0]
@@ -327,15 +289,15 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(case, plant, design,
     just_above = float(np.nextafter(INPUT_LIMIT, np.inf))
     huge = [1e265, -1e265, 1e300, 1.7976931348623157e308, just_above, INPUT_LIMIT]
     for u0 in (0.0, 6.0, 13.154904923956007, 24.0):  # the input that broke the old C
-        lines.append(f"i {u0!r} 1 " + " ".join(repr(float(v)) for v in x_0))
+        lines.append(f"i {u0!r} nan 1 " + " ".join(repr(float(v)) for v in x_0))
         py.reset(Measurement(0.0, x_0, 0.0), u0)
         for x, y, r in ((x_0, 1.0, 2.0064754552565756e306), (x_0, c @ x_0, 4.0)):
             prev = float(u0) if lines[-1].startswith("i") else None  # None: the last step's u
             expected.append((py.step(x, y, r), int(py.status), prev))
-            lines.append("s " + " ".join(repr(float(v)) for v in (*x, y, r)))
+            lines.append("s 1 " + " ".join(repr(float(v)) for v in (*x, y, r)))
     for _ in range(60):
         u0 = float(rng.uniform(0.0, 24.0))
-        lines.append(f"i {u0!r} 0")
+        lines.append(f"i {u0!r} nan 0")
         py.reset(None, u0)
         for k in range(6):
             x = x_0 + rng.uniform(-0.5, 1.5) * (x_24 - x_0)
@@ -352,12 +314,16 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(case, plant, design,
                     r = v
             prev = float(u0) if lines[-1].startswith("i") else None  # None: the last step's u
             expected.append((py.step(x, y, r), int(py.status), prev))
-            lines.append("s " + " ".join(repr(float(v)) for v in (*x, y, r)))
+            lines.append("s 1 " + " ".join(repr(float(v)) for v in (*x, y, r)))
     run = subprocess.run(
-        [str(exe)], input="\n".join(lines) + "\n", capture_output=True, text=True, check=False
+        [str(exe), "replay"],
+        input="\n".join(lines) + "\n",
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert run.returncode == 0 and run.stderr == "", run.stderr[-3000:]
-    out = np.loadtxt(io.StringIO(run.stdout)).reshape(-1, 3)
+    out = np.loadtxt(io.StringIO(run.stdout)).reshape(-1, 2)
     assert out.shape[0] == len(expected)
     u_py = np.array([e[0] for e in expected])
     st_py = np.array([e[1] for e in expected])

@@ -73,3 +73,21 @@ def test_fuzz_harness_detects_shared_state_and_range_violations(sanitized_harnes
     rep = run_fuzz(build_fuzz_harness(fake), plant, steps=10_000, seed=SEED)
     # every 5000th of the 3 x 10 000 calls returns 25 V: 6 bad voltages
     assert rep.returncode == 1 and rep.mismatches > 0 and rep.bad_u == 6, rep
+
+
+@pytest.mark.parametrize("variant", FUZZ_VARIANTS)
+def test_other_casadi_real_stops_at_compile_time(variant, sanitized_harness, tmp_path):
+    """Issue 20: -Dcasadi_real=float once compiled (14 pointer warnings without -Werror)
+    and printed u = 0 at every step.  Every generated wrapper (controller and plant) now
+    stops with an #error naming the type it was generated for; -Dcasadi_real=double,
+    the generated type, still compiles."""
+    from pavedesign.codegen.build import compile_shared
+    from pavedesign.errors import CodegenError
+
+    res, _ = sanitized_harness(variant)
+    for module in (res.controller.module, res.plant):
+        with pytest.raises(CodegenError, match=r"#error.*casadi_real differs from the type "
+                           r"this C was generated for \(double\)"):  # fmt: skip
+            compile_shared([module.source], tmp_path / "float.so",
+                           extra_flags=["-Dcasadi_real=float", "-O0"])  # fmt: skip
+    compile_shared([res.plant.source], tmp_path / "double.so", extra_flags=["-Dcasadi_real=double"])

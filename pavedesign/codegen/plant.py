@@ -16,7 +16,7 @@ import numpy as np
 from .. import __version__
 from ..errors import DesignError
 from ..lti import StateSpace
-from .source import CasadiSource, c_array, c_double, generate_casadi, render
+from .source import CASADI_OPTIONS, CasadiSource, c_array, c_double, generate_casadi, render
 
 STEP_FUNCTION = "pave_plant_casadi_step"
 OUTPUT_FUNCTION = "pave_plant_casadi_output"
@@ -66,7 +66,11 @@ def write_module(
         render(f"{name}.h.tmpl", VERSION=__version__, **header_values), encoding="utf-8"
     )
     source = out / f"{name}.c"
-    include = render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name)
+    include = render(
+        "casadi_include.c.tmpl",
+        CASADI_FILE=cas.path.name,
+        CASADI_REAL=str(CASADI_OPTIONS["casadi_real"]),
+    )
     source.write_text(
         render(f"{name}.c.tmpl", VERSION=__version__, CASADI_INCLUDE=include, **source_values),
         encoding="utf-8",

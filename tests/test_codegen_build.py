@@ -64,10 +64,11 @@ def test_compile_failure_names_the_compiler_output(tmp_path):
 
 def test_templates_fill_or_fail():
     assert "${CASADI_FILE}" in read_template("casadi_include.c.tmpl")
-    text = render("casadi_include.c.tmpl", CASADI_FILE="x_casadi.c")
+    text = render("casadi_include.c.tmpl", CASADI_FILE="x_casadi.c", CASADI_REAL="double")
     assert '#include "x_casadi.c"' in text and "$" not in text
+    assert "#define PAVE_REAL_IS_double 1" in text  # the casadi_real guard (issue 20)
     with pytest.raises(CodegenError, match="CASADI_FILE"):
-        render("casadi_include.c.tmpl")
+        render("casadi_include.c.tmpl", CASADI_REAL="double")
     with pytest.raises(CodegenError, match="missing"):
         read_template("no_such_template.tmpl")
 

@@ -204,7 +204,7 @@ def bench_constrained(trials: int, jobs: list[int], runs_per_job: int) -> None:
             run_study(cfg, trials, storage=url, jobs=k, progress=False)
             wall = time.perf_counter() - t0
             study = optuna.load_study(study_name=cfg.controller, storage=url)
-            done = [t for t in study.trials if t.datetime_complete is not None]
+            done = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
             rate = 0.0  # sum over workers of their own trials / their own busy span
             for w in {t.user_attrs["worker"] for t in done}:
                 mine = [t for t in done if t.user_attrs["worker"] == w]

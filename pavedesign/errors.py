@@ -47,3 +47,11 @@ class SettingsError(PavedesignError, ValueError):
 
 class CodegenError(PavedesignError, RuntimeError):
     """Generating or compiling C code failed."""
+
+
+class TuningError(PavedesignError, RuntimeError):
+    """A tuning worker process ended abnormally (killed, crashed, out of memory).
+
+    Its running trial is failed by Optuna's heartbeat and retried by the next worker,
+    so the fix is to run the same command again.
+    """

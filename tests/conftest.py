@@ -47,6 +47,15 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
 
 
 @pytest.fixture(scope="session")
+def postgres():
+    """A throw-away PostgreSQL 15 server on 127.0.0.1 for the session (tests/pg.py)."""
+    from pg import postgres_server
+
+    with postgres_server() as server:
+        yield server
+
+
+@pytest.fixture(scope="session")
 def plant() -> pavedesign.Plant:
     """The corrected plant of the paper (Table I with the model file's corrections)."""
     return pavedesign.load_model()

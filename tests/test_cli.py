@@ -194,8 +194,9 @@ def test_tune_refuses_a_different_search_on_an_existing_study(tmp_path, monkeypa
         assert main([*TUNE, "--trials", "1", *change]) == 2
         err = capsys.readouterr().err
         assert differs in err and "--study NAME" in err
-    # the refused runs added nothing; the same settings still extend the study
-    again = run_cli(*TUNE, "--trials", "1", cwd=tmp_path)
+    # the refused runs added nothing; the same settings with a larger target (--trials is
+    # the study's total) still extend the study
+    again = run_cli(*TUNE, "--trials", "3", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert "ran 1 trials" in again.stdout and "3 of 3 done" in again.stdout
     assert "wrote" in again.stdout and "feasible Pareto front" in again.stdout

@@ -1,4 +1,7 @@
-"""Tuning studies: search spaces, evaluations, Optuna studies on SQLite, resume after a kill."""
+"""Tuning studies: search spaces, evaluations, Optuna studies on SQLite, resume after a kill.
+
+The same studies on PostgreSQL, with several workers through the CLI:
+tests/test_tuning_distributed.py."""
 
 from __future__ import annotations
 
@@ -9,14 +12,13 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 import warnings
-from datetime import datetime
 
 import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
+from workers import assert_killed_trial_retried_once, wait_for_running_trial
 
 from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import SettingsError
@@ -38,7 +40,6 @@ from pavedesign.tuning import (
     param_importances,
     pareto_front,
     parse_spec,
-    recover_interrupted_trials,
     run_metrics,
     run_study,
     trial_rows,
@@ -221,16 +222,18 @@ def test_constrained_dmpc_evaluation_keeps_the_valve_range():
 
 # --------------------------------------------------------------------------- studies
 def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
+    """--trials is the study's total: a second run with a larger target adds the rest."""
     url = f"sqlite:///{tmp_path / 'tuning.db'}"
     cfg = fast_config()
     first = run_study(cfg, 3, storage=url, progress=False)
     first_params = [t.params for t in first.study.trials]
-    second = run_study(cfg, 2, storage=url, progress=False)
-    assert (first.n_before, first.n_done) == (0, 3)
+    second = run_study(cfg, 5, storage=url, progress=False)
+    assert (first.n_before, first.n_done, first.target) == (0, 3, 3)
     assert (second.n_before, second.n_done, second.target) == (3, 5, 5)
     study = optuna.load_study(study_name="dmpc", storage=url)
     trials = study.get_trials(states=(TrialState.COMPLETE,))
     assert [t.number for t in trials] == [0, 1, 2, 3, 4]
+    assert len(study.trials) == 5  # one worker: no surplus trial
     workers = {t.user_attrs["worker"] for t in trials}
     assert len(workers) == 1 and workers.pop().endswith(f":{os.getpid()}")
     for t in trials:  # constraints stored for the samplers and for the CSV
@@ -238,8 +241,14 @@ def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
         assert set(t.params) == {"a", "N", "Np", "r_w"}
     # the first run's trials are unchanged by the second
     assert first_params == [t.params for t in trials[:3]]
+    # a target the study already holds runs nothing; --resume runs to the stored target, 5
+    again = run_study(cfg, 4, storage=url, progress=False)
+    assert again.reached_before and (again.n_before, again.n_done, again.target) == (5, 5, 4)
+    resumed = run_study(cfg, storage=url, resume=True, progress=False)
+    assert resumed.reached_before and resumed.target == 5
+    assert len(optuna.load_study(study_name="dmpc", storage=url).trials) == 5
     with pytest.raises(SettingsError, match="other settings"):
-        run_study(dataclasses.replace(cfg, scenario="block", duration_s=50.0), 1, storage=url,
+        run_study(dataclasses.replace(cfg, scenario="block", duration_s=50.0), 6, storage=url,
                   progress=False)  # fmt: skip
 
 
@@ -253,18 +262,26 @@ def test_grid_sweep_covers_the_grid_and_stops(tmp_path):
 
 
 def test_two_worker_processes_share_one_study(tmp_path):
+    """--jobs 2: two processes run optimize on one storage up to one shared target."""
     url = f"sqlite:///{tmp_path / 'jobs.db'}"
-    res = run_study(fast_config(), 4, storage=url, jobs=2, progress=False)
-    assert res.exit_codes == (0, 0) and res.n_done == 4
-    workers = {t.user_attrs["worker"] for t in res.study.trials}
-    assert len(workers) == 2 and all(not w.endswith(f":{os.getpid()}") for w in workers)
+    res = run_study(fast_config(), 6, storage=url, jobs=2, progress=False)
+    assert res.exit_codes == (0, 0) and res.n_done == res.target == 6
+    complete = res.study.get_trials(states=(TrialState.COMPLETE,))
+    assert len(complete) == 6  # the target exactly, not 6 per worker
+    # the other trials can only be surplus ones, stopped before sampling (at most one per
+    # worker: the trial each had started when the other completed the sixth)
+    others = [t for t in res.study.trials if t.state != TrialState.COMPLETE]
+    assert len(others) <= 1 and all(t.state == TrialState.PRUNED and not t.params
+                                    and "surplus" in t.user_attrs for t in others)  # fmt: skip
+    workers = {t.user_attrs["worker"] for t in complete}
+    assert 1 <= len(workers) <= 2 and all(not w.endswith(f":{os.getpid()}") for w in workers)
 
 
 KILL_SCRIPT = """
 import sys, time
 from pavedesign.tuning import StudyConfig, DMPCSpace, IntRange, make_evaluator, run_study
 
-class Slow:
+class Slow:  # test only: a 1 s evaluation, so that the kill lands inside a trial
     def __init__(self, inner):
         self.inner = inner
         self.controller = inner.controller
@@ -278,7 +295,7 @@ class Slow:
 cfg = StudyConfig("dmpc", duration_s=15.0, window_s=5.0,
                   space=DMPCSpace(dt=0.1, Np=IntRange(40, 120, step=20)))
 run_study(cfg, 8, storage=sys.argv[1], study_name="kill", progress=False,
-          evaluator=Slow(make_evaluator(cfg)))
+          evaluator=Slow(make_evaluator(cfg)), heartbeat_interval=1, grace_period=2)
 """
 
 
@@ -288,33 +305,8 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     script.write_text(textwrap.dedent(KILL_SCRIPT), encoding="utf-8")
     proc = subprocess.Popen([sys.executable, str(script), url])
     storage = make_storage(url, heartbeat_interval=None)
-    running = None
-    deadline = time.monotonic() + 90
     try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            try:
-                study = optuna.load_study(study_name="kill", storage=storage)
-            except KeyError:
-                time.sleep(0.1)
-                continue
-            trials = study.get_trials(deepcopy=False)
-            done = [t for t in trials if t.state == TrialState.COMPLETE]
-            run = [t for t in trials if t.state == TrialState.RUNNING and t.params]
-            # Well inside its 1 s evaluation, so the kill lands mid-trial: every parameter
-            # of the space is already suggested (a trial whose sampling is still under way
-            # would be caught with half its parameters, and its retry would not match).
-            names = set(done[0].params) if done else None
-            fresh = [
-                t
-                for t in run
-                if "worker" in t.user_attrs
-                and set(t.params) == names
-                and (datetime.now() - t.datetime_start).total_seconds() < 0.5
-            ]
-            if len(done) >= 2 and fresh:
-                running = fresh[0]
-                break
-            time.sleep(0.05)
+        running = wait_for_running_trial(proc, storage, "kill")
         assert running is not None, "the worker never reached a running trial"
         proc.send_signal(signal.SIGKILL)  # mid-trial: it sleeps inside the evaluation
     finally:
@@ -327,42 +319,21 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     n_complete = len(study.get_trials(states=(TrialState.COMPLETE,)))
     assert count_done(study) == n_complete < 8
 
-    cfg = fast_config()
-    res = run_study(cfg, storage=url, study_name="kill", resume=True, progress=False)
-    assert running.number in res.recovered
-    assert res.n_done == res.target == 8
-    study = res.study
-    killed = study.trials[running.number]
-    assert killed.state == TrialState.FAIL
-    retry = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
-    assert len(retry) == 1 and retry[0].state == TrialState.COMPLETE
-    assert retry[0].params == running.params == killed.params  # the interrupted trial ran again
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 8
-    assert not study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
-
-
-def test_heartbeat_retries_a_trial_of_another_host(tmp_path):
-    url = f"sqlite:///{tmp_path / 'hb.db'}"
-    cfg = fast_config()
-    run_study(cfg, 1, storage=url, progress=False)
-    storage = make_storage(url, heartbeat_interval=1, grace_period=1)
-    study = optuna.load_study(study_name="dmpc", storage=storage)
-    with pytest.warns(UserWarning, match="Heartbeat"):  # Optuna: ask() outside optimize()
-        trial = study.ask()
-    trial.suggest_float("a", 0.0, 0.9)
-    trial.set_user_attr("worker", "another-machine:12345")
-    storage.record_heartbeat(trial._trial_id)
-    assert recover_interrupted_trials(study) == []  # its heartbeat is fresh
-    time.sleep(2.2)
-    assert recover_interrupted_trials(study) == [trial.number]
-    waiting = study.get_trials(states=(TrialState.WAITING,))
-    assert len(waiting) == 1 and waiting[0].system_attrs["failed_trial"] == trial.number
+    # the same study again, to the stored target (--resume): the killed trial's heartbeat
+    # goes stale after 2 s, Optuna fails it and its retry takes its place
+    res = run_study(fast_config(), storage=url, study_name="kill", resume=True, progress=False,
+                    heartbeat_interval=1, grace_period=2)  # fmt: skip
+    assert res.n_before == n_complete and res.n_done == res.target == 8
+    assert [pair[0] for pair in res.retried] == [running.number]
+    assert_killed_trial_retried_once(res.study, running.number, 8)
 
 
 def test_resume_without_a_run_and_bad_arguments(tmp_path):
     url = f"sqlite:///{tmp_path / 'r.db'}"
-    with pytest.raises(SettingsError, match="no interrupted run"):
+    with pytest.raises(SettingsError, match="no stored target"):
         run_study(fast_config(), storage=url, resume=True, progress=False)
+    with pytest.raises(SettingsError, match="n_trials is missing"):
+        run_study(fast_config(), storage=url, progress=False)
     with pytest.raises(SettingsError, match="jobs"):
         run_study(fast_config(), 1, storage=url, jobs=0, progress=False)
     with pytest.raises(SettingsError, match="SQLAlchemy URL"):
@@ -467,9 +438,18 @@ def test_cli_tune_writes_csv_and_figures(tmp_path, capsys):
     assert "ran 3 trials" in text and "feasible" in text
     assert (out / "trials.csv").exists() and (out / "pareto.png").exists()
     assert (out / "importance.png").exists()
+    # the target is reached: --resume (to the stored target) and the same command run
+    # nothing and say so in one line, without rewriting the outputs
+    (out / "trials.csv").unlink()
     assert main(["tune", "dmpc", "--resume", "--storage", url, "--out", str(out),
                  "--no-progress"]) == 0  # fmt: skip
-    assert "ran 0 trials" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert text.strip() == (
+        "study 'dmpc' already has 3 complete trials (target 3): nothing to run; give a "
+        "larger --trials to extend it"
+    )
+    assert not (out / "trials.csv").exists()
+    assert main(args) == 0 and "already has 3 complete trials" in capsys.readouterr().out
     assert main(["tune", "dmpc", "--trials", "1", "--storage", url, "--space", "a=2"]) == 2
     assert "a = 2.0 lies outside" in capsys.readouterr().err
     assert main(["tune", "pid", "--storage", url]) == 2

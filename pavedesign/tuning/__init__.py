@@ -7,9 +7,9 @@
   sampler);
 - :mod:`.evaluate`: one trial -> objectives and constraints (:class:`Evaluation`); the
   unconstrained DMPC through the vectorised closed loop of :mod:`pavedesign.batch`;
-- :mod:`.study`: storages (SQLite by default, any SQLAlchemy URL), samplers with
-  ``constraints_func``, worker processes, resumption after a kill
-  (:func:`run_study`);
+- :mod:`.study`: storages (SQLite by default, PostgreSQL for several machines), samplers
+  with ``constraints_func``, workers sharing one total target (Optuna's
+  ``MaxTrialsCallback``), killed workers retried by Optuna's heartbeat (:func:`run_study`);
 - :mod:`.results`: CSV of trials, feasible Pareto front, PED-ANOVA importances, the MRAC's
   stable region.
 
@@ -59,7 +59,6 @@ _SUBMODULE = {
     "param_importances": "results",
     "pareto_front": "results",
     "parse_spec": "spaces",
-    "recover_interrupted_trials": "study",
     "run_metrics": "evaluate",
     "run_study": "study",
     "run_worker": "study",

@@ -1,6 +1,11 @@
 """``pavedesign tune dmpc|dmpc_constrained|mrac|pid --trials N [--storage URL] [--study NAME]
 [--jobs K]``: the arguments and the command (thin: it calls :func:`run_study` and
-:func:`~pavedesign.tuning.outputs.write_outputs`)."""
+:func:`~pavedesign.tuning.outputs.write_outputs`).
+
+``--trials N`` is the study's total target of complete trials, shared by every command
+that joins the study (on this machine or others): the same command started on several
+machines, or started again after a kill, runs only what is missing.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,8 @@ from ..argtypes import nonnegative_float, nonnegative_int, positive_int
 from ..errors import SettingsError
 from .config import (
     CONTROLLERS,
+    DEFAULT_GRACE_S,
+    DEFAULT_HEARTBEAT_S,
     DEFAULT_OBJECTIVES,
     DEFAULT_STORAGE,
     OBJECTIVES,
@@ -29,22 +36,46 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
         "--trials",
         type=positive_int,
         default=None,
-        help="trials to add to the study (required, except for a grid sweep, whose "
-        "default is the grid size, and for --resume)",
+        help="the study's total target of complete trials, shared by every worker that "
+        "joins it (on any machine); a command that finds it reached runs nothing, and the "
+        "same command with a larger N extends the study to N (required, except for a grid "
+        "sweep, whose default is the grid size, and for --resume)",
     )
     p.add_argument(
         "--storage",
         default=DEFAULT_STORAGE,
-        help="SQLAlchemy URL of the study storage "
-        "(e.g. postgresql://user:pw@host/db to share it between machines)",
+        help="SQLAlchemy URL of the study storage; to share it between machines, "
+        "postgresql+psycopg://user:pw@host/db (pip install 'pavedesign[postgres]')",
     )
     p.add_argument("--study", default=None, help="study name (default: the controller's name)")
-    p.add_argument("--jobs", type=positive_int, default=1, help="worker processes")
+    p.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=1,
+        help="worker processes on this machine, each running Optuna's optimize on the "
+        "storage until the study holds --trials complete trials",
+    )
     p.add_argument(
         "--resume",
         action="store_true",
-        help="finish the trials an interrupted run still owed, with its stored "
-        "settings (trials left running by a killed worker are run again)",
+        help="run with the settings stored with the study up to its stored target (the "
+        "largest --trials given so far); re-running the same command does the same with "
+        "its own settings. A killed worker's trial is retried either way",
+    )
+    p.add_argument(
+        "--heartbeat-interval",
+        type=positive_int,
+        default=DEFAULT_HEARTBEAT_S,
+        metavar="S",
+        help="seconds between two heartbeats of a running trial (Optuna's RDBStorage)",
+    )
+    p.add_argument(
+        "--grace-period",
+        type=positive_int,
+        default=DEFAULT_GRACE_S,
+        metavar="S",
+        help="seconds without heartbeat after which a trial counts as killed: any worker "
+        "fails it and retries its parameters",
     )
     p.add_argument(
         "--objectives",
@@ -151,7 +182,7 @@ def tune_command(args: argparse.Namespace) -> int:
     The output directory is checked before the study starts, and removed again (when this
     command created it) if the study fails.
     """
-    from ..outdir import output_dir
+    from ..outdir import check_output_dir, output_dir
     from .outputs import write_outputs
     from .results import format_summary, summary_rows
     from .study import run_study
@@ -161,20 +192,38 @@ def tune_command(args: argparse.Namespace) -> int:
     if n_trials is None and not args.resume:
         if config.sampler != "grid":
             raise SettingsError(
-                "--trials is missing: give --trials N (or --resume to finish an interrupted run)"
+                "--trials is missing: give --trials N, the study's total target (or --resume "
+                "to run to the stored target)"
             )
         n_trials = config.space.grid_size(config.grid_points)
     out_arg = args.out or f"tuning_{args.study or config.controller}"
-    with output_dir(out_arg, field="--out") as out:
-        result = run_study(
-            config,
-            n_trials,
-            storage=args.storage,
-            study_name=args.study,
-            jobs=args.jobs,
-            resume=args.resume,
-            progress=not args.no_progress,
+    check_output_dir(out_arg, field="--out")  # before the study: nothing created yet
+    result = run_study(
+        config,
+        n_trials,
+        storage=args.storage,
+        study_name=args.study,
+        jobs=args.jobs,
+        resume=args.resume,
+        progress=not args.no_progress,
+        heartbeat_interval=args.heartbeat_interval,
+        grace_period=args.grace_period,
+    )
+    if result.reached_before:
+        line = (
+            f"study {result.study.study_name!r} already has {result.n_done} complete trials "
+            f"(target {result.target}): nothing to run; give a larger --trials to extend it"
         )
+        if args.json:
+            import json
+
+            print(json.dumps({"study": result.study.study_name, "storage": result.storage,
+                              "trials_run": 0, "trials_done": result.n_done,
+                              "target": result.target, "reached_before": True}))  # fmt: skip
+        else:
+            print(line)
+        return 0
+    with output_dir(out_arg, field="--out") as out:
         files, skipped = write_outputs(result.study, out, map_points=args.map_points)
     for key, why in skipped.items():
         print(f"no {key} figure: {why}", file=sys.stderr)
@@ -193,7 +242,8 @@ def tune_command(args: argparse.Namespace) -> int:
                     "trials_run": result.n_run,
                     "trials_done": result.n_done,
                     "target": result.target,
-                    "recovered": list(result.recovered),
+                    "reached_before": False,
+                    "retried": [list(p) for p in result.retried],
                     "elapsed_s": round(result.elapsed_s, 3),
                     "out": str(out),
                     "files": {k: str(v) for k, v in files.items()},
@@ -204,8 +254,8 @@ def tune_command(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    if result.recovered:
-        print(f"re-enqueued interrupted trials {list(result.recovered)}")
+    for interrupted, retry in result.retried:
+        print(f"trial {interrupted} was interrupted (its worker died); trial {retry} re-ran it")
     print(
         f"ran {result.n_run} trials in {result.elapsed_s:.1f} s ({result.n_done} of "
         f"{result.target} done{'' if result.complete else '; the grid is exhausted'})"

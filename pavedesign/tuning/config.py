@@ -28,6 +28,8 @@ from .spaces import ConstrainedDMPCSpace, DMPCSpace, MRACSpace, PIDSpace, Search
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULT_GRACE_S",
+    "DEFAULT_HEARTBEAT_S",
     "DEFAULT_OBJECTIVES",
     "DEFAULT_STORAGE",
     "OBJECTIVES",
@@ -39,6 +41,11 @@ __all__ = [
 
 #: Default storage of the studies: an SQLite file in the working directory.
 DEFAULT_STORAGE = "sqlite:///tuning.db"
+
+#: Seconds between two heartbeats of a running trial (Optuna's RDBStorage).
+DEFAULT_HEARTBEAT_S = 10
+#: Seconds without heartbeat after which any worker fails a trial and retries it.
+DEFAULT_GRACE_S = 30
 
 #: Controllers a study can tune, with their search-space classes.
 CONTROLLERS: Mapping[str, type[SearchSpace]] = {

@@ -110,7 +110,8 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
 
     Columns: ``number``, ``state``, ``<objective>``, ``param_<name>``,
     ``c_<constraint>``, ``feasible``, ``pareto``, ``info_<name>``, ``duration_s``,
-    ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``.
+    ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``, ``surplus`` (why a
+    ``PRUNED`` trial was not run: the study's target was covered).
     """
     objs = objective_names(study)
     cons = constraint_names(study)
@@ -134,6 +135,7 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         row["worker"] = t.user_attrs.get("worker", "")
         row["retry_of"] = t.system_attrs.get("failed_trial", "")
         row["error"] = t.user_attrs.get("error", "")
+        row["surplus"] = t.user_attrs.get("surplus", "")
         rows.append(row)
     return rows
 
@@ -311,7 +313,12 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
     lines = [
         f"study {study.study_name!r}: {len(trials)} trials, {len(complete)} complete, "
         f"{len(feas)} feasible, "
-        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted",
+        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted"
+        + (
+            f", {n_surplus} surplus (pruned unrun)"
+            if (n_surplus := sum(t.state == TrialState.PRUNED for t in trials))
+            else ""
+        ),
     ]
     front = summary_rows(study, limit)
     if not front:

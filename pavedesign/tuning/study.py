@@ -1,11 +1,12 @@
-"""Optuna studies: storage, samplers, workers, resumption after a kill.
+"""Optuna studies: storage, samplers, workers, the shared target, killed workers.
 
 Storage
     Any SQLAlchemy URL (:func:`make_storage`); the default is the embedded SQLite
     file ``sqlite:///tuning.db`` (:data:`DEFAULT_STORAGE`).  Several workers -- the
     ``jobs`` processes of :func:`run_study`, or ``pavedesign tune`` started on several
-    machines against one PostgreSQL/MySQL URL -- share one study by name
-    (``load_if_exists``).
+    machines against one PostgreSQL URL (``postgresql+psycopg://user:pw@host/db``, driver
+    from ``pip install "pavedesign[postgres]"``) -- share one study by name
+    (``load_if_exists``); each of them runs :meth:`optuna.study.Study.optimize`.
 
 Constraints
     Each trial stores its constraint values (``c <= 0`` feasible) in the user
@@ -13,26 +14,39 @@ Constraints
     through ``constraints_func`` (:class:`StoredConstraints`), and the CSV, the Pareto
     front and the plots read the same attribute, whatever the sampler.
 
-Resumption
-    A killed worker leaves its trial ``RUNNING``.  Two mechanisms fail such a trial
-    and re-enqueue its parameters as a ``WAITING`` trial (Optuna's
-    ``RetryHeartbeatStaleTrialCallback``, which records ``failed_trial`` and
-    ``retry_history`` in the new trial's system attributes), which the next worker
-    runs before sampling anything new:
+The target
+    ``n_trials`` is the study's *total*: the number of ``COMPLETE`` trials, shared by
+    every worker that joins, whatever machine it runs on.  Each worker stops through
+    Optuna's :class:`optuna.study.MaxTrialsCallback` (``states=(COMPLETE,)``) once the
+    study holds that many; a worker that finds it reached runs nothing.  The same call
+    with a larger ``n_trials`` extends the study to the new total.  The largest target
+    given so far is stored with the study (user attribute ``"target_trials"``), which
+    ``resume=True`` (``pavedesign tune ... --resume``) runs to.
 
-    1. every trial records its worker ``host:pid`` (user attribute ``"worker"``); at
-       start a worker fails the ``RUNNING`` trials of *dead* processes on its own host
-       at once (:func:`recover_interrupted_trials`);
-    2. for workers on other machines, Optuna's heartbeat (``heartbeat_interval``,
-       ``grace_period``): a trial whose heartbeat is older than the grace period is
-       failed and retried by any live worker.
+    ``MaxTrialsCallback`` only stops a worker after its trial; workers that started a
+    trial meanwhile would overshoot.  So that a study ends with exactly ``n_trials``
+    complete trials, a trial first checks that the trials ahead of it -- complete ones,
+    trials waiting to be retried, and running ones with a smaller number -- leave room
+    for it (:class:`TrialObjective`).  If they do not, it waits while only running trials
+    stand in the way (one of them may be killed: the heartbeat then fails it and its
+    retry takes its place), and otherwise ends ``PRUNED`` at once, before any parameter
+    is sampled, with the reason in the user attribute ``"surplus"``.  Pruned trials do
+    not count towards the target.
 
-    The number of trials asked for is stored in the study (``target_trials``), so
-    ``run_study(..., resume=True)`` (``pavedesign tune ... --resume``) runs exactly the
-    trials a killed run still owed; finished trials are never repeated and an
-    interrupted one is run again, so no trial is lost.  Trials that failed because of
-    a design error (:class:`~pavedesign.errors.PavedesignError`, recorded in the user
-    attribute ``"error"``) count as done; interrupted ones do not.
+Killed workers
+    Optuna's heartbeat: every running trial records one every ``heartbeat_interval`` s;
+    a trial whose last heartbeat is older than ``grace_period`` s is failed by
+    :func:`optuna.storages.fail_stale_trials` (Optuna calls it before each trial of a
+    worker; :func:`run_study` and a waiting trial call it too) and re-enqueued with the
+    same parameters by ``RetryFailedTrialCallback`` (``RetryHeartbeatStaleTrialCallback``
+    since Optuna 4.9; at most :data:`MAX_RETRY` times; the retry records
+    ``failed_trial`` and ``retry_history`` in its system attributes), which the next
+    worker runs before sampling anything new.  The failed trial does not count; its
+    retry does, once.  Trials that failed because of a design error
+    (:class:`~pavedesign.errors.PavedesignError`, message in the user attribute
+    ``"error"``) do not count either; a worker gives up (:class:`SettingsError`) when
+    the study holds as many of them as its target (at least 10).  A worker *process* that ends
+    abnormally is a :class:`~pavedesign.errors.TuningError`.
 """
 
 from __future__ import annotations
@@ -43,16 +57,19 @@ import os
 import socket
 import time
 import warnings
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..errors import PavedesignError, SettingsError
+import sqlalchemy.exc
+
+from ..errors import PavedesignError, SettingsError, TuningError
 from ._optuna import FrozenTrial, TrialState, optuna
-from .config import DEFAULT_STORAGE, StudyConfig
+from .config import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, DEFAULT_STORAGE, StudyConfig
 from .evaluate import make_evaluator
 
-try:  # Optuna >= 4.9
+try:  # Optuna >= 4.9: RetryFailedTrialCallback renamed, the storage argument too
     from optuna.storages import RetryHeartbeatStaleTrialCallback as _RetryCallback
 
     _CALLBACK_KW = "heartbeat_stale_trial_callback"
@@ -71,21 +88,18 @@ __all__ = [
     "make_sampler",
     "make_storage",
     "open_study",
-    "recover_interrupted_trials",
     "run_study",
     "run_worker",
 ]
 
-#: Seconds between two heartbeats of a running trial.
-DEFAULT_HEARTBEAT_S = 10
-#: Seconds without heartbeat after which another worker fails and retries a trial.
-DEFAULT_GRACE_S = 30
 #: How often an interrupted trial is re-run at most.
 MAX_RETRY = 3
 _HAS_SET_CONSTRAINT = hasattr(optuna.trial.Trial, "set_constraint")
 _CONFIG_KEY = "pavedesign_config"
 _TARGET_KEY = "target_trials"
 _CONSTRAINTS_KEY = "constraint_names"
+#: Attempts at opening a storage whose tables other workers are creating at that moment.
+_SCHEMA_ATTEMPTS = 5
 
 
 def _worker_id() -> str:
@@ -143,7 +157,16 @@ def make_storage(
                     "grace_period": grace_period,
                     _CALLBACK_KW: _RetryCallback(max_retry=MAX_RETRY),
                 }
-            return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, **kwargs)
+            for attempt in range(_SCHEMA_ATTEMPTS):
+                try:
+                    return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, **kwargs)
+                except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
+                    # Workers started at once on an empty PostgreSQL database all create
+                    # Optuna's tables; all but one fail on "already exists".  The tables
+                    # are there after the winner's commit: open the storage again.
+                    if attempt == _SCHEMA_ATTEMPTS - 1:
+                        raise
+                    time.sleep(0.5 * (attempt + 1))
     except Exception as e:  # SQLAlchemy ArgumentError, OperationalError, missing driver ...
         raise SettingsError(
             f"cannot open storage {url!r}: {type(e).__name__}: {e}. Use an SQLAlchemy URL such "
@@ -276,80 +299,22 @@ def load_config(storage: optuna.storages.BaseStorage, study_name: str) -> StudyC
     return StudyConfig.from_dict(stored)
 
 
-def _interrupted_numbers(trials: Sequence[FrozenTrial]) -> set[int]:
-    return {int(n) for t in trials for n in t.system_attrs.get("retry_history", [])}
-
-
 def count_done(study: optuna.Study) -> int:
-    """Finished trials that count towards the target: complete, or failed by a design
-    error -- not the interrupted ones, whose retry counts instead."""
-    trials = study.get_trials(deepcopy=False)
-    retried = _interrupted_numbers(trials)
-    return sum(
-        1
-        for t in trials
-        if t.state == TrialState.COMPLETE
-        or (t.state == TrialState.FAIL and t.number not in retried)
-    )
+    """Trials that count towards the target: the ``COMPLETE`` ones (what
+    :class:`optuna.study.MaxTrialsCallback` counts).  Interrupted trials (``FAIL``, their
+    retry counts instead), design errors (``FAIL``) and surplus trials (``PRUNED``) do not."""
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
 
-def _process_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    try:  # a killed child that was not reaped yet is a zombie: dead
-        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return True
-
-
-def recover_interrupted_trials(study: optuna.Study) -> list[int]:
-    """Fail and re-enqueue the trials of dead workers (see the module docstring).
-
-    Returns
-    -------
-    list of int
-        Numbers of the trials that were failed and re-enqueued by this call
-        (heartbeat-stale trials of other hosts included).
-    """
-    storage = study._storage
-    host = socket.gethostname()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        retry = _RetryCallback(max_retry=MAX_RETRY)
-    recovered = []
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        worker = str(t.user_attrs.get("worker", ""))
-        w_host, _, w_pid = worker.rpartition(":")
-        if w_host != host or not w_pid.isdigit() or int(w_pid) == os.getpid():
-            continue
-        if _process_alive(int(w_pid)):
-            continue
-        try:
-            if not storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
-                continue
-        except optuna.exceptions.UpdateFinishedTrialError:
-            continue  # another worker got there first
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            retry(study, storage.get_trial(t._trial_id))
-        recovered.append(t.number)
-    before = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))}
+def _fail_stale_trials(study: optuna.Study) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(study)
-    after = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))}
-    recovered.extend(sorted(after - before))
-    return recovered
 
 
 # --------------------------------------------------------------------------- objective
 class TrialObjective:
-    """The Optuna objective: suggest, evaluate, store constraints and figures.
+    """The Optuna objective: admit, suggest, evaluate, store constraints and figures.
 
     Parameters
     ----------
@@ -357,15 +322,64 @@ class TrialObjective:
         Study configuration (its search space suggests the parameters).
     evaluator
         An :class:`~pavedesign.tuning.evaluate.Evaluator`.
+    target
+        The study's target of complete trials; ``None``: no admission check (every trial
+        is evaluated, e.g. when the caller runs ``study.optimize(n_trials=...)`` itself).
+    poll_s
+        Seconds between two looks at the study while a trial waits for running ones;
+        ``None`` when the storage has no heartbeat (a killed worker's trial would never
+        end, so a trial does not wait for running ones but ends as surplus).
     """
 
-    def __init__(self, config: StudyConfig, evaluator: Any) -> None:
+    def __init__(
+        self,
+        config: StudyConfig,
+        evaluator: Any,
+        target: int | None = None,
+        poll_s: float | None = 1.0,
+    ) -> None:
         self.config = config
         self.evaluator = evaluator
+        self.target = None if target is None else int(target)
+        self.poll_s = None if poll_s is None else float(poll_s)
         self.worker = _worker_id()
+
+    def admit(self, trial: optuna.Trial) -> bool:
+        """Whether this trial has a place below the target (see the module docstring).
+
+        Trials ahead of it: the complete ones, those waiting to be retried, and the running
+        ones with a smaller number.  While only running trials stand in the way it waits,
+        failing stale ones (:func:`optuna.storages.fail_stale_trials`); otherwise it
+        records the reason in the user attribute ``"surplus"`` and returns ``False``.
+        """
+        if self.target is None:
+            return True
+        study = trial.study
+        while True:
+            trials = study.get_trials(deepcopy=False)
+            complete = sum(t.state == TrialState.COMPLETE for t in trials)
+            waiting = sum(t.state == TrialState.WAITING for t in trials)
+            running = sum(t.state == TrialState.RUNNING and t.number < trial.number for t in trials)
+            if complete >= self.target:
+                reason = f"the study reached its target of {self.target} complete trials"
+            elif complete + waiting + running < self.target:
+                return True
+            elif waiting:
+                reason = f"{waiting} waiting (retried) trial(s) take the last places"
+            elif self.poll_s is not None:
+                time.sleep(self.poll_s)
+                _fail_stale_trials(study)
+                continue
+            else:
+                reason = "running trials of other workers take the last places (no heartbeat)"
+                study.stop()
+            trial.set_user_attr("surplus", reason)
+            return False
 
     def __call__(self, trial: optuna.Trial) -> tuple[float, ...]:
         trial.set_user_attr("worker", self.worker)
+        if not self.admit(trial):
+            raise optuna.TrialPruned(trial.user_attrs["surplus"])
         params = self.config.space.suggest(trial)
         try:
             ev = self.evaluator.evaluate(params)
@@ -393,6 +407,22 @@ class TrialObjective:
         return values
 
 
+class _DesignErrorLimit:
+    """Stop a worker once the study holds ``n`` trials failed by a design error."""
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        self.last: str | None = None
+
+    def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        if trial.state != TrialState.FAIL or "error" not in trial.user_attrs:
+            return
+        failed = study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
+        if sum("error" in t.user_attrs for t in failed) >= self.n:
+            self.last = str(trial.user_attrs["error"])
+            study.stop()
+
+
 # --------------------------------------------------------------------------- workers
 def run_worker(
     config: StudyConfig,
@@ -406,14 +436,18 @@ def run_worker(
     grace_period: int | None = DEFAULT_GRACE_S,
     callbacks: Sequence[Callable[[optuna.Study, FrozenTrial], None]] = (),
 ) -> int:
-    """Run ``n_trials`` trials of a study in this process (one worker).
+    """Run one worker of a study in this process, until it holds ``n_trials`` complete trials.
+
+    :meth:`optuna.study.Study.optimize` with :class:`optuna.study.MaxTrialsCallback`
+    (``states=(COMPLETE,)``); waiting (retried) trials run first.  Other workers, in other
+    processes or on other machines, may run on the same study at the same time.
 
     Parameters
     ----------
     config
         Study configuration.
     n_trials
-        Trials to run (waiting, re-enqueued trials first).
+        The study's target: complete trials in total, counting those of every worker.
     storage
         URL, ``None`` (memory) or an open storage.
     study_name
@@ -430,8 +464,16 @@ def run_worker(
     Returns
     -------
     int
-        Number of trials this worker finished.
+        Number of trials this worker completed (0 when the target was already reached).
+
+    Raises
+    ------
+    SettingsError
+        When the study holds as many trials failed by a design error as its target (at
+        least 10): the search space proposes designs that cannot be built.
     """
+    if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
+        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
     if not isinstance(storage, optuna.storages.BaseStorage):
         storage = make_storage(
             storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period
@@ -440,21 +482,35 @@ def run_worker(
     names = tuple(evaluator.constraint_names)
     sampler = make_sampler(config, len(names), seed)
     study = open_study(config, storage, study_name, constraint_names=names, sampler=sampler)
-    recover_interrupted_trials(study)
-    finished = [0]
+    if count_done(study) >= n_trials:
+        return 0
+    heartbeat = getattr(storage, "get_heartbeat_interval", lambda: None)()  # RDBStorage's
+    poll_s = None if heartbeat is None else min(max(heartbeat / 2.0, 0.2), 5.0)
+    completed = [0]
 
     def count(study: optuna.Study, trial: FrozenTrial) -> None:
-        finished[0] += 1
+        completed[0] += trial.state == TrialState.COMPLETE
 
+    limit = _DesignErrorLimit(max(n_trials, 10))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         study.optimize(
-            TrialObjective(config, evaluator),
-            n_trials=int(n_trials),
+            TrialObjective(config, evaluator, target=n_trials, poll_s=poll_s),
+            n_trials=None,
             catch=(PavedesignError,),
-            callbacks=[count, *callbacks],
+            callbacks=[
+                optuna.study.MaxTrialsCallback(n_trials, states=(TrialState.COMPLETE,)),
+                count,
+                limit,
+                *callbacks,
+            ],
         )
-    return finished[0]
+    if limit.last is not None:
+        raise SettingsError(
+            f"study {study.study_name!r}: {limit.n} trials failed on a design error (the "
+            f"last: {limit.last}); narrow the search space with --space NAME=SPEC"
+        )
+    return completed[0]
 
 
 def _worker_main(
@@ -494,9 +550,10 @@ class TuningResult:
     storage
         Storage URL (``None``: in memory).
     n_before, n_done, target
-        Trials done before the run, after it, and the target of the run.
-    recovered
-        Interrupted trials that were failed and re-enqueued at the start.
+        Complete trials before the run and after it, and the study's target.
+    retried
+        ``(interrupted, retry)`` trial numbers of the whole study: trials failed by
+        the heartbeat and the trials that re-ran their parameters.
     elapsed_s
         Wall-clock time of the run (s).
     exit_codes
@@ -509,13 +566,13 @@ class TuningResult:
     n_before: int
     n_done: int
     target: int
-    recovered: tuple[int, ...] = ()
+    retried: tuple[tuple[int, int], ...] = ()
     elapsed_s: float = 0.0
     exit_codes: tuple[int, ...] = field(default_factory=tuple)
 
     @property
     def n_run(self) -> int:
-        """Trials finished by this run."""
+        """Complete trials added by this run (by every worker of the study meanwhile)."""
         return self.n_done - self.n_before
 
     @property
@@ -523,14 +580,29 @@ class TuningResult:
         """Whether the study reached its target (a grid may end earlier: exhausted)."""
         return self.n_done >= self.target
 
+    @property
+    def reached_before(self) -> bool:
+        """Whether the target was reached before the run started (nothing was run)."""
+        return self.n_before >= self.target
 
-def _split(n: int, jobs: int) -> list[int]:
-    return [s for s in (n // jobs + (1 if i < n % jobs else 0) for i in range(jobs)) if s > 0]
+
+def _retried(study: optuna.Study) -> tuple[tuple[int, int], ...]:
+    pairs = []
+    for t in study.get_trials(deepcopy=False):
+        history = t.system_attrs.get("retry_history") or []
+        if history:
+            pairs.append((int(history[-1]), t.number))
+    return tuple(sorted(pairs))
 
 
-def _seed(base: int | None, worker: int, done: int) -> int | None:
-    # A resumed run must not replay the random sequence of the first one.
-    return None if base is None else int(base) + 7919 * worker + done
+def _seed(base: int | None, worker: int, done: int, shared: bool) -> int | None:
+    # A second run must not replay the random sequence of the first one, and workers
+    # started at once on several machines (each worker 0 of its command) must not
+    # propose the same trials: on a shared storage the host and process id are mixed in.
+    if base is None:
+        return None
+    salt = zlib.crc32(_worker_id().encode()) if shared else 0
+    return (int(base) + 7919 * worker + done + salt) % 2**32
 
 
 def run_study(
@@ -546,30 +618,36 @@ def run_study(
     heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S,
     grace_period: int | None = DEFAULT_GRACE_S,
 ) -> TuningResult:
-    """Run a tuning study: ``n_trials`` more trials, or the rest of an interrupted run.
+    """Run a tuning study up to ``n_trials`` complete trials in total.
+
+    ``n_trials`` is the study's target, shared with every other worker on the same
+    study (other calls, other machines): this call runs only what is missing, and nothing
+    when the study already holds that many.  The same call with a larger ``n_trials``
+    extends the study to the new total.
 
     Parameters
     ----------
     config
         What to tune and how (:class:`~pavedesign.tuning.config.StudyConfig`).
     n_trials
-        Trials to add (required unless ``resume``).
+        The target: complete trials in total (required unless ``resume``).
     storage
         SQLAlchemy URL (default ``sqlite:///tuning.db``) or ``None`` (memory, one job).
     study_name
         Default: the controller's name.
     jobs
         Worker processes (``1``: this process).  Each loads the study from the storage
-        and runs its share of the trials.
+        and runs :meth:`optuna.study.Study.optimize` until the target is reached.
     resume
-        Run the trials the last run still owed (its stored target), after failing and
-        re-enqueuing the trials it left running.
+        Without ``n_trials``: run to the target stored with the study (the largest one
+        given so far).
     progress
-        Show a progress bar (tqdm, on stderr).
+        Show a progress bar of the complete trials (tqdm, on stderr).
     evaluator
         Custom evaluator (default from ``config``); with ``jobs > 1`` it must pickle.
     heartbeat_interval, grace_period
-        See :func:`make_storage`.
+        See :func:`make_storage`: a trial left running by a killed worker is failed and
+        retried once its heartbeat is ``grace_period`` s old.
 
     Returns
     -------
@@ -578,20 +656,21 @@ def run_study(
     Raises
     ------
     SettingsError
-        For bad arguments, a study with other settings, nothing to resume, or a worker
-        process that ended abnormally (its trial is retried by ``resume=True``).
+        For bad arguments, a study with other settings, or no stored target to resume.
+    TuningError
+        When a worker process ended abnormally (its trial is retried by the next worker:
+        run the same command again).
     """
     from tqdm import tqdm
 
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise SettingsError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
-    if not resume and (
-        n_trials is None
-        or isinstance(n_trials, bool)
-        or not isinstance(n_trials, int)
-        or n_trials < 1
+    if n_trials is not None and (
+        isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1
     ):
-        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1")
+        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
+    if n_trials is None and not resume:
+        raise SettingsError("n_trials is missing: give the study's target of complete trials")
     if storage is None and jobs > 1:
         raise SettingsError("an in-memory study cannot be shared by jobs > 1; give a storage URL")
     t0 = time.perf_counter()
@@ -606,77 +685,84 @@ def run_study(
         ev = make_evaluator(config) if evaluator is None else evaluator
         names = tuple(ev.constraint_names)
         study = open_study(config, store, name, constraint_names=names)
-        recovered = tuple(recover_interrupted_trials(study))
-        done = count_done(study)
-        if resume:
-            target = study.user_attrs.get(_TARGET_KEY)
-            if target is None:
+        stored = study.user_attrs.get(_TARGET_KEY)
+        if n_trials is None:
+            if stored is None:
                 raise SettingsError(
-                    f"study {name!r} has no interrupted run to resume; give n_trials"
+                    f"study {name!r} has no stored target to resume; give n_trials (--trials N)"
                 )
-            target = int(target) + (0 if n_trials is None else int(n_trials))
+            target = int(stored)
         else:
-            target = done + int(n_trials)  # type: ignore[arg-type]
-        study.set_user_attr(_TARGET_KEY, int(target))
-        todo = max(int(target) - done, 0)
-        shares = _split(todo, jobs)
-        bar = tqdm(total=todo, desc=f"tune {config.controller}", unit="trial", disable=not progress)
-        if len(shares) == 1 or (shares and storage is None):
-            run_worker(
-                config,
-                sum(shares),
-                store,
-                name,
-                seed=_seed(config.seed, 0, done),
-                evaluator=ev,
-                callbacks=[lambda s, t: bar.update(1)],
-            )
-        elif shares:
-            ctx = multiprocessing.get_context("spawn")
-            procs = [
-                ctx.Process(
-                    target=_worker_main,
-                    args=(
-                        config,
-                        share,
-                        storage,
-                        name,
-                        _seed(config.seed, i, done),
-                        evaluator,
-                        heartbeat_interval,
-                        grace_period,
-                    ),
-                    daemon=False,
+            target = int(n_trials)
+        if stored is None or target > int(stored):
+            study.set_user_attr(_TARGET_KEY, target)
+        done = count_done(study)
+        if done < target:
+            _fail_stale_trials(study)
+            bar = tqdm(
+                total=target, initial=done, desc=f"tune {config.controller}", unit="trial",
+                disable=not progress,
+            )  # fmt: skip
+
+            def show(study: optuna.Study, trial: FrozenTrial) -> None:
+                bar.n = min(count_done(study), target)
+                bar.refresh()
+
+            if jobs == 1:
+                run_worker(
+                    config,
+                    target,
+                    store,
+                    name,
+                    seed=_seed(config.seed, 0, done, storage is not None),
+                    evaluator=ev,
+                    callbacks=[show],
                 )
-                for i, share in enumerate(shares)
-            ]
-            for p in procs:
-                p.start()
-            try:
-                while any(p.is_alive() for p in procs):
-                    time.sleep(0.5)
-                    bar.n = min(max(count_done(study) - done, 0), todo)
-                    bar.refresh()
-            except BaseException:
+            else:
+                ctx = multiprocessing.get_context("spawn")
+                procs = [
+                    ctx.Process(
+                        target=_worker_main,
+                        args=(
+                            config,
+                            target,
+                            storage,
+                            name,
+                            _seed(config.seed, i, done, False),
+                            evaluator,
+                            heartbeat_interval,
+                            grace_period,
+                        ),
+                        daemon=False,
+                    )
+                    for i in range(jobs)
+                ]
                 for p in procs:
-                    p.terminate()
-                raise
-            finally:
-                for p in procs:
-                    p.join()
-            exit_codes = [int(p.exitcode or 0) for p in procs]
-        study = optuna.load_study(study_name=name, storage=store)
+                    p.start()
+                try:
+                    while any(p.is_alive() for p in procs):
+                        time.sleep(0.5)
+                        show(study, None)  # type: ignore[arg-type]
+                except BaseException:
+                    for p in procs:
+                        p.terminate()
+                    raise
+                finally:
+                    for p in procs:
+                        p.join()
+                exit_codes = [int(p.exitcode or 0) for p in procs]
+            study = optuna.load_study(study_name=name, storage=store)
+            show(study, None)  # type: ignore[arg-type]
+            bar.close()
         n_done = count_done(study)
-        bar.n = min(max(n_done - done, 0), todo)
-        bar.close()
     finally:
         optuna.logging.set_verbosity(verbosity)
     if any(code != 0 for code in exit_codes):
-        recover_interrupted_trials(study)
-        raise SettingsError(
-            f"worker processes ended with exit codes {exit_codes} (see their messages above); "
-            f"{n_done} of {target} trials are done. Run again with --resume "
-            "(run_study(..., resume=True)) to finish them; interrupted trials are retried"
+        raise TuningError(
+            f"worker processes of study {name!r} ended with exit codes {exit_codes} (see "
+            f"their messages above); {n_done} of {target} trials are complete. Run the same "
+            "command again to finish them: the trial of a killed worker is retried once its "
+            f"heartbeat is {grace_period} s old"
         )
     return TuningResult(
         study=study,
@@ -684,8 +770,8 @@ def run_study(
         storage=storage if isinstance(storage, str) or storage is None else None,
         n_before=done,
         n_done=n_done,
-        target=int(target),
-        recovered=recovered,
+        target=target,
+        retried=_retried(study),
         elapsed_s=time.perf_counter() - t0,
         exit_codes=tuple(exit_codes),
     )

@@ -1,0 +1,206 @@
+"""Tuning on a real PostgreSQL server by several workers, as on several machines.
+
+The server is the throw-away one of tests/pg.py (the ``postgres`` fixture of conftest.py).
+Every worker but one is the real command line, ``pavedesign tune ...`` in its own
+process and working directory (a machine of its own); the one that is SIGKILLed in the
+middle of a trial runs the same configuration (parsed from the same command line) through
+the Python API with a test-only evaluator that sleeps 2 s after each evaluation, so that
+the kill lands inside a trial whatever the speed of the evaluation.  The same kill against
+SQLite: tests/test_tuning.py::test_killed_worker_resumes_without_losing_a_trial.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import optuna
+from optuna.trial import TrialState
+from pg import PG_BIN
+from workers import assert_killed_trial_retried_once, wait_for_running_trial
+
+from pavedesign.tuning import make_storage
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "tuning.md"
+
+# A fast constrained study: 12 s runs at dt = 0.1 s (120 steps, the QP every sample).
+FAST = ("--duration", "12", "--space", "dt=0.1", "--space", "Np=40:120:20",
+        "--heartbeat-interval", "1", "--grace-period", "3", "--no-progress",
+        "--map-points", "0")  # fmt: skip
+SEARCHED = {"a", "N", "Np", "r_w"}  # what a fully sampled trial has (dt, window fixed)
+
+SLOW_WORKER = """
+import sys, time
+from pavedesign.cli import build_parser
+from pavedesign.tuning import make_evaluator, run_study
+from pavedesign.tuning.command import config_from_args
+
+class Slow:  # test only: 2 s after each evaluation, so that the kill lands inside a trial
+    def __init__(self, inner):
+        self.inner = inner
+        self.controller = inner.controller
+        self.objectives = inner.objectives
+        self.constraint_names = inner.constraint_names
+    def evaluate(self, params):
+        out = self.inner.evaluate(params)
+        time.sleep(2.0)
+        return out
+
+args = build_parser().parse_args(sys.argv[1:])  # the command line of the other workers
+config = config_from_args(args)
+run_study(config, args.trials, storage=args.storage, study_name=args.study, progress=False,
+          evaluator=Slow(make_evaluator(config)), heartbeat_interval=args.heartbeat_interval,
+          grace_period=args.grace_period)
+"""
+
+
+def tune(*args: str) -> list[str]:
+    """``pavedesign tune ARGS`` as a command line (the module, in this interpreter)."""
+    return [sys.executable, "-m", "pavedesign.cli", "tune", *args]
+
+
+def machine(tmp_path: Path, name: str) -> Path:
+    """A working directory of its own, as the command would have on another machine."""
+    d = tmp_path / name
+    d.mkdir()
+    return d
+
+
+def finish(proc: subprocess.Popen, timeout: float = 300) -> tuple[int, str, str]:
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
+    url = postgres.createdb("pavedesign_kill")
+    n, study_name = 8, "cdmpc"
+    command = ["dmpc_constrained", "--trials", str(n), "--storage", url, "--study", study_name,
+               *FAST]  # fmt: skip
+    script = tmp_path / "slow_worker.py"
+    script.write_text(textwrap.dedent(SLOW_WORKER), encoding="utf-8")
+    popen = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+    # three workers start at once: two command lines and the one to be killed
+    a = subprocess.Popen(tune(*command), cwd=machine(tmp_path, "a"), **popen)
+    b = subprocess.Popen(tune(*command), cwd=machine(tmp_path, "b"), **popen)
+    k = subprocess.Popen([sys.executable, str(script), "tune", *command],
+                         cwd=machine(tmp_path, "k"), **popen)  # fmt: skip
+    storage = make_storage(url, heartbeat_interval=None)
+    procs = [a, b, k]
+    try:
+        running = wait_for_running_trial(
+            k,
+            storage,
+            study_name,
+            worker=f"{socket.gethostname()}:{k.pid}",
+            names=SEARCHED,
+            min_complete=0,
+            fresh_s=1.5,
+        )  # on this loaded machine, sampling a trial took up to 0.9 s of its 3
+        assert running is not None, ("the slow worker never ran a trial", finish(k))
+        k.send_signal(signal.SIGKILL)  # inside its 2 s sleep: mid-trial
+        k.wait(timeout=30)
+        killed = optuna.load_study(study_name=study_name, storage=storage).trials[running.number]
+        assert killed.state == TrialState.RUNNING  # left running by the kill
+        # a fourth worker joins afterwards with the same command
+        d = subprocess.Popen(tune(*command), cwd=machine(tmp_path, "d"), **popen)
+        procs.append(d)
+        results = {name: finish(p) for name, p in zip("abd", (a, b, d), strict=True)}
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    for name, (code, out, err) in results.items():
+        assert code == 0, (name, out, err)
+        assert "Traceback" not in err
+        # each worker either ran trials or found the target reached and said so at once
+        assert f"{n} of {n} done" in out or out.strip() == (
+            f"study {study_name!r} already has {n} complete trials (target {n}): nothing to "
+            "run; give a larger --trials to extend it"
+        ), (name, out)
+    study = optuna.load_study(study_name=study_name, storage=storage)
+    assert_killed_trial_retried_once(study, running.number, n)
+    workers = {t.user_attrs["worker"] for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    assert len(workers) >= 2  # several processes shared the study
+    retries = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
+    print(  # the figures of the report (pytest -s)
+        f"\npostgres kill test: {len(study.trials)} trials, "
+        f"{len(study.get_trials(states=(TrialState.COMPLETE,)))} complete, killed trial "
+        f"{running.number}, retried by {[t.number for t in retries]}, "
+        f"states {''.join(t.state.name[0] for t in study.trials)}, "
+        f"workers {len(workers)}, trial seconds "
+        f"{[round(t.duration.total_seconds(), 1) for t in study.trials if t.duration]}"
+    )
+
+    # the same command with a larger --trials extends the same study to the new total
+    more = command.copy()
+    more[more.index("--trials") + 1] = str(n + 3)
+    code, out, err = finish(subprocess.Popen(tune(*more), cwd=tmp_path / "a", **popen))
+    assert code == 0, (out, err)
+    assert "ran 4 trials" in out and f"({n + 4} of {n + 4} done)" in out
+    study = optuna.load_study(study_name=study_name, storage=storage)
+    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == n + 3
+    assert study.user_attrs["target_trials"] == n + 3
+
+
+def _recipe() -> str:
+    """The several-machine recipe of docs/tuning.md (the bash block after its marker)."""
+    text = DOCS.read_text(encoding="utf-8")
+    m = re.search(r"<!-- recipe: several machines -->\s*```bash\n(.*?)```", text, re.S)
+    assert m, "docs/tuning.md lost its several-machine recipe"
+    return m.group(1)
+
+
+def test_docs_recipe_for_several_machines_runs_as_written(postgres, tmp_path):
+    """The recipe's commands, on one machine: the database host is the test server (its
+    address and port replace DBHOST:5432), two "machines" run the tune command at once
+    with --trials 3 instead of the recipe's 200, and the progress command lists them."""
+    lines = [ln.strip() for ln in _recipe().splitlines()]
+    commands = [ln for ln in lines if ln and not ln.startswith("#")]
+    host = f"{postgres.host} -p {postgres.port}"
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(PG_BIN), str(Path(sys.executable).parent), env["PATH"]])
+    env["PGPASSWORD"] = "ignored-by-the-trust-auth-of-the-test-server"
+
+    def as_here(cmd: str) -> str:
+        cmd = cmd.replace("-h DBHOST", f"-h {host}").replace(
+            "DBHOST:5432", f"{postgres.host}:{postgres.port}"
+        )
+        return cmd.replace("pavedesign tune", f"{sys.executable} -m pavedesign.cli tune")
+
+    setup = [c for c in commands if c.split()[0] in ("createuser", "createdb")]
+    assert len(setup) == 2, commands
+    for cmd in setup:  # on the database host, once
+        res = subprocess.run(["bash", "-c", as_here(cmd)], env=env, capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+        assert res.returncode == 0, (cmd, res.stderr)
+    (install,) = [c for c in commands if c.startswith("pip install")]
+    assert install == 'pip install "pavedesign[postgres]"'  # the extra of pyproject.toml
+    (export,) = [c for c in commands if c.startswith("export ")]
+    name, _, value = export[len("export ") :].partition("=")
+    env[name] = as_here(value.strip('"'))
+    (tune_line,) = [c for c in commands if c.startswith("pavedesign tune")]
+    assert "--trials 200" in tune_line and f'"${name}"' in tune_line
+    small = as_here(tune_line.replace("--trials 200", "--trials 3")) + " --no-progress"
+    machines = [
+        subprocess.Popen(["bash", "-c", small], cwd=machine(tmp_path, m), env=env, text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for m in ("m1", "m2")
+    ]  # fmt: skip
+    for p in machines:
+        code, out, err = finish(p)
+        assert code == 0, (out, err)
+    (watch,) = [c for c in commands if c.startswith("optuna ")]
+    res = subprocess.run(["bash", "-c", as_here(watch)], env=env, capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.count("COMPLETE") == 3, res.stdout  # one table row per complete trial
+    study_name = re.search(r"--study (\S+)", tune_line).group(1)
+    study = optuna.load_study(study_name=study_name, storage=env[name])
+    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 3

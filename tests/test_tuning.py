@@ -326,6 +326,34 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     assert res.n_before == n_complete and res.n_done == res.target == 8
     assert [pair[0] for pair in res.retried] == [running.number]
     assert_killed_trial_retried_once(res.study, running.number, 8)
+    print(  # the figures of the report (pytest -s)
+        f"\nsqlite kill test: {len(res.study.trials)} trials, {res.n_done} complete, killed "
+        f"{running.number} after {n_complete} complete, retried by {res.retried}, states "
+        f"{''.join(t.state.name[0] for t in res.study.trials)}"
+    )
+
+
+def test_a_trial_beyond_the_target_is_pruned_unsampled_and_a_retry_is_admitted():
+    """TrialObjective.admit: the trials ahead of a trial decide whether it has a place."""
+    from pavedesign.tuning.study import TrialObjective
+
+    cfg = fast_config()
+    study = optuna.create_study(directions=cfg.directions)
+    dist = {"a": optuna.distributions.FloatDistribution(0.0, 0.9)}
+    for a in (0.2, 0.4):
+        study.add_trial(optuna.trial.create_trial(params={"a": a}, distributions=dist,
+                                                  values=[1.0, 1.0]))  # fmt: skip
+    full = TrialObjective(cfg, evaluator=None, target=2)
+    trial = study.ask()
+    assert not full.admit(trial) and "reached its target of 2" in trial.user_attrs["surplus"]
+    with pytest.raises(optuna.TrialPruned):
+        full(trial)  # pruned before any parameter is suggested (the evaluator is not called)
+    assert trial.params == {}
+    study.tell(trial, state=TrialState.PRUNED)
+    study.enqueue_trial({"a": 0.3})  # a retry waiting to run: the next trial takes it
+    retry = study.ask()
+    assert TrialObjective(cfg, None, target=3).admit(retry)  # 2 complete + itself = 3
+    assert retry.suggest_float("a", 0.0, 0.9) == 0.3  # the enqueued parameters
 
 
 def test_resume_without_a_run_and_bad_arguments(tmp_path):

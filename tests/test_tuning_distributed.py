@@ -143,7 +143,7 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
     more[more.index("--trials") + 1] = str(n + 3)
     code, out, err = finish(subprocess.Popen(tune(*more), cwd=tmp_path / "a", **popen))
     assert code == 0, (out, err)
-    assert "ran 4 trials" in out and f"({n + 4} of {n + 4} done)" in out
+    assert "ran 3 trials" in out and f"({n + 3} of {n + 3} done)" in out
     study = optuna.load_study(study_name=study_name, storage=storage)
     assert len(study.get_trials(states=(TrialState.COMPLETE,))) == n + 3
     assert study.user_attrs["target_trials"] == n + 3

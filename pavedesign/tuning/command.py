@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from ..argtypes import nonnegative_float, nonnegative_int, positive_int
 from ..errors import SettingsError
@@ -176,13 +177,22 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
     )
 
 
+class _NothingToRunError(Exception):
+    """The study already holds its target: the command ends at once, writing nothing."""
+
+    def __init__(self, result: Any) -> None:
+        super().__init__("nothing to run")
+        self.result = result
+
+
 def tune_command(args: argparse.Namespace) -> int:
     """Run ``pavedesign tune``; print the summary and the files written.
 
     The output directory is checked before the study starts, and removed again (when this
-    command created it) if the study fails.
+    command created it) if the study fails.  When the study already holds its target, the
+    command prints one line saying so and writes nothing (exit 0).
     """
-    from ..outdir import check_output_dir, output_dir
+    from ..outdir import output_dir
     from .outputs import write_outputs
     from .results import format_summary, summary_rows
     from .study import run_study
@@ -197,34 +207,36 @@ def tune_command(args: argparse.Namespace) -> int:
             )
         n_trials = config.space.grid_size(config.grid_points)
     out_arg = args.out or f"tuning_{args.study or config.controller}"
-    check_output_dir(out_arg, field="--out")  # before the study: nothing created yet
-    result = run_study(
-        config,
-        n_trials,
-        storage=args.storage,
-        study_name=args.study,
-        jobs=args.jobs,
-        resume=args.resume,
-        progress=not args.no_progress,
-        heartbeat_interval=args.heartbeat_interval,
-        grace_period=args.grace_period,
-    )
-    if result.reached_before:
-        line = (
-            f"study {result.study.study_name!r} already has {result.n_done} complete trials "
-            f"(target {result.target}): nothing to run; give a larger --trials to extend it"
-        )
+    try:
+        with output_dir(out_arg, field="--out") as out:
+            result = run_study(
+                config,
+                n_trials,
+                storage=args.storage,
+                study_name=args.study,
+                jobs=args.jobs,
+                resume=args.resume,
+                progress=not args.no_progress,
+                heartbeat_interval=args.heartbeat_interval,
+                grace_period=args.grace_period,
+            )
+            if result.reached_before:  # leave no new, empty directory behind
+                raise _NothingToRunError(result)
+            files, skipped = write_outputs(result.study, out, map_points=args.map_points)
+    except _NothingToRunError as e:
+        done = e.result
         if args.json:
             import json
 
-            print(json.dumps({"study": result.study.study_name, "storage": result.storage,
-                              "trials_run": 0, "trials_done": result.n_done,
-                              "target": result.target, "reached_before": True}))  # fmt: skip
+            print(json.dumps({"study": done.study.study_name, "storage": done.storage,
+                              "trials_run": 0, "trials_done": done.n_done,
+                              "target": done.target, "reached_before": True}))  # fmt: skip
         else:
-            print(line)
+            print(
+                f"study {done.study.study_name!r} already has {done.n_done} complete trials "
+                f"(target {done.target}): nothing to run; give a larger --trials to extend it"
+            )
         return 0
-    with output_dir(out_arg, field="--out") as out:
-        files, skipped = write_outputs(result.study, out, map_points=args.map_points)
     for key, why in skipped.items():
         print(f"no {key} figure: {why}", file=sys.stderr)
     if args.json:

@@ -485,7 +485,8 @@ def run_worker(
     if count_done(study) >= n_trials:
         return 0
     heartbeat = getattr(storage, "get_heartbeat_interval", lambda: None)()  # RDBStorage's
-    poll_s = None if heartbeat is None else min(max(heartbeat / 2.0, 0.2), 5.0)
+    # a waiting trial looks at the study twice a second: running trials end at that pace
+    poll_s = None if heartbeat is None else 0.5
     completed = [0]
 
     def count(study: optuna.Study, trial: FrozenTrial) -> None:

@@ -18,10 +18,10 @@ import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
-from workers import assert_killed_trial_retried_once, wait_for_running_trial
+from workers import DieInEvaluation, assert_killed_trial_retried_once, wait_for_running_trial
 
 from pavedesign.dmpc import DMPCController, design_for_plant
-from pavedesign.errors import SettingsError
+from pavedesign.errors import PavedesignError, SettingsError, TuningError
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import iae, total_variation
 from pavedesign.mrac import MRAC, reference_model
@@ -354,6 +354,24 @@ def test_a_trial_beyond_the_target_is_pruned_unsampled_and_a_retry_is_admitted()
     retry = study.ask()
     assert TrialObjective(cfg, None, target=3).admit(retry)  # 2 complete + itself = 3
     assert retry.suggest_float("a", 0.0, 0.9) == 0.3  # the enqueued parameters
+
+
+def test_a_worker_process_that_dies_is_a_tuning_error(tmp_path):
+    """--jobs 2 whose processes die inside a trial: TuningError (exit 2 on the command
+    line); the same call again, with a working evaluator, retries their trials."""
+    url = f"sqlite:///{tmp_path / 'dead.db'}"
+    cfg = fast_config()
+    with pytest.raises(TuningError, match=r"exit codes \[3, 3\].*Run the same command again"):
+        run_study(cfg, 3, storage=url, jobs=2, evaluator=DieInEvaluation(make_evaluator(cfg)),
+                  progress=False, heartbeat_interval=1, grace_period=1)  # fmt: skip
+    assert issubclass(TuningError, RuntimeError) and issubclass(TuningError, PavedesignError)
+    left = optuna.load_study(study_name="dmpc", storage=url).get_trials(
+        states=(TrialState.RUNNING,)
+    )
+    assert 1 <= len(left) <= 2  # the trials the dead processes were evaluating
+    res = run_study(cfg, 3, storage=url, progress=False, heartbeat_interval=1, grace_period=1)
+    assert res.n_done == 3 and {pair[0] for pair in res.retried} <= {t.number for t in left}
+    assert not res.study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
 
 
 def test_resume_without_a_run_and_bad_arguments(tmp_path):

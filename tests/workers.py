@@ -72,3 +72,18 @@ def assert_killed_trial_retried_once(study, killed_number, target):
         if t.state not in (TrialState.COMPLETE,) and t.number != killed_number:
             assert t.state == TrialState.PRUNED and not t.params and "surplus" in t.user_attrs
     assert not study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
+
+
+class DieInEvaluation:
+    """Test only: an evaluator whose process dies (exit 3) inside its first evaluation,
+    as a worker killed by the machine would; it pickles, for ``run_study(jobs=K)``."""
+
+    def __init__(self, inner):
+        self.controller = inner.controller
+        self.objectives = inner.objectives
+        self.constraint_names = inner.constraint_names
+
+    def evaluate(self, params):
+        import os
+
+        os._exit(3)

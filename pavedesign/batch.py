@@ -100,6 +100,262 @@ def _squeeze_vector(value: object, n: int) -> np.ndarray:
     return arr
 
 
+class _Product:
+    """``M v`` for a matrix shared by all runs or one per run, ``v`` of shape ``(cols, R)``.
+
+    Chosen once, the fastest of: a shared 0/1 selection (each row copies one entry of
+    ``v``, as the DMPC's state update) as slice copies; a shared column as a broadcast
+    product; a shared matrix as one BLAS product; one matrix per run, stored
+    ``(rows, cols, R)``, as an ``einsum`` over the contiguous run axis.
+    """
+
+    def __init__(self, M: np.ndarray) -> None:
+        M = np.asarray(M, dtype=float)
+        if M.ndim == 3 and np.all(M == M[:1]):
+            M = M[0]
+        #: (destination start, source start, length) of the runs of a selection
+        self.slices: list[tuple[int, int, int]] | None = None
+        self.select: np.ndarray | None = None
+        if M.ndim == 2:
+            unit = (np.count_nonzero(M, axis=1) == 1) & (np.max(M, axis=1) == 1.0)
+            if M.shape[0] and np.all(unit):
+                self.select = np.argmax(M, axis=1)
+                self.slices = []
+                for i, j in enumerate(self.select.tolist()):
+                    if self.slices and j == self.slices[-1][1] + self.slices[-1][2]:
+                        a, b, c = self.slices[-1]
+                        self.slices[-1] = (a, b, c + 1)
+                    else:
+                        self.slices.append((i, j, 1))
+            self.M = np.ascontiguousarray(M)
+        else:
+            self.M = np.ascontiguousarray(M.transpose(1, 2, 0))  # (rows, cols, R)
+
+    def __call__(self, v: np.ndarray, out: np.ndarray) -> np.ndarray:
+        if self.slices is not None:
+            for i, j, c in self.slices:
+                out[i : i + c] = v[j : j + c]
+        elif self.M.ndim == 3:
+            np.einsum("ijr,jr->ir", self.M, v, out=out)
+        elif self.M.shape[1] == 1:
+            np.multiply(self.M, v, out=out)
+        else:
+            np.dot(self.M, v, out=out)
+        return out
+
+
+def _per_run(name: str, value: object, ndim: int) -> np.ndarray:
+    """A matrix with a leading run axis (size 1 when shared); finite."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == ndim:
+        arr = arr[None]
+    if arr.ndim != ndim + 1:
+        raise SettingsError(
+            f"{name} has shape {arr.shape}; expected {ndim} axes, or {ndim + 1} with runs first"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise SettingsError(f"{name} contains NaN or inf")
+    return arr
+
+
+def _matrices(model: StateSpace | Sequence[np.ndarray | None], name: str) -> list:
+    """``[A, B, C, D]`` of a law or ``[A, B, C, E]`` of a plant, each with a run axis."""
+    if isinstance(model, StateSpace):
+        mats = [model.A, model.B, model.C, model.D if name == "law" else model.E]
+    else:
+        mats = list(model)
+    return [None if M is None else _per_run(f"{name}[{i}]", M, 2) for i, M in enumerate(mats)]
+
+
+def simulate_loops(
+    plant: StateSpace | Sequence[np.ndarray],
+    law: StateSpace | Sequence[np.ndarray],
+    r: np.ndarray,
+    *,
+    x0: np.ndarray,
+    z0: np.ndarray,
+    d: np.ndarray | None = None,
+    y_offset: float | np.ndarray = 0.0,
+    u_min: float | None = None,
+    u_max: float | None = None,
+    clamp: bool = True,
+    dt: float | None = None,
+    record_states: bool = False,
+) -> BatchResult:
+    """The vectorised linear simulator: ``R`` sampled loops of a plant and a linear law.
+
+    The plant and the law of :func:`pavedesign.lti.feedback`, one pair per run or shared
+    (the law in measurement form, :meth:`pavedesign.dmpc.DMPCDesign.law`,
+    :meth:`pavedesign.pid.PID.law`):
+
+    .. math::
+        y(k) = C x(k) + y_0, \\quad u(k) = C_c z(k) + D_c w(k), \\quad
+        u_a(k) = \\mathrm{sat}_{[u_{min}, u_{max}]} u(k),
+
+        z(k+1) = A_c z(k) + B_c w(k), \\quad x(k+1) = A x(k) + B u_a(k) + E d(k),
+
+    with :math:`w = [x; y; r; u_a]` (state feedback) or :math:`[y; r; u_a]`.  Unclamped
+    it is the closed loop of :func:`~pavedesign.lti.feedback` sample by sample; the
+    clamp is the only nonlinearity it knows (the controller's own clamp, read back
+    through :math:`u_a`).  Everything else (constraints, adaptation, noise, faults)
+    is :func:`pavedesign.simulate.simulate`.
+
+    Parameters
+    ----------
+    plant
+        A discrete :class:`~pavedesign.lti.StateSpace`, or ``(A, B, C, E)`` with an
+        optional leading run axis each (``E`` may be ``None`` without ``d``).
+    law
+        A :class:`~pavedesign.lti.StateSpace`, or ``(A_c, B_c, C_c, D_c)``, each with an
+        optional leading run axis.
+    r
+        Reference: ``(T,)`` or ``(R, T)`` for one output, ``(q, T)`` or ``(R, q, T)``.
+    x0, z0
+        Initial plant and law states, ``(n,)``/``(nz,)`` or one per run.
+    d
+        Disturbance input ``(T, nd)`` or ``(R, T, nd)`` held over each sample.
+    y_offset
+        Constant added to ``C x`` (the affine part of the plant), scalar or ``(R,)``.
+    u_min, u_max, clamp
+        Valve range; with ``clamp`` the input is clipped to it, else only counted.
+    dt
+        Sampling time of the time axis.
+    record_states
+        Also return the plant states.
+
+    Returns
+    -------
+    BatchResult
+        ``y``, ``u``, ``r`` of shape ``(R, T)`` for one output and input, else
+        ``(R, q, T)`` and ``(R, m, T)``; ``n_clamped`` counts the samples with ``u``
+        outside the range.
+
+    Raises
+    ------
+    SettingsError
+        On inconsistent shapes, non-finite inputs or ``u_min >= u_max``.
+    """
+    Ad, Bd, Cd, Ed = _matrices(plant, "plant")
+    Ac, Bc, Cc, Dc = _matrices(law, "law")
+    n, m, q, nz = Ad.shape[-1], Bd.shape[-1], Cd.shape[-2], Ac.shape[-1]
+    nw = Bc.shape[-1]
+    fb_state = nw == n + 2 * q + m
+    if Bd.shape[-2] != n or Cd.shape[-1] != n or nw not in (n + 2 * q + m, 2 * q + m):
+        raise SettingsError(
+            f"plant (n = {n}, m = {m}, q = {q}) and law inputs ({nw}) do not fit: the law "
+            "takes [x_m; y; r; u_applied] or [y; r; u_applied]"
+        )
+    if Cc.shape[-2:] != (m, nz) or Dc.shape[-2:] != (m, nw) or Bc.shape[-2] != nz:
+        raise SettingsError(f"law matrices do not fit: C_c {Cc.shape}, D_c {Dc.shape}")
+    r_arr = np.asarray(r, dtype=float)
+    if q == 1 and r_arr.ndim in (1, 2):
+        r_arr = r_arr[..., None, :]
+    if r_arr.ndim == 2:
+        r_arr = r_arr[None]
+    if r_arr.ndim != 3 or r_arr.shape[1] != q or r_arr.shape[2] < 1:
+        raise SettingsError(f"r has shape {np.shape(r)}; expected (T,) or (R, T) (one output)")
+    T = r_arr.shape[-1]
+    if not np.all(np.isfinite(r_arr)):
+        raise SettingsError("r contains NaN or inf")
+    x0_b = _as_batched("x0", x0, (n,), None)
+    z0_b = _as_batched("z0", z0, (nz,), None)
+    yo = np.asarray(y_offset, dtype=float).reshape(-1)
+    mats = (Ad, Bd, Cd, Ac, Bc, Cc, Dc, r_arr, x0_b, z0_b)
+    sizes = {a.shape[0] for a in mats} | {yo.size}
+    if d is not None:
+        if Ed is None:
+            raise SettingsError("give both Ed and d (disturbance matrix and input), or neither")
+        d_arr = np.asarray(d, dtype=float)
+        if d_arr.ndim not in (2, 3) or d_arr.shape[-2] != T:
+            raise SettingsError(
+                f"d has shape {d_arr.shape}; expected (T, nd) or (R, T, nd) with T = {T}"
+            )
+        d_b = _as_batched("d", d_arr, (T, d_arr.shape[-1]), None)
+        sizes |= {d_b.shape[0], Ed.shape[0]}
+    sizes.discard(1)
+    if len(sizes) > 1:
+        raise SettingsError(f"inputs disagree on the number of runs: {sorted(sizes)}")
+    R = sizes.pop() if sizes else 1
+    lo = -math.inf if u_min is None else float(u_min)
+    hi = math.inf if u_max is None else float(u_max)
+    if not lo < hi:
+        raise SettingsError(f"u_min = {u_min!r} must be below u_max = {u_max!r}")
+    clip = clamp and (u_min is not None or u_max is not None)
+
+    # Runs along the last (contiguous) axis.  Q = [z; x (state feedback); y; r; u_a].
+    o = nz + (n if fb_state else 0)
+    nq = nz + nw
+    Q = np.zeros((nq, R))
+    Q[:nz] = np.broadcast_to(z0_b, (R, nz)).T
+    X = np.array(np.broadcast_to(x0_b, (R, n)).T, order="C")
+    law_u = _Product(np.concatenate([Cc, Dc[..., : nw - m]], axis=-1))  # D_c(u_a) = 0
+    law_z = _Product(np.concatenate([Ac, Bc], axis=-1))
+    # a selection that reads no z can write z in place
+    z_in_place = law_z.select is not None and int(np.min(law_z.select)) >= nz
+    plant_x, plant_u, plant_y = _Product(Ad), _Product(Bd), _Product(Cd)
+    W: np.ndarray | None = None  # E d(k) of a shared plant and disturbance, (T, n, 1)
+    Wb: tuple[np.ndarray, np.ndarray] | None = None  # else (E (R, n, nd), d (R, T, nd))
+    if d is not None:
+        if Ed.shape[0] == 1 and d_b.shape[0] == 1:
+            W = (d_b[0] @ Ed[0].T)[:, :, None]
+        else:
+            nd = d_b.shape[-1]
+            Wb = (np.broadcast_to(Ed, (R, n, nd)), np.broadcast_to(d_b, (R, T, nd)))
+    y_off = yo[None, :] if yo.size > 1 else float(yo[0])
+    rT = np.ascontiguousarray(np.broadcast_to(r_arr, (R, q, T)).transpose(2, 1, 0))
+    Y = np.empty((T, q, R))
+    U = np.empty((T, m, R))
+    Xs = np.empty((T, n, R)) if record_states else None
+    z_new = np.empty((nz, R))
+    x_new = np.empty((n, R))
+    bu = np.empty((n, R))
+    u = np.empty((m, R))
+    Qu, Qz, Qua = Q[: nq - m], Q[:nz], Q[nq - m :]
+    count = u_min is not None or u_max is not None
+    n_out = np.zeros((m, R), dtype=np.int64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(T):
+            plant_y(X, Y[k])
+            if isinstance(y_off, np.ndarray) or y_off:
+                Y[k] += y_off
+            if Xs is not None:
+                Xs[k] = X
+            if fb_state:
+                Q[nz:o] = X
+            Q[o : o + q] = Y[k]
+            Q[o + q : o + 2 * q] = rT[k]
+            law_u(Qu, u)
+            if clip:
+                np.clip(u, lo, hi, out=U[k])
+                n_out += U[k] != u
+            else:
+                U[k] = u
+                if count:
+                    n_out += (u < lo) | (u > hi)
+            Qua[...] = U[k]
+            if z_in_place:
+                law_z(Q, Qz)
+            else:
+                Qz[...] = law_z(Q, z_new)
+            plant_x(X, x_new)
+            x_new += plant_u(U[k], bu)
+            if W is not None:
+                x_new += W[k]
+            elif Wb is not None:
+                x_new += np.einsum("rij,rj->ir", Wb[0], Wb[1][:, k])
+            X, x_new = x_new, X
+    n_out = np.max(n_out, axis=0)
+    # (R, T) views of the time-major buffers: no copy
+    Y, U, rR = Y.transpose(2, 1, 0), U.transpose(2, 1, 0), rT.transpose(2, 1, 0)
+    if q == 1 and m == 1:
+        Y, U, rR = Y[:, 0], U[:, 0], rR[:, 0]
+    if Xs is not None:
+        Xs = Xs.transpose(2, 0, 1)
+    t = np.arange(T) * (1.0 if dt is None else float(dt))
+    diverged = ~np.all(np.isfinite(Y.reshape(R, -1)), axis=1)
+    return BatchResult(t, Y, U, rR, Xs, n_out, diverged)
+
+
 def simulate_batch(
     Ad: np.ndarray,
     Bd: np.ndarray,
@@ -116,7 +372,8 @@ def simulate_batch(
     dt: float | None = None,
     record_states: bool = False,
 ) -> BatchResult:
-    """Run ``R`` incremental state-feedback loops at once (unconstrained DMPC, Eq. 39-40).
+    """Run ``R`` unconstrained DMPC loops at once (Eq. 39-40): :func:`simulate_loops` with
+    the law of :func:`pavedesign.dmpc.design.dmpc_law` for each gain.
 
     .. math::
         u(k) = \\mathrm{sat}\\left(u(k-1) - K_x (x(k) - x(k-1)) - K_y (C_d x(k) - r(k))\\right)
@@ -154,126 +411,41 @@ def simulate_batch(
     SettingsError
         On inconsistent shapes, non-finite inputs or ``u_min >= u_max``.
     """
+    from .dmpc.design import dmpc_law
+
     Ad_b = np.asarray(Ad, dtype=float)
     if Ad_b.ndim not in (2, 3) or Ad_b.shape[-1] != Ad_b.shape[-2]:
         raise SettingsError(f"Ad has shape {Ad_b.shape}; expected (n, n) or (R, n, n)")
     n = Ad_b.shape[-1]
-    Ad_b = _as_batched("Ad", Ad_b, (n, n), None)
-    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)
-    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)
+    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)[:, :, None]
+    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)[:, None, :]
     K_arr = np.asarray(K, dtype=float)
     if K_arr.ndim == 2 and K_arr.shape == (1, n + 1):
         K_arr = K_arr[0]
     K_b = _as_batched("K", K_arr, (n + 1,), None)
-    r_arr = np.asarray(r, dtype=float)
-    if r_arr.ndim not in (1, 2) or r_arr.shape[-1] < 1:
-        raise SettingsError(f"r has shape {r_arr.shape}; expected (T,) or (R, T)")
-    T = r_arr.shape[-1]
-    r_b = _as_batched("r", r_arr, (T,), None)
     x0_b = _as_batched("x0", x0, (n,), None)
     u0_b = np.asarray(u0, dtype=float).reshape(-1)
     if not np.all(np.isfinite(u0_b)):
         raise SettingsError("u0 contains NaN or inf")
-
-    sizes = {a.shape[0] for a in (Ad_b, Bd_b, Cd_b, K_b, r_b, x0_b)} | {u0_b.size}
-    sizes.discard(1)
-    if len(sizes) > 1:
-        raise SettingsError(f"inputs disagree on the number of runs: {sorted(sizes)}")
-    R = sizes.pop() if sizes else 1
-
-    w_shared: np.ndarray | None = None
-    w_batched: tuple[np.ndarray, np.ndarray] | None = None
     if (Ed is None) != (d is None):
         raise SettingsError("give both Ed and d (disturbance matrix and input), or neither")
-    if Ed is not None and d is not None:
-        d_arr = np.asarray(d, dtype=float)
-        if d_arr.ndim not in (2, 3) or d_arr.shape[-2] != T:
-            raise SettingsError(
-                f"d has shape {d_arr.shape}; expected (T, nd) or (R, T, nd) with T = {T}"
-            )
-        nd = d_arr.shape[-1]
-        d_b = _as_batched("d", d_arr, (T, nd), R)
-        Ed_b = _as_batched("Ed", Ed, (n, nd), R)
-        if Ed_b.shape[0] == 1 and d_b.shape[0] == 1:
-            w_shared = d_b[0] @ Ed_b[0].T  # (T, n)
-        else:
-            w_batched = (
-                np.broadcast_to(Ed_b, (R, n, nd)),
-                np.broadcast_to(d_b, (R, T, nd)),
-            )
-
-    lo = -math.inf if u_min is None else float(u_min)
-    hi = math.inf if u_max is None else float(u_max)
-    if not lo < hi:
-        raise SettingsError(f"u_min = {u_min!r} must be below u_max = {u_max!r}")
-    clamp = u_min is not None or u_max is not None
-
-    # Runs along the last (contiguous) axis.  Z = [x(k); x(k-1)] of shape (2n, R) and
-    # u(k) = u(k-1) + H^T Z + K_y r(k) with H = [-(K_x + K_y C), K_x] per run.
-    Kx = K_b[:, :n]
-    Ky = np.broadcast_to(K_b[:, n], (R,)).copy()
-    G = -(Kx + K_b[:, n : n + 1] * Cd_b)  # (R or 1, n)
-    H = np.empty((2 * n, R))
-    H[:n] = np.broadcast_to(G, (R, n)).T
-    H[n:] = np.broadcast_to(Kx, (R, n)).T
-    shared_plant = Ad_b.shape[0] == 1 and Bd_b.shape[0] == 1 and Cd_b.shape[0] == 1
-    A0, B0, C0 = Ad_b[0], Bd_b[0][:, None], Cd_b[0]
-    AdR = np.broadcast_to(Ad_b, (R, n, n))
-    BdT = np.ascontiguousarray(np.broadcast_to(Bd_b, (R, n)).T)  # (n, R)
-    CdT = np.ascontiguousarray(np.broadcast_to(Cd_b, (R, n)).T)  # (n, R)
-    r_rows = np.broadcast_to(r_b, (R, T))
-    rT = np.ascontiguousarray(r_rows.T)  # (T, R)
-
-    Z = np.empty((2 * n, R))
-    Z[:n] = np.broadcast_to(x0_b, (R, n)).T
-    Z[n:] = Z[:n]
-    u_prev = np.broadcast_to(u0_b, (R,)).astype(float).copy()
-    Y = np.empty((T, R))
-    U = np.empty((T, R))
-    Xs = np.empty((T, n, R)) if record_states else None
-    tmp = np.empty((2 * n, R))
-    tmp_n = np.empty((n, R))
-    u = np.empty(R)
-    n_clamped = np.zeros(R, dtype=np.int64)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(T):
-            X = Z[:n]
-            if shared_plant:
-                np.dot(C0, X, out=Y[k])
-            else:
-                np.multiply(CdT, X, out=tmp_n)
-                np.add.reduce(tmp_n, axis=0, out=Y[k])
-            if Xs is not None:
-                Xs[k] = X
-            np.multiply(H, Z, out=tmp)
-            np.add.reduce(tmp, axis=0, out=u)
-            u += u_prev
-            u += Ky * rT[k]
-            if clamp:
-                np.clip(u, lo, hi, out=U[k])
-                n_clamped += U[k] != u
-            else:
-                U[k] = u
-            Z[n:] = X
-            if shared_plant:
-                Xn = A0 @ X
-                Xn += B0 * U[k]
-            else:
-                Xn = np.einsum("rij,jr->ir", AdR, X)
-                Xn += BdT * U[k]
-            if w_shared is not None:
-                Xn += w_shared[k][:, None]
-            elif w_batched is not None:
-                Xn += np.einsum("rij,rj->ir", w_batched[0], w_batched[1][:, k])
-            Z[:n] = Xn
-            u_prev = U[k]
-    # (R, T) views of the time-major buffers: no copy
-    Y, U = Y.T, U.T
-    if Xs is not None:
-        Xs = Xs.transpose(2, 0, 1)
-    t = np.arange(T) * (1.0 if dt is None else float(dt))
-    diverged = ~np.all(np.isfinite(Y), axis=1)
-    return BatchResult(t, Y, U, r_rows, Xs, n_clamped, diverged)
+    R = max(x0_b.shape[0], u0_b.size)
+    z0 = np.concatenate(
+        [np.broadcast_to(x0_b, (R, n)), np.broadcast_to(u0_b, (R,))[:, None]], axis=1
+    )
+    law = dmpc_law(K_b[:, None, :n], K_b[:, None, n:])
+    return simulate_loops(
+        (Ad_b, Bd_b, Cd_b, Ed),
+        law,
+        r,
+        x0=x0_b,
+        z0=z0 if R > 1 else z0[0],
+        d=d,
+        u_min=u_min,
+        u_max=u_max,
+        dt=dt,
+        record_states=record_states,
+    )
 
 
 def discrete_models(
@@ -415,43 +587,29 @@ def simulate_pid_batch(
     BatchResult
         ``x`` is ``None``.
     """
-    from .pid import pid_loop
+    from .pid import pid_law
 
     if not isinstance(gains, PIDGains):
         raise SettingsError(f"gains = {gains!r} must be a PIDGains")
     Ad_b = np.asarray(Ad, float)
-    Ad_b = Ad_b[None] if Ad_b.ndim == 2 else Ad_b
     n = Ad_b.shape[-1]
-    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)
-    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)
+    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)[:, :, None]
+    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)[:, None, :]
     r = np.asarray(r, float).reshape(-1)
-    R = max(Ad_b.shape[0], Bd_b.shape[0], Cd_b.shape[0], np.size(u0), np.size(y0))
-    u0_b = np.broadcast_to(np.asarray(u0, float), (R,))
-    y0_b = np.broadcast_to(np.asarray(y0, float), (R,))
-    Ad_b = np.broadcast_to(Ad_b, (R, n, n))
-    Bd_b = np.broadcast_to(Bd_b, (R, n))
-    Cd_b = np.broadcast_to(Cd_b, (R, n))
-    M = np.stack([pid_loop(gains, Ad_b[i], Bd_b[i], Cd_b[i], dt) for i in range(R)])
-    a = gains.Tf / (gains.Tf + dt)
-    bd = gains.Kd / (gains.Tf + dt)
-    ell = np.zeros((R, n + 3))
-    ell[:, :n] = -(gains.Kp + bd) * Cd_b
-    ell[:, n], ell[:, n + 1], ell[:, n + 2] = 1.0, a, bd
-    Nr = np.zeros((R, n + 3))
-    Nr[:, :n] = Bd_b * gains.Kp * b
-    Nr[:, n] = gains.Ki * dt
-    T = r.size
-    S = np.zeros((R, n + 3))
-    Y = np.empty((R, T))
-    U = np.empty((R, T))
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(T):
-            rd = r[k] - y0_b
-            Y[:, k] = y0_b + np.einsum("rn,rn->r", Cd_b, S[:, :n])
-            U[:, k] = u0_b + np.einsum("rn,rn->r", ell, S) + gains.Kp * b * rd
-            S = np.einsum("rij,rj->ri", M, S) + Nr * rd[:, None]
-    n_clamped = np.count_nonzero((U < u_min) | (U > u_max), axis=1)
-    diverged = ~np.all(np.isfinite(Y), axis=1)
-    return BatchResult(
-        np.arange(T) * dt, Y, U, np.broadcast_to(r, (R, T)), None, n_clamped, diverged
+    u0_b = np.asarray(u0, float).reshape(-1)
+    y0_b = np.asarray(y0, float).reshape(-1)
+    # Deviation variables from the equilibrium (u0, y0), where the PID's law is at rest.
+    res = simulate_loops(
+        (Ad_b, Bd_b, Cd_b, None),
+        pid_law(gains, dt, b=b),
+        r[None, :] - y0_b[:, None],
+        x0=np.zeros(n),
+        z0=np.zeros(3),
+        clamp=False,
+        dt=dt,
     )
+    Y = res.y + y0_b[:, None]
+    U = res.u + u0_b[:, None]
+    R = Y.shape[0]
+    n_clamped = np.count_nonzero((U < u_min) | (U > u_max), axis=1)
+    return BatchResult(res.t, Y, U, np.broadcast_to(r, (R, r.size)), None, n_clamped, res.diverged)

@@ -265,3 +265,96 @@ def discretization_diagnostics(
             f"dt < {math.pi / wd:.3g} s to resolve it"
         )
     return DiscretizationDiagnostics(dt, lam, stiffness, tuple(light), tuple(alias), tuple(msgs))
+
+
+def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
+    """Closed loop of a discrete plant and a sampled linear control law.
+
+    The law is written in *measurement form*: its input is what the controller reads
+    each sample, ``w = [x_m; y; r; u_a]`` for a state-feedback law or ``[y; r; u_a]``
+    for an output-feedback law, where :math:`u_a` is the input it applied (read back,
+    after its clamp).  With law state :math:`z`,
+
+    .. math::
+        u(k) = C_c z(k) + D_c w(k), \\qquad z(k+1) = A_c z(k) + B_c w(k).
+
+    While nothing clamps, :math:`u_a = u`, and with the plant
+    :math:`x(k+1) = A x + B u + E d`, :math:`y = C x` the loop in :math:`\\xi = [x; z]`
+    is
+
+    .. math::
+        \\xi(k+1) = A_{cl} \\xi(k) + B_{cl} r(k) + E_{cl} d(k), \\qquad
+        \\begin{bmatrix} y \\\\ u \\end{bmatrix} = C_{cl} \\xi(k) + D_{cl} r(k).
+
+    Parameters
+    ----------
+    plant
+        Discrete plant (``dt`` set, ``D = 0``).
+    law
+        Discrete law in measurement form; its ``D`` must not depend on :math:`u_a`
+        (no algebraic loop).
+
+    Returns
+    -------
+    StateSpace
+        States ``plant.state_names + law.state_names``, input ``r``, disturbances of
+        the plant, outputs ``[y; u]``.
+
+    Raises
+    ------
+    DesignError
+        For a continuous model, a plant with feed-through, sizes that do not fit, or a
+        law whose output depends on :math:`u_a`.
+    """
+    if plant.dt is None or law.dt is None:
+        raise DesignError("feedback needs discrete models: discretize the plant (dt set)")
+    if np.any(plant.D != 0.0):
+        raise DesignError("the plant has feed-through D != 0; feedback takes y = C x")
+    n, m, q, nz = plant.n_states, plant.n_inputs, plant.n_outputs, law.n_states
+    n_w = law.n_inputs
+    if law.n_outputs != m or n_w not in (n + 2 * q + m, 2 * q + m):
+        raise DesignError(
+            f"the law has {n_w} inputs and {law.n_outputs} outputs; for this plant it needs "
+            f"{m} outputs and inputs [x_m ({n}); y ({q}); r ({q}); u_applied ({m})] or "
+            "[y; r; u_applied]"
+        )
+    if np.any(law.D[:, n_w - m :] != 0.0):
+        raise DesignError("the law's output depends on u_applied (an algebraic loop)")
+    # w = Wx x + Wr r + [0; u]: the measurements, then the read-back input
+    Wx = np.zeros((n_w, n))
+    Wr = np.zeros((n_w, q))
+    o = n if n_w == n + 2 * q + m else 0
+    if o:
+        Wx[:n] = np.eye(n)
+    Wx[o : o + q] = plant.C
+    Wr[o + q : o + 2 * q] = np.eye(q)
+    Dm, Dua = law.D[:, : n_w - m], law.B[:, n_w - m :]
+    # u = Cc z + Dm (Wx x + Wr r) =: Kx x + Kz z + Kr r
+    Kx, Kz, Kr = Dm @ Wx[: n_w - m], law.C, Dm @ Wr[: n_w - m]
+    Bm = law.B[:, : n_w - m]
+    A = np.block(
+        [
+            [plant.A + plant.B @ Kx, plant.B @ Kz],
+            [Bm @ Wx[: n_w - m] + Dua @ Kx, law.A + Dua @ Kz],
+        ]
+    )
+    B = np.vstack([plant.B @ Kr, Bm @ Wr[: n_w - m] + Dua @ Kr])
+    E = np.vstack([plant.E, np.zeros((nz, plant.E.shape[1]))])
+    C = np.block([[plant.C, np.zeros((q, nz))], [Kx, Kz]])
+    D = np.vstack([np.zeros((q, q)), Kr])
+
+    def names(a: tuple[str, ...], b: tuple[str, ...]) -> tuple[str, ...]:
+        return a + b if a and b else ()
+
+    return StateSpace(
+        A,
+        B,
+        E,
+        C,
+        D,
+        plant.dt,
+        names(plant.state_names, law.state_names),
+        tuple(f"r[{i}]" for i in range(q)) if q > 1 else ("r",),
+        plant.disturbance_names,
+        names(plant.output_names, law.output_names),
+    )

@@ -34,7 +34,7 @@ import scipy.optimize
 
 from .control import Measurement
 from .errors import DesignError, SettingsError
-from .lti import DiscretizationWarning
+from .lti import DiscretizationWarning, StateSpace, feedback
 from .plant import Plant
 
 
@@ -185,6 +185,29 @@ class PID:
         self._u = u
         return u
 
+    def law(self) -> StateSpace:
+        """The linear part of :meth:`step` as a state space in measurement form
+        (:func:`pid_law`, with this controller's ``Tt`` and ``b``)."""
+        return StateSpace(*_law_ss(self.gains, self.dt, self.Tt, self.b))
+
+    def closed_loop(self, plant_d: StateSpace) -> StateSpace:
+        """The unsaturated loop on a discrete plant at ``dt``: :func:`pavedesign.lti.feedback`.
+
+        State ``[x; I; D; y(k-1)]``, input ``r``, outputs ``[y; u]``; exact while the
+        valve does not saturate (the anti-windup term is then zero).
+
+        Raises
+        ------
+        SettingsError
+            When ``plant_d`` is not sampled at this controller's ``dt``.
+        """
+        if plant_d.dt is None or not math.isclose(plant_d.dt, self.dt, rel_tol=1e-12):
+            raise SettingsError(
+                f"plant_d has dt = {plant_d.dt!r}; discretise the plant at the PID's dt = "
+                f"{self.dt} s (plant.linearize().discretize(dt))"
+            )
+        return feedback(plant_d, self.law())
+
     def telemetry(self) -> dict[str, float]:
         """Terms of the last step (``P``, ``I``, ``D``), error, saturation flag, bad inputs."""
         return dict(self._tele, bad_inputs=float(self._bad))
@@ -233,29 +256,68 @@ def frequency_grid(Ad: np.ndarray, dt: float, n_log: int = 3000) -> np.ndarray:
     return w[(w > 0) & (w < math.pi / dt)]
 
 
+def pid_law(
+    gains: PIDGains, dt: float, *, Tt: float = math.inf, b: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Matrices of the PID of :class:`PID` in measurement form (its linear part).
+
+    State :math:`z = [I(k); D(k-1); y(k-1)]`, input :math:`w = [y(k); r(k); u_a(k)]`
+    (:math:`u_a` the clamped voltage), output :math:`v(k)` (before the clamp); with
+    :math:`a = T_f / (T_f + h)`, :math:`b_d = K_d / (T_f + h)`, :math:`c = h / T_t`:
+
+    .. math::
+        v = I + a D^- + b_d y^- - (K_p + b_d) y + K_p b\\, r, \\qquad
+        D = a D^- - b_d (y - y^-),
+
+        I^+ = I + K_i h (r - y) + c\\,(u_a - v), \\qquad y^{-+} = y.
+
+    Parameters
+    ----------
+    gains, dt
+        Gains and sampling time (s).
+    Tt
+        Anti-windup tracking time (s); ``math.inf`` (default) leaves it out.
+    b
+        Set-point weight.
+
+    Returns
+    -------
+    (A, B, C, D)
+        ``(3, 3)``, ``(3, 3)``, ``(1, 3)``, ``(1, 3)``.
+    """
+    h = float(dt)
+    a = gains.Tf / (gains.Tf + h)
+    bd = gains.Kd / (gains.Tf + h)
+    c = 0.0 if math.isinf(Tt) else h / Tt
+    Cc = np.array([[1.0, a, bd]])
+    Dc = np.array([[-(gains.Kp + bd), gains.Kp * b, 0.0]])
+    A = np.array([[1.0, 0.0, 0.0], [0.0, a, bd], [0.0, 0.0, 0.0]])
+    B = np.array([[-gains.Ki * h, gains.Ki * h, 0.0], [-bd, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    if c:  # + c (u_a - v)
+        A[0] -= c * Cc[0]
+        B[0] -= c * Dc[0]
+        B[0, 2] = c
+    return A, B, Cc, Dc
+
+
 def pid_loop(
     gains: PIDGains, Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, dt: float
 ) -> np.ndarray:
-    """Closed-loop state matrix of the linear PID loop (states ``x, I, D, y(k-1)``)."""
+    """Closed-loop state matrix of the linear PID loop (states ``x, I, D, y(k-1)``).
+
+    The ``A`` of :meth:`PID.closed_loop` (no anti-windup: it is inactive while the
+    valve does not saturate).
+    """
     n = Ad.shape[0]
-    B = np.asarray(Bd, float).reshape(n)
-    C = np.asarray(Cd, float).reshape(n)
-    a = gains.Tf / (gains.Tf + dt)
-    bd = gains.Kd / (gains.Tf + dt)
-    row_u = np.zeros(n + 3)
-    row_u[:n] = -(gains.Kp + bd) * C
-    row_u[n], row_u[n + 1], row_u[n + 2] = 1.0, a, bd
-    M = np.zeros((n + 3, n + 3))
-    M[:n] = np.outer(B, row_u)
-    M[:n, :n] += Ad
-    M[n, :n] = -gains.Ki * dt * C
-    M[n, n] = 1.0
-    M[n + 1] = 0.0
-    M[n + 1, :n] = -bd * C
-    M[n + 1, n + 1] = a
-    M[n + 1, n + 2] = bd
-    M[n + 2, :n] = C
-    return M
+    plant = StateSpace(Ad, np.reshape(Bd, (n, 1)), np.zeros((n, 0)), np.reshape(Cd, (1, n)),
+                       np.zeros((1, 1)), float(dt))  # fmt: skip
+    return feedback(plant, StateSpace(*_law_ss(gains, dt, math.inf, 1.0))).A
+
+
+def _law_ss(gains: PIDGains, dt: float, Tt: float, b: float) -> tuple:
+    A, B, C, D = pid_law(gains, dt, Tt=Tt, b=b)
+    return (A, B, np.zeros((3, 0)), C, D, float(dt), ("I", "D", "y_prev"),
+            ("y", "r", "u_applied"), (), ("u",))  # fmt: skip
 
 
 def max_sensitivity(

@@ -37,6 +37,7 @@ import scipy.linalg
 
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
+from ..lti import StateSpace, feedback
 from .augmented import _augment, check_plant_matrices
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -49,6 +50,7 @@ __all__ = [
     "StepResponse",
     "design_dmpc",
     "design_for_plant",
+    "dmpc_law",
 ]
 
 #: Default weight :math:`r_w` of the Laguerre coefficients for the plant with the load in
@@ -372,42 +374,68 @@ class DMPCDesign:
         return G, H
 
     # ------------------------------------------------------------------ closed loop
-    def _closed_loop_xi(self) -> tuple[np.ndarray, np.ndarray]:
-        """Closed loop in ``xi = [x_m(k); x_m(k-1); u(k-1)]`` with input ``r``."""
+    def law(self) -> StateSpace:
+        """The receding-horizon law (Eq. 39) as a discrete state space in measurement form.
+
+        The one definition of the unconstrained law: :class:`DMPCController`, the
+        generated C code, :meth:`closed_loop` and the vectorised loops of
+        :mod:`pavedesign.batch` all take its matrices from :func:`dmpc_law`.
+
+        Returns
+        -------
+        StateSpace
+            State :math:`z = [x_m(k-1); u(k-1)]`, input
+            :math:`w = [x_m(k); y(k); r(k); u_a(k)]`, output :math:`u(k)`, ``dt`` of
+            the design (1 when ``None``); see :func:`dmpc_law`.
+        """
         n, m, q = self.n_x, self.n_u, self.n_y
-        A, B, C = self.Ad, self.Bd, self.Cd
-        Kx, Ky = self.Kx, self.Ky
-        # u(k) = u(k-1) - Kx (x - x_prev) - Ky (C x - r)
-        Gx = -(Kx + Ky @ C)
-        Phi = np.zeros((2 * n + m, 2 * n + m))
-        Phi[:n, :n] = A + B @ Gx
-        Phi[:n, n : 2 * n] = B @ Kx
-        Phi[:n, 2 * n :] = B
-        Phi[n : 2 * n, :n] = np.eye(n)
-        Phi[2 * n :, :n] = Gx
-        Phi[2 * n :, n : 2 * n] = Kx
-        Phi[2 * n :, 2 * n :] = np.eye(m)
-        Gam = np.zeros((2 * n + m, q))
-        Gam[:n] = B @ Ky
-        Gam[2 * n :] = Ky
-        return Phi, Gam
+        A, B, C, D = dmpc_law(self.Kx, self.Ky)
+        return StateSpace(
+            A,
+            B,
+            np.zeros((n + m, 0)),
+            C,
+            D,
+            1.0 if self.dt is None else self.dt,
+            tuple(f"x_prev[{i}]" for i in range(n)) + tuple(f"u_prev[{i}]" for i in range(m)),
+            tuple(f"x_m[{i}]" for i in range(n))
+            + tuple(f"y[{i}]" for i in range(q))
+            + tuple(f"r[{i}]" for i in range(q))
+            + tuple(f"u_applied[{i}]" for i in range(m)),
+            (),
+            tuple(f"u[{i}]" for i in range(m)),
+        )
+
+    def plant_model(self) -> StateSpace:
+        """The discrete plant :math:`(A_m, B_m, C_m)` the design was computed on."""
+        n, m, q = self.n_x, self.n_u, self.n_y
+        dt = 1.0 if self.dt is None else self.dt
+        return StateSpace(self.Ad, self.Bd, np.zeros((n, 0)), self.Cd, np.zeros((q, m)), dt)
+
+    def closed_loop(self) -> StateSpace:
+        """The unclamped law on the design's plant: :func:`pavedesign.lti.feedback`.
+
+        State :math:`\\xi = [x_m(k); x_m(k-1); u(k-1)]`, input :math:`r`, outputs
+        :math:`[y; u]` (``y`` without :attr:`y_offset`).  Its eigenvalues are those of
+        :math:`A_e - B_e K` (Eq. 40) and ``n`` more at zero: the augmented model is a
+        reduction of this loop, :math:`[\\Delta x_m; y] = T \\xi`.
+        """
+        return feedback(self.plant_model(), self.law())
 
     def dc_gain(self) -> np.ndarray:
         """Closed-loop steady-state gain from the reference to the output.
 
-        Computed from the closed loop in plant coordinates
-        :math:`\\xi = [x_m(k); x_m(k-1); u(k-1)]` (independent of the augmented model):
-
-        .. math:: G_{ry} = [C_m, 0, 0]\\,(I - \\Phi_{cl})^{-1} \\Gamma_{cl}.
+        Computed from :meth:`closed_loop` (plant coordinates, independent of the
+        augmented model): :math:`G_{ry} = C_y (I - A_{cl})^{-1} B_{cl}`.
 
         Returns
         -------
         numpy.ndarray
             ``(n_y, n_y)``; the identity for an offset-free design.
         """
-        Phi, Gam = self._closed_loop_xi()
-        xi = np.linalg.solve(np.eye(Phi.shape[0]) - Phi, Gam)
-        return self.Cd @ xi[: self.n_x]
+        cl = self.closed_loop()
+        xi = np.linalg.solve(np.eye(cl.n_states) - cl.A, cl.B)
+        return cl.C[: self.n_y] @ xi
 
     def equilibrium_input(self, r: float | np.ndarray) -> np.ndarray:
         """Input holding the plant model in equilibrium at output ``r`` (least squares)."""
@@ -439,21 +467,24 @@ class DMPCDesign:
         u0
             Input before the step.
         """
+        from ..batch import simulate_loops  # the simulation layer, imported when used
+
         T = max(10 * self.Np, 200) if n_samples is None else int(n_samples)
         if T < 2:
             raise DesignError(f"n_samples = {n_samples} must be >= 2")
         u_prev = self.equilibrium_input(r0) if u0 is None else np.atleast_1d(u0).astype(float)
         x = np.linalg.solve(np.eye(self.n_x) - self.Ad, self.Bd @ u_prev)
-        x_prev = x.copy()
         r = np.full(self.n_y, float(r1)) if np.ndim(r1) == 0 else np.asarray(r1, float)
-        ys = np.empty((T, self.n_y))
-        us = np.empty((T, self.n_u))
-        for k in range(T):
-            y = self.Cd @ x + self.y_offset
-            u = u_prev - self.Kx @ (x - x_prev) - self.Ky @ (y - r)
-            ys[k], us[k] = y, u
-            x_prev, u_prev = x, u
-            x = self.Ad @ x + self.Bd @ u
+        res = simulate_loops(
+            self.plant_model(),
+            self.law(),
+            np.broadcast_to(r[:, None], (self.n_y, T)),
+            x0=x,
+            z0=np.concatenate([x, u_prev]),
+            y_offset=self.y_offset,
+        )
+        ys = res.y[0].reshape(self.n_y, T).T  # (T, n_y)
+        us = res.u[0].reshape(self.n_u, T).T
         t = np.arange(T) * (self.dt if self.dt is not None else 1.0)
         squeeze_y = ys[:, 0] if self.n_y == 1 else ys
         squeeze_u = us[:, 0] if self.n_u == 1 else us
@@ -542,6 +573,53 @@ class DMPCDesign:
         rev = self.checks(r0, r1, u0=u0)
         print(str(rev), file=sys.stdout if file is None else file)
         return rev
+
+
+def dmpc_law(
+    Kx: np.ndarray, Ky: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Matrices of the unconstrained Laguerre DMPC law (Eq. 39) in measurement form.
+
+    .. math::
+        u(k) = u(k-1) - K_x (x_m(k) - x_m(k-1)) - K_y (y(k) - r(k))
+             = C_c z(k) + D_c w(k), \\qquad z(k+1) = A_c z(k) + B_c w(k),
+
+    with :math:`z = [x_m(k-1); u(k-1)]` and :math:`w = [x_m(k); y(k); r(k); u_a(k)]`,
+    :math:`u_a` the input applied (after the controller's clamp, if any):
+
+    .. math::
+        C_c = [K_x,\\ I], \\quad D_c = [-K_x,\\ -K_y,\\ K_y,\\ 0], \\quad A_c = 0,
+        \\quad B_c = \\begin{bmatrix} I & 0 & 0 & 0 \\\\ 0 & 0 & 0 & I \\end{bmatrix}.
+
+    Parameters
+    ----------
+    Kx, Ky
+        Split gain :math:`K = [K_x, K_y]`, ``(..., n_u, n)`` and ``(..., n_u, n_y)``;
+        leading axes (one gain per run) carry through to the results.
+
+    Returns
+    -------
+    (A, B, C, D)
+        ``(..., n + n_u, n + n_u)``, ``(..., n + n_u, n + 2 n_y + n_u)``,
+        ``(..., n_u, n + n_u)``, ``(..., n_u, n + 2 n_y + n_u)``.
+    """
+    Kx = np.asarray(Kx, dtype=float)
+    Ky = np.asarray(Ky, dtype=float)
+    *lead, m, n = Kx.shape
+    q = Ky.shape[-1]
+    nz, nw = n + m, n + 2 * q + m
+    A = np.zeros((*lead, nz, nz))
+    B = np.zeros((*lead, nz, nw))
+    B[..., :n, :n] = np.eye(n)
+    B[..., n:, n + 2 * q :] = np.eye(m)
+    C = np.zeros((*lead, m, nz))
+    C[..., :n] = Kx
+    C[..., n:] = np.eye(m)
+    D = np.zeros((*lead, m, nw))
+    D[..., :n] = -Kx
+    D[..., n : n + q] = -Ky
+    D[..., n + q : n + 2 * q] = Ky
+    return A, B, C, D
 
 
 def _laguerre_bank(

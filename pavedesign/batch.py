@@ -1,22 +1,29 @@
-"""Vectorised closed loop: many runs of a linear incremental state-feedback law at once.
+"""The vectorised linear simulator: many runs of a sampled linear loop at once.
 
-The unconstrained Laguerre DMPC of the paper (Eq. 36-40, in Wang's augmented form)
-is, at run time, the incremental law
+:func:`simulate_loops` is the one simulator of every linear loop of the package: a
+discrete plant ``x(k+1) = A_d x(k) + B_d u(k) + E_d d(k)``, ``y = C_d x`` and a linear
+law in measurement form (:meth:`pavedesign.dmpc.DMPCDesign.law`,
+:meth:`pavedesign.pid.PID.law`; their closed loop is :func:`pavedesign.lti.feedback`),
+``R`` runs side by side in numpy, each with its own law and, if wanted, its own plant
+(a Monte Carlo over perturbed parameters).  The only nonlinearity it knows is the
+valve clamp; :func:`pavedesign.simulate.simulate` is the per-sample loop for the rest
+(constraints, adaptation, noise, faults).  It serves
+:meth:`~pavedesign.dmpc.DMPCDesign.step_response` (and so the design review), the
+report's Monte Carlo and the tuning evaluators, through
 
-.. math::
-    \\Delta u(k) = -K \\begin{bmatrix} x(k) - x(k-1) \\\\ y(k) - r(k) \\end{bmatrix},
-    \\qquad u(k) = \\mathrm{sat}_{[u_{min}, u_{max}]}\\left(u(k-1) + \\Delta u(k)\\right),
+- :func:`simulate_batch` / :func:`simulate_batch_scenario`: the unconstrained Laguerre
+  DMPC (Eq. 36-40), one gain per run,
 
-on the plant ``x(k+1) = A_d x(k) + B_d u(k) + E_d d(k)``, ``y = C_d x``.
-:func:`simulate_batch` runs ``R`` such loops side by side in numpy, each with its own
-gain ``K`` and, if wanted, its own plant (a Monte Carlo over perturbed parameters).
-It takes plain arrays so that it does not depend on the controller classes; the
-tuning studies and the Monte Carlo of the report use it.
+  .. math::
+      u(k) = \\mathrm{sat}_{[u_{min}, u_{max}]}\\left(u(k-1) - K_x (x(k) - x(k-1))
+      - K_y (y(k) - r(k))\\right),
 
-``u(k-1)`` is the voltage that was applied (after the clamp), as a controller that
-reads back its actuator would hold it; the clamp is optional (``u_min = u_max = None``
-gives the paper's unconstrained law).  The loops start bumpless from ``x(-1) = x0``
-and ``u(-1) = u0``, like :func:`pavedesign.simulate.simulate` resets a controller.
+  ``u(k-1)`` the voltage applied (after the optional clamp), the loops starting
+  bumpless from ``x(-1) = x0``, ``u(-1) = u0`` as :func:`pavedesign.simulate.simulate`
+  resets a controller;
+- :func:`simulate_pid_batch`: the linear PID loop on many plants.
+
+They take plain arrays, so that simulation does not depend on the controller classes.
 """
 
 from __future__ import annotations
@@ -554,12 +561,11 @@ def simulate_pid_batch(
 ) -> BatchResult:
     """Many runs of the linear PID loop of :func:`pavedesign.pid.pid_loop` at once.
 
-    Each run starts in the equilibrium of its plant at ``u0`` (output ``y0``) and is
-    simulated in deviation variables ``s = (x - x_0, I - u_0, D, y(k-1) - y_0)``:
-
-    .. math::
-        s(k+1) = \\Phi_{cl} s(k) + N_r (r(k) - y_0), \\qquad
-        u(k) = u_0 + \\ell^T s(k) + K_p b\\,(r(k) - y_0)
+    Each run starts in the equilibrium of its plant at ``u0`` (output ``y0``), where the
+    law of :func:`pavedesign.pid.pid_law` is at rest, and is simulated by
+    :func:`simulate_loops` in deviation variables from it (plant state ``x - x_0``, law
+    state ``(I - I_0, D, y(k-1) - y_0)``, reference ``r - y_0``); its closed loop is
+    :meth:`pavedesign.pid.PID.closed_loop`.
 
     This is exactly :class:`pavedesign.pid.PID` on the plant while ``u`` stays inside
     ``[u_min, u_max]`` (the anti-windup term is then zero); ``n_clamped`` counts the

@@ -122,3 +122,51 @@ def test_pid_batch_equals_the_pid_on_perturbed_plants(plant):
             ref = simulate(p, PID(gains), sc)
             np.testing.assert_allclose(b.y[i], ref.y, rtol=1e-9, atol=1e-10)
             np.testing.assert_allclose(b.u[i], ref.u, rtol=1e-9, atol=1e-10)
+
+
+def test_linear_simulator_equals_simulate_where_both_apply(plant):
+    """Unsaturated DMPC and PID runs: the vectorised linear simulator (batch.simulate_loops,
+    behind simulate_batch_scenario and simulate_pid_batch) against simulate()'s per-sample
+    loop with the controller objects, on the same exact ZOH model.  Tolerance 1e-12 (t and
+    V): both evaluate the same law on the same matrices, only in another order (the law's
+    C z + D w against the controller's increments, deviation variables for the PID), so the
+    difference is rounding, about 1e-14 here."""
+    from pavedesign.batch import simulate_pid_batch
+    from pavedesign.dmpc import DMPCController, design_for_plant
+    from pavedesign.pid import PID
+
+    design = design_for_plant(plant)
+    for sc in (step_scenario(), disturbance_scenario()):
+        ref = simulate(plant, DMPCController(design), sc)
+        assert 0.0 < ref.u.min() and ref.u.max() < 24.0  # the valve never clips: linear
+        b = simulate_batch_scenario(plant, design.K[0], sc, 0.1, clamp=False)
+        assert b.n_clamped[0] == 0
+        np.testing.assert_allclose(b.y[0], ref.y, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.u[0], ref.u, rtol=0, atol=1e-12)
+    pid = PID()
+    ref = simulate(plant, pid, step_scenario(duration_s=20.0))
+    assert not np.any(ref.telemetry["saturated"])
+    Ad, Bd, Cd, _ = discrete_models(plant, pid.dt)
+    b = simulate_pid_batch(Ad, Bd, Cd, pid.gains, ref.r, dt=pid.dt, u0=ref.u[0], y0=float(ref.y[0]))
+    assert b.n_clamped[0] == 0
+    np.testing.assert_allclose(b.y[0], ref.y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.u[0], ref.u, rtol=0, atol=1e-12)
+
+
+def test_closed_loop_state_space_runs_like_the_simulator(plant):
+    """DMPCDesign.closed_loop() iterated by hand equals step_response (the simulator):
+    xi(k+1) = A xi + B r, [y; u] = C xi + D r.  1e-12: same matrices, rounding only."""
+    from pavedesign.dmpc import design_for_plant
+
+    d = design_for_plant(plant)
+    cl = d.closed_loop()
+    resp = d.step_response(0.5, 4.0, n_samples=150)
+    u0 = d.equilibrium_input(0.5)
+    x = np.linalg.solve(np.eye(5) - d.Ad, d.Bd @ u0)
+    xi = np.concatenate([x, x, u0])
+    r = 4.0 - d.y_offset  # the loop's y is C x; the plant's affine part shifts r
+    for k in range(150):
+        yu = cl.C @ xi + cl.D[:, 0] * r
+        assert abs(yu[0] + d.y_offset - resp.y[k]) < 1e-12
+        assert abs(yu[1] - resp.u[k]) < 1e-12
+        xi = cl.A @ xi + cl.B[:, 0] * r

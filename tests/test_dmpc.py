@@ -304,3 +304,25 @@ def test_design_is_frozen(paper_design):
         paper_design.K[0, 0] = 1.0
     with pytest.raises(AttributeError):
         paper_design.Np = 3
+
+
+def test_closed_loop_has_the_poles_of_eq_40(paper_design):
+    """closed_loop() in plant coordinates [x_m(k); x_m(k-1); u(k-1)]: its n_e largest
+    poles are those of A_e - B_e K (Eq. 40), the other n are at zero.  1e-7: the zero
+    poles form a Jordan block, whose computed values scatter as eps**(1/2) ~ 1e-8."""
+    d = paper_design
+    cl = d.closed_loop()
+    assert cl.A.shape == (11, 11) and cl.n_outputs == 2
+    ev = np.linalg.eigvals(cl.A)
+    ev = ev[np.argsort(-np.abs(ev))]
+    want = d.eigenvalues[np.argsort(-np.abs(d.eigenvalues))]
+    np.testing.assert_allclose(np.sort(np.abs(ev[:6])), np.sort(np.abs(want)), atol=1e-7)
+    assert np.all(np.abs(ev[6:]) < 1e-7)
+    law = d.law()
+    assert law.input_names[-1] == "u_applied[0]" and law.n_states == 6
+    # the law: u = u(k-1) - Kx (x - x_prev) - Ky (y - r), checked at a random point
+    rng = np.random.default_rng(1)
+    xp, x, up, y, r = rng.normal(size=5), rng.normal(size=5), 2.0, 0.3, 1.1
+    u = law.C @ np.r_[xp, up] + law.D @ np.r_[x, y, r, 0.0]
+    want_u = up - d.Kx[0] @ (x - xp) - d.Ky[0, 0] * (y - r)
+    assert u[0] == pytest.approx(want_u, rel=1e-12)  # same sum in another order

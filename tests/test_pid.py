@@ -158,3 +158,25 @@ def test_bad_gains_raise():
         PIDGains(0.0, 1.0, 0.0, Tf=0.0)
     with pytest.raises(SettingsError, match="finite"):
         PIDGains(float("nan"), 1.0, 0.0)
+
+
+def test_closed_loop_of_the_pid_and_its_anti_windup(plant):
+    """PID.closed_loop(plant_d): the anti-windup term c (u_a - v) cancels while nothing
+    saturates, so Tt = 0.5 s and Tt = inf give the same loop (1e-15: c*C added back,
+    rounding only), equal to pid_loop; a plant sampled at another dt is refused."""
+    dt = 0.01
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        sd = plant.linearize("load_t").discretize(dt)
+    g = PIDGains(0.05, 0.5, 0.004)
+    a = PID(g, dt, Tt=0.5).closed_loop(sd)
+    b = PID(g, dt, Tt=math.inf).closed_loop(sd)
+    np.testing.assert_allclose(a.A, b.A, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(b.A, pid_loop(g, sd.A, sd.B[:, 0], sd.C[0], dt))
+    assert a.state_names[-3:] == ("I", "D", "y_prev")
+    # D row of the loop (states x, I, D, y_prev): D(k) = a D(k-1) - bd (y(k) - y(k-1))
+    al, bd = g.Tf / (g.Tf + dt), g.Kd / (g.Tf + dt)
+    np.testing.assert_allclose(b.A[6, :5], -bd * sd.C[0], rtol=1e-15)
+    assert (b.A[6, 6], b.A[6, 7]) == pytest.approx((al, bd), rel=1e-15)
+    with pytest.raises(SettingsError, match="dt"):
+        PID(g, 0.02).closed_loop(sd)

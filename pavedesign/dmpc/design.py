@@ -416,9 +416,10 @@ class DMPCDesign:
         """The unclamped law on the design's plant: :func:`pavedesign.lti.feedback`.
 
         State :math:`\\xi = [x_m(k); x_m(k-1); u(k-1)]`, input :math:`r`, outputs
-        :math:`[y; u]` (``y`` without :attr:`y_offset`).  Its eigenvalues are those of
-        :math:`A_e - B_e K` (Eq. 40) and ``n`` more at zero: the augmented model is a
-        reduction of this loop, :math:`[\\Delta x_m; y] = T \\xi`.
+        :math:`[y; u]` with :math:`y = C_m x_m`: for the plant's affine output
+        (:attr:`y_offset`) feed :math:`r - y_{offset}` and add it to ``y``.  Its
+        eigenvalues are those of :math:`A_e - B_e K` (Eq. 40) and ``n`` more at zero: the
+        augmented model is a reduction of this loop, :math:`[\\Delta x_m; y] = T \\xi`.
         """
         return feedback(self.plant_model(), self.law())
 

@@ -2,7 +2,9 @@
 
 Every controller is designed on the nominal plant and run on each perturbed plant
 (:func:`pavedesign.scenarios.perturbed_plants`).  The linear loops go through the
-vectorised paths of :mod:`pavedesign.batch` for all plants at once; they are exact
+vectorised linear simulator of :mod:`pavedesign.batch` (:func:`simulate_loops`, with
+the law of :meth:`pavedesign.dmpc.DMPCDesign.law` or :meth:`pavedesign.pid.PID.law`)
+for all plants at once; they are exact
 while the voltage stays inside the valve range, and the runs that leave it (and every
 MRAC run) are simulated with the controller itself.
 """
@@ -107,8 +109,7 @@ def monte_carlo_step(
     batch = None
     ctrl = factory()
     if name in ("dmpc", "dmpc_constrained"):
-        K = np.hstack([np.asarray(ctrl.design.Kx)[0], np.asarray(ctrl.design.Ky)[0]])
-        b = simulate_batch_scenario(plants, K, sc, ctrl.dt, clamp=False)
+        b = simulate_batch_scenario(plants, ctrl.design.K[0], sc, ctrl.dt, clamp=False)
         t, Ys, Us = b.t, list(b.y), list(b.u)
         lo, hi = nominal.valve_range
         outside = np.nonzero(np.any((b.u < lo) | (b.u > hi), axis=1) | b.diverged)[0]

@@ -38,7 +38,8 @@ A diverging run (an unstable design) has non-finite signals; errors are capped a
 ten reference steps and voltages at :data:`U_CAP` before integration, so that such a
 trial is a finite, clearly infeasible point and never a NaN.
 
-The unconstrained DMPC is evaluated through the vectorised closed loop of
+The linear loops go through the one vectorised linear simulator,
+:func:`pavedesign.batch.simulate_loops`: the unconstrained DMPC through
 :func:`pavedesign.batch.simulate_batch` (all plants of the set in one call, the
 discrete models cached per sampling time); :meth:`DMPCEvaluator.evaluate_gains`
 runs many candidate gains at once.  The PID runs the plant set through

@@ -358,3 +358,42 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
         plant.disturbance_names,
         names(plant.output_names, law.output_names),
     )
+
+
+Rows = tuple[tuple[tuple[int, float], ...], ...]
+
+
+def law_rows(law: StateSpace) -> tuple[Rows, Rows]:
+    """The nonzero terms of a law in measurement form (see :func:`feedback`), row by row.
+
+    Returns
+    -------
+    (u_rows, z_rows)
+        For each output, the ``(column, coefficient)`` pairs of :math:`[C_c, D_c]` over
+        :math:`v = [z; w]` without its :math:`u_a` part (:math:`D_c` does not use it);
+        for each state, those of :math:`[A_c, B_c]` over the whole :math:`[z; w]`.
+        :func:`apply_rows` evaluates them; a controller's ``step`` and its generated C
+        code both do, so that they round alike.
+    """
+    nz, nw, m = law.n_states, law.n_inputs, law.n_outputs
+
+    def rows(M: np.ndarray) -> Rows:
+        return tuple(tuple((int(j), float(a)) for j, a in enumerate(row) if a != 0.0) for row in M)
+
+    return rows(np.hstack([law.C, law.D])[:, : nz + nw - m]), rows(np.hstack([law.A, law.B]))
+
+
+def apply_rows(rows: Rows, v: list) -> list:
+    """:math:`M v` from :func:`law_rows`, term by term in column order.
+
+    Works on floats and on CasADi symbols alike (the same sum in the same order);
+    a coefficient of one adds the entry itself, a row without terms gives ``0.0``.
+    """
+    out = []
+    for row in rows:
+        s = None
+        for j, a in row:
+            t = v[j] if a == 1.0 else a * v[j]
+            s = t if s is None else s + t
+        out.append(0.0 if s is None else s)
+    return out

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..dmpc import DMPCController, DMPCDesign
 from ..errors import CodegenError
+from ..lti import apply_rows, law_rows
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
 from .source import c_double, generate_casadi, valve_values
@@ -77,8 +78,9 @@ def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
 
     Notes
     -----
-    Eq. 39 in incremental form, with the valve clamp (anti-windup: the applied
-    voltage is stored as :math:`u(k-1)`):
+    Eq. 39 from the matrices of :meth:`~pavedesign.dmpc.DMPCDesign.law`, term by term
+    (:func:`pavedesign.lti.apply_rows`, as the Python step), with the valve clamp
+    (anti-windup: the applied voltage is stored as :math:`u(k-1)`):
 
     .. math::
         \\Delta u(k) = -K_x (x_m(k) - x_m(k-1)) - K_y (y(k) - r(k)), \\qquad
@@ -98,26 +100,23 @@ def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
     x = ca.SX.sym("xm", n)
     y = ca.SX.sym("y")
     r = ca.SX.sym("r")
-    Kx = np.asarray(design.Kx, dtype=float)[0]
-    Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
+    u_rows, z_rows = law_rows(design.law())
 
     e = y - r
     ok_meas = ca.logic_and(_all(_finite(x)), _finite(e))
     known = _all(_finite(xp))
-    dx = ca.if_else(known, x - xp, ca.SX.zeros(n))
-    # Same order of operations as the Python step: -(Kx @ dx + Ky @ e), then u_prev + du.
-    s = Kx[0] * dx[0]
-    for i in range(1, n):
-        s = s + Kx[i] * dx[i]
-    du = -(s + Ky * e)
-    u_raw = up + du
+    # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r], x_m(k-1) := x_m(k) when unknown; the
+    # law of DMPCDesign.law() term by term, as DMPCController.step (same rounding)
+    v = [ca.if_else(known, xp[i], x[i]) for i in range(n)] + [up]
+    v += [x[i] for i in range(n)] + [y, r]
+    u_raw = apply_rows(u_rows, v)[0]
     ok = ca.logic_and(ok_meas, _finite(u_raw))
 
     def clamp(v: ca.SX) -> ca.SX:
         return ca.fmin(ca.fmax(v, lo), hi)
 
     u = ca.if_else(ok, clamp(u_raw), clamp(up))
-    xp_next = ca.if_else(ok, x, xp)
+    xp_next = ca.if_else(ok, ca.vertcat(*apply_rows(z_rows, [*v, u])[:n]), xp)
     return ca.Function(
         STEP_FUNCTION,
         [xp, up, x, y, r],

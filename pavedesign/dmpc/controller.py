@@ -5,7 +5,10 @@ plant state :math:`x_m(k)` and the output :math:`y(k)` and applies
 
 .. math::
     u(k) = u(k-1) + \\Delta u(k), \\qquad
-    \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)).
+    \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)),
+
+evaluated from the matrices of :meth:`~pavedesign.dmpc.DMPCDesign.law` (the one
+definition of the law) by :func:`pavedesign.lti.apply_rows`, as the generated C does.
 
 The paper's law is unclamped; ``clamp=True`` clips ``u(k)`` to the valve range and
 stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
@@ -19,6 +22,7 @@ import numpy as np
 
 from ..control import Measurement
 from ..errors import SettingsError
+from ..lti import apply_rows, law_rows
 from .design import DMPCDesign
 
 __all__ = ["DMPCController"]
@@ -103,8 +107,8 @@ class DMPCController:
         lo = design.valve_range[0] if u_min is None else u_min
         hi = design.valve_range[1] if u_max is None else u_max
         self.u_min, self.u_max = check_valve_limits(lo, hi)
-        self._Kx = np.array(design.Kx)
-        self._Ky = np.array(design.Ky)
+        # the law of DMPCDesign.law(), evaluated term by term as the generated C code does
+        self._u_rows, self._z_rows = law_rows(design.law())
         self._n, self._m, self._q = design.n_x, design.n_u, design.n_y
         self.reset()
 
@@ -155,14 +159,18 @@ class DMPCController:
         """
         try:
             x = np.asarray(x_m, dtype=float).reshape(self._n)
-            e = (np.asarray(y, dtype=float) - np.asarray(r, dtype=float)).reshape(self._q)
+            yv = np.asarray(y, dtype=float).reshape(self._q)
+            rv = np.asarray(r, dtype=float).reshape(self._q)
+            e = yv - rv
             ok = bool(np.isfinite(x).all() and np.isfinite(e).all())
         except (TypeError, ValueError):
             ok = False
         if ok:
-            dx = x - self._x_prev if self._x_prev is not None else np.zeros(self._n)
-            du = -(self._Kx @ dx + self._Ky @ e)
-            u_raw = self._u_prev + du
+            # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r]; no previous state: dx = 0
+            xp = x if self._x_prev is None else self._x_prev
+            v = [*xp.tolist(), *self._u_prev.tolist(), *x.tolist(), *yv.tolist(), *rv.tolist()]
+            u_raw = np.array(apply_rows(self._u_rows, v))
+            du = u_raw - self._u_prev
             ok = bool(np.isfinite(u_raw).all())
         if not ok:
             u = np.clip(self._u_prev, self.u_min, self.u_max) if self.clamp else self._u_prev
@@ -180,8 +188,8 @@ class DMPCController:
             "input_ok": 1.0,
             "y_error": float(e[0]),
         }
-        self._x_prev = x.copy()
-        self._u_prev = u
+        z = np.array(apply_rows(self._z_rows, v + u.tolist()))  # [x_m(k); u(k)]
+        self._x_prev, self._u_prev = z[: self._n], z[self._n :]
         return float(u[0]) if self._m == 1 else u.copy()
 
     def telemetry(self) -> dict[str, float]:

@@ -34,7 +34,7 @@ import scipy.optimize
 
 from .control import Measurement
 from .errors import DesignError, SettingsError
-from .lti import DiscretizationWarning, StateSpace, feedback
+from .lti import DiscretizationWarning, StateSpace, apply_rows, feedback, law_rows
 from .plant import Plant
 
 
@@ -92,6 +92,8 @@ class PID:
 
     (backward-difference derivative filter on the measurement, so a set-point step
     gives no derivative kick; back-calculation anti-windup with tracking time ``T_t``).
+    :meth:`step` evaluates these from the matrices of :meth:`law` (:func:`pid_law`, the
+    one definition of the law), term by term as the generated C does.
 
     Parameters
     ----------
@@ -142,6 +144,7 @@ class PID:
         self.Tt = float(Tt)
         self.b = float(b)
         self.name = name
+        self._u_rows, self._z_rows = law_rows(self.law())
         self.reset()
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
@@ -165,19 +168,18 @@ class PID:
             self._bad += 1
             self._tele = dict(self._tele, saturated=0.0)
             return self._u
-        g, h = self.gains, self.dt
         e = r - y
-        P = g.Kp * (self.b * r - y)
-        D = (g.Tf * self._D - g.Kd * (y - self._y_prev)) / (g.Tf + h)
-        v = P + self._I + D
+        # the law of PID.law() term by term (the generated C does the same)
+        w = [self._I, self._D, self._y_prev, y, r]
+        v = apply_rows(self._u_rows, w)[0]
         u = min(max(v, self.u_min), self.u_max)
-        aw = 0.0 if math.isinf(self.Tt) else h / self.Tt * (u - v)
-        I_next = self._I + (g.Ki * h * e + aw)
-        if not (math.isfinite(v) and math.isfinite(I_next)):
-            # finite but huge inputs overflow (e.g. 0 * inf with Kp = 0): a bad sample too
+        I_next, D, _ = apply_rows(self._z_rows, [*w, u])
+        if not (math.isfinite(e) and math.isfinite(v) and math.isfinite(I_next)):
+            # finite but huge inputs overflow (r - y = inf): a bad sample too
             self._bad += 1
             self._tele = dict(self._tele, saturated=0.0)
             return self._u
+        P = self.gains.Kp * (self.b * r - y)
         self._tele = {"P": P, "I": self._I, "D": D, "e": e, "saturated": float(u != v)}
         self._D = D
         self._I = I_next

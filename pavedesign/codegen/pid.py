@@ -8,12 +8,12 @@ in as constants.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import casadi as ca
 
 from ..errors import CodegenError
+from ..lti import apply_rows, law_rows
 from ..pid import PID
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
@@ -38,8 +38,9 @@ def pid_step_function(pid: PID) -> ca.Function:
 
     Notes
     -----
-    With :math:`h` the sampling time and :math:`e = r - y` (the operations in the
-    order of the Python step, so that the rounding is the same):
+    The matrices of :meth:`pavedesign.pid.PID.law`, evaluated term by term
+    (:func:`pavedesign.lti.apply_rows`) as the Python step does, so that the rounding is
+    the same; with :math:`h` the sampling time and :math:`e = r - y` they implement
 
     .. math::
         P = K_p (b r - y), \\quad D^+ = \\frac{T_f D - K_d (y - y^-)}{T_f + h}, \\quad
@@ -48,24 +49,23 @@ def pid_step_function(pid: PID) -> ca.Function:
         u = \\min(\\max(v, u_{min}), u_{max}), \\quad
         I^+ = I + \\left(K_i h\\, e + \\frac{h}{T_t}(u - v)\\right).
 
-    A non-finite ``y`` or ``r``, or inputs so large that ``v`` or :math:`I^+`
+    A non-finite ``y`` or ``r``, or inputs so large that ``r - y``, ``v`` or :math:`I^+`
     overflow (tested as :math:`|s| < \\infty`), return ``u_prev`` and leave the state
     unchanged, as the Python step does.
     """
     if not isinstance(pid, PID):
         raise CodegenError(f"expected a pavedesign.pid.PID, got {type(pid).__name__}")
-    g, h = pid.gains, pid.dt
     Ik, D, yp, up, y, r = (ca.SX.sym(n) for n in ("I", "D", "y_prev", "u_prev", "y", "r"))
-    e = r - y
-    P = g.Kp * (pid.b * r - y)
-    D_new = (g.Tf * D - g.Kd * (y - yp)) / (g.Tf + h)
-    v = P + Ik + D_new
+    u_rows, z_rows = law_rows(pid.law())
+    # the law of PID.law() term by term, as PID.step (same rounding)
+    w = [Ik, D, yp, y, r]
+    v = apply_rows(u_rows, w)[0]
     u = ca.fmin(ca.fmax(v, pid.u_min), pid.u_max)
-    aw = 0.0 if math.isinf(pid.Tt) else (h / pid.Tt) * (u - v)
-    I_new = Ik + ((g.Ki * h) * e + aw)
-    # a bad sample: non-finite y or r, or finite inputs so large that v or I overflow
-    finite = [ca.fabs(s) < ca.inf for s in (y, r, v, I_new)]
+    I_new, D_new, _ = apply_rows(z_rows, [*w, u])
+    # a bad sample: non-finite y or r, or finite inputs so large that r - y, v or I overflow
+    finite = [ca.fabs(s) < ca.inf for s in (y, r, r - y, v, I_new)]
     ok = ca.logic_and(ca.logic_and(finite[0], finite[1]), ca.logic_and(finite[2], finite[3]))
+    ok = ca.logic_and(ok, finite[4])
     return ca.Function(
         STEP_FUNCTION,
         [Ik, D, yp, up, y, r],

@@ -29,14 +29,13 @@ They take plain arrays, so that simulation does not depend on the controller cla
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import SettingsError
-from .lti import DiscretizationWarning, StateSpace
+from .lti import StateSpace
 from .pid import PIDGains
 from .plant import Plant
 from .scenarios import Scenario
@@ -83,7 +82,7 @@ class BatchResult:
         return self.y - self.r
 
 
-def _as_batched(name: str, value: object, shape: tuple[int, ...], R: int | None) -> np.ndarray:
+def _as_batched(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     """Return ``value`` with a leading run axis (size 1 when shared)."""
     arr = np.asarray(value, dtype=float)
     if arr.shape == shape:
@@ -92,8 +91,6 @@ def _as_batched(name: str, value: object, shape: tuple[int, ...], R: int | None)
         pass
     else:
         raise SettingsError(f"{name} has shape {arr.shape}, expected {shape} or (R, *{shape})")
-    if R is not None and arr.shape[0] not in (1, R):
-        raise SettingsError(f"{name} holds {arr.shape[0]} runs, but other inputs hold {R}")
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"{name} contains NaN or inf")
     return arr
@@ -264,8 +261,8 @@ def simulate_loops(
     T = r_arr.shape[-1]
     if not np.all(np.isfinite(r_arr)):
         raise SettingsError("r contains NaN or inf")
-    x0_b = _as_batched("x0", x0, (n,), None)
-    z0_b = _as_batched("z0", z0, (nz,), None)
+    x0_b = _as_batched("x0", x0, (n,))
+    z0_b = _as_batched("z0", z0, (nz,))
     yo = np.asarray(y_offset, dtype=float).reshape(-1)
     mats = (Ad, Bd, Cd, Ac, Bc, Cc, Dc, r_arr, x0_b, z0_b)
     sizes = {a.shape[0] for a in mats} | {yo.size}
@@ -277,7 +274,7 @@ def simulate_loops(
             raise SettingsError(
                 f"d has shape {d_arr.shape}; expected (T, nd) or (R, T, nd) with T = {T}"
             )
-        d_b = _as_batched("d", d_arr, (T, d_arr.shape[-1]), None)
+        d_b = _as_batched("d", d_arr, (T, d_arr.shape[-1]))
         sizes |= {d_b.shape[0], Ed.shape[0]}
     sizes.discard(1)
     if len(sizes) > 1:
@@ -424,13 +421,13 @@ def simulate_batch(
     if Ad_b.ndim not in (2, 3) or Ad_b.shape[-1] != Ad_b.shape[-2]:
         raise SettingsError(f"Ad has shape {Ad_b.shape}; expected (n, n) or (R, n, n)")
     n = Ad_b.shape[-1]
-    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)[:, :, None]
-    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)[:, None, :]
+    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,))[:, :, None]
+    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,))[:, None, :]
     K_arr = np.asarray(K, dtype=float)
     if K_arr.ndim == 2 and K_arr.shape == (1, n + 1):
         K_arr = K_arr[0]
-    K_b = _as_batched("K", K_arr, (n + 1,), None)
-    x0_b = _as_batched("x0", x0, (n,), None)
+    K_b = _as_batched("K", K_arr, (n + 1,))
+    x0_b = _as_batched("x0", x0, (n,))
     u0_b = np.asarray(u0, dtype=float).reshape(-1)
     if not np.all(np.isfinite(u0_b)):
         raise SettingsError("u0 contains NaN or inf")
@@ -468,11 +465,7 @@ def discrete_models(
     seq = [plants] if isinstance(plants, Plant) else list(plants)
     if not seq:
         raise SettingsError("plants is empty; give at least one Plant")
-    models: list[StateSpace] = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        for p in seq:
-            models.append(p.linearize(output).discretize(dt))
+    models = [p.linearize(output).discretize(dt, warn=False) for p in seq]
     return (
         np.stack([m.A for m in models]),
         np.stack([m.B[:, 0] for m in models]),
@@ -599,8 +592,8 @@ def simulate_pid_batch(
         raise SettingsError(f"gains = {gains!r} must be a PIDGains")
     Ad_b = np.asarray(Ad, float)
     n = Ad_b.shape[-1]
-    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,), None)[:, :, None]
-    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,), None)[:, None, :]
+    Bd_b = _as_batched("Bd", _squeeze_vector(Bd, n), (n,))[:, :, None]
+    Cd_b = _as_batched("Cd", _squeeze_vector(Cd, n), (n,))[:, None, :]
     r = np.asarray(r, float).reshape(-1)
     u0_b = np.asarray(u0, float).reshape(-1)
     y0_b = np.asarray(y0, float).reshape(-1)

@@ -26,7 +26,6 @@ a 0.5 t -> 4 t step needs at most the 12.2 V of the static map, with no kick.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +33,7 @@ import scipy.optimize
 
 from .control import Measurement
 from .errors import DesignError, SettingsError
-from .lti import DiscretizationWarning, StateSpace, apply_rows, feedback, law_rows
+from .lti import StateSpace, apply_rows, feedback, law_rows
 from .plant import Plant
 
 
@@ -240,10 +239,8 @@ class PIDTuning:
     spectral_radius: float
 
 
-def _discrete_plant(plant: Plant, dt: float, output: str):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        return plant.linearize(output).discretize(dt)
+def _discrete_plant(plant: Plant, dt: float, output: str) -> StateSpace:
+    return plant.linearize(output).discretize(dt, warn=False)
 
 
 def frequency_grid(Ad: np.ndarray, dt: float, n_log: int = 3000) -> np.ndarray:

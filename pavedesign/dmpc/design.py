@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 import numbers
 import sys
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, TextIO
@@ -846,16 +845,11 @@ def design_for_plant(
     DMPCDesign
         With ``dt``, the plant's valve range and ``y_offset`` (output at 0 V) recorded.
     """
-    from ..lti import DiscretizationWarning
-
     if not (isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0):
         raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds")
-    sys_c = plant.linearize(output)
-    with warnings.catch_warnings():
-        # Stiffness and the aliased 41 rad/s mode at dt = 0.1 s are known (docs/dmpc.md);
-        # the ZOH model is exact for the sampled loop.
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sys_d = sys_c.discretize(float(dt))
+    # Stiffness and the aliased 41 rad/s mode at dt = 0.1 s are known (docs/dmpc.md);
+    # the ZOH model is exact for the sampled loop.
+    sys_d = plant.linearize(output).discretize(float(dt), warn=False)
     return design_dmpc(
         sys_d.A,
         sys_d.B,

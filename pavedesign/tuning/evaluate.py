@@ -53,7 +53,6 @@ plant after the other.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -63,7 +62,6 @@ import numpy as np
 from ..batch import simulate_batch, simulate_pid_batch
 from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
 from ..errors import SettingsError
-from ..lti import DiscretizationWarning
 from ..metrics import qp_failures
 from ..mrac import MRAC, reference_model
 from ..pid import PID, PIDGains, max_sensitivity, pid_loop
@@ -337,9 +335,7 @@ class _Base:
             return self._cache[dt]
         if not (math.isfinite(dt) and dt > 0):
             raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DiscretizationWarning)
-            disc = [m.discretize(dt) for m in self._continuous]
+        disc = [m.discretize(dt, warn=False) for m in self._continuous]
         n_steps = int(round(self.scenario.duration_s / dt))
         t = np.arange(n_steps + 1) * dt
         r, d_dev = self.scenario.signals(t)

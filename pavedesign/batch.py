@@ -164,6 +164,7 @@ def _per_run(name: str, value: object, ndim: int) -> np.ndarray:
 
 def _matrices(model: StateSpace | Sequence[np.ndarray | None], name: str) -> list:
     """``[A, B, C, D]`` of a law or ``[A, B, C, E]`` of a plant, each with a run axis."""
+    mats: list[np.ndarray | None]
     if isinstance(model, StateSpace):
         mats = [model.A, model.B, model.C, model.D if name == "law" else model.E]
     else:
@@ -172,8 +173,8 @@ def _matrices(model: StateSpace | Sequence[np.ndarray | None], name: str) -> lis
 
 
 def simulate_loops(
-    plant: StateSpace | Sequence[np.ndarray],
-    law: StateSpace | Sequence[np.ndarray],
+    plant: StateSpace | Sequence[np.ndarray | None],
+    law: StateSpace | Sequence[np.ndarray | None],
     r: np.ndarray,
     *,
     x0: np.ndarray,

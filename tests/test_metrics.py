@@ -7,17 +7,26 @@ import pytest
 from pavedesign.errors import SettingsError
 from pavedesign.metrics import (
     detect_events,
+    iae,
+    iae_batch,
     ise,
+    ise_batch,
     overshoot_pct,
+    overshoot_pct_batch,
     qp_failures,
+    reference_period,
     relief_valve_energy,
+    relief_valve_energy_batch,
     relief_valve_flow,
     rise_time,
     saturated_share,
     settling_time,
+    settling_time_batch,
     steady_state_error,
+    steady_state_error_batch,
     summarize,
     total_variation,
+    total_variation_batch,
 )
 
 TAU = 2.0
@@ -168,6 +177,86 @@ def test_unsettled_run_is_flagged():
     assert row["settling_time_s"] == math.inf and row["settled"] == 0.0
 
 
-def test_unsettled_run_has_a_lower_bound():
+def test_unsettled_run_has_no_lower_bound():
     row = summarize(first_order_run(T=5.0), k_q=0.07, k_c1=8e-9)
-    assert row["settling_lower_bound_s"] == pytest.approx(4.0)  # step at 1 s, run ends at 5 s
+    assert "settling_lower_bound_s" not in row and row["settling_time_s"] == math.inf
+
+
+def test_settling_needs_the_record_to_go_on_inside_the_band():
+    """t_s = tau ln 50 = 7.82 s; it counts only with max(2 s, 10 % of the window) after it."""
+    t_s = TAU * math.log(50)
+    dt = 1e-3
+    for length, settled in ((t_s + 1.0, False), (t_s + 2.5, True), (30.0, True), (79.0, False)):
+        t = np.arange(0.0, length + dt / 2, dt)
+        y = 1 - np.exp(-t / TAU)
+        if length == 79.0:  # tail 71 s is enough, but a late excursion leaves the band
+            y[t > 78.0] = 0.9
+        got = settling_time(t, y, y_final=1.0, y_initial=0.0)
+        # the band entry is interpolated between 1 ms samples: 1e-5 s covers it
+        assert got == (pytest.approx(t_s, abs=1e-5) if settled else math.inf), length
+    # 10 % of a long window: settling at 7.82 s of a 80 s record needs 8 s after it
+    t = np.arange(0.0, 80.0 + dt / 2, dt)
+    late = np.where(t < 73.0, 0.5, 1.0)  # enters the band at 73 s, 7 s before the end
+    assert settling_time(t, late, y_final=1.0, y_initial=0.0) == math.inf
+    late = np.where(t < 71.0, 0.5, 1.0)  # 9 s before the end: settled
+    assert settling_time(t, late, y_final=1.0, y_initial=0.0) == pytest.approx(71.0, abs=dt)
+
+
+def test_batch_metrics_equal_the_single_run_ones():
+    t = np.linspace(0.0, 30.0, 3001)
+    taus = np.array([0.5, 2.0, 9.0])  # the last does not settle within the record
+    Y = 1 - np.exp(-t[None, :] / taus[:, None])
+    Y[1] += 0.1 * np.exp(-t / 3.0) * np.sin(2 * t)  # an overshooting run
+    ts = settling_time_batch(t, Y, y_final=1.0, y_initial=0.0)
+    os_ = overshoot_pct_batch(Y, y_final=1.0, y_initial=0.0)
+    E = 1.0 - Y
+    for i, y in enumerate(Y):
+        assert ts[i] == settling_time(t, y, y_final=1.0, y_initial=0.0)
+        assert os_[i] == overshoot_pct(y, y_final=1.0, y_initial=0.0)
+        # same sums in another order: equal to rounding
+        assert iae_batch(t, E)[i] == pytest.approx(iae(t, E[i]), rel=1e-14)
+        assert ise_batch(t, E)[i] == pytest.approx(ise(t, E[i]), rel=1e-14)
+        assert steady_state_error_batch(t, E)[i] == pytest.approx(
+            steady_state_error(t, E[i]), rel=1e-12
+        )
+        assert total_variation_batch(Y)[i] == pytest.approx(total_variation(y), rel=1e-14)
+    assert ts[2] == math.inf and np.all(np.isfinite(ts[:2]))
+    # a diverged run is unsettled (the single-run form raises on it instead)
+    bad = Y.copy()
+    bad[0, -1] = np.nan  # its last sample: outside the band
+    assert settling_time_batch(t, bad, y_final=1.0, y_initial=0.0)[0] == math.inf
+    with pytest.raises(SettingsError, match="finite"):
+        settling_time(t, bad[0], y_final=1.0, y_initial=0.0)
+    x = np.zeros((2, t.size, 5))
+    x[:, :, 2], x[:, :, 4] = 1e-3, 1e7
+    e_b = relief_valve_energy_batch(t, x, 0.07, 8e-9)
+    # the single form multiplies p by Q_S first: rounding of ~3000 terms, 1e-12
+    assert e_b[1] == pytest.approx(relief_valve_energy(t, x[1], 0.07, 8e-9), rel=1e-12)
+
+
+def test_periodic_reference_gets_tracking_metrics_and_no_step_metrics():
+    """A sine reference followed with a 0.3 s delay: lag 0.3 s, RMS and peak known."""
+    dt, delay, amp = 0.01, 0.3, 1.5
+    t = np.arange(0.0, 60.0 + dt / 2, dt)
+    w = 2 * math.pi / 10.0
+    res = first_order_run(T=60.0, dt=dt)
+    res.t, res.d = t, np.zeros((t.size, 2))
+    res.r = 2.0 + amp * np.sin(w * t)
+    res.y = 2.0 + amp * np.sin(w * (t - delay))
+    res.u, res.x = np.full_like(t, 12.0), np.zeros((t.size, 5))
+    row = summarize(res, k_q=0.07, k_c1=8e-9)
+    assert detect_events(t, res.r) == []
+    assert row["lag_s"] == pytest.approx(delay, abs=dt / 2)  # resolved to the record step
+    # y - r = -2 A sin(w d / 2) cos(w (t - d/2)): peak 2 A sin(w d/2), RMS peak / sqrt(2)
+    peak = 2 * amp * math.sin(w * delay / 2)
+    assert row["peak_error"] == pytest.approx(peak, rel=1e-4)  # sampled every 0.01 s
+    assert row["rms_error"] == pytest.approx(peak / math.sqrt(2), rel=1e-3)  # 6 periods
+    for key in ("settling_time_s", "overshoot_pct", "rise_time_s", "steady_state_error",
+                "max_deviation", "settled"):  # fmt: skip
+        assert math.isnan(row[key]), key
+    # the period only bounds the lag search (P/2): the flat top of the autocorrelation
+    # of six periods places it within 1 %
+    assert reference_period(t, res.r) == pytest.approx(10.0, rel=0.01)
+    # a step run: no lag, the step metrics apply
+    step_row = summarize(first_order_run(), k_q=0.07, k_c1=8e-9)
+    assert math.isnan(step_row["lag_s"]) and step_row["settled"] == 1.0

@@ -39,7 +39,12 @@ def test_every_figure_and_table_is_written(reproduced):
         assert (reproduced / name).exists(), name
 
 
-def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
+def _csv_number(cell):
+    """A metrics CSV cell: a float, ``inf`` for an unsettled run, ``n/a`` -> None."""
+    return None if cell == "n/a" else float(cell)
+
+
+def test_metrics_csv_has_every_row_with_numbers_inf_or_n_a(reproduced):
     with (reproduced / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0]) == METRIC_COLUMNS
@@ -48,8 +53,21 @@ def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
     }
     assert len(rows) == 12
     for r in rows:
-        for col in METRIC_COLUMNS[2:]:
-            assert math.isfinite(float(r[col])), (r["controller"], r["scenario"], col)
+        key = (r["controller"], r["scenario"])
+        assert "nan" not in r.values(), key  # a metric that does not apply reads n/a
+        # every paper scenario has a constant-reference window: these always apply
+        always = [c for c in METRIC_COLUMNS[2:] if c not in ("overshoot_pct", "rise_time_s",
+                                                             "max_deviation")]  # fmt: skip
+        for col in always:
+            v = _csv_number(r[col])
+            assert v is not None, (key, col)
+            assert math.isfinite(v) or col == "settling_time_s", (key, col)
+        # settled = 1 exactly when the settling time is a number
+        assert float(r["settled"]) == float(math.isfinite(float(r["settling_time_s"]))), key
+        # overshoot and rise time apply to set-point steps, max_deviation to disturbances
+        step = r["scenario"] != "disturbance"
+        assert (r["overshoot_pct"] != "n/a") == step and (r["rise_time_s"] != "n/a") == step
+        assert (r["max_deviation"] != "n/a") == (not step), key
         # every controller keeps the commanded voltage in the valve range
         assert 0.0 <= float(r["u_min_V"]) <= float(r["u_max_V"]) <= 24.0
         assert float(r["energy_kJ"]) > 0
@@ -183,7 +201,15 @@ def test_constraint_study_files(reproduced):
     assert list(rows) == list(CONSTRAINT_VARIANTS)
     for r in rows.values():
         assert tuple(r) == CONSTRAINT_COLUMNS and r["scenario"] == "step"
-        assert all(math.isfinite(float(r[col])) for col in CONSTRAINT_COLUMNS[2:])
+        nums = {col: _csv_number(r[col]) for col in CONSTRAINT_COLUMNS[2:]}
+        assert [col for col, v in nums.items() if v is None] == ["max_deviation"]  # no disturbance
+        finite = all(
+            math.isfinite(v)
+            for col, v in nums.items()
+            if v is not None and col != "settling_time_s"
+        )
+        assert finite and float(r["settled"]) == float(math.isfinite(nums["settling_time_s"]))
+    assert rows["dmpc_fast"]["settling_time_s"] == "inf"  # the unclamped law never settles
     c = rows["dmpc_fast_constrained"]
     assert 0.0 <= float(c["u_min_V"]) <= float(c["u_max_V"]) <= 24.0
     assert float(c["settled"]) == 1 and abs(float(c["steady_state_error"])) < 0.08

@@ -103,14 +103,20 @@ def test_qp_counts_of_a_controller_without_qp_are_zero(plant):
     assert all(c[f"qp_{s.name.lower()}"] == 0 for s in QPStatus)
 
 
-def test_constraints_table_has_finite_rows_with_the_metrics_columns(study):
+def test_constraints_table_rows_have_the_metrics_columns(study):
     rows = constraints_table(study)
     assert CONSTRAINT_COLUMNS[: len(METRIC_COLUMNS)] == METRIC_COLUMNS
     assert [r["controller"] for r in rows] == list(CONSTRAINT_VARIANTS)
     for r in rows:
         assert tuple(r) == CONSTRAINT_COLUMNS
         for col in CONSTRAINT_COLUMNS[2:]:
-            assert math.isfinite(float(r[col])), (r["controller"], col)
+            v = float(r[col])
+            if col == "max_deviation":  # no disturbance in the step: not applicable
+                assert math.isnan(v), r["controller"]
+            elif col == "settling_time_s":  # inf when not settled, never a lower bound
+                assert math.isfinite(v) == (r["settled"] == 1.0), r["controller"]
+            else:
+                assert math.isfinite(v), (r["controller"], col)
 
 
 def test_paper_design_constrained_equals_unconstrained(plant):

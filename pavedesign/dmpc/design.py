@@ -4,8 +4,9 @@
 :class:`DMPCDesign` holding everything later stages need (the gain ``K``, its split
 ``Kx``/``Ky``, ``Omega``, ``Psi``, the Laguerre network, the closed loop);
 :func:`design_for_plant` does the same from a :class:`pavedesign.plant.Plant`
-(discretisation included).  :meth:`DMPCDesign.review` prints the checks a user
-expects before putting the controller on the machine.
+(discretisation included).  The checks a user expects before putting the controller on
+the machine live in :mod:`pavedesign.dmpc.review` (:meth:`DMPCDesign.review` delegates
+there).
 
 Differences from the paper's print (Wang 2009 is followed; see ``docs/dmpc.md``):
 
@@ -24,9 +25,9 @@ Differences from the paper's print (Wang 2009 is followed; see ``docs/dmpc.md``)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
-import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -38,8 +39,10 @@ import scipy.linalg
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
 from .augmented import _augment, check_plant_matrices
+from .review import DesignReview, StepResponse
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..lti import StateSpace
     from ..plant import Plant
 
 __all__ = [
@@ -96,99 +99,6 @@ def _check_Np(Np: object) -> int:
     return int(Np)
 
 
-@dataclass(frozen=True)
-class StepResponse:
-    """Response of the linear closed loop to a reference step (:meth:`DMPCDesign.step_response`).
-
-    Attributes
-    ----------
-    t
-        Sample times (s), or sample indices when the design has no ``dt``.
-    r, y, u
-        Reference, output and input at each sample, shapes ``(T,)`` for one
-        output/input, ``(T, n)`` otherwise.
-    """
-
-    t: np.ndarray
-    r: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-
-
-@dataclass(frozen=True)
-class DesignReview:
-    """The design checks of :meth:`DMPCDesign.checks`, as data.
-
-    Attributes
-    ----------
-    omega_min_eigenvalue, omega_condition
-        Smallest eigenvalue and 2-norm condition number of :math:`\\Omega`.
-    omega_positive_definite
-        Whether :math:`\\Omega \\succ 0` (always, for ``r_w > 0``).
-    spectral_radius, stable
-        :math:`\\max |\\lambda(A_e - B_e K)|` and whether it is ``< 1``.
-    dc_gain, offset_free
-        Closed-loop steady-state gain from ``r`` to ``y`` (the largest deviation from
-        the identity for several outputs) and whether it equals one to ``1e-6``.
-    r0, r1, u0
-        The step examined and the voltage the plant is held at before it.
-    u_peak, u_low
-        Largest and smallest input of the unconstrained law over the step.
-    valve_range, within_valve_range
-        The valve's range (V) and whether ``[u_low, u_peak]`` lies inside it.
-    settling_time, overshoot_pct
-        2 % settling time (s) and overshoot (%) of the first output on the step.
-    """
-
-    omega_min_eigenvalue: float
-    omega_condition: float
-    omega_positive_definite: bool
-    spectral_radius: float
-    stable: bool
-    dc_gain: float
-    offset_free: bool
-    r0: float
-    r1: float
-    u0: float
-    u_peak: float
-    u_low: float
-    valve_range: tuple[float, float]
-    within_valve_range: bool
-    settling_time: float
-    overshoot_pct: float
-
-    @property
-    def ok(self) -> bool:
-        """All checks pass (PD Omega, stable, offset-free, inside the valve range)."""
-        return (
-            self.omega_positive_definite
-            and self.stable
-            and self.offset_free
-            and self.within_valve_range
-        )
-
-    def __str__(self) -> str:
-        def mark(flag: bool) -> str:
-            return "ok  " if flag else "FAIL"
-
-        lo, hi = self.valve_range
-        lines = [
-            "Laguerre DMPC design review",
-            f"  [{mark(self.omega_positive_definite)}] Omega positive definite: "
-            f"min eigenvalue {self.omega_min_eigenvalue:.4g}, condition {self.omega_condition:.4g}",
-            f"  [{mark(self.stable)}] closed loop stable: spectral radius "
-            f"{self.spectral_radius:.6f}",
-            f"  [{mark(self.offset_free)}] offset-free: steady-state gain r -> y = "
-            f"{self.dc_gain:.12g}",
-            f"  [{mark(self.within_valve_range)}] step {self.r0:g} -> {self.r1:g}: unconstrained "
-            f"u in [{self.u_low:.4g}, {self.u_peak:.4g}] V (from {self.u0:.4g} V), valve "
-            f"[{lo:g}, {hi:g}] V",
-            f"         settling (2 %) {self.settling_time:.3g} s, overshoot "
-            f"{self.overshoot_pct:.3g} %",
-        ]
-        return "\n".join(lines)
-
-
 @dataclass(frozen=True, eq=False)
 class DMPCDesign:
     """A frozen Laguerre DMPC design (paper Eq. 28-40, Wang 2009 Section 3.3).
@@ -234,6 +144,11 @@ class DMPCDesign:
         -0.0144 t); used only to find the voltage before a step in :meth:`step_response`.
     output_name
         Name of the controlled output.
+    continuous
+        The continuous linear plant the design was discretised from
+        (:func:`design_for_plant` records it; ``None`` for :func:`design_dmpc`).  The review
+        propagates it between the samples to read the step on the metrics' grid
+        (:mod:`pavedesign.dmpc.review`).
     """
 
     Ad: np.ndarray
@@ -262,6 +177,7 @@ class DMPCDesign:
     y_offset: float = 0.0
     output_name: str = "y"
     _owner: np.ndarray = field(default=None, repr=False)  # input index of each coefficient
+    continuous: StateSpace | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -468,53 +384,10 @@ class DMPCDesign:
         u0: float | None = None,
         n_samples: int | None = None,
     ) -> DesignReview:
-        """The design checks as data (see :class:`DesignReview`).
+        """The design checks as data: :func:`pavedesign.dmpc.review.checks`."""
+        from .review import checks
 
-        Parameters
-        ----------
-        r0, r1
-            Reference step examined (default the paper's 0.5 t -> 4 t).
-        u0
-            Input before the step (default :meth:`equilibrium_input` of ``r0``).
-        n_samples
-            Length of the step simulation.
-        """
-        from ..metrics import overshoot_pct, settling_time
-
-        w = np.linalg.eigvalsh(self.Omega)
-        dc = self.dc_gain()
-        dc_dev = float(np.max(np.abs(dc - np.eye(self.n_y))))
-        dc_val = float(dc[0, 0]) if self.n_y == 1 else 1.0 + dc_dev
-        resp = self.step_response(r0, r1, n_samples=n_samples, u0=u0)
-        u = np.asarray(resp.u)
-        y0 = np.asarray(resp.y) if self.n_y == 1 else np.asarray(resp.y)[:, 0]
-        lo, hi = self.valve_range
-        rho = self.spectral_radius
-        u_start = float(np.ravel(self.equilibrium_input(r0) if u0 is None else u0)[0])
-        finite = bool(np.all(np.isfinite(u)) and np.all(np.isfinite(y0)))
-        try:
-            ts = settling_time(resp.t, y0, y_final=float(r1), y_initial=float(r0))
-            os_ = overshoot_pct(y0, y_final=float(r1), y_initial=float(r0))
-        except Exception:  # an unstable or non-finite response has no settling time
-            ts, os_ = math.inf, math.inf
-        return DesignReview(
-            omega_min_eigenvalue=float(w[0]),
-            omega_condition=float(w[-1] / w[0]) if w[0] > 0 else math.inf,
-            omega_positive_definite=bool(w[0] > 0),
-            spectral_radius=rho,
-            stable=bool(rho < 1.0),
-            dc_gain=dc_val,
-            offset_free=bool(dc_dev < 1e-6),
-            r0=float(r0),
-            r1=float(r1),
-            u0=u_start,
-            u_peak=float(np.max(u)) if finite else math.inf,
-            u_low=float(np.min(u)) if finite else -math.inf,
-            valve_range=(float(lo), float(hi)),
-            within_valve_range=bool(finite and np.min(u) >= lo and np.max(u) <= hi),
-            settling_time=float(ts),
-            overshoot_pct=float(os_),
-        )
+        return checks(self, r0, r1, u0=u0, n_samples=n_samples)
 
     def review(
         self,
@@ -524,24 +397,11 @@ class DMPCDesign:
         u0: float | None = None,
         file: TextIO | None = None,
     ) -> DesignReview:
-        """Print the design checks (Omega PD, stability, offset, peak voltage) and return them.
+        """The design checks, printed to ``file`` when given:
+        :func:`pavedesign.dmpc.review.review` (``print(design.review())`` shows them)."""
+        from .review import review
 
-        Parameters
-        ----------
-        r0, r1
-            Reference step examined (default 0.5 t -> 4 t).
-        u0
-            Input before the step.
-        file
-            Where to print (default ``sys.stdout``).
-
-        Returns
-        -------
-        DesignReview
-        """
-        rev = self.checks(r0, r1, u0=u0)
-        print(str(rev), file=sys.stdout if file is None else file)
-        return rev
+        return review(self, r0, r1, u0=u0, file=file)
 
 
 def _laguerre_bank(
@@ -777,7 +637,7 @@ def design_for_plant(
         # the ZOH model is exact for the sampled loop.
         warnings.simplefilter("ignore", DiscretizationWarning)
         sys_d = sys_c.discretize(float(dt))
-    return design_dmpc(
+    design = design_dmpc(
         sys_d.A,
         sys_d.B,
         sys_d.C,
@@ -790,3 +650,4 @@ def design_for_plant(
         y_offset=float(plant.static_load(0.0, output)),
         output_name=output,
     )
+    return dataclasses.replace(design, continuous=sys_c)

@@ -37,6 +37,7 @@ Modules: :mod:`~pavedesign.report.study` (settings, controllers, the study),
 :mod:`~pavedesign.report.pipeline` (:func:`reproduce`).
 """
 
+from ..metrics import RECORD_DT
 from .claims import PAPER_CLOSED_LOOP_SETTLING_S, PAPER_OPEN_LOOP_SETTLING_S, Claim, evaluate_claims
 from .constraints import (
     CONSTRAINT_VARIANTS,
@@ -47,7 +48,7 @@ from .constraints import (
 )
 from .figures import BEYOND_FIGURES, CONSTRAINT_FIGURE, FIGURES, write_figures
 from .pipeline import ReproduceSummary, reproduce
-from .runs import RECORD_DT, reference_model_output, static_power_function
+from .runs import reference_model_output, static_power_function
 from .study import (
     CONTROLLERS,
     SCENARIOS,
@@ -56,9 +57,16 @@ from .study import (
     controller_factories,
     run_study,
 )
-from .writer import CONSTRAINT_COLUMNS, METRIC_COLUMNS, metrics_table, write_report
+from .writer import (
+    BEYOND_COLUMNS,
+    CONSTRAINT_COLUMNS,
+    METRIC_COLUMNS,
+    metrics_table,
+    write_report,
+)
 
 __all__ = [
+    "BEYOND_COLUMNS",
     "BEYOND_FIGURES",
     "CONSTRAINT_COLUMNS",
     "CONSTRAINT_FIGURE",

@@ -16,7 +16,13 @@ from typing import Any
 import numpy as np
 
 from ..batch import BatchResult, discrete_models, simulate_batch_scenario, simulate_pid_batch
-from ..metrics import settling_time
+from ..errors import SettingsError
+from ..metrics import (
+    detect_events,
+    overshoot_pct_batch,
+    settling_time_batch,
+    steady_state_error_batch,
+)
 from ..plant import Plant
 from ..scenarios import Scenario, step_scenario
 from ..simulate import simulate
@@ -38,37 +44,63 @@ def _simulate_runs(
 
 
 def step_distribution(
-    t: np.ndarray, Ys: Sequence[np.ndarray], Us: Sequence[np.ndarray], *, full: int
+    t: np.ndarray,
+    Ys: Sequence[np.ndarray],
+    Us: Sequence[np.ndarray],
+    *,
+    full: int,
+    r: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """Distribution of the step 0.5 t -> 4 t at 1 s over the runs (one ``monte_carlo.csv`` row).
+    """Distribution of the scenario's set-point step over the runs (one ``monte_carlo.csv`` row).
 
-    Per finite run: 2 % settling time after 1 s, overshoot in % of the 3.5 t step, the
-    steady-state error (mean over the last 5 s), peak and minimum voltage.
+    Per finite run, from :mod:`pavedesign.metrics` on the batch ``(runs, samples)``: the
+    2 % settling time after the step (:func:`~pavedesign.metrics.settling_time_batch`,
+    ``inf`` for a run that did not settle), the overshoot in % of the step
+    (:func:`~pavedesign.metrics.overshoot_pct_batch`), the steady-state error (mean of
+    ``r - y`` over the last 5 s, :func:`~pavedesign.metrics.steady_state_error_batch`,
+    its absolute value), peak and minimum voltage.
+
+    Parameters
+    ----------
+    t
+        Time grid of the runs (s).
+    Ys, Us
+        Output and command of each run, on ``t``.
+    full
+        How many runs were simulated with the controller itself (reported).
+    r
+        Reference on ``t`` (default that of :func:`pavedesign.scenarios.step_scenario`);
+        it must hold exactly one set-point step.
     """
-    ts, over, sse, umax, umin, finite = [], [], [], [], [], 0
-    i = t >= 1.0
-    for y, u in zip(Ys, Us, strict=True):
-        if not np.all(np.isfinite(y)):
-            continue
-        finite += 1
-        ts.append(settling_time(t[i], y[i], y_final=4.0, y_initial=0.5))
-        over.append(max(0.0, (np.max(y) - 4.0) / 3.5 * 100))
-        sse.append(abs(np.mean(y[t >= t[-1] - 5.0]) - 4.0))
-        umax.append(float(np.max(u)))
-        umin.append(float(np.min(u)))
-    ts_arr = np.array(ts)
-    settled = np.isfinite(ts_arr)
+    t = np.asarray(t, dtype=float)
+    r = step_scenario().signals(t)[0] if r is None else np.asarray(r, dtype=float)
+    steps = [ev for ev in detect_events(t, r) if ev.kind == "reference"]
+    if len(steps) != 1:
+        raise SettingsError(
+            f"the Monte Carlo reference holds {len(steps)} set-point steps; it needs exactly one"
+        )
+    ev = steps[0]
+    Y = np.array([np.asarray(y, float) for y in Ys]).reshape(len(Ys), t.size)
+    U = np.array([np.asarray(u, float) for u in Us]).reshape(len(Us), t.size)
+    ok = np.all(np.isfinite(Y), axis=1)
+    Y, U = Y[ok], U[ok]
+    i = t >= ev.t0
+    ts = settling_time_batch(t[i], Y[:, i], y_final=ev.r_after, y_initial=ev.r_before)
+    over = overshoot_pct_batch(Y[:, i], y_final=ev.r_after, y_initial=ev.r_before)
+    sse = np.abs(steady_state_error_batch(t, r[None, :] - Y))
+    settled = np.isfinite(ts)
+    any_run = bool(Y.shape[0])
     return {
         "runs": float(len(Ys)),
         "full_simulations": float(full),
-        "finite_runs": float(finite),
+        "finite_runs": float(np.count_nonzero(ok)),
         "settled_runs": float(np.count_nonzero(settled)),
-        "settling_median_s": float(np.median(ts_arr[settled])) if settled.any() else math.nan,
-        "settling_p95_s": float(np.percentile(ts_arr[settled], 95)) if settled.any() else math.nan,
-        "overshoot_max_pct": float(np.max(over)) if over else math.nan,
-        "steady_state_error_max_t": float(np.max(sse)) if sse else math.nan,
-        "u_max_V": float(np.max(umax)) if umax else math.nan,
-        "u_min_V": float(np.min(umin)) if umin else math.nan,
+        "settling_median_s": float(np.median(ts[settled])) if settled.any() else math.nan,
+        "settling_p95_s": float(np.percentile(ts[settled], 95)) if settled.any() else math.nan,
+        "overshoot_max_pct": float(np.max(over)) if any_run else math.nan,
+        "steady_state_error_max_t": float(np.max(sse)) if any_run else math.nan,
+        "u_max_V": float(np.max(U)) if any_run else math.nan,
+        "u_min_V": float(np.min(U)) if any_run else math.nan,
     }
 
 

@@ -1,8 +1,10 @@
 """One run of ``pavedesign reproduce`` and its metrics row.
 
 Every run is simulated by :func:`pavedesign.simulate.simulate` and recorded every
-:data:`RECORD_DT` (the plant between the controller's samples by exact ZOH), so the
-figures and metrics see the lightly damped modes that a 0.1 s sampling would alias.
+:data:`~pavedesign.metrics.RECORD_DT` (the plant between the controller's samples by
+exact ZOH), so the figures and metrics see the lightly damped modes that a 0.1 s
+sampling would alias.  That is the one grid of every metric (:mod:`pavedesign.metrics`),
+also that of the design review (:func:`pavedesign.dmpc.review.checks`).
 """
 
 from __future__ import annotations
@@ -12,13 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from ..metrics import detect_events, iae, ise, settling_time, summarize
+from ..metrics import detect_events, iae, ise, record_substeps, settling_time, summarize
 from ..plant import Plant
 from ..scenarios import Scenario
 from ..simulate import SimResult, simulate
-
-#: Recording step of every run (s).
-RECORD_DT = 0.01
 
 
 def named(controller: Any, name: str) -> Any:
@@ -72,8 +71,9 @@ def static_power_function(plant: Plant) -> Callable[[np.ndarray], np.ndarray]:
 
 # --------------------------------------------------------------------------- one run
 def run_scenario(plant: Plant, controller: Any, scenario: Scenario, noise_std: float) -> SimResult:
-    """Simulate one run, recorded every :data:`RECORD_DT` (plant between samples by ZOH)."""
-    substeps = max(1, int(round(controller.dt / RECORD_DT)))
+    """Simulate one run, recorded every :data:`~pavedesign.metrics.RECORD_DT` (plant between
+    samples by ZOH, :func:`~pavedesign.metrics.record_substeps`)."""
+    substeps = record_substeps(float(controller.dt))
     return simulate(plant, controller, scenario, substeps=substeps, noise_std=noise_std)
 
 

@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any
 
 from ..dmpc import QPStatus
+from ..metrics import RECORD_DT
 from ..scenarios import paper_scenarios, wheel_pass_scenario
 from .claims import Claim
 from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design_difference
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
-from .runs import RECORD_DT
 from .study import CONTROLLERS, SCENARIOS, Study
 
 #: Columns of ``metrics.csv``.
@@ -56,8 +56,32 @@ _SHOWN_METRICS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def _finite(value: float, fallback: float) -> float:
-    return value if math.isfinite(value) else fallback
+#: Columns of ``metrics_beyond.csv`` (a time-varying reference: the wheel passes).  The
+#: tracking metrics first; the step metrics do not apply and read ``n/a``.
+BEYOND_COLUMNS: tuple[str, ...] = (
+    "controller",
+    "scenario",
+    "rms_error",
+    "peak_error",
+    "lag_s",
+    "iae",
+    "ise",
+    "iae_model",
+    "ise_model",
+    "u_max_V",
+    "u_min_V",
+    "saturated_pct",
+    "u_total_variation_V",
+    "qp_failures",
+    "energy_kJ",
+    "energy_excess_kJ",
+    "settling_time_s",
+    "overshoot_pct",
+    "rise_time_s",
+    "steady_state_error",
+    "max_deviation",
+    "settled",
+)
 
 
 def metrics_row(
@@ -66,19 +90,23 @@ def metrics_row(
     m: dict[str, float],
     columns: tuple[str, ...] = METRIC_COLUMNS,
 ) -> dict[str, float | str]:
-    """One row of ``metrics.csv`` (``columns`` after the first two), finite numbers only.
+    """One row of ``metrics.csv`` (``columns`` after the first two) from a
+    :func:`pavedesign.metrics.summarize` row.
 
-    A run that did not settle gets the time from the unsettled event to the end of
-    the run as ``settling_time_s`` (a lower bound) and ``settled = 0``.  A metric that
-    does not apply (``rise_time_s`` of a scenario without a set-point step) is 0.
+    The values are kept as they are: ``inf`` is the settling time of a run that did not
+    settle (``settled = 0``), NaN a metric that does not apply (the step metrics of a
+    time-varying reference, the overshoot of a scenario without a set-point step),
+    written ``n/a`` by :func:`write_csv`.
     """
-    m = dict(m)
-    m["settling_time_s"] = _finite(m["settling_time_s"], m["settling_lower_bound_s"])
-    m["rise_time_s"] = _finite(m["rise_time_s"], 0.0)
     row: dict[str, float | str] = {"controller": controller, "scenario": scenario}
     for col in columns[2:]:
-        row[col] = _finite(float(m[col]), 0.0)
+        row[col] = float(m[col])
     return row
+
+
+def csv_value(v: float) -> str:
+    """A CSV cell: 6 significant digits, ``inf`` for an unsettled time, ``n/a`` for NaN."""
+    return "n/a" if math.isnan(v) else f"{v:.6g}"
 
 
 def metrics_table(study: Study) -> list[dict[str, float | str]]:
@@ -97,12 +125,12 @@ def constraints_table(cs: ConstraintStudy) -> list[dict[str, float | str]]:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) -> Path:
-    """Write ``rows`` with ``columns`` (floats with 6 significant digits); return ``path``."""
+    """Write ``rows`` with ``columns`` (floats by :func:`csv_value`); return ``path``."""
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=list(columns))
         w.writeheader()
         for row in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+            w.writerow({k: (csv_value(v) if isinstance(v, float) else v) for k, v in row.items()})
     return path
 
 
@@ -111,11 +139,8 @@ def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) ->
     ``monte_carlo.csv`` and ``metrics_constraints.csv``; return the paths."""
     files = [write_csv(out / "metrics.csv", rows, METRIC_COLUMNS)]
     if study.beyond_metrics:
-        brows = [
-            {"controller": c, "scenario": s, **{k: float(v) for k, v in m.items()}}
-            for (c, s), m in study.beyond_metrics.items()
-        ]
-        files.append(write_csv(out / "metrics_beyond.csv", brows, tuple(brows[0])))
+        brows = [metrics_row(c, s, m, BEYOND_COLUMNS) for (c, s), m in study.beyond_metrics.items()]
+        files.append(write_csv(out / "metrics_beyond.csv", brows, BEYOND_COLUMNS))
     if study.monte_carlo:
         mrows = [{"controller": c, **m} for c, m in study.monte_carlo.items()]
         files.append(write_csv(out / "monte_carlo.csv", mrows, tuple(mrows[0])))
@@ -136,6 +161,15 @@ def md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def _cell(key: str, value: float, fmt: str) -> str:
+    """A markdown cell: ``n/a`` for NaN, ``not settled`` for an infinite settling time."""
+    if math.isnan(value):
+        return "n/a"
+    if key == "settling_time_s" and math.isinf(value):
+        return "not settled"
+    return fmt.format(value)
+
+
 def metrics_markdown(
     rows: list[dict[str, float | str]],
     show: tuple[tuple[str, str, str], ...] = _SHOWN_METRICS,
@@ -146,11 +180,7 @@ def metrics_markdown(
         ["controller", "scenario"] + [h for _, h, _ in show],
         [
             [str(r["controller"]), str(r["scenario"])]
-            + [
-                f.format(float(r[k]))
-                + ("" if k != "settling_time_s" or r["settled"] else " (not settled)")
-                for k, _, f in show
-            ]
+            + [_cell(k, float(r[k]), f) for k, _, f in show]
             for r in rows
         ],
     )
@@ -163,7 +193,7 @@ def _qp_statuses(m: dict[str, float]) -> str:
 
 def _settles(row: dict[str, float | str]) -> str:
     t_s = float(row["settling_time_s"])
-    return f"settles in {t_s:.2f} s" if row["settled"] else f"has not settled after {t_s:.1f} s"
+    return f"settles in {t_s:.2f} s" if row["settled"] == 1 else "does not settle"
 
 
 def constraints_section(cs: ConstraintStudy, study: Study) -> str:
@@ -315,6 +345,9 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             md_table(
                 [
                     "controller",
+                    "RMS error (t)",
+                    "peak error (t)",
+                    "lag (s)",
                     "IAE (t s)",
                     "ISE (t^2 s)",
                     "u max (V)",
@@ -325,6 +358,9 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                 [
                     [
                         c,
+                        f"{m['rms_error']:.3f}",
+                        f"{m['peak_error']:.3f}",
+                        f"{m['lag_s']:.2f}",
                         f"{m['iae']:.3f}",
                         f"{m['ise']:.3f}",
                         f"{m['u_max_V']:.2f}",
@@ -335,6 +371,11 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
                     for (c, _), m in study.beyond_metrics.items()
                 ],
             )
+        )
+        beyond.append(
+            "\nA periodic reference has no settling time, overshoot or steady-state error "
+            "(metrics_beyond.csv: n/a); it is judged by the RMS and peak of y - r and by the "
+            "lag, the delay d minimising the RMS of y(t) - r(t - d).\n"
         )
         beyond.append("\n![Wheel passes](fig13_wheel_pass.png)\n")
     if study.monte_carlo:
@@ -412,8 +453,12 @@ and recorded every {RECORD_DT} s.  Load-sensor noise: {s.noise_std:g} t.
 
 {mt}
 
-t_s: 2 % settling time, worst over the events of the scenario, measured from each event
-(after a disturbance: into 2 % of the set-point).  OS: overshoot in % of the step.
+All metrics are taken on the {RECORD_DT} s record, the continuous-time load the machine
+sees (docs/simulation.md).  t_s: 2 % settling time, worst over the events of the
+scenario, measured from each event (after a disturbance: into 2 % of the set-point),
+counted only when the record goes on inside the band for max(2 s, 10 % of the window)
+after it; "not settled" otherwise.  OS: overshoot in % of the set-point step (n/a
+without one).
 IAE vs model: against the Table II reference model (t_s = 20 s, rho = 1) driven by the
 set-point (the MRAC: against its own model output y_m).  sat.: share of time with u at
 a valve limit.  TV(u): total variation of u.  Energy: integral of p Q_S with

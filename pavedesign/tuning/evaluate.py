@@ -34,9 +34,11 @@ Constraints, dimensionless, worst plant of the set:
     PID: :math:`(M_s - M_{s,max}) / M_{s,max}` (the MIGO constraint of
     :mod:`pavedesign.pid`).
 
-A diverging run (an unstable design) has non-finite signals; errors are capped at
-ten reference steps and voltages at :data:`U_CAP` before integration, so that such a
-trial is a finite, clearly infeasible point and never a NaN.
+The per-run figures are :func:`pavedesign.metrics.run_metrics` (re-exported here), built
+on the batch metrics of :mod:`pavedesign.metrics`.  A diverging run (an unstable
+design) has non-finite signals; errors are capped at ten reference steps and voltages at
+:data:`~pavedesign.metrics.U_CAP` before integration, so that such a trial is a finite,
+clearly infeasible point and never a NaN.
 
 The unconstrained DMPC is evaluated through the vectorised closed loop of
 :func:`pavedesign.batch.simulate_batch` (all plants of the set in one call, the
@@ -63,7 +65,7 @@ from ..batch import simulate_batch, simulate_pid_batch
 from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
 from ..errors import SettingsError
 from ..lti import DiscretizationWarning
-from ..metrics import qp_failures
+from ..metrics import U_CAP, finite_capped, qp_failures, run_metrics
 from ..mrac import MRAC, reference_model
 from ..pid import PID, PIDGains, max_sensitivity, pid_loop
 from ..plant import Plant, load_model
@@ -82,11 +84,6 @@ __all__ = [
     "make_evaluator",
     "run_metrics",
 ]
-
-#: Cap (V) of the command of a diverging run before its metrics are taken.
-U_CAP = 1e3
-#: Cap of the tracking error of a diverging run, in reference steps.
-ERROR_CAP_STEPS = 10.0
 
 
 @dataclass(frozen=True)
@@ -126,143 +123,6 @@ class Evaluator(Protocol):
 
 
 # --------------------------------------------------------------------------- metrics
-def _finite_capped(a: np.ndarray, cap: float | np.ndarray) -> np.ndarray:
-    """``a`` clipped to ``[-cap, cap]``, NaN replaced by ``cap``."""
-    a = np.asarray(a, dtype=float)
-    return np.clip(np.where(np.isnan(a), cap, a), -cap, cap)
-
-
-def _step_scale(rT: np.ndarray) -> np.ndarray:
-    """Per run (columns of ``(T, R)``): the step ``max r - min r``, else ``max |r|``, else 1."""
-    step = np.ptp(rT, axis=0)
-    level = np.max(np.abs(rT), axis=0)
-    return np.where(step > 0, step, np.where(level > 0, level, 1.0))
-
-
-def _core(
-    rT: np.ndarray,
-    yT: np.ndarray,
-    uT: np.ndarray,
-    ref: np.ndarray,
-    w: np.ndarray,
-    late: np.ndarray,
-    scale: np.ndarray,
-    robust: bool = False,
-) -> dict[str, np.ndarray]:
-    """IAE, ISE, TV, peak, low and tracking of ``(T, R)`` columns (``robust``: NaN/inf)."""
-    cap = ERROR_CAP_STEPS * scale
-    eT = yT - rT
-    if robust:
-        eT = np.where(np.isnan(eT), cap, eT)
-        uT = _finite_capped(uT, U_CAP)
-    np.clip(eT, -cap, cap, out=eT)
-    out = {"ise": w @ (eT * eT), "iae": w @ np.abs(eT, out=eT)}
-    out["tv"] = np.sum(np.abs(np.diff(uT, axis=0)), axis=0)
-    out["u_peak"] = np.max(uT, axis=0)
-    out["u_low"] = np.min(uT, axis=0)
-    dev = np.abs(yT[late] - ref[late])
-    if robust:
-        dev = np.where(np.isnan(dev), np.inf, dev)
-    out["tracking"] = np.minimum(np.max(dev, axis=0) / scale, ERROR_CAP_STEPS)
-    return out
-
-
-def run_metrics(
-    t: np.ndarray,
-    r: np.ndarray,
-    y: np.ndarray,
-    u: np.ndarray,
-    *,
-    valve_range: tuple[float, float],
-    window_s: float,
-    y_ref: np.ndarray | None = None,
-    x: np.ndarray | None = None,
-    k_q: float | np.ndarray | None = None,
-    k_c1: float | np.ndarray | None = None,
-    saturated: np.ndarray | None = None,
-) -> dict[str, np.ndarray]:
-    """Per-run metrics of ``R`` runs at once (rows of ``(R, T)`` arrays).
-
-    .. math::
-        \\mathrm{IAE}_i = \\int |y_i - r_i|\\,dt,\\quad
-        \\mathrm{TV}_i = \\sum_k |u_i(k+1) - u_i(k)|,\\quad
-        \\mathrm{tracking}_i = \\max_{t \\ge T - T_w} \\frac{|y_i - y_{ref,i}|}{|\\Delta r_i|}
-
-    Parameters
-    ----------
-    t
-        Time ``(T,)`` (s).
-    r, y, u
-        Reference, output and command, ``(R, T)`` (or ``(T,)`` for one run).
-    valve_range
-        ``(u_min, u_max)`` (V).
-    window_s
-        Final window of the tracking criterion (s).
-    y_ref
-        What the output should track (default ``r``; the MRAC's ``y_m``).
-    x
-        States ``(R, T, 5)`` for the relief-valve energy (Eq. 5); ``None``: no energy.
-    k_q, k_c1
-        Valve coefficients of Eq. 5 (scalars or ``(R,)``), with ``x``.
-    saturated
-        ``(R, T)`` flags of a saturated valve, for ``saturated_late``.
-
-    Returns
-    -------
-    dict
-        ``iae``, ``ise``, ``tv``, ``u_peak``, ``u_low``, ``voltage`` (excess beyond the
-        range, fraction of the range), ``tracking``, ``diverged`` (0/1), and
-        ``energy`` (kJ) with ``x``, ``saturated_late`` (share) with ``saturated``;
-        each ``(R,)`` and finite.
-    """
-    t = np.asarray(t, dtype=float)
-    r2, y2, u2 = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (r, y, u))
-    if not (r2.shape == y2.shape == u2.shape and r2.shape[-1] == t.size):
-        raise SettingsError(
-            f"r, y, u must share the shape (R, {t.size}); got {r2.shape}, {y2.shape}, {u2.shape}"
-        )
-    lo, hi = (float(v) for v in valve_range)
-    # Time-major (T, R): the batch path records (T, R) buffers, whose transposes these are,
-    # so the reductions below run over contiguous rows.
-    rT, yT, uT = r2.T, y2.T, u2.T
-    scale = _step_scale(rT)
-    h = np.diff(t)
-    w = np.zeros(t.size)  # trapezoidal weights: int f dt = w @ f
-    w[:-1] += 0.5 * h
-    w[1:] += 0.5 * h
-    late = t >= t[-1] - float(window_s)
-    ref = rT if y_ref is None else np.atleast_2d(np.asarray(y_ref, dtype=float)).T
-    with np.errstate(invalid="ignore", over="ignore"):
-        out = _core(rT, yT, uT, ref, w, late, scale)
-        # Columns with NaN/inf (a diverged run) or beyond the voltage cap: again, capped.
-        finite = np.isfinite(yT.sum(axis=0)) & np.isfinite(out["u_peak"] + out["u_low"])
-        redo = ~finite | (out["u_peak"] > U_CAP) | (out["u_low"] < -U_CAP)
-        if np.any(redo):
-            sub = _core(rT[:, redo], yT[:, redo], uT[:, redo], ref[:, redo], w, late,
-                        scale[redo], robust=True)  # fmt: skip
-            for key, val in sub.items():
-                out[key][redo] = val
-    out["voltage"] = np.maximum(out["u_peak"] - hi, lo - out["u_low"]) / (hi - lo)
-    out["diverged"] = (~finite).astype(float)
-    if saturated is not None:
-        sat = np.atleast_2d(np.asarray(saturated, dtype=float)) > 0.5
-        out["saturated_late"] = np.mean(sat[:, late], axis=1)
-    if x is not None:
-        xs = np.asarray(x, dtype=float)
-        if xs.ndim == 2:
-            xs = xs[None]
-        if k_q is None or k_c1 is None:
-            raise SettingsError("the energy needs k_q and k_c1 (Eq. 5) with the states x")
-        kq = np.reshape(np.asarray(k_q, dtype=float), (-1, 1))
-        kc = np.reshape(np.asarray(k_c1, dtype=float), (-1, 1))
-        p, yv = xs[:, :, 4], xs[:, :, 2]
-        with np.errstate(over="ignore", invalid="ignore"):
-            power = p * (kq * yv + kc * p)
-            energy = np.trapezoid(power, t, axis=1) / 1e3
-        out["energy"] = np.where(np.isfinite(energy), np.minimum(energy, 1e12), 1e12)
-    return out
-
-
 def _aggregate(
     per_run: Mapping[str, np.ndarray], objectives: Sequence[str]
 ) -> tuple[dict[str, float], dict[str, float]]:
@@ -518,7 +378,7 @@ class ConstrainedDMPCEvaluator(_Base):
             spectral_radius=design.spectral_radius,
             qp_failure_rate=float(fail_rate),
             qp_active_share=float(np.max(active)),
-            u_unconstrained_peak_V=float(np.max(_finite_capped(u_unc, U_CAP))),
+            u_unconstrained_peak_V=float(np.max(finite_capped(u_unc, U_CAP))),
         )
         cons = {
             "qp_failures": float(fail_rate) - self.config.max_qp_failure_rate,

@@ -1,0 +1,294 @@
+"""Design review of a Laguerre DMPC: the checks a user expects before the machine.
+
+:func:`checks` returns the review as data (:class:`DesignReview`): :math:`\\Omega`
+positive definite, closed-loop stability (Eq. 40), offset-free tracking, the voltage of
+the unconstrained law on the paper's step, and the step's settling time and overshoot.
+:func:`review` does the same and prints it only when given a ``file``.
+:meth:`DMPCDesign.checks <pavedesign.dmpc.DMPCDesign.checks>` and
+:meth:`DMPCDesign.review <pavedesign.dmpc.DMPCDesign.review>` delegate here.
+
+The step comes from :meth:`DMPCDesign.step_response` (the unconstrained law on the
+linear plant, on the controller's samples).  Its settling time and overshoot are taken
+where every metric of the package is taken (:mod:`pavedesign.metrics`): on the
+continuous-time load recorded every :data:`~pavedesign.metrics.RECORD_DT`, the
+plant propagated between the samples by exact ZOH of the continuous model the design
+was discretised from (``DMPCDesign.continuous``, recorded by
+:func:`~pavedesign.dmpc.design_for_plant`).  ``pavedesign reproduce`` records its runs on
+the same grid, so the review and the report give the same numbers for the same design.
+A design built from discrete matrices alone (:func:`~pavedesign.dmpc.design_dmpc`) has
+no continuous model; its review reads the controller's samples and says so
+(``DesignReview.grid``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, TextIO
+
+import numpy as np
+
+from ..metrics import overshoot_pct_batch, record_substeps, settling_time_batch
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .design import DMPCDesign
+
+__all__ = ["DesignReview", "StepResponse", "checks", "recorded_step", "review"]
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """Response of the linear closed loop to a reference step (:meth:`DMPCDesign.step_response`).
+
+    Attributes
+    ----------
+    t
+        Sample times (s), or sample indices when the design has no ``dt``.
+    r, y, u
+        Reference, output and input at each sample, shapes ``(T,)`` for one
+        output/input, ``(T, n)`` otherwise.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+
+
+@dataclass(frozen=True)
+class DesignReview:
+    """The design checks of :func:`checks`, as data.
+
+    Attributes
+    ----------
+    omega_min_eigenvalue, omega_condition
+        Smallest eigenvalue and 2-norm condition number of :math:`\\Omega`.
+    omega_positive_definite
+        Whether :math:`\\Omega \\succ 0` (always, for ``r_w > 0``).
+    spectral_radius, stable
+        :math:`\\max |\\lambda(A_e - B_e K)|` and whether it is ``< 1``.
+    dc_gain, offset_free
+        Closed-loop steady-state gain from ``r`` to ``y`` (the largest deviation from
+        the identity for several outputs) and whether it equals one to ``1e-6``.
+    r0, r1, u0
+        The step examined and the voltage the plant is held at before it.
+    u_peak, u_low
+        Largest and smallest input of the unconstrained law over the step.
+    valve_range, within_valve_range
+        The valve's range (V) and whether ``[u_low, u_peak]`` lies inside it.
+    settling_time, overshoot_pct
+        2 % settling time (s, :func:`pavedesign.metrics.settling_time`, ``inf`` when not
+        settled) and overshoot (%) of the first output on the step, on ``grid``.
+    grid, grid_dt
+        Where those two were read: ``"record"`` (the continuous plant every
+        ``grid_dt`` = :data:`~pavedesign.metrics.RECORD_DT`, as ``pavedesign
+        reproduce``) or ``"samples"`` (the controller's samples, for a design without a
+        continuous model).
+    """
+
+    omega_min_eigenvalue: float
+    omega_condition: float
+    omega_positive_definite: bool
+    spectral_radius: float
+    stable: bool
+    dc_gain: float
+    offset_free: bool
+    r0: float
+    r1: float
+    u0: float
+    u_peak: float
+    u_low: float
+    valve_range: tuple[float, float]
+    within_valve_range: bool
+    settling_time: float
+    overshoot_pct: float
+    grid: str = "record"
+    grid_dt: float = math.nan
+
+    @property
+    def ok(self) -> bool:
+        """All checks pass (PD Omega, stable, offset-free, inside the valve range)."""
+        return (
+            self.omega_positive_definite
+            and self.stable
+            and self.offset_free
+            and self.within_valve_range
+        )
+
+    def __str__(self) -> str:
+        def mark(flag: bool) -> str:
+            return "ok  " if flag else "FAIL"
+
+        lo, hi = self.valve_range
+        where = (
+            f"on the continuous load every {self.grid_dt:g} s"
+            if self.grid == "record"
+            else "on the controller's samples (no continuous model)"
+        )
+        ts = f"{self.settling_time:.3g} s" if math.isfinite(self.settling_time) else "not settled"
+        lines = [
+            "Laguerre DMPC design review",
+            f"  [{mark(self.omega_positive_definite)}] Omega positive definite: "
+            f"min eigenvalue {self.omega_min_eigenvalue:.4g}, condition {self.omega_condition:.4g}",
+            f"  [{mark(self.stable)}] closed loop stable: spectral radius "
+            f"{self.spectral_radius:.6f}",
+            f"  [{mark(self.offset_free)}] offset-free: steady-state gain r -> y = "
+            f"{self.dc_gain:.12g}",
+            f"  [{mark(self.within_valve_range)}] step {self.r0:g} -> {self.r1:g}: unconstrained "
+            f"u in [{self.u_low:.4g}, {self.u_peak:.4g}] V (from {self.u0:.4g} V), valve "
+            f"[{lo:g}, {hi:g}] V",
+            f"         settling (2 %) {ts}, overshoot {self.overshoot_pct:.3g} % ({where})",
+        ]
+        return "\n".join(lines)
+
+
+def recorded_step(
+    design: DMPCDesign, resp: StepResponse, u_before: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """The first output of a step response on the metrics' grid.
+
+    With the design's continuous model, the plant is propagated between the samples by
+    exact ZOH with the held inputs ``resp.u``, every ``dt / record_substeps(dt)``:
+
+    .. math::
+        x(kT + jh) = e^{A jh} x(kT) + \\int_0^{jh} e^{A s} ds\\, B\\, u(k), \\quad
+        y = C x + y_{offset}
+
+    starting in the equilibrium of ``u_before`` (the input before the step, as
+    :meth:`DMPCDesign.step_response`); at the samples it equals ``resp.y``.  Without a
+    continuous model (or ``dt``): the samples.
+
+    Returns
+    -------
+    (t, y, grid)
+        Time (s), first output and ``"record"`` or ``"samples"``.
+    """
+    y_samples = np.asarray(resp.y, dtype=float)
+    y_samples = y_samples if y_samples.ndim == 1 else y_samples[:, 0]
+    cont = getattr(design, "continuous", None)
+    if cont is None or design.dt is None:
+        return np.asarray(resp.t, dtype=float), y_samples, "samples"
+    dt = float(design.dt)
+    M = record_substeps(dt)
+    h = dt / M
+    fine = cont.discretize(h, warn=False)
+    Ah, Bh, C = fine.A, fine.B, np.asarray(cont.C)[:1]
+    n = Ah.shape[0]
+    # P[j] = Ah^j, G[j] = sum_{i<j} Ah^i Bh: the ZOH over j record steps
+    P = np.empty((M + 1, n, n))
+    G = np.empty((M + 1, n, Bh.shape[1]))
+    P[0], G[0] = np.eye(n), 0.0
+    for j in range(M):
+        P[j + 1] = Ah @ P[j]
+        G[j + 1] = G[j] + P[j] @ Bh
+    u = np.asarray(resp.u, dtype=float).reshape(len(resp.t), -1)
+    T = u.shape[0]
+    x = np.empty((T, n))
+    u_prev = np.atleast_1d(np.asarray(u_before, dtype=float))
+    x[0] = np.linalg.solve(np.eye(n) - design.Ad, design.Bd @ u_prev)
+    for k in range(T - 1):
+        x[k + 1] = P[M] @ x[k] + G[M] @ u[k]
+    # y at kT + jh for j = 0 .. M - 1, then the last sample
+    Xf = np.einsum("jab,kb->kja", P[:M], x) + np.einsum("jab,kb->kja", G[:M], u)
+    yf = (Xf[:-1].reshape(-1, n) @ C.T)[:, 0]
+    y = np.concatenate([yf, [float(C[0] @ x[-1])]]) + design.y_offset
+    t = np.arange(y.size) * h
+    return t, y, "record"
+
+
+def checks(
+    design: DMPCDesign,
+    r0: float = 0.5,
+    r1: float = 4.0,
+    *,
+    u0: float | None = None,
+    n_samples: int | None = None,
+) -> DesignReview:
+    """The design checks as data (see :class:`DesignReview`); prints nothing.
+
+    Parameters
+    ----------
+    design
+        The design to review.
+    r0, r1
+        Reference step examined (default the paper's 0.5 t -> 4 t).
+    u0
+        Input before the step (default :meth:`DMPCDesign.equilibrium_input` of ``r0``).
+    n_samples
+        Length of the step simulation (default that of
+        :meth:`DMPCDesign.step_response`).
+
+    Returns
+    -------
+    DesignReview
+
+    Notes
+    -----
+    Stability is that of Eq. 40, :math:`\\rho(A_e - B_e K_{mpc}) < 1`; the steady-state
+    gain is :meth:`DMPCDesign.dc_gain`.
+    """
+    w = np.linalg.eigvalsh(design.Omega)
+    dc = design.dc_gain()
+    dc_dev = float(np.max(np.abs(dc - np.eye(design.n_y))))
+    dc_val = float(dc[0, 0]) if design.n_y == 1 else 1.0 + dc_dev
+    resp = design.step_response(r0, r1, n_samples=n_samples, u0=u0)
+    u = np.asarray(resp.u)
+    lo, hi = design.valve_range
+    rho = design.spectral_radius
+    u_before = design.equilibrium_input(r0) if u0 is None else np.atleast_1d(u0).astype(float)
+    u_start = float(np.ravel(u_before)[0])
+    t, y, grid = recorded_step(design, resp, u_before)
+    finite = bool(np.all(np.isfinite(u)) and np.all(np.isfinite(y)))
+    if finite:
+        ts = float(settling_time_batch(t, y, y_final=float(r1), y_initial=float(r0))[0])
+        os_ = float(overshoot_pct_batch(y, y_final=float(r1), y_initial=float(r0))[0])
+    else:  # an unstable response has neither
+        ts, os_ = math.inf, math.inf
+    return DesignReview(
+        omega_min_eigenvalue=float(w[0]),
+        omega_condition=float(w[-1] / w[0]) if w[0] > 0 else math.inf,
+        omega_positive_definite=bool(w[0] > 0),
+        spectral_radius=rho,
+        stable=bool(rho < 1.0),
+        dc_gain=dc_val,
+        offset_free=bool(dc_dev < 1e-6),
+        r0=float(r0),
+        r1=float(r1),
+        u0=u_start,
+        u_peak=float(np.max(u)) if finite else math.inf,
+        u_low=float(np.min(u)) if finite else -math.inf,
+        valve_range=(float(lo), float(hi)),
+        within_valve_range=bool(finite and np.min(u) >= lo and np.max(u) <= hi),
+        settling_time=ts,
+        overshoot_pct=os_,
+        grid=grid,
+        grid_dt=float(t[1] - t[0]),
+    )
+
+
+def review(
+    design: DMPCDesign,
+    r0: float = 0.5,
+    r1: float = 4.0,
+    *,
+    u0: float | None = None,
+    n_samples: int | None = None,
+    file: TextIO | None = None,
+) -> DesignReview:
+    """:func:`checks`, printed to ``file`` when one is given (``sys.stdout`` to show it).
+
+    Parameters
+    ----------
+    design, r0, r1, u0, n_samples
+        As :func:`checks`.
+    file
+        Where to print the review (default: nowhere; ``print(review(design))`` shows it).
+
+    Returns
+    -------
+    DesignReview
+    """
+    rev = checks(design, r0, r1, u0=u0, n_samples=n_samples)
+    if file is not None:
+        print(str(rev), file=file)
+    return rev

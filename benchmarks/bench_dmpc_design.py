@@ -98,7 +98,7 @@ def main() -> None:
 
     print(f"\nPaper design (a = 0.5, N = 5, Np = 120, dt = 0.1 s, r_w = {r_w:g})")
     print("closed-loop eigenvalues:", np.array2string(np.sort_complex(d.eigenvalues), precision=5))
-    design_for_plant(plant).review(0.5, 4.0)
+    print(design_for_plant(plant).review(0.5, 4.0))
 
 
 if __name__ == "__main__":

@@ -425,17 +425,18 @@ def reference_period(t: np.ndarray, r: np.ndarray) -> float:
 def tracking_lag(
     t: np.ndarray, r: np.ndarray, y: np.ndarray, *, max_lag_s: float | None = None
 ) -> float:
-    r"""Lag of the output behind a time-varying reference (s).
+    r"""Lag of the output behind a time-varying reference (s); negative: a lead.
 
-    The delay :math:`\tau` (a whole number of record steps, ``0 <= tau < max_lag_s``)
+    The delay :math:`\tau` (a whole number of record steps, :math:`|\tau| < \tau_{max}`)
     at which the output correlates best with the delayed reference (independent of the
     amplitude of the response):
 
-    .. math:: \tau^* = \arg\max_{0 \le \tau < \tau_{max}} \int_{t_0 + \tau_{max}}^{t_f}
-        (y(t) - \bar y)\,(r(t - \tau) - \bar r)\, dt
+    .. math:: \tau^* = \arg\max_{|\tau| < \tau_{max}}
+        \int_{t_0 + \tau_{max}}^{t_f - \tau_{max}} (y(t) - \bar y)\,(r(t - \tau) - \bar r)\, dt
 
     A periodic reference defines the lag only up to its period :math:`P`
-    (:func:`reference_period`): the search then stops at :math:`P/2`.
+    (:func:`reference_period`): :math:`\tau_{max} = P/2`, so the lag is the one of
+    smallest magnitude.
 
     Parameters
     ----------
@@ -458,13 +459,15 @@ def tracking_lag(
         max_lag = min(span / 4, reference_period(t, r) / 2)
     else:
         max_lag = float(max_lag_s)
-    if not (math.isfinite(max_lag) and 0 < max_lag < span):
-        raise SettingsError(f"max_lag_s = {max_lag_s!r} must lie in (0, {span:g}) s")
+    if not (math.isfinite(max_lag) and 0 < max_lag < span / 2):
+        raise SettingsError(f"max_lag_s = {max_lag_s!r} must lie in (0, {span / 2:g}) s")
     K = max(1, int(math.ceil(max_lag / h - 1e-9)))
-    yk = y[K:] - np.mean(y[K:])
+    n = y.size
+    yk = y[K : n - K] - np.mean(y[K : n - K])
     rc = r - np.mean(r)
-    corr = [float(np.dot(yk, rc[K - k : r.size - k])) for k in range(K)]
-    return float(np.argmax(corr)) * h
+    lags = np.arange(-K + 1, K)
+    corr = [float(np.dot(yk, rc[K - k : n - K - k])) for k in lags]
+    return float(lags[int(np.argmax(corr))]) * h
 
 
 # --------------------------------------------------------------------------- input metrics
@@ -804,10 +807,17 @@ def run_metrics(
     ref = r2 if y_ref is None else np.atleast_2d(np.asarray(y_ref, dtype=float))
     with np.errstate(invalid="ignore", over="ignore"):
         finite = np.isfinite(y2).all(axis=1) & np.isfinite(u2).all(axis=1)
-        e = finite_capped(y2 - r2, cap)
-        uc = finite_capped(u2, U_CAP)
+        all_finite = bool(finite.all())
+        # the caps change only diverged runs; skip their copies when there is none
+        e = y2 - r2
+        if not all_finite:
+            e = np.where(np.isnan(e), cap, e)
+        np.clip(e, -cap, cap, out=e)
+        in_cap = all_finite and float(np.max(np.abs(u2))) <= U_CAP
+        uc = u2 if in_cap else finite_capped(u2, U_CAP)
         dev = np.abs(y2[:, late] - ref[:, late])
-        dev = np.where(np.isnan(dev), np.inf, dev)
+        if not all_finite:
+            dev = np.where(np.isnan(dev), np.inf, dev)
     out = {
         "iae": iae_batch(t, e),
         "ise": ise_batch(t, e),

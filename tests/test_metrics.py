@@ -27,6 +27,7 @@ from pavedesign.metrics import (
     summarize,
     total_variation,
     total_variation_batch,
+    tracking_lag,
 )
 
 TAU = 2.0
@@ -257,6 +258,12 @@ def test_periodic_reference_gets_tracking_metrics_and_no_step_metrics():
     # the period only bounds the lag search (P/2): the flat top of the autocorrelation
     # of six periods places it within 1 %
     assert reference_period(t, res.r) == pytest.approx(10.0, rel=0.01)
+    # a lead is a negative lag; a delay of one period more reads the same (modulo P)
+    lead = 2.0 + amp * np.sin(w * (t + 0.2))
+    assert tracking_lag(t, res.r, lead) == pytest.approx(-0.2, abs=dt / 2)
+    assert tracking_lag(t, res.r, 2.0 + amp * np.sin(w * (t - 10.3))) == pytest.approx(
+        delay, abs=dt / 2
+    )
     # a step run: no lag, the step metrics apply
     step_row = summarize(first_order_run(), k_q=0.07, k_c1=8e-9)
     assert math.isnan(step_row["lag_s"]) and step_row["settled"] == 1.0

@@ -58,7 +58,8 @@ __all__ = [
 #: tonne-force and the valve voltage in volts (see ``docs/dmpc.md``): one volt of
 #: increment costs as much as one tonne of error over one sample.  With a = 0.5, N = 5,
 #: Np = 120, dt = 0.1 s the closed loop has spectral radius 0.940, is offset-free, and
-#: the 0.5 t -> 4 t step peaks at 12.23 V (settling 1.3 s, overshoot 1.4 %).
+#: the 0.5 t -> 4 t step peaks at 12.23 V (2 % settling 1.98 s, overshoot 2.07 % on the
+#: continuous load, :mod:`pavedesign.dmpc.review`).
 DEFAULT_R_W = 1.0
 
 

@@ -375,7 +375,8 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
         beyond.append(
             "\nA periodic reference has no settling time, overshoot or steady-state error "
             "(metrics_beyond.csv: n/a); it is judged by the RMS and peak of y - r and by the "
-            "lag, the delay d minimising the RMS of y(t) - r(t - d).\n"
+            "lag, the delay d (within half a period; negative: a lead) at which y(t) "
+            "correlates best with r(t - d).\n"
         )
         beyond.append("\n![Wheel passes](fig13_wheel_pass.png)\n")
     if study.monte_carlo:

@@ -79,6 +79,43 @@ def test_metrics_csv_has_every_row_with_numbers_inf_or_n_a(reproduced):
     assert float(step["dmpc_constrained"]["qp_failures"]) == 0
 
 
+def test_metrics_beyond_csv_has_tracking_metrics_and_n_a_step_metrics(reproduced):
+    from pavedesign.report import BEYOND_COLUMNS
+
+    with (reproduced / "metrics_beyond.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["controller"] for r in rows} == set(CONTROLLERS)
+    for r in rows:
+        assert tuple(r) == BEYOND_COLUMNS and "nan" not in r.values()
+        for col in ("settling_time_s", "overshoot_pct", "rise_time_s", "steady_state_error",
+                    "max_deviation", "settled"):  # fmt: skip
+            assert r[col] == "n/a", (r["controller"], col)  # a periodic reference
+        assert 0 < float(r["rms_error"]) <= float(r["peak_error"])
+        assert abs(float(r["lag_s"])) < 5.0  # within half the 10 s period of the passes
+
+
+def test_monte_carlo_distribution_reads_the_step_from_the_reference():
+    """No step size in the code: a 1 t -> 3 t step at 2 s, first-order runs, known answers."""
+    from pavedesign.report.monte_carlo import step_distribution
+
+    t = np.arange(0.0, 40.0 + 0.005, 0.01)
+    r = np.where(t >= 2.0, 3.0, 1.0)
+    taus = np.array([1.0, 2.0])
+    Y = 1.0 + 2.0 * np.where(t >= 2.0, 1 - np.exp(-(t - 2.0)[None, :] / taus[:, None]), 0.0)
+    Y = np.vstack([Y, np.full(t.size, np.nan)])  # a diverged run is left out
+    U = np.tile(np.linspace(1.0, 5.0, t.size), (3, 1))
+    row = step_distribution(t, list(Y), list(U), full=0, r=r)
+    assert row["finite_runs"] == 2 and row["settled_runs"] == 2
+    # settling tau ln 50 (band entry interpolated between 0.01 s samples: 1e-3 s)
+    assert row["settling_median_s"] == pytest.approx(1.5 * math.log(50), abs=1e-3)
+    assert row["overshoot_max_pct"] == 0.0 and row["u_max_V"] == 5.0
+    # mean of r - y over the last 5 s: 2 tau e^{-(T - 2)/tau}(e^{5/tau} - 1) / 5, tau = 2
+    sse = 2 * 2 * math.exp(-38 / 2) * (math.exp(5 / 2) - 1) / 5
+    assert row["steady_state_error_max_t"] == pytest.approx(sse, rel=1e-3)  # trapezoid, 0.01 s
+    with pytest.raises(SettingsError, match="set-point step"):
+        step_distribution(t, list(Y), list(U), full=0, r=np.full(t.size, 3.0))
+
+
 def test_report_holds_the_claims_table_and_the_figures(reproduced):
     text = (reproduced / "report.md").read_text()
     assert "| paper's claim | measured here | holds? |" in text

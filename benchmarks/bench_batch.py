@@ -18,14 +18,15 @@ import numpy as np
 
 import pavedesign
 from pavedesign.batch import simulate_batch_scenario
-from pavedesign.dmpc import DMPCController, design_for_plant
+from pavedesign.defaults import default_design
+from pavedesign.dmpc import DMPCController
 from pavedesign.scenarios import step_scenario
 from pavedesign.simulate import simulate
 
 
 def main(R: int = 10_000) -> None:
     plant = pavedesign.load_model()
-    design = design_for_plant(plant)
+    design = default_design(plant)
     K0 = np.hstack([np.asarray(design.Kx)[0], np.asarray(design.Ky)[0]])
     sc = step_scenario(duration_s=59.9)  # 600 samples at 0.1 s
     Ks = K0[None, :] * np.linspace(0.5, 1.5, R)[:, None]

@@ -41,10 +41,9 @@ from pavedesign.codegen.ctypes_api import CDmpc, CMrac, CPid
 from pavedesign.codegen.generate import generate_code
 from pavedesign.codegen.source import c_array, render
 from pavedesign.control import Measurement
-from pavedesign.dmpc import DMPCController, design_for_plant
+from pavedesign.defaults import CODEGEN_CLAMP, default_controller, default_design
+from pavedesign.dmpc import DMPCController
 from pavedesign.dmpc.constrained import ConstrainedDMPC
-from pavedesign.mrac import MRAC
-from pavedesign.pid import PID
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
 
@@ -207,12 +206,12 @@ def main() -> int:
     args = ap.parse_args()
     scale = 0.1 if args.quick else 1.0
     plant = pavedesign.load_model()
-    design = design_for_plant(plant)
+    design = default_design(plant)
     ctrls = {
-        "dmpc": DMPCController(design, clamp=True),
-        "cdmpc": ConstrainedDMPC(design, 0.0, 24.0),
-        "mrac": MRAC(),
-        "pid": PID(),
+        "dmpc": default_controller("dmpc", plant, clamp=CODEGEN_CLAMP),
+        "cdmpc": default_controller("dmpc_constrained", plant),
+        "mrac": default_controller("mrac", plant),
+        "pid": default_controller("pid", plant),
     }
     rng = np.random.default_rng(0)
     inputs = random_inputs(rng, plant, 10_000)

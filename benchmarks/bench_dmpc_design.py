@@ -19,7 +19,8 @@ import numpy as np
 import scipy.linalg
 
 import pavedesign
-from pavedesign.dmpc import DEFAULT_R_W, classical_dmpc, design_dmpc, design_for_plant
+from pavedesign.defaults import default_design
+from pavedesign.dmpc import DEFAULT_R_W, classical_dmpc, design_dmpc
 from pavedesign.laguerre import laguerre_network
 from pavedesign.lti import DiscretizationWarning
 
@@ -98,7 +99,7 @@ def main() -> None:
 
     print(f"\nPaper design (a = 0.5, N = 5, Np = 120, dt = 0.1 s, r_w = {r_w:g})")
     print("closed-loop eigenvalues:", np.array2string(np.sort_complex(d.eigenvalues), precision=5))
-    design_for_plant(plant).review(0.5, 4.0)
+    default_design(plant).review(0.5, 4.0)
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from peers.simulation import dlsim_runs, forced_response_runs
 import pavedesign
 from pavedesign.batch import simulate_batch
 from pavedesign.control import Measurement
+from pavedesign.defaults import CODEGEN_CLAMP, FAST_DMPC, default_controller, default_design
 from pavedesign.dmpc import (
     DEFAULT_R_W,
     ConstrainedDMPC,
@@ -285,7 +286,7 @@ class StepRecord:
 
 def constrained_problem(plant, *, a: float, N: int, Np: int, window: int, **kw):
     """The task-2 problem: dt = 0.01 s, r_w = 1e-3 (the design whose 0-24 V limits bind)."""
-    d = design_for_plant(plant, a=a, N=N, Np=Np, dt=0.01, r_w=1e-3)
+    d = design_for_plant(plant, a=a, N=N, Np=Np, **FAST_DMPC)
     c = ConstrainedDMPC(d, window=window, **kw)
     return ConstrainedProblem(d, c, np.asarray(plant.state_scale(), float))
 
@@ -535,7 +536,7 @@ def task3_simulation(plant, cfg: Config) -> list[Row]:
     closed loop that dlsim and forced_response simulate.
     """
     dt = 0.1
-    design = design_for_plant(plant)
+    design = default_design(plant)
     sd = _discrete(plant, dt)
     K0 = np.hstack([np.asarray(design.Kx)[0], np.asarray(design.Ky)[0]])
     sc = step_scenario(duration_s=59.9)
@@ -734,9 +735,9 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
         return [Row("4 C step", "generated C DMPC step vs Python step", "n/a",
                     f"not available: {e}", None, "skipped", "", versions(),
                     missing=True)]  # fmt: skip
-    design = design_for_plant(plant)
-    ctrl = DMPCController(design, clamp=True)
-    sim = simulate(plant, DMPCController(design, clamp=True), step_scenario(duration_s=59.9))
+    design = default_design(plant)
+    ctrl = default_controller("dmpc", plant, clamp=CODEGEN_CLAMP)
+    sim = simulate(plant, ctrl, step_scenario(duration_s=59.9))
     X, Y, R, U = sim.x, sim.y, sim.r, sim.u
     T = U.size
     u0 = float(np.clip(plant.voltage_for_load(float(R[0])), *plant.valve_range))

@@ -80,42 +80,30 @@ def _wrap(values: list[str], per_line: int = 4, indent: str = "  ") -> str:
 def default_controller(kind: str, plant: Plant, *, constrained: bool = False) -> Any:
     """The controller ``pavedesign codegen --controller KIND`` generates by default.
 
-    - ``dmpc``: :func:`pavedesign.dmpc.design_for_plant` (paper's Table II: a = 0.5,
-      N = 5, Np = 120, dt = 0.1 s) in :class:`~pavedesign.dmpc.DMPCController` with
-      ``clamp=True``, or with ``constrained=True`` in
-      :class:`~pavedesign.dmpc.ConstrainedDMPC` (its defaults: window 10, the plant's
-      valve range);
-    - ``mrac``: the MRAC of :mod:`pavedesign.mrac` with its default design;
-    - ``pid``: :class:`pavedesign.pid.PID` with its MIGO-tuned default gains.
+    :func:`pavedesign.defaults.default_controller` of ``kind`` (``"dmpc_constrained"``
+    for ``dmpc`` with ``constrained=True``), the DMPC with
+    ``clamp =`` :data:`pavedesign.defaults.CODEGEN_CLAMP` (the one departure of codegen
+    from the defaults, stated there).
 
     Raises
     ------
     CodegenError
         For an unknown ``kind``, or ``constrained`` with another kind than ``dmpc``.
     """
+    from ..defaults import CODEGEN_CLAMP
+    from ..defaults import default_controller as registry_default
+
     if constrained and kind != "dmpc":
         raise CodegenError(
             f"constrained=True applies to the dmpc only, not to controller = {kind!r}"
         )
+    if kind not in CONTROLLERS:
+        raise CodegenError(f"controller = {kind!r} is not known; choose one of {list(CONTROLLERS)}")
     if kind == "dmpc":
-        from ..dmpc import DMPCController, design_for_plant
-
-        design = design_for_plant(plant)
         if constrained:
-            from ..dmpc.constrained import ConstrainedDMPC
-
-            lo, hi = plant.valve_range
-            return ConstrainedDMPC(design, float(lo), float(hi))
-        return DMPCController(design, clamp=True)
-    if kind == "mrac":
-        from .mrac import default_mrac
-
-        return default_mrac(plant)
-    if kind == "pid":
-        from ..pid import PID
-
-        return PID()
-    raise CodegenError(f"controller = {kind!r} is not known; choose one of {list(CONTROLLERS)}")
+            return registry_default("dmpc_constrained", plant)
+        return registry_default("dmpc", plant, clamp=CODEGEN_CLAMP)
+    return registry_default(kind, plant)
 
 
 def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> ControllerBinding:

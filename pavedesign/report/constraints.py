@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ..defaults import default_parameters
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, QPStatus, design_for_plant
 from ..dmpc.design import StepResponse
 from ..errors import SettingsError
@@ -55,9 +56,15 @@ CONSTRAINT_EXTRA_COLUMNS: tuple[str, ...] = (
 )
 
 
+#: The aggressive design, ``fast=True`` of :mod:`pavedesign.defaults` (FAST_DMPC).
+_FAST = default_parameters("dmpc", fast=True)
+
+
 @dataclass(frozen=True)
 class ConstraintStudySettings:
     """The aggressive Laguerre DMPC design of the constraint study (Eq. 26-39).
+
+    The defaults are :func:`pavedesign.defaults.default_parameters` ``("dmpc", fast=True)``.
 
     Attributes
     ----------
@@ -73,11 +80,11 @@ class ConstraintStudySettings:
         Prediction horizon in samples (Table II: 120; at 0.01 s it spans 1.2 s).
     """
 
-    dt: float = 0.01
-    r_w: float = 1e-3
-    a: float = 0.5
-    N: int = 5
-    Np: int = 120
+    dt: float = float(_FAST["dt"])
+    r_w: float = float(_FAST["r_w"])
+    a: float = float(_FAST["a"])
+    N: int = int(_FAST["N"])
+    Np: int = int(_FAST["Np"])
 
     def __post_init__(self) -> None:
         for name in ("dt", "r_w"):

@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..defaults import CONTROLLERS as DEFAULT_CONTROLLERS
 from ..errors import SettingsError
 from ..openloop import OpenLoopResponse, open_loop_step
 from ..plant import Plant, load_model
@@ -25,10 +26,10 @@ from .constraints import (
     run_constraint_study,
 )
 from .monte_carlo import monte_carlo_step
-from .runs import event_settling, named, run_scenario, scenario_metrics
+from .runs import event_settling, run_scenario, scenario_metrics
 
-#: Controller names, in the order of the tables.
-CONTROLLERS: tuple[str, ...] = ("pid", "mrac", "dmpc", "dmpc_constrained")
+#: Controller names, in the order of the tables (those of :mod:`pavedesign.defaults`).
+CONTROLLERS: tuple[str, ...] = DEFAULT_CONTROLLERS
 #: Scenario names of the paper, in the order of the tables.
 SCENARIOS: tuple[str, ...] = ("step", "block", "disturbance")
 
@@ -127,7 +128,8 @@ class Study:
 
 # --------------------------------------------------------------------------- controllers
 def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], dict[str, str]]:
-    """Factories of the four controllers with the packages' defaults, and a note on each.
+    """Factories of the four default controllers (:func:`pavedesign.defaults.default_controller`),
+    and a note on each.
 
     The PID of :mod:`pavedesign.pid` (MIGO tuning), the MRAC of :mod:`pavedesign.mrac`
     (Eq. 9-23, Table II reference model) and the Laguerre DMPC of Eq. 36-39 with the
@@ -138,18 +140,16 @@ def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], di
     (factories, notes)
         ``name -> () -> controller`` and ``name -> description`` (settings, gains).
     """
-    from ..dmpc import DMPCController, design_for_plant
-    from ..dmpc.constrained import ConstrainedDMPC
-    from ..mrac import MRAC
-    from ..pid import DEFAULT_DT, DEFAULT_GAINS, PID
+    from ..defaults import default_controller
 
-    design = design_for_plant(plant)
-    g = DEFAULT_GAINS
-    probe = MRAC()
+    pid = default_controller("pid", plant)
+    probe = default_controller("mrac", plant)
+    design = default_controller("dmpc", plant).design
+    g = pid.gains
     notes = {
         "pid": (
-            f"PID, dt = {DEFAULT_DT} s, Kp = {g.Kp:g} V/t, Ki = {g.Ki:g} V/(t s), "
-            f"Kd = {g.Kd:g} V s/t, Tf = {g.Tf:g} s, back-calculation Tt = 0.5 s "
+            f"PID, dt = {pid.dt} s, Kp = {g.Kp:g} V/t, Ki = {g.Ki:g} V/(t s), "
+            f"Kd = {g.Kd:g} V s/t, Tf = {g.Tf:g} s, back-calculation Tt = {pid.Tt:g} s "
             "(MIGO: max Ki s.t. Ms <= 1.4 on the exact ZOH plant)"
         ),
         "mrac": (
@@ -169,10 +169,7 @@ def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], di
         ),
     }
     factories: dict[str, Callable[[], Any]] = {
-        "pid": lambda: PID(),
-        "mrac": lambda: MRAC(),
-        "dmpc": lambda: DMPCController(design),
-        "dmpc_constrained": lambda: named(ConstrainedDMPC(design, 0.0, 24.0), "dmpc_constrained"),
+        name: (lambda name=name: default_controller(name, plant)) for name in CONTROLLERS
     }
     return factories, notes
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
 from ..mrac.stability import StabilityMap, stability_map
@@ -231,12 +232,14 @@ def map_parameters(
 ) -> dict[str, float]:
     """The MRAC parameters other than the gains at which :func:`stability_region` maps:
     ``at``, else the feasible trial with the smallest first objective, else the search
-    space's fixed values and Table II (t_s = 20 s, rho = 1), dt = 0.1 s, gamma_0 = 0.2."""
+    space's fixed values and the defaults of :func:`pavedesign.defaults.default_parameters`
+    (Table II: t_s = 20 s, rho = 1; dt = 0.1 s, gamma_0 = 0.2)."""
     if isinstance(study_or_config, StudyConfig):
         config, study = study_or_config, None
     else:
         study, config = study_or_config, study_config(study_or_config)
-    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
+    defaults = default_parameters("mrac")
+    base: dict[str, float] = {k: float(defaults[k]) for k in ("t_s", "rho", "dt", "gamma_0")}
     base.update({k: float(v) for k, v in config.space.fixed().items()})
     best = best_trial(study) if study is not None else None
     if best is not None:

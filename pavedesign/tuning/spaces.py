@@ -35,10 +35,8 @@ from typing import Any, ClassVar, Union
 
 import numpy as np
 
+from ..defaults import default_parameters
 from ..errors import SettingsError
-from ..mrac import DEFAULT_GAMMA
-from ..pid import DEFAULT_DT as PID_DEFAULT_DT
-from ..pid import DEFAULT_GAINS
 
 __all__ = [
     "Choice",
@@ -401,6 +399,8 @@ class SearchSpace:
 
 
 # --------------------------------------------------------------------------- spaces
+#: The defaults of :mod:`pavedesign.defaults` that the spaces hold fixed.
+_DEFAULT = {name: default_parameters(name) for name in ("dmpc_constrained", "mrac", "pid")}
 _DMPC_DOMAINS = {
     "a": Domain(0.0, 1.0, high_open=True, meaning="Laguerre pole, Eq. 26: 0 <= a < 1"),
     "N": Domain(1, None, integer=True, meaning="number of Laguerre functions, >= 1"),
@@ -442,7 +442,7 @@ class ConstrainedDMPCSpace(DMPCSpace):
         "window": Domain(1, None, integer=True, meaning="constraint window N_w in samples"),
     }
 
-    window: ParamSpec = 10
+    window: ParamSpec = _DEFAULT["dmpc_constrained"]["window"]
     """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
 
 
@@ -472,9 +472,9 @@ class MRACSpace(SearchSpace):
     """Settling time of the reference model, Eq. 23 (s)."""
     rho: ParamSpec = FloatRange(0.6, 1.5)
     """Damping ratio of the reference model, Eq. 23."""
-    gamma_0: ParamSpec = DEFAULT_GAMMA[2]
+    gamma_0: ParamSpec = _DEFAULT["mrac"]["gamma_0"]
     """Rate of the adaptive bias ``theta_0`` (V/(t s)); fixed by default."""
-    dt: ParamSpec = 0.1
+    dt: ParamSpec = _DEFAULT["mrac"]["dt"]
     """Sampling time (s); fixed by default."""
 
 
@@ -502,7 +502,7 @@ class PIDSpace(SearchSpace):
     """Integral gain (V/(t s))."""
     Kd: ParamSpec = FloatRange(0.0, 0.01)
     """Derivative gain on the measurement (V s/t)."""
-    Tf: ParamSpec = DEFAULT_GAINS.Tf
+    Tf: ParamSpec = _DEFAULT["pid"]["Tf"]
     """Derivative filter time constant (s); fixed by default."""
-    dt: ParamSpec = PID_DEFAULT_DT
+    dt: ParamSpec = _DEFAULT["pid"]["dt"]
     """Sampling time (s); fixed by default (a 100 Hz PLC loop)."""

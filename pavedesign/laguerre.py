@@ -30,46 +30,10 @@ import numbers
 
 import numpy as np
 
+from .checks import check_laguerre_parameters
 from .errors import DesignError
 
 __all__ = ["check_laguerre_parameters", "laguerre_network", "laguerre_sequences"]
-
-
-def check_laguerre_parameters(a: object, N: object, *, name: str = "") -> tuple[float, int]:
-    """Validate a Laguerre pole ``a`` and a number of functions ``N``.
-
-    Parameters
-    ----------
-    a
-        Pole of the network, ``0 <= a < 1``.
-    N
-        Number of functions, an integer ``>= 1``.
-    name
-        Suffix used in error messages (for instance ``"[1]"`` for the second input).
-
-    Returns
-    -------
-    tuple of (float, int)
-        The validated ``(a, N)``.
-
-    Raises
-    ------
-    DesignError
-        When ``a`` is not a finite number in ``[0, 1)`` or ``N`` not an integer ``>= 1``.
-    """
-    if isinstance(a, bool) or not isinstance(a, numbers.Real) or not math.isfinite(float(a)):
-        raise DesignError(f"a{name} = {a!r} must be a finite real number with 0 <= a < 1")
-    a = float(a)
-    if not 0.0 <= a < 1.0:
-        raise DesignError(
-            f"a{name} = {a!r} is outside 0 <= a < 1; the Laguerre pole must lie inside the "
-            "unit circle (a = 1 makes beta = 1 - a^2 = 0), e.g. a = 0.5 as in the paper"
-        )
-    if isinstance(N, bool) or not isinstance(N, numbers.Integral):
-        raise DesignError(f"N{name} = {N!r} must be an integer >= 1 (number of Laguerre functions)")
-    if int(N) < 1:
-        raise DesignError(f"N{name} = {N!r} must be >= 1 (number of Laguerre functions)")
-    return a, int(N)
 
 
 def laguerre_network(a: float, N: int) -> tuple[np.ndarray, np.ndarray]:

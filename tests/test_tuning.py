@@ -70,7 +70,8 @@ def test_parse_spec_forms():
 
 
 def test_space_domains_are_checked_at_once():
-    with pytest.raises(SettingsError, match=r"a = 1.0 lies outside \[0, 1\)"):
+    # the design's own message (pavedesign.checks.check_laguerre_parameters)
+    with pytest.raises(SettingsError, match=r"a = 1.0 is outside 0 <= a < 1.*change the search"):
         DMPCSpace().with_overrides({"a": "0:1"})
     with pytest.raises(SettingsError, match="r_w = 0.0"):
         DMPCSpace(r_w=0.0)
@@ -471,7 +472,7 @@ def test_cli_tune_writes_csv_and_figures(tmp_path, capsys):
                  "--no-progress"]) == 0  # fmt: skip
     assert "ran 0 trials" in capsys.readouterr().out
     assert main(["tune", "dmpc", "--trials", "1", "--storage", url, "--space", "a=2"]) == 2
-    assert "a = 2.0 lies outside" in capsys.readouterr().err
+    assert "a = 2.0 is outside 0 <= a < 1" in capsys.readouterr().err  # the design's check
     assert main(["tune", "pid", "--storage", url]) == 2
     assert "--trials" in capsys.readouterr().err
 

@@ -29,14 +29,13 @@ the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied i
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import check_positive, check_positive_int, check_valve_limits
 from ..control import Measurement
 from ..errors import SettingsError
-from .controller import check_valve_limits
 from .design import DMPCDesign
 from .qp import (
     OSQP_INFTY,
@@ -102,12 +101,6 @@ def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"{name} = {value!r} must be finite (or None for no limit)")
     return arr
-
-
-def _positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 1:
-        raise SettingsError(f"{name} = {value!r} must be an integer >= 1 (samples)")
-    return int(value)
 
 
 class ConstrainedDMPC:
@@ -217,8 +210,7 @@ class ConstrainedDMPC:
                 "design.dt is None; pass dt= to design_dmpc or use design_for_plant"
             )
         for i, rw in enumerate(design.r_w_i):
-            if not (math.isfinite(rw) and rw > 0):
-                raise SettingsError(f"design r_w[{i}] = {rw!r} must be > 0 (Omega must be PD)")
+            check_positive(f"design r_w[{i}]", rw, what="Omega must be positive definite")
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
         lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
         hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
@@ -226,8 +218,10 @@ class ConstrainedDMPC:
             check_valve_limits(lo[i], hi[i])
         self.u_min, self.u_max = lo, hi
         self._ulo, self._uhi = float(lo[0]), float(hi[0])
-        self.window = _positive_int("window", window)
-        self.y_window = self.window if y_window is None else _positive_int("y_window", y_window)
+        self.window = check_positive_int("window", window, what="samples")
+        self.y_window = self.window
+        if y_window is not None:
+            self.y_window = check_positive_int("y_window", y_window, what="samples")
         du_lo = _limits("du_min", du_min, m, -math.inf)
         du_hi = _limits("du_max", du_max, m, math.inf)
         if np.any(du_lo > 0) or np.any(du_hi < 0):
@@ -243,12 +237,7 @@ class ConstrainedDMPC:
             raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
         has_y = y_min is not None or y_max is not None
         for name, v in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, numbers.Real)
-                or not (math.isfinite(v) and v > 0)
-            ):
-                raise SettingsError(f"{name} = {v!r} must be a positive finite number")
+            check_positive(name, v)
         if fallback not in ("unconstrained", "hold"):
             raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
         self.fallback = fallback

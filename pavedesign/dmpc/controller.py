@@ -13,10 +13,9 @@ stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ..checks import check_valve_limits
 from ..control import Measurement
 from ..errors import SettingsError
 from .design import DMPCDesign
@@ -31,22 +30,6 @@ def _vector(name: str, value: object, size: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"{name} = {value!r} must be finite")
     return arr
-
-
-def check_valve_limits(u_min: object, u_max: object) -> tuple[float, float]:
-    """Validate ``u_min < u_max`` (finite volts); raise :class:`SettingsError` otherwise."""
-    try:
-        lo, hi = float(u_min), float(u_max)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as e:
-        raise SettingsError(f"u_min = {u_min!r}, u_max = {u_max!r} must be numbers (V)") from e
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise SettingsError(f"u_min = {u_min!r}, u_max = {u_max!r} must be finite (V)")
-    if lo >= hi:
-        raise SettingsError(
-            f"u_min = {lo!r} >= u_max = {hi!r}; the valve range needs u_min < u_max "
-            "(e.g. 0 and 24 V)"
-        )
-    return lo, hi
 
 
 class DMPCController:

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import scipy.linalg
 
+from ..checks import check_Np, check_r_w
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
 from .augmented import _augment, check_plant_matrices
@@ -76,24 +77,6 @@ def _per_input(name: str, value: object, n_u: int) -> tuple[object, ...]:
             )
         return vals
     return (value,) * n_u
-
-
-def _check_r_w(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise DesignError(f"{name} = {value!r} must be a positive finite number")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise DesignError(
-            f"{name} = {value!r} must be > 0 and finite: it is the weight R_L = r_w I of the "
-            "Laguerre coefficients and keeps Omega positive definite (e.g. r_w = 1.0)"
-        )
-    return v
-
-
-def _check_Np(Np: object) -> int:
-    if isinstance(Np, bool) or not isinstance(Np, numbers.Integral) or int(Np) < 1:
-        raise DesignError(f"Np = {Np!r} must be an integer >= 1 (prediction horizon in samples)")
-    return int(Np)
 
 
 @dataclass(frozen=True)
@@ -643,10 +626,10 @@ def design_dmpc(
         for i, v in enumerate(_per_input("N", N, n_u))
     )
     r_w_i = tuple(
-        _check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
+        check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
         for i, v in enumerate(_per_input("r_w", r_w, n_u))
     )
-    Np = _check_Np(Np)
+    Np = check_Np(Np)
     if dt is not None and not (
         isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0
     ):

@@ -1,41 +1,16 @@
-"""Shared run-time helpers of the MRAC controllers: limits, projection, checks."""
+"""Shared run-time helpers of the MRAC controllers: projection, anti-windup, the sample.
+
+The argument checks are those of :mod:`pavedesign.checks`."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
+from ..checks import check_positive
 from ..control import Measurement
 from ..errors import SettingsError
-
-
-def check_positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    """``value`` as a float; raise :class:`SettingsError` unless finite and > 0 (or >= 0)."""
-    ok = isinstance(value, int | float) and math.isfinite(value)
-    ok = ok and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        need = "a finite number >= 0" if allow_zero else "a positive finite number"
-        raise SettingsError(f"{name} = {value!r} must be {need}")
-    return float(value)
-
-
-def check_limits(u_min: float, u_max: float) -> tuple[float, float]:
-    """Valve limits as floats; raise unless finite with ``u_min < u_max``."""
-    if not all(isinstance(v, int | float) and math.isfinite(v) for v in (u_min, u_max)):
-        raise SettingsError(f"u_min = {u_min!r}, u_max = {u_max!r} must be finite volts")
-    if not u_min < u_max:
-        raise SettingsError(f"u_min = {u_min!r} V must be below u_max = {u_max!r} V")
-    return float(u_min), float(u_max)
-
-
-def check_vector(name: str, value: Sequence[float], n: int) -> np.ndarray:
-    """A finite float vector of length ``n``; raise naming the field otherwise."""
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise SettingsError(f"{name} = {value!r} must be {n} finite numbers")
-    return arr
 
 
 def check_bound(theta_max: float, theta_init: np.ndarray, name: str = "theta_max") -> float:

@@ -53,15 +53,9 @@ import math
 
 import numpy as np
 
+from ..checks import check_positive, check_valve_limits, check_vector
 from ..control import Measurement
-from ._common import (
-    adaptation_step,
-    check_bound,
-    check_limits,
-    check_positive,
-    check_vector,
-    start_point,
-)
+from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 
 #: Default adaptation rates (gamma_1, gamma_2, gamma_0) for signals in t and V.
@@ -127,7 +121,7 @@ class MRAC:
             ]
         )
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
-        self.u_min, self.u_max = check_limits(u_min, u_max)
+        self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("theta_init", theta_init, 2)
         self.theta_max = check_bound(theta_max, init)
         self.theta_init = np.array([init[0], init[1], 0.0])

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ..checks import check_reference_model
 from ..errors import DesignError
 from ..metrics import settling_time as _settling_time
 
@@ -130,7 +131,5 @@ def reference_model(t_s: float = 20.0, rho: float = 1.0) -> ReferenceModel:
     -----
     .. math:: w_n = \\frac{4.6}{\\rho\\, t_s}
     """
-    for name, v in (("t_s", t_s), ("rho", rho)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise DesignError(f"{name} = {v!r} must be a positive finite number (Eq. 23)")
-    return ReferenceModel(float(t_s), float(rho), 4.6 / (rho * t_s))
+    t_s, rho = check_reference_model(t_s, rho)
+    return ReferenceModel(t_s, rho, 4.6 / (rho * t_s))

@@ -31,16 +31,10 @@ import math
 import numpy as np
 import scipy.linalg
 
+from ..checks import check_positive, check_valve_limits, check_vector
 from ..control import Measurement
 from ..errors import SettingsError
-from ._common import (
-    adaptation_step,
-    check_bound,
-    check_limits,
-    check_positive,
-    check_vector,
-    start_point,
-)
+from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 
 #: Default rates (Gamma_x diagonal (2), gamma_r, gamma_0) for signals in t, t/s and V.
@@ -130,7 +124,7 @@ class StateSpaceMRAC:
             raise SettingsError(f"sign_b = {sign_b!r} must be +1 or -1")
         self.sign_b = float(sign_b)
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
-        self.u_min, self.u_max = check_limits(u_min, u_max)
+        self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("K_init", K_init, 3)
         self.K_max = check_bound(K_max, init, "K_max")
         self.K_init = np.append(init, 0.0)

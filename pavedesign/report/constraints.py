@@ -17,8 +17,6 @@ three ways:
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
@@ -26,10 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import check_laguerre_parameters, check_Np, check_positive, check_r_w
 from ..defaults import default_parameters
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, QPStatus, design_for_plant
 from ..dmpc.design import StepResponse
-from ..errors import SettingsError
+from ..errors import DesignError, SettingsError
 from ..plant import Plant
 from ..scenarios import step_scenario
 from ..simulate import SimResult
@@ -87,16 +86,13 @@ class ConstraintStudySettings:
     Np: int = int(_FAST["Np"])
 
     def __post_init__(self) -> None:
-        for name in ("dt", "r_w"):
-            v = getattr(self, name)
-            if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
-                raise SettingsError(f"constraint study {name} = {v!r} must be a number > 0")
-        if not (isinstance(self.a, numbers.Real) and 0 <= self.a < 1):
-            raise SettingsError(f"constraint study a = {self.a!r} must lie in [0, 1)")
-        for name in ("N", "Np"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise SettingsError(f"constraint study {name} = {v!r} must be an int >= 1")
+        try:  # the design's own checks (pavedesign.checks)
+            check_positive("dt", self.dt, error=DesignError, what="sampling time in s")
+            check_r_w(self.r_w)
+            check_laguerre_parameters(self.a, self.N)
+            check_Np(self.Np)
+        except DesignError as e:
+            raise SettingsError(f"constraint study: {e}") from e
 
     def design(self, plant: Plant) -> DMPCDesign:
         """The Laguerre DMPC design of these settings on ``plant`` (exact ZOH at ``dt``)."""

@@ -15,10 +15,11 @@ Change a space with :func:`dataclasses.replace` or, from text (the CLI's
 
     space = DMPCSpace().with_overrides({"r_w": "0.01:10:log", "dt": "0.1"})
 
-Every specification is checked against the domain of its parameter when the space is
-built (for instance ``0 <= a < 1`` for the Laguerre pole, Eq. 26), so a space that
-could propose an impossible design raises :class:`~pavedesign.errors.SettingsError`
-at once instead of failing trials later.
+Every specification is checked when the space is built with the checks the design
+itself applies (:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre
+pole, Eq. 26), so a space that could propose an impossible design raises
+:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later, and
+:meth:`SearchSpace.check_point` validates a whole parameter set the same way.
 
 The same space drives random/TPE/NSGA-II sampling (:meth:`SearchSpace.suggest`) and
 grid sweeps (:meth:`SearchSpace.grid`, for Optuna's ``GridSampler``).
@@ -29,14 +30,24 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, ClassVar, Union
 
 import numpy as np
 
+from ..checks import (
+    check_laguerre_parameters,
+    check_Np,
+    check_pid_gains,
+    check_positive,
+    check_positive_int,
+    check_r_w,
+    check_reference_model,
+)
 from ..defaults import default_parameters
-from ..errors import SettingsError
+from ..errors import PavedesignError, SettingsError
 
 __all__ = [
     "Choice",
@@ -202,42 +213,40 @@ ParamSpec = Union[FloatRange, IntRange, Choice, float, int]  # noqa: UP007 (runt
 
 @dataclass(frozen=True)
 class Domain:
-    """Admissible values of one design parameter (checked when a space is built).
+    """Admissible values of one design parameter: the design's own check on it.
 
     Attributes
     ----------
-    low, high
-        Bounds (``None``: unbounded).
-    low_open, high_open
-        Whether the bound itself is excluded.
+    check_value
+        The check of :mod:`pavedesign.checks` that the design or controller applies to
+        this parameter, called with one value; it raises a
+        :class:`~pavedesign.errors.PavedesignError` for an inadmissible one.
     integer
         Whether the parameter is an integer.
     meaning
         Short description for error messages.
     """
 
-    low: float | None
-    high: float | None
-    low_open: bool = False
-    high_open: bool = False
+    check_value: Callable[[object], object]
     integer: bool = False
     meaning: str = ""
 
     def check(self, name: str, value: object) -> None:
-        """Raise :class:`SettingsError` naming ``name`` when ``value`` is outside."""
+        """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
         if self.integer and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
             raise SettingsError(f"{name} = {value!r} must be an integer ({self.meaning})")
-        v = _real(name, value)
-        bad_lo = self.low is not None and (v <= self.low if self.low_open else v < self.low)
-        bad_hi = self.high is not None and (v >= self.high if self.high_open else v > self.high)
-        if bad_lo or bad_hi:
-            lo = "-inf" if self.low is None else f"{self.low:g}"
-            hi = "inf" if self.high is None else f"{self.high:g}"
-            interval = f"{'(' if self.low_open else '['}{lo}, {hi}{')' if self.high_open else ']'}"
+        try:
+            self.check_value(value)
+        except PavedesignError as e:
             raise SettingsError(
-                f"{name} = {value!r} lies outside {interval} ({self.meaning}); "
-                f"change the search space so that every value of {name} is admissible"
-            )
+                f"{e} ({self.meaning}); change the search space so that every value of "
+                f"{name} is admissible"
+            ) from e
+
+
+def _one(check: Callable[..., object], field: str, **others: object) -> Callable[[object], object]:
+    """``check`` applied to the value of ``field``, with admissible values for ``others``."""
+    return lambda v: check(**{**others, field: v})
 
 
 def _is_fixed(spec: object) -> bool:
@@ -343,6 +352,33 @@ class SearchSpace:
             k: (f"{v:g}" if isinstance(v, float) else str(v)) for k, v in self.parameters().items()
         }
 
+    def check_point(self, point: Mapping[str, object]) -> dict[str, float | int]:
+        """Validate one parameter set with the design's own checks.
+
+        Parameters
+        ----------
+        point
+            A value for every field (as :meth:`suggest` returns).
+
+        Returns
+        -------
+        dict
+            The same point.
+
+        Raises
+        ------
+        SettingsError
+            For a missing or unknown field, or a value the design rejects.
+        """
+        names = [f.name for f in dataclasses.fields(self)]  # type: ignore[arg-type]
+        if sorted(point) != sorted(names):
+            raise SettingsError(
+                f"point {dict(point)!r} of {type(self).__name__} must give exactly {names}"
+            )
+        for name in names:
+            self.domains[name].check(name, point[name])
+        return dict(point)  # type: ignore[arg-type]
+
     # ------------------------------------------------------------------ sampling
     def suggest(self, trial: Any) -> dict[str, float | int]:
         """Ask an Optuna trial for every searched field; add the fixed ones.
@@ -350,12 +386,13 @@ class SearchSpace:
         Returns
         -------
         dict
-            Parameter name -> value, ready for the design function.
+            Parameter name -> value, ready for the design function (checked by
+            :meth:`check_point`).
         """
         out: dict[str, float | int] = {}
         for name, spec in self.parameters().items():
             out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)  # type: ignore[union-attr]
-        return out
+        return self.check_point(out)  # type: ignore[return-value]
 
     def grid(self, points: int = 3) -> dict[str, list[float | int]]:
         """Grid for Optuna's ``GridSampler``: ``points`` values per range, all choices.
@@ -401,12 +438,19 @@ class SearchSpace:
 # --------------------------------------------------------------------------- spaces
 #: The defaults of :mod:`pavedesign.defaults` that the spaces hold fixed.
 _DEFAULT = {name: default_parameters(name) for name in ("dmpc_constrained", "mrac", "pid")}
+_DT = Domain(partial(check_positive, "dt"), meaning="sampling time in s, > 0")
 _DMPC_DOMAINS = {
-    "a": Domain(0.0, 1.0, high_open=True, meaning="Laguerre pole, Eq. 26: 0 <= a < 1"),
-    "N": Domain(1, None, integer=True, meaning="number of Laguerre functions, >= 1"),
-    "Np": Domain(1, None, integer=True, meaning="prediction horizon in samples, >= 1"),
-    "r_w": Domain(0.0, None, low_open=True, meaning="weight R_L = r_w I of Eq. 33, > 0"),
-    "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+    "a": Domain(
+        _one(check_laguerre_parameters, "a", N=1), meaning="Laguerre pole, Eq. 26: 0 <= a < 1"
+    ),
+    "N": Domain(
+        _one(check_laguerre_parameters, "N", a=0.0),
+        integer=True,
+        meaning="number of Laguerre functions, >= 1",
+    ),
+    "Np": Domain(check_Np, integer=True, meaning="prediction horizon in samples, >= 1"),
+    "r_w": Domain(check_r_w, meaning="weight R_L = r_w I of Eq. 33, > 0"),
+    "dt": _DT,
 }
 
 
@@ -439,11 +483,25 @@ class ConstrainedDMPCSpace(DMPCSpace):
 
     domains: ClassVar[Mapping[str, Domain]] = {
         **_DMPC_DOMAINS,
-        "window": Domain(1, None, integer=True, meaning="constraint window N_w in samples"),
+        "window": Domain(
+            partial(check_positive_int, "window"),
+            integer=True,
+            meaning="constraint window N_w in samples",
+        ),
     }
 
     window: ParamSpec = _DEFAULT["dmpc_constrained"]["window"]
     """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
+
+
+def _rate(name: str) -> Callable[[object], object]:
+    """The MRAC's check of an adaptation rate (>= 0)."""
+    return partial(check_positive, name, allow_zero=True)
+
+
+def _gain(name: str) -> Callable[[object], object]:
+    """:class:`~pavedesign.pid.PIDGains`' check of one gain, the others admissible."""
+    return _one(check_pid_gains, name, Kp=0.0, Ki=0.0, Kd=0.0, Tf=1.0)
 
 
 @dataclass(frozen=True)
@@ -456,12 +514,17 @@ class MRACSpace(SearchSpace):
     """
 
     domains: ClassVar[Mapping[str, Domain]] = {
-        "gamma_1": Domain(0.0, None, meaning="adaptation rate of Eq. 18, >= 0"),
-        "gamma_2": Domain(0.0, None, meaning="adaptation rate of Eq. 19, >= 0"),
-        "t_s": Domain(0.0, None, low_open=True, meaning="reference-model settling time, Eq. 23"),
-        "rho": Domain(0.0, None, low_open=True, meaning="reference-model damping, Eq. 23"),
-        "gamma_0": Domain(0.0, None, meaning="rate of the adaptive bias, >= 0"),
-        "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+        "gamma_1": Domain(_rate("gamma_1"), meaning="adaptation rate of Eq. 18, >= 0"),
+        "gamma_2": Domain(_rate("gamma_2"), meaning="adaptation rate of Eq. 19, >= 0"),
+        "t_s": Domain(
+            _one(check_reference_model, "t_s", rho=1.0),
+            meaning="reference-model settling time, Eq. 23",
+        ),
+        "rho": Domain(
+            _one(check_reference_model, "rho", t_s=1.0), meaning="reference-model damping, Eq. 23"
+        ),
+        "gamma_0": Domain(_rate("gamma_0"), meaning="rate of the adaptive bias, >= 0"),
+        "dt": _DT,
     }
 
     gamma_1: ParamSpec = FloatRange(1e-3, 2.0, log=True)
@@ -489,11 +552,11 @@ class PIDSpace(SearchSpace):
     """
 
     domains: ClassVar[Mapping[str, Domain]] = {
-        "Kp": Domain(0.0, None, meaning="proportional gain in V/t, >= 0"),
-        "Ki": Domain(0.0, None, meaning="integral gain in V/(t s), >= 0"),
-        "Kd": Domain(0.0, None, meaning="derivative gain in V s/t, >= 0"),
-        "Tf": Domain(0.0, None, low_open=True, meaning="derivative filter time constant, > 0"),
-        "dt": Domain(0.0, None, low_open=True, meaning="sampling time in s, > 0"),
+        "Kp": Domain(_gain("Kp"), meaning="proportional gain in V/t, >= 0"),
+        "Ki": Domain(_gain("Ki"), meaning="integral gain in V/(t s), >= 0"),
+        "Kd": Domain(_gain("Kd"), meaning="derivative gain in V s/t, >= 0"),
+        "Tf": Domain(_gain("Tf"), meaning="derivative filter time constant, > 0"),
+        "dt": _DT,
     }
 
     Kp: ParamSpec = FloatRange(0.0, 0.05)

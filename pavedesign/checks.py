@@ -1,0 +1,252 @@
+"""Argument checks shared by the designs, the controllers and the tuning search spaces.
+
+Each check returns the validated value (as ``float``, ``int`` or an array) and raises
+an error of :mod:`pavedesign.errors` whose message names the field, the value and the
+fix.  Design parameters raise :class:`~pavedesign.errors.DesignError`, run-time
+settings :class:`~pavedesign.errors.SettingsError` (``error=`` selects it where one
+check serves both).  A tuning search space (:mod:`pavedesign.tuning.spaces`) calls the
+same checks on the values it may propose, so a space admits exactly the designs the
+design functions accept.
+
+This module imports nothing of pavedesign but :mod:`pavedesign.errors`.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import DesignError, PavedesignError, SettingsError
+
+__all__ = [
+    "check_Np",
+    "check_laguerre_parameters",
+    "check_pid_gains",
+    "check_positive",
+    "check_positive_int",
+    "check_r_w",
+    "check_reference_model",
+    "check_valve_limits",
+    "check_vector",
+]
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_positive(
+    name: str,
+    value: object,
+    *,
+    allow_zero: bool = False,
+    error: type[PavedesignError] = SettingsError,
+    what: str = "",
+) -> float:
+    """``value`` as a float; raise unless a finite number ``> 0`` (``>= 0`` with ``allow_zero``).
+
+    Parameters
+    ----------
+    name
+        Field name for the message.
+    value
+        The value to check.
+    allow_zero
+        Accept 0.
+    error
+        Error class raised (default :class:`~pavedesign.errors.SettingsError`).
+    what
+        Unit or meaning added to the message (``"s"``, ``"Eq. 18"``).
+
+    Raises
+    ------
+    PavedesignError
+        Of class ``error``, naming ``name`` and ``value``.
+    """
+    ok = _is_real(value) and math.isfinite(float(value))  # type: ignore[arg-type]
+    ok = ok and (float(value) >= 0 if allow_zero else float(value) > 0)  # type: ignore[arg-type]
+    if not ok:
+        need = "a finite number >= 0" if allow_zero else "a positive finite number"
+        raise error(f"{name} = {value!r} must be {need}" + (f" ({what})" if what else ""))
+    return float(value)  # type: ignore[arg-type]
+
+
+def check_positive_int(
+    name: str,
+    value: object,
+    *,
+    minimum: int = 1,
+    error: type[PavedesignError] = SettingsError,
+    what: str = "",
+) -> int:
+    """``value`` as an int; raise unless an integer ``>= minimum`` (``what``: its meaning)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
+        raise error(
+            f"{name} = {value!r} must be an integer >= {minimum}" + (f" ({what})" if what else "")
+        )
+    return int(value)
+
+
+def check_valve_limits(
+    u_min: object,
+    u_max: object,
+    *,
+    name: str = "",
+    error: type[PavedesignError] = SettingsError,
+) -> tuple[float, float]:
+    """The valve range ``(u_min, u_max)`` as floats: finite volts with ``u_min < u_max``.
+
+    Parameters
+    ----------
+    u_min, u_max
+        Lower and upper voltage (V).
+    name
+        Field that holds the pair (``"valve_range"``); default: the two fields
+        ``u_min`` and ``u_max``.
+    error
+        Error class raised (default :class:`~pavedesign.errors.SettingsError`).
+
+    Raises
+    ------
+    PavedesignError
+        Of class ``error``: a limit is not a finite number, or ``u_min >= u_max``.
+    """
+    where = f"{name} = ({u_min!r}, {u_max!r})" if name else f"u_min = {u_min!r}, u_max = {u_max!r}"
+    fix = "the valve range needs finite u_min < u_max (e.g. 0 and 24 V)"
+    try:
+        lo, hi = float(u_min), float(u_max)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as e:
+        raise error(f"{where} must be numbers (V); {fix}") from e
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise error(f"{where} must be finite (V); {fix}")
+    if lo >= hi:
+        if name:
+            raise error(f"{where}: u_min = {lo!r} V >= u_max = {hi!r} V; {fix}")
+        raise error(f"u_min = {lo!r} V >= u_max = {hi!r} V; {fix}")
+    return lo, hi
+
+
+def check_vector(
+    name: str,
+    value: Sequence[float] | np.ndarray,
+    n: int,
+    *,
+    error: type[PavedesignError] = SettingsError,
+) -> np.ndarray:
+    """A finite float vector of length ``n``; raise naming the field otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as e:
+        raise error(f"{name} = {value!r} must be {n} finite numbers") from e
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise error(f"{name} = {value!r} must be {n} finite numbers")
+    return arr
+
+
+# --------------------------------------------------------------------------- DMPC design
+def check_laguerre_parameters(a: object, N: object, *, name: str = "") -> tuple[float, int]:
+    """Validate a Laguerre pole ``a`` and a number of functions ``N`` (Eq. 26-30).
+
+    Parameters
+    ----------
+    a
+        Pole of the network, ``0 <= a < 1``.
+    N
+        Number of functions, an integer ``>= 1``.
+    name
+        Suffix used in error messages (for instance ``"[1]"`` for the second input).
+
+    Returns
+    -------
+    tuple of (float, int)
+        The validated ``(a, N)``.
+
+    Raises
+    ------
+    DesignError
+        When ``a`` is not a finite number in ``[0, 1)`` or ``N`` not an integer ``>= 1``.
+    """
+    if not _is_real(a) or not math.isfinite(float(a)):  # type: ignore[arg-type]
+        raise DesignError(f"a{name} = {a!r} must be a finite real number with 0 <= a < 1")
+    a = float(a)  # type: ignore[arg-type]
+    if not 0.0 <= a < 1.0:
+        raise DesignError(
+            f"a{name} = {a!r} is outside 0 <= a < 1; the Laguerre pole must lie inside the "
+            "unit circle (a = 1 makes beta = 1 - a^2 = 0), e.g. a = 0.5 as in the paper"
+        )
+    if isinstance(N, bool) or not isinstance(N, numbers.Integral):
+        raise DesignError(f"N{name} = {N!r} must be an integer >= 1 (number of Laguerre functions)")
+    if int(N) < 1:
+        raise DesignError(f"N{name} = {N!r} must be >= 1 (number of Laguerre functions)")
+    return a, int(N)
+
+
+def check_r_w(value: object, name: str = "r_w") -> float:
+    """The weight ``r_w`` of ``R_L = r_w I`` (Eq. 33): a finite number ``> 0``.
+
+    Raises
+    ------
+    DesignError
+        Naming ``name``; ``r_w > 0`` keeps :math:`\\Omega` positive definite.
+    """
+    if not _is_real(value):
+        raise DesignError(f"{name} = {value!r} must be a positive finite number")
+    v = float(value)  # type: ignore[arg-type]
+    if not (math.isfinite(v) and v > 0.0):
+        raise DesignError(
+            f"{name} = {value!r} must be > 0 and finite: it is the weight R_L = r_w I of the "
+            "Laguerre coefficients and keeps Omega positive definite (e.g. r_w = 1.0)"
+        )
+    return v
+
+
+def check_Np(Np: object) -> int:
+    """The prediction horizon ``Np`` (samples): an integer ``>= 1``.
+
+    Raises
+    ------
+    DesignError
+        Otherwise.
+    """
+    if isinstance(Np, bool) or not isinstance(Np, numbers.Integral) or int(Np) < 1:
+        raise DesignError(f"Np = {Np!r} must be an integer >= 1 (prediction horizon in samples)")
+    return int(Np)
+
+
+# --------------------------------------------------------------------------- MRAC, PID
+def check_reference_model(t_s: object, rho: object) -> tuple[float, float]:
+    """Settling time ``t_s`` (s) and damping ``rho`` of the reference model (Eq. 23), both > 0.
+
+    Raises
+    ------
+    DesignError
+        Naming the field that is not a positive finite number.
+    """
+    for name, v in (("t_s", t_s), ("rho", rho)):
+        if not (_is_real(v) and math.isfinite(float(v)) and float(v) > 0):  # type: ignore[arg-type]
+            raise DesignError(f"{name} = {v!r} must be a positive finite number (Eq. 23)")
+    return float(t_s), float(rho)  # type: ignore[arg-type]
+
+
+def check_pid_gains(Kp: object, Ki: object, Kd: object, Tf: object) -> None:
+    """PID gains: finite, ``Kp, Ki, Kd >= 0`` and the derivative filter ``Tf > 0`` (s).
+
+    Raises
+    ------
+    SettingsError
+        Naming the gain and the reason (negative gains destabilise the loop, since the
+        valve voltage raises the load).
+    """
+    for name, v in (("Kp", Kp), ("Ki", Ki), ("Kd", Kd), ("Tf", Tf)):
+        if not (_is_real(v) and math.isfinite(float(v))):  # type: ignore[arg-type]
+            raise SettingsError(f"PID gain {name} = {v!r} must be a finite number")
+    if float(Ki) < 0 or float(Kd) < 0 or float(Kp) < 0:  # type: ignore[arg-type]
+        raise SettingsError(
+            f"PID gains must be >= 0 (got Kp = {Kp}, Ki = {Ki}, Kd = {Kd}); "
+            "the valve voltage raises the load, so negative gains destabilise the loop"
+        )
+    if float(Tf) <= 0:  # type: ignore[arg-type]
+        raise SettingsError(f"Tf = {Tf!r} s must be > 0 (derivative filter)")

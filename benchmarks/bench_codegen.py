@@ -40,10 +40,10 @@ from pavedesign.codegen.build import compile_executable, compile_shared
 from pavedesign.codegen.ctypes_api import CDmpc, CMrac, CPid
 from pavedesign.codegen.generate import generate_code
 from pavedesign.codegen.source import c_array, render
-from pavedesign.control import Measurement
 from pavedesign.defaults import CODEGEN_CLAMP, default_controller, default_design
 from pavedesign.dmpc import DMPCController
 from pavedesign.dmpc.constrained import ConstrainedDMPC
+from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
 

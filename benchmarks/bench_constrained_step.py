@@ -44,7 +44,6 @@ import qpsolvers
 import scipy.sparse as sp
 
 import pavedesign
-from pavedesign.control import Measurement
 from pavedesign.dmpc import (
     ConstrainedDMPC,
     OSQPBackend,
@@ -53,6 +52,7 @@ from pavedesign.dmpc import (
     classical_dmpc,
     design_for_plant,
 )
+from pavedesign.loop import Measurement
 from pavedesign.lti import DiscretizationWarning
 
 

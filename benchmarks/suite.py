@@ -30,7 +30,6 @@ from peers.simulation import dlsim_runs, forced_response_runs
 
 import pavedesign
 from pavedesign.batch import simulate_batch
-from pavedesign.control import Measurement
 from pavedesign.defaults import CODEGEN_CLAMP, FAST_DMPC, default_controller, default_design
 from pavedesign.dmpc import (
     DEFAULT_R_W,
@@ -40,6 +39,7 @@ from pavedesign.dmpc import (
     design_dmpc,
     design_for_plant,
 )
+from pavedesign.loop import Measurement
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.scenarios import step_scenario
 from pavedesign.simulate import simulate

@@ -2,7 +2,7 @@
 
 Each term is a small function of a namespace.  Given CasADi symbols it builds the
 symbolic right-hand side (:mod:`pavedesign.plant`); given pint quantities it yields
-the term's physical dimension (:mod:`pavedesign.units`).  The dimensional audit
+the term's physical dimension (:mod:`pavedesign.audit`).  The dimensional audit
 therefore checks exactly the expressions the simulator integrates.
 
 States, in this order: ``x`` (cylinder displacement), ``v_x``, ``y`` (spool

@@ -167,7 +167,7 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
     as_printed
         Use ``printed_value``/``printed_unit`` (converted to SI) instead of the
         corrected ``value``/``unit``.  The dimension check is then skipped, since
-        the print is known to be inconsistent; :func:`pavedesign.units.audit_equations`
+        the print is known to be inconsistent; :func:`pavedesign.audit.audit_equations`
         reports it.
 
     Returns

@@ -33,8 +33,8 @@ import numpy as np
 import scipy.optimize
 
 from .checks import check_pid_gains, check_positive, check_valve_limits
-from .control import Measurement
 from .errors import DesignError, SettingsError
+from .loop import Measurement
 from .lti import DiscretizationWarning
 from .plant import Plant
 

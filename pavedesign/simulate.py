@@ -1,7 +1,7 @@
 """Closed-loop simulation of a sampled controller on the plant (paper Fig. 4).
 
 :func:`simulate` runs one :class:`~pavedesign.scenarios.Scenario` with one controller
-that follows the protocol of :mod:`pavedesign.control`.  At every sampling instant
+that follows the protocol of :mod:`pavedesign.loop`.  At every sampling instant
 ``t_k = k dt`` (``dt`` is the controller's) the simulator
 
 1. measures the plant (the output, and the state for state-feedback controllers),
@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .control import Measurement, as_loop_controller
 from .errors import SettingsError
+from .loop import Measurement, as_loop_controller
 from .lti import DiscretizationWarning, StateSpace
 from .plant import Plant
 from .scenarios import Scenario
@@ -153,7 +153,7 @@ def simulate(
         The plant of Eq. 6 (:func:`pavedesign.plant.load_model`).
     controller
         A pavedesign controller (``dt``, ``feedback``, ``reset``, ``step``; see
-        :mod:`pavedesign.control`).
+        :mod:`pavedesign.loop`).
     scenario
         Reference and disturbances (:mod:`pavedesign.scenarios`).
     output

@@ -11,11 +11,11 @@ import pytest
 from pavedesign.codegen.cdmpc import cdmpc_functions
 from pavedesign.codegen.ctypes_api import CDmpc
 from pavedesign.codegen.generate import generate_code
-from pavedesign.control import Measurement
 from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.dmpc.qp import QPResult, QPStatus
 from pavedesign.errors import CodegenError
+from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
 

@@ -12,9 +12,9 @@ import pytest
 from pavedesign.codegen.ctypes_api import CDmpc
 from pavedesign.codegen.dmpc import dmpc_step_function
 from pavedesign.codegen.generate import default_controller, generate_code
-from pavedesign.control import Measurement
 from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import CodegenError
+from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario, step_scenario
 from pavedesign.simulate import simulate
 

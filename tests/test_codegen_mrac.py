@@ -11,8 +11,8 @@ import pytest
 from pavedesign.codegen.ctypes_api import CMrac
 from pavedesign.codegen.generate import generate_code
 from pavedesign.codegen.mrac import mrac_step_function
-from pavedesign.control import Measurement
 from pavedesign.errors import CodegenError
+from pavedesign.loop import Measurement
 from pavedesign.mrac import MRAC, StateSpaceMRAC
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate

@@ -10,7 +10,7 @@ import pytest
 
 from pavedesign.codegen.ctypes_api import CPid
 from pavedesign.codegen.generate import generate_code
-from pavedesign.control import Measurement
+from pavedesign.loop import Measurement
 from pavedesign.pid import PID, PIDGains
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate

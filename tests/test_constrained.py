@@ -8,7 +8,6 @@ import qpsolvers
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
     ConstrainedDMPC,
     DMPCController,
@@ -21,6 +20,7 @@ from pavedesign.dmpc import (
 )
 from pavedesign.dmpc.qp import OSQP_INFTY
 from pavedesign.errors import SettingsError
+from pavedesign.loop import Measurement, as_loop_controller
 from pavedesign.lti import DiscretizationWarning
 
 HYP = settings(

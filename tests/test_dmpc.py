@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
     DEFAULT_R_W,
     DMPCController,
@@ -16,6 +15,7 @@ from pavedesign.dmpc import (
 )
 from pavedesign.errors import DesignError, SettingsError
 from pavedesign.laguerre import laguerre_network
+from pavedesign.loop import Measurement, as_loop_controller
 
 PAPER = {"a": 0.5, "N": 5, "Np": 120}
 

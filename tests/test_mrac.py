@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from pavedesign.control import Measurement
 from pavedesign.errors import SettingsError
+from pavedesign.loop import Measurement
 from pavedesign.mrac import DEFAULT_GAMMA, MRAC, StateSpaceMRAC, reference_model
 from pavedesign.scenarios import disturbance_scenario, step_scenario
 from pavedesign.simulate import simulate

@@ -4,8 +4,8 @@ import warnings
 import numpy as np
 import pytest
 
-from pavedesign.control import Measurement
 from pavedesign.errors import SettingsError
+from pavedesign.loop import Measurement
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import overshoot_pct, settling_time
 from pavedesign.pid import (

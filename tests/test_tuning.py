@@ -18,12 +18,12 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
+from pavedesign.analysis import stability_map
 from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import SettingsError
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import iae, total_variation
 from pavedesign.mrac import MRAC, reference_model
-from pavedesign.mrac.stability import stability_map
 from pavedesign.simulate import simulate
 from pavedesign.tuning import (
     Choice,

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..checks import check_positive, check_positive_int, check_valve_limits
-from ..control import Measurement
 from ..errors import SettingsError
+from ..loop import Measurement
 from .design import DMPCDesign
 from .qp import (
     OSQP_INFTY,

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks import check_valve_limits
-from ..control import Measurement
 from ..errors import SettingsError
+from ..loop import Measurement
 from .design import DMPCDesign
 
 __all__ = ["DMPCController"]

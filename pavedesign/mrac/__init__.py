@@ -4,9 +4,8 @@
 - :mod:`.identification`: least-squares second-order fit of the plant (Eq. 8);
 - :mod:`.controller`: the paper's MRAC with the consistent sign (:class:`MRAC`);
 - :mod:`.state_space`: state-space Lyapunov MRAC (:class:`StateSpaceMRAC`);
-- :mod:`.stability`: map of the stable region over the adaptation gains by
-  simulation (an analysis-stage module: it imports :mod:`pavedesign.simulate` and is
-  therefore not imported here; use ``from pavedesign.mrac.stability import ...``).
+- the map of the stable region over the adaptation gains by simulation is in the
+  analysis layer: :func:`pavedesign.analysis.stability_map`.
 
 See docs/mrac.md for the paper's defects and the choices made here.
 """

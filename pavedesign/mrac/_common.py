@@ -9,8 +9,8 @@ import math
 import numpy as np
 
 from ..checks import check_positive
-from ..control import Measurement
 from ..errors import SettingsError
+from ..loop import Measurement
 
 
 def check_bound(theta_max: float, theta_init: np.ndarray, name: str = "theta_max") -> float:

@@ -54,7 +54,7 @@ import math
 import numpy as np
 
 from ..checks import check_positive, check_valve_limits, check_vector
-from ..control import Measurement
+from ..loop import Measurement
 from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 

@@ -32,8 +32,8 @@ import numpy as np
 import scipy.linalg
 
 from ..checks import check_positive, check_valve_limits, check_vector
-from ..control import Measurement
 from ..errors import SettingsError
+from ..loop import Measurement
 from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 

@@ -127,7 +127,7 @@ class StudyConfig:
     """Seed of the perturbed plants (the same plants for every trial)."""
     tol: float = 0.02
     """Tracking tolerance of the stability classification, as a fraction of the
-    reference step (the criterion of :func:`pavedesign.mrac.stability.stability_map`)."""
+    reference step (the criterion of :func:`pavedesign.analysis.stability_map`)."""
     window_s: float = 10.0
     """Final window of the run over which tracking is judged (s)."""
     model: str = "apt_load_system"

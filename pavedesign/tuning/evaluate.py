@@ -21,7 +21,7 @@ Constraints, dimensionless, worst plant of the set:
     command leaves the valve range, as a fraction of the range,
     :math:`\\max(u_{peak} - u_{max},\\ u_{min} - u_{low}) / (u_{max} - u_{min})`.
 ``instability``
-    The tracking criterion of :func:`pavedesign.mrac.stability.stability_map`:
+    The tracking criterion of :func:`pavedesign.analysis.stability_map`:
     :math:`\\max_{t \\ge T - T_w} |y - y_{ref}| / |\\Delta r| - \\mathrm{tol}`, with
     :math:`y_{ref} = r` (DMPC, PID) or the reference-model output :math:`y_m` (MRAC);
     for the MRAC also the share of the final window with the valve saturated (as
@@ -531,7 +531,7 @@ class MRACEvaluator(_Base):
     """Lyapunov MRAC (:class:`~pavedesign.mrac.MRAC`) with the reference model of Eq. 22-23.
 
     Constraint ``instability``: the classification of
-    :func:`pavedesign.mrac.stability.stability_map` (tracking of ``y_m`` within ``tol``
+    :func:`pavedesign.analysis.stability_map` (tracking of ``y_m`` within ``tol``
     over the final window and no saturation there).
     """
 

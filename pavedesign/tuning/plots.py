@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from ..mrac.stability import StabilityMap  # noqa: E402
+from ..analysis import StabilityMap  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import is_feasible, objective_names, pareto_front  # noqa: E402
@@ -166,14 +166,14 @@ def plot_stability_region(
 ) -> Figure:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
 
-    Cells are the grid of :func:`pavedesign.mrac.stability.stability_map` (green:
+    Cells are the grid of :func:`pavedesign.analysis.stability_map` (green:
     stable, red: not); a study's trials are overlaid (dots: feasible, crosses: not).
 
     Parameters
     ----------
     smap
         :func:`~pavedesign.tuning.results.stability_region` or
-        :func:`~pavedesign.mrac.stability.stability_map`.
+        :func:`~pavedesign.analysis.stability_map`.
     study
         Optional MRAC study whose trials are drawn on the map.
     note

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import StabilityMap, stability_map
 from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
-from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
@@ -258,7 +258,7 @@ def stability_region(
 ) -> StabilityMap:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
 
-    Calls :func:`pavedesign.mrac.stability.stability_map` on a ``points x points`` grid
+    Calls :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid
     spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
     with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
     (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the

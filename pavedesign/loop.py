@@ -108,5 +108,5 @@ def as_loop_controller(controller: Any) -> Any:
         )
     for attr in ("dt", "reset", "step"):
         if not hasattr(controller, attr):
-            raise SettingsError(f"controller {controller!r} lacks '{attr}'; see pavedesign.control")
+            raise SettingsError(f"controller {controller!r} lacks '{attr}'; see pavedesign.loop")
     return _Adapter(controller)

@@ -3,8 +3,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from pavedesign.audit import audit_equations
 from pavedesign.equations import DISTURBANCE_NAMES, EQUATIONS, STATE_NAMES
-from pavedesign.units import audit_equations
 
 
 def test_printed_units_flag_exactly_the_three_known_terms(plant_printed):

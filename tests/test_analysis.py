@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pavedesign.analysis import stability_map
 from pavedesign.errors import SettingsError
 from pavedesign.mrac import StateSpaceMRAC
-from pavedesign.mrac.stability import stability_map
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,14 @@
-"""Map of the stable region of the MRAC over the adaptation gains, by simulation.
+"""Analysis of closed loops: the stable region of the MRAC over its adaptation gains.
 
-Analysis stage: this module runs :func:`pavedesign.simulate.simulate` on the full
-plant (Eq. 6, with the lightly damped modes the second-order model Eq. 8 ignores)
-for each pair ``(gamma_1, gamma_2)`` and classifies the run.  A run counts as
-*stable* when, over the final ``window_s`` seconds, the plant tracks its reference
-model to within ``tol`` of the reference step and the valve never saturates.
+The analysis layer: it runs designs and controllers through the simulator and reads
+the runs; nothing before it (designs, controllers, simulation) imports it.
+
+:func:`stability_map` (formerly ``pavedesign.mrac.stability``) runs
+:func:`pavedesign.simulate.simulate` on the full plant (Eq. 6, with the lightly damped
+modes the second-order model Eq. 8 ignores) for each pair ``(gamma_1, gamma_2)`` and
+classifies the run.  A run counts as *stable* when, over the final ``window_s``
+seconds, the plant tracks its reference model to within ``tol`` of the reference step
+and the valve never saturates.
 With the projection of the parameters (the default robust modification) the
 parameters stay bounded even for gains outside the region; the map shows where the
 adaptation also converges.
@@ -19,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SettingsError
-from ..plant import Plant
-from ..scenarios import Scenario, step_scenario
-from ..simulate import simulate
-from .controller import MRAC
+from .errors import SettingsError
+from .mrac import MRAC
+from .plant import Plant
+from .scenarios import Scenario, step_scenario
+from .simulate import simulate
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,11 @@ from .plant import Plant
 from .scenarios import Scenario, step_scenario
 from .simulate import simulate
 
+__all__ = [
+    "StabilityMap",
+    "stability_map",
+]
+
 
 @dataclass(frozen=True)
 class StabilityMap:

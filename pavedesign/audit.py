@@ -34,6 +34,15 @@ from .openloop import static_load_map
 from .plant import load_model
 from .units import ureg
 
+__all__ = [
+    "AuditReport",
+    "TermAudit",
+    "audit_equations",
+    "audit_json",
+    "format_audit",
+    "run_audit",
+]
+
 
 @dataclass(frozen=True)
 class TermAudit:

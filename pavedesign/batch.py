@@ -34,6 +34,14 @@ from .pid import PIDGains
 from .plant import Plant
 from .scenarios import Scenario
 
+__all__ = [
+    "BatchResult",
+    "discrete_models",
+    "simulate_batch",
+    "simulate_batch_scenario",
+    "simulate_pid_batch",
+]
+
 
 @dataclass(frozen=True)
 class BatchResult:

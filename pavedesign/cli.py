@@ -8,6 +8,11 @@ from collections.abc import Sequence
 
 from .errors import PavedesignError
 
+__all__ = [
+    "build_parser",
+    "main",
+]
+
 
 def _cmd_audit(args: argparse.Namespace) -> int:
     from .audit import audit_json, format_audit, run_audit

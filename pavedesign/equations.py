@@ -21,6 +21,22 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+__all__ = [
+    "DISTURBANCE_NAMES",
+    "DISTURBANCE_UNITS",
+    "EQUATIONS",
+    "INPUT_NAMES",
+    "INPUT_UNITS",
+    "OUTPUTS",
+    "OutputDefinition",
+    "STANDARD_GRAVITY",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "StateEquation",
+    "Term",
+]
+
+
 STATE_NAMES: tuple[str, ...] = ("x", "v_x", "y", "v_y", "p")
 STATE_UNITS: dict[str, str] = {"x": "m", "v_x": "m/s", "y": "m", "v_y": "m/s", "p": "Pa"}
 INPUT_NAMES: tuple[str, ...] = ("v",)

@@ -8,6 +8,15 @@ Messages name the field, the value and the fix.
 
 from __future__ import annotations
 
+__all__ = [
+    "CodegenError",
+    "DesignError",
+    "ModelFileError",
+    "PavedesignError",
+    "SettingsError",
+    "UnitDimensionError",
+]
+
 
 class PavedesignError(Exception):
     """Base class of every error raised by pavedesign."""

@@ -31,6 +31,12 @@ import numpy as np
 
 from .errors import SettingsError
 
+__all__ = [
+    "LoopController",
+    "Measurement",
+    "as_loop_controller",
+]
+
 
 @dataclass(frozen=True)
 class Measurement:

@@ -19,6 +19,13 @@ import scipy.linalg
 
 from .errors import DesignError
 
+__all__ = [
+    "DiscretizationDiagnostics",
+    "DiscretizationWarning",
+    "StateSpace",
+    "discretization_diagnostics",
+]
+
 
 class DiscretizationWarning(UserWarning):
     """A property of the plant that matters at the chosen sampling time."""

@@ -11,6 +11,23 @@ import numpy as np
 
 from .errors import SettingsError
 
+__all__ = [
+    "Event",
+    "detect_events",
+    "iae",
+    "ise",
+    "overshoot_pct",
+    "qp_failures",
+    "relief_valve_energy",
+    "relief_valve_flow",
+    "rise_time",
+    "saturated_share",
+    "settling_time",
+    "steady_state_error",
+    "summarize",
+    "total_variation",
+]
+
 
 def _signals(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t = np.asarray(t, dtype=float)

@@ -26,6 +26,18 @@ import pint
 from .errors import ModelFileError, UnitDimensionError
 from .units import ureg
 
+__all__ = [
+    "Correction",
+    "LIMIT_RULES",
+    "ModelSpec",
+    "PARAMETER_RULES",
+    "ParameterRule",
+    "available_models",
+    "model_directories",
+    "read_model_file",
+    "resolve_model_path",
+]
+
 
 @dataclass(frozen=True)
 class ParameterRule:

@@ -18,6 +18,12 @@ from .lti import DiscretizationWarning
 from .metrics import settling_time
 from .plant import Plant
 
+__all__ = [
+    "OpenLoopResponse",
+    "open_loop_step",
+    "static_load_map",
+]
+
 
 @dataclass(frozen=True)
 class OpenLoopResponse:

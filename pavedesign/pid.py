@@ -38,6 +38,18 @@ from .loop import Measurement
 from .lti import DiscretizationWarning
 from .plant import Plant
 
+__all__ = [
+    "DEFAULT_DT",
+    "DEFAULT_GAINS",
+    "PID",
+    "PIDGains",
+    "PIDTuning",
+    "frequency_grid",
+    "max_sensitivity",
+    "pid_loop",
+    "tune_pid",
+]
+
 
 @dataclass(frozen=True)
 class PIDGains:

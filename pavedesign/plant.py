@@ -27,6 +27,13 @@ from .errors import DesignError
 from .lti import StateSpace
 from .modelfile import PARAMETER_RULES, ModelSpec, read_model_file
 
+__all__ = [
+    "PARAMETER_NAMES",
+    "Plant",
+    "load_model",
+]
+
+
 PARAMETER_NAMES: tuple[str, ...] = tuple(PARAMETER_RULES)
 
 

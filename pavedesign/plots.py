@@ -11,6 +11,17 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from .openloop import OpenLoopResponse  # noqa: E402
 
+__all__ = [
+    "CONTROLLER_STYLE",
+    "plot_constraint_study",
+    "plot_controls",
+    "plot_envelope",
+    "plot_errors",
+    "plot_open_loop",
+    "plot_responses",
+    "plot_tracking",
+]
+
 
 def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) -> Figure:
     """The open-loop step response (paper Fig. 3) with its 2 % band and settling time.

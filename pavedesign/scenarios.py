@@ -33,6 +33,19 @@ import numpy as np
 from .errors import SettingsError
 from .plant import Plant
 
+__all__ = [
+    "N_DISTURBANCES",
+    "Scenario",
+    "TABLE_I_PARAMETERS",
+    "block_scenario",
+    "disturbance_scenario",
+    "paper_scenarios",
+    "perturbed_plants",
+    "step_scenario",
+    "wheel_pass_scenario",
+]
+
+
 #: Number of disturbance inputs (Q_B, F_d) of Eq. 6.
 N_DISTURBANCES = 2
 

@@ -37,6 +37,11 @@ from .lti import DiscretizationWarning, StateSpace
 from .plant import Plant
 from .scenarios import Scenario
 
+__all__ = [
+    "SimResult",
+    "simulate",
+]
+
 
 def _frozen(a: Any) -> np.ndarray:
     arr = np.array(a, dtype=float)

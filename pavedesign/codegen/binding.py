@@ -6,6 +6,10 @@ from dataclasses import dataclass
 
 from .plant import GeneratedModule
 
+__all__ = [
+    "ControllerBinding",
+]
+
 
 @dataclass(frozen=True)
 class ControllerBinding:

@@ -17,6 +17,17 @@ from pathlib import Path
 
 from ..errors import CodegenError
 
+__all__ = [
+    "CFLAGS",
+    "LIBS",
+    "compile_command",
+    "compile_executable",
+    "compile_shared",
+    "find_compiler",
+    "format_command",
+]
+
+
 CFLAGS: tuple[str, ...] = (
     "-std=c99",
     "-Wall",

@@ -15,6 +15,15 @@ import numpy as np
 
 from ..errors import CodegenError
 
+__all__ = [
+    "CDmpc",
+    "CMrac",
+    "CPid",
+    "CPlant",
+    "load_library",
+]
+
+
 _D = ctypes.c_double
 _PD = ctypes.POINTER(ctypes.c_double)
 

@@ -27,6 +27,15 @@ from .build import CFLAGS, LIBS, compile_executable, format_command
 from .plant import GeneratedModule, generate_plant
 from .source import c_array, c_double, render, valve_values
 
+__all__ = [
+    "CONTROLLERS",
+    "CodegenResult",
+    "default_controller",
+    "generate_code",
+    "generate_controller",
+]
+
+
 CONTROLLERS: tuple[str, ...] = ("dmpc", "mrac", "pid")
 """Controller names accepted by :func:`generate_code` and ``pavedesign codegen``."""
 

@@ -18,6 +18,16 @@ from ..errors import DesignError
 from ..lti import StateSpace
 from .source import CasadiSource, c_array, c_double, generate_casadi, render
 
+__all__ = [
+    "GeneratedModule",
+    "OUTPUT_FUNCTION",
+    "STEP_FUNCTION",
+    "generate_plant",
+    "plant_functions",
+    "write_module",
+]
+
+
 STEP_FUNCTION = "pave_plant_casadi_step"
 OUTPUT_FUNCTION = "pave_plant_casadi_output"
 

@@ -25,6 +25,19 @@ import casadi as ca
 
 from ..errors import CodegenError
 
+__all__ = [
+    "CASADI_OPTIONS",
+    "CasadiEntry",
+    "CasadiSource",
+    "c_array",
+    "c_double",
+    "generate_casadi",
+    "read_template",
+    "render",
+    "valve_values",
+]
+
+
 CASADI_OPTIONS: dict[str, object] = {
     "with_header": False,  # the wrapper's header is the API; CasADi's stays internal
     "with_export": False,  # no CASADI_SYMBOL_EXPORT decorations

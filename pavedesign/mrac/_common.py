@@ -12,6 +12,15 @@ from ..checks import check_positive
 from ..errors import SettingsError
 from ..loop import Measurement
 
+__all__ = [
+    "adaptation_step",
+    "anti_windup_update",
+    "check_bound",
+    "clip_output",
+    "start_point",
+    "trapezoid_update",
+]
+
 
 def check_bound(theta_max: float, theta_init: np.ndarray, name: str = "theta_max") -> float:
     """Half-width of the projection box; ``theta_init`` must lie inside it."""

@@ -58,6 +58,12 @@ from ..loop import Measurement
 from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 
+__all__ = [
+    "DEFAULT_GAMMA",
+    "MRAC",
+]
+
+
 #: Default adaptation rates (gamma_1, gamma_2, gamma_0) for signals in t and V.
 DEFAULT_GAMMA: tuple[float, float, float] = (0.05, 0.01, 0.2)
 

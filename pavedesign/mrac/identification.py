@@ -25,6 +25,15 @@ from ..errors import DesignError
 from ..openloop import open_loop_step
 from ..plant import Plant
 
+__all__ = [
+    "SecondOrderFit",
+    "TABLE_II_RATES",
+    "fit_second_order",
+    "fit_step_response",
+    "second_order_step",
+]
+
+
 #: Table II: gamma_1/b and gamma_2/b, the rates of the adaptation laws Eq. 20-21.
 TABLE_II_RATES: tuple[float, float] = (5.0, 1.0)
 

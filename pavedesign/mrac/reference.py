@@ -24,6 +24,11 @@ from ..checks import check_reference_model
 from ..errors import DesignError
 from ..metrics import settling_time as _settling_time
 
+__all__ = [
+    "ReferenceModel",
+    "reference_model",
+]
+
 
 @dataclass(frozen=True)
 class ReferenceModel:

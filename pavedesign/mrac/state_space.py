@@ -37,6 +37,12 @@ from ..loop import Measurement
 from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 
+__all__ = [
+    "DEFAULT_SS_GAMMA",
+    "StateSpaceMRAC",
+]
+
+
 #: Default rates (Gamma_x diagonal (2), gamma_r, gamma_0) for signals in t, t/s and V.
 DEFAULT_SS_GAMMA: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.005)
 

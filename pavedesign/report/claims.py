@@ -14,6 +14,14 @@ import numpy as np
 
 from .study import CONTROLLERS, SCENARIOS, Study
 
+__all__ = [
+    "Claim",
+    "PAPER_CLOSED_LOOP_SETTLING_S",
+    "PAPER_OPEN_LOOP_SETTLING_S",
+    "evaluate_claims",
+]
+
+
 #: Paper's figures quoted in Section III.
 PAPER_OPEN_LOOP_SETTLING_S = 12.0
 PAPER_CLOSED_LOOP_SETTLING_S = 18.0

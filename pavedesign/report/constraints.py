@@ -34,6 +34,19 @@ from ..scenarios import step_scenario
 from ..simulate import SimResult
 from .runs import named, run_scenario, scenario_metrics
 
+__all__ = [
+    "CONSTRAINT_EXTRA_COLUMNS",
+    "CONSTRAINT_VARIANTS",
+    "ConstraintStudy",
+    "ConstraintStudySettings",
+    "constraint_factories",
+    "constraint_metrics",
+    "paper_design_difference",
+    "qp_counts",
+    "run_constraint_study",
+]
+
+
 #: Run names of the constraint study: (a) unconstrained law, (b) clamped law, (c) QP.
 CONSTRAINT_VARIANTS: tuple[str, ...] = (
     "dmpc_fast",

@@ -7,6 +7,16 @@ from pathlib import Path
 from ..simulate import SimResult
 from .study import CONTROLLERS, Study
 
+__all__ = [
+    "BEYOND_FIGURES",
+    "CONSTRAINT_FIGURE",
+    "CONSTRAINT_WINDOW_S",
+    "FIGURES",
+    "PAPER_FIGURE_CAPTIONS",
+    "write_figures",
+]
+
+
 #: The paper's figures written by :func:`write_figures`, with their captions in report.md.
 PAPER_FIGURE_CAPTIONS: dict[str, str] = {
     "fig03_open_loop.png": "Open loop (Fig. 3)",

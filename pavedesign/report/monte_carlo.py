@@ -21,6 +21,11 @@ from ..plant import Plant
 from ..scenarios import Scenario, step_scenario
 from ..simulate import simulate
 
+__all__ = [
+    "monte_carlo_step",
+    "step_distribution",
+]
+
 
 def _simulate_runs(
     plants: Sequence[Plant],

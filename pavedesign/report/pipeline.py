@@ -14,6 +14,11 @@ from .figures import write_figures
 from .study import ReproduceSettings, run_study
 from .writer import metrics_table, write_report, write_tables
 
+__all__ = [
+    "ReproduceSummary",
+    "reproduce",
+]
+
 
 @dataclass(frozen=True)
 class ReproduceSummary:

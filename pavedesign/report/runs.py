@@ -17,6 +17,17 @@ from ..plant import Plant
 from ..scenarios import Scenario
 from ..simulate import SimResult, simulate
 
+__all__ = [
+    "RECORD_DT",
+    "event_settling",
+    "named",
+    "reference_model_output",
+    "run_scenario",
+    "scenario_metrics",
+    "static_power_function",
+]
+
+
 #: Recording step of every run (s).
 RECORD_DT = 0.01
 

@@ -28,6 +28,16 @@ from .constraints import (
 from .monte_carlo import monte_carlo_step
 from .runs import event_settling, run_scenario, scenario_metrics
 
+__all__ = [
+    "CONTROLLERS",
+    "ReproduceSettings",
+    "SCENARIOS",
+    "Study",
+    "controller_factories",
+    "run_study",
+]
+
+
 #: Controller names, in the order of the tables (those of :mod:`pavedesign.defaults`).
 CONTROLLERS: tuple[str, ...] = DEFAULT_CONTROLLERS
 #: Scenario names of the paper, in the order of the tables.

@@ -15,6 +15,21 @@ from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .runs import RECORD_DT
 from .study import CONTROLLERS, SCENARIOS, Study
 
+__all__ = [
+    "CONSTRAINT_COLUMNS",
+    "METRIC_COLUMNS",
+    "constraints_section",
+    "constraints_table",
+    "md_table",
+    "metrics_markdown",
+    "metrics_row",
+    "metrics_table",
+    "write_csv",
+    "write_report",
+    "write_tables",
+]
+
+
 #: Columns of ``metrics.csv``.
 METRIC_COLUMNS: tuple[str, ...] = (
     "controller",

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import check_positive_int
 from .errors import SettingsError
 from .loop import Measurement, as_loop_controller
 from .lti import DiscretizationWarning, StateSpace
@@ -131,12 +132,6 @@ def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
         return plant.linearize(output).discretize(dt)
 
 
-def _check_positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise SettingsError(f"{name} = {value!r} must be an integer >= 1")
-    return int(value)
-
-
 def simulate(
     plant: Plant,
     controller: Any,
@@ -201,7 +196,7 @@ def simulate(
         raise SettingsError(f"noise_std = {noise_std!r} must be a finite number >= 0")
     if method not in ("zoh", "integrator"):
         raise SettingsError(f"method = {method!r}; choose 'zoh' (exact, linear) or 'integrator'")
-    substeps = _check_positive_int("substeps", substeps)
+    substeps = check_positive_int("substeps", substeps)
     n = int(round(scenario.duration_s / dt))
     if n < 1:
         raise SettingsError(

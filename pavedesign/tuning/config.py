@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..checks import check_positive, check_positive_int
 from ..errors import SettingsError
 from ..scenarios import (
     Scenario,
@@ -174,15 +175,15 @@ class StudyConfig:
         if self.scenario not in SCENARIOS:
             raise SettingsError(f"scenario = {self.scenario!r}; choose one of {list(SCENARIOS)}")
         if self.duration_s is not None:
-            _positive("duration_s", self.duration_s)
-        _positive_int("n_plants", self.n_plants)
+            check_positive("duration_s", self.duration_s)
+        check_positive_int("n_plants", self.n_plants)
         if not (_finite(self.rel_spread) and 0 <= self.rel_spread < 1):
             raise SettingsError(f"rel_spread = {self.rel_spread!r} must lie in [0, 1)")
         if isinstance(self.plant_seed, bool) or not isinstance(self.plant_seed, numbers.Integral):
             raise SettingsError(f"plant_seed = {self.plant_seed!r} must be an integer")
         if not (_finite(self.tol) and 0 < self.tol < 1):
             raise SettingsError(f"tol = {self.tol!r} must be a fraction in (0, 1), e.g. 0.02")
-        _positive("window_s", self.window_s)
+        check_positive("window_s", self.window_s)
         if not (_finite(self.max_qp_failure_rate) and 0 <= self.max_qp_failure_rate < 1):
             raise SettingsError(
                 f"max_qp_failure_rate = {self.max_qp_failure_rate!r} must lie in [0, 1)"
@@ -193,7 +194,7 @@ class StudyConfig:
             raise SettingsError(f"sampler = {self.sampler!r}; choose one of {list(SAMPLERS)}")
         if self.sampler == "grid":
             space.grid(self.grid_points)  # raises for a bad grid
-        _positive_int("population_size", self.population_size, minimum=2)
+        check_positive_int("population_size", self.population_size, minimum=2)
         if self.seed is not None and (
             isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral)
         ):
@@ -267,13 +268,3 @@ class StudyConfig:
 
 def _finite(v: object) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _positive(name: str, v: object) -> None:
-    if not (_finite(v) and float(v) > 0):  # type: ignore[arg-type]
-        raise SettingsError(f"{name} = {v!r} must be a positive finite number")
-
-
-def _positive_int(name: str, v: object, minimum: int = 1) -> None:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or int(v) < minimum:
-        raise SettingsError(f"{name} = {v!r} must be an integer >= {minimum}")

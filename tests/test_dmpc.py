@@ -10,7 +10,6 @@ from reference_values import (
     PAPER_DMPC_U_PEAK_V,
 )
 
-from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
     DEFAULT_R_W,
     DMPCController,
@@ -21,6 +20,7 @@ from pavedesign.dmpc import (
 )
 from pavedesign.errors import DesignError, SettingsError
 from pavedesign.laguerre import laguerre_network
+from pavedesign.loop import Measurement, as_loop_controller
 
 PAPER = {"a": 0.5, "N": 5, "Np": 120}
 

@@ -19,6 +19,15 @@ from ..plant import Plant
 from ..scenarios import Scenario
 from ..simulate import SimResult, simulate
 
+__all__ = [
+    "event_settling",
+    "named",
+    "reference_model_output",
+    "run_scenario",
+    "scenario_metrics",
+    "static_power_function",
+]
+
 
 def named(controller: Any, name: str) -> Any:
     """Give ``controller`` the run name ``name`` (recorded as ``SimResult.controller``)."""

@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import StabilityMap, stability_map
+from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
-from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
@@ -236,12 +237,14 @@ def map_parameters(
 ) -> dict[str, float]:
     """The MRAC parameters other than the gains at which :func:`stability_region` maps:
     ``at``, else the feasible trial with the smallest first objective, else the search
-    space's fixed values and Table II (t_s = 20 s, rho = 1), dt = 0.1 s, gamma_0 = 0.2."""
+    space's fixed values and the defaults of :func:`pavedesign.defaults.default_parameters`
+    (Table II: t_s = 20 s, rho = 1; dt = 0.1 s, gamma_0 = 0.2)."""
     if isinstance(study_or_config, StudyConfig):
         config, study = study_or_config, None
     else:
         study, config = study_or_config, study_config(study_or_config)
-    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
+    defaults = default_parameters("mrac")
+    base: dict[str, float] = {k: float(defaults[k]) for k in ("t_s", "rho", "dt", "gamma_0")}
     base.update({k: float(v) for k, v in config.search_space.fixed().items()})
     best = best_trial(study) if study is not None else None
     if best is not None:
@@ -260,7 +263,7 @@ def stability_region(
 ) -> StabilityMap:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
 
-    Calls :func:`pavedesign.mrac.stability.stability_map` on a ``points x points`` grid
+    Calls :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid
     spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
     with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
     (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the

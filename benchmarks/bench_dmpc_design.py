@@ -23,6 +23,7 @@ from pavedesign.defaults import default_design
 from pavedesign.dmpc import DEFAULT_R_W, classical_dmpc, design_dmpc
 from pavedesign.laguerre import laguerre_network
 from pavedesign.lti import DiscretizationWarning
+from pavedesign.review import design_review
 
 
 def timeit(fn, repeat: int) -> np.ndarray:
@@ -99,7 +100,7 @@ def main() -> None:
 
     print(f"\nPaper design (a = 0.5, N = 5, Np = 120, dt = 0.1 s, r_w = {r_w:g})")
     print("closed-loop eigenvalues:", np.array2string(np.sort_complex(d.eigenvalues), precision=5))
-    print(default_design(plant).review(0.5, 4.0))
+    print(design_review(default_design(plant), 0.5, 4.0))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ law in measurement form (:meth:`pavedesign.dmpc.DMPCDesign.law`,
 (a Monte Carlo over perturbed parameters).  The only nonlinearity it knows is the
 valve clamp; :func:`pavedesign.simulate.simulate` is the per-sample loop for the rest
 (constraints, adaptation, noise, faults).  It serves
-:meth:`~pavedesign.dmpc.DMPCDesign.step_response` (and so the design review), the
+:func:`~pavedesign.review.step_response` (and so the design review), the
 report's Monte Carlo and the tuning evaluators, through
 
 - :func:`simulate_batch` / :func:`simulate_batch_scenario`: the unconstrained Laguerre

@@ -1,6 +1,6 @@
 """Every metric of a closed-loop run, on one run or on a batch of runs.
 
-One home for the performance figures of the review (:mod:`pavedesign.dmpc.review`),
+One home for the performance figures of the review (:mod:`pavedesign.review`),
 ``pavedesign reproduce`` (:mod:`pavedesign.report`), its Monte Carlo, the tuning
 evaluations (:mod:`pavedesign.tuning.evaluate`) and the benchmarks.
 
@@ -19,7 +19,7 @@ Which grid
     time or an overshoot read from the samples is what the controller saw, not what
     the test pavement received.  ``pavedesign reproduce`` records every run on this
     grid (the plant between samples by exact ZOH) and the design review
-    (:func:`pavedesign.dmpc.review.checks`) propagates the continuous plant on the
+    (:func:`pavedesign.review.design_checks`) propagates the continuous plant on the
     same grid, so the same design gives the same numbers in both.
     :func:`record_substeps` gives the number of record steps per controller sample.
 

@@ -174,7 +174,7 @@ PAPER_DMPC_U_PEAK_V = Reference(
     abs=0.0,
     what=(
         "Peak valve voltage (V) of the paper's design on the step 0.5 t -> 4 t, "
-        "design_for_plant(load_model()).checks(0.5, 4.0).u_peak; docs/dmpc.md: 12.23 V."
+        "design_checks(design_for_plant(load_model()), 0.5, 4.0).u_peak; docs/dmpc.md: 12.23 V."
     ),
     tolerance="A linear recursion of 1200 samples of a stable loop: rounding ~1e-13.",
 )
@@ -185,7 +185,7 @@ PAPER_DMPC_OMEGA_CONDITION = Reference(
     abs=0.0,
     what=(
         "Condition number of the Hessian Omega (Eq. 35) of the paper's design, "
-        "design_for_plant(load_model()).checks().omega_condition; docs/dmpc.md: 119.1."
+        "design_checks(design_for_plant(load_model())).omega_condition; docs/dmpc.md: 119.1."
     ),
     tolerance="eigvalsh of a symmetric 5x5 matrix: relative error ~cond * eps = 3e-14.",
 )
@@ -196,8 +196,8 @@ FAST_DMPC_LINEAR_U_PEAK_V = Reference(
     abs=0.0,
     what=(
         "Peak voltage (V) the fast design (dt = 0.01 s, r_w = 1e-3) asks for on the "
-        "linear plant without a valve, step 0.5 t -> 4 t, design_for_plant(load_model(), "
-        "dt=0.01, r_w=1e-3).step_response(0.5, 4.0).u.max(); docs/dmpc.md: 52.2 V."
+        "linear plant without a valve, step 0.5 t -> 4 t, step_response(design_for_plant("
+        "load_model(), dt=0.01, r_w=1e-3), 0.5, 4.0).u.max(); docs/dmpc.md: 52.2 V."
     ),
     tolerance="A linear recursion of a stable loop: rounding ~1e-13 relative.",
 )
@@ -207,7 +207,7 @@ FAST_DMPC_LINEAR_U_LOW_V = Reference(
     rel=1e-9,
     abs=0.0,
     what=(
-        "Minimum voltage (V) of the same linear run, .step_response(0.5, 4.0).u.min(); "
+        "Minimum voltage (V) of the same linear run, step_response(...).u.min(); "
         "docs/dmpc.md: -18.7 V."
     ),
     tolerance="As FAST_DMPC_LINEAR_U_PEAK_V.",
@@ -271,12 +271,16 @@ def _design(dt: float = 0.1, r_w: float | None = None) -> Any:
 
 @cache
 def _paper_review() -> Any:
-    return _design().checks(0.5, 4.0)
+    from pavedesign.review import design_checks
+
+    return design_checks(_design(), 0.5, 4.0)
 
 
 @cache
 def _fast_linear_step() -> Any:
-    return _design(0.01, 1e-3).step_response(0.5, 4.0)
+    from pavedesign.review import step_response
+
+    return step_response(_design(0.01, 1e-3), 0.5, 4.0)
 
 
 @cache

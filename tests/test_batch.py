@@ -6,6 +6,7 @@ import pytest
 from pavedesign.batch import discrete_models, simulate_batch, simulate_batch_scenario
 from pavedesign.errors import SettingsError
 from pavedesign.lti import DiscretizationWarning
+from pavedesign.review import step_response
 from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
 from pavedesign.simulate import simulate
 
@@ -160,7 +161,7 @@ def test_closed_loop_state_space_runs_like_the_simulator(plant):
 
     d = design_for_plant(plant)
     cl = d.closed_loop()
-    resp = d.step_response(0.5, 4.0, n_samples=150)
+    resp = step_response(d, 0.5, 4.0, n_samples=150)
     u0 = d.equilibrium_input(0.5)
     x = np.linalg.solve(np.eye(5) - d.Ad, d.Bd @ u0)
     xi = np.concatenate([x, x, u0])

@@ -21,6 +21,7 @@ from pavedesign.dmpc import (
 from pavedesign.errors import DesignError, SettingsError
 from pavedesign.laguerre import laguerre_network
 from pavedesign.loop import Measurement, as_loop_controller
+from pavedesign.review import design_checks, design_review, step_response
 
 PAPER = {"a": 0.5, "N": 5, "Np": 120}
 
@@ -172,7 +173,7 @@ def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design, plant
     rho = np.max(np.abs(np.linalg.eigvals(Ae - Be @ K)))
     assert d.spectral_radius == pytest.approx(rho, rel=1e-9)
     assert rho == PAPER_DMPC_SPECTRAL_RADIUS.approx() and rho < 1.0  # docs: 0.940043
-    rev = d.checks(0.5, 4.0)
+    rev = design_checks(d, 0.5, 4.0)
     assert rev.ok
     assert abs(rev.dc_gain - 1.0) < 1e-9
     w = np.linalg.eigvalsh(Omega)
@@ -195,7 +196,7 @@ def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design, plant
     assert rev.u_peak == PAPER_DMPC_U_PEAK_V.approx()  # docs: 12.23 V
     assert 0.0 <= rev.u_low and rev.u_peak <= 24.0
     buf = io.StringIO()
-    d.review(file=buf)
+    design_review(d, file=buf)
     text = buf.getvalue()
     assert f"spectral radius {rho:.6f}" in text and "FAIL" not in text
 
@@ -203,7 +204,7 @@ def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design, plant
 def test_review_flags_a_design_outside_the_valve(plant):
     """Wang/issue 4's example: dt = 0.01 s, r_w = 1e-3 asks for far more than 24 V."""
     d = design_for_plant(plant, dt=0.01, r_w=1e-3)
-    rev = d.checks(0.5, 4.0)
+    rev = design_checks(d, 0.5, 4.0)
     assert rev.stable and rev.offset_free
     assert rev.u_peak > 40.0 and rev.u_low < 0.0
     assert not rev.within_valve_range and not rev.ok
@@ -232,7 +233,7 @@ def test_closed_loop_on_plant_is_offset_free_with_disturbance(plant, plant_d01, 
 
 
 def test_controller_matches_design_step_response(paper_design, plant):
-    resp = paper_design.step_response(0.5, 4.0, n_samples=100)
+    resp = step_response(paper_design, 0.5, 4.0, n_samples=100)
     ctrl = DMPCController(paper_design)
     A, B, C = paper_design.Ad, paper_design.Bd[:, 0], paper_design.Cd[0]
     u0 = paper_design.equilibrium_input(0.5)[0]

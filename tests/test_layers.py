@@ -89,7 +89,7 @@ def test_stages_import_only_earlier_stages():
     """Designs, controllers and simulation never import analysis, plotting or the outer
     layer; the MRAC stability map lives in the analysis layer."""
     graph = import_graph()
-    outer = ("pavedesign.analysis", "pavedesign.plots", "pavedesign.report")
+    outer = ("pavedesign.analysis", "pavedesign.review", "pavedesign.plots", "pavedesign.report")
     outer += ("pavedesign.tuning", "pavedesign.codegen", "pavedesign.cli")
     inner = [
         m

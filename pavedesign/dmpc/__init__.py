@@ -1,7 +1,8 @@
 """Laguerre DMPC (paper Section II.C after Wang 2009, ch. 1 and 3).
 
 - :func:`design_dmpc`, :func:`design_for_plant` -> frozen :class:`DMPCDesign`
-  (gain ``K``, ``Omega``, ``Psi``, closed loop, :meth:`DMPCDesign.review`);
+  (gain ``K``, ``Omega``, ``Psi``, law and closed loop; its review is
+  :mod:`pavedesign.review`);
 - :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
 - :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP or
   qpsolvers back ends, :class:`QPStatus`), the valve range never left;
@@ -14,14 +15,7 @@ from .augmented import augmented_model
 from .classical import ClassicalDMPC, classical_dmpc
 from .constrained import ConstrainedDMPC, QPRecord
 from .controller import DMPCController
-from .design import (
-    DEFAULT_R_W,
-    DesignReview,
-    DMPCDesign,
-    StepResponse,
-    design_dmpc,
-    design_for_plant,
-)
+from .design import DEFAULT_R_W, DMPCDesign, design_dmpc, design_for_plant
 from .qp import OSQPBackend, QPBackend, QPResult, QPSettings, QpsolversBackend, QPStatus
 
 __all__ = [
@@ -30,7 +24,6 @@ __all__ = [
     "ConstrainedDMPC",
     "DMPCController",
     "DMPCDesign",
-    "DesignReview",
     "OSQPBackend",
     "QPBackend",
     "QPRecord",
@@ -38,7 +31,6 @@ __all__ = [
     "QPSettings",
     "QPStatus",
     "QpsolversBackend",
-    "StepResponse",
     "augmented_model",
     "classical_dmpc",
     "design_dmpc",

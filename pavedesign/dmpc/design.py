@@ -5,8 +5,8 @@
 ``Kx``/``Ky``, ``Omega``, ``Psi``, the Laguerre network, the closed loop);
 :func:`design_for_plant` does the same from a :class:`pavedesign.plant.Plant`
 (discretisation included).  The checks a user expects before putting the controller on
-the machine live in :mod:`pavedesign.dmpc.review` (:meth:`DMPCDesign.review` delegates
-there).
+the machine live in :mod:`pavedesign.review` (``design_review(design)``), which
+simulates, so the design stage stays free of the simulation layer.
 
 Differences from the paper's print (Wang 2009 is followed; see ``docs/dmpc.md``):
 
@@ -30,7 +30,7 @@ import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
@@ -40,7 +40,6 @@ from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
 from ..lti import StateSpace, feedback
 from .augmented import _augment, check_plant_matrices
-from .review import DesignReview, StepResponse
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..plant import Plant
@@ -48,8 +47,6 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "DEFAULT_R_W",
     "DMPCDesign",
-    "DesignReview",
-    "StepResponse",
     "design_dmpc",
     "design_for_plant",
     "dmpc_law",
@@ -60,7 +57,7 @@ __all__ = [
 #: increment costs as much as one tonne of error over one sample.  With a = 0.5, N = 5,
 #: Np = 120, dt = 0.1 s the closed loop has spectral radius 0.940, is offset-free, and
 #: the 0.5 t -> 4 t step peaks at 12.23 V (2 % settling 1.98 s, overshoot 2.07 % on the
-#: continuous load, :mod:`pavedesign.dmpc.review`).
+#: continuous load, :mod:`pavedesign.review`).
 DEFAULT_R_W = 1.0
 
 
@@ -121,18 +118,19 @@ class DMPCDesign:
     Np
         Prediction horizon (samples).
     valve_range
-        ``(u_min, u_max)`` of the actuator, used by :meth:`review` and by the
-        controllers' clamps.
+        ``(u_min, u_max)`` of the actuator, used by the review
+        (:mod:`pavedesign.review`) and by the controllers' clamps.
     y_offset
         Output of the plant in equilibrium at ``u = 0`` (the affine part of Eq. 6, e.g.
-        -0.0144 t); used only to find the voltage before a step in :meth:`step_response`.
+        -0.0144 t); used only to find the voltage before a step
+        (:func:`pavedesign.review.step_response`).
     output_name
         Name of the controlled output.
     continuous
         The continuous linear plant the design was discretised from
         (:func:`design_for_plant` records it; ``None`` for :func:`design_dmpc`).  The review
         propagates it between the samples to read the step on the metrics' grid
-        (:mod:`pavedesign.dmpc.review`).
+        (:mod:`pavedesign.review`).
     """
 
     Ad: np.ndarray
@@ -346,81 +344,6 @@ class DMPCDesign:
         G = self.Cd @ np.linalg.solve(np.eye(self.n_x) - self.Ad, self.Bd)
         target = np.atleast_1d(np.asarray(r, dtype=float)) - self.y_offset
         return np.linalg.lstsq(G, target, rcond=None)[0]
-
-    def step_response(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        n_samples: int | None = None,
-        u0: float | np.ndarray | None = None,
-    ) -> StepResponse:
-        """Unconstrained closed loop on the linear plant for a reference step at ``k = 0``.
-
-        The plant starts in equilibrium at output ``r0`` with input ``u0`` (default
-        :meth:`equilibrium_input`), the controller bumpless from it; the receding-horizon
-        law :math:`\\Delta u(k) = -K_x \\Delta x_m(k) - K_y (y(k) - r_1)` is applied
-        unclamped.
-
-        Parameters
-        ----------
-        r0, r1
-            Output before and after the step.
-        n_samples
-            Length (default ``max(10 Np, 200)``).
-        u0
-            Input before the step.
-        """
-        from ..batch import simulate_loops  # the simulation layer, imported when used
-
-        T = max(10 * self.Np, 200) if n_samples is None else int(n_samples)
-        if T < 2:
-            raise DesignError(f"n_samples = {n_samples} must be >= 2")
-        u_prev = self.equilibrium_input(r0) if u0 is None else np.atleast_1d(u0).astype(float)
-        x = np.linalg.solve(np.eye(self.n_x) - self.Ad, self.Bd @ u_prev)
-        r = np.full(self.n_y, float(r1)) if np.ndim(r1) == 0 else np.asarray(r1, float)
-        res = simulate_loops(
-            self.plant_model(),
-            self.law(),
-            np.broadcast_to(r[:, None], (self.n_y, T)),
-            x0=x,
-            z0=np.concatenate([x, u_prev]),
-            y_offset=self.y_offset,
-        )
-        ys = res.y[0].reshape(self.n_y, T).T  # (T, n_y)
-        us = res.u[0].reshape(self.n_u, T).T
-        t = np.arange(T) * (self.dt if self.dt is not None else 1.0)
-        squeeze_y = ys[:, 0] if self.n_y == 1 else ys
-        squeeze_u = us[:, 0] if self.n_u == 1 else us
-        return StepResponse(t, np.broadcast_to(r, ys.shape).copy().squeeze(), squeeze_y, squeeze_u)
-
-    # ------------------------------------------------------------------ review
-    def checks(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        u0: float | None = None,
-        n_samples: int | None = None,
-    ) -> DesignReview:
-        """The design checks as data: :func:`pavedesign.dmpc.review.checks`."""
-        from .review import checks
-
-        return checks(self, r0, r1, u0=u0, n_samples=n_samples)
-
-    def review(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        u0: float | None = None,
-        file: TextIO | None = None,
-    ) -> DesignReview:
-        """The design checks, printed to ``file`` when given:
-        :func:`pavedesign.dmpc.review.review` (``print(design.review())`` shows them)."""
-        from .review import review
-
-        return review(self, r0, r1, u0=u0, file=file)
 
 
 def dmpc_law(

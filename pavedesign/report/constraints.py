@@ -27,9 +27,9 @@ import numpy as np
 from ..checks import check_laguerre_parameters, check_Np, check_positive, check_r_w
 from ..defaults import default_parameters
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, QPStatus, design_for_plant
-from ..dmpc.design import StepResponse
 from ..errors import DesignError, SettingsError
 from ..plant import Plant
+from ..review import StepResponse, step_response
 from ..scenarios import step_scenario
 from ..simulate import SimResult
 from .runs import named, run_scenario, scenario_metrics
@@ -231,7 +231,7 @@ def run_constraint_study(
     design = settings.design(plant)
     sc = step_scenario()
     r0, r1 = (float(v) for v in sc.signals(np.array([0.0, sc.duration_s]))[0])
-    study = ConstraintStudy(settings, design, design.step_response(r0, r1))
+    study = ConstraintStudy(settings, design, step_response(design, r0, r1))
     for name, make in constraint_factories(design).items():
         with task(f"constraints / {name}"):
             res = run_scenario(plant, make(), sc, noise_std)

@@ -4,7 +4,7 @@ Every run is simulated by :func:`pavedesign.simulate.simulate` and recorded ever
 :data:`~pavedesign.metrics.RECORD_DT` (the plant between the controller's samples by
 exact ZOH), so the figures and metrics see the lightly damped modes that a 0.1 s
 sampling would alias.  That is the one grid of every metric (:mod:`pavedesign.metrics`),
-also that of the design review (:func:`pavedesign.dmpc.review.checks`).
+also that of the design review (:func:`pavedesign.review.design_checks`).
 """
 
 from __future__ import annotations

@@ -1,13 +1,14 @@
 """Design review of a Laguerre DMPC: the checks a user expects before the machine.
 
-:func:`checks` returns the review as data (:class:`DesignReview`): :math:`\\Omega`
+:func:`design_checks` returns the review as data (:class:`DesignReview`): :math:`\\Omega`
 positive definite, closed-loop stability (Eq. 40), offset-free tracking, the voltage of
 the unconstrained law on the paper's step, and the step's settling time and overshoot.
-:func:`review` does the same and prints it only when given a ``file``.
-:meth:`DMPCDesign.checks <pavedesign.dmpc.DMPCDesign.checks>` and
-:meth:`DMPCDesign.review <pavedesign.dmpc.DMPCDesign.review>` delegate here.
+:func:`design_review` does the same and prints it only when given a ``file``.  They
+live here, in the analysis layer, not on :class:`~pavedesign.dmpc.DMPCDesign`, because
+they simulate (through the one linear simulator, :func:`pavedesign.batch.simulate_loops`):
+the design stage never imports the simulation layer (``tests/test_layers.py``).
 
-The step comes from :meth:`DMPCDesign.step_response` (the unconstrained law on the
+The step comes from :func:`step_response` (the unconstrained law on the
 linear plant, on the controller's samples).  Its settling time and overshoot are taken
 where every metric of the package is taken (:mod:`pavedesign.metrics`): on the
 continuous-time load recorded every :data:`~pavedesign.metrics.RECORD_DT`, the
@@ -28,17 +29,26 @@ from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-from ..metrics import overshoot_pct_batch, record_substeps, settling_time_batch
+from .batch import simulate_loops
+from .errors import DesignError
+from .metrics import overshoot_pct_batch, record_substeps, settling_time_batch
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .design import DMPCDesign
+    from .dmpc.design import DMPCDesign
 
-__all__ = ["DesignReview", "StepResponse", "checks", "recorded_step", "review"]
+__all__ = [
+    "DesignReview",
+    "StepResponse",
+    "design_checks",
+    "design_review",
+    "recorded_step",
+    "step_response",
+]
 
 
 @dataclass(frozen=True)
 class StepResponse:
-    """Response of the linear closed loop to a reference step (:meth:`DMPCDesign.step_response`).
+    """Response of the linear closed loop to a reference step (:func:`step_response`).
 
     Attributes
     ----------
@@ -57,7 +67,7 @@ class StepResponse:
 
 @dataclass(frozen=True)
 class DesignReview:
-    """The design checks of :func:`checks`, as data.
+    """The design checks of :func:`design_checks`, as data.
 
     Attributes
     ----------
@@ -142,6 +152,60 @@ class DesignReview:
         return "\n".join(lines)
 
 
+def step_response(
+    design: DMPCDesign,
+    r0: float = 0.5,
+    r1: float = 4.0,
+    *,
+    n_samples: int | None = None,
+    u0: float | np.ndarray | None = None,
+) -> StepResponse:
+    """Unconstrained closed loop on the linear plant for a reference step at ``k = 0``.
+
+    The plant starts in equilibrium at output ``r0`` with input ``u0`` (default
+    :meth:`DMPCDesign.equilibrium_input`), the controller bumpless from it; the receding-horizon
+    law :math:`\\Delta u(k) = -K_x \\Delta x_m(k) - K_y (y(k) - r_1)` is applied
+    unclamped.
+
+    Parameters
+    ----------
+    design
+        The design (its law, :meth:`DMPCDesign.law`, and plant model).
+    r0, r1
+        Output before and after the step.
+    n_samples
+        Length (default ``max(10 Np, 200)``).
+    u0
+        Input before the step.
+
+    Returns
+    -------
+    StepResponse
+        On the controller's samples; run through the one linear simulator,
+        :func:`pavedesign.batch.simulate_loops`.
+    """
+    T = max(10 * design.Np, 200) if n_samples is None else int(n_samples)
+    if T < 2:
+        raise DesignError(f"n_samples = {n_samples} must be >= 2")
+    u_prev = design.equilibrium_input(r0) if u0 is None else np.atleast_1d(u0).astype(float)
+    x = np.linalg.solve(np.eye(design.n_x) - design.Ad, design.Bd @ u_prev)
+    r = np.full(design.n_y, float(r1)) if np.ndim(r1) == 0 else np.asarray(r1, float)
+    res = simulate_loops(
+        design.plant_model(),
+        design.law(),
+        np.broadcast_to(r[:, None], (design.n_y, T)),
+        x0=x,
+        z0=np.concatenate([x, u_prev]),
+        y_offset=design.y_offset,
+    )
+    ys = res.y[0].reshape(design.n_y, T).T  # (T, n_y)
+    us = res.u[0].reshape(design.n_u, T).T
+    t = np.arange(T) * (design.dt if design.dt is not None else 1.0)
+    squeeze_y = ys[:, 0] if design.n_y == 1 else ys
+    squeeze_u = us[:, 0] if design.n_u == 1 else us
+    return StepResponse(t, np.broadcast_to(r, ys.shape).copy().squeeze(), squeeze_y, squeeze_u)
+
+
 def recorded_step(
     design: DMPCDesign, resp: StepResponse, u_before: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, str]:
@@ -155,7 +219,7 @@ def recorded_step(
         y = C x + y_{offset}
 
     starting in the equilibrium of ``u_before`` (the input before the step, as
-    :meth:`DMPCDesign.step_response`); at the samples it equals ``resp.y``.  Without a
+    :func:`step_response`); at the samples it equals ``resp.y``.  Without a
     continuous model (or ``dt``): the samples.
 
     Returns
@@ -196,7 +260,7 @@ def recorded_step(
     return t, y, "record"
 
 
-def checks(
+def design_checks(
     design: DMPCDesign,
     r0: float = 0.5,
     r1: float = 4.0,
@@ -216,7 +280,7 @@ def checks(
         Input before the step (default :meth:`DMPCDesign.equilibrium_input` of ``r0``).
     n_samples
         Length of the step simulation (default that of
-        :meth:`DMPCDesign.step_response`).
+        :func:`step_response`).
 
     Returns
     -------
@@ -231,7 +295,7 @@ def checks(
     dc = design.dc_gain()
     dc_dev = float(np.max(np.abs(dc - np.eye(design.n_y))))
     dc_val = float(dc[0, 0]) if design.n_y == 1 else 1.0 + dc_dev
-    resp = design.step_response(r0, r1, n_samples=n_samples, u0=u0)
+    resp = step_response(design, r0, r1, n_samples=n_samples, u0=u0)
     u = np.asarray(resp.u)
     lo, hi = design.valve_range
     rho = design.spectral_radius
@@ -266,7 +330,7 @@ def checks(
     )
 
 
-def review(
+def design_review(
     design: DMPCDesign,
     r0: float = 0.5,
     r1: float = 4.0,
@@ -275,20 +339,20 @@ def review(
     n_samples: int | None = None,
     file: TextIO | None = None,
 ) -> DesignReview:
-    """:func:`checks`, printed to ``file`` when one is given (``sys.stdout`` to show it).
+    """:func:`design_checks`, printed to ``file`` when one is given (``sys.stdout`` to show it).
 
     Parameters
     ----------
     design, r0, r1, u0, n_samples
-        As :func:`checks`.
+        As :func:`design_checks`.
     file
-        Where to print the review (default: nowhere; ``print(review(design))`` shows it).
+        Where to print the review (default: nowhere; ``print(design_review(design))`` shows it).
 
     Returns
     -------
     DesignReview
     """
-    rev = checks(design, r0, r1, u0=u0, n_samples=n_samples)
+    rev = design_checks(design, r0, r1, u0=u0, n_samples=n_samples)
     if file is not None:
         print(str(rev), file=file)
     return rev

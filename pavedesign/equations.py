@@ -2,7 +2,7 @@
 
 Each term is a small function of a namespace.  Given CasADi symbols it builds the
 symbolic right-hand side (:mod:`pavedesign.plant`); given pint quantities it yields
-the term's physical dimension (:mod:`pavedesign.units`).  The dimensional audit
+the term's physical dimension (:mod:`pavedesign.audit`).  The dimensional audit
 therefore checks exactly the expressions the simulator integrates.
 
 States, in this order: ``x`` (cylinder displacement), ``v_x``, ``y`` (spool
@@ -20,6 +20,22 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+__all__ = [
+    "DISTURBANCE_NAMES",
+    "DISTURBANCE_UNITS",
+    "EQUATIONS",
+    "INPUT_NAMES",
+    "INPUT_UNITS",
+    "OUTPUTS",
+    "OutputDefinition",
+    "STANDARD_GRAVITY",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "StateEquation",
+    "Term",
+]
+
 
 STATE_NAMES: tuple[str, ...] = ("x", "v_x", "y", "v_y", "p")
 STATE_UNITS: dict[str, str] = {"x": "m", "v_x": "m/s", "y": "m", "v_y": "m/s", "p": "Pa"}

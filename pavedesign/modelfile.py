@@ -26,6 +26,18 @@ import pint
 from .errors import ModelFileError, UnitDimensionError
 from .units import ureg
 
+__all__ = [
+    "Correction",
+    "LIMIT_RULES",
+    "ModelSpec",
+    "PARAMETER_RULES",
+    "ParameterRule",
+    "available_models",
+    "model_directories",
+    "read_model_file",
+    "resolve_model_path",
+]
+
 
 @dataclass(frozen=True)
 class ParameterRule:
@@ -167,7 +179,7 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
     as_printed
         Use ``printed_value``/``printed_unit`` (converted to SI) instead of the
         corrected ``value``/``unit``.  The dimension check is then skipped, since
-        the print is known to be inconsistent; :func:`pavedesign.units.audit_equations`
+        the print is known to be inconsistent; :func:`pavedesign.audit.audit_equations`
         reports it.
 
     Returns

@@ -1,7 +1,7 @@
 """Closed-loop simulation of a sampled controller on the plant (paper Fig. 4).
 
 :func:`simulate` runs one :class:`~pavedesign.scenarios.Scenario` with one controller
-that follows the protocol of :mod:`pavedesign.control`.  At every sampling instant
+that follows the protocol of :mod:`pavedesign.loop`.  At every sampling instant
 ``t_k = k dt`` (``dt`` is the controller's) the simulator
 
 1. measures the plant (the output, and the state for state-feedback controllers),
@@ -31,11 +31,17 @@ from typing import Any
 
 import numpy as np
 
-from .control import Measurement, as_loop_controller
+from .checks import check_positive_int
 from .errors import SettingsError
+from .loop import Measurement, as_loop_controller
 from .lti import DiscretizationWarning, StateSpace
 from .plant import Plant
 from .scenarios import Scenario
+
+__all__ = [
+    "SimResult",
+    "simulate",
+]
 
 
 def _frozen(a: Any) -> np.ndarray:
@@ -126,12 +132,6 @@ def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
         return plant.linearize(output).discretize(dt)
 
 
-def _check_positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise SettingsError(f"{name} = {value!r} must be an integer >= 1")
-    return int(value)
-
-
 def simulate(
     plant: Plant,
     controller: Any,
@@ -153,7 +153,7 @@ def simulate(
         The plant of Eq. 6 (:func:`pavedesign.plant.load_model`).
     controller
         A pavedesign controller (``dt``, ``feedback``, ``reset``, ``step``; see
-        :mod:`pavedesign.control`).
+        :mod:`pavedesign.loop`).
     scenario
         Reference and disturbances (:mod:`pavedesign.scenarios`).
     output
@@ -196,7 +196,7 @@ def simulate(
         raise SettingsError(f"noise_std = {noise_std!r} must be a finite number >= 0")
     if method not in ("zoh", "integrator"):
         raise SettingsError(f"method = {method!r}; choose 'zoh' (exact, linear) or 'integrator'")
-    substeps = _check_positive_int("substeps", substeps)
+    substeps = check_positive_int("substeps", substeps)
     n = int(round(scenario.duration_s / dt))
     if n < 1:
         raise SettingsError(

@@ -4,8 +4,12 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
+from reference_values import (
+    PAPER_DMPC_OMEGA_CONDITION,
+    PAPER_DMPC_SPECTRAL_RADIUS,
+    PAPER_DMPC_U_PEAK_V,
+)
 
-from pavedesign.control import Measurement, as_loop_controller
 from pavedesign.dmpc import (
     DEFAULT_R_W,
     DMPCController,
@@ -16,6 +20,8 @@ from pavedesign.dmpc import (
 )
 from pavedesign.errors import DesignError, SettingsError
 from pavedesign.laguerre import laguerre_network
+from pavedesign.loop import Measurement, as_loop_controller
+from pavedesign.review import design_checks, design_review, step_response
 
 PAPER = {"a": 0.5, "N": 5, "Np": 120}
 
@@ -143,27 +149,62 @@ def test_mimo_with_one_network_per_input():
 
 
 # ----------------------------------------------------------------- the paper's design
-def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design):
+def paper_design_by_hand(plant_d01):
+    """The paper's design (a = 0.5, N = 5, Np = 120) from the ZOH plant, independent of the
+    package: Wang's augmented model typed in, Omega and Psi by Eq. 35-38 literally, the gain
+    K = L(0)^T Omega^-1 Psi and the closed loop A_e - B_e K."""
+    A, B, C = plant_d01.A, plant_d01.B, plant_d01.C
+    n = A.shape[0]
+    Ae = np.block([[A, np.zeros((n, 1))], [C @ A, np.eye(1)]])
+    Be = np.vstack([B, C @ B])
+    Ce = np.hstack([np.zeros((1, n)), np.eye(1)])
+    A_l, L0 = laguerre_network(PAPER["a"], PAPER["N"])
+    Omega, Psi, L0T = naive_omega_psi(Ae, Be, Ce, [A_l], [L0], PAPER["Np"], [DEFAULT_R_W])
+    K = L0T @ np.linalg.solve(Omega, Psi)
+    return Ae, Be, Ce, Omega, K
+
+
+def test_paper_design_is_stable_offset_free_and_inside_valve(paper_design, plant, plant_d01):
     d = paper_design
     assert (d.a, d.N, d.Np, d.r_w, d.dt) == (0.5, 5, 120, DEFAULT_R_W, 0.1)
     assert d.K.shape == (1, 6)
-    assert d.spectral_radius == pytest.approx(0.940043, abs=1e-5)
-    rev = d.checks(0.5, 4.0)
+    Ae, Be, Ce, Omega, K = paper_design_by_hand(plant_d01)
+    # Omega (cond 119) and the 6x6 eigenvalues carry ~1e-13 relative rounding; 1e-9 headroom
+    rho = np.max(np.abs(np.linalg.eigvals(Ae - Be @ K)))
+    assert d.spectral_radius == pytest.approx(rho, rel=1e-9)
+    assert rho == PAPER_DMPC_SPECTRAL_RADIUS.approx() and rho < 1.0  # docs: 0.940043
+    rev = design_checks(d, 0.5, 4.0)
     assert rev.ok
     assert abs(rev.dc_gain - 1.0) < 1e-9
-    assert rev.u_peak == pytest.approx(12.23, abs=0.01)
+    w = np.linalg.eigvalsh(Omega)
+    assert rev.omega_condition == pytest.approx(w[-1] / w[0], rel=1e-9)
+    assert rev.omega_condition == PAPER_DMPC_OMEGA_CONDITION.approx()  # docs: 119.1
+    # the step 0.5 t -> 4 t on the ZOH plant by hand: bumpless from the equilibrium of
+    # 0.5 t, Delta u = -K [Delta x; y - r], 1200 samples (the review's default length)
+    u = plant.voltage_for_load(0.5)
+    x = np.linalg.solve(np.eye(5) - plant_d01.A, plant_d01.B[:, 0] * u)
+    x_prev, y_off = x.copy(), d.y_offset
+    us = []
+    for _ in range(max(10 * PAPER["Np"], 200)):
+        e = float(plant_d01.C[0] @ x) + y_off - 4.0
+        u = u - float(K[0] @ np.r_[x - x_prev, e])
+        us.append(u)
+        x_prev, x = x, plant_d01.A @ x + plant_d01.B[:, 0] * u
+    # a stable linear recursion: the two loops agree to rounding (~1e-13 V); 1e-9 V bound
+    assert rev.u_peak == pytest.approx(max(us), abs=1e-9)
+    assert rev.u_low == pytest.approx(min(us), abs=1e-9)
+    assert rev.u_peak == PAPER_DMPC_U_PEAK_V.approx()  # docs: 12.23 V
     assert 0.0 <= rev.u_low and rev.u_peak <= 24.0
-    assert rev.omega_condition == pytest.approx(119.1, rel=1e-3)
     buf = io.StringIO()
-    d.review(file=buf)
+    design_review(d, file=buf)
     text = buf.getvalue()
-    assert "spectral radius 0.940043" in text and "FAIL" not in text
+    assert f"spectral radius {rho:.6f}" in text and "FAIL" not in text
 
 
 def test_review_flags_a_design_outside_the_valve(plant):
     """Wang/issue 4's example: dt = 0.01 s, r_w = 1e-3 asks for far more than 24 V."""
     d = design_for_plant(plant, dt=0.01, r_w=1e-3)
-    rev = d.checks(0.5, 4.0)
+    rev = design_checks(d, 0.5, 4.0)
     assert rev.stable and rev.offset_free
     assert rev.u_peak > 40.0 and rev.u_low < 0.0
     assert not rev.within_valve_range and not rev.ok
@@ -192,7 +233,7 @@ def test_closed_loop_on_plant_is_offset_free_with_disturbance(plant, plant_d01, 
 
 
 def test_controller_matches_design_step_response(paper_design, plant):
-    resp = paper_design.step_response(0.5, 4.0, n_samples=100)
+    resp = step_response(paper_design, 0.5, 4.0, n_samples=100)
     ctrl = DMPCController(paper_design)
     A, B, C = paper_design.Ad, paper_design.Bd[:, 0], paper_design.Cd[0]
     u0 = paper_design.equilibrium_input(0.5)[0]
@@ -237,8 +278,9 @@ def test_non_finite_input_holds_previous_u(paper_design, plant, bad):
     else:
         args["x"] = x[:3]
     u2 = ctrl.step(args["x"], args["y"], args["r"])
-    assert u2 == u1 and ctrl.telemetry()["input_ok"] == 0.0
-    # last valid x_m(k-1) is kept: the next clean step equals a fresh controller's
+    assert u2 == u1 and ctrl.telemetry()["input_ok"] == 0.0  # exact: u(k-1) held
+    # last valid x_m(k-1) is kept: the next clean step equals a fresh controller's, bit for
+    # bit (the same arithmetic on the same u(k-1), x_m(k-1) and K; no solver involved)
     fresh = DMPCController(paper_design)
     fresh.reset(Measurement(0.0, x, 1.0), u1)
     assert ctrl.step(x, 1.1, 2.0) == fresh.step(x, 1.1, 2.0)
@@ -252,7 +294,7 @@ def test_clamp_option(plant):
         c.reset(Measurement(0.0, x, 0.5), plant.voltage_for_load(0.5))
     u_free = free.step(x, 0.5, 4.0)
     u_cl = clamped.step(x, 0.5, 4.0)
-    assert u_free > 24.0 and u_cl == 24.0
+    assert u_free > 24.0 and u_cl == 24.0  # exact: the clamp returns the literal bound
     assert clamped.telemetry()["clamped"] == 1.0 and clamped.u_prev[0] == 24.0
     assert free.telemetry()["clamped"] == 0.0
 
@@ -304,3 +346,25 @@ def test_design_is_frozen(paper_design):
         paper_design.K[0, 0] = 1.0
     with pytest.raises(AttributeError):
         paper_design.Np = 3
+
+
+def test_closed_loop_has_the_poles_of_eq_40(paper_design):
+    """closed_loop() in plant coordinates [x_m(k); x_m(k-1); u(k-1)]: its n_e largest
+    poles are those of A_e - B_e K (Eq. 40), the other n are at zero.  1e-7: the zero
+    poles form a Jordan block, whose computed values scatter as eps**(1/2) ~ 1e-8."""
+    d = paper_design
+    cl = d.closed_loop()
+    assert cl.A.shape == (11, 11) and cl.n_outputs == 2
+    ev = np.linalg.eigvals(cl.A)
+    ev = ev[np.argsort(-np.abs(ev))]
+    want = d.eigenvalues[np.argsort(-np.abs(d.eigenvalues))]
+    np.testing.assert_allclose(np.sort(np.abs(ev[:6])), np.sort(np.abs(want)), atol=1e-7)
+    assert np.all(np.abs(ev[6:]) < 1e-7)
+    law = d.law()
+    assert law.input_names[-1] == "u_applied[0]" and law.n_states == 6
+    # the law: u = u(k-1) - Kx (x - x_prev) - Ky (y - r), checked at a random point
+    rng = np.random.default_rng(1)
+    xp, x, up, y, r = rng.normal(size=5), rng.normal(size=5), 2.0, 0.3, 1.1
+    u = law.C @ np.r_[xp, up] + law.D @ np.r_[x, y, r, 0.0]
+    want_u = up - d.Kx[0] @ (x - xp) - d.Ky[0, 0] * (y - r)
+    assert u[0] == pytest.approx(want_u, rel=1e-12)  # same sum in another order

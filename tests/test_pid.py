@@ -4,8 +4,8 @@ import warnings
 import numpy as np
 import pytest
 
-from pavedesign.control import Measurement
 from pavedesign.errors import SettingsError
+from pavedesign.loop import Measurement
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import overshoot_pct, settling_time
 from pavedesign.pid import (
@@ -58,7 +58,7 @@ def test_back_calculation_bounds_the_integrator():
     # when the error reverses, the anti-windup PID leaves saturation at once
     u_anti = [anti.step(0.0, -1.0) for _ in range(30)]
     u_wind = [wind.step(0.0, -1.0) for _ in range(30)]
-    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0
+    assert u_anti[-1] < 24.0 and u_wind[-1] == 24.0  # exact: the clamp's literal bound
 
 
 def test_bad_measurement_holds_the_voltage():
@@ -83,9 +83,12 @@ def test_overflowing_inputs_hold_the_voltage():
 
 def test_default_gains_are_the_migo_tuning(plant):
     tu = tune_pid(plant)
+    # DEFAULT_GAINS are this tuning rounded (Kp at its bound 0, Ki = 0.525 to 3 digits, Kd =
+    # 0.0038 to 2): the tolerances are half a unit of the last digit kept (1e-3, 1.4e-2)
     assert tu.gains.Kp == pytest.approx(DEFAULT_GAINS.Kp, abs=1e-6)
-    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=0.01)
-    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=0.05)
+    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=1e-3)
+    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=1.4e-2)
+    # MIGO's constraint Ms <= 1.4 is active at the optimum, met to the optimiser's tolerance
     assert tu.ms == pytest.approx(1.4, abs=1e-6) and tu.spectral_radius < 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)
@@ -134,7 +137,7 @@ def test_closed_loop_on_the_plant_keeps_u_in_the_valve_range(plant):
     assert overshoot_pct(res.y, y_final=4.0, y_initial=0.5) < 1.0
     # an unreachable set-point saturates at 24 V and recovers without windup
     big = simulate(plant, PID(), step_scenario(0.5, 9.0, duration_s=60.0))
-    assert big.u.max() == 24.0 and big.u.min() >= 0.0
+    assert big.u.max() == 24.0 and big.u.min() >= 0.0  # exact: the clamp's literal bound
 
 
 @pytest.mark.parametrize(
@@ -158,3 +161,25 @@ def test_bad_gains_raise():
         PIDGains(0.0, 1.0, 0.0, Tf=0.0)
     with pytest.raises(SettingsError, match="finite"):
         PIDGains(float("nan"), 1.0, 0.0)
+
+
+def test_closed_loop_of_the_pid_and_its_anti_windup(plant):
+    """PID.closed_loop(plant_d): the anti-windup term c (u_a - v) cancels while nothing
+    saturates, so Tt = 0.5 s and Tt = inf give the same loop (1e-15: c*C added back,
+    rounding only), equal to pid_loop; a plant sampled at another dt is refused."""
+    dt = 0.01
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DiscretizationWarning)
+        sd = plant.linearize("load_t").discretize(dt)
+    g = PIDGains(0.05, 0.5, 0.004)
+    a = PID(g, dt, Tt=0.5).closed_loop(sd)
+    b = PID(g, dt, Tt=math.inf).closed_loop(sd)
+    np.testing.assert_allclose(a.A, b.A, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(b.A, pid_loop(g, sd.A, sd.B[:, 0], sd.C[0], dt))
+    assert a.state_names[-3:] == ("I", "D", "y_prev")
+    # D row of the loop (states x, I, D, y_prev): D(k) = a D(k-1) - bd (y(k) - y(k-1))
+    al, bd = g.Tf / (g.Tf + dt), g.Kd / (g.Tf + dt)
+    np.testing.assert_allclose(b.A[6, :5], -bd * sd.C[0], rtol=1e-15)
+    assert (b.A[6, 6], b.A[6, 7]) == pytest.approx((al, bd), rel=1e-15)
+    with pytest.raises(SettingsError, match="dt"):
+        PID(g, 0.02).closed_loop(sd)

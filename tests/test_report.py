@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from reference_values import OPEN_LOOP_SETTLING_TIME_S
 
 from pavedesign.cli import main
 from pavedesign.errors import SettingsError
@@ -39,7 +40,12 @@ def test_every_figure_and_table_is_written(reproduced):
         assert (reproduced / name).exists(), name
 
 
-def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
+def _csv_number(cell):
+    """A metrics CSV cell: a float, ``inf`` for an unsettled run, ``n/a`` -> None."""
+    return None if cell == "n/a" else float(cell)
+
+
+def test_metrics_csv_has_every_row_with_numbers_inf_or_n_a(reproduced):
     with (reproduced / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0]) == METRIC_COLUMNS
@@ -48,8 +54,21 @@ def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
     }
     assert len(rows) == 12
     for r in rows:
-        for col in METRIC_COLUMNS[2:]:
-            assert math.isfinite(float(r[col])), (r["controller"], r["scenario"], col)
+        key = (r["controller"], r["scenario"])
+        assert "nan" not in r.values(), key  # a metric that does not apply reads n/a
+        # every paper scenario has a constant-reference window: these always apply
+        always = [c for c in METRIC_COLUMNS[2:] if c not in ("overshoot_pct", "rise_time_s",
+                                                             "max_deviation")]  # fmt: skip
+        for col in always:
+            v = _csv_number(r[col])
+            assert v is not None, (key, col)
+            assert math.isfinite(v) or col == "settling_time_s", (key, col)
+        # settled = 1 exactly when the settling time is a number
+        assert float(r["settled"]) == float(math.isfinite(float(r["settling_time_s"]))), key
+        # overshoot and rise time apply to set-point steps, max_deviation to disturbances
+        step = r["scenario"] != "disturbance"
+        assert (r["overshoot_pct"] != "n/a") == step and (r["rise_time_s"] != "n/a") == step
+        assert (r["max_deviation"] != "n/a") == (not step), key
         # every controller keeps the commanded voltage in the valve range
         assert 0.0 <= float(r["u_min_V"]) <= float(r["u_max_V"]) <= 24.0
         assert float(r["energy_kJ"]) > 0
@@ -59,6 +78,43 @@ def test_metrics_csv_has_every_row_with_finite_numbers(reproduced):
         assert float(r["u_max_V"]) >= 12.2
         assert abs(float(r["steady_state_error"])) < 0.01
     assert float(step["dmpc_constrained"]["qp_failures"]) == 0
+
+
+def test_metrics_beyond_csv_has_tracking_metrics_and_n_a_step_metrics(reproduced):
+    from pavedesign.report import BEYOND_COLUMNS
+
+    with (reproduced / "metrics_beyond.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["controller"] for r in rows} == set(CONTROLLERS)
+    for r in rows:
+        assert tuple(r) == BEYOND_COLUMNS and "nan" not in r.values()
+        for col in ("settling_time_s", "overshoot_pct", "rise_time_s", "steady_state_error",
+                    "max_deviation", "settled"):  # fmt: skip
+            assert r[col] == "n/a", (r["controller"], col)  # a periodic reference
+        assert 0 < float(r["rms_error"]) <= float(r["peak_error"])
+        assert abs(float(r["lag_s"])) < 5.0  # within half the 10 s period of the passes
+
+
+def test_monte_carlo_distribution_reads_the_step_from_the_reference():
+    """No step size in the code: a 1 t -> 3 t step at 2 s, first-order runs, known answers."""
+    from pavedesign.report.monte_carlo import step_distribution
+
+    t = np.arange(0.0, 40.0 + 0.005, 0.01)
+    r = np.where(t >= 2.0, 3.0, 1.0)
+    taus = np.array([1.0, 2.0])
+    Y = 1.0 + 2.0 * np.where(t >= 2.0, 1 - np.exp(-(t - 2.0)[None, :] / taus[:, None]), 0.0)
+    Y = np.vstack([Y, np.full(t.size, np.nan)])  # a diverged run is left out
+    U = np.tile(np.linspace(1.0, 5.0, t.size), (3, 1))
+    row = step_distribution(t, list(Y), list(U), full=0, r=r)
+    assert row["finite_runs"] == 2 and row["settled_runs"] == 2
+    # settling tau ln 50 (band entry interpolated between 0.01 s samples: 1e-3 s)
+    assert row["settling_median_s"] == pytest.approx(1.5 * math.log(50), abs=1e-3)
+    assert row["overshoot_max_pct"] == 0.0 and row["u_max_V"] == 5.0
+    # mean of r - y over the last 5 s: 2 tau e^{-(T - 2)/tau}(e^{5/tau} - 1) / 5, tau = 2
+    sse = 2 * 2 * math.exp(-38 / 2) * (math.exp(5 / 2) - 1) / 5
+    assert row["steady_state_error_max_t"] == pytest.approx(sse, rel=1e-3)  # trapezoid, 0.01 s
+    with pytest.raises(SettingsError, match="set-point step"):
+        step_distribution(t, list(Y), list(U), full=0, r=np.full(t.size, 3.0))
 
 
 def test_report_holds_the_claims_table_and_the_figures(reproduced):
@@ -71,7 +127,8 @@ def test_report_holds_the_claims_table_and_the_figures(reproduced):
     assert "Monte Carlo" in text and "Wheel passes" in text
     # the open-loop claim is measured and found not to hold (42 s on the model)
     line = next(ln for ln in text.splitlines() if ln.startswith("| Open loop"))
-    assert "42.4 s" in line and line.endswith("**no** |")
+    measured = f"2 % settling {OPEN_LOOP_SETTLING_TIME_S.value:.1f} s"  # 42.4 s
+    assert measured in line and line.endswith("**no** |")
 
 
 def test_monte_carlo_csv(reproduced):
@@ -183,7 +240,15 @@ def test_constraint_study_files(reproduced):
     assert list(rows) == list(CONSTRAINT_VARIANTS)
     for r in rows.values():
         assert tuple(r) == CONSTRAINT_COLUMNS and r["scenario"] == "step"
-        assert all(math.isfinite(float(r[col])) for col in CONSTRAINT_COLUMNS[2:])
+        nums = {col: _csv_number(r[col]) for col in CONSTRAINT_COLUMNS[2:]}
+        assert [col for col, v in nums.items() if v is None] == ["max_deviation"]  # no disturbance
+        finite = all(
+            math.isfinite(v)
+            for col, v in nums.items()
+            if v is not None and col != "settling_time_s"
+        )
+        assert finite and float(r["settled"]) == float(math.isfinite(nums["settling_time_s"]))
+    assert rows["dmpc_fast"]["settling_time_s"] == "inf"  # the unclamped law never settles
     c = rows["dmpc_fast_constrained"]
     assert 0.0 <= float(c["u_min_V"]) <= float(c["u_max_V"]) <= 24.0
     assert float(c["settled"]) == 1 and abs(float(c["steady_state_error"])) < 0.08

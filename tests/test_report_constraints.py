@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from reference_values import FAST_DMPC_LINEAR_U_LOW_V, FAST_DMPC_LINEAR_U_PEAK_V
 
 from pavedesign.dmpc import ConstrainedDMPC, QPStatus
 from pavedesign.errors import SettingsError
@@ -42,14 +43,15 @@ def test_the_three_variants_run_the_default_fast_design(study):
 
 def test_the_linear_law_asks_for_more_than_the_valve_gives(study):
     # docs/dmpc.md: 52.2 V peak and -18.7 V minimum on the linear model
-    assert study.linear.u.max() == pytest.approx(52.2, abs=0.05)
-    assert study.linear.u.min() == pytest.approx(-18.7, abs=0.05)
+    assert study.linear.u.max() == FAST_DMPC_LINEAR_U_PEAK_V.approx()
+    assert study.linear.u.min() == FAST_DMPC_LINEAR_U_LOW_V.approx()
 
 
 def test_constrained_run_keeps_u_in_the_valve_range_and_reaches_4_t(study):
     res = study.results["dmpc_fast_constrained"]
     assert res.u.min() >= 0.0 and res.u.max() <= 24.0
-    np.testing.assert_array_equal(res.u, res.u_applied)  # the valve never clipped it
+    # exact: inside the range the valve's clip returns the command itself: never clipped
+    np.testing.assert_array_equal(res.u, res.u_applied)
     final = res.y[res.t >= res.t[-1] - 5.0]
     assert np.all(np.abs(final - 4.0) <= 0.02 * 4.0)
     m = study.metrics["dmpc_fast_constrained"]
@@ -103,14 +105,20 @@ def test_qp_counts_of_a_controller_without_qp_are_zero(plant):
     assert all(c[f"qp_{s.name.lower()}"] == 0 for s in QPStatus)
 
 
-def test_constraints_table_has_finite_rows_with_the_metrics_columns(study):
+def test_constraints_table_rows_have_the_metrics_columns(study):
     rows = constraints_table(study)
     assert CONSTRAINT_COLUMNS[: len(METRIC_COLUMNS)] == METRIC_COLUMNS
     assert [r["controller"] for r in rows] == list(CONSTRAINT_VARIANTS)
     for r in rows:
         assert tuple(r) == CONSTRAINT_COLUMNS
         for col in CONSTRAINT_COLUMNS[2:]:
-            assert math.isfinite(float(r[col])), (r["controller"], col)
+            v = float(r[col])
+            if col == "max_deviation":  # no disturbance in the step: not applicable
+                assert math.isnan(v), r["controller"]
+            elif col == "settling_time_s":  # inf when not settled, never a lower bound
+                assert math.isfinite(v) == (r["settled"] == 1.0), r["controller"]
+            else:
+                assert math.isfinite(v), (r["controller"], col)
 
 
 def test_paper_design_constrained_equals_unconstrained(plant):

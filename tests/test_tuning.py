@@ -20,12 +20,12 @@ import pytest
 from optuna.trial import TrialState
 from workers import DieInEvaluation, assert_killed_trial_retried_once, wait_for_running_trial
 
+from pavedesign.analysis import stability_map
 from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import PavedesignError, SettingsError, TuningError
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import iae, total_variation
 from pavedesign.mrac import MRAC, reference_model
-from pavedesign.mrac.stability import stability_map
 from pavedesign.simulate import simulate
 from pavedesign.tuning import (
     Choice,
@@ -71,7 +71,8 @@ def test_parse_spec_forms():
 
 
 def test_space_domains_are_checked_at_once():
-    with pytest.raises(SettingsError, match=r"a = 1.0 lies outside \[0, 1\)"):
+    # the design's own message (pavedesign.checks.check_laguerre_parameters)
+    with pytest.raises(SettingsError, match=r"a = 1.0 is outside 0 <= a < 1.*change the search"):
         DMPCSpace().with_overrides({"a": "0:1"})
     with pytest.raises(SettingsError, match="r_w = 0.0"):
         DMPCSpace(r_w=0.0)
@@ -163,8 +164,8 @@ def test_run_metrics_caps_non_finite_runs():
     m = run_metrics(t, r, y, u, valve_range=(0.0, 24.0), window_s=0.2)
     assert all(np.all(np.isfinite(v)) for v in m.values())
     assert m["diverged"].tolist() == [0.0, 1.0]
-    assert m["iae"][0] == 0.0 and m["tv"][0] == pytest.approx(4.0)
-    assert m["iae"][1] > 0 and m["tracking"][1] == 10.0
+    assert m["iae"][0] == 0.0 and m["tv"][0] == pytest.approx(4.0)  # y = r exactly: IAE 0
+    assert m["iae"][1] > 0 and m["tracking"][1] == 10.0  # exact: the cap's literal
 
 
 def test_mrac_constraint_matches_the_stability_map(plant):
@@ -191,6 +192,7 @@ def ev_feasible(ev) -> bool:
 def test_pid_evaluation_migo_is_robust_aggressive_is_not():
     ev = make_evaluator(StudyConfig("pid", duration_s=15.0, window_s=5.0))
     migo = ev.evaluate({"Kp": 0.0, "Ki": 0.525, "Kd": 0.0038, "Tf": 0.05, "dt": 0.01})
+    # the MIGO gains rounded to 3 and 2 digits: Ms within 2e-3 of the constraint 1.4
     assert migo.info["ms"] == pytest.approx(1.4, abs=2e-3)
     assert migo.info["spectral_radius"] < 1.0
     hot = ev.evaluate({"Kp": 0.5, "Ki": 3.0, "Kd": 0.0, "Tf": 0.05, "dt": 0.01})
@@ -226,13 +228,13 @@ def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
     url = f"sqlite:///{tmp_path / 'tuning.db'}"
     cfg = fast_config()
     first = run_study(cfg, 3, storage=url, progress=False)
-    first_params = [t.params for t in first.study.trials]
+    first_params = {t.number: t.params for t in first.study.trials}  # by number, not order
     second = run_study(cfg, 5, storage=url, progress=False)
     assert (first.n_before, first.n_done, first.target) == (0, 3, 3)
     assert (second.n_before, second.n_done, second.target) == (3, 5, 5)
     study = optuna.load_study(study_name="dmpc", storage=url)
     trials = study.get_trials(states=(TrialState.COMPLETE,))
-    assert [t.number for t in trials] == [0, 1, 2, 3, 4]
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3, 4]
     assert len(study.trials) == 5  # one worker: no surplus trial
     workers = {t.user_attrs["worker"] for t in trials}
     assert len(workers) == 1 and workers.pop().endswith(f":{os.getpid()}")
@@ -240,7 +242,7 @@ def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
         assert len(t.user_attrs["constraints"]) == 2
         assert set(t.params) == {"a", "N", "Np", "r_w"}
     # the first run's trials are unchanged by the second
-    assert first_params == [t.params for t in trials[:3]]
+    assert first_params == {t.number: t.params for t in trials if t.number < 3}
     # a target the study already holds runs nothing; --resume runs to the stored target, 5
     again = run_study(cfg, 4, storage=url, progress=False)
     assert again.reached_before and (again.n_before, again.n_done, again.target) == (5, 5, 4)
@@ -497,7 +499,7 @@ def test_cli_tune_writes_csv_and_figures(tmp_path, capsys):
     assert not (out / "trials.csv").exists()
     assert main(args) == 0 and "already has 3 complete trials" in capsys.readouterr().out
     assert main(["tune", "dmpc", "--trials", "1", "--storage", url, "--space", "a=2"]) == 2
-    assert "a = 2.0 lies outside" in capsys.readouterr().err
+    assert "a = 2.0 is outside 0 <= a < 1" in capsys.readouterr().err  # the design's check
     assert main(["tune", "pid", "--storage", url]) == 2
     assert "--trials" in capsys.readouterr().err
 

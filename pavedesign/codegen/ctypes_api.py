@@ -10,10 +10,20 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import CodegenError
+
+__all__ = [
+    "CDmpc",
+    "CMrac",
+    "CPid",
+    "CPlant",
+    "load_library",
+]
+
 
 _D = ctypes.c_double
 _PD = ctypes.POINTER(ctypes.c_double)
@@ -108,7 +118,10 @@ class CDmpc:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
         self.nx = nx
 
-        fields = [("xm_prev", ctypes.c_double * nx), ("u_prev", ctypes.c_double)]
+        fields: list[tuple[str, Any]] = [
+            ("xm_prev", ctypes.c_double * nx),
+            ("u_prev", ctypes.c_double),
+        ]
         if prefix == "pave_cdmpc":
             fields += [
                 ("status", ctypes.c_int),
@@ -164,7 +177,7 @@ class _OutputFeedback:
     """Common part of the output-feedback controllers (``init(y0, u0)``, ``step(y, r)``)."""
 
     prefix = ""
-    fields: list[tuple[str, object]] = []
+    fields: list[tuple[str, Any]] = []  # (name, ctypes type) of the C state struct
 
     def __init__(self, lib: str | Path | ctypes.CDLL) -> None:
         self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)

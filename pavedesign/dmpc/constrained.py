@@ -29,14 +29,13 @@ the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied i
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import Measurement
+from ..checks import check_positive, check_positive_int, check_valve_limits
 from ..errors import SettingsError
-from .controller import check_valve_limits
+from ..loop import Measurement
 from .design import DMPCDesign
 from .qp import (
     OSQP_INFTY,
@@ -102,12 +101,6 @@ def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"{name} = {value!r} must be finite (or None for no limit)")
     return arr
-
-
-def _positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 1:
-        raise SettingsError(f"{name} = {value!r} must be an integer >= 1 (samples)")
-    return int(value)
 
 
 class ConstrainedDMPC:
@@ -217,8 +210,7 @@ class ConstrainedDMPC:
                 "design.dt is None; pass dt= to design_dmpc or use design_for_plant"
             )
         for i, rw in enumerate(design.r_w_i):
-            if not (math.isfinite(rw) and rw > 0):
-                raise SettingsError(f"design r_w[{i}] = {rw!r} must be > 0 (Omega must be PD)")
+            check_positive(f"design r_w[{i}]", rw, what="Omega must be positive definite")
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
         lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
         hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
@@ -226,8 +218,10 @@ class ConstrainedDMPC:
             check_valve_limits(lo[i], hi[i])
         self.u_min, self.u_max = lo, hi
         self._ulo, self._uhi = float(lo[0]), float(hi[0])
-        self.window = _positive_int("window", window)
-        self.y_window = self.window if y_window is None else _positive_int("y_window", y_window)
+        self.window = check_positive_int("window", window, what="samples")
+        self.y_window = self.window
+        if y_window is not None:
+            self.y_window = check_positive_int("y_window", y_window, what="samples")
         du_lo = _limits("du_min", du_min, m, -math.inf)
         du_hi = _limits("du_max", du_max, m, math.inf)
         if np.any(du_lo > 0) or np.any(du_hi < 0):
@@ -242,13 +236,8 @@ class ConstrainedDMPC:
         if np.any(y_lo >= y_hi):
             raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
         has_y = y_min is not None or y_max is not None
-        for name, v in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, numbers.Real)
-                or not (math.isfinite(v) and v > 0)
-            ):
-                raise SettingsError(f"{name} = {v!r} must be a positive finite number")
+        for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
+            check_positive(name, val)
         if fallback not in ("unconstrained", "hold"):
             raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
         self.fallback = fallback
@@ -368,8 +357,9 @@ class ConstrainedDMPC:
         #   vt = St p1 = [q~ = R^-T q; D l; D u; x0~ = R [eta*; 0]]   (OSQPBackend.scaled_map)
         # and u(k) = u(k-1) + W x~ with W = L(0)^T R^-1: no QPResult, no back-mapping.
         be = self.backend
-        self._fast = isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None
-        if self._fast:
+        self._osqp: OSQPBackend | None = None  # the back end of the fast path, if it has one
+        if isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None:
+            self._osqp = be
             Qfull = np.zeros((nz, np1))
             Qfull[:Nt] = Qp
             if has_y:
@@ -548,13 +538,12 @@ class ConstrainedDMPC:
             self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True, True)
             u_unc = u_unc0 if siso else self._u_prev + self._vdu
             return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
-        if self._fast:
-            return self._step_osqp(u_unc0)
+        if self._osqp is not None:
+            return self._step_osqp(self._osqp, u_unc0)
         return self._step_backend(u_unc0)
 
-    def _step_osqp(self, u_unc0: float) -> float | np.ndarray:
-        """The QP with the built-in OSQP back end, on the preconditioned data."""
-        be = self.backend
+    def _step_osqp(self, be: OSQPBackend, u_unc0: float) -> float | np.ndarray:
+        """The QP with the built-in OSQP back end ``be``, on the preconditioned data."""
         self._St.dot(self._p, out=self._vt)
         cold = self._cold
         status, iters, certified = be.solve_scaled(
@@ -581,7 +570,8 @@ class ConstrainedDMPC:
         self._rec = (self._v.copy(), _FROM_BACKEND, None, status, iters, False, certified)
         if good:
             self._cold = False
-            slack = float(self._slack_row.dot(xt)) if self._soft else 0.0
+            # the slack row exists exactly when the output limits are soft (self._soft)
+            slack = float(self._slack_row.dot(xt)) if self._slack_row is not None else 0.0
             u_new = self._u0 + du if self._siso else self._u_prev + du
             return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
         self._cold = True
@@ -594,6 +584,8 @@ class ConstrainedDMPC:
         qv = self._qfull
         qv[:Nt] = self._vq
         cold = self._cold
+        x0: np.ndarray | None
+        y0: np.ndarray | None
         if cold:
             x0 = np.zeros(self._nz)
             x0[:Nt] = self._veta
@@ -626,7 +618,7 @@ class ConstrainedDMPC:
         if not good:
             certified = False
         self._rec = (v.copy(), z, yd, status, iters, False, certified)
-        if good:
+        if good and z is not None:  # good: z is the checked (nz,) solution
             self._cold = False
             self._last_z = z
             slack = float(z[Nt]) if self._soft else 0.0
@@ -654,9 +646,11 @@ class ConstrainedDMPC:
             z = np.zeros(self._nz)
             z[:Nt] = eta
             yd = np.zeros(nc)
-        elif z is _FROM_BACKEND:  # OSQP fast path: the workspace still holds this solution
+        elif z is _FROM_BACKEND and self._osqp is not None:
+            # OSQP fast path (the only one that records _FROM_BACKEND): the workspace still
+            # holds this solution
             try:
-                z, yd = self.backend.solution()
+                z, yd = self._osqp.solution()
             except Exception:
                 z, yd = None, None
         return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)

@@ -4,8 +4,9 @@
 :class:`DMPCDesign` holding everything later stages need (the gain ``K``, its split
 ``Kx``/``Ky``, ``Omega``, ``Psi``, the Laguerre network, the closed loop);
 :func:`design_for_plant` does the same from a :class:`pavedesign.plant.Plant`
-(discretisation included).  :meth:`DMPCDesign.review` prints the checks a user
-expects before putting the controller on the machine.
+(discretisation included).  The checks a user expects before putting the controller on
+the machine live in :mod:`pavedesign.review` (``design_review(design)``), which
+simulates, so the design stage stays free of the simulation layer.
 
 Differences from the paper's print (Wang 2009 is followed; see ``docs/dmpc.md``):
 
@@ -24,19 +25,20 @@ Differences from the paper's print (Wang 2009 is followed; see ``docs/dmpc.md``)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
-import sys
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 
+from ..checks import check_Np, check_r_w
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
+from ..lti import StateSpace, feedback
 from .augmented import _augment, check_plant_matrices
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -45,17 +47,17 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "DEFAULT_R_W",
     "DMPCDesign",
-    "DesignReview",
-    "StepResponse",
     "design_dmpc",
     "design_for_plant",
+    "dmpc_law",
 ]
 
 #: Default weight :math:`r_w` of the Laguerre coefficients for the plant with the load in
 #: tonne-force and the valve voltage in volts (see ``docs/dmpc.md``): one volt of
 #: increment costs as much as one tonne of error over one sample.  With a = 0.5, N = 5,
 #: Np = 120, dt = 0.1 s the closed loop has spectral radius 0.940, is offset-free, and
-#: the 0.5 t -> 4 t step peaks at 12.23 V (settling 1.3 s, overshoot 1.4 %).
+#: the 0.5 t -> 4 t step peaks at 12.23 V (2 % settling 1.98 s, overshoot 2.07 % on the
+#: continuous load, :mod:`pavedesign.review`).
 DEFAULT_R_W = 1.0
 
 
@@ -76,117 +78,6 @@ def _per_input(name: str, value: object, n_u: int) -> tuple[object, ...]:
             )
         return vals
     return (value,) * n_u
-
-
-def _check_r_w(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise DesignError(f"{name} = {value!r} must be a positive finite number")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise DesignError(
-            f"{name} = {value!r} must be > 0 and finite: it is the weight R_L = r_w I of the "
-            "Laguerre coefficients and keeps Omega positive definite (e.g. r_w = 1.0)"
-        )
-    return v
-
-
-def _check_Np(Np: object) -> int:
-    if isinstance(Np, bool) or not isinstance(Np, numbers.Integral) or int(Np) < 1:
-        raise DesignError(f"Np = {Np!r} must be an integer >= 1 (prediction horizon in samples)")
-    return int(Np)
-
-
-@dataclass(frozen=True)
-class StepResponse:
-    """Response of the linear closed loop to a reference step (:meth:`DMPCDesign.step_response`).
-
-    Attributes
-    ----------
-    t
-        Sample times (s), or sample indices when the design has no ``dt``.
-    r, y, u
-        Reference, output and input at each sample, shapes ``(T,)`` for one
-        output/input, ``(T, n)`` otherwise.
-    """
-
-    t: np.ndarray
-    r: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-
-
-@dataclass(frozen=True)
-class DesignReview:
-    """The design checks of :meth:`DMPCDesign.checks`, as data.
-
-    Attributes
-    ----------
-    omega_min_eigenvalue, omega_condition
-        Smallest eigenvalue and 2-norm condition number of :math:`\\Omega`.
-    omega_positive_definite
-        Whether :math:`\\Omega \\succ 0` (always, for ``r_w > 0``).
-    spectral_radius, stable
-        :math:`\\max |\\lambda(A_e - B_e K)|` and whether it is ``< 1``.
-    dc_gain, offset_free
-        Closed-loop steady-state gain from ``r`` to ``y`` (the largest deviation from
-        the identity for several outputs) and whether it equals one to ``1e-6``.
-    r0, r1, u0
-        The step examined and the voltage the plant is held at before it.
-    u_peak, u_low
-        Largest and smallest input of the unconstrained law over the step.
-    valve_range, within_valve_range
-        The valve's range (V) and whether ``[u_low, u_peak]`` lies inside it.
-    settling_time, overshoot_pct
-        2 % settling time (s) and overshoot (%) of the first output on the step.
-    """
-
-    omega_min_eigenvalue: float
-    omega_condition: float
-    omega_positive_definite: bool
-    spectral_radius: float
-    stable: bool
-    dc_gain: float
-    offset_free: bool
-    r0: float
-    r1: float
-    u0: float
-    u_peak: float
-    u_low: float
-    valve_range: tuple[float, float]
-    within_valve_range: bool
-    settling_time: float
-    overshoot_pct: float
-
-    @property
-    def ok(self) -> bool:
-        """All checks pass (PD Omega, stable, offset-free, inside the valve range)."""
-        return (
-            self.omega_positive_definite
-            and self.stable
-            and self.offset_free
-            and self.within_valve_range
-        )
-
-    def __str__(self) -> str:
-        def mark(flag: bool) -> str:
-            return "ok  " if flag else "FAIL"
-
-        lo, hi = self.valve_range
-        lines = [
-            "Laguerre DMPC design review",
-            f"  [{mark(self.omega_positive_definite)}] Omega positive definite: "
-            f"min eigenvalue {self.omega_min_eigenvalue:.4g}, condition {self.omega_condition:.4g}",
-            f"  [{mark(self.stable)}] closed loop stable: spectral radius "
-            f"{self.spectral_radius:.6f}",
-            f"  [{mark(self.offset_free)}] offset-free: steady-state gain r -> y = "
-            f"{self.dc_gain:.12g}",
-            f"  [{mark(self.within_valve_range)}] step {self.r0:g} -> {self.r1:g}: unconstrained "
-            f"u in [{self.u_low:.4g}, {self.u_peak:.4g}] V (from {self.u0:.4g} V), valve "
-            f"[{lo:g}, {hi:g}] V",
-            f"         settling (2 %) {self.settling_time:.3g} s, overshoot "
-            f"{self.overshoot_pct:.3g} %",
-        ]
-        return "\n".join(lines)
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,13 +118,19 @@ class DMPCDesign:
     Np
         Prediction horizon (samples).
     valve_range
-        ``(u_min, u_max)`` of the actuator, used by :meth:`review` and by the
-        controllers' clamps.
+        ``(u_min, u_max)`` of the actuator, used by the review
+        (:mod:`pavedesign.review`) and by the controllers' clamps.
     y_offset
         Output of the plant in equilibrium at ``u = 0`` (the affine part of Eq. 6, e.g.
-        -0.0144 t); used only to find the voltage before a step in :meth:`step_response`.
+        -0.0144 t); used only to find the voltage before a step
+        (:func:`pavedesign.review.step_response`).
     output_name
         Name of the controlled output.
+    continuous
+        The continuous linear plant the design was discretised from
+        (:func:`design_for_plant` records it; ``None`` for :func:`design_dmpc`).  The review
+        propagates it between the samples to read the step on the metrics' grid
+        (:mod:`pavedesign.review`).
     """
 
     Ad: np.ndarray
@@ -261,7 +158,8 @@ class DMPCDesign:
     valve_range: tuple[float, float] = (0.0, 24.0)
     y_offset: float = 0.0
     output_name: str = "y"
-    _owner: np.ndarray = field(default=None, repr=False)  # input index of each coefficient
+    _owner: np.ndarray | None = field(default=None, repr=False)  # input of each coefficient
+    continuous: StateSpace | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -338,6 +236,11 @@ class DMPCDesign:
             np.dot(seq[i - 1], At, out=seq[i])
         out = np.zeros((n_samples, self.n_u, self.N_total))
         cols = np.arange(self.N_total)
+        if self._owner is None:
+            raise DesignError(
+                "this DMPCDesign has no coefficient-to-input map (_owner); build it with "
+                "design_dmpc() or design_for_plant()"
+            )
         out[:, self._owner, cols] = seq
         return out
 
@@ -372,42 +275,69 @@ class DMPCDesign:
         return G, H
 
     # ------------------------------------------------------------------ closed loop
-    def _closed_loop_xi(self) -> tuple[np.ndarray, np.ndarray]:
-        """Closed loop in ``xi = [x_m(k); x_m(k-1); u(k-1)]`` with input ``r``."""
+    def law(self) -> StateSpace:
+        """The receding-horizon law (Eq. 39) as a discrete state space in measurement form.
+
+        The one definition of the unconstrained law: :class:`DMPCController`, the
+        generated C code, :meth:`closed_loop` and the vectorised loops of
+        :mod:`pavedesign.batch` all take its matrices from :func:`dmpc_law`.
+
+        Returns
+        -------
+        StateSpace
+            State :math:`z = [x_m(k-1); u(k-1)]`, input
+            :math:`w = [x_m(k); y(k); r(k); u_a(k)]`, output :math:`u(k)`, ``dt`` of
+            the design (1 when ``None``); see :func:`dmpc_law`.
+        """
         n, m, q = self.n_x, self.n_u, self.n_y
-        A, B, C = self.Ad, self.Bd, self.Cd
-        Kx, Ky = self.Kx, self.Ky
-        # u(k) = u(k-1) - Kx (x - x_prev) - Ky (C x - r)
-        Gx = -(Kx + Ky @ C)
-        Phi = np.zeros((2 * n + m, 2 * n + m))
-        Phi[:n, :n] = A + B @ Gx
-        Phi[:n, n : 2 * n] = B @ Kx
-        Phi[:n, 2 * n :] = B
-        Phi[n : 2 * n, :n] = np.eye(n)
-        Phi[2 * n :, :n] = Gx
-        Phi[2 * n :, n : 2 * n] = Kx
-        Phi[2 * n :, 2 * n :] = np.eye(m)
-        Gam = np.zeros((2 * n + m, q))
-        Gam[:n] = B @ Ky
-        Gam[2 * n :] = Ky
-        return Phi, Gam
+        A, B, C, D = dmpc_law(self.Kx, self.Ky)
+        return StateSpace(
+            A,
+            B,
+            np.zeros((n + m, 0)),
+            C,
+            D,
+            1.0 if self.dt is None else self.dt,
+            tuple(f"x_prev[{i}]" for i in range(n)) + tuple(f"u_prev[{i}]" for i in range(m)),
+            tuple(f"x_m[{i}]" for i in range(n))
+            + tuple(f"y[{i}]" for i in range(q))
+            + tuple(f"r[{i}]" for i in range(q))
+            + tuple(f"u_applied[{i}]" for i in range(m)),
+            (),
+            tuple(f"u[{i}]" for i in range(m)),
+        )
+
+    def plant_model(self) -> StateSpace:
+        """The discrete plant :math:`(A_m, B_m, C_m)` the design was computed on."""
+        n, m, q = self.n_x, self.n_u, self.n_y
+        dt = 1.0 if self.dt is None else self.dt
+        return StateSpace(self.Ad, self.Bd, np.zeros((n, 0)), self.Cd, np.zeros((q, m)), dt)
+
+    def closed_loop(self) -> StateSpace:
+        """The unclamped law on the design's plant: :func:`pavedesign.lti.feedback`.
+
+        State :math:`\\xi = [x_m(k); x_m(k-1); u(k-1)]`, input :math:`r`, outputs
+        :math:`[y; u]` with :math:`y = C_m x_m`: for the plant's affine output
+        (:attr:`y_offset`) feed :math:`r - y_{offset}` and add it to ``y``.  Its
+        eigenvalues are those of :math:`A_e - B_e K` (Eq. 40) and ``n`` more at zero: the
+        augmented model is a reduction of this loop, :math:`[\\Delta x_m; y] = T \\xi`.
+        """
+        return feedback(self.plant_model(), self.law())
 
     def dc_gain(self) -> np.ndarray:
         """Closed-loop steady-state gain from the reference to the output.
 
-        Computed from the closed loop in plant coordinates
-        :math:`\\xi = [x_m(k); x_m(k-1); u(k-1)]` (independent of the augmented model):
-
-        .. math:: G_{ry} = [C_m, 0, 0]\\,(I - \\Phi_{cl})^{-1} \\Gamma_{cl}.
+        Computed from :meth:`closed_loop` (plant coordinates, independent of the
+        augmented model): :math:`G_{ry} = C_y (I - A_{cl})^{-1} B_{cl}`.
 
         Returns
         -------
         numpy.ndarray
             ``(n_y, n_y)``; the identity for an offset-free design.
         """
-        Phi, Gam = self._closed_loop_xi()
-        xi = np.linalg.solve(np.eye(Phi.shape[0]) - Phi, Gam)
-        return self.Cd @ xi[: self.n_x]
+        cl = self.closed_loop()
+        xi = np.linalg.solve(np.eye(cl.n_states) - cl.A, cl.B)
+        return cl.C[: self.n_y] @ xi
 
     def equilibrium_input(self, r: float | np.ndarray) -> np.ndarray:
         """Input holding the plant model in equilibrium at output ``r`` (least squares)."""
@@ -415,133 +345,52 @@ class DMPCDesign:
         target = np.atleast_1d(np.asarray(r, dtype=float)) - self.y_offset
         return np.linalg.lstsq(G, target, rcond=None)[0]
 
-    def step_response(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        n_samples: int | None = None,
-        u0: float | np.ndarray | None = None,
-    ) -> StepResponse:
-        """Unconstrained closed loop on the linear plant for a reference step at ``k = 0``.
 
-        The plant starts in equilibrium at output ``r0`` with input ``u0`` (default
-        :meth:`equilibrium_input`), the controller bumpless from it; the receding-horizon
-        law :math:`\\Delta u(k) = -K_x \\Delta x_m(k) - K_y (y(k) - r_1)` is applied
-        unclamped.
+def dmpc_law(
+    Kx: np.ndarray, Ky: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Matrices of the unconstrained Laguerre DMPC law (Eq. 39) in measurement form.
 
-        Parameters
-        ----------
-        r0, r1
-            Output before and after the step.
-        n_samples
-            Length (default ``max(10 Np, 200)``).
-        u0
-            Input before the step.
-        """
-        T = max(10 * self.Np, 200) if n_samples is None else int(n_samples)
-        if T < 2:
-            raise DesignError(f"n_samples = {n_samples} must be >= 2")
-        u_prev = self.equilibrium_input(r0) if u0 is None else np.atleast_1d(u0).astype(float)
-        x = np.linalg.solve(np.eye(self.n_x) - self.Ad, self.Bd @ u_prev)
-        x_prev = x.copy()
-        r = np.full(self.n_y, float(r1)) if np.ndim(r1) == 0 else np.asarray(r1, float)
-        ys = np.empty((T, self.n_y))
-        us = np.empty((T, self.n_u))
-        for k in range(T):
-            y = self.Cd @ x + self.y_offset
-            u = u_prev - self.Kx @ (x - x_prev) - self.Ky @ (y - r)
-            ys[k], us[k] = y, u
-            x_prev, u_prev = x, u
-            x = self.Ad @ x + self.Bd @ u
-        t = np.arange(T) * (self.dt if self.dt is not None else 1.0)
-        squeeze_y = ys[:, 0] if self.n_y == 1 else ys
-        squeeze_u = us[:, 0] if self.n_u == 1 else us
-        return StepResponse(t, np.broadcast_to(r, ys.shape).copy().squeeze(), squeeze_y, squeeze_u)
+    .. math::
+        u(k) = u(k-1) - K_x (x_m(k) - x_m(k-1)) - K_y (y(k) - r(k))
+             = C_c z(k) + D_c w(k), \\qquad z(k+1) = A_c z(k) + B_c w(k),
 
-    # ------------------------------------------------------------------ review
-    def checks(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        u0: float | None = None,
-        n_samples: int | None = None,
-    ) -> DesignReview:
-        """The design checks as data (see :class:`DesignReview`).
+    with :math:`z = [x_m(k-1); u(k-1)]` and :math:`w = [x_m(k); y(k); r(k); u_a(k)]`,
+    :math:`u_a` the input applied (after the controller's clamp, if any):
 
-        Parameters
-        ----------
-        r0, r1
-            Reference step examined (default the paper's 0.5 t -> 4 t).
-        u0
-            Input before the step (default :meth:`equilibrium_input` of ``r0``).
-        n_samples
-            Length of the step simulation.
-        """
-        from ..metrics import overshoot_pct, settling_time
+    .. math::
+        C_c = [K_x,\\ I], \\quad D_c = [-K_x,\\ -K_y,\\ K_y,\\ 0], \\quad A_c = 0,
+        \\quad B_c = \\begin{bmatrix} I & 0 & 0 & 0 \\\\ 0 & 0 & 0 & I \\end{bmatrix}.
 
-        w = np.linalg.eigvalsh(self.Omega)
-        dc = self.dc_gain()
-        dc_dev = float(np.max(np.abs(dc - np.eye(self.n_y))))
-        dc_val = float(dc[0, 0]) if self.n_y == 1 else 1.0 + dc_dev
-        resp = self.step_response(r0, r1, n_samples=n_samples, u0=u0)
-        u = np.asarray(resp.u)
-        y0 = np.asarray(resp.y) if self.n_y == 1 else np.asarray(resp.y)[:, 0]
-        lo, hi = self.valve_range
-        rho = self.spectral_radius
-        u_start = float(np.ravel(self.equilibrium_input(r0) if u0 is None else u0)[0])
-        finite = bool(np.all(np.isfinite(u)) and np.all(np.isfinite(y0)))
-        try:
-            ts = settling_time(resp.t, y0, y_final=float(r1), y_initial=float(r0))
-            os_ = overshoot_pct(y0, y_final=float(r1), y_initial=float(r0))
-        except Exception:  # an unstable or non-finite response has no settling time
-            ts, os_ = math.inf, math.inf
-        return DesignReview(
-            omega_min_eigenvalue=float(w[0]),
-            omega_condition=float(w[-1] / w[0]) if w[0] > 0 else math.inf,
-            omega_positive_definite=bool(w[0] > 0),
-            spectral_radius=rho,
-            stable=bool(rho < 1.0),
-            dc_gain=dc_val,
-            offset_free=bool(dc_dev < 1e-6),
-            r0=float(r0),
-            r1=float(r1),
-            u0=u_start,
-            u_peak=float(np.max(u)) if finite else math.inf,
-            u_low=float(np.min(u)) if finite else -math.inf,
-            valve_range=(float(lo), float(hi)),
-            within_valve_range=bool(finite and np.min(u) >= lo and np.max(u) <= hi),
-            settling_time=float(ts),
-            overshoot_pct=float(os_),
-        )
+    Parameters
+    ----------
+    Kx, Ky
+        Split gain :math:`K = [K_x, K_y]`, ``(..., n_u, n)`` and ``(..., n_u, n_y)``;
+        leading axes (one gain per run) carry through to the results.
 
-    def review(
-        self,
-        r0: float = 0.5,
-        r1: float = 4.0,
-        *,
-        u0: float | None = None,
-        file: TextIO | None = None,
-    ) -> DesignReview:
-        """Print the design checks (Omega PD, stability, offset, peak voltage) and return them.
-
-        Parameters
-        ----------
-        r0, r1
-            Reference step examined (default 0.5 t -> 4 t).
-        u0
-            Input before the step.
-        file
-            Where to print (default ``sys.stdout``).
-
-        Returns
-        -------
-        DesignReview
-        """
-        rev = self.checks(r0, r1, u0=u0)
-        print(str(rev), file=sys.stdout if file is None else file)
-        return rev
+    Returns
+    -------
+    (A, B, C, D)
+        ``(..., n + n_u, n + n_u)``, ``(..., n + n_u, n + 2 n_y + n_u)``,
+        ``(..., n_u, n + n_u)``, ``(..., n_u, n + 2 n_y + n_u)``.
+    """
+    Kx = np.asarray(Kx, dtype=float)
+    Ky = np.asarray(Ky, dtype=float)
+    *lead, m, n = Kx.shape
+    q = Ky.shape[-1]
+    nz, nw = n + m, n + 2 * q + m
+    A = np.zeros((*lead, nz, nz))
+    B = np.zeros((*lead, nz, nw))
+    B[..., :n, :n] = np.eye(n)
+    B[..., n:, n + 2 * q :] = np.eye(m)
+    C = np.zeros((*lead, m, nz))
+    C[..., :n] = Kx
+    C[..., n:] = np.eye(m)
+    D = np.zeros((*lead, m, nw))
+    D[..., :n] = -Kx
+    D[..., n : n + q] = -Ky
+    D[..., n + q : n + 2 * q] = Ky
+    return A, B, C, D
 
 
 def _laguerre_bank(
@@ -643,10 +492,10 @@ def design_dmpc(
         for i, v in enumerate(_per_input("N", N, n_u))
     )
     r_w_i = tuple(
-        _check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
+        check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
         for i, v in enumerate(_per_input("r_w", r_w, n_u))
     )
-    Np = _check_Np(Np)
+    Np = check_Np(Np)
     if dt is not None and not (
         isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0
     ):
@@ -767,17 +616,13 @@ def design_for_plant(
     DMPCDesign
         With ``dt``, the plant's valve range and ``y_offset`` (output at 0 V) recorded.
     """
-    from ..lti import DiscretizationWarning
-
     if not (isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0):
         raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds")
+    # Stiffness and the aliased 41 rad/s mode at dt = 0.1 s are known (docs/dmpc.md);
+    # the ZOH model is exact for the sampled loop.
     sys_c = plant.linearize(output)
-    with warnings.catch_warnings():
-        # Stiffness and the aliased 41 rad/s mode at dt = 0.1 s are known (docs/dmpc.md);
-        # the ZOH model is exact for the sampled loop.
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sys_d = sys_c.discretize(float(dt))
-    return design_dmpc(
+    sys_d = sys_c.discretize(float(dt), warn=False)
+    design = design_dmpc(
         sys_d.A,
         sys_d.B,
         sys_d.C,
@@ -790,3 +635,4 @@ def design_for_plant(
         y_offset=float(plant.static_load(0.0, output)),
         output_name=output,
     )
+    return dataclasses.replace(design, continuous=sys_c)

@@ -205,7 +205,7 @@ def tune_command(args: argparse.Namespace) -> int:
                 "--trials is missing: give --trials N, the study's total target (or --resume "
                 "to run to the stored target)"
             )
-        n_trials = config.space.grid_size(config.grid_points)
+        n_trials = config.search_space.grid_size(config.grid_points)
     out_arg = args.out or f"tuning_{args.study or config.controller}"
     try:
         with output_dir(out_arg, field="--out") as out:

@@ -14,8 +14,9 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
+from ..checks import check_positive, check_positive_int
 from ..errors import SettingsError
 from ..scenarios import (
     Scenario,
@@ -139,7 +140,7 @@ class StudyConfig:
     """Seed of the perturbed plants (the same plants for every trial)."""
     tol: float = 0.02
     """Tracking tolerance of the stability classification, as a fraction of the
-    reference step (the criterion of :func:`pavedesign.mrac.stability.stability_map`)."""
+    reference step (the criterion of :func:`pavedesign.analysis.stability_map`)."""
     window_s: float = 10.0
     """Final window of the run over which tracking is judged (s)."""
     model: str = "apt_load_system"
@@ -186,15 +187,15 @@ class StudyConfig:
         if self.scenario not in SCENARIOS:
             raise SettingsError(f"scenario = {self.scenario!r}; choose one of {list(SCENARIOS)}")
         if self.duration_s is not None:
-            _positive("duration_s", self.duration_s)
-        _positive_int("n_plants", self.n_plants)
+            check_positive("duration_s", self.duration_s)
+        check_positive_int("n_plants", self.n_plants)
         if not (_finite(self.rel_spread) and 0 <= self.rel_spread < 1):
             raise SettingsError(f"rel_spread = {self.rel_spread!r} must lie in [0, 1)")
         if isinstance(self.plant_seed, bool) or not isinstance(self.plant_seed, numbers.Integral):
             raise SettingsError(f"plant_seed = {self.plant_seed!r} must be an integer")
         if not (_finite(self.tol) and 0 < self.tol < 1):
             raise SettingsError(f"tol = {self.tol!r} must be a fraction in (0, 1), e.g. 0.02")
-        _positive("window_s", self.window_s)
+        check_positive("window_s", self.window_s)
         if not (_finite(self.max_qp_failure_rate) and 0 <= self.max_qp_failure_rate < 1):
             raise SettingsError(
                 f"max_qp_failure_rate = {self.max_qp_failure_rate!r} must lie in [0, 1)"
@@ -205,7 +206,7 @@ class StudyConfig:
             raise SettingsError(f"sampler = {self.sampler!r}; choose one of {list(SAMPLERS)}")
         if self.sampler == "grid":
             space.grid(self.grid_points)  # raises for a bad grid
-        _positive_int("population_size", self.population_size, minimum=2)
+        check_positive_int("population_size", self.population_size, minimum=2)
         if self.seed is not None and (
             isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral)
         ):
@@ -224,7 +225,20 @@ class StudyConfig:
         return factory() if self.duration_s is None else factory(duration_s=self.duration_s)
 
     @property
-    def directions(self) -> list[str]:
+    def search_space(self) -> SearchSpace:
+        """:attr:`space`, which ``__post_init__`` has filled with the default if it was None.
+
+        Raises
+        ------
+        SettingsError
+            Only if ``space`` was set to ``None`` behind the frozen dataclass's back.
+        """
+        if self.space is None:
+            raise SettingsError("StudyConfig.space is None; build the configuration normally")
+        return self.space
+
+    @property
+    def directions(self) -> list[Literal["minimize"]]:
         """Optuna directions: every objective is minimised."""
         return ["minimize"] * len(self.objectives)
 
@@ -248,7 +262,7 @@ class StudyConfig:
         """Rebuild a configuration from :meth:`to_dict` (the search space from its text)."""
         data = dict(data)
         controller = data.get("controller")
-        if controller not in CONTROLLERS:
+        if not isinstance(controller, str) or controller not in CONTROLLERS:
             raise SettingsError(
                 f"stored controller = {controller!r} is not one of {list(CONTROLLERS)}"
             )
@@ -280,13 +294,3 @@ class StudyConfig:
 
 def _finite(v: object) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _positive(name: str, v: object) -> None:
-    if not (_finite(v) and float(v) > 0):  # type: ignore[arg-type]
-        raise SettingsError(f"{name} = {v!r} must be a positive finite number")
-
-
-def _positive_int(name: str, v: object, minimum: int = 1) -> None:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or int(v) < minimum:
-        raise SettingsError(f"{name} = {v!r} must be an integer >= {minimum}")

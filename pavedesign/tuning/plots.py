@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -13,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from ..mrac.stability import StabilityMap  # noqa: E402
+from ..analysis import StabilityMap  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import is_feasible, objective_names, pareto_front  # noqa: E402
@@ -50,7 +51,7 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
     infeas = [t for t in trials if not is_feasible(t)]
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     if len(names) == 1:
-        groups = (
+        groups: tuple[tuple[list[optuna.trial.FrozenTrial], dict[str, Any]], ...] = (
             (feas, {"marker": "o", "color": "C0", "label": "feasible"}),
             (infeas, {"marker": "x", "color": "0.6", "label": "infeasible"}),
         )
@@ -166,14 +167,14 @@ def plot_stability_region(
 ) -> Figure:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
 
-    Cells are the grid of :func:`pavedesign.mrac.stability.stability_map` (green:
+    Cells are the grid of :func:`pavedesign.analysis.stability_map` (green:
     stable, red: not); a study's trials are overlaid (dots: feasible, crosses: not).
 
     Parameters
     ----------
     smap
         :func:`~pavedesign.tuning.results.stability_region` or
-        :func:`~pavedesign.mrac.stability.stability_map`.
+        :func:`~pavedesign.analysis.stability_map`.
     study
         Optional MRAC study whose trials are drawn on the map.
     note
@@ -203,7 +204,7 @@ def plot_stability_region(
         trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in trials]
         pts = [p for p in pts if p[0] is not None and p[1] is not None]
-        styles = (
+        styles: tuple[tuple[bool, dict[str, Any]], ...] = (
             (True, {"marker": "o", "ms": 4, "label": "trial, feasible"}),
             (False, {"marker": "x", "ms": 5, "label": "trial, infeasible"}),
         )

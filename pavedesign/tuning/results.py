@@ -15,13 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import StabilityMap, stability_map
+from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
-from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
-from .spaces import Choice, FloatRange, IntRange
+from .spaces import Choice, FloatRange, IntRange, MRACSpace, ParamSpec
 
 __all__ = [
     "best_trial",
@@ -160,7 +161,8 @@ def _ped_anova(quantile: float) -> optuna.importance.BaseImportanceEvaluator:
     params = inspect.signature(cls).parameters
     for key in ("target_quantile", "baseline_quantile"):  # Optuna >= 4 / 3.6
         if key in params:
-            return cls(**{key: quantile})
+            kwargs: dict[str, Any] = {key: quantile}  # the name depends on the version
+            return cls(**kwargs)
     return cls()  # pragma: no cover
 
 
@@ -208,11 +210,15 @@ def param_importances(
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(objective_names(study)):
         evaluator = _ped_anova(quantile)
+
+        def target(t: FrozenTrial, i: int = i) -> float:
+            return t.values[i]
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
                 imp = optuna.importance.get_param_importances(
-                    study, evaluator=evaluator, target=lambda t, i=i: t.values[i]
+                    study, evaluator=evaluator, target=target
                 )
             except (ValueError, RuntimeError) as e:
                 raise SettingsError(f"importance of {name!r} failed: {e}") from e
@@ -220,12 +226,12 @@ def param_importances(
     return out
 
 
-def _axis(spec: object, points: int) -> np.ndarray:
+def _axis(spec: ParamSpec, points: int) -> np.ndarray:
     if isinstance(spec, FloatRange):
         return np.asarray(spec.grid(points))
     if isinstance(spec, IntRange | Choice):
         return np.asarray(spec.grid(points), dtype=float)
-    return np.array([float(spec)])  # type: ignore[arg-type]
+    return np.array([float(spec)])
 
 
 def map_parameters(
@@ -233,13 +239,15 @@ def map_parameters(
 ) -> dict[str, float]:
     """The MRAC parameters other than the gains at which :func:`stability_region` maps:
     ``at``, else the feasible trial with the smallest first objective, else the search
-    space's fixed values and Table II (t_s = 20 s, rho = 1), dt = 0.1 s, gamma_0 = 0.2."""
+    space's fixed values and the defaults of :func:`pavedesign.defaults.default_parameters`
+    (Table II: t_s = 20 s, rho = 1; dt = 0.1 s, gamma_0 = 0.2)."""
     if isinstance(study_or_config, StudyConfig):
         config, study = study_or_config, None
     else:
         study, config = study_or_config, study_config(study_or_config)
-    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
-    base.update({k: float(v) for k, v in config.space.fixed().items()})
+    defaults = default_parameters("mrac")
+    base: dict[str, float] = {k: float(defaults[k]) for k in ("t_s", "rho", "dt", "gamma_0")}
+    base.update({k: float(v) for k, v in config.search_space.fixed().items()})
     best = best_trial(study) if study is not None else None
     if best is not None:
         base.update({k: float(v) for k, v in best.params.items()})
@@ -257,7 +265,7 @@ def stability_region(
 ) -> StabilityMap:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
 
-    Calls :func:`pavedesign.mrac.stability.stability_map` on a ``points x points`` grid
+    Calls :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid
     spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
     with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
     (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the
@@ -281,13 +289,15 @@ def stability_region(
         )
     if isinstance(points, bool) or not isinstance(points, int) or points < 2:
         raise SettingsError(f"points = {points!r} must be an integer >= 2")
-    space = config.space
+    space = config.search_space
+    if not isinstance(space, MRACSpace):  # StudyConfig ties the space to the controller
+        raise SettingsError(f"an MRAC study needs an MRACSpace, got {type(space).__name__}")
     base = map_parameters(study_or_config, at=at)
     plant = load_model(config.model)
     return stability_map(
         plant,
-        _axis(space.gamma_1, points),
-        _axis(space.gamma_2, points),
+        _axis(space.gamma_1, points).tolist(),
+        _axis(space.gamma_2, points).tolist(),
         scenario=config.make_scenario(),
         tol=config.tol,
         window_s=config.window_s,

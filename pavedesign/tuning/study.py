@@ -167,6 +167,7 @@ def make_storage(
                     if attempt == _SCHEMA_ATTEMPTS - 1:
                         raise
                     time.sleep(0.5 * (attempt + 1))
+            raise AssertionError("unreachable: the last attempt returns or raises")
     except Exception as e:  # SQLAlchemy ArgumentError, OperationalError, missing driver ...
         raise SettingsError(
             f"cannot open storage {url!r}: {type(e).__name__}: {e}. Use an SQLAlchemy URL such "
@@ -213,20 +214,20 @@ def make_sampler(
     """
     # Optuna >= 5 reads the constraints set by Trial.set_constraint (TrialObjective does);
     # older versions need constraints_func.
-    cons = {} if _HAS_SET_CONSTRAINT else {"constraints_func": StoredConstraints(n_constraints)}
+    cons = None if _HAS_SET_CONSTRAINT else StoredConstraints(n_constraints)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if config.sampler == "tpe":
             return optuna.samplers.TPESampler(
-                seed=seed, multivariate=True, constant_liar=True, **cons
+                seed=seed, multivariate=True, constant_liar=True, constraints_func=cons
             )
         if config.sampler == "nsga2":
             return optuna.samplers.NSGAIISampler(
-                seed=seed, population_size=config.population_size, **cons
+                seed=seed, population_size=config.population_size, constraints_func=cons
             )
         if config.sampler == "random":
             return optuna.samplers.RandomSampler(seed=seed)
-        return optuna.samplers.GridSampler(config.space.grid(config.grid_points), seed=seed)
+        return optuna.samplers.GridSampler(config.search_space.grid(config.grid_points), seed=seed)
 
 
 # --------------------------------------------------------------------------- studies
@@ -380,7 +381,7 @@ class TrialObjective:
         trial.set_user_attr("worker", self.worker)
         if not self.admit(trial):
             raise optuna.TrialPruned(trial.user_attrs["surplus"])
-        params = self.config.space.suggest(trial)
+        params = self.config.search_space.suggest(trial)
         try:
             ev = self.evaluator.evaluate(params)
             values = tuple(float(ev.objectives[o]) for o in self.config.objectives)

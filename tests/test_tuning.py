@@ -8,7 +8,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import signal
 import subprocess
 import sys
 import textwrap
@@ -18,7 +17,12 @@ import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
-from workers import DieInEvaluation, assert_killed_trial_retried_once, wait_for_running_trial
+from workers import (
+    SLOW_EVALUATOR,
+    DieInEvaluation,
+    assert_killed_trial_retried_once,
+    kill_inside_a_trial,
+)
 
 from pavedesign.analysis import stability_map
 from pavedesign.dmpc import DMPCController, design_for_plant
@@ -279,26 +283,18 @@ def test_two_worker_processes_share_one_study(tmp_path):
     assert 1 <= len(workers) <= 2 and all(not w.endswith(f":{os.getpid()}") for w in workers)
 
 
-KILL_SCRIPT = """
-import sys, time
+KILL_SCRIPT = (
+    SLOW_EVALUATOR
+    + """
+import sys
 from pavedesign.tuning import StudyConfig, DMPCSpace, IntRange, make_evaluator, run_study
-
-class Slow:  # test only: a 1 s evaluation, so that the kill lands inside a trial
-    def __init__(self, inner):
-        self.inner = inner
-        self.controller = inner.controller
-        self.objectives = inner.objectives
-        self.constraint_names = inner.constraint_names
-    def evaluate(self, params):
-        out = self.inner.evaluate(params)
-        time.sleep(1.0)
-        return out
 
 cfg = StudyConfig("dmpc", duration_s=15.0, window_s=5.0,
                   space=DMPCSpace(dt=0.1, Np=IntRange(40, 120, step=20)))
 run_study(cfg, 8, storage=sys.argv[1], study_name="kill", progress=False,
-          evaluator=Slow(make_evaluator(cfg)), heartbeat_interval=1, grace_period=2)
+          evaluator=Slow(make_evaluator(cfg), 1.0), heartbeat_interval=1, grace_period=2)
 """
+)
 
 
 def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
@@ -307,10 +303,9 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     script.write_text(textwrap.dedent(KILL_SCRIPT), encoding="utf-8")
     proc = subprocess.Popen([sys.executable, str(script), url])
     storage = make_storage(url, heartbeat_interval=None)
-    try:
-        running = wait_for_running_trial(proc, storage, "kill")
+    try:  # killed inside its evaluation, after two complete trials
+        running = kill_inside_a_trial(proc, script, storage, "kill", min_complete=2)
         assert running is not None, "the worker never reached a running trial"
-        proc.send_signal(signal.SIGKILL)  # mid-trial: it sleeps inside the evaluation
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import os
 import re
-import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -23,7 +21,7 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 from pg import PG_BIN
-from workers import assert_killed_trial_retried_once, wait_for_running_trial
+from workers import SLOW_EVALUATOR, assert_killed_trial_retried_once, kill_inside_a_trial
 
 from pavedesign.tuning import make_storage
 
@@ -35,29 +33,21 @@ FAST = ("--duration", "12", "--space", "dt=0.1", "--space", "Np=40:120:20",
         "--map-points", "0")  # fmt: skip
 SEARCHED = {"a", "N", "Np", "r_w"}  # what a fully sampled trial has (dt, window fixed)
 
-SLOW_WORKER = """
-import sys, time
+SLOW_WORKER = (
+    SLOW_EVALUATOR
+    + """
+import sys
 from pavedesign.cli import build_parser
 from pavedesign.tuning import make_evaluator, run_study
 from pavedesign.tuning.command import config_from_args
 
-class Slow:  # test only: 2 s after each evaluation, so that the kill lands inside a trial
-    def __init__(self, inner):
-        self.inner = inner
-        self.controller = inner.controller
-        self.objectives = inner.objectives
-        self.constraint_names = inner.constraint_names
-    def evaluate(self, params):
-        out = self.inner.evaluate(params)
-        time.sleep(2.0)
-        return out
-
 args = build_parser().parse_args(sys.argv[1:])  # the command line of the other workers
 config = config_from_args(args)
 run_study(config, args.trials, storage=args.storage, study_name=args.study, progress=False,
-          evaluator=Slow(make_evaluator(config)), heartbeat_interval=args.heartbeat_interval,
-          grace_period=args.grace_period)
+          evaluator=Slow(make_evaluator(config), 2.0),
+          heartbeat_interval=args.heartbeat_interval, grace_period=args.grace_period)
 """
+)
 
 
 def tune(*args: str) -> list[str]:
@@ -93,18 +83,8 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
     storage = make_storage(url, heartbeat_interval=None)
     procs = [a, b, k]
     try:
-        running = wait_for_running_trial(
-            k,
-            storage,
-            study_name,
-            worker=f"{socket.gethostname()}:{k.pid}",
-            names=SEARCHED,
-            min_complete=0,
-            fresh_s=1.5,
-        )  # on this loaded machine, sampling a trial took up to 0.9 s of its 3
+        running = kill_inside_a_trial(k, script, storage, study_name)  # mid-trial
         assert running is not None, ("the slow worker never ran a trial", finish(k))
-        k.send_signal(signal.SIGKILL)  # inside its 2 s sleep: mid-trial
-        k.wait(timeout=30)
         killed = optuna.load_study(study_name=study_name, storage=storage).trials[running.number]
         assert killed.state == TrialState.RUNNING  # left running by the kill
         # a fourth worker joins afterwards with the same command

@@ -5,51 +5,75 @@ what the study holds after the kill."""
 from __future__ import annotations
 
 import time
-from datetime import datetime
 
 import optuna
 from optuna.trial import TrialState
 
+#: The slow evaluator of the kill tests, as source for a worker script: after each
+#: evaluation it writes ``<script>.evaluating`` (the trial's parameters), sleeps, and removes
+#: it, so that a test kills the worker while the file exists: inside a trial, whatever the
+#: machine's load (no guess at how long sampling or a poll takes).
+SLOW_EVALUATOR = """
+import json, time
+from pathlib import Path
 
-def wait_for_running_trial(
-    proc,
-    storage,
-    study_name,
-    *,
-    worker=None,
-    names=None,
-    min_complete=2,
-    fresh_s=0.5,
-    timeout=120,
-):
-    """The trial ``proc`` is evaluating, once ``min_complete`` trials are complete: fully
-    sampled (every parameter of ``names`` suggested; default: those of the first complete
-    trial) and started less than ``fresh_s`` ago, so that a kill lands inside its
-    evaluation (the workers' evaluators sleep 1-2 s after evaluating).
-    ``worker``: only trials of that ``host:pid``.
-    ``None`` when ``proc`` ended or ``timeout`` s passed first."""
+MARK = Path(__file__).with_suffix(".evaluating")
+
+class Slow:  # test only: the kill lands inside this sleep
+    def __init__(self, inner, sleep_s):
+        self.inner = inner
+        self.sleep_s = sleep_s
+        self.controller = inner.controller
+        self.objectives = inner.objectives
+        self.constraint_names = inner.constraint_names
+    def evaluate(self, params):
+        out = self.inner.evaluate(params)
+        MARK.write_text(json.dumps(dict(params), sort_keys=True), encoding="utf-8")
+        time.sleep(self.sleep_s)
+        MARK.unlink()
+        return out
+"""
+
+
+def kill_inside_a_trial(proc, script, storage, study_name, *, min_complete=0, timeout=240):
+    """SIGKILL ``proc`` (running ``script``, built on :data:`SLOW_EVALUATOR`) while it sleeps
+    inside a trial, once the study holds ``min_complete`` complete trials; return the trial
+    it left RUNNING (``None`` when ``proc`` ended or ``timeout`` s passed first)."""
+    import json
+    import signal
+    import socket
+    from pathlib import Path
+
+    mark = Path(script).with_suffix(".evaluating")
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
-        try:
-            study = optuna.load_study(study_name=study_name, storage=storage)
-        except KeyError:
-            time.sleep(0.1)
-            continue
-        trials = study.get_trials(deepcopy=False)
-        done = [t for t in trials if t.state == TrialState.COMPLETE]
-        wanted = set(names) if names is not None else set(done[0].params) if done else None
-        fresh = [
-            t
-            for t in trials
-            if t.state == TrialState.RUNNING
-            and "worker" in t.user_attrs
-            and (worker is None or t.user_attrs["worker"] == worker)
-            and set(t.params) == wanted
-            and (datetime.now() - t.datetime_start).total_seconds() < fresh_s
-        ]
-        if len(done) >= min_complete and fresh:
-            return fresh[0]
-        time.sleep(0.05)
+        if mark.exists():
+            try:
+                study = optuna.load_study(study_name=study_name, storage=storage)
+                done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+            except KeyError:
+                done = -1
+            if done >= min_complete and mark.exists():
+                try:
+                    params = json.loads(mark.read_text(encoding="utf-8"))
+                except (OSError, ValueError):  # removed or half written just now: next round
+                    continue
+                proc.send_signal(signal.SIGKILL)
+                proc.wait(timeout=60)
+                worker = f"{socket.gethostname()}:{proc.pid}"
+                study = optuna.load_study(study_name=study_name, storage=storage)
+                left = [
+                    t for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+                    if t.user_attrs.get("worker") == worker
+                ]  # fmt: skip
+                assert len(left) == 1, f"the killed worker left {len(left)} running trials"
+                # the trial it was evaluating: its searched parameters are those the
+                # evaluator received (which also holds the space's fixed ones); JSON keeps
+                # floats exactly (repr round trip) and ints as ints
+                searched = left[0].params
+                assert {k: params[k] for k in searched} == searched, (searched, params)
+                return left[0]
+        time.sleep(0.02)
     return None
 
 

@@ -8,13 +8,11 @@ DC gain and static offset, so the claim can be compared with what the model give
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import SettingsError
-from .lti import DiscretizationWarning
 from .metrics import settling_time
 from .plant import Plant
 
@@ -96,9 +94,7 @@ def open_loop_step(
     if not (np.isfinite(t_end) and np.isfinite(dt) and 0 < dt < t_end):
         raise SettingsError(f"need 0 < dt < t_end, got dt = {dt!r}, t_end = {t_end!r}")
     sys = plant.linearize(output)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = sys.discretize(dt)
+    sd = sys.discretize(dt, warn=False)
     n = int(round(t_end / dt))
     t = np.arange(n + 1) * dt
     x = plant.steady_state(v0)

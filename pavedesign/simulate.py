@@ -25,7 +25,6 @@ which shows the lightly damped modes that a 0.1 s sampling aliases.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,7 +33,7 @@ import numpy as np
 from .checks import check_positive_int
 from .errors import SettingsError
 from .loop import Measurement, as_loop_controller
-from .lti import DiscretizationWarning, StateSpace
+from .lti import StateSpace
 from .plant import Plant
 from .scenarios import Scenario
 
@@ -127,9 +126,7 @@ def _as_float(value: Any) -> float:
 
 
 def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        return plant.linearize(output).discretize(dt)
+    return plant.linearize(output).discretize(dt, warn=False)
 
 
 def simulate(

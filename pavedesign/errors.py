@@ -8,6 +8,15 @@ Messages name the field, the value and the fix.
 
 from __future__ import annotations
 
+__all__ = [
+    "CodegenError",
+    "DesignError",
+    "ModelFileError",
+    "PavedesignError",
+    "SettingsError",
+    "UnitDimensionError",
+]
+
 
 class PavedesignError(Exception):
     """Base class of every error raised by pavedesign."""
@@ -47,3 +56,11 @@ class SettingsError(PavedesignError, ValueError):
 
 class CodegenError(PavedesignError, RuntimeError):
     """Generating or compiling C code failed."""
+
+
+class TuningError(PavedesignError, RuntimeError):
+    """A tuning worker process ended abnormally (killed, crashed, out of memory).
+
+    Its running trial is failed by Optuna's heartbeat and retried by the next worker,
+    so the fix is to run the same command again.
+    """

@@ -5,7 +5,10 @@ plant state :math:`x_m(k)` and the output :math:`y(k)` and applies
 
 .. math::
     u(k) = u(k-1) + \\Delta u(k), \\qquad
-    \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)).
+    \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)),
+
+evaluated from the matrices of :meth:`~pavedesign.dmpc.DMPCDesign.law` (the one
+definition of the law) by :func:`pavedesign.lti.apply_rows`, as the generated C does.
 
 The paper's law is unclamped; ``clamp=True`` clips ``u(k)`` to the valve range and
 stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
@@ -13,12 +16,12 @@ stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from ..control import Measurement
+from ..checks import check_valve_limits
 from ..errors import SettingsError
+from ..loop import Measurement
+from ..lti import apply_rows, law_rows
 from .design import DMPCDesign
 
 __all__ = ["DMPCController"]
@@ -31,22 +34,6 @@ def _vector(name: str, value: object, size: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"{name} = {value!r} must be finite")
     return arr
-
-
-def check_valve_limits(u_min: object, u_max: object) -> tuple[float, float]:
-    """Validate ``u_min < u_max`` (finite volts); raise :class:`SettingsError` otherwise."""
-    try:
-        lo, hi = float(u_min), float(u_max)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as e:
-        raise SettingsError(f"u_min = {u_min!r}, u_max = {u_max!r} must be numbers (V)") from e
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise SettingsError(f"u_min = {u_min!r}, u_max = {u_max!r} must be finite (V)")
-    if lo >= hi:
-        raise SettingsError(
-            f"u_min = {lo!r} >= u_max = {hi!r}; the valve range needs u_min < u_max "
-            "(e.g. 0 and 24 V)"
-        )
-    return lo, hi
 
 
 class DMPCController:
@@ -103,8 +90,8 @@ class DMPCController:
         lo = design.valve_range[0] if u_min is None else u_min
         hi = design.valve_range[1] if u_max is None else u_max
         self.u_min, self.u_max = check_valve_limits(lo, hi)
-        self._Kx = np.array(design.Kx)
-        self._Ky = np.array(design.Ky)
+        # the law of DMPCDesign.law(), evaluated term by term as the generated C code does
+        self._u_rows, self._z_rows = law_rows(design.law())
         self._n, self._m, self._q = design.n_x, design.n_u, design.n_y
         self.reset()
 
@@ -155,14 +142,18 @@ class DMPCController:
         """
         try:
             x = np.asarray(x_m, dtype=float).reshape(self._n)
-            e = (np.asarray(y, dtype=float) - np.asarray(r, dtype=float)).reshape(self._q)
+            yv = np.asarray(y, dtype=float).reshape(self._q)
+            rv = np.asarray(r, dtype=float).reshape(self._q)
+            e = yv - rv
             ok = bool(np.isfinite(x).all() and np.isfinite(e).all())
         except (TypeError, ValueError):
             ok = False
         if ok:
-            dx = x - self._x_prev if self._x_prev is not None else np.zeros(self._n)
-            du = -(self._Kx @ dx + self._Ky @ e)
-            u_raw = self._u_prev + du
+            # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r]; no previous state: dx = 0
+            xp = x if self._x_prev is None else self._x_prev
+            v = [*xp.tolist(), *self._u_prev.tolist(), *x.tolist(), *yv.tolist(), *rv.tolist()]
+            u_raw = np.array(apply_rows(self._u_rows, v))
+            du = u_raw - self._u_prev
             ok = bool(np.isfinite(u_raw).all())
         if not ok:
             u = np.clip(self._u_prev, self.u_min, self.u_max) if self.clamp else self._u_prev
@@ -180,8 +171,8 @@ class DMPCController:
             "input_ok": 1.0,
             "y_error": float(e[0]),
         }
-        self._x_prev = x.copy()
-        self._u_prev = u
+        z = np.array(apply_rows(self._z_rows, v + u.tolist()))  # [x_m(k); u(k)]
+        self._x_prev, self._u_prev = z[: self._n], z[self._n :]
         return float(u[0]) if self._m == 1 else u.copy()
 
     def telemetry(self) -> dict[str, float]:

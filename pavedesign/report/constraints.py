@@ -17,8 +17,6 @@ three ways:
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
@@ -26,13 +24,28 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import check_laguerre_parameters, check_Np, check_positive, check_r_w
+from ..defaults import default_parameters
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, QPStatus, design_for_plant
-from ..dmpc.design import StepResponse
-from ..errors import SettingsError
+from ..errors import DesignError, SettingsError
 from ..plant import Plant
+from ..review import StepResponse, step_response
 from ..scenarios import step_scenario
 from ..simulate import SimResult
 from .runs import named, run_scenario, scenario_metrics
+
+__all__ = [
+    "CONSTRAINT_EXTRA_COLUMNS",
+    "CONSTRAINT_VARIANTS",
+    "ConstraintStudy",
+    "ConstraintStudySettings",
+    "constraint_factories",
+    "constraint_metrics",
+    "paper_design_difference",
+    "qp_counts",
+    "run_constraint_study",
+]
+
 
 #: Run names of the constraint study: (a) unconstrained law, (b) clamped law, (c) QP.
 CONSTRAINT_VARIANTS: tuple[str, ...] = (
@@ -55,9 +68,15 @@ CONSTRAINT_EXTRA_COLUMNS: tuple[str, ...] = (
 )
 
 
+#: The aggressive design, ``fast=True`` of :mod:`pavedesign.defaults` (FAST_DMPC).
+_FAST = default_parameters("dmpc", fast=True)
+
+
 @dataclass(frozen=True)
 class ConstraintStudySettings:
     """The aggressive Laguerre DMPC design of the constraint study (Eq. 26-39).
+
+    The defaults are :func:`pavedesign.defaults.default_parameters` ``("dmpc", fast=True)``.
 
     Attributes
     ----------
@@ -73,23 +92,20 @@ class ConstraintStudySettings:
         Prediction horizon in samples (Table II: 120; at 0.01 s it spans 1.2 s).
     """
 
-    dt: float = 0.01
-    r_w: float = 1e-3
-    a: float = 0.5
-    N: int = 5
-    Np: int = 120
+    dt: float = float(_FAST["dt"])
+    r_w: float = float(_FAST["r_w"])
+    a: float = float(_FAST["a"])
+    N: int = int(_FAST["N"])
+    Np: int = int(_FAST["Np"])
 
     def __post_init__(self) -> None:
-        for name in ("dt", "r_w"):
-            v = getattr(self, name)
-            if not (isinstance(v, numbers.Real) and math.isfinite(v) and float(v) > 0):
-                raise SettingsError(f"constraint study {name} = {v!r} must be a number > 0")
-        if not (isinstance(self.a, numbers.Real) and 0 <= float(self.a) < 1):
-            raise SettingsError(f"constraint study a = {self.a!r} must lie in [0, 1)")
-        for name in ("N", "Np"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise SettingsError(f"constraint study {name} = {v!r} must be an int >= 1")
+        try:  # the design's own checks (pavedesign.checks)
+            check_positive("dt", self.dt, error=DesignError, what="sampling time in s")
+            check_r_w(self.r_w)
+            check_laguerre_parameters(self.a, self.N)
+            check_Np(self.Np)
+        except DesignError as e:
+            raise SettingsError(f"constraint study: {e}") from e
 
     def design(self, plant: Plant) -> DMPCDesign:
         """The Laguerre DMPC design of these settings on ``plant`` (exact ZOH at ``dt``)."""
@@ -215,7 +231,7 @@ def run_constraint_study(
     design = settings.design(plant)
     sc = step_scenario()
     r0, r1 = (float(v) for v in sc.signals(np.array([0.0, sc.duration_s]))[0])
-    study = ConstraintStudy(settings, design, design.step_response(r0, r1))
+    study = ConstraintStudy(settings, design, step_response(design, r0, r1))
     for name, make in constraint_factories(design).items():
         with task(f"constraints / {name}"):
             res = run_scenario(plant, make(), sc, noise_std)

@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import StabilityMap, stability_map
+from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
-from ..mrac.stability import StabilityMap, stability_map
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
@@ -110,7 +111,8 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
 
     Columns: ``number``, ``state``, ``<objective>``, ``param_<name>``,
     ``c_<constraint>``, ``feasible``, ``pareto``, ``info_<name>``, ``duration_s``,
-    ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``.
+    ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``, ``surplus`` (why a
+    ``PRUNED`` trial was not run: the study's target was covered).
     """
     objs = objective_names(study)
     cons = constraint_names(study)
@@ -134,6 +136,7 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         row["worker"] = t.user_attrs.get("worker", "")
         row["retry_of"] = t.system_attrs.get("failed_trial", "")
         row["error"] = t.user_attrs.get("error", "")
+        row["surplus"] = t.user_attrs.get("surplus", "")
         rows.append(row)
     return rows
 
@@ -236,12 +239,14 @@ def map_parameters(
 ) -> dict[str, float]:
     """The MRAC parameters other than the gains at which :func:`stability_region` maps:
     ``at``, else the feasible trial with the smallest first objective, else the search
-    space's fixed values and Table II (t_s = 20 s, rho = 1), dt = 0.1 s, gamma_0 = 0.2."""
+    space's fixed values and the defaults of :func:`pavedesign.defaults.default_parameters`
+    (Table II: t_s = 20 s, rho = 1; dt = 0.1 s, gamma_0 = 0.2)."""
     if isinstance(study_or_config, StudyConfig):
         config, study = study_or_config, None
     else:
         study, config = study_or_config, study_config(study_or_config)
-    base: dict[str, float] = {"t_s": 20.0, "rho": 1.0, "dt": 0.1, "gamma_0": 0.2}
+    defaults = default_parameters("mrac")
+    base: dict[str, float] = {k: float(defaults[k]) for k in ("t_s", "rho", "dt", "gamma_0")}
     base.update({k: float(v) for k, v in config.search_space.fixed().items()})
     best = best_trial(study) if study is not None else None
     if best is not None:
@@ -260,7 +265,7 @@ def stability_region(
 ) -> StabilityMap:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
 
-    Calls :func:`pavedesign.mrac.stability.stability_map` on a ``points x points`` grid
+    Calls :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid
     spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
     with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
     (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the
@@ -318,7 +323,12 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
     lines = [
         f"study {study.study_name!r}: {len(trials)} trials, {len(complete)} complete, "
         f"{len(feas)} feasible, "
-        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted",
+        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted"
+        + (
+            f", {n_surplus} surplus (pruned unrun)"
+            if (n_surplus := sum(t.state == TrialState.PRUNED for t in trials))
+            else ""
+        ),
     ]
     front = summary_rows(study, limit)
     if not front:

@@ -114,6 +114,16 @@ def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
     return arr
 
 
+def _check_design(design: object) -> None:
+    """Raise unless ``design`` is a DMPCDesign with ``dt`` and positive input weights."""
+    if not isinstance(design, DMPCDesign):
+        raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
+    if design.dt is None:
+        raise SettingsError("design.dt is None; pass dt= to design_dmpc or use design_for_plant")
+    for i, rw in enumerate(design.r_w_i):
+        check_positive(f"design r_w[{i}]", rw, what="Omega must be positive definite")
+
+
 class ConstrainedDMPC:
     """Laguerre DMPC with input, rate and soft output constraints, one QP per sample.
 
@@ -216,15 +226,53 @@ class ConstrainedDMPC:
         skip_inactive: bool = True,
         fallback: str = "unconstrained",
     ) -> None:
-        if not isinstance(design, DMPCDesign):
-            raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
-        if design.dt is None:
-            raise SettingsError(
-                "design.dt is None; pass dt= to design_dmpc or use design_for_plant"
-            )
-        for i, rw in enumerate(design.r_w_i):
-            check_positive(f"design r_w[{i}]", rw, what="Omega must be positive definite")
+        _check_design(design)
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
+        self._set_limits(m, q, u_min, u_max, window, y_window, du_min, du_max, y_min, y_max)
+        for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
+            check_positive(name, val)
+        if fallback not in ("unconstrained", "hold"):
+            raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
+        self.fallback = fallback
+        self.skip_inactive = bool(skip_inactive)
+        self.design = design
+        self.dt = float(design.dt)  # type: ignore[arg-type]  # checked by _check_design
+        self.output_penalty = float(output_penalty)
+        self._m, self._q, self._n, self._ne, self._Nt = m, q, n, ne, Nt
+        has_y = y_min is not None or y_max is not None
+        self._soft = has_y
+        self._nz = Nt + (1 if has_y else 0)
+        rows = self._constraint_rows(
+            du_min is not None or du_max is not None, y_min is not None, y_max is not None
+        )
+        self._set_hessian(slack_weight)
+        maps = self._build_stacked_map(*rows)
+        self._setup_backend(backend, settings, *maps)
+        # index of du* (first input) in v, of the parameters in p
+        self._i_du = Nt + 4 * self._nc
+        self._ie, self._iu, self._ir = n, ne, ne + m
+        self._xshape = (n,)
+        self._du_lo0, self._du_hi0 = float(self.du_min[0]), float(self.du_max[0])
+        self.clamp_count = 0
+        self.fallback_count = 0
+        self.step_count = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ construction
+    def _set_limits(
+        self,
+        m: int,
+        q: int,
+        u_min: float | np.ndarray,
+        u_max: float | np.ndarray,
+        window: int,
+        y_window: int | None,
+        du_min: float | np.ndarray | None,
+        du_max: float | np.ndarray | None,
+        y_min: float | np.ndarray | None,
+        y_max: float | np.ndarray | None,
+    ) -> None:
+        """Check and store the valve, rate and output limits and the two windows."""
         lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
         hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
         for i in range(m):
@@ -243,32 +291,27 @@ class ConstrainedDMPC:
                 "that holding the input is always admissible"
             )
         self.du_min, self.du_max = du_lo, du_hi
-        has_du = du_min is not None or du_max is not None
         y_lo = _limits("y_min", y_min, q, -math.inf)
         y_hi = _limits("y_max", y_max, q, math.inf)
         if np.any(y_lo >= y_hi):
             raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
-        has_y = y_min is not None or y_max is not None
-        for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
-            check_positive(name, val)
-        if fallback not in ("unconstrained", "hold"):
-            raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
-        self.fallback = fallback
-        self.skip_inactive = bool(skip_inactive)
-        self.design = design
-        self.dt = float(design.dt)
-        self.output_penalty = float(output_penalty)
-        self._m, self._q, self._n, self._ne, self._Nt = m, q, n, ne, Nt
-        self._soft = has_y
-        nz = Nt + (1 if has_y else 0)
-        self._nz = nz
+        self._y_lo, self._y_hi = y_lo, y_hi
 
-        # ---------------------------------------------------------- constraint rows
+    def _constraint_rows(
+        self, has_du: bool, has_y_min: bool, has_y_max: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Set ``A`` (input, rate, output and slack rows); return their parameter maps."""
+        design, m, q, ne, Nt, nz = self.design, self._m, self._q, self._ne, self._Nt, self._nz
+        has_y = self._soft
         w = self.window
         Lm = design.laguerre_matrices(max(w, 1))  # (w, m, Nt)
         np_ = ne + m + q  # parameter vector p = [x_e; u_prev; r]
         ix, iu, ir = slice(0, ne), slice(ne, ne + m), slice(ne + m, np_)
-        A_rows, Lp_rows, Up_rows, l0, u0 = [], [], [], [], []
+        A_rows: list[np.ndarray] = []
+        Lp_rows: list[np.ndarray] = []
+        Up_rows: list[np.ndarray] = []
+        l0: list[np.ndarray] = []
+        u0: list[np.ndarray] = []
 
         def block(Aeta, slack, l_const, u_const, Lp=None, Up=None):
             r = Aeta.shape[0]
@@ -286,9 +329,9 @@ class ConstrainedDMPC:
         Ccum = np.cumsum(Lm, axis=0).reshape(w * m, Nt)
         P_u = np.zeros((w * m, np_))
         P_u[:, iu] = -np.tile(np.eye(m), (w, 1))
-        block(Ccum, 0.0, np.tile(lo, w), np.tile(hi, w), P_u, P_u)
+        block(Ccum, 0.0, np.tile(self.u_min, w), np.tile(self.u_max, w), P_u, P_u)
         if has_du:
-            block(Lm.reshape(w * m, Nt), 0.0, np.tile(du_lo, w), np.tile(du_hi, w))
+            block(Lm.reshape(w * m, Nt), 0.0, np.tile(self.du_min, w), np.tile(self.du_max, w))
         if has_y:
             G, H = design.prediction_matrices(self.y_window)
             Gf = G.reshape(-1, Nt)
@@ -297,28 +340,43 @@ class ConstrainedDMPC:
             P_y[:, ix] = -Hf
             P_y[:, ir] = -np.tile(np.eye(q), (self.y_window, 1))
             inf = np.full(Gf.shape[0], _INF)
-            if y_max is not None:
-                block(Gf, -1.0, -inf, np.tile(y_hi, self.y_window), None, P_y)
-            if y_min is not None:
-                block(Gf, 1.0, np.tile(y_lo, self.y_window), inf, P_y, None)
+            if has_y_max:
+                block(Gf, -1.0, -inf, np.tile(self._y_hi, self.y_window), None, P_y)
+            if has_y_min:
+                block(Gf, 1.0, np.tile(self._y_lo, self.y_window), inf, P_y, None)
             sl = np.zeros((1, Nt))
             block(sl, 1.0, np.zeros(1), np.full(1, _INF))
         self.A = np.vstack(A_rows)
-        self.P = np.zeros((nz, nz))
-        self.P[:Nt, :Nt] = design.Omega
-        if has_y:
-            self.P[Nt, Nt] = float(slack_weight)
-        nc = self.A.shape[0]
-        self._nc = nc
-        Lp = np.vstack(Lp_rows)
-        Up = np.vstack(Up_rows)
-        l0v = np.concatenate(l0)
-        u0v = np.concatenate(u0)
+        self._nc = self.A.shape[0]
+        return np.vstack(Lp_rows), np.vstack(Up_rows), np.concatenate(l0), np.concatenate(u0)
 
+    def _set_hessian(self, slack_weight: float) -> None:
+        """Set ``P = blockdiag(Omega, w_s)`` (the slack entry only with output limits)."""
+        Nt, nz = self._Nt, self._nz
+        self.P = np.zeros((nz, nz))
+        self.P[:Nt, :Nt] = self.design.Omega
+        if self._soft:
+            self.P[Nt, Nt] = float(slack_weight)
+
+    def _build_stacked_map(
+        self, Lp: np.ndarray, Up: np.ndarray, l0v: np.ndarray, u0v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """Build the step's one stacked affine map ``v = S p1`` and its views; return its parts."""
         # One stacked map v = S p1 with p1 = [x_e; u_prev; r; 1]:
         #   v = [q_eta; margins = [c* - l; u - c*]; l; u; du*; eta*]
         # c* are the constraint values at the unconstrained optimum eta* = -K_eta x_e
         # (slack 0): eta* is the QP's optimum iff min(margins) >= 0.
+        design, m, q, n, ne, Nt, nc = (
+            self.design,
+            self._m,
+            self._q,
+            self._n,
+            self._ne,
+            self._Nt,
+            self._nc,
+        )
+        np_ = ne + m + q
+        ix = slice(0, ne)
         K_eta = np.asarray(design.K_eta)
         np1 = np_ + 1
         ione = np_
@@ -354,15 +412,27 @@ class ConstrainedDMPC:
         self._p_e = self._p[n:ne]
         self._p_u = self._p[ne : ne + m]
         self._p_r = self._p[ne + m : np_]
-        self._qfull = np.zeros(nz)
-        if has_y:
+        self._qfull = np.zeros(self._nz)
+        if self._soft:
             self._qfull[Nt] = self.output_penalty
         self._L0T = np.ascontiguousarray(np.asarray(design.L0_matrix).T)  # (m, Nt)
         self._siso = m == 1 and q == 1
+        return Qp, Lfull, Ufull, Ep, ione
 
-        # ---------------------------------------------------------- solver
+    def _setup_backend(
+        self,
+        backend: str | QPBackend,
+        settings: QPSettings | None,
+        Qp: np.ndarray,
+        Lfull: np.ndarray,
+        Ufull: np.ndarray,
+        Ep: np.ndarray,
+        ione: int,
+    ) -> None:
+        """Set up the back end's workspace and, for OSQP, the preconditioned fast-path map."""
+        Nt, nz, has_y = self._Nt, self._nz, self._soft
         self.backend = make_backend(backend, settings)
-        np.dot(self._S, self._p, out=v)
+        np.dot(self._S, self._p, out=self._v)
         self._qfull[:Nt] = self._vq
         self.backend.setup(self.P, self.A, self._qfull, self._vl.copy(), self._vu.copy())
 
@@ -373,6 +443,7 @@ class ConstrainedDMPC:
         self._osqp: OSQPBackend | None = None  # the back end of the fast path, if it has one
         if isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None:
             self._osqp = be
+            np1 = Qp.shape[1]
             Qfull = np.zeros((nz, np1))
             Qfull[:Nt] = Qp
             if has_y:
@@ -386,15 +457,6 @@ class ConstrainedDMPC:
             self._W = np.ascontiguousarray(self._L0T @ R_inv[:Nt, :])  # (m, nz)
             self._w0 = self._W[0].copy()
             self._slack_row = R_inv[Nt].copy() if has_y else None
-        # index of du* (first input) in v, of the parameters in p
-        self._i_du = Nt + 4 * nc
-        self._ie, self._iu, self._ir = n, ne, ne + m
-        self._xshape = (n,)
-        self._du_lo0, self._du_hi0 = float(du_lo[0]), float(du_hi[0])
-        self.clamp_count = 0
-        self.fallback_count = 0
-        self.step_count = 0
-        self.reset()
 
     # ------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement | None = None, u0: float | np.ndarray = 0.0) -> None:

@@ -248,11 +248,52 @@ def simulate_loops(
     SettingsError
         On inconsistent shapes, non-finite inputs or ``u_min >= u_max``.
     """
+    L = _check_loops(plant, law, r, x0, z0, d, y_offset)
+    lo = -math.inf if u_min is None else float(u_min)
+    hi = math.inf if u_max is None else float(u_max)
+    if not lo < hi:
+        raise SettingsError(f"u_min = {u_min!r} must be below u_max = {u_max!r}")
+    clip = clamp and (u_min is not None or u_max is not None)
+    count = u_min is not None or u_max is not None
+    Y, U, rT, Xs, n_out = _run_loops(L, lo, hi, clip, count, record_states)
+    return _loop_result(Y, U, rT, Xs, n_out, dt)
+
+
+@dataclass(frozen=True)
+class _Loops:
+    """The checked inputs of :func:`simulate_loops`, each with its run axis."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cd: np.ndarray
+    Ed: np.ndarray | None
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    r: np.ndarray  # (R or 1, q, T)
+    x0: np.ndarray
+    z0: np.ndarray
+    y_offset: np.ndarray  # (1,) or (R,)
+    d: np.ndarray | None  # (R or 1, T, nd)
+    R: int
+    fb_state: bool
+
+
+def _check_loops(
+    plant: StateSpace | Sequence[np.ndarray | None],
+    law: StateSpace | Sequence[np.ndarray | None],
+    r: np.ndarray,
+    x0: np.ndarray,
+    z0: np.ndarray,
+    d: np.ndarray | None,
+    y_offset: float | np.ndarray,
+) -> _Loops:
+    """Check the shapes of :func:`simulate_loops`' inputs and agree on the runs ``R``."""
     Ad, Bd, Cd, Ed = _matrices(plant, "plant")
     Ac, Bc, Cc, Dc = _matrices(law, "law")
     n, m, q, nz = Ad.shape[-1], Bd.shape[-1], Cd.shape[-2], Ac.shape[-1]
     nw = Bc.shape[-1]
-    fb_state = nw == n + 2 * q + m
     if Bd.shape[-2] != n or Cd.shape[-1] != n or nw not in (n + 2 * q + m, 2 * q + m):
         raise SettingsError(
             f"plant (n = {n}, m = {m}, q = {q}) and law inputs ({nw}) do not fit: the law "
@@ -275,6 +316,7 @@ def simulate_loops(
     yo = np.asarray(y_offset, dtype=float).reshape(-1)
     mats = (Ad, Bd, Cd, Ac, Bc, Cc, Dc, r_arr, x0_b, z0_b)
     sizes = {a.shape[0] for a in mats} | {yo.size}
+    d_b = None
     if d is not None:
         if Ed is None:
             raise SettingsError("give both Ed and d (disturbance matrix and input), or neither")
@@ -289,18 +331,23 @@ def simulate_loops(
     if len(sizes) > 1:
         raise SettingsError(f"inputs disagree on the number of runs: {sorted(sizes)}")
     R = sizes.pop() if sizes else 1
-    lo = -math.inf if u_min is None else float(u_min)
-    hi = math.inf if u_max is None else float(u_max)
-    if not lo < hi:
-        raise SettingsError(f"u_min = {u_min!r} must be below u_max = {u_max!r}")
-    clip = clamp and (u_min is not None or u_max is not None)
+    fb_state = nw == n + 2 * q + m
+    return _Loops(Ad, Bd, Cd, Ed, Ac, Bc, Cc, Dc, r_arr, x0_b, z0_b, yo, d_b, R, fb_state)
 
+
+def _run_loops(
+    L: _Loops, lo: float, hi: float, clip: bool, count: bool, record_states: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+    """Step all runs sample by sample; time-major ``Y, U, r, X`` and clamp counts."""
+    Ad, Bd, Cd, Ed, Ac, Bc, Cc, Dc = L.Ad, L.Bd, L.Cd, L.Ed, L.Ac, L.Bc, L.Cc, L.Dc
+    n, m, q, nz = Ad.shape[-1], Bd.shape[-1], Cd.shape[-2], Ac.shape[-1]
+    nw, R, T, fb_state, d_b = Bc.shape[-1], L.R, L.r.shape[-1], L.fb_state, L.d
     # Runs along the last (contiguous) axis.  Q = [z; x (state feedback); y; r; u_a].
     o = nz + (n if fb_state else 0)
     nq = nz + nw
     Q = np.zeros((nq, R))
-    Q[:nz] = np.broadcast_to(z0_b, (R, nz)).T
-    X = np.array(np.broadcast_to(x0_b, (R, n)).T, order="C")
+    Q[:nz] = np.broadcast_to(L.z0, (R, nz)).T
+    X = np.array(np.broadcast_to(L.x0, (R, n)).T, order="C")
     law_u = _Product(np.concatenate([Cc, Dc[..., : nw - m]], axis=-1))  # D_c(u_a) = 0
     law_z = _Product(np.concatenate([Ac, Bc], axis=-1))
     # a selection that reads no z can write z in place
@@ -308,14 +355,15 @@ def simulate_loops(
     plant_x, plant_u, plant_y = _Product(Ad), _Product(Bd), _Product(Cd)
     W: np.ndarray | None = None  # E d(k) of a shared plant and disturbance, (T, n, 1)
     Wb: tuple[np.ndarray, np.ndarray] | None = None  # else (E (R, n, nd), d (R, T, nd))
-    if d is not None:
+    if d_b is not None and Ed is not None:
         if Ed.shape[0] == 1 and d_b.shape[0] == 1:
             W = (d_b[0] @ Ed[0].T)[:, :, None]
         else:
             nd = d_b.shape[-1]
             Wb = (np.broadcast_to(Ed, (R, n, nd)), np.broadcast_to(d_b, (R, T, nd)))
+    yo = L.y_offset
     y_off = yo[None, :] if yo.size > 1 else float(yo[0])
-    rT = np.ascontiguousarray(np.broadcast_to(r_arr, (R, q, T)).transpose(2, 1, 0))
+    rT = np.ascontiguousarray(np.broadcast_to(L.r, (R, q, T)).transpose(2, 1, 0))
     Y = np.empty((T, q, R))
     U = np.empty((T, m, R))
     Xs = np.empty((T, n, R)) if record_states else None
@@ -324,7 +372,6 @@ def simulate_loops(
     bu = np.empty((n, R))
     u = np.empty((m, R))
     Qu, Qz, Qua = Q[: nq - m], Q[:nz], Q[nq - m :]
-    count = u_min is not None or u_max is not None
     n_out = np.zeros((m, R), dtype=np.int64)
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(T):
@@ -357,7 +404,21 @@ def simulate_loops(
             elif Wb is not None:
                 x_new += np.einsum("rij,rj->ir", Wb[0], Wb[1][:, k])
             X, x_new = x_new, X
-    n_out = np.max(n_out, axis=0)
+    return Y, U, rT, Xs, n_out
+
+
+def _loop_result(
+    Y: np.ndarray,
+    U: np.ndarray,
+    rT: np.ndarray,
+    Xs: np.ndarray | None,
+    n_out: np.ndarray,
+    dt: float | None,
+) -> BatchResult:
+    """Assemble the :class:`BatchResult` from the time-major buffers (views, no copy)."""
+    T, q, R = Y.shape
+    m = U.shape[1]
+    n_runs = np.max(n_out, axis=0)
     # (R, T) views of the time-major buffers: no copy
     Y, U, rR = Y.transpose(2, 1, 0), U.transpose(2, 1, 0), rT.transpose(2, 1, 0)
     if q == 1 and m == 1:
@@ -366,7 +427,7 @@ def simulate_loops(
         Xs = Xs.transpose(2, 0, 1)
     t = np.arange(T) * (1.0 if dt is None else float(dt))
     diverged = ~np.all(np.isfinite(Y.reshape(R, -1)), axis=1)
-    return BatchResult(t, Y, U, rR, Xs, n_out, diverged)
+    return BatchResult(t, Y, U, rR, Xs, n_runs, diverged)
 
 
 def simulate_batch(

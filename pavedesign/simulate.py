@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -189,6 +190,48 @@ def simulate(
     ``t_k`` and the voltage computed from it and held on ``[t_k, t_{k+1})``.
     """
     loop = as_loop_controller(controller)
+    dt, n, substeps = _check_options(loop, scenario, noise_std, method, substeps)
+    h = dt / substeps
+    sd = _discrete_model(plant, output, h)
+    lo, hi = plant.valve_range
+    t_ctrl = np.arange(n + 1) * dt
+    r_ctrl, d_dev = scenario.signals(t_ctrl)
+    d_all = plant.nominal_disturbance + d_dev
+    u0, x = _initial_state(plant, sd, output, float(r_ctrl[0]), d_all[0], u0, x0)
+    step_plant = _plant_stepper(plant, sd, method, h, d_all)
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0.0, noise_std, n + 1) if noise_std > 0 else np.zeros(n + 1)
+    xs, us, ua, ym, tele = _run(
+        loop, sd, step_plant, x, u0, (lo, hi), t_ctrl, r_ctrl, noise, noise_std > 0, substeps
+    )
+    T = n * substeps + 1
+    t = np.arange(T) * h
+    r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
+    # sample k's values are held over its substeps; the last sample has one record
+    hold = np.minimum(np.arange(T) // substeps, n)
+    return SimResult(
+        t=_frozen(t),
+        r=_frozen(r),
+        y=_frozen(xs @ sd.C[0]),
+        u=_frozen(us[hold]),
+        x=_frozen(xs),
+        d=_frozen(d_all[hold]),
+        telemetry=_telemetry(tele, hold),
+        controller=str(getattr(controller, "name", type(controller).__name__)),
+        scenario=scenario.name,
+        dt=dt,
+        output=output,
+        u_applied=_frozen(ua[hold]),
+        y_measured=_frozen(ym[hold]),
+        substeps=substeps,
+        valve_range=(float(lo), float(hi)),
+    )
+
+
+def _check_options(
+    loop: Any, scenario: Scenario, noise_std: float, method: str, substeps: int
+) -> tuple[float, int, int]:
+    """Check the options of :func:`simulate`; the sampling time, samples and substeps."""
     dt = float(loop.dt)
     if not (math.isfinite(dt) and dt > 0):
         raise SettingsError(f"controller dt = {loop.dt!r} must be a positive number of seconds")
@@ -202,30 +245,38 @@ def simulate(
         raise SettingsError(
             f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
         )
-    h = dt / substeps
-    sd = _discrete_model(plant, output, h)
-    c = sd.C[0]
-    c_pinv = np.linalg.pinv(sd.C)[:, 0]
+    return dt, n, substeps
+
+
+def _initial_state(
+    plant: Plant,
+    sd: StateSpace,
+    output: str,
+    r0: float,
+    d0: np.ndarray,
+    u0: float | None,
+    x0: np.ndarray | None,
+) -> tuple[float, np.ndarray]:
+    """The initial voltage and state: given and checked, or the equilibrium at ``r(0)``."""
     lo, hi = plant.valve_range
-
-    t_ctrl = np.arange(n + 1) * dt
-    r_ctrl, d_dev = scenario.signals(t_ctrl)
-    d_all = plant.nominal_disturbance + d_dev
-
     if u0 is None:
-        u0 = float(np.clip(plant.voltage_for_load(float(r_ctrl[0]), output), lo, hi))
+        u0 = float(np.clip(plant.voltage_for_load(r0, output), lo, hi))
     elif not (math.isfinite(u0) and lo <= u0 <= hi):
         raise SettingsError(f"u0 = {u0!r} V must lie in the valve range [{lo}, {hi}] V")
     if x0 is None:
-        x = plant.steady_state(u0, d_all[0])
-    else:
-        x = np.array(x0, dtype=float).reshape(-1)
-        if x.shape != (sd.n_states,) or not np.all(np.isfinite(x)):
-            raise SettingsError(f"x0 must be a finite vector of {sd.n_states} states, got {x0!r}")
+        return u0, plant.steady_state(u0, d0)
+    x = np.array(x0, dtype=float).reshape(-1)
+    if x.shape != (sd.n_states,) or not np.all(np.isfinite(x)):
+        raise SettingsError(f"x0 must be a finite vector of {sd.n_states} states, got {x0!r}")
+    return u0, x
 
-    W = d_all @ sd.E.T  # disturbance term E_d d(k), held over sample k
-    step_plant: Any
+
+def _plant_stepper(
+    plant: Plant, sd: StateSpace, method: str, h: float, d_all: np.ndarray
+) -> Callable[[np.ndarray, float, int], np.ndarray]:
+    """``x(k+1) = step_plant(x(k), u, k)`` over ``h``: exact ZOH (Eq. 6) or the integrator."""
     if method == "zoh":
+        W = d_all @ sd.E.T  # disturbance term E_d d(k), held over sample k
         Ad, Bd = sd.A, sd.B[:, 0]
 
         def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
@@ -234,16 +285,33 @@ def simulate(
             xn += W[k]
             return xn
 
-    else:
-        F = plant.integrator(h)
+        return step_plant
+    F = plant.integrator(h)
 
-        def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
-            return np.array(F(xk, uk, d_all[k])).reshape(-1)
+    def step_integrator(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
+        return np.array(F(xk, uk, d_all[k])).reshape(-1)
 
-    rng = np.random.default_rng(seed)
-    noisy = noise_std > 0
-    noise = rng.normal(0.0, noise_std, n + 1) if noisy else np.zeros(n + 1)
+    return step_integrator
 
+
+def _run(
+    loop: Any,
+    sd: StateSpace,
+    step_plant: Callable[[np.ndarray, float, int], np.ndarray],
+    x: np.ndarray,
+    u0: float,
+    valve: tuple[float, float],
+    t_ctrl: np.ndarray,
+    r_ctrl: np.ndarray,
+    noise: np.ndarray,
+    noisy: bool,
+    substeps: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, float]]]:
+    """The per-sample loop (steps 1-5 of the module docstring); states, inputs, telemetry."""
+    lo, hi = valve
+    n = t_ctrl.size - 1
+    c = sd.C[0]
+    c_pinv = np.linalg.pinv(sd.C)[:, 0]
     T = n * substeps + 1
     xs = np.empty((T, sd.n_states))
     us = np.empty(n + 1)
@@ -273,30 +341,14 @@ def simulate(
                 x = step_plant(x, u_app, k)
                 if j < substeps - 1:
                     xs[i + j + 1] = x
+    return xs, us, ua, ym, tele
 
-    t = np.arange(T) * h
-    r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
-    # sample k's values are held over its substeps; the last sample has one record
-    hold = np.minimum(np.arange(T) // substeps, n)
+
+def _telemetry(tele: list[dict[str, float]], hold: np.ndarray) -> dict[str, np.ndarray]:
+    """The telemetry by name on the record grid (NaN where a step did not report it)."""
     keys = sorted({key for entry in tele for key in entry})
     telemetry = {}
     for key in keys:
         vals = np.array([_as_float(entry.get(key, math.nan)) for entry in tele])
         telemetry[key] = _frozen(vals[hold])
-    return SimResult(
-        t=_frozen(t),
-        r=_frozen(r),
-        y=_frozen(xs @ c),
-        u=_frozen(us[hold]),
-        x=_frozen(xs),
-        d=_frozen(d_all[hold]),
-        telemetry=telemetry,
-        controller=str(getattr(controller, "name", type(controller).__name__)),
-        scenario=scenario.name,
-        dt=dt,
-        output=output,
-        u_applied=_frozen(ua[hold]),
-        y_measured=_frozen(ym[hold]),
-        substeps=substeps,
-        valve_range=(float(lo), float(hi)),
-    )
+    return telemetry

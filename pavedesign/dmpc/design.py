@@ -560,70 +560,15 @@ def design_dmpc(
     """
     A, B, C = check_plant_matrices(Ad, Bd, Cd)
     n_u = B.shape[1]
-    a_i = tuple(
-        check_laguerre_parameters(v, 1, name=f"[{i}]" if n_u > 1 else "")[0]
-        for i, v in enumerate(_per_input("a", a, n_u))
-    )
-    N_i = tuple(
-        check_laguerre_parameters(0.0, v, name=f"[{i}]" if n_u > 1 else "")[1]
-        for i, v in enumerate(_per_input("N", N, n_u))
-    )
-    r_w_i = tuple(
-        check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
-        for i, v in enumerate(_per_input("r_w", r_w, n_u))
-    )
+    a_i, N_i, r_w_i = _check_tuning(a, N, r_w, n_u)
     Np = check_Np(Np)
-    if dt is not None and not (
-        isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0
-    ):
-        raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds or None")
-    lo, hi = (float(v) for v in valve_range)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise DesignError(f"valve_range = {valve_range!r} must be finite with u_min < u_max")
-    if not math.isfinite(float(y_offset)):
-        raise DesignError(f"y_offset = {y_offset!r} must be finite")
-
+    lo, hi = _check_recorded(dt, valve_range, y_offset)
     Ae, Be, Ce = _augment(A, B, C)
-    n, q = A.shape[0], C.shape[0]
-    ne = n + q
+    n = A.shape[0]
     A_l, L0, owner = _laguerre_bank(a_i, N_i)
+    G, H = _stacked_predictions(Ae, Be, Ce, A_l, L0, owner, Np, n)
+    Omega, Psi, K_eta = _cost_and_gain(G, H, r_w_i, owner)
     Nt = L0.size
-
-    # One recursion z(m+1) = M z(m), z = [vec(phi^T) (Nt*ne); L (Nt); vec(h^T) (q*ne)].
-    # vec(phi^T) stacks the columns of phi^T: block j is phi(m)^T[:, j].
-    n_phi = Nt * ne
-    dim = n_phi + Nt + q * ne
-    M = np.zeros((dim, dim))
-    for j in range(Nt):  # I_Nt (x) A_e
-        M[j * ne : (j + 1) * ne, j * ne : (j + 1) * ne] = Ae
-    S = M[:n_phi, n_phi : n_phi + Nt]  # B_e L(m)^T: column j of it is B_e[:, owner[j]] L_j
-    for j in range(Nt):
-        S[j * ne : (j + 1) * ne, j] = Be[:, owner[j]]
-    M[n_phi : n_phi + Nt, n_phi : n_phi + Nt] = A_l
-    for i in range(q):  # I_q (x) A_e^T
-        o = n_phi + Nt + i * ne
-        M[o : o + ne, o : o + ne] = Ae.T
-    Z = np.empty((Np + 1, dim))
-    Z[0, :n_phi] = 0.0
-    Z[0, n_phi : n_phi + Nt] = L0
-    Z[0, n_phi + Nt :] = Ce.ravel()  # h_0 = C_e
-    for m in range(1, Np + 1):
-        np.dot(M, Z[m - 1], out=Z[m])
-    # g_m = C_e phi(m)^T: C_e = [0, I] picks the last q rows of phi(m)^T.
-    PhiT = Z[1:, :n_phi].reshape(Np, Nt, ne)
-    G = PhiT[:, :, n:].transpose(0, 2, 1).reshape(Np * q, Nt)
-    H = Z[1:, n_phi + Nt :].reshape(Np * q, ne)
-    Omega = G.T @ G
-    Omega[np.diag_indices(Nt)] += np.asarray(r_w_i)[owner]
-    Psi = G.T @ H
-    try:
-        chol = np.linalg.cholesky(Omega)  # raises unless Omega is positive definite
-    except np.linalg.LinAlgError as e:
-        raise DesignError(
-            "Omega is not (numerically) positive definite; increase r_w or check the plant "
-            f"scaling ({e})"
-        ) from e
-    K_eta = scipy.linalg.cho_solve((chol, True), Psi, check_finite=False)
     L0_matrix = np.zeros((Nt, n_u))
     L0_matrix[np.arange(Nt), owner] = L0
     K = L0_matrix.T @ K_eta
@@ -659,6 +604,99 @@ def design_dmpc(
         output_name=str(output_name),
         _owner=_readonly(owner),
     )
+
+
+def _check_tuning(
+    a: float | Sequence[float], N: int | Sequence[int], r_w: float | Sequence[float], n_u: int
+) -> tuple[tuple[float, ...], tuple[int, ...], tuple[float, ...]]:
+    """Check ``a``, ``N`` and ``r_w`` (one value, or one per input); one tuple each."""
+    a_i = tuple(
+        check_laguerre_parameters(v, 1, name=f"[{i}]" if n_u > 1 else "")[0]
+        for i, v in enumerate(_per_input("a", a, n_u))
+    )
+    N_i = tuple(
+        check_laguerre_parameters(0.0, v, name=f"[{i}]" if n_u > 1 else "")[1]
+        for i, v in enumerate(_per_input("N", N, n_u))
+    )
+    r_w_i = tuple(
+        check_r_w(v, f"r_w[{i}]" if n_u > 1 else "r_w")
+        for i, v in enumerate(_per_input("r_w", r_w, n_u))
+    )
+    return a_i, N_i, r_w_i
+
+
+def _check_recorded(
+    dt: float | None, valve_range: tuple[float, float], y_offset: float
+) -> tuple[float, float]:
+    """Check the values a design only records (``dt``, valve range, offset); the range."""
+    if dt is not None and not (
+        isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0
+    ):
+        raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds or None")
+    lo, hi = (float(v) for v in valve_range)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise DesignError(f"valve_range = {valve_range!r} must be finite with u_min < u_max")
+    if not math.isfinite(float(y_offset)):
+        raise DesignError(f"y_offset = {y_offset!r} must be finite")
+    return lo, hi
+
+
+def _stacked_predictions(
+    Ae: np.ndarray,
+    Be: np.ndarray,
+    Ce: np.ndarray,
+    A_l: np.ndarray,
+    L0: np.ndarray,
+    owner: np.ndarray,
+    Np: int,
+    n: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked rows ``G`` of :math:`g_m = C_e \\phi(m)^T` and ``H`` of :math:`h_m`."""
+    ne, q, Nt = Ae.shape[0], Ce.shape[0], L0.size
+    # One recursion z(m+1) = M z(m), z = [vec(phi^T) (Nt*ne); L (Nt); vec(h^T) (q*ne)].
+    # vec(phi^T) stacks the columns of phi^T: block j is phi(m)^T[:, j].
+    n_phi = Nt * ne
+    dim = n_phi + Nt + q * ne
+    M = np.zeros((dim, dim))
+    for j in range(Nt):  # I_Nt (x) A_e
+        M[j * ne : (j + 1) * ne, j * ne : (j + 1) * ne] = Ae
+    S = M[:n_phi, n_phi : n_phi + Nt]  # B_e L(m)^T: column j of it is B_e[:, owner[j]] L_j
+    for j in range(Nt):
+        S[j * ne : (j + 1) * ne, j] = Be[:, owner[j]]
+    M[n_phi : n_phi + Nt, n_phi : n_phi + Nt] = A_l
+    for i in range(q):  # I_q (x) A_e^T
+        o = n_phi + Nt + i * ne
+        M[o : o + ne, o : o + ne] = Ae.T
+    Z = np.empty((Np + 1, dim))
+    Z[0, :n_phi] = 0.0
+    Z[0, n_phi : n_phi + Nt] = L0
+    Z[0, n_phi + Nt :] = Ce.ravel()  # h_0 = C_e
+    for m in range(1, Np + 1):
+        np.dot(M, Z[m - 1], out=Z[m])
+    # g_m = C_e phi(m)^T: C_e = [0, I] picks the last q rows of phi(m)^T.
+    PhiT = Z[1:, :n_phi].reshape(Np, Nt, ne)
+    G = PhiT[:, :, n:].transpose(0, 2, 1).reshape(Np * q, Nt)
+    H = Z[1:, n_phi + Nt :].reshape(Np * q, ne)
+    return G, H
+
+
+def _cost_and_gain(
+    G: np.ndarray, H: np.ndarray, r_w_i: tuple[float, ...], owner: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:math:`\\Omega = G^T G + R_L`, :math:`\\Psi = G^T H` and :math:`\\Omega^{-1}\\Psi`."""
+    Nt = G.shape[1]
+    Omega = G.T @ G
+    Omega[np.diag_indices(Nt)] += np.asarray(r_w_i)[owner]
+    Psi = G.T @ H
+    try:
+        chol = np.linalg.cholesky(Omega)  # raises unless Omega is positive definite
+    except np.linalg.LinAlgError as e:
+        raise DesignError(
+            "Omega is not (numerically) positive definite; increase r_w or check the plant "
+            f"scaling ({e})"
+        ) from e
+    K_eta = scipy.linalg.cho_solve((chol, True), Psi, check_finite=False)
+    return Omega, Psi, K_eta
 
 
 def design_for_plant(

@@ -395,6 +395,31 @@ class OSQPBackend:
             If OSQP rejects the problem or the settings.
         """
         import osqp
+
+        s = self.settings
+        P_t, A_t = self._precondition(P, A)
+        self._y_zero = np.zeros(self._m + 1)
+        q_t, l_t, u_t = self.transform(q, lb, ub)
+        opts = self._osqp_options()
+        solver = osqp.OSQP()
+        try:
+            solver.setup(
+                sp.triu(sp.csc_matrix(P_t), format="csc"),
+                q_t,
+                sp.csc_matrix(A_t),
+                l_t,
+                u_t,
+                **opts,
+            )
+        except Exception as e:
+            raise SettingsError(f"OSQP setup failed with settings {opts}: {e!r}") from e
+        self._solver = solver
+        self._attach_workspace(solver)
+        self._mode: str | None = None
+        self._set_mode("fast" if s.polish else "plain")
+
+    def _precondition(self, P: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Set ``R``, ``R_inv``, ``T_q``, the row scale; return ``P~`` and ``A~`` (+ a row)."""
         from scipy.linalg import solve_triangular
 
         s = self.settings
@@ -422,9 +447,11 @@ class OSQPBackend:
         self.T_q = np.ascontiguousarray(R_inv.T)
         self.row_scale = d
         self._n, self._m = n, m
-        A_t = np.vstack([AR * d[:, None], np.zeros((1, n))])  # + the equality row
-        self._y_zero = np.zeros(m + 1)
-        q_t, l_t, u_t = self.transform(q, lb, ub)
+        return P_t, np.vstack([AR * d[:, None], np.zeros((1, n))])  # + the equality row
+
+    def _osqp_options(self) -> dict[str, Any]:
+        """The keyword settings of ``osqp.OSQP.setup`` from :class:`QPSettings`."""
+        s = self.settings
         scaling = s.scaling if s.scaling is not None else (0 if s.precondition else 10)
         opts = {
             "verbose": False,
@@ -440,19 +467,11 @@ class OSQPBackend:
         }
         if s.time_limit > 0:  # OSQP rejects 0; leaving it out means no limit
             opts["time_limit"] = s.time_limit
-        solver = osqp.OSQP()
-        try:
-            solver.setup(
-                sp.triu(sp.csc_matrix(P_t), format="csc"),
-                q_t,
-                sp.csc_matrix(A_t),
-                l_t,
-                u_t,
-                **opts,
-            )
-        except Exception as e:
-            raise SettingsError(f"OSQP setup failed with settings {opts}: {e!r}") from e
-        self._solver = solver
+        return opts
+
+    def _attach_workspace(self, solver: Any) -> None:
+        """Keep the compiled workspace (one settings object per mode) or the public API."""
+        s = self.settings
         modes = {
             "fast": (s.eps_abs, s.eps_rel, True),
             "tight": (s.eps_refine, s.eps_refine, True),
@@ -482,8 +501,6 @@ class OSQPBackend:
             ws = _PublicWorkspace(solver)
             self._modes = {k: dict(zip(_MODE_KEYS, v, strict=True)) for k, v in modes.items()}
         self._ws = ws
-        self._mode: str | None = None
-        self._set_mode("fast" if s.polish else "plain")
 
     def transform(
         self, q: np.ndarray, lb: np.ndarray, ub: np.ndarray

@@ -196,22 +196,56 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         For a unit of the wrong dimension.
     """
     path = resolve_model_path(name_or_path)
+    data = _read_toml(path)
+    _check_keys(path, "", data, _TOP_KEYS, required=("parameters", "limits"))
+    meta = _read_meta(path, data)
+    params, units, printed, descriptions = _read_parameters(path, data, as_printed)
+    ranges = _read_limits(path, data)
+    corrections = _read_corrections(path, data)
+    notes = _read_notes(path, data)
+    return ModelSpec(
+        name=str(meta.get("name", path.stem)),
+        path=path,
+        as_printed=as_printed,
+        params=MappingProxyType(params),
+        units=MappingProxyType(units),
+        printed=MappingProxyType(printed),
+        descriptions=MappingProxyType(descriptions),
+        valve_range=ranges["valve_voltage"],
+        load_range=ranges["load"],
+        corrections=MappingProxyType(corrections),
+        notes=MappingProxyType(dict(notes)),
+    )
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    """Parse the file; a syntax or read error names the file."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise ModelFileError(path, None, f"not valid TOML ({e}); fix the syntax") from e
     except OSError as e:
         raise ModelFileError(path, None, f"cannot be read ({e})") from e
 
-    _check_keys(path, "", data, _TOP_KEYS, required=("parameters", "limits"))
+
+def _read_meta(path: Path, data: dict[str, Any]) -> dict[str, Any]:
+    """The optional ``[meta]`` table (name, title, source)."""
     meta = data.get("meta", {})
     _check_table(path, "meta", meta)
     _check_keys(path, "meta", meta, _META_KEYS)
+    return meta
 
+
+def _read_parameters(
+    path: Path, data: dict[str, Any], as_printed: bool
+) -> tuple[dict[str, float], dict[str, str], dict[str, tuple[float, str]], dict[str, str]]:
+    """The ``[parameters]`` table: SI values, units, printed values and descriptions."""
     params_tbl = data["parameters"]
     _check_table(path, "parameters", params_tbl)
     _check_keys(path, "parameters", params_tbl, tuple(PARAMETER_RULES), required=PARAMETER_RULES)
-
     params, units, printed, descriptions = {}, {}, {}, {}
     for name, rule in PARAMETER_RULES.items():
         entry = params_tbl[name]
@@ -233,7 +267,11 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         _check_sign(path, f"{where}.value", name, value, rule)
         params[name] = si
         units[name] = unit
+    return params, units, printed, descriptions
 
+
+def _read_limits(path: Path, data: dict[str, Any]) -> dict[str, tuple[float, float]]:
+    """The ``[limits]`` table: each range in SI, non-empty."""
     limits_tbl = data["limits"]
     _check_table(path, "limits", limits_tbl)
     _check_keys(path, "limits", limits_tbl, tuple(LIMIT_RULES), required=LIMIT_RULES)
@@ -258,7 +296,11 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
                 f"empty range: min = {lo!r} is not below max = {hi!r} {unit}; give min < max",
             )
         ranges[name] = (lo_si, hi_si)
+    return ranges
 
+
+def _read_corrections(path: Path, data: dict[str, Any]) -> dict[str, Correction]:
+    """The optional ``[corrections]`` table: each printed value, the one used and why."""
     corrections = {}
     corr_tbl = data.get("corrections", {})
     _check_table(path, "corrections", corr_tbl)
@@ -272,24 +314,16 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
             _string(path, f"{where}.used", entry["used"]),
             _string(path, f"{where}.reason", entry["reason"]),
         )
+    return corrections
+
+
+def _read_notes(path: Path, data: dict[str, Any]) -> dict[str, str]:
+    """The optional ``[notes]`` table of strings."""
     notes = data.get("notes", {})
     _check_table(path, "notes", notes)
     for key, text in notes.items():
         _string(path, f"notes.{key}", text)
-
-    return ModelSpec(
-        name=str(meta.get("name", path.stem)),
-        path=path,
-        as_printed=as_printed,
-        params=MappingProxyType(params),
-        units=MappingProxyType(units),
-        printed=MappingProxyType(printed),
-        descriptions=MappingProxyType(descriptions),
-        valve_range=ranges["valve_voltage"],
-        load_range=ranges["load"],
-        corrections=MappingProxyType(corrections),
-        notes=MappingProxyType(dict(notes)),
-    )
+    return notes
 
 
 # --------------------------------------------------------------------------- helpers

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from ..argtypes import nonnegative_float, nonnegative_int, positive_int
 from ..errors import SettingsError
@@ -22,90 +23,122 @@ from .config import (
 __all__ = ["add_tune_arguments", "tune_command"]
 
 
+#: The arguments of ``pavedesign tune`` after the controller: (flags, keywords), in order.
+_TUNE_OPTIONS: tuple[tuple[tuple[str, ...], dict[str, Any]], ...] = (
+    (
+        ("--trials",),
+        dict(
+            type=positive_int,
+            default=None,
+            help="trials to add to the study (required, except for a grid sweep, whose "
+            "default is the grid size, and for --resume)",
+        ),
+    ),
+    (
+        ("--storage",),
+        dict(
+            default=DEFAULT_STORAGE,
+            help="SQLAlchemy URL of the study storage "
+            "(e.g. postgresql://user:pw@host/db to share it between machines)",
+        ),
+    ),
+    (("--study",), dict(default=None, help="study name (default: the controller's name)")),
+    (("--jobs",), dict(type=positive_int, default=1, help="worker processes")),
+    (
+        ("--resume",),
+        dict(
+            action="store_true",
+            help="finish the trials an interrupted run still owed, with its stored "
+            "settings (trials left running by a killed worker are run again)",
+        ),
+    ),
+    (
+        ("--objectives",),
+        dict(
+            default=",".join(DEFAULT_OBJECTIVES),
+            help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)}",
+        ),
+    ),
+    (
+        ("--sampler",),
+        dict(
+            choices=list(SAMPLERS),
+            default="tpe",
+            help="tpe and nsga2 handle the constraints; grid sweeps the space",
+        ),
+    ),
+    (
+        ("--grid-points",),
+        dict(type=positive_int, default=3, help="values per range of a grid sweep"),
+    ),
+    (
+        ("--space",),
+        dict(
+            action="append",
+            default=[],
+            metavar="NAME=SPEC",
+            help="change the search space: NAME=low:high[:log], NAME=low:high:step "
+            "(integers), NAME=v1,v2,... or NAME=value (fixed); repeatable",
+        ),
+    ),
+    (
+        ("--scenario",),
+        dict(
+            choices=list(SCENARIOS),
+            default="step",
+            help="evaluation scenario (step: the paper's 0.5 t -> 4 t step)",
+        ),
+    ),
+    (
+        ("--duration",),
+        dict(
+            type=nonnegative_float,
+            default=None,
+            help="run length in s (default: the scenario's own)",
+        ),
+    ),
+    (
+        ("--plants",),
+        dict(
+            type=positive_int,
+            default=1,
+            help="evaluate on the nominal plant and PLANTS - 1 perturbed ones",
+        ),
+    ),
+    (
+        ("--spread",),
+        dict(
+            type=nonnegative_float,
+            default=0.1,
+            help="relative perturbation of Table I for the extra plants",
+        ),
+    ),
+    (("--seed",), dict(type=nonnegative_int, default=0, help="sampler seed")),
+    (
+        ("--out",),
+        dict(
+            default=None,
+            help="directory of trials.csv and the figures (default: tuning_<study>)",
+        ),
+    ),
+    (
+        ("--map-points",),
+        dict(
+            type=nonnegative_int,
+            default=7,
+            help="mrac: grid points per axis of the stable-region map (0: none)",
+        ),
+    ),
+    (("--no-progress",), dict(action="store_true", help="no progress bar")),
+    (("--json",), dict(action="store_true", help="print the summary as JSON")),
+)
+
+
 def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``pavedesign tune`` to a (sub)parser."""
     p.add_argument("controller", choices=list(CONTROLLERS), help="controller to tune")
-    p.add_argument(
-        "--trials",
-        type=positive_int,
-        default=None,
-        help="trials to add to the study (required, except for a grid sweep, whose "
-        "default is the grid size, and for --resume)",
-    )
-    p.add_argument(
-        "--storage",
-        default=DEFAULT_STORAGE,
-        help="SQLAlchemy URL of the study storage "
-        "(e.g. postgresql://user:pw@host/db to share it between machines)",
-    )
-    p.add_argument("--study", default=None, help="study name (default: the controller's name)")
-    p.add_argument("--jobs", type=positive_int, default=1, help="worker processes")
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="finish the trials an interrupted run still owed, with its stored "
-        "settings (trials left running by a killed worker are run again)",
-    )
-    p.add_argument(
-        "--objectives",
-        default=",".join(DEFAULT_OBJECTIVES),
-        help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)}",
-    )
-    p.add_argument(
-        "--sampler",
-        choices=list(SAMPLERS),
-        default="tpe",
-        help="tpe and nsga2 handle the constraints; grid sweeps the space",
-    )
-    p.add_argument(
-        "--grid-points", type=positive_int, default=3, help="values per range of a grid sweep"
-    )
-    p.add_argument(
-        "--space",
-        action="append",
-        default=[],
-        metavar="NAME=SPEC",
-        help="change the search space: NAME=low:high[:log], NAME=low:high:step "
-        "(integers), NAME=v1,v2,... or NAME=value (fixed); repeatable",
-    )
-    p.add_argument(
-        "--scenario",
-        choices=list(SCENARIOS),
-        default="step",
-        help="evaluation scenario (step: the paper's 0.5 t -> 4 t step)",
-    )
-    p.add_argument(
-        "--duration",
-        type=nonnegative_float,
-        default=None,
-        help="run length in s (default: the scenario's own)",
-    )
-    p.add_argument(
-        "--plants",
-        type=positive_int,
-        default=1,
-        help="evaluate on the nominal plant and PLANTS - 1 perturbed ones",
-    )
-    p.add_argument(
-        "--spread",
-        type=nonnegative_float,
-        default=0.1,
-        help="relative perturbation of Table I for the extra plants",
-    )
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="sampler seed")
-    p.add_argument(
-        "--out",
-        default=None,
-        help="directory of trials.csv and the figures (default: tuning_<study>)",
-    )
-    p.add_argument(
-        "--map-points",
-        type=nonnegative_int,
-        default=7,
-        help="mrac: grid points per axis of the stable-region map (0: none)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    for flags, keywords in _TUNE_OPTIONS:
+        p.add_argument(*flags, **keywords)
 
 
 def _overrides(items: list[str]) -> dict[str, str]:

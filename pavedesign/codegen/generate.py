@@ -224,10 +224,24 @@ def generate_code(
     plant_mod = generate_plant(sys_d, out, d_nominal=plant.nominal_disturbance, model=str(model))
 
     scenario = step_scenario() if scenario is None else scenario
-    r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
-    lo, hi = plant.valve_range
     sources = ["example_main.c", binding.module.source.name, plant_mod.source.name]
     build = format_command(["gcc", *CFLAGS, *sources, "-o", "example", *LIBS])
+    example, n_samples = _write_example(out, binding, plant, scenario, dt, build)
+    readme = _write_readme(out, binding, plant, scenario, n_samples, dt, build)
+    return CodegenResult(out, binding, plant_mod, example, readme, build)
+
+
+def _write_example(
+    out: Path,
+    binding: ControllerBinding,
+    plant: Plant,
+    scenario: Scenario,
+    dt: float,
+    build: str,
+) -> tuple[Path, int]:
+    """Write ``example_main.c``, the closed loop of ``scenario``; its path and samples."""
+    r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
+    lo, hi = plant.valve_range
     example = out / "example_main.c"
     example.write_text(
         render(
@@ -252,6 +266,20 @@ def generate_code(
         ),
         encoding="utf-8",
     )
+    return example, int(r.size)
+
+
+def _write_readme(
+    out: Path,
+    binding: ControllerBinding,
+    plant: Plant,
+    scenario: Scenario,
+    n_samples: int,
+    dt: float,
+    build: str,
+) -> Path:
+    """Write ``README.md``: the files, the build command, the scenario and the API."""
+    lo, hi = plant.valve_range
     files = [
         (binding.module.header.name, f"API of the {binding.title} (read this)"),
         (binding.module.source.name, "wrapper: the API around the CasADi-generated step"),
@@ -274,7 +302,7 @@ def generate_code(
             BUILD_COMMAND=build,
             SCENARIO=scenario.name,
             SCENARIO_DESCRIPTION=scenario.description or scenario.name,
-            N_SAMPLES=r.size,
+            N_SAMPLES=n_samples,
             DT=f"{dt:g}",
             OUTPUT_UNIT="in t",
             API=binding.api,
@@ -282,4 +310,4 @@ def generate_code(
         ),
         encoding="utf-8",
     )
-    return CodegenResult(out, binding, plant_mod, example, readme, build)
+    return readme

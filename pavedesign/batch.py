@@ -170,7 +170,11 @@ def _per_run(name: str, value: object, ndim: int) -> np.ndarray:
     return arr
 
 
-def _matrices(model: StateSpace | Sequence[np.ndarray | None], name: str) -> list:
+_Model = StateSpace | Sequence[np.ndarray | None]
+"""A loop's plant or law: a :class:`StateSpace` or its matrices."""
+
+
+def _matrices(model: _Model, name: str) -> list:
     """``[A, B, C, D]`` of a law or ``[A, B, C, E]`` of a plant, each with a run axis."""
     mats: list[np.ndarray | None]
     if isinstance(model, StateSpace):
@@ -281,8 +285,8 @@ class _Loops:
 
 
 def _check_loops(
-    plant: StateSpace | Sequence[np.ndarray | None],
-    law: StateSpace | Sequence[np.ndarray | None],
+    plant: _Model,
+    law: _Model,
     r: np.ndarray,
     x0: np.ndarray,
     z0: np.ndarray,

@@ -169,16 +169,8 @@ def compile_shared(
 ) -> Path:
     """Compile ``sources`` with :data:`CFLAGS` into a shared library (for ctypes).
 
-    Returns
-    -------
-    pathlib.Path
-        The library written.
-
-    Raises
-    ------
-    CodegenError
-        When no compiler is found or compilation fails; the message holds the
-        command and the compiler's output.
+    As :func:`compile_executable` (the same arguments and errors), but linked as a
+    shared library; returns the library written.
     """
     return _compile(
         sources, output, shared=True, include_dirs=include_dirs, cc=cc, extra_flags=extra_flags

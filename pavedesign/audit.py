@@ -31,11 +31,17 @@ from .equations import (
 )
 from .modelfile import Correction, ModelSpec
 from .openloop import static_load_map
-from .plant import load_model
+from .plant import Plant, load_model
 from .units import ureg
 
 __all__ = [
+    "LEAKAGE_VALUES",
     "AuditReport",
+    "LeakageRow",
+    "ModelCheck",
+    "leakage_sensitivity",
+    "literal_eq45_pressure_term",
+    "model_checks",
     "TermAudit",
     "audit_equations",
     "audit_json",
@@ -140,6 +146,8 @@ class AuditReport:
     load_printed_t: np.ndarray
     load_corrected_t: np.ndarray
     corrections: tuple[Correction, ...]
+    checks: tuple[ModelCheck, ...] = ()
+    leakage: tuple[LeakageRow, ...] = ()
 
     @property
     def printed_inconsistent(self) -> list[str]:
@@ -176,6 +184,8 @@ def run_audit(name_or_path: str | Path = "apt_load_system") -> AuditReport:
         load_p,
         load_c,
         tuple(corrected.spec.corrections.values()),
+        model_checks(corrected),
+        leakage_sensitivity(corrected),
     )
 
 
@@ -204,6 +214,17 @@ def format_audit(report: AuditReport) -> str:
     for c in report.corrections:
         lines.append(f"  - {c.name}: printed {c.printed!r} -> used {c.used!r}")
     lines.append("")
+    if report.leakage:
+        lines.append("Leakage sensitivity (K_l cannot be identified from the paper):")
+        lines.append(f"  {'K_l m^3/(s Pa)':>15} {'load at max V, t':>17} {'pressure pole 1/s':>18}")
+        for row in report.leakage:
+            lines.append(f"  {row.K_l:15.3g} {row.load_max_t:17.4f} {row.pressure_pole:18.1f}")
+        lines.append("")
+    if report.checks:
+        lines.append("Named checks of the paper's equations:")
+        for c in report.checks:
+            lines.append(f"  [{'DEFECT' if c.defect else 'ok'}] {c.name}: {c.detail}")
+        lines.append("")
     bad = ", ".join(report.printed_inconsistent) or "none"
     lines.append(f"As printed, inconsistent terms: {bad}.")
     verdict = "every term consistent" if report.corrected_consistent else "INCONSISTENT TERMS"
@@ -218,6 +239,8 @@ def audit_json(report: AuditReport) -> str:
             "model": report.model,
             "printed": [asdict(a) for a in report.printed],
             "corrected": [asdict(a) for a in report.corrected],
+            "checks": [asdict(c) for c in report.checks],
+            "leakage": [asdict(r) for r in report.leakage],
             "load_map": {
                 "voltage_V": report.voltages.tolist(),
                 "printed_t": report.load_printed_t.tolist(),
@@ -226,3 +249,119 @@ def audit_json(report: AuditReport) -> str:
         },
         indent=2,
     )
+
+
+# --------------------------------------------------------------------------- named checks
+#: K_l values (m^3/(s Pa)) of the leakage sensitivity: none, the value used, and two
+#: orders of magnitude either side up to about k_c1.
+LEAKAGE_VALUES: tuple[float, ...] = (0.0, 8.3e-13, 8.3e-11, 8.3e-9)
+
+
+@dataclass(frozen=True)
+class LeakageRow:
+    """The model with one value of K_l: the load at the valve's maximum and the
+    pressure pole.
+
+    Attributes
+    ----------
+    K_l
+        Leakage constant (m^3/(s Pa)).
+    load_max_t
+        Total static load at the valve's maximum voltage (t).
+    pressure_pole
+        The fastest real eigenvalue of Eq. 6 (1/s).
+    """
+
+    K_l: float
+    load_max_t: float
+    pressure_pole: float
+
+
+def _with_params(plant: Plant, **params: float) -> Plant:
+    import dataclasses
+    from types import MappingProxyType
+
+    return Plant(
+        dataclasses.replace(plant.spec, params=MappingProxyType({**plant.spec.params, **params}))
+    )
+
+
+def _pressure_pole(plant: Plant) -> float:
+    ev = np.linalg.eigvals(plant.linearize().A)
+    return float(ev[np.abs(ev.imag) < 1e-9].real.min())
+
+
+def leakage_sensitivity(
+    plant: Plant, values: tuple[float, ...] = LEAKAGE_VALUES
+) -> tuple[LeakageRow, ...]:
+    """The load at the valve's maximum and the pressure pole for each K_l (Eq. 6).
+
+    Parameters
+    ----------
+    plant
+        The corrected model; only K_l changes.
+    values
+        K_l values (m^3/(s Pa)).
+
+    Returns
+    -------
+    tuple of LeakageRow
+    """
+    hi = float(plant.valve_range[1])
+    rows = []
+    for k in values:
+        p = _with_params(plant, K_l=float(k))
+        rows.append(LeakageRow(float(k), float(p.static_load(hi)), _pressure_pole(p)))
+    return tuple(rows)
+
+
+@dataclass(frozen=True)
+class ModelCheck:
+    """A named check of the paper's model equations on the model's numbers.
+
+    Attributes
+    ----------
+    name
+        Identifier (a contract of ``pavedesign audit``).
+    defect
+        ``True`` when the paper's text has the defect.
+    detail
+        What was computed.
+    """
+
+    name: str
+    defect: bool
+    detail: str
+
+
+def literal_eq45_pressure_term(plant: Plant) -> ModelCheck:
+    """``eq4_5.literal_sign``: Eq. 4-5 read literally against Eq. 6's pressure term.
+
+    Eq. 4 with Q_S of Eq. 5 entering as printed puts :math:`+\\beta_e k_{c1}/V_b` on p,
+    while Eq. 6 prints :math:`-\\beta_e (K_l + k_{c1})/V_b`:
+
+    .. math:: a_{pp}^{\\text{lit}} = \\frac{\\beta_e (k_{c1} - K_l)}{V_b},
+        \\qquad a_{pp}^{\\text{Eq. 6}} = -\\frac{\\beta_e (K_l + k_{c1})}{V_b}
+
+    The literal version has an eigenvalue near :math:`+\\beta_e k_{c1}/V_b`: unstable.
+    """
+    P = plant.params
+    lin = plant.linearize()
+    i = plant.state_names.index("p")
+    A = np.array(lin.A, float)
+    A_lit = A.copy()
+    A_lit[i, i] = P["beta_e"] * (P["k_c1"] - P["K_l"]) / P["V_b"]
+    lam = float(np.max(np.linalg.eigvals(A_lit).real))
+    return ModelCheck(
+        "eq4_5.literal_sign",
+        lam > 0,
+        f"Eq. 4-5 literally: d(p)/dt has +beta_e k_c1/V_b on p, Eq. 6 prints "
+        f"-beta_e (K_l + k_c1)/V_b = {A[i, i]:.0f} 1/s; the literal model's largest "
+        f"eigenvalue is {lam:+.0f} 1/s ({'unstable' if lam > 0 else 'stable'}); "
+        "pavedesign uses Eq. 6",
+    )
+
+
+def model_checks(plant: Plant) -> tuple[ModelCheck, ...]:
+    """Every named model check (:func:`literal_eq45_pressure_term`)."""
+    return (literal_eq45_pressure_term(plant),)

@@ -80,16 +80,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 "files": [str(f) for f in summary.files],
                 "runtime_s": round(summary.runtime_s, 3),
                 "claims_held": held,
-                "claims": [{"claim": c.claim, "holds": bool(c.holds)} for c in summary.claims],
+                "claims": [
+                    {"claim": c.claim, "holds": bool(c.holds), "verdict": c.verdict}
+                    for c in summary.claims
+                ],
                 "step": headline,
             }
         )
         return 0
     print(f"wrote {len(summary.files)} files to {summary.out} in {summary.runtime_s:.1f} s")
     print(f"  report: {summary.out / 'report.md'}, metrics: {summary.out / 'metrics.csv'}")
-    print(f"claims of Section III that hold on the model: {held} of {len(summary.claims)}")
+    print(f"claims of the paper that hold on the model: {held} of {len(summary.claims)}")
     for c in summary.claims:
-        print(f"  [{'holds' if c.holds else 'fails'}] {c.claim}")
+        print(f"  [{c.verdict}] {c.claim}")
     print("0.5 t -> 4 t step (settling s, overshoot %, IAE t*s, peak V):")
     for name, m in headline.items():
         cells = ", ".join("n/a" if m.get(k) is None else f"{m[k]:.4g}" for k in HEADLINE_COLUMNS)

@@ -47,6 +47,7 @@ from .errors import SettingsError
 __all__ = [
     "ERROR_CAP_STEPS",
     "RECORD_DT",
+    "SETTLING_BAND",
     "SETTLING_TAIL_FRACTION",
     "SETTLING_TAIL_MIN_S",
     "U_CAP",
@@ -81,6 +82,8 @@ __all__ = [
     "trapezoid_weights",
 ]
 
+#: Half-width of the settling band, a share of the step (the 2 % band).
+SETTLING_BAND = 0.02
 #: Record step (s) of the fine grid on which every metric is taken (module docstring).
 RECORD_DT = 0.01
 #: A settling time counts only if the record goes on for at least this long after it (s) ...
@@ -157,7 +160,7 @@ def settling_time_batch(
     t: np.ndarray,
     Y: np.ndarray,
     *,
-    band: float = 0.02,
+    band: float = SETTLING_BAND,
     y_final: float | np.ndarray | None = None,
     y_initial: float | np.ndarray | None = None,
     tol: float | np.ndarray | None = None,
@@ -216,7 +219,7 @@ def settling_time(
     t: np.ndarray,
     y: np.ndarray,
     *,
-    band: float = 0.02,
+    band: float = SETTLING_BAND,
     y_final: float | None = None,
     y_initial: float | None = None,
 ) -> float:
@@ -603,7 +606,7 @@ def summarize(
     k_c1: float,
     y_model: np.ndarray | None = None,
     static_power: Callable[[np.ndarray], np.ndarray] | None = None,
-    band: float = 0.02,
+    band: float = SETTLING_BAND,
     ss_window_s: float = 5.0,
 ) -> dict[str, float]:
     """All metrics of one closed-loop run (one row of ``metrics.csv``).

@@ -39,9 +39,12 @@ from functools import lru_cache
 import sympy as sp
 
 __all__ = [
+    "PAPER_DEFECTS",
     "AuditResult",
     "audit_json",
+    "eq17_symbol",
     "first_order_mrac",
+    "ideal_parameters_trivial",
     "format_audit",
     "paper_second_order_mrac",
     "run_audit",
@@ -120,14 +123,19 @@ def _ideal(coeffs: list[sp.Expr], unknowns: list[sp.Symbol]) -> dict[sp.Symbol, 
     return sol[0]
 
 
-def first_order_mrac(sign: str = "consistent") -> AuditResult:
+def first_order_mrac(sign: str = "consistent", rates: str = "gamma") -> AuditResult:
     r"""Lyapunov MRAC of a first-order plant with the laws Eq. 18-19.
 
     Parameters
     ----------
     sign
         ``"consistent"``: :math:`u = \theta_1 r - \theta_2 y` (classical MRAC);
-        ``"paper"``: :math:`u = \theta_1 r + \theta_2 y` as printed in Eq. 9.
+        ``"paper"``: :math:`u = \theta_1 r + \theta_2 y` as printed in Eq. 9;
+        ``"paper_plus"``: Eq. 9's "+" kept and Eq. 19 flipped,
+        :math:`\dot\theta_2 = -\gamma y e` (the other fix that closes the proof).
+    rates
+        ``"gamma"``: the rates :math:`\gamma` of Eq. 18-19; ``"gamma_over_b"``: the
+        rates :math:`\gamma/b` that Eq. 20-21 write, with the same V.
 
     Returns
     -------
@@ -149,8 +157,10 @@ def first_order_mrac(sign: str = "consistent") -> AuditResult:
 
     and the claim :math:`\dot V = -a_m e^2`.
     """
-    if sign not in ("consistent", "paper"):
-        raise ValueError(f"sign = {sign!r}; use 'consistent' or 'paper'")
+    if sign not in ("consistent", "paper", "paper_plus"):
+        raise ValueError(f"sign = {sign!r}; use 'consistent', 'paper' or 'paper_plus'")
+    if rates not in ("gamma", "gamma_over_b"):
+        raise ValueError(f"rates = {rates!r}; use 'gamma' or 'gamma_over_b'")
     a, b, a_m, b_m, gamma = sp.symbols("a b a_m b_m gamma")
     ef, th1, th2 = (sp.Function(n)(t) for n in ("e", "theta_1", "theta_2"))
     y_m = y - ef
@@ -168,12 +178,22 @@ def first_order_mrac(sign: str = "consistent") -> AuditResult:
     V = sp.Rational(1, 2) * (
         ef**2 + b / gamma * (th1 - ideal[p1]) ** 2 + b / gamma * (th2 - ideal[p2]) ** 2
     )
-    laws = {th1.diff(t): -gamma * r * ef, th2.diff(t): gamma * y * ef}  # Eq. 18-19
+    g = gamma if rates == "gamma" else gamma / b  # Eq. 18-19, or Eq. 20-21's gamma/b
+    s2 = -1 if sign == "paper_plus" else 1
+    laws = {th1.diff(t): -g * r * ef, th2.diff(t): s2 * g * y * ef}
     dV = V.diff(t).subs(laws).subs(ef.diff(t), e_dot)
     dV = dV.subs({ef: e, th1: theta_1, th2: theta_2})
     claim = -a_m * e**2
-    name = "mrac1.consistent" if sign == "consistent" else "mrac1.paper_sign"
+    name = {
+        "consistent": "mrac1.consistent",
+        "paper": "mrac1.paper_sign",
+        "paper_plus": "mrac1.eq9_plus.consistent",
+    }[sign]
+    if rates == "gamma_over_b":
+        name = "mrac1.eq20_gamma_over_b"
     law = "u = theta_1 r - theta_2 y" if sign == "consistent" else "u = theta_1 r + theta_2 y"
+    if sign == "paper_plus":
+        law += ", dtheta_2/dt = -gamma y e"
     show = {ef: e, th1: theta_1, th2: theta_2}
     steps = (
         ("de/dt", e_dot.subs(show)),
@@ -185,7 +205,8 @@ def first_order_mrac(sign: str = "consistent") -> AuditResult:
         name,
         dV,
         claim,
-        f"first-order plant, {law}, laws Eq. 18-19; claim dV/dt = -a_m e^2",
+        f"first-order plant, {law}, laws "
+        f"{'Eq. 18-19' if rates == 'gamma' else 'Eq. 20-21 (gamma/b)'}; claim dV/dt = -a_m e^2",
         steps,
     )
 
@@ -251,6 +272,49 @@ def paper_second_order_mrac() -> AuditResult:
         "second-order plant Eq. 8, model Eq. 7, error Eq. 13, V Eq. 14, laws Eq. 18-19; "
         "claim Eq. 17 dV/dt = -a_m e^2",
         steps,
+    )
+
+
+def ideal_parameters_trivial() -> AuditResult:
+    r"""``mrac2.ideal_trivial``: the matching assumption makes the ideal parameters trivial.
+
+    With :math:`a_1 = a_{1m}, a_0 = a_{0m}, b = b_m` (before Eq. 13) the ideal
+    parameters of :func:`paper_second_order_mrac` are :math:`\theta_1^* = 1,
+    \theta_2^* = 0`: the plant already is the model, there is nothing to adapt.  The
+    residual is :math:`(\theta_1^* - 1)^2 + \theta_2^{*2}`; it is zero (the defect is
+    there).
+    """
+    steps = dict(paper_second_order_mrac().steps)
+    th1s, th2s = steps["theta_1*"], steps["theta_2*"]
+    expr = sp.expand((th1s - 1) ** 2 + th2s**2)
+    return _result(
+        "mrac2.ideal_trivial",
+        expr,
+        sp.Integer(0),
+        f"matching assumption a_1 = a_1m, a_0 = a_0m, b = b_m: theta_1* = {th1s}, "
+        f"theta_2* = {th2s}; claim (theta_1* - 1)^2 + theta_2*^2 = 0",
+        (("theta_1*", th1s), ("theta_2*", th2s)),
+    )
+
+
+def eq17_symbol() -> AuditResult:
+    r"""``mrac2.eq17_a_m``: Eq. 17 writes :math:`a_m` where the second-order model has
+    :math:`a_{0m}`.
+
+    Eq. 7 defines :math:`a_{1m}, a_{0m}, b_m`; no :math:`a_m`.  The derivative of
+    :func:`paper_second_order_mrac` without the dropped :math:`-e\ddot e` is
+    :math:`-a_{0m} e^2`; against Eq. 17's :math:`-a_m e^2` the residual is
+    :math:`(a_m - a_{0m}) e^2`, zero only when :math:`a_m` is read as :math:`a_{0m}`.
+    """
+    a_0m, a_m = sp.symbols("a_0m a_m")
+    derived = paper_second_order_mrac().derivative + e * eddot  # drop the -e e'' term
+    return _result(
+        "mrac2.eq17_a_m",
+        sp.expand(derived),
+        -a_m * e**2,
+        "Eq. 17 as printed, dV/dt = -a_m e^2, against the derived -a_0m e^2 (Eq. 7 has "
+        "a_1m, a_0m, b_m and no a_m)",
+        (("derived without -e eddot", sp.expand(derived)), ("a_0m", a_0m)),
     )
 
 
@@ -356,9 +420,40 @@ def run_audit() -> tuple[AuditResult, ...]:
     return (
         first_order_mrac("consistent"),
         first_order_mrac("paper"),
+        first_order_mrac("paper_plus"),
+        first_order_mrac("consistent", rates="gamma_over_b"),
         paper_second_order_mrac(),
+        ideal_parameters_trivial(),
+        eq17_symbol(),
         state_space_mrac(),
     )
+
+
+#: The paper's defects that the cases show, by case name: what is wrong and what
+#: pavedesign does (the report's defects section).
+PAPER_DEFECTS: dict[str, str] = {
+    "mrac1.paper_sign": (
+        "Eq. 9 prints u = theta_1 r + theta_2 y; with the laws Eq. 18-19 the Lyapunov "
+        "derivative keeps a sign-indefinite term."
+    ),
+    "mrac1.eq9_plus.consistent": (
+        "The sign fix of Eq. 9 is not unique: keeping Eq. 9's '+' and flipping Eq. 19 to "
+        "dtheta_2/dt = -gamma y e also closes the proof (it is theta_2 -> -theta_2).  "
+        "pavedesign takes u = theta_1 r - theta_2 y with Eq. 19 as printed, because "
+        "Eq. 12-13 of the paper already use the '-' sign: one printed sign changes, not two."
+    ),
+    "mrac1.eq20_gamma_over_b": (
+        "Eq. 20-21 write the rates as gamma/b where Eq. 18-19 use gamma; with the V of "
+        "the derivation the cross terms cancel only for gamma, so Table II's 'gamma/b' "
+        "are read as the rates of Eq. 18-19."
+    ),
+    "mrac2.paper": ("The second-order derivation drops -e d^2e/dt^2 on the way to Eq. 17."),
+    "mrac2.ideal_trivial": (
+        "The matching assumption a_1 = a_1m, a_0 = a_0m, b = b_m makes the ideal "
+        "parameters trivial (theta_1* = 1, theta_2* = 0): the plant already is the model."
+    ),
+    "mrac2.eq17_a_m": "Eq. 17 writes a_m where the second-order model (Eq. 7) has a_0m.",
+}
 
 
 def format_audit(results: tuple[AuditResult, ...]) -> str:

@@ -1,5 +1,6 @@
 import csv
 import math
+import re
 
 import numpy as np
 import pytest
@@ -119,16 +120,210 @@ def test_monte_carlo_distribution_reads_the_step_from_the_reference():
 
 def test_report_holds_the_claims_table_and_the_figures(reproduced):
     text = (reproduced / "report.md").read_text()
-    assert "| paper's claim | measured here | holds? |" in text
+    header = "| section | paper's claim | what is measured | measured here | test | verdict |"
+    assert header in text
     for key in ("settles in about 12 s", "18 s", "24 V", "disturbance", "smoothly", "power"):
         assert key in text, key
     for name in FIGURES:
         assert f"]({name})" in text, name
     assert "Monte Carlo" in text and "Wheel passes" in text
     # the open-loop claim is measured and found not to hold (42 s on the model)
-    line = next(ln for ln in text.splitlines() if ln.startswith("| Open loop"))
+    line = next(ln for ln in text.splitlines() if "| Open loop" in ln)
     measured = f"2 % settling {OPEN_LOOP_SETTLING_TIME_S.value:.1f} s"  # 42.4 s
-    assert measured in line and line.endswith("**no** |")
+    assert measured in line and line.endswith("**does not hold** |")
+
+
+def _claim_row(text, words):
+    return next(ln for ln in text.splitlines() if ln.startswith("|") and words in ln)
+
+
+def _csv_rows(path):
+    with path.open() as fh:
+        return {(r["controller"], r["scenario"]): r for r in csv.DictReader(fh)}
+
+
+def test_claim_10_is_not_exercised_when_the_qp_never_ran(reproduced):
+    """The paper's design never calls OSQP (the unconstrained optimum is admissible), so
+    "solves its QP every sample" is not exercised; the row shows where the QP runs."""
+    text = (reproduced / "report.md").read_text()
+    row = _claim_row(text, "solves its QP every sample")
+    assert "OSQP ran on 0 of" in row  # the paper's design: the QP skipped on every sample
+    assert row.endswith("**not exercised** |") and "holds |" not in row
+    fast = _csv_rows(reproduced / "metrics_constraints.csv")[("dmpc_fast_constrained", "step")]
+    calls = int(float(fast["qp_solver_calls"]))
+    assert calls > 0  # where the QP does run: the dt = 0.01 s constraint study
+    assert f"OSQP ran on {calls} of {int(float(fast['samples']))} samples" in row
+    assert f"solved it on\n  {calls} of" in text or f"solved it on {calls} of" in text
+
+
+def test_report_names_the_mrac_gains_and_runs_table_ii(reproduced):
+    from pavedesign.mrac import DEFAULT_GAMMA, TABLE_II_RATES
+
+    text = (reproduced / "report.md").read_text()
+    g1, g2, g0 = DEFAULT_GAMMA
+    assert f"this report runs gamma_1 = {g1:g}, gamma_2 = {g2:g} and a bias rate" in text
+    assert f"gamma_0 = {g0:g}; Table II gives gamma_1/b = {TABLE_II_RATES[0]:g}" in text
+    row = _claim_row(text, "adaptation gains of Table II")
+    # with Table II's gains the valve sits at a limit most of the time (measured ~94 %)
+    sat = float(re.search(r"step: load from [-\d.]+ to [-\d.]+ t, valve at a limit ([\d.]+) %",
+                          row).group(1))  # fmt: skip
+    assert sat > 50.0 and row.endswith("**does not hold** |")
+    # the report's MRAC row of metrics.csv is the run with the default gains
+    mrac = _csv_rows(reproduced / "metrics.csv")[("mrac", "step")]
+    assert f"at a limit {float(mrac['saturated_pct']):.1f} %" in row
+
+
+def test_report_names_the_mrac_undershoot_and_its_cause(reproduced):
+    text = (reproduced / "report.md").read_text()
+    why = next(ln for ln in text.splitlines() if ln.startswith("- **Same response"))
+    m = re.search(r"drives the load to (-?[\d.]+) t", why)
+    assert m and float(m.group(1)) < 0.5  # below the block's lower set-point
+    assert "Its undershoot" in why and "excites the lightly damped cylinder mode" in why
+
+
+def test_report_states_the_sampling_time_and_the_mode_above_nyquist(reproduced, plant):
+    text = (reproduced / "report.md").read_text()
+    # independent: the fastest oscillatory mode of Eq. 6 and the Nyquist frequency of 0.1 s
+    ev = np.linalg.eigvals(plant.linearize().A)
+    w = np.abs(ev[ev.imag > 1e-6])
+    assert f"Nyquist frequency,\n{math.pi / 0.1:.1f} rad/s" in text
+    assert f"the model's {w.max():.1f} rad/s mode" in text and w.max() > math.pi / 0.1
+    assert "0.1 s is this project's choice" in text
+    for c in CONTROLLERS:
+        assert f"| {c} | step, dt = 0.01 s |" in text, c
+
+
+def test_report_has_the_leakage_sensitivity(reproduced, static_output_by_hand, plant):
+    text = (reproduced / "report.md").read_text()
+    assert "cannot be identified from the paper" in text
+    for k in (0.0, 8.3e-13, 8.3e-11, 8.3e-9):
+        load = static_output_by_hand({**plant.params, "K_l": k}, 24.0)  # Eq. 6 by hand
+        assert f"| {k:.3g} | {load:.4f} |" in text, k
+
+
+def test_power_row_states_the_non_physical_flows(reproduced, plant):
+    text = (reproduced / "report.md").read_text()
+    row = _claim_row(text, "lowers the power consumption")
+    P = plant.params
+    x = plant.steady_state(plant.voltage_for_load(4.0))
+    q_s = P["k_q"] * x[2] + P["k_c1"] * x[4]  # Eq. 5 at the 4 t equilibrium
+    assert f"Q_S = {q_s * 1e3:.0f} L/s against the pump's {P['Q_B'] * 1e3:.2f} L/s" in row
+    assert f"{x[0]:.1f} m of cylinder travel" in row
+    dmpc = _csv_rows(reproduced / "metrics.csv")[("dmpc", "step")]
+    assert f"{float(dmpc['energy_kJ']) / 1e3:.0f} MJ in the DMPC's step run" in row
+
+
+def test_report_has_a_row_for_every_claim_of_section_iii_and_the_conclusion(reproduced):
+    from pavedesign.report.claims import VERDICTS
+    from pavedesign.report.text import claim_texts
+
+    text = (reproduced / "report.md").read_text()
+    for words in ("feedback of all system state variables", "valve opening system",
+                  "transient shows no peaks", "heavy load vehicle", "computational cost",
+                  "PLC", "robust without a full model"):  # fmt: skip
+        row = _claim_row(text, words)
+        assert any(row.endswith(f"| {v} |") or row.endswith(f"| **{v}** |") for v in VERDICTS)
+    assert _claim_row(text, "PLC").endswith("**not testable here** |")
+    assert len([ln for ln in text.splitlines() if ln.startswith("| ")]) > len(claim_texts())
+    # the Laguerre cost ratio from the design: Np / N
+    from pavedesign.defaults import default_parameters
+
+    d = default_parameters("dmpc")
+    assert f"{d['Np'] / d['N']:.0f} times fewer" in _claim_row(text, "computational cost")
+
+
+def test_report_lists_the_paper_defects_by_check_name(reproduced):
+    text = (reproduced / "report.md").read_text()
+    for name in ("eq4_5.literal_sign", "mrac1.eq9_plus.consistent", "mrac1.eq20_gamma_over_b",
+                 "mrac2.ideal_trivial", "mrac2.eq17_a_m"):  # fmt: skip
+        assert f"`{name}`" in text, name
+
+
+def test_report_says_why_the_pid_has_no_proportional_gain(reproduced):
+    from pavedesign.pid import DEFAULT_GAINS
+
+    text = (reproduced / "report.md").read_text()
+    assert DEFAULT_GAINS.Kp == 0.0
+    assert "The PID baseline has Kp = 0 V/t: it is an integral controller" in text
+
+
+def test_no_number_is_written_into_the_report_templates():
+    """Every number of report.md comes from a placeholder: the templates carry none."""
+    from pavedesign.report.text import claim_texts, literal_numbers, read_template
+
+    for name in ("report.md", "constraints.md"):
+        assert literal_numbers(read_template(name)) == [], name
+    for cid, fields in claim_texts().items():
+        for key, text in fields.items():
+            assert literal_numbers(text) == [], (cid, key)
+    # the check can fail: a number in prose is found, a reference is not
+    assert literal_numbers("settles in about 42 s (Fig. 3, Eq. 4-5, k_c1)") == ["42"]
+    assert literal_numbers("pole at -4536 1/s") == ["-4536"]
+
+
+def test_a_missing_placeholder_raises():
+    from pavedesign.report.text import render, render_text
+
+    with pytest.raises(SettingsError, match="report.md' needs a value for 'model'"):
+        render("report.md")
+    with pytest.raises(SettingsError, match="'x'"):
+        render_text("at ${x} s", {}, "test")
+
+
+def _md_table_after(text, heading):
+    block = text.split(heading, 1)[1].split("\n\n", 2)[1]
+    lines = [ln for ln in block.splitlines() if ln.startswith("|")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    return header, [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+
+
+def test_every_number_of_the_metrics_table_traces_to_metrics_csv(reproduced):
+    """The report's metrics table is metrics.csv rounded: each cell within half a unit of
+    its last printed digit of the CSV value (itself 6 significant digits)."""
+    from pavedesign.report.writer import _SHOWN_METRICS
+
+    text = (reproduced / "report.md").read_text()
+    header, rows = _md_table_after(text, "## Metrics (metrics.csv)")
+    csv_rows = _csv_rows(reproduced / "metrics.csv")
+    assert len(rows) == len(csv_rows)
+    for row in rows:
+        ref = csv_rows[(row[0], row[1])]
+        for (key, _, _), cell in zip(_SHOWN_METRICS, row[2:], strict=True):
+            if cell in ("n/a", "not settled"):
+                assert ref[key] in ("n/a", "inf"), (row[:2], key)
+                continue
+            decimals = len(cell.split(".")[1]) if "." in cell else 0
+            tol = 0.5 * 10.0**-decimals + 1e-6 * abs(float(ref[key]))  # print + CSV rounding
+            assert float(cell) == pytest.approx(float(ref[key]), abs=tol), (row[:2], key)
+
+
+def test_report_numbers_follow_a_model_parameter(model_file, eq6_by_hand):
+    """A copy of the model with another B_c: the open-loop claim's pole, mode, damping
+    and settling time follow the model (Eq. 6 by hand), and differ from the nominal."""
+    from pavedesign.openloop import open_loop_step
+    from pavedesign.plant import load_model
+    from pavedesign.report.claims import evaluate_claim
+    from pavedesign.report.study import Study
+
+    def claim(path):
+        plant = load_model(path)
+        ol = open_loop_step(plant)
+        study = Study(plant, ReproduceSettings(model=str(path)), ol, {}, {})
+        return plant, ol, evaluate_claim(study, "open_loop")
+
+    nominal = claim(model_file())[2]
+    path = model_file((r"(\[parameters\.B_c\][^\[]*?value = )0\.45", r"\g<1>2.0"))
+    plant, ol, c = claim(path)
+    assert plant.params["B_c"] == 2.0
+    A, _, _ = eq6_by_hand(plant.params)
+    ev = np.linalg.eigvals(A)
+    pole = ev[np.abs(ev.imag) < 1e-9].real.min()
+    cyl = sorted((abs(v), -v.real / abs(v)) for v in ev if v.imag > 1e-6)[0]
+    assert f"pressure pole at {pole:.0f} 1/s" in c.why
+    assert f"cylinder mode at {cyl[0]:.1f} rad/s with damping ratio {cyl[1]:.2g}" in c.why
+    assert f"settling {ol.settling_time_s:.1f} s" in c.measured
+    for key in ("mode_zeta", "settling_s"):
+        assert c.values[key] != nominal.values[key], key  # the numbers moved with B_c
 
 
 def test_monte_carlo_csv(reproduced):

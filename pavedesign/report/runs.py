@@ -100,7 +100,7 @@ def scenario_metrics(plant: Plant, res: SimResult) -> dict[str, float]:
         y_model=reference_model_output(res.t, res.r),
         static_power=static_power_function(plant),
     )
-    if res.controller == "mrac" and res.y_model is not None:
+    if str(res.controller).startswith("mrac") and res.y_model is not None:
         row["iae_model"] = iae(res.t, res.y - res.y_model)
         row["ise_model"] = ise(res.t, res.y - res.y_model)
     return row

@@ -31,11 +31,15 @@ from .runs import event_settling, run_scenario, scenario_metrics
 
 __all__ = [
     "CONTROLLERS",
+    "FAST_SAMPLING_DT",
+    "MRAC_TABLE_II",
     "ReproduceSettings",
     "SCENARIOS",
     "Study",
     "controller_factories",
     "run_study",
+    "side_run_factories",
+    "table_ii_mrac",
 ]
 
 
@@ -43,6 +47,11 @@ __all__ = [
 CONTROLLERS: tuple[str, ...] = DEFAULT_CONTROLLERS
 #: Scenario names of the paper, in the order of the tables.
 SCENARIOS: tuple[str, ...] = ("step", "block", "disturbance")
+#: The fast sampling time (s) at which the headline metrics are repeated: the paper
+#: gives no sampling time, this project's default is 0.1 s.
+FAST_SAMPLING_DT = 0.01
+#: Run name of the MRAC with the adaptation rates of Table II (no bias term).
+MRAC_TABLE_II = "mrac_table_ii"
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,10 @@ class ReproduceSettings:
     constraint_study
         The aggressive DMPC design run unconstrained, clamped and constrained on the
         step (:mod:`pavedesign.report.constraints`); ``None`` skips it.
+    side_runs
+        The runs the claims need beyond the paper's table: the MRAC with Table II's
+        adaptation gains on the step and block, and every controller on the step at the
+        fast sampling time :data:`FAST_SAMPLING_DT` (``False`` skips them).
     """
 
     model: str = "apt_load_system"
@@ -77,6 +90,7 @@ class ReproduceSettings:
     constraint_study: ConstraintStudySettings | None = field(
         default_factory=ConstraintStudySettings
     )
+    side_runs: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.monte_carlo_runs, bool) or not isinstance(self.monte_carlo_runs, int):
@@ -121,6 +135,10 @@ class Study:
         ``(controller, scenario) -> 2 % settling time after each set-point step`` (s).
     constraints
         The constraint study (``None`` when not run).
+    side, side_metrics
+        ``(run, scenario) -> SimResult`` / metrics row of the side runs
+        (:attr:`ReproduceSettings.side_runs`): ``(MRAC_TABLE_II, "step" | "block")`` and
+        ``(controller, "step_fast")``, the step at :data:`FAST_SAMPLING_DT`.
     """
 
     plant: Plant
@@ -135,6 +153,8 @@ class Study:
     controller_notes: dict[str, str] = field(default_factory=dict)
     event_settling: dict[tuple[str, str], list[float]] = field(default_factory=dict)
     constraints: ConstraintStudy | None = None
+    side: dict[tuple[str, str], SimResult] = field(default_factory=dict)
+    side_metrics: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- controllers
@@ -217,6 +237,7 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
         len(SCENARIOS) + bool(settings.wheel_pass) + bool(settings.monte_carlo_runs)
     )
     n_tasks += len(CONSTRAINT_VARIANTS) if settings.constraint_study is not None else 0
+    n_tasks += (2 + len(CONTROLLERS)) if settings.side_runs else 0
     bar = tqdm(total=n_tasks, desc="reproduce", unit="run", disable=not progress, leave=False)
     with _task(bar, "open loop"):
         open_loop = open_loop_step(plant)
@@ -255,5 +276,49 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
             noise_std=settings.noise_std,
             task=lambda label: _task(bar, label),
         )
+    if settings.side_runs:
+        for label, make, sc in side_run_factories(plant):
+            with _task(bar, f"{label[0]} / {label[1]}"):
+                res = run_scenario(plant, make(), scenarios[sc], settings.noise_std)
+                study.side[label] = res
+                study.side_metrics[label] = scenario_metrics(plant, res)
     bar.close()
     return study
+
+
+def table_ii_mrac(plant: Plant) -> Any:
+    """The default MRAC with the adaptation rates of Table II (gamma_1/b = 5,
+    gamma_2/b = 1 of Eq. 20-21, :data:`~pavedesign.mrac.TABLE_II_RATES`) and no bias
+    term (the paper has none); everything else as :func:`pavedesign.defaults.default_controller`."""
+    from ..defaults import default_controller
+    from ..mrac import MRAC, TABLE_II_RATES
+
+    mrac = default_controller("mrac", plant)
+    lo, hi = (float(v) for v in plant.valve_range)
+    return MRAC(
+        mrac.reference,
+        dt=mrac.dt,
+        gamma_1=TABLE_II_RATES[0],
+        gamma_2=TABLE_II_RATES[1],
+        gamma_0=0.0,
+        theta_max=mrac.theta_max,
+        sigma=mrac.sigma,
+        u_min=lo,
+        u_max=hi,
+        name=MRAC_TABLE_II,
+    )
+
+
+def side_run_factories(plant: Plant) -> list[tuple[tuple[str, str], Callable[[], Any], str]]:
+    """The side runs of :attr:`ReproduceSettings.side_runs`: ``((run, label), factory,
+    paper scenario)``."""
+    from ..defaults import default_controller
+
+    out: list[tuple[tuple[str, str], Callable[[], Any], str]] = [
+        ((MRAC_TABLE_II, sc), functools.partial(table_ii_mrac, plant), sc)
+        for sc in ("step", "block")
+    ]
+    for c in CONTROLLERS:
+        make = functools.partial(default_controller, c, plant, dt=FAST_SAMPLING_DT)
+        out.append(((c, "step_fast"), make, "step"))
+    return out

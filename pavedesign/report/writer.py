@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..dmpc import QPStatus
 from ..metrics import RECORD_DT
@@ -14,10 +17,19 @@ from .claims import Claim
 from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design_difference
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .study import CONTROLLERS, SCENARIOS, Study
+from .text import render
 
 __all__ = [
     "CONSTRAINT_COLUMNS",
     "METRIC_COLUMNS",
+    "REPORT_SECTIONS",
+    "beyond_section",
+    "claims_section",
+    "controllers_section",
+    "defects_section",
+    "general_section",
+    "leakage_section",
+    "sampling_section",
     "constraints_section",
     "constraints_table",
     "md_table",
@@ -211,6 +223,10 @@ def _settles(row: dict[str, float | str]) -> str:
     return f"settles in {t_s:.2f} s" if row["settled"] == 1 else "does not settle"
 
 
+#: The last seconds of the window over which the report gives the swing of a run.
+_TAIL_S = 10.0
+
+
 def constraints_section(cs: ConstraintStudy, study: Study) -> str:
     """The constraint study's section of report.md: setting, table, figure and verdict.
 
@@ -252,7 +268,7 @@ def constraints_section(cs: ConstraintStudy, study: Study) -> str:
     statuses = "\n".join(f"- `{name}`: {_qp_statuses(m)}" for name, m in M.items())
     a, b, c = (M[name] for name in ("dmpc_fast", "dmpc_fast_clamped", "dmpc_fast_constrained"))
     res_a = cs.results["dmpc_fast"]
-    tail = res_a.t >= res_a.t[-1] - 10.0
+    tail = res_a.t >= res_a.t[-1] - _TAIL_S
     a_left = a["u_max_V"] > hi or a["u_min_V"] < lo
     a_text = (
         f"(a) The paper's law asks for {a['u_min_V']:.4g} to {a['u_max_V']:.4g} V; the valve "
@@ -260,7 +276,7 @@ def constraints_section(cs: ConstraintStudy, study: Study) -> str:
         + (
             "It does not settle: the law's u(k-1) is its own unclipped command, so its "
             "integral action winds up while the valve holds 0 or 24 V, and over the last "
-            f"10 s the load swings between {float(res_a.y[tail].min()):.1f} and "
+            f"{_TAIL_S:g} s the load swings between {float(res_a.y[tail].min()):.1f} and "
             f"{float(res_a.y[tail].max()):.1f} t (the linear model has no end stops)."
             if not a["settled"]
             else f"It still settles, in {a['settling_time_s']:.2f} s."
@@ -300,58 +316,195 @@ def constraints_section(cs: ConstraintStudy, study: Study) -> str:
         f"{rows['dmpc_fast_clamped']['settling_time_s']:.3f} s."
     )
     lin = cs.linear
-    fast_line = (
-        f"A fast design ({cs.settings.description}; closed-loop spectral radius "
-        f"{cs.design.spectral_radius:.4f}): on the linear plant without a valve its "
-        f"unconstrained law asks for {float(lin.u.max()):.1f} V peak and "
-        f"{float(lin.u.min()):.1f} V minimum on the step 0.5 t -> 4 t.  The same step on "
-        "the plant (metrics_constraints.csv):"
+    r = np.asarray(cs.results["dmpc_fast"].r, float)
+    return render(
+        "constraints.md",
+        lo=f"{lo:g}",
+        hi=f"{hi:g}",
+        paper_line=paper_line,
+        description=cs.settings.description,
+        spectral_radius=f"{cs.design.spectral_radius:.4f}",
+        lin_umax=f"{float(lin.u.max()):.1f}",
+        lin_umin=f"{float(lin.u.min()):.1f}",
+        r0=f"{r[0]:g}",
+        r1=f"{r[-1]:g}",
+        c_calls=f"{c['qp_solver_calls']:.0f}",
+        c_samples=f"{c['samples']:.0f}",
+        table=table,
+        statuses=statuses,
+        a_text=a_text,
+        b_text=b_text,
+        c_text=c_text,
+        verdict=verdict,
+        figure=CONSTRAINT_FIGURE,
     )
-    return f"""### Why the constrained DMPC exists: a fast design on the 0-24 V valve
-
-{paper_line}
-{fast_line}
-
-- (a) `dmpc_fast`: the paper's law (Eq. 39), unclamped; the valve clips what reaches the
-  plant, the law does not know it;
-- (b) `dmpc_fast_clamped`: the law clamped to {lo:g}-{hi:g} V (its u(k-1) is the applied
-  voltage);
-- (c) `dmpc_fast_constrained`: ConstrainedDMPC, the {lo:g}-{hi:g} V limit on a window of
-  future inputs in a QP (OSQP).
-
-{table}
-
-QP statuses per sample (telemetry `qp_status`; a skipped QP reports SOLVED):
-
-{statuses}
-
-{a_text}
-
-{b_text}
-
-{c_text}
-
-{verdict}
-
-![Constraint study]({CONSTRAINT_FIGURE})
-"""
 
 
-def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float) -> Path:
-    """Write ``report.md`` (claims, metrics, figures, explanations)."""
-    s = study.settings
-    mt = metrics_markdown(metrics_table(study))
-    ct = md_table(
-        ["paper's claim", "measured here", "holds?"],
-        [[c.claim, c.measured, "yes" if c.holds else "**no**"] for c in claims],
+Section = Callable[[Study, list[Claim]], dict[str, str]]
+
+
+def claims_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``claims_table`` and ``claims_why`` of report.md: one row per claim (its section,
+    words, what is measured, the result, the test and the verdict)."""
+    table = md_table(
+        ["section", "paper's claim", "what is measured", "measured here", "test", "verdict"],
+        [
+            [c.section, c.paper, c.measures, c.measured, c.test,
+             c.verdict if c.holds else f"**{c.verdict}**"]
+            for c in claims
+        ],
+    )  # fmt: skip
+    why = "\n".join(f"- **{c.paper}** ({c.verdict}) — {c.why}" for c in claims if c.why)
+    return {"claims_table": table, "claims_why": why}
+
+
+def defects_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``defects``: the named checks of ``pavedesign audit`` (the model) and
+    ``pavedesign verify`` (the MRAC derivation) that show a defect of the paper."""
+    from ..audit import model_checks
+    from ..symbolic import PAPER_DEFECTS, run_audit
+
+    lines = [f"- `{c.name}` (audit): {c.detail}." for c in model_checks(study.plant) if c.defect]
+    results = {r.name: r for r in run_audit()}
+    for name, text in PAPER_DEFECTS.items():
+        r = results[name]
+        lines.append(
+            f"- `{name}` (verify): {text}  Residual dV/dt - claim: `{r.residual}` "
+            f"({'closes' if r.holds else 'does not close'})."
+        )
+    return {"defects": "\n".join(lines)}
+
+
+def leakage_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``kl_*``: the leakage sensitivity (:func:`pavedesign.audit.leakage_sensitivity`)."""
+    from ..audit import leakage_sensitivity
+
+    P = study.plant.params
+    rows = leakage_sensitivity(study.plant)
+    hi = float(study.plant.valve_range[1])
+    table = md_table(
+        ["K_l (m^3/(s Pa))", f"load at {hi:g} V (t)", "pressure pole (1/s)"],
+        [[f"{r.K_l:.3g}", f"{r.load_max_t:.4f}", f"{r.pressure_pole:.1f}"] for r in rows],
     )
-    why = "\n".join(f"- **{c.claim}** — {c.why}" for c in claims if c.why)
+    mid = [r for r in rows if 0 < r.K_l < P["k_c1"] / 10]
+    spread = abs(mid[-1].load_max_t - rows[0].load_max_t) / rows[0].load_max_t * 100
+    return {
+        "kl_used": f"{P['K_l']:.3g}",
+        "kl_printed": study.plant.spec.corrections["K_l"].printed,
+        "kl_table": table,
+        "kl_mid": f"{mid[-1].K_l:.3g}",
+        "kl_load_spread_pct": f"{spread:.1f}",
+        "k_c1": f"{P['k_c1']:.3g}",
+        "pole_kc1_only": f"{-P['beta_e'] * P['k_c1'] / P['V_b']:.0f}",
+    }
+
+
+def sampling_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``dt_*``, ``nyquist``, ``fast_w``, ``fast_table``: the sampling time, its Nyquist
+    frequency against the model's modes, and the step at the fast sampling time."""
+    import math as _m
+
+    from ..defaults import default_parameters
+    from .claims import model_modes
+    from .study import FAST_SAMPLING_DT
+
+    dt = float(default_parameters("dmpc")["dt"])
+    rows = [
+        metrics_row(c, f"step, dt = {FAST_SAMPLING_DT:g} s", m)
+        for (c, sc), m in study.side_metrics.items()
+        if sc == "step_fast"
+    ]
+    return {
+        "dt_default": f"{dt:g}",
+        "dt_pid": f"{float(default_parameters('pid')['dt']):g}",
+        "nyquist": f"{_m.pi / dt:.1f}",
+        "fast_w": f"{model_modes(study)['fast_w']:.1f}",
+        "dt_fast": f"{FAST_SAMPLING_DT:g}",
+        "fast_table": metrics_markdown(rows) if rows else "(not run)",
+    }
+
+
+def controllers_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``notes``, ``pid_note`` (why the PID's Kp is what it is) and ``mrac_note`` (the
+    adaptation gains used and Table II's, with both runs)."""
+    from ..defaults import default_parameters
+    from .claims import model_modes
+
+    pid = default_parameters("pid")
+    w = model_modes(study)["mode_w"]
+    kp = float(pid["Kp"])
+    pid_note = f"The PID baseline has Kp = {kp:g} V/t" + (
+        ": it is an integral controller with a derivative term.  MIGO tuning maximises "
+        f"Ki subject to Ms <= {_migo_ms():g} on the exact ZOH plant, and under the lightly "
+        f"damped {w:.1f} rad/s resonance any proportional gain raises the peak of the "
+        "sensitivity above that bound, so the optimum puts Kp at zero."
+        if kp == 0
+        else "."
+    )
+    mrac = next((c for c in claims if c.id == "mrac_table_ii"), None)
+    mrac_note = (
+        f"The MRAC's adaptation gains: this report runs gamma_1 = {mrac.values['g1_used']}, "
+        f"gamma_2 = {mrac.values['g2_used']} and a bias rate gamma_0 = "
+        f"{mrac.values['g0_used']}; Table II gives gamma_1/b = {mrac.values['g1_paper']}, "
+        f"gamma_2/b = {mrac.values['g2_paper']} and no bias.  Both runs: {mrac.measured}."
+        if mrac is not None
+        else ""
+    )
     notes = "\n".join(f"- `{k}`: {v}" for k, v in study.controller_notes.items())
+    return {"notes": notes, "pid_note": pid_note, "mrac_note": mrac_note}
+
+
+def _migo_ms() -> float:
+    """The Ms bound of the PID's MIGO tuning (the default of :func:`pavedesign.pid.tune_pid`)."""
+    import inspect
+
+    from ..pid import tune_pid
+
+    return float(inspect.signature(tune_pid).parameters["ms_max"].default)
+
+
+def general_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """The model, scenarios, metrics table, figures and the settings of the metrics."""
+    from ..metrics import SETTLING_BAND, SETTLING_TAIL_FRACTION, SETTLING_TAIL_MIN_S
+    from ..mrac import reference_model
+
+    s = study.settings
+    ref = reference_model()
     sc = paper_scenarios()
-    scen = "\n".join(f"- `{k}`: {v.description}" for k, v in sc.items())
-    fig_md = "\n\n".join(
-        f"### {cap}\n\n![{cap}]({name})" for name, cap in PAPER_FIGURE_CAPTIONS.items()
-    )
+    return {
+        "model": s.model,
+        "scenarios": "\n".join(f"- `{k}`: {v.description}" for k, v in sc.items()),
+        "record_dt": f"{RECORD_DT:g}",
+        "noise_std": f"{s.noise_std:g}",
+        "metrics_table": metrics_markdown(metrics_table(study)),
+        "band_pct": f"{SETTLING_BAND * 100:g}",
+        "tail_min_s": f"{SETTLING_TAIL_MIN_S:g}",
+        "tail_pct": f"{SETTLING_TAIL_FRACTION * 100:g}",
+        "ref_ts": f"{ref.t_s:g}",
+        "ref_rho": f"{ref.rho:g}",
+        "u_hi": f"{float(study.plant.valve_range[1]):g}",
+        "figures": "\n\n".join(
+            f"### {cap}\n\n![{cap}]({name})" for name, cap in PAPER_FIGURE_CAPTIONS.items()
+        ),
+        "beyond": beyond_section(study) or "(not run)",
+    }
+
+
+#: The sections of report.md: each returns the values of its placeholders in
+#: ``templates/report.md``.  A new section is a function here and its placeholder there.
+REPORT_SECTIONS: list[Section] = [
+    general_section,
+    claims_section,
+    defects_section,
+    leakage_section,
+    sampling_section,
+    controllers_section,
+]
+
+
+def beyond_section(study: Study) -> str:
+    """The wheel passes, the Monte Carlo and the constraint study (where run)."""
+    s = study.settings
     beyond = []
     if study.beyond_metrics:
         wheel = wheel_pass_scenario()
@@ -399,8 +552,9 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             f"### Monte Carlo over the plant parameters\n\n{s.monte_carlo_runs} plants, "
             f"every Table I value multiplied by an independent factor from "
             f"U(1 - {s.monte_carlo_spread:g}, 1 + {s.monte_carlo_spread:g}) (seed "
-            f"{s.monte_carlo_seed}); each controller designed on the nominal plant; step "
-            "0.5 t -> 4 t.  Vectorised paths (pavedesign.batch): the DMPC gain law and the "
+            f"{s.monte_carlo_seed}); each controller designed on the nominal plant; the "
+            "step of the paper's step scenario.  Vectorised paths (pavedesign.batch): the DMPC "
+            "gain law and the "
             "linear PID loop run for all plants at once; they are exact while u stays "
             "inside 0-24 V (then the valve does not clip, the PID's anti-windup and the "
             "constrained DMPC's QP are inactive); runs that leave the range, and every "
@@ -439,56 +593,20 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
     if study.constraints is not None:
         beyond.append(constraints_section(study.constraints, study))
-    text = f"""# pavedesign reproduce: the paper's Section III on the model
+    return "\n".join(beyond)
 
-Reyes Ortiz et al., "MRAC and MPC Controllers for Load Application System of the
-Accelerated Testing Equipment of Pavements", re-run on the corrected model
-`{s.model}` (Table I with the corrections listed by `pavedesign audit`).
-Generated by `pavedesign reproduce` in {runtime_s:.1f} s.
 
-## Claims of Section III
+def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float) -> Path:
+    """Write ``report.md``: ``templates/report.md`` filled by :data:`REPORT_SECTIONS`.
 
-{ct}
-
-### Where the model disagrees, and why
-
-{why}
-
-## Controllers
-
-{notes}
-
-## Scenarios (magnitudes: docs/simulation.md)
-
-{scen}
-
-Every run starts in equilibrium at r(0); the plant is stepped by the exact ZOH of Eq. 6
-and recorded every {RECORD_DT} s.  Load-sensor noise: {s.noise_std:g} t.
-
-## Metrics (metrics.csv)
-
-{mt}
-
-All metrics are taken on the {RECORD_DT} s record, the continuous-time load the machine
-sees (docs/simulation.md).  t_s: 2 % settling time, worst over the events of the
-scenario, measured from each event (after a disturbance: into 2 % of the set-point),
-counted only when the record goes on inside the band for max(2 s, 10 % of the window)
-after it; "not settled" otherwise.  OS: overshoot in % of the set-point step (n/a
-without one).
-IAE vs model: against the Table II reference model (t_s = 20 s, rho = 1) driven by the
-set-point (the MRAC: against its own model output y_m).  sat.: share of time with u at
-a valve limit.  TV(u): total variation of u.  Energy: integral of p Q_S with
-Q_S = k_q y + k_c1 p (Eq. 5); "above ideal": minus the energy of a load that followed
-r exactly.
-
-## Figures
-
-{fig_md}
-
-## Beyond the paper
-
-{chr(10).join(beyond) if beyond else "(not run)"}
-"""
+    Raises
+    ------
+    SettingsError
+        When the template names a value no section gives.
+    """
+    values: dict[str, str] = {"runtime_s": f"{runtime_s:.1f}"}
+    for section in REPORT_SECTIONS:
+        values.update(section(study, claims))
     path = out / "report.md"
-    path.write_text(text, encoding="utf-8")
+    path.write_text(render("report.md", **values), encoding="utf-8")
     return path

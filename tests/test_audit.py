@@ -3,7 +3,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pavedesign.audit import audit_equations
+from pavedesign.audit import audit_equations, format_audit, run_audit
 from pavedesign.equations import DISTURBANCE_NAMES, EQUATIONS, STATE_NAMES
 
 
@@ -38,3 +38,36 @@ def test_audited_terms_are_the_ones_the_plant_integrates(plant):
     casadi_rhs = np.array(plant.f(x, u, d)).ravel()
     np.testing.assert_allclose(by_terms, casadi_rhs, rtol=1e-13)
     assert casadi_rhs[4] == pytest.approx(by_terms[4])
+
+
+def test_eq4_5_taken_literally_are_unstable(plant, eq6_by_hand):
+    """Eq. 4-5 literally put +beta_e k_c1/V_b on p where Eq. 6 prints -beta_e(K_l+k_c1)/V_b:
+    an eigenvalue near +beta_e k_c1/V_b (about +4535 1/s)."""
+    from pavedesign.audit import literal_eq45_pressure_term, model_checks
+
+    P = plant.params
+    A, _, _ = eq6_by_hand(P)  # Eq. 6 typed in by hand
+    A[4, 4] = P["beta_e"] * (P["k_c1"] - P["K_l"]) / P["V_b"]
+    lam = np.linalg.eigvals(A).real.max()
+    c = literal_eq45_pressure_term(plant)
+    assert c.name == "eq4_5.literal_sign" and c.defect
+    assert f"{lam:+.0f} 1/s" in c.detail and lam > 4000
+    assert c in model_checks(plant)
+    report = run_audit()
+    assert "eq4_5.literal_sign" in format_audit(report)
+
+
+def test_leakage_sensitivity_does_not_pin_K_l(plant, static_output_by_hand, eq6_by_hand):
+    from pavedesign.audit import LEAKAGE_VALUES, leakage_sensitivity
+
+    rows = leakage_sensitivity(plant)
+    assert [r.K_l for r in rows] == list(LEAKAGE_VALUES)
+    for row in rows:
+        P = {**plant.params, "K_l": row.K_l}
+        # independent: the equilibrium and the eigenvalues of Eq. 6 by hand (numpy)
+        # rel 1e-9: the same linear equations solved in double precision by two routes
+        assert row.load_max_t == pytest.approx(static_output_by_hand(P, 24.0), rel=1e-9)
+        ev = np.linalg.eigvals(eq6_by_hand(P)[0])
+        assert row.pressure_pole == pytest.approx(ev[np.abs(ev.imag) < 1e-9].real.min(), rel=1e-9)
+    # K_l = 0 and 100 x the value used give loads within 1.1 %: the load does not pin K_l
+    assert abs(rows[2].load_max_t - rows[0].load_max_t) / rows[0].load_max_t < 0.011

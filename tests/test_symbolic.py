@@ -20,14 +20,54 @@ def results():
     return {res.name: res for res in symbolic.run_audit()}
 
 
-def test_four_named_cases(results):
+def test_named_cases(results):
     assert list(results) == [
         "mrac1.consistent",
         "mrac1.paper_sign",
+        "mrac1.eq9_plus.consistent",
+        "mrac1.eq20_gamma_over_b",
         "mrac2.paper",
+        "mrac2.ideal_trivial",
+        "mrac2.eq17_a_m",
         "mrac_ss.lyapunov",
     ]
-    assert [res.holds for res in results.values()] == [True, False, False, True]
+    assert [res.holds for res in results.values()] == [
+        True, False, True, False, False, True, False, True
+    ]  # fmt: skip
+    # every defect the report lists is a case here
+    assert set(symbolic.PAPER_DEFECTS) <= set(results)
+
+
+def test_keeping_eq9_plus_with_a_flipped_eq19_also_closes(results):
+    """The sign fix of Eq. 9 is not unique: u = theta_1 r + theta_2 y with
+    dtheta_2/dt = -gamma y e closes as well; its ideal theta_2* is minus the other's."""
+    res = results["mrac1.eq9_plus.consistent"]
+    assert res.residual == 0
+    assert sp.simplify(res.derivative + a_m * e**2) == 0
+    other = dict(results["mrac1.consistent"].steps)["theta_2*"]
+    assert sp.simplify(dict(res.steps)["theta_2*"] + other) == 0
+
+
+def test_eq20_rates_gamma_over_b_leave_a_residual_unless_b_is_one(results):
+    res = results["mrac1.eq20_gamma_over_b"]
+    assert res.residual != 0
+    assert sp.simplify(res.residual.subs(b, 1)) == 0  # gamma/b = gamma only for b = 1
+    # the residual is (1 - b)/b times the cross terms that cancel for the rates gamma
+    assert sp.simplify(res.residual.subs({b: 2, theta_1: 0, theta_2: 0}) - (
+        -e * (a * y - a_m * y + b_m * r) / 2
+    )) == 0  # fmt: skip
+
+
+def test_matching_assumption_makes_the_ideal_parameters_trivial(results):
+    steps = dict(results["mrac2.ideal_trivial"].steps)
+    assert steps["theta_1*"] == 1 and steps["theta_2*"] == 0
+    assert results["mrac2.ideal_trivial"].holds
+
+
+def test_eq17_writes_a_m_for_a_0m(results):
+    res = results["mrac2.eq17_a_m"]
+    assert sp.simplify(res.residual - (a_m - a_0m) * e**2) == 0
+    assert sp.simplify(res.residual.subs(a_m, a_0m)) == 0  # closes once a_m reads a_0m
 
 
 def test_consistent_first_order_law_closes(results):

@@ -493,3 +493,24 @@ def test_mrac_controller_of_a_trial_uses_the_reference_model():
     ref = reference_model(10.0, 0.8)
     assert isinstance(c, MRAC) and c.reference == ref
     assert c.Gamma.tolist() == [0.1, 0.02, 0.2]
+
+
+def test_an_mrac_trial_whose_load_never_reaches_the_set_point_is_infeasible():
+    """Issue 17: an MRAC trial that tracks its slow reference model but never brings the
+    load to the set-point within the run must not enter the Pareto front."""
+    from pavedesign.metrics import SETTLING_BAND
+    from pavedesign.tuning.evaluate import reference_gap
+
+    ev = make_evaluator(StudyConfig("mrac", duration_s=40.0))
+    base = {"gamma_1": 0.05, "gamma_2": 0.01, "t_s": 20.0, "rho": 1.0, "gamma_0": 0.2, "dt": 0.1}
+    ok = ev.evaluate(base)
+    assert ok.constraints["reach"] <= 0 and ok.info["reference_gap"] <= SETTLING_BAND
+    # a reference model of t_s = 200 s: the load is still far from 4 t after 40 s
+    slow = ev.evaluate({**base, "t_s": 200.0})
+    assert slow.constraints["reach"] > 0 and not ev_feasible(slow)
+    assert "reach" in ev.constraint_names
+    # the gap by hand: a run that stops halfway is 0.5 steps away
+    from types import SimpleNamespace
+
+    half = SimpleNamespace(r=np.array([0.5, 4.0, 4.0]), y=np.array([0.5, 1.5, 2.25]))
+    assert reference_gap([half]) == pytest.approx(0.5)  # (4 - 2.25) / 3.5, exact in binary

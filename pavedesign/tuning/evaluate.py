@@ -27,6 +27,12 @@ Constraints, dimensionless, worst plant of the set:
     for the MRAC also the share of the final window with the valve saturated (as
     there, a saturated final window is unstable); for the designs with a linear closed
     loop (DMPC, PID) also :math:`\\rho(\\Phi_{cl}) - 1`.
+``reach``
+    MRAC: a trial whose load never comes within the settling band of its final
+    reference during the run is infeasible (its tracking of the reference model can be
+    good while the load never gets to the set-point):
+    :math:`\\max_{runs} \\min_t |y - r(T)| / |\\Delta r| - b` with the band
+    :math:`b` = :data:`~pavedesign.metrics.SETTLING_BAND`.
 ``qp_failures``
     Constrained DMPC: share of samples whose QP failed (status >= 3, the fallback law
     was applied) minus ``max_qp_failure_rate``.
@@ -64,7 +70,14 @@ import numpy as np
 from ..batch import simulate_batch, simulate_pid_batch
 from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
 from ..errors import SettingsError
-from ..metrics import U_CAP, finite_capped, qp_failures, run_metrics
+from ..metrics import (
+    ERROR_CAP_STEPS,
+    SETTLING_BAND,
+    U_CAP,
+    finite_capped,
+    qp_failures,
+    run_metrics,
+)
 from ..mrac import MRAC, reference_model
 from ..pid import PID, PIDGains, max_sensitivity, pid_loop
 from ..plant import Plant, load_model
@@ -136,6 +149,27 @@ def _aggregate(
     for name in ("iae", "tv"):
         info[f"{name}_worst"] = float(np.max(per_run[name]))
     return obj, info
+
+
+def reference_gap(results: Sequence[SimResult]) -> float:
+    r"""How close the load ever gets to its final reference, worst over the runs.
+
+    .. math:: \max_{runs} \min_t \frac{|y(t) - r(T)|}{|r(T) - r(0)|}
+
+    A non-finite run counts as never reaching (``inf`` is capped at
+    :data:`~pavedesign.metrics.ERROR_CAP_STEPS`).
+    """
+    worst = 0.0
+    for res in results:
+        r = np.asarray(res.r, float)
+        y = np.asarray(res.y, float)
+        step = abs(float(r[-1] - r[0]))
+        if step == 0.0:
+            continue
+        gap = np.abs(y - r[-1]) / step
+        g = float(np.min(gap[np.isfinite(gap)])) if np.isfinite(gap).any() else math.inf
+        worst = max(worst, min(g, ERROR_CAP_STEPS))
+    return worst
 
 
 # --------------------------------------------------------------------------- evaluators
@@ -394,7 +428,7 @@ class MRACEvaluator(_Base):
     """
 
     controller = "mrac"
-    constraint_names = ("instability",)
+    constraint_names = ("instability", "reach")
 
     def make_controller(self, params: Mapping[str, float]) -> MRAC:
         """The MRAC of a parameter set."""
@@ -416,6 +450,9 @@ class MRACEvaluator(_Base):
         info["saturated_late"] = sat_late
         track = float(np.max(per_run["tracking"])) - self.config.tol
         cons = {"instability": max(track, sat_late) if sat_late > 0 else track}
+        gap = reference_gap(results)
+        info["reference_gap"] = gap
+        cons["reach"] = gap - SETTLING_BAND
         return Evaluation(obj, cons, info)
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import matplotlib
 import numpy as np
 
@@ -16,6 +19,7 @@ __all__ = [
     "plot_constraint_study",
     "plot_controls",
     "plot_envelope",
+    "plot_envelopes",
     "plot_errors",
     "plot_open_loop",
     "plot_responses",
@@ -50,10 +54,9 @@ def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) ->
         )
     ax.axvline(paper_settling_s, color="C3", ls=":", label=f"paper: about {paper_settling_s:g} s")
     ax.set_xlabel("time (s)")
+    unit = "t" if resp.unit == "tf" else resp.unit  # tonne-force reads "t" in every figure
     ax.set_ylabel(
-        f"total load ({resp.unit})"
-        if resp.output.startswith("load")
-        else f"{resp.output} ({resp.unit})"
+        f"total load ({unit})" if resp.output.startswith("load") else f"{resp.output} ({unit})"
     )
     ax.set_title("Open-loop step response (paper Fig. 3)")
     ax.grid(True, alpha=0.3)
@@ -62,11 +65,13 @@ def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) ->
 
 
 # --------------------------------------------------------------------------- closed loop
-#: Colours and labels of the controllers, the same in every figure.
-CONTROLLER_STYLE: dict[str, dict[str, str]] = {
+#: Colours, line styles and labels of the controllers, the same in every figure.  The
+#: unconstrained DMPC is drawn wide and pale, the constrained one dashed on top, so that
+#: both can be seen where they coincide.
+CONTROLLER_STYLE: dict[str, dict[str, Any]] = {
     "pid": {"color": "C0", "label": "PID (baseline)"},
     "mrac": {"color": "C2", "label": "MRAC"},
-    "dmpc": {"color": "C1", "label": "DMPC (unconstrained)"},
+    "dmpc": {"color": "C1", "label": "DMPC (unconstrained)", "lw": 3.5, "alpha": 0.45},
     "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)", "ls": "--"},
     "dmpc_fast": {"color": "C1", "label": "(a) fast DMPC, unconstrained law"},
     "dmpc_fast_clamped": {"color": "C4", "label": "(b) fast DMPC, law clamped to the range"},
@@ -78,10 +83,17 @@ CONTROLLER_STYLE: dict[str, dict[str, str]] = {
 }
 
 
-def _style(name: str, i: int) -> dict[str, str]:
-    st = {"ls": "-"}
+def _style(name: str, i: int, labels: Mapping[str, str] | None = None) -> dict[str, Any]:
+    st: dict[str, Any] = {"ls": "-", "lw": 1.4, "alpha": 1.0}
     st.update(CONTROLLER_STYLE.get(name, {"color": f"C{4 + i % 6}", "label": name}))
+    if labels and name in labels:
+        st["label"] = labels[name]
     return st
+
+
+def _line(st: dict[str, Any], **kw: Any) -> dict[str, Any]:
+    """Matplotlib line keywords of a style."""
+    return {"color": st["color"], "ls": st["ls"], "lw": st["lw"], "alpha": st["alpha"], **kw}
 
 
 def _output_label(result) -> str:
@@ -91,7 +103,9 @@ def _output_label(result) -> str:
     return f"{result.output} ({units.get(result.output, '')})"
 
 
-def plot_responses(results, *, title: str, show_model: bool = False) -> Figure:
+def plot_responses(
+    results, *, title: str, show_model: bool = False, labels: Mapping[str, str] | None = None
+) -> Figure:
     """Output of several closed-loop runs of one scenario with its set-point (Fig. 5, 6, 9).
 
     Parameters
@@ -102,6 +116,9 @@ def plot_responses(results, *, title: str, show_model: bool = False) -> Figure:
         Figure title.
     show_model
         Also draw each run's reference-model output ``y_m`` where it has one.
+    labels
+        Legend labels by controller name instead of :data:`CONTROLLER_STYLE`'s (to say
+        what ran, e.g. a QP that was never solved).
 
     Returns
     -------
@@ -112,8 +129,8 @@ def plot_responses(results, *, title: str, show_model: bool = False) -> Figure:
     ref = results[0]
     ax.plot(ref.t, ref.r, color="k", ls="--", lw=1.2, label="set-point r")
     for i, res in enumerate(results):
-        st = _style(res.controller, i)
-        ax.plot(res.t, res.y, color=st["color"], ls=st["ls"], lw=1.4, label=st["label"])
+        st = _style(res.controller, i, labels)
+        ax.plot(res.t, res.y, **_line(st, label=st["label"]))
         if show_model and res.y_model is not None:
             ax.plot(res.t, res.y_model, color=st["color"], ls=":", label=f"{st['label']}: y_m")
     ax.set_xlabel("time (s)")
@@ -131,8 +148,10 @@ def _valve_band(ax, lo: float, hi: float) -> None:
         ax.axhline(v, color="C3", lw=1.0, ls=":", zorder=1)
 
 
-def plot_controls(results, *, title: str) -> Figure:
+def plot_controls(results, *, title: str, labels: Mapping[str, str] | None = None) -> Figure:
     """Valve voltage of several runs with the valve's 0-24 V range shaded (Fig. 7, 8).
+
+    The legend sits outside the axes, so that it covers neither limit of the valve.
 
     Returns
     -------
@@ -143,21 +162,21 @@ def plot_controls(results, *, title: str) -> Figure:
     lo, hi = results[0].valve_range
     _valve_band(ax, lo, hi)
     for i, res in enumerate(results):
-        st = _style(res.controller, i)
-        ax.step(
-            res.t, res.u, where="post", color=st["color"], ls=st["ls"], lw=1.2, label=st["label"]
-        )
+        st = _style(res.controller, i, labels)
+        ax.step(res.t, res.u, where="post", **_line(st, label=st["label"]))
     u_all = np.concatenate([np.asarray(r.u)[np.isfinite(r.u)] for r in results])
     ax.set_ylim(min(lo, float(u_all.min())) - 1.0, max(hi, float(u_all.max())) + 1.0)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("valve voltage u (V)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+    fig.legend(loc="outside lower center", ncol=2)
     return fig
 
 
-def plot_errors(results, *, title: str, against: str = "setpoint") -> Figure:
+def plot_errors(
+    results, *, title: str, against: str = "setpoint", labels: Mapping[str, str] | None = None
+) -> Figure:
     """Tracking error of several runs (Fig. 10: MRAC vs its model; Fig. 11: MPC vs set-point).
 
     Parameters
@@ -179,14 +198,14 @@ def plot_errors(results, *, title: str, against: str = "setpoint") -> Figure:
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     unit = _output_label(results[0]).split("(")[-1].rstrip(")")
     for i, res in enumerate(results):
-        st = _style(res.controller, i)
+        st = _style(res.controller, i, labels)
         if against == "model":
             if res.y_model is None:
                 continue
             e, lab = res.y - res.y_model, f"{st['label']}: y - y_m"
         else:
             e, lab = res.y - res.r, f"{st['label']}: y - r"
-        ax.plot(res.t, e, color=st["color"], ls=st["ls"], lw=1.2, label=lab)
+        ax.plot(res.t, e, **_line(st, label=lab))
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"error ({unit})")
@@ -247,6 +266,58 @@ def plot_envelope(
     ax.set_title(f"{title} ({int(ok.sum())} of {Y.shape[0]} runs finite)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
+    return fig
+
+
+def plot_envelopes(
+    runs: Mapping[str, Any],
+    *,
+    title: str,
+    windows: Mapping[str, tuple[float, float]] | None = None,
+    labels: Mapping[str, str] | None = None,
+) -> Figure:
+    """Min-max envelope and median of every controller on the perturbed plants (Fig. 14).
+
+    Parameters
+    ----------
+    runs
+        ``controller -> object with t, y (runs, T), r`` (:class:`~pavedesign.report.
+        monte_carlo.MonteCarloRuns`); one panel each, sharing the load axis.
+    title
+        Figure title.
+    windows
+        Time window (s) of each controller's panel, where its transient can be seen
+        (default: the whole run).
+    labels
+        Panel titles by controller instead of :data:`CONTROLLER_STYLE`'s labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    names = list(runs)
+    fig, axes = plt.subplots(
+        1, max(len(names), 1), figsize=(3.4 * max(len(names), 1) + 1, 4.2), sharey=True,
+        layout="constrained", squeeze=False,
+    )  # fmt: skip
+    for i, (ax, name) in enumerate(zip(axes[0], names, strict=False)):
+        m = runs[name]
+        st = _style(name, i, labels)
+        Y = np.asarray(m.y, float)
+        ok = np.all(np.isfinite(Y), axis=1)
+        ax.plot(m.t, m.r, color="k", ls="--", lw=1.0, label="set-point r")
+        if ok.any():
+            ax.fill_between(m.t, Y[ok].min(0), Y[ok].max(0), color=st["color"], alpha=0.3,
+                            label="min-max")  # fmt: skip
+            ax.plot(m.t, np.median(Y[ok], 0), color=st["color"], lw=1.4, label="median")
+        ax.set_title(f"{st['label']} ({int(ok.sum())}/{Y.shape[0]} finite)", fontsize=9)
+        ax.set_xlabel("time (s)")
+        if windows and name in windows:
+            ax.set_xlim(*windows[name])
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_ylabel("total load (t)")
+    axes[0, 0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title)
     return fig
 
 

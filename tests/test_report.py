@@ -380,6 +380,11 @@ def test_cli_reports_a_bad_output_directory(tmp_path, capsys):
     assert "is not a directory" in capsys.readouterr().err  # names --out and the blocker
 
 
+def _legend_texts(fig):
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    return [t.get_text() for lg in legends for t in lg.get_texts()]
+
+
 def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):
     import matplotlib.pyplot as plt
 
@@ -397,17 +402,61 @@ def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):
         ax = fig.axes[0]
         assert "time (s)" == ax.get_xlabel()
         assert "(" in ax.get_ylabel() and ax.get_ylabel().endswith(")")  # unit given
-        assert ax.get_legend() is not None and ax.get_title()
+        assert _legend_texts(fig) and ax.get_title()
         plt.close(fig)
     fig = plot_controls([res], title="u")
     ax = fig.axes[0]
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    # the legend sits outside the axes: it covers neither valve limit (Fig. 7)
+    assert ax.get_legend() is None and len(fig.legends) == 1
+    labels = _legend_texts(fig)
     assert "valve range 0-24 V" in labels and "PID (baseline)" in labels
     lo, hi = ax.get_ylim()
     assert lo < 0 and hi > 24  # the whole band is visible
     plt.close(fig)
     with pytest.raises(ValueError, match="against"):
         plot_errors([res], title="e", against="nothing")
+
+
+def test_figures_say_what_ran_and_keep_coinciding_curves_apart(plant):
+    import matplotlib.pyplot as plt
+
+    from pavedesign.defaults import default_controller
+    from pavedesign.openloop import open_loop_step
+    from pavedesign.plots import CONTROLLER_STYLE, plot_open_loop, plot_responses
+    from pavedesign.scenarios import step_scenario
+
+    sc = step_scenario(duration_s=3.0)
+    runs = [simulate(plant, default_controller(c, plant), sc) for c in ("dmpc", "dmpc_constrained")]
+    label = "DMPC (constrained; QP never active)"
+    fig = plot_responses(runs, title="s", labels={"dmpc_constrained": label})
+    assert label in _legend_texts(fig)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    a, b = lines["DMPC (unconstrained)"], lines[label]
+    np.testing.assert_allclose(a.get_ydata(), b.get_ydata(), atol=1e-9)  # they coincide
+    assert (a.get_linestyle(), a.get_linewidth()) != (b.get_linestyle(), b.get_linewidth())
+    assert CONTROLLER_STYLE["dmpc"]["lw"] > 2 * 1.4  # wide under the dashed one
+    plt.close(fig)
+    fig = plot_open_loop(open_loop_step(plant))
+    assert fig.axes[0].get_ylabel() == "total load (t)"  # "t" as in every other figure
+    plt.close(fig)
+
+
+def test_fig14_shows_every_controller_where_its_transient_is(reproduced):
+    """One panel per controller, each zoomed on its own transient (Fig. 14)."""
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(reproduced / "fig14_monte_carlo.png")
+    assert img.shape[1] > 2.5 * img.shape[0]  # a row of panels, not one axis
+    from pavedesign.report.figures import monte_carlo_window
+    from pavedesign.report.monte_carlo import MonteCarloRuns
+    from pavedesign.report.study import Study
+
+    t = np.arange(0.0, 40.0, 0.1)
+    runs = MonteCarloRuns(t, np.ones((2, t.size)), np.where(t >= 1.0, 4.0, 0.5))
+    study = Study(None, ReproduceSettings(), None, {}, {}, monte_carlo={"dmpc": {
+        "settling_p95_s": 2.0}}, monte_carlo_runs={"dmpc": runs})  # fmt: skip
+    lo, hi = monte_carlo_window(study, "dmpc")
+    assert lo == pytest.approx(0.8) and hi == pytest.approx(4.0)  # 1 s - 0.1 x 2, 1 + 1.5 x 2
 
 
 def test_markdown_tables_have_a_constant_number_of_columns(reproduced):

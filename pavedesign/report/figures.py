@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..simulate import SimResult
 from .study import CONTROLLERS, Study
 
@@ -13,6 +15,8 @@ __all__ = [
     "CONSTRAINT_WINDOW_S",
     "FIGURES",
     "PAPER_FIGURE_CAPTIONS",
+    "legend_labels",
+    "monte_carlo_window",
     "write_figures",
 ]
 
@@ -43,6 +47,33 @@ BEYOND_FIGURES: tuple[str, ...] = (
 CONSTRAINT_WINDOW_S = (0.9, 2.0)
 
 
+def legend_labels(study: Study) -> dict[str, str]:
+    """Legend labels that say what ran: the constrained DMPC's QP solver calls on the
+    paper's scenarios (none: the unconstrained optimum was admissible every sample)."""
+    from .constraints import paper_design_difference
+
+    _, calls, samples = paper_design_difference(study.results, ("step", "block", "disturbance"))
+    if samples == 0:
+        return {}
+    what = "QP never active" if calls == 0 else f"OSQP on {calls} samples"
+    return {"dmpc_constrained": f"DMPC (constrained; {what})"}
+
+
+def monte_carlo_window(study: Study, controller: str) -> tuple[float, float]:
+    """Time window of a controller's panel of Fig. 14: from just before the step to past
+    its 95th-percentile settling time on the perturbed plants (the whole run where that
+    is not finite)."""
+    import math
+
+    runs = study.monte_carlo_runs[controller]
+    t, r = runs.t, runs.r
+    k = int(np.flatnonzero(np.diff(r) != 0)[0]) + 1 if np.any(np.diff(r) != 0) else 0
+    t0 = float(t[k])
+    p95 = study.monte_carlo[controller]["settling_p95_s"]
+    span = p95 if math.isfinite(p95) and p95 > 0 else float(t[-1] - t0)
+    return t0 - 0.1 * span, min(float(t[-1]), t0 + 1.5 * span)
+
+
 def write_figures(study: Study, out: Path) -> list[Path]:
     """Write the paper's figures (and those of the studies beyond it) into ``out``.
 
@@ -56,7 +87,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     from ..plots import (
         plot_constraint_study,
         plot_controls,
-        plot_envelope,
+        plot_envelopes,
         plot_errors,
         plot_open_loop,
         plot_responses,
@@ -69,23 +100,25 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     def runs(s: str, names: tuple[str, ...] | list[str] = tuple(have)) -> list[SimResult]:
         return [R[(c, s)] for c in names if (c, s) in R]
 
+    labels = legend_labels(study)
     figs = {
         "fig03_open_loop.png": plot_open_loop(study.open_loop),
         "fig05_step.png": plot_responses(
-            runs("step"), title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)"
+            runs("step"), title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)", labels=labels
         ),
         "fig06_block.png": plot_responses(
-            runs("block"), title="Block 0.5 t -> 4 t -> 0.5 t (paper Fig. 6)"
+            runs("block"), title="Block 0.5 t -> 4 t -> 0.5 t (paper Fig. 6)", labels=labels
         ),
         "fig07_step_control.png": plot_controls(
-            runs("step"), title="Valve voltage, step (paper Fig. 7)"
+            runs("step"), title="Valve voltage, step (paper Fig. 7)", labels=labels
         ),
         "fig08_block_control.png": plot_controls(
-            runs("block"), title="Valve voltage, block (paper Fig. 8)"
+            runs("block"), title="Valve voltage, block (paper Fig. 8)", labels=labels
         ),
         "fig09_disturbance.png": plot_responses(
             runs("disturbance"),
             title="4 t held; pump flow -50 % at 5 s, 2500 N reaction force at 30 s (Fig. 9)",
+            labels=labels,
         ),
         "fig10_mrac_error.png": plot_errors(
             runs("step", ["mrac"]),
@@ -95,6 +128,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
         "fig11_mpc_error.png": plot_errors(
             runs("step", ["dmpc", "dmpc_constrained", "pid"]),
             title="Error against the set-point, step (paper Fig. 11)",
+            labels=labels,
         ),
     }
     if ("mrac", "step") in R:
@@ -106,15 +140,15 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             [study.beyond[(c, "wheel_pass")] for c in have if (c, "wheel_pass") in study.beyond],
             title="Wheel passes: haversine 0.5 t -> 4 t, 5 s wide, every 10 s (beyond the paper)",
         )
-    b = study.monte_carlo_batch
-    if b is not None:
+    if study.monte_carlo_runs:
         spread = study.settings.monte_carlo_spread
-        figs["fig14_monte_carlo.png"] = plot_envelope(
-            b.t,
-            b.y,
-            b.r[0],
-            title=f"DMPC on {b.n_runs} plants, Table I values +-{spread * 100:g} %",
-            label="DMPC",
+        n = study.settings.monte_carlo_runs
+        figs["fig14_monte_carlo.png"] = plot_envelopes(
+            study.monte_carlo_runs,
+            title=f"Step on {n} plants, Table I values +-{spread * 100:g} %, every controller "
+            "designed on the nominal plant",
+            windows={c: monte_carlo_window(study, c) for c in study.monte_carlo_runs},
+            labels=labels,
         )
     cs = study.constraints
     if cs is not None:

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..batch import BatchResult, discrete_models, simulate_batch_scenario, simulate_pid_batch
+from ..batch import discrete_models, simulate_batch_scenario, simulate_pid_batch
 from ..errors import SettingsError
 from ..metrics import (
     detect_events,
@@ -111,9 +112,34 @@ def step_distribution(
     }
 
 
+@dataclass(frozen=True)
+class MonteCarloRuns:
+    """The outputs of one controller on every perturbed plant (the envelope of Fig. 14).
+
+    Attributes
+    ----------
+    t
+        Time (s), ``(T,)``.
+    y
+        Outputs, ``(runs, T)`` (non-finite where a run diverged).
+    r
+        Set-point, ``(T,)``.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+
+
+def _runs(t: np.ndarray, Ys: list[np.ndarray], sc: Any) -> MonteCarloRuns | None:
+    if not Ys or any(np.shape(y) != np.shape(t) for y in Ys):
+        return None
+    return MonteCarloRuns(np.asarray(t, float), np.stack(Ys).astype(float), sc.signals(t)[0])
+
+
 def monte_carlo_step(
     nominal: Plant, plants: Sequence[Plant], name: str, factory: Callable[[], Any]
-) -> tuple[dict[str, float], BatchResult | None]:
+) -> tuple[dict[str, float], MonteCarloRuns | None]:
     """The step scenario on every perturbed plant, controller ``name`` designed on ``nominal``.
 
     Parameters
@@ -129,9 +155,9 @@ def monte_carlo_step(
 
     Returns
     -------
-    (row, batch)
-        :func:`step_distribution` of the runs, and the DMPC's batch result (``None``
-        for the other controllers).
+    (row, runs)
+        :func:`step_distribution` of the runs, and the outputs of every run
+        (:class:`MonteCarloRuns`; ``None`` if the runs have different grids).
 
     Notes
     -----
@@ -143,7 +169,6 @@ def monte_carlo_step(
     itself is simulated.
     """
     sc = step_scenario()
-    batch = None
     ctrl = factory()
     if name in ("dmpc", "dmpc_constrained"):
         b = simulate_batch_scenario(plants, ctrl.design.K[0], sc, ctrl.dt, clamp=False)
@@ -151,8 +176,6 @@ def monte_carlo_step(
         lo, hi = nominal.valve_range
         outside = np.nonzero(np.any((b.u < lo) | (b.u > hi), axis=1) | b.diverged)[0]
         full = _simulate_runs(plants, outside, factory, sc, Ys, Us)
-        if name == "dmpc":
-            batch = b
     elif name == "pid":
         Ad, Bd, Cd, _ = discrete_models(plants, ctrl.dt)
         t = np.arange(int(round(sc.duration_s / ctrl.dt)) + 1) * ctrl.dt
@@ -165,4 +188,4 @@ def monte_carlo_step(
         t = np.arange(int(round(sc.duration_s / ctrl.dt)) + 1) * ctrl.dt
         Ys, Us = [np.empty(0)] * len(plants), [np.empty(0)] * len(plants)
         full = _simulate_runs(plants, range(len(plants)), factory, sc, Ys, Us)
-    return step_distribution(t, Ys, Us, full=full), batch
+    return step_distribution(t, Ys, Us, full=full), _runs(t, Ys, sc)

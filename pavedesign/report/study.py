@@ -127,8 +127,9 @@ class Study:
         The same for the wheel passes (scenario ``"wheel_pass"``).
     monte_carlo
         ``controller -> distribution row`` over the perturbed plants.
-    monte_carlo_batch
-        The DMPC's batch result of the Monte Carlo (for its envelope figure).
+    monte_carlo_runs
+        ``controller -> MonteCarloRuns``: the outputs on every perturbed plant (the
+        envelopes of Fig. 14).
     controller_notes
         ``controller -> settings and gains`` (text of the report).
     event_settling
@@ -149,7 +150,7 @@ class Study:
     beyond: dict[tuple[str, str], SimResult] = field(default_factory=dict)
     beyond_metrics: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
     monte_carlo: dict[str, dict[str, float]] = field(default_factory=dict)
-    monte_carlo_batch: Any = None
+    monte_carlo_runs: dict[str, Any] = field(default_factory=dict)
     controller_notes: dict[str, str] = field(default_factory=dict)
     event_settling: dict[tuple[str, str], list[float]] = field(default_factory=dict)
     constraints: ConstraintStudy | None = None
@@ -265,10 +266,10 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
         )
         for c in CONTROLLERS:
             with _task(bar, f"Monte Carlo {c}"):
-                row, batch = monte_carlo_step(plant, plants, c, factories[c])
+                row, runs = monte_carlo_step(plant, plants, c, factories[c])
                 study.monte_carlo[c] = row
-                if batch is not None:
-                    study.monte_carlo_batch = batch
+                if runs is not None:
+                    study.monte_carlo_runs[c] = runs
     if settings.constraint_study is not None:
         study.constraints = run_constraint_study(
             plant,

@@ -589,7 +589,7 @@ def beyond_section(study: Study) -> str:
                 ],
             )
         )
-        if study.monte_carlo_batch is not None:
+        if study.monte_carlo_runs:
             beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
     if study.constraints is not None:
         beyond.append(constraints_section(study.constraints, study))

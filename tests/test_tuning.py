@@ -514,3 +514,56 @@ def test_an_mrac_trial_whose_load_never_reaches_the_set_point_is_infeasible():
 
     half = SimpleNamespace(r=np.array([0.5, 4.0, 4.0]), y=np.array([0.5, 1.5, 2.25]))
     assert reference_gap([half]) == pytest.approx(0.5)  # (4 - 2.25) / 3.5, exact in binary
+
+
+def test_pareto_plot_is_scaled_to_the_feasible_points_with_readable_labels():
+    """Issue 17: an infeasible point far out must not squash the front into a blob, and
+    the labels of nearby front points must not overlap."""
+    import matplotlib.pyplot as plt
+
+    from pavedesign.tuning.plots import plot_pareto_front
+
+    pts = [(1.0, 3.0), (1.001, 2.999), (1.002, 2.998), (2.0, 1.0), (900.0, 800.0)]
+    study = _synthetic_study(pts, [-1.0, -1.0, -1.0, -1.0, 0.5])
+    fig = plot_pareto_front(study)
+    ax = fig.axes[0]
+    assert ax.get_xlim()[1] < 3.0 and ax.get_ylim()[1] < 4.0  # the feasible points set them
+    assert ax.get_xlim()[0] < 1.0 and ax.get_ylim()[0] < 1.0
+    texts = [a for a in ax.texts if a.get_text().isdigit()]
+    assert len(texts) == 4  # every front point labelled
+    fig.canvas.draw()
+    boxes = [a.get_window_extent() for a in texts]
+    for k, b in enumerate(boxes):
+        for c in boxes[k + 1 :]:
+            assert not b.overlaps(c), "front labels overlap"
+    plt.close(fig)
+
+
+def test_stability_map_draws_only_the_trials_of_its_reference_model():
+    import matplotlib.pyplot as plt
+
+    from pavedesign.analysis import StabilityMap
+    from pavedesign.tuning.plots import plot_stability_region
+
+    study = optuna.create_study(directions=["minimize", "minimize"])
+    study.set_user_attr("pavedesign_config", StudyConfig("mrac").to_dict())
+    study.set_user_attr("constraint_names", ["instability"])
+    dist = {k: optuna.distributions.FloatDistribution(1e-3, 100.0) for k in
+            ("gamma_1", "gamma_2", "t_s", "rho", "gamma_0", "dt")}  # fmt: skip
+    for t_s in (20.0, 20.0, 5.0):
+        params = {"gamma_1": 0.05, "gamma_2": 0.01, "t_s": t_s, "rho": 1.0, "gamma_0": 0.2,
+                  "dt": 0.1}  # fmt: skip
+        study.add_trial(optuna.trial.create_trial(
+            params=params, distributions=dist, values=[1.0, 1.0],
+            user_attrs={"constraints": [-1.0]},
+        ))  # fmt: skip
+    g = np.array([0.01, 0.1])
+    smap = StabilityMap(g, g, np.ones((2, 2), bool), np.zeros((2, 2)), np.zeros((2, 2)),
+                        np.zeros((2, 2)), 0.05, 10.0, "mrac", "step")  # fmt: skip
+    at = {"t_s": 20.0, "rho": 1.0, "gamma_0": 0.2, "dt": 0.1}
+    ax = plot_stability_region(smap, study, at=at).axes[0]
+    drawn = [ln for ln in ax.get_lines() if ln.get_label() == "trial, feasible"]
+    assert len(drawn) == 1 and len(drawn[0].get_xdata()) == 2  # the t_s = 5 s trial is not
+    labels = ax.get_legend_handles_labels()[1]
+    assert "1 trials with another reference model (not shown)" in labels
+    plt.close(ax.figure)

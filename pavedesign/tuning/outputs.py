@@ -71,7 +71,7 @@ def write_outputs(
                 f" (best feasible trial {int(at['trial'])})" if "trial" in at else ""
             )
             smap = stability_region(study, map_points)
-            save("stability_map", plot_stability_region(smap, study, note=note))
+            save("stability_map", plot_stability_region(smap, study, note=note, at=at))
         else:
             skipped["stability_map"] = "map_points < 2"
     return files, skipped

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -17,9 +18,18 @@ from matplotlib.figure import Figure  # noqa: E402
 from ..analysis import StabilityMap  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
-from .results import is_feasible, objective_names, pareto_front  # noqa: E402
+from .results import is_feasible, map_parameters, objective_names, pareto_front  # noqa: E402
 
-__all__ = ["plot_param_importances", "plot_pareto_front", "plot_stability_region"]
+#: The parameters other than the gains that define the map of an MRAC (a trial with other
+#: values ran another reference model, and is not drawn on the map).
+MAP_PARAMETERS: tuple[str, ...] = ("t_s", "rho", "gamma_0", "dt")
+
+__all__ = [
+    "MAP_PARAMETERS",
+    "plot_param_importances",
+    "plot_pareto_front",
+    "plot_stability_region",
+]
 
 
 def _label(name: str) -> str:
@@ -74,7 +84,9 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
                 [t.values[i] for t in infeas],
                 [t.values[j] for t in infeas],
                 marker="x",
-                color="0.6",
+                color="0.75",
+                alpha=0.6,
+                zorder=1,
                 label=f"infeasible ({len(infeas)})",
             )
         if feas:
@@ -91,22 +103,18 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
             fy = [t.values[j] for t in front]
             ax.step(fx, fy, where="post", color="C3", lw=1.2)
             ax.scatter(fx, fy, color="C3", s=30, zorder=3, label=f"Pareto front ({len(front)})")
-            for t, x, y in zip(front, fx, fy, strict=True):
-                ax.annotate(
-                    str(t.number),
-                    (x, y),
-                    textcoords="offset points",
-                    xytext=(4, 4),
-                    fontsize=7,
-                    color="C3",
-                )
         ax.set_xlabel(_label(names[i]))
         ax.set_ylabel(_label(names[j]))
-        if infeas and feas:  # infeasible trials can be orders of magnitude off
+        if feas:  # the axes show the feasible trials; infeasible ones may lie outside
             values = np.array([[t.values[i], t.values[j]] for t in feas])
-            if np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2:
+            log = bool(np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2)
+            if log:
                 ax.set_xscale("log")
                 ax.set_yscale("log")
+            ax.set_xlim(*_limits(values[:, 0], log))
+            ax.set_ylim(*_limits(values[:, 1], log))
+        if front:
+            _annotate(ax, front, fx, fy)
         ax.set_title(f"Study '{study.study_name}': feasible Pareto front")
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
@@ -153,6 +161,36 @@ def plot_param_importances(
     return fig
 
 
+def _limits(v: np.ndarray, log: bool) -> tuple[float, float]:
+    """Axis limits around ``v`` with a margin of 8 % of the span (in decades on log axes)."""
+    lo, hi = float(np.min(v)), float(np.max(v))
+    if log:
+        a, b = np.log10(lo), np.log10(hi)
+        pad = 0.08 * (b - a) if b > a else 0.1
+        return 10 ** (a - pad), 10 ** (b + pad)
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi) * 0.1, 1e-9)
+    return lo - pad, hi + pad
+
+
+def _annotate(ax: Any, front: list, fx: list[float], fy: list[float]) -> None:
+    """Label the front's points with their trial numbers; a label that would overlap one
+    already placed (within 10 points on screen) is stacked above it."""
+    fig = ax.figure
+    fig.canvas.draw()  # the limits and scales are final: screen positions are valid
+    to_px = ax.transData.transform
+    placed: list[tuple[float, float]] = []
+    scale = fig.dpi / 72.0  # points -> pixels
+    for t, x, y in zip(front, fx, fy, strict=True):
+        px, py = to_px((x, y))
+        dy = 4.0
+        while any(abs(px - qx) < 14 * scale and abs(py + dy * scale - qy) < 9 * scale
+                  for qx, qy in placed):  # fmt: skip
+            dy += 9.0
+        placed.append((px, py + dy * scale))
+        ax.annotate(str(t.number), (x, y), textcoords="offset points", xytext=(4, dy),
+                    fontsize=7, color="C3")  # fmt: skip
+
+
 def _edges(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     if v.size == 1:
@@ -162,8 +200,22 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
 
 
+def _same_map(params: Mapping[str, Any], ref: Mapping[str, float]) -> bool:
+    """Whether a trial ran with the map's :data:`MAP_PARAMETERS` (relative 1e-9: the
+    values are stored floats, equal when set from the same number)."""
+    return all(
+        k not in params or k not in ref or math.isclose(float(params[k]), float(ref[k]),
+                                                         rel_tol=1e-9)
+        for k in MAP_PARAMETERS
+    )  # fmt: skip
+
+
 def plot_stability_region(
-    smap: StabilityMap, study: optuna.Study | None = None, *, note: str | None = None
+    smap: StabilityMap,
+    study: optuna.Study | None = None,
+    *,
+    note: str | None = None,
+    at: Mapping[str, float] | None = None,
 ) -> Figure:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
 
@@ -179,6 +231,11 @@ def plot_stability_region(
         Optional MRAC study whose trials are drawn on the map.
     note
         Second title line, e.g. the reference model the map was computed with.
+    at
+        The parameters other than the gains the map was computed with
+        (:func:`~pavedesign.tuning.results.map_parameters`, its default for ``study``):
+        only trials with the same :data:`MAP_PARAMETERS` are drawn on the map, the others
+        ran another reference model and are counted in the legend.
 
     Returns
     -------
@@ -202,7 +259,12 @@ def plot_stability_region(
     ax.plot([], [], "s", color="#e6a1a1", label="not stable (map)")
     if study is not None:
         trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in trials]
+        ref = dict(map_parameters(study) if at is None else at)
+        same = [t for t in trials if _same_map(t.params, ref)]
+        other = len(trials) - len(same)
+        if other:
+            ax.plot([], [], ls="", label=f"{other} trials with another reference model (not shown)")
+        pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in same]
         pts = [p for p in pts if p[0] is not None and p[1] is not None]
         styles: tuple[tuple[bool, dict[str, Any]], ...] = (
             (True, {"marker": "o", "ms": 4, "label": "trial, feasible"}),

@@ -222,8 +222,8 @@ def format_audit(report: AuditReport) -> str:
         lines.append("")
     if report.checks:
         lines.append("Named checks of the paper's equations:")
-        for c in report.checks:
-            lines.append(f"  [{'DEFECT' if c.defect else 'ok'}] {c.name}: {c.detail}")
+        for chk in report.checks:
+            lines.append(f"  [{'DEFECT' if chk.defect else 'ok'}] {chk.name}: {chk.detail}")
         lines.append("")
     bad = ", ".join(report.printed_inconsistent) or "none"
     lines.append(f"As printed, inconsistent terms: {bad}.")

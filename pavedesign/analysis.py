@@ -1,7 +1,14 @@
-"""Analysis of closed loops: the stable region of the MRAC over its adaptation gains.
+"""Analysis of closed loops: loop margins and sensitivities, and the stable region of
+the MRAC over its adaptation gains.
 
 The analysis layer: it runs designs and controllers through the simulator and reads
 the runs; nothing before it (designs, controllers, simulation) imports it.
+
+:func:`loop` breaks the sampled loop of a linear controller at the plant input
+(:func:`pavedesign.lti.loop_transfer` on the controller's own ``law()``) and reads its
+margins (:class:`Margins`) on the Nyquist band; the plots are in
+:mod:`pavedesign.plots` (:func:`~pavedesign.plots.plot_loop_bode`,
+:func:`~pavedesign.plots.plot_loop_nyquist`, :func:`~pavedesign.plots.plot_sensitivities`).
 
 :func:`stability_map` (formerly ``pavedesign.mrac.stability``) runs
 :func:`pavedesign.simulate.simulate` on the full plant (Eq. 6, with the lightly damped
@@ -16,6 +23,7 @@ adaptation also converges.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,16 +31,160 @@ from typing import Any
 
 import numpy as np
 
+from .dmpc import ConstrainedDMPC, DMPCController, DMPCDesign
 from .errors import SettingsError
+from .lti import (
+    Margins,
+    StateSpace,
+    feedback,
+    frequency_grid,
+    frequency_response,
+    loop_transfer,
+    margins,
+)
 from .mrac import MRAC
+from .pid import PID
 from .plant import Plant
 from .scenarios import Scenario, step_scenario
 from .simulate import simulate
 
 __all__ = [
+    "LoopAnalysis",
+    "Margins",
     "StabilityMap",
+    "loop",
+    "margins",
+    "mrac_final_theta",
     "stability_map",
 ]
+
+
+# --------------------------------------------------------------------------- loop margins
+# Margins and margins() live in pavedesign.lti (the design reviews read them too) and are
+# re-exported here.
+
+
+@dataclass(frozen=True)
+class LoopAnalysis:
+    """The sampled loop of a linear controller broken at the plant input.
+
+    Attributes
+    ----------
+    L
+        Loop transfer :math:`L(z) = -K(z) G(z)` (:func:`pavedesign.lti.loop_transfer`),
+        discrete, ``dt`` of the controller.
+    margins
+        :func:`margins` of ``L``.
+    controller
+        Name of the controller.
+    frozen
+        What was frozen to make the loop linear (the MRAC's ``theta``), else ``""``.
+    closed_loop
+        The loop of :func:`pavedesign.lti.feedback` (input ``r``, outputs ``[y; u]``).
+    """
+
+    L: StateSpace
+    margins: Margins
+    controller: str
+    frozen: str
+    closed_loop: StateSpace
+
+    @property
+    def dt(self) -> float:
+        """Sampling time (s)."""
+        return float(self.L.dt)  # type: ignore[arg-type]
+
+    def frequency_grid(self) -> np.ndarray:
+        """The grid the margins were bracketed on (rad/s, up to Nyquist)."""
+        return frequency_grid(self.L.A, self.dt)
+
+    def frequency_response(self, w: np.ndarray) -> np.ndarray:
+        """:math:`L(e^{j\\omega\\Delta t})` at ``w`` (rad/s), complex, shape ``(len(w),)``."""
+        return frequency_response(self.L, np.asarray(w, dtype=float))[:, 0, 0]
+
+    def sensitivity(self, w: np.ndarray) -> np.ndarray:
+        """:math:`S = 1/(1 + L)` at ``w`` (rad/s)."""
+        return 1.0 / (1.0 + self.frequency_response(w))
+
+    def complementary_sensitivity(self, w: np.ndarray) -> np.ndarray:
+        """:math:`T = L/(1 + L)` at ``w`` (rad/s)."""
+        Lw = self.frequency_response(w)
+        return Lw / (1.0 + Lw)
+
+
+def mrac_final_theta(plant: Plant, controller: MRAC) -> tuple[float, float]:
+    """``(theta_1, theta_2)`` at the end of the paper's step (:func:`step_scenario`)
+    run by a copy of ``controller`` on ``plant``: the default :func:`loop` freezes."""
+    res = simulate(plant, copy.deepcopy(controller), step_scenario())
+    return float(res.telemetry["theta_1"][-1]), float(res.telemetry["theta_2"][-1])
+
+
+def loop(
+    plant: Plant,
+    controller: Any,
+    *,
+    theta: tuple[float, float] | None = None,
+    output: str | None = None,
+) -> LoopAnalysis:
+    """Break the loop of a linear controller on ``plant`` at the plant input.
+
+    Parameters
+    ----------
+    plant
+        The plant (Eq. 6); its linearisation is discretised exactly (ZOH) at the
+        controller's ``dt``, the modes the designs ignore included.
+    controller
+        :class:`~pavedesign.dmpc.DMPCDesign`, :class:`~pavedesign.dmpc.DMPCController`,
+        :class:`~pavedesign.dmpc.ConstrainedDMPC` (its unconstrained law: the loop while
+        no constraint is active), :class:`~pavedesign.pid.PID`, or
+        :class:`~pavedesign.mrac.MRAC` frozen at ``theta``.
+    theta
+        MRAC only: ``(theta_1, theta_2)`` (V/t) to freeze; default the *final*
+        parameters of the paper's step run (:func:`mrac_final_theta`), the loop the
+        adaptation has settled into.  Only :math:`\\theta_2` closes the loop.
+    output
+        Controlled output (default the DMPC design's, else ``"load_t"``).
+
+    Returns
+    -------
+    LoopAnalysis
+
+    Raises
+    ------
+    SettingsError
+        For a controller without a linear law, or ``theta`` with one that is not an MRAC.
+    """
+    frozen = ""
+    if theta is not None and not isinstance(controller, MRAC):
+        raise SettingsError(
+            f"theta = {theta!r} freezes an MRAC; {type(controller).__name__} has no "
+            "parameters to freeze (leave theta out)"
+        )
+    if isinstance(controller, DMPCController | ConstrainedDMPC):
+        design = controller.design
+        name = getattr(controller, "name", "dmpc")
+    else:
+        design = controller if isinstance(controller, DMPCDesign) else None
+        name = "dmpc" if design is not None else str(getattr(controller, "name", ""))
+    if design is not None:
+        law = design.law()
+        out = design.output_name if output is None else output
+        dt = float(law.dt)  # type: ignore[arg-type]
+    elif isinstance(controller, PID):
+        law, dt, out = controller.law(), controller.dt, output or "load_t"
+    elif isinstance(controller, MRAC):
+        th = mrac_final_theta(plant, controller) if theta is None else theta
+        law, dt, out = controller.law(th), controller.dt, output or "load_t"
+        frozen = f"theta_1 = {th[0]:.4g} V/t, theta_2 = {th[1]:.4g} V/t"
+    else:
+        raise SettingsError(
+            f"controller = {controller!r} has no linear law to analyse; give a DMPCDesign, "
+            "DMPCController, ConstrainedDMPC, PID or MRAC"
+        )
+    plant_d = plant.linearize(out).discretize(dt, warn=False)
+    L = loop_transfer(plant_d, law)
+
+    return LoopAnalysis(L, margins(L), name, frozen, feedback(plant_d, law))
 
 
 @dataclass(frozen=True)

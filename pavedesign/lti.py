@@ -12,18 +12,26 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 from .errors import DesignError
 
 __all__ = [
     "DiscretizationDiagnostics",
     "DiscretizationWarning",
+    "Margins",
     "StateSpace",
     "discretization_diagnostics",
+    "feedback",
+    "frequency_grid",
+    "frequency_response",
+    "loop_transfer",
+    "margins",
 ]
 
 
@@ -274,6 +282,125 @@ def discretization_diagnostics(
     return DiscretizationDiagnostics(dt, lam, stiffness, tuple(light), tuple(alias), tuple(msgs))
 
 
+def _measurement_map(plant: StateSpace, law: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """``w = Wx x + Wr r + [0; u_a]``: what a law in measurement form reads of the plant."""
+    n, m, q = plant.n_states, plant.n_inputs, plant.n_outputs
+    n_w = law.n_inputs
+    Wx = np.zeros((n_w, n))
+    Wr = np.zeros((n_w, q))
+    o = n if n_w == n + 2 * q + m else 0
+    if o:
+        Wx[:n] = np.eye(n)
+    Wx[o : o + q] = plant.C
+    Wr[o + q : o + 2 * q] = np.eye(q)
+    return Wx, Wr
+
+
+def _check_loop(plant: StateSpace, law: StateSpace) -> None:
+    if plant.dt is None or law.dt is None:
+        raise DesignError("feedback needs discrete models: discretize the plant (dt set)")
+    if np.any(plant.D != 0.0):
+        raise DesignError("the plant has feed-through D != 0; feedback takes y = C x")
+    n, m, q = plant.n_states, plant.n_inputs, plant.n_outputs
+    n_w = law.n_inputs
+    if law.n_outputs != m or n_w not in (n + 2 * q + m, 2 * q + m):
+        raise DesignError(
+            f"the law has {n_w} inputs and {law.n_outputs} outputs; for this plant it needs "
+            f"{m} outputs and inputs [x_m ({n}); y ({q}); r ({q}); u_applied ({m})] or "
+            "[y; r; u_applied]"
+        )
+    if np.any(law.D[:, n_w - m :] != 0.0):
+        raise DesignError("the law's output depends on u_applied (an algebraic loop)")
+
+
+def loop_transfer(plant: StateSpace, law: StateSpace) -> StateSpace:
+    """The loop of :func:`feedback` broken at the plant input: :math:`L(z)`.
+
+    The signal cut is the plant input :math:`u_p`.  The law keeps its own output as
+    :math:`u_a` (its read-back of the applied input is on the controller's side of the
+    cut, as it is while nothing clamps), reads the plant with :math:`r = 0`, and
+
+    .. math::
+        u(z) = -L(z)\\, u_p(z), \\qquad L(z) = -K(z) G(z),
+
+    with :math:`G` the plant from input to measurements and :math:`K` the law from
+    measurements to output.  Closing :math:`u_p = u` gives back the loop of
+    :func:`feedback`: the eigenvalues of :math:`A_L - B_L C_L` are those of its
+    :math:`A_{cl}`, and :math:`S = 1/(1 + L)`, :math:`T = L/(1 + L)`.
+
+    Parameters
+    ----------
+    plant, law
+        As for :func:`feedback` (one input).
+
+    Returns
+    -------
+    StateSpace
+        States ``[x; z]``, input the plant input, output :math:`L u_p` (one each), ``dt``
+        of the plant.
+
+    Raises
+    ------
+    DesignError
+        As :func:`feedback`, or for a plant with more than one input.
+    """
+    _check_loop(plant, law)
+    if plant.n_inputs != 1:
+        raise DesignError(
+            f"loop_transfer breaks a single loop; the plant has {plant.n_inputs} inputs"
+        )
+    n, m, nz = plant.n_states, plant.n_inputs, law.n_states
+    n_w = law.n_inputs
+    Wx, _ = _measurement_map(plant, law)
+    Dm, Dua = law.D[:, : n_w - m], law.B[:, n_w - m :]
+    Bm = law.B[:, : n_w - m]
+    # the law with u_a = its own output: z+ = (Ac + Dua Cc) z + (Bm + Dua Dm) w_m
+    Kx = Dm @ Wx[: n_w - m]
+    A = np.block(
+        [
+            [plant.A, np.zeros((n, nz))],
+            [Bm @ Wx[: n_w - m] + Dua @ Kx, law.A + Dua @ law.C],
+        ]
+    )
+    B = np.vstack([plant.B, np.zeros((nz, m))])
+    C = -np.hstack([Kx, law.C])
+    return StateSpace(
+        A,
+        B,
+        np.zeros((n + nz, 0)),
+        C,
+        np.zeros((m, m)),
+        plant.dt,
+        plant.state_names + law.state_names if plant.state_names and law.state_names else (),
+        ("u_plant",),
+        (),
+        ("L",),
+    )
+
+
+def frequency_response(sys: StateSpace, w: np.ndarray) -> np.ndarray:
+    """:math:`C (z I - A)^{-1} B + D` at :math:`z = e^{j \\omega \\Delta t}` (discrete) or
+    :math:`s = j\\omega` (continuous), shape ``(len(w), n_outputs, n_inputs)``."""
+    w = np.asarray(w, dtype=float).reshape(-1)
+    s = np.exp(1j * w * sys.dt) if sys.dt is not None else 1j * w
+    n = sys.n_states
+    M = s[:, None, None] * np.eye(n) - sys.A
+    X = np.linalg.solve(M, np.broadcast_to(sys.B.astype(complex), (w.size, *sys.B.shape)))
+    return sys.C @ X + sys.D
+
+
+def frequency_grid(Ad: np.ndarray, dt: float, n_log: int = 3000) -> np.ndarray:
+    """Frequencies (rad/s) up to Nyquist, refined around the discrete poles of ``Ad``."""
+    lam = np.linalg.eigvals(Ad)
+    parts = [np.logspace(-3, np.log10(math.pi / dt), n_log)]
+    for lv in lam:
+        wd = abs(np.angle(lv)) / dt
+        if wd > 0:
+            parts.append(wd + np.linspace(-1.0, 1.0, 801))
+    w = np.unique(np.concatenate(parts))
+    return w[(w > 0) & (w < math.pi / dt)]
+
+
 def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
     """Closed loop of a discrete plant and a sampled linear control law.
 
@@ -313,28 +440,10 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
         For a continuous model, a plant with feed-through, sizes that do not fit, or a
         law whose output depends on :math:`u_a`.
     """
-    if plant.dt is None or law.dt is None:
-        raise DesignError("feedback needs discrete models: discretize the plant (dt set)")
-    if np.any(plant.D != 0.0):
-        raise DesignError("the plant has feed-through D != 0; feedback takes y = C x")
-    n, m, q, nz = plant.n_states, plant.n_inputs, plant.n_outputs, law.n_states
+    _check_loop(plant, law)
+    m, q, nz = plant.n_inputs, plant.n_outputs, law.n_states
     n_w = law.n_inputs
-    if law.n_outputs != m or n_w not in (n + 2 * q + m, 2 * q + m):
-        raise DesignError(
-            f"the law has {n_w} inputs and {law.n_outputs} outputs; for this plant it needs "
-            f"{m} outputs and inputs [x_m ({n}); y ({q}); r ({q}); u_applied ({m})] or "
-            "[y; r; u_applied]"
-        )
-    if np.any(law.D[:, n_w - m :] != 0.0):
-        raise DesignError("the law's output depends on u_applied (an algebraic loop)")
-    # w = Wx x + Wr r + [0; u]: the measurements, then the read-back input
-    Wx = np.zeros((n_w, n))
-    Wr = np.zeros((n_w, q))
-    o = n if n_w == n + 2 * q + m else 0
-    if o:
-        Wx[:n] = np.eye(n)
-    Wx[o : o + q] = plant.C
-    Wr[o + q : o + 2 * q] = np.eye(q)
+    Wx, Wr = _measurement_map(plant, law)
     Dm, Dua = law.D[:, : n_w - m], law.B[:, n_w - m :]
     # u = Cc z + Dm (Wx x + Wr r) =: Kx x + Kz z + Kr r
     Kx, Kz, Kr = Dm @ Wx[: n_w - m], law.C, Dm @ Wr[: n_w - m]
@@ -404,3 +513,198 @@ def apply_rows(rows: Rows, v: list) -> list:
             s = t if s is None else s + t
         out.append(0.0 if s is None else s)
     return out
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of a sampled loop :math:`L(e^{j\\omega\\Delta t})`, read on
+    :math:`0 < \\omega < \\pi/\\Delta t`.
+
+    Where a loop crosses the unit circle or the negative real axis more than once, the
+    margin reported is the one nearest to instability, as python-control's
+    ``stability_margins`` reports it: the gain margin whose :math:`|\\log GM|` is least,
+    the phase margin whose :math:`|PM|` is least.
+
+    Attributes
+    ----------
+    gain_margin_db
+        :math:`-20\\log_{10}|L|` at the phase crossover (dB); ``inf`` when ``L`` never
+        crosses the negative real axis.  Negative: the loop is stable only because the
+        gain is high enough there (conditionally stable).
+    phase_margin_deg
+        :math:`180^\\circ + \\arg L` at the gain crossover (deg); ``inf`` without a
+        crossover (``|L| < 1`` everywhere: no delay can destabilise the loop).
+    delay_margin_s
+        Smallest :math:`PM_i / \\omega_{c,i}` over the gain crossovers (s): the extra
+        delay that brings the loop to instability; ``inf`` without a crossover.
+    disk_margin
+        Balanced disk margin :math:`\\alpha = 1/\\max_\\omega |S - T|/2`
+        (Seiler, Packard and Gahinet, 2020).
+    disk_gain_margin_db, disk_phase_margin_deg
+        The simultaneous gain and phase variation the disk allows:
+        :math:`20\\log_{10}\\frac{2 + \\alpha}{2 - \\alpha}` (``inf`` for
+        :math:`\\alpha \\ge 2`) and :math:`2\\arctan(\\alpha/2)`.
+    Ms, Mt
+        Peaks of :math:`|S| = |1/(1 + L)|` and :math:`|T| = |L/(1 + L)|`;
+        :math:`1/M_s` is the least distance of :math:`L` to -1.
+    w_ms, w_mt
+        Frequencies of the peaks (rad/s).
+    w_gain_margin, w_phase_margin
+        Phase crossover of the gain margin and gain crossover of the phase margin
+        (rad/s; ``nan`` when there is none).
+    gain_crossovers, phase_crossovers
+        Every frequency with :math:`|L| = 1`, and every one where :math:`L` crosses the
+        negative real axis (rad/s).
+    nyquist
+        :math:`\\pi/\\Delta t` (rad/s), the upper end of the band searched.
+    """
+
+    gain_margin_db: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    disk_margin: float
+    disk_gain_margin_db: float
+    disk_phase_margin_deg: float
+    Ms: float
+    Mt: float
+    w_ms: float
+    w_mt: float
+    w_gain_margin: float
+    w_phase_margin: float
+    gain_crossovers: tuple[float, ...]
+    phase_crossovers: tuple[float, ...]
+    nyquist: float
+
+    def as_dict(self) -> dict[str, float]:
+        """The scalar margins by name (for tables)."""
+        return {
+            k: float(v)
+            for k, v in self.__dict__.items()
+            if k not in ("gain_crossovers", "phase_crossovers")
+        }
+
+    def summary(self) -> str:
+        """One line: GM, PM, delay margin, disk margin, Ms and Mt."""
+        return (
+            f"GM {self.gain_margin_db:.2f} dB at {self.w_gain_margin:.3g} rad/s, "
+            f"PM {self.phase_margin_deg:.1f} deg at {self.w_phase_margin:.3g} rad/s, "
+            f"delay margin {self.delay_margin_s:.3g} s, disk margin {self.disk_margin:.3f} "
+            f"(+/-{self.disk_gain_margin_db:.2f} dB, +/-{self.disk_phase_margin_deg:.1f} deg), "
+            f"Ms {self.Ms:.3f} at {self.w_ms:.3g} rad/s, Mt {self.Mt:.3f}"
+        )
+
+
+def _siso(L: StateSpace, w: np.ndarray) -> np.ndarray:
+    return frequency_response(L, w)[:, 0, 0]
+
+
+def _roots(f: Callable[[float], float], w: np.ndarray, v: np.ndarray) -> list[float]:
+    """Zeros of ``f`` bracketed by sign changes of its samples ``v`` on ``w``."""
+    out = []
+    for i in np.flatnonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0):
+        out.append(float(scipy.optimize.brentq(f, w[i], w[i + 1], xtol=1e-12)))
+    return out
+
+
+def _peak(f: Callable[[float], float], w: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """Maximum of ``f`` refined around the largest sample ``v`` on ``w``."""
+    i = int(np.argmax(v))
+    lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
+    if hi > lo:
+        res = scipy.optimize.minimize_scalar(
+            lambda x: -f(x), bounds=(lo, hi), method="bounded", options={"xatol": 1e-10}
+        )
+        if -res.fun > v[i]:
+            return float(res.x), float(-res.fun)
+    return float(w[i]), float(v[i])
+
+
+def margins(L: StateSpace, w: np.ndarray | None = None) -> Margins:
+    """Stability margins of a discrete SISO loop transfer ``L`` (negative feedback).
+
+    Parameters
+    ----------
+    L
+        Discrete loop transfer (``dt`` set), one input and one output, closed as
+        ``u = -L u``: :math:`S = 1/(1 + L)`.
+    w
+        Frequencies (rad/s, below :math:`\\pi/\\Delta t`) on which crossings and peaks
+        are bracketed before they are refined; default
+        :func:`pavedesign.lti.frequency_grid` of ``L.A`` (dense around every mode).
+
+    Returns
+    -------
+    Margins
+
+    Raises
+    ------
+    DesignError
+        For a continuous or multivariable ``L``, or a grid outside the Nyquist band.
+
+    Notes
+    -----
+    .. math::
+        GM = \\frac{1}{|L(e^{j\\omega_{pc}\\Delta t})|},\\quad
+        PM = 180^\\circ + \\arg L(e^{j\\omega_{gc}\\Delta t}),\\quad
+        \\tau_m = \\frac{PM}{\\omega_{gc}},\\quad
+        M_s = \\max_\\omega \\frac{1}{|1 + L|},\\quad
+        \\alpha = \\frac{1}{\\max_\\omega |\\tfrac12 (S - T)|}
+    """
+    if L.dt is None or L.n_inputs != 1 or L.n_outputs != 1:
+        raise DesignError(
+            f"L has dt = {L.dt!r}, {L.n_inputs} inputs, {L.n_outputs} outputs; margins "
+            "need a discrete single loop (pavedesign.lti.loop_transfer)"
+        )
+    dt = float(L.dt)
+    nyq = math.pi / dt
+    w = frequency_grid(L.A, dt) if w is None else np.unique(np.asarray(w, dtype=float))
+    if w.size < 2 or w[0] <= 0 or w[-1] >= nyq:
+        raise DesignError(
+            f"w spans [{w[0]:.4g}, {w[-1]:.4g}] rad/s; give at least two frequencies in "
+            f"(0, pi/dt = {nyq:.4g}) rad/s"
+        )
+
+    def Lw(x: float) -> complex:
+        return complex(_siso(L, np.array([x]))[0])
+
+    Lv = _siso(L, w)
+    # the ends of the band, where L is real: omega = 0 (unless L has a pole at z = 1,
+    # an integrator) and the Nyquist frequency
+    poles = np.linalg.eigvals(L.A) if L.n_states else np.zeros(0)
+    ends = [
+        (x, float(_siso(L, np.array([x]))[0].real))
+        for x, z in ((0.0, 1.0), (nyq, -1.0))
+        if not np.any(np.abs(poles - z) < 1e-9)
+    ]
+    # gain crossovers |L| = 1 and the phase there
+    gc = _roots(lambda x: abs(Lw(x)) - 1.0, w, np.abs(Lv) - 1.0)
+    pms = [math.degrees(float(np.remainder(np.angle(Lw(x)), 2 * math.pi))) - 180.0 for x in gc]
+    # phase crossovers: Im L = 0 with Re L < 0
+    pc = [x for x in _roots(lambda x: Lw(x).imag, w, Lv.imag) if Lw(x).real < 0]
+    pc = sorted(pc + [x for x, v in ends if v < 0])
+    gms = [1.0 / abs(Lw(x)) if 0 < x < nyq else 1.0 / abs(dict(ends)[x]) for x in pc]
+    if gms:
+        k = int(np.argmin(np.abs(np.log(gms))))
+        gm_db, w_gm = 20.0 * math.log10(gms[k]), pc[k]
+    else:
+        gm_db, w_gm = math.inf, math.nan
+    if pms:
+        k = int(np.argmin(np.abs(pms)))
+        pm, w_pm = pms[k], gc[k]
+        delay = min(math.radians(p % 360.0) / x for p, x in zip(pms, gc, strict=True))
+    else:
+        pm, w_pm, delay = math.inf, math.nan, math.inf
+    we = np.concatenate([[x for x, _ in ends if x == 0.0], w, [x for x, _ in ends if x > 0]])
+    Le = np.concatenate([[v for x, v in ends if x == 0.0], Lv, [v for x, v in ends if x > 0]])
+    w_ms, Ms = _peak(lambda x: 1.0 / abs(1.0 + Lw(x)), we, 1.0 / np.abs(1.0 + Le))
+    w_mt, Mt = _peak(lambda x: abs(Lw(x) / (1.0 + Lw(x))), we, np.abs(Le / (1.0 + Le)))
+    _, half = _peak(
+        lambda x: abs((1.0 - Lw(x)) / (1.0 + Lw(x))) / 2.0, we, np.abs((1 - Le) / (1 + Le)) / 2
+    )
+    alpha = 1.0 / half
+    dgm = 20.0 * math.log10((2.0 + alpha) / (2.0 - alpha)) if alpha < 2.0 else math.inf
+    dpm = math.degrees(2.0 * math.atan(alpha / 2.0))
+    return Margins(
+        gm_db, pm, delay, alpha, dgm, dpm, Ms, Mt, w_ms, w_mt, w_gm, w_pm,
+        tuple(gc), tuple(pc), nyq,
+    )  # fmt: skip

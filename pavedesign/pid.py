@@ -34,7 +34,7 @@ import scipy.optimize
 from .checks import check_pid_gains, check_positive, check_valve_limits
 from .errors import DesignError, SettingsError
 from .loop import Measurement
-from .lti import StateSpace, apply_rows, feedback, law_rows
+from .lti import StateSpace, apply_rows, feedback, frequency_grid, law_rows
 from .plant import Plant
 
 __all__ = [
@@ -242,18 +242,6 @@ class PIDTuning:
 
 def _discrete_plant(plant: Plant, dt: float, output: str) -> StateSpace:
     return plant.linearize(output).discretize(dt, warn=False)
-
-
-def frequency_grid(Ad: np.ndarray, dt: float, n_log: int = 3000) -> np.ndarray:
-    """Frequencies (rad/s) up to Nyquist, refined around the plant's discrete poles."""
-    lam = np.linalg.eigvals(Ad)
-    parts = [np.logspace(-3, np.log10(math.pi / dt), n_log)]
-    for lv in lam:
-        wd = abs(np.angle(lv)) / dt
-        if wd > 0:
-            parts.append(wd + np.linspace(-1.0, 1.0, 801))
-    w = np.unique(np.concatenate(parts))
-    return w[(w > 0) & (w < math.pi / dt)]
 
 
 def pid_law(

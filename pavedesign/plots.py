@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import matplotlib
 import numpy as np
 
@@ -11,14 +14,20 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from .openloop import OpenLoopResponse  # noqa: E402
 
+if TYPE_CHECKING:  # pragma: no cover
+    from .analysis import LoopAnalysis
+
 __all__ = [
     "CONTROLLER_STYLE",
     "plot_constraint_study",
     "plot_controls",
     "plot_envelope",
     "plot_errors",
+    "plot_loop_bode",
+    "plot_loop_nyquist",
     "plot_open_loop",
     "plot_responses",
+    "plot_sensitivities",
     "plot_tracking",
 ]
 
@@ -322,4 +331,152 @@ def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -
     fig.legend(handles + more[0], labels + more[1], loc="outside lower center", ncol=3,
                fontsize="small")  # fmt: skip
     fig.suptitle(title)
+    return fig
+
+
+def _loops(loops: LoopAnalysis | Sequence[LoopAnalysis]) -> list[LoopAnalysis]:
+    return [loops] if hasattr(loops, "margins") else list(loops)  # type: ignore[list-item,arg-type]
+
+
+def _label(a: LoopAnalysis) -> str:
+    return f"{a.controller} (dt = {a.dt:g} s)"
+
+
+def plot_loop_bode(
+    loops: LoopAnalysis | Sequence[LoopAnalysis],
+    *,
+    title: str = "Loop transfer L broken at the plant input",
+    marks: Sequence[tuple[float, str]] = (),
+) -> Figure:
+    """Bode plot of one or more loops (:func:`pavedesign.analysis.loop`), margins marked.
+
+    Each loop is drawn up to its Nyquist frequency; its gain crossover (phase margin)
+    and phase crossover (gain margin) are marked with the margin's value.
+
+    Parameters
+    ----------
+    loops
+        One :class:`~pavedesign.analysis.LoopAnalysis` or several.
+    title
+        Figure title.
+    marks
+        ``(frequency in rad/s, label)`` drawn as vertical lines (e.g. the plant's modes).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (am, ap) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, layout="constrained")
+    for i, a in enumerate(_loops(loops)):
+        w = a.frequency_grid()
+        Lw = a.frequency_response(w)
+        m = a.margins
+        (line,) = am.semilogx(w, 20 * np.log10(np.abs(Lw)), lw=1.2, label=_label(a))
+        c = line.get_color()
+        ap.semilogx(w, np.degrees(np.unwrap(np.angle(Lw))), lw=1.2, color=c)
+        if np.isfinite(m.w_phase_margin):
+            pw = m.w_phase_margin
+            am.plot([pw], [0.0], "o", color=c, ms=5)
+            ph = np.degrees(np.unwrap(np.angle(Lw)))[int(np.argmin(np.abs(w - pw)))]
+            ap.plot([pw], [ph], "o", color=c, ms=5)
+            ap.annotate(f"PM {m.phase_margin_deg:.0f} deg", (pw, ph), fontsize=7, color=c,
+                        xytext=(4, 4 + 9 * i), textcoords="offset points")  # fmt: skip
+        if np.isfinite(m.w_gain_margin) and np.isfinite(m.gain_margin_db):
+            gw = max(m.w_gain_margin, w[0])
+            am.plot([gw, gw], [0.0, -m.gain_margin_db], color=c, lw=2.0, alpha=0.7)
+            am.annotate(f"GM {m.gain_margin_db:.1f} dB", (gw, -m.gain_margin_db), fontsize=7,
+                        color=c, xytext=(4, -10 - 9 * i), textcoords="offset points")  # fmt: skip
+    for ax in (am, ap):
+        for f, _text in marks:
+            ax.axvline(f, color="0.6", lw=0.8, ls=":")
+        ax.grid(True, which="both", alpha=0.3)
+    for f, text in marks:
+        am.annotate(text, (f, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                    rotation=90, va="top", ha="right", color="0.4")  # fmt: skip
+    am.axhline(0.0, color="k", lw=0.8)
+    for k in range(-3, 2):
+        ap.axhline(-180.0 + 360.0 * k, color="k", lw=0.6, ls="--")
+    am.set_ylabel("|L| (dB)")
+    ap.set_ylabel("arg L (deg)")
+    ap.set_xlabel("frequency (rad/s)")
+    am.legend(fontsize=8)
+    am.set_title(title)
+    return fig
+
+
+def plot_loop_nyquist(
+    loops: LoopAnalysis | Sequence[LoopAnalysis],
+    *,
+    title: str = "Nyquist plot of L",
+    radius: float = 3.0,
+) -> Figure:
+    """Nyquist plot with the unit circle and, per loop, the circle of radius ``1/Ms``
+    about -1 that ``L`` touches at its sensitivity peak.
+
+    Parameters
+    ----------
+    loops
+        One :class:`~pavedesign.analysis.LoopAnalysis` or several.
+    title
+        Figure title.
+    radius
+        Half-width of the window around the origin (the lightly damped resonance sends
+        ``L`` far out; the margins are read near -1).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
+    th = np.linspace(0.0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.5", lw=0.8, ls="--", label="unit circle")
+    ax.plot([-1.0], [0.0], "k+", ms=10)
+    for a in _loops(loops):
+        w = a.frequency_grid()
+        Lw = a.frequency_response(w)
+        (line,) = ax.plot(Lw.real, Lw.imag, lw=1.2, label=_label(a))
+        c = line.get_color()
+        ax.plot(Lw.real, -Lw.imag, lw=0.8, ls=":", color=c)
+        r = 1.0 / a.margins.Ms
+        ax.plot(-1.0 + r * np.cos(th), r * np.sin(th), color=c, lw=0.8,
+                label=f"1/Ms = {r:.2f}")  # fmt: skip
+    ax.set_xlim(-radius, radius)
+    ax.set_ylim(-radius, radius)
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title)
+    return fig
+
+
+def plot_sensitivities(
+    loops: LoopAnalysis | Sequence[LoopAnalysis], *, title: str = "|S| and |T|"
+) -> Figure:
+    """Magnitudes of the sensitivity :math:`S = 1/(1 + L)` and the complementary
+    sensitivity :math:`T = L/(1 + L)`, peaks Ms and Mt marked.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (a_s, a_t) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    for a in _loops(loops):
+        w = a.frequency_grid()
+        m = a.margins
+        (line,) = a_s.semilogx(w, 20 * np.log10(np.abs(a.sensitivity(w))), lw=1.2,
+                               label=f"{_label(a)}: Ms = {m.Ms:.2f}")  # fmt: skip
+        c = line.get_color()
+        a_t.semilogx(w, 20 * np.log10(np.abs(a.complementary_sensitivity(w))), lw=1.2, color=c,
+                     label=f"{_label(a)}: Mt = {m.Mt:.2f}")  # fmt: skip
+        a_s.plot([max(m.w_ms, w[0])], [20 * np.log10(m.Ms)], "o", color=c, ms=5)
+        a_t.plot([max(m.w_mt, w[0])], [20 * np.log10(m.Mt)], "o", color=c, ms=5)
+    for ax, name in ((a_s, "|S| (dB)"), (a_t, "|T| (dB)")):
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.set_ylabel(name)
+        ax.legend(fontsize=8)
+    a_t.set_xlabel("frequency (rad/s)")
+    a_s.set_title(title)
     return fig

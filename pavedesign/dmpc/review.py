@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
+from ..lti import Margins, loop_transfer, margins
 from ..metrics import overshoot_pct_batch, record_substeps, settling_time_batch
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -84,6 +85,10 @@ class DesignReview:
         ``grid_dt`` = :data:`~pavedesign.metrics.RECORD_DT`, as ``pavedesign
         reproduce``) or ``"samples"`` (the controller's samples, for a design without a
         continuous model).
+    margins
+        Margins of the loop broken at the plant input on the design's own model
+        (:func:`pavedesign.lti.margins` of :func:`pavedesign.lti.loop_transfer`, as
+        :func:`pavedesign.analysis.loop`); ``None`` for a design with several inputs.
     """
 
     omega_min_eigenvalue: float
@@ -104,6 +109,7 @@ class DesignReview:
     overshoot_pct: float
     grid: str = "record"
     grid_dt: float = math.nan
+    margins: Margins | None = None
 
     @property
     def ok(self) -> bool:
@@ -139,6 +145,8 @@ class DesignReview:
             f"[{lo:g}, {hi:g}] V",
             f"         settling (2 %) {ts}, overshoot {self.overshoot_pct:.3g} % ({where})",
         ]
+        if self.margins is not None:
+            lines.append(f"  loop at the plant input: {self.margins.summary()}")
         return "\n".join(lines)
 
 
@@ -263,6 +271,9 @@ def checks(
         overshoot_pct=os_,
         grid=grid,
         grid_dt=float(t[1] - t[0]),
+        margins=margins(loop_transfer(design.plant_model(), design.law()))
+        if design.n_u == 1
+        else None,
     )
 
 

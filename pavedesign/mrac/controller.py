@@ -55,6 +55,7 @@ import numpy as np
 
 from ..checks import check_positive, check_valve_limits, check_vector
 from ..loop import Measurement
+from ..lti import StateSpace
 from ._common import adaptation_step, check_bound, start_point
 from .reference import ReferenceModel, reference_model
 
@@ -184,6 +185,42 @@ class MRAC:
         self._g_prev, self._r_prev = g, r
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
         return self._u
+
+    def law(self, theta: tuple[float, float] | None = None) -> StateSpace:
+        """The control law of Eq. 9 with the parameters frozen, in measurement form.
+
+        .. math::
+            u = u_0 + \\theta_1 (r - y_0) - \\theta_2 (y - y_0) + \\theta_0
+
+        is affine in ``(y, r)``; its linear part is a law without state, input
+        ``w = [y; r; u_a]``, output ``u``: :math:`D_c = [-\\theta_2,\\ \\theta_1,\\ 0]`
+        (the offsets :math:`u_0, y_0, \\theta_0` move the operating point only).  With
+        :func:`pavedesign.lti.feedback` it gives the loop the MRAC would be if its
+        adaptation stopped; :func:`pavedesign.analysis.loop` reads its margins.
+
+        Parameters
+        ----------
+        theta
+            ``(theta_1, theta_2)`` in V/t; default the controller's present parameters.
+
+        Returns
+        -------
+        StateSpace
+            No state, ``dt`` of the controller.
+        """
+        th = self.theta[:2] if theta is None else check_vector("theta", theta, 2)
+        return StateSpace(
+            np.zeros((0, 0)),
+            np.zeros((0, 3)),
+            np.zeros((0, 0)),
+            np.zeros((1, 0)),
+            np.array([[-float(th[1]), float(th[0]), 0.0]]),
+            self.dt,
+            (),
+            ("y", "r", "u_applied"),
+            (),
+            ("u",),
+        )
 
     def telemetry(self) -> dict[str, float]:
         """``y_m`` (t), ``theta_1``, ``theta_2`` (V/t), ``theta_0`` (V), ``e`` (t),

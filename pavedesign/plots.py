@@ -391,11 +391,13 @@ def plot_loop_bode(
             ax.axvline(f, color="0.6", lw=0.8, ls=":")
         ax.grid(True, which="both", alpha=0.3)
     for f, text in marks:
-        am.annotate(text, (f, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                    rotation=90, va="top", ha="right", color="0.4")  # fmt: skip
+        am.annotate(text, (f, 0.02), xycoords=("data", "axes fraction"), fontsize=7,
+                    rotation=90, va="bottom", ha="right", color="0.4")  # fmt: skip
     am.axhline(0.0, color="k", lw=0.8)
     for k in range(-3, 2):
         ap.axhline(-180.0 + 360.0 * k, color="k", lw=0.6, ls="--")
+    lo, hi = ap.get_ylim()
+    ap.set_ylim(max(lo, -900.0), min(hi, 400.0))
     am.set_ylabel("|L| (dB)")
     ap.set_ylabel("arg L (deg)")
     ap.set_xlabel("frequency (rad/s)")

@@ -259,3 +259,25 @@ def test_constraint_study_files(reproduced):
     assert f"]({CONSTRAINT_FIGURE})" in text and "**Verdict:**" in text
     section = text[text.index("### Why the constrained DMPC exists") :]
     assert "QP solver ran on 0 of" in section  # the paper's design never needs the QP
+
+
+def test_report_holds_the_loop_margins_of_the_run(reproduced, plant):
+    """The margins table and the modes' sentence are filled from pavedesign.analysis.loop
+    (recomputed here on the same plant), not written into the prose."""
+    from pavedesign.analysis import loop
+    from pavedesign.defaults import default_controller
+    from pavedesign.report.loops import LOOPS, LOOPS_FIGURE
+
+    text = (reproduced / "report.md").read_text(encoding="utf-8")
+    assert "### Loop margins" in text and f"]({LOOPS_FIGURE})" in text
+    assert (reproduced / LOOPS_FIGURE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for name, dt in LOOPS:
+        a = loop(plant, default_controller(name, plant, dt=dt))
+        m = a.margins
+        label = f"| {name}{'' if dt is None else ' (non-default dt)'} | {a.dt:g} |"
+        row = next(line for line in text.splitlines() if line.startswith(label))
+        assert f"| {m.Ms:.3f} @ " in row and f"| {m.phase_margin_deg:.1f} @ " in row
+        assert f"| {m.delay_margin_s:.3g} |" in row
+    dmpc = loop(plant, default_controller("dmpc", plant))
+    line = next(x for x in text.splitlines() if x.startswith("- `dmpc` (dt = 0.1 s)"))
+    assert "folded to 21.5 rad/s" in line and f"Ms = {dmpc.margins.Ms:.2f}" in line

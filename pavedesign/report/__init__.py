@@ -11,7 +11,7 @@ and writes into one directory:
   ``fig07_step_control.png``, ``fig08_block_control.png``, ``fig09_disturbance.png``,
   ``fig10_mrac_error.png``, ``fig11_mpc_error.png``, ``fig12_mrac_tracking.png``
   (and ``fig13_wheel_pass.png``, ``fig14_monte_carlo.png``,
-  ``fig15_constraints.png``);
+  ``fig15_constraints.png``; the loop margins, ``fig16_loops.png``, :mod:`.loops`);
 - ``metrics.csv``: one row per controller x scenario (finite numbers);
 - ``metrics_beyond.csv`` (wheel passes) and ``monte_carlo.csv`` (one row per
   controller: the distribution over the perturbed plants), ``metrics_constraints.csv``

@@ -38,6 +38,7 @@ BEYOND_FIGURES: tuple[str, ...] = (
     "fig13_wheel_pass.png",
     "fig14_monte_carlo.png",
     CONSTRAINT_FIGURE,
+    "fig16_loops.png",
 )
 #: Time window (s) of the transient panels of the constraint figure (the step is at 1 s).
 CONSTRAINT_WINDOW_S = (0.9, 2.0)
@@ -125,6 +126,10 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             window=CONSTRAINT_WINDOW_S,
         )
     paths = []
+    if study.loops:
+        from .loops import write_loops_figure
+
+        paths.append(write_loops_figure(study.loops, study.plant, out))
     for name, fig in figs.items():
         path = out / name
         fig.savefig(path, dpi=110)

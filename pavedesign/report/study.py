@@ -121,6 +121,8 @@ class Study:
         ``(controller, scenario) -> 2 % settling time after each set-point step`` (s).
     constraints
         The constraint study (``None`` when not run).
+    loops
+        ``(controller, dt) -> LoopAnalysis`` of :mod:`pavedesign.report.loops`.
     """
 
     plant: Plant
@@ -135,6 +137,7 @@ class Study:
     controller_notes: dict[str, str] = field(default_factory=dict)
     event_settling: dict[tuple[str, str], list[float]] = field(default_factory=dict)
     constraints: ConstraintStudy | None = None
+    loops: dict[tuple[str, float | None], Any] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- controllers
@@ -217,10 +220,15 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
         len(SCENARIOS) + bool(settings.wheel_pass) + bool(settings.monte_carlo_runs)
     )
     n_tasks += len(CONSTRAINT_VARIANTS) if settings.constraint_study is not None else 0
+    n_tasks += 1  # the loop analysis
     bar = tqdm(total=n_tasks, desc="reproduce", unit="run", disable=not progress, leave=False)
     with _task(bar, "open loop"):
         open_loop = open_loop_step(plant)
     study = Study(plant, settings, open_loop, {}, {}, controller_notes=notes)
+    with _task(bar, "loop margins"):
+        from .loops import loop_analyses
+
+        study.loops = loop_analyses(plant)
     for s in SCENARIOS:
         for c in CONTROLLERS:
             with _task(bar, f"{c} / {s}"):

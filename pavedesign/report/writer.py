@@ -439,6 +439,10 @@ def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float)
             beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
     if study.constraints is not None:
         beyond.append(constraints_section(study.constraints, study))
+    if study.loops:
+        from .loops import loops_section
+
+        beyond.append(loops_section(study.loops, study.plant))
     text = f"""# pavedesign reproduce: the paper's Section III on the model
 
 Reyes Ortiz et al., "MRAC and MPC Controllers for Load Application System of the

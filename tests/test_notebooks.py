@@ -69,3 +69,68 @@ def test_notebook_runs_headless(name, tmp_path, monkeypatch):
     assert not errors
     # notebooks write files only into temporary directories of their own
     assert list(tmp_path.iterdir()) == []
+
+
+def _imports(book) -> list[tuple[str, str]]:
+    """``(module, name)`` of every ``from M import name`` and ``(M, "")`` of every
+    ``import M`` in the code cells (IPython magics left out)."""
+    import ast
+
+    found = []
+    for cell in book.cells:
+        if cell.cell_type != "code":
+            continue
+        src = "\n".join(
+            line for line in cell.source.splitlines() if not line.lstrip().startswith(("%", "!"))
+        )
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, ast.ImportFrom):
+                found += [(node.module or "", a.name) for a in node.names]
+            elif isinstance(node, ast.Import):
+                found += [(a.name, "") for a in node.names]
+    return found
+
+
+def _public_module(module: str) -> bool:
+    """``pavedesign``, one of its layers (``pavedesign.x``), or a module a public package
+    exports (listed in the package's ``__all__``); no part private."""
+    import importlib
+
+    parts = module.split(".")
+    if any(p.startswith("_") for p in parts):
+        return False
+    if len(parts) <= 2:
+        return True
+    parent = importlib.import_module(".".join(parts[:-1]))
+    return _public_module(".".join(parts[:-1])) and parts[-1] in getattr(parent, "__all__", ())
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_uses_the_public_api_only(name):
+    """Every pavedesign import of a notebook names an exported module and, from it, only
+    names of its ``__all__`` (no underscore, no module-internal helper)."""
+    import importlib
+
+    bad = []
+    for module, item in _imports(_read(name)):
+        if module.split(".")[0] != "pavedesign":
+            continue
+        if not _public_module(module):
+            bad.append(f"{module} (not an exported module)")
+            continue
+        if item:
+            exported = getattr(importlib.import_module(module), "__all__", ())
+            if item.startswith("_") or item not in exported:
+                bad.append(f"{module}.{item} (not in {module}.__all__)")
+    assert bad == [], f"{name} imports outside the public API: {bad}"
+
+
+def test_public_api_rule_catches_a_private_import():
+    """The rule of test_notebook_uses_the_public_api_only on the imports it must refuse."""
+    assert not _public_module("pavedesign.codegen.ctypes_api")  # not in codegen.__all__
+    assert not _public_module("pavedesign.mrac._common")
+    assert _public_module("pavedesign.analysis") and _public_module("pavedesign.dmpc")
+    book = nbformat.v4.new_notebook(
+        cells=[nbformat.v4.new_code_cell("%matplotlib inline\nfrom pavedesign.pid import _law_ss")]
+    )
+    assert _imports(book) == [("pavedesign.pid", "_law_ss")]

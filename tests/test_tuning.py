@@ -493,3 +493,31 @@ def test_mrac_controller_of_a_trial_uses_the_reference_model():
     ref = reference_model(10.0, 0.8)
     assert isinstance(c, MRAC) and c.reference == ref
     assert c.Gamma.tolist() == [0.1, 0.02, 0.2]
+
+
+def test_map_agrees_with_the_trials_of_notebook_06(tmp_path):
+    """Notebook 06's MRAC study: the map at each trial's own (gamma_1, gamma_2) (same
+    model, dt = 0.1 s, gamma_0, scenario, tol and window as the evaluator) classifies it
+    as the trial's instability constraint does.  The contradictions issue 19 saw came
+    from the 4 x 4 grid's nearest node (e.g. gamma_1 = 1.19 between the nodes 0.5 and 5),
+    not from a different model, dt or criterion; the plot now draws nodes, not cells."""
+    from pavedesign.tuning import is_feasible, map_at_trials, run_study, stability_region
+
+    space = MRACSpace(
+        gamma_1=FloatRange(0.005, 5.0, log=True),
+        gamma_2=FloatRange(0.001, 1.0, log=True),
+        t_s=20.0,
+        rho=1.0,
+    )
+    cfg = StudyConfig("mrac", space=space)
+    res = run_study(cfg, 8, storage=f"sqlite:///{tmp_path / 'm.db'}", study_name="m",
+                    progress=False)  # fmt: skip
+    trials = res.study.get_trials(deepcopy=False)
+    verdicts = map_at_trials(res.study)
+    assert set(verdicts) == {t.number for t in trials}
+    feasible = {t.number: is_feasible(t) for t in trials}
+    assert verdicts == feasible
+    assert any(feasible.values()) and not all(feasible.values())  # both sides sampled
+    # the grid of the notebook's figure uses the same settings as the trials
+    node = stability_region(res.study, points=2)
+    assert node.window_s == cfg.window_s and node.tol == cfg.tol and node.scenario == "step"

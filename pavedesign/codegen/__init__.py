@@ -18,11 +18,16 @@ flags; :mod:`.ctypes_api` loads compiled code into Python.  See ``docs/codegen.m
 """
 
 from .build import CFLAGS, compile_executable, compile_shared, find_compiler
+from .ctypes_api import CDmpc, CMrac, CPid, CPlant, load_library
 from .generate import CONTROLLERS, CodegenResult, default_controller, generate_code
 from .plant import GeneratedModule, generate_plant
 
 __all__ = [
+    "CDmpc",
     "CFLAGS",
+    "CMrac",
+    "CPid",
+    "CPlant",
     "CONTROLLERS",
     "CodegenResult",
     "GeneratedModule",
@@ -32,4 +37,5 @@ __all__ = [
     "find_compiler",
     "generate_code",
     "generate_plant",
+    "load_library",
 ]

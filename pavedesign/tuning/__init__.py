@@ -13,7 +13,8 @@
 - :mod:`.results`: CSV of trials, feasible Pareto front, PED-ANOVA importances, the MRAC's
   stable region.
 
-Figures are in :mod:`pavedesign.tuning.plots` (matplotlib; not imported here) and
+Figures are in :mod:`pavedesign.tuning.plots` (matplotlib; imported on first use of a
+``plot_*`` name of this package) and
 :mod:`pavedesign.tuning.outputs` writes the CSV and the figures of a study.
 See ``docs/tuning.md``.
 """
@@ -55,9 +56,13 @@ _SUBMODULE = {
     "load_config": "study",
     "make_evaluator": "evaluate",
     "make_storage": "study",
+    "map_at_trials": "results",
     "open_study": "study",
     "param_importances": "results",
     "pareto_front": "results",
+    "plot_param_importances": "plots",
+    "plot_pareto_front": "plots",
+    "plot_stability_region": "plots",
     "parse_spec": "spaces",
     "recover_interrupted_trials": "study",
     "run_metrics": "evaluate",

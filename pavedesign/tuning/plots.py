@@ -11,7 +11,6 @@ import numpy as np
 
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from ..analysis import StabilityMap  # noqa: E402
@@ -153,22 +152,16 @@ def plot_param_importances(
     return fig
 
 
-def _edges(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, dtype=float)
-    if v.size == 1:
-        return np.array([v[0] / 1.5, v[0] * 1.5])
-    lv = np.log(v)
-    mid = (lv[1:] + lv[:-1]) / 2
-    return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
-
-
 def plot_stability_region(
     smap: StabilityMap, study: optuna.Study | None = None, *, note: str | None = None
 ) -> Figure:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` (log axes), with the trials.
 
-    Cells are the grid of :func:`pavedesign.analysis.stability_map` (green:
+    Squares are the nodes of :func:`pavedesign.analysis.stability_map` (green:
     stable, red: not); a study's trials are overlaid (dots: feasible, crosses: not).
+    The map is drawn at its nodes only: a trial between nodes can lie on either side
+    of the boundary (:func:`~pavedesign.tuning.results.map_at_trials` classifies the
+    trials' own points, which agree with their feasibility).
 
     Parameters
     ----------
@@ -185,33 +178,28 @@ def plot_stability_region(
     matplotlib.figure.Figure
     """
     fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
-    cmap = ListedColormap(["#e6a1a1", "#9fd39f"])
-    ax.pcolormesh(
-        _edges(smap.gamma_2),
-        _edges(smap.gamma_1),
-        smap.stable.astype(float),
-        cmap=cmap,
-        vmin=0,
-        vmax=1,
-        edgecolors="w",
-        linewidth=0.5,
-    )
+    # the map is known at its nodes only: squares there, no cells (a cell would claim
+    # a verdict for the trials between nodes, which may lie across the boundary)
+    g2, g1 = np.meshgrid(smap.gamma_2, smap.gamma_1)
+    for flag, color, label in ((True, "#5fb85f", "stable (map node)"),
+                               (False, "#d46a6a", "not stable (map node)")):  # fmt: skip
+        sel = smap.stable == flag
+        if np.any(sel):
+            ax.plot(g2[sel], g1[sel], "s", color=color, ms=14, alpha=0.6, ls="", label=label)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.plot([], [], "s", color="#9fd39f", label="stable (map)")
-    ax.plot([], [], "s", color="#e6a1a1", label="not stable (map)")
     if study is not None:
         trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         pts = [(t.params.get("gamma_2"), t.params.get("gamma_1"), is_feasible(t)) for t in trials]
         pts = [p for p in pts if p[0] is not None and p[1] is not None]
         styles: tuple[tuple[bool, dict[str, Any]], ...] = (
-            (True, {"marker": "o", "ms": 4, "label": "trial, feasible"}),
-            (False, {"marker": "x", "ms": 5, "label": "trial, infeasible"}),
+            (True, {"marker": "o", "ms": 5, "color": "#1a7f1a", "label": "trial, feasible"}),
+            (False, {"marker": "x", "ms": 6, "color": "#a01010", "label": "trial, infeasible"}),
         )
         for flag, style in styles:
             sel = [(x, y) for x, y, f in pts if f == flag]
             if sel:
-                ax.plot(*zip(*sel, strict=True), color="k", ls="", **style)
+                ax.plot(*zip(*sel, strict=True), ls="", **style)
     ax.set_xlabel("gamma_2 (V/(t^2 s)), Eq. 19")
     ax.set_ylabel("gamma_1 (V/(t^2 s)), Eq. 18")
     title = (

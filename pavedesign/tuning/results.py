@@ -29,6 +29,7 @@ __all__ = [
     "constraint_names",
     "format_summary",
     "is_feasible",
+    "map_at_trials",
     "map_parameters",
     "objective_names",
     "param_importances",
@@ -305,6 +306,49 @@ def stability_region(
     )
 
 
+def map_at_trials(study: optuna.Study) -> dict[int, bool]:
+    """The map's classification at each complete trial's own ``(gamma_1, gamma_2)``.
+
+    :func:`pavedesign.analysis.stability_map` on a one-point grid at the trial's own
+    parameters (its ``dt``, ``gamma_0``, ``t_s``, ``rho`` where the space varies them,
+    else those of :func:`map_parameters`), with the study's scenario, ``tol`` and
+    ``window_s``: the same model, sampling time and criterion as the trial's
+    ``instability`` constraint, so it equals :func:`is_feasible` of the trial.  A
+    :func:`stability_region` grid shows the verdict of its *nodes*; a trial between
+    nodes across the boundary can differ from its nearest node.
+
+    Returns
+    -------
+    dict
+        ``trial number -> stable``.
+    """
+    config = study_config(study)
+    if config.controller != "mrac":
+        raise SettingsError(
+            f"the map over (gamma_1, gamma_2) is an MRAC map; this study tunes "
+            f"{config.controller!r}"
+        )
+    base = map_parameters(study)
+    plant = load_model(config.model)
+    scenario = config.make_scenario()
+    out: dict[int, bool] = {}
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        p = {**base, **{k: float(v) for k, v in t.params.items()}}
+        m = stability_map(
+            plant,
+            [p["gamma_1"]],
+            [p["gamma_2"]],
+            scenario=scenario,
+            tol=config.tol,
+            window_s=config.window_s,
+            reference=reference_model(p["t_s"], p["rho"]),
+            dt=p["dt"],
+            gamma_0=p["gamma_0"],
+        )
+        out[t.number] = bool(m.stable[0, 0])
+    return out
+
+
 def summary_rows(study: optuna.Study, limit: int = 10) -> list[dict[str, Any]]:
     """The Pareto-front rows of :func:`trial_rows` (at most ``limit``), for printing."""
     front = [t.number for t in pareto_front(study)][:limit]
@@ -329,7 +373,9 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
         return "\n".join(lines)
     params = [k for k in front[0] if k.startswith("param_")]
     header = ["trial", *objs, *(p[len("param_") :] for p in params)]
-    lines.append(f"feasible Pareto front ({len(pareto_front(study))} trials):")
+    n_front = len(pareto_front(study))
+    shown = f", the first {len(front)} shown" if len(front) < n_front else ""
+    lines.append(f"feasible Pareto front ({n_front} trials{shown}):")
     lines.append("  " + "  ".join(f"{h:>10}" for h in header))
     for row in front:
         cells = [str(row["number"]), *(_fmt(row[o]) for o in objs), *(_fmt(row[p]) for p in params)]

@@ -16,6 +16,7 @@ NAMES = [
     "04_mrac_lyapunov",
     "05_codegen",
     "06_tuning_study",
+    "08_controller_comparison",
 ]
 
 
@@ -25,7 +26,7 @@ def _read(name: str):
     return nbformat.read(path, as_version=4)
 
 
-def test_the_six_notebooks_and_nothing_else():
+def test_the_notebooks_and_nothing_else():
     assert sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb")) == NAMES
 
 

@@ -160,6 +160,7 @@ def loop(
             f"theta = {theta!r} freezes an MRAC; {type(controller).__name__} has no "
             "parameters to freeze (leave theta out)"
         )
+    design: DMPCDesign | None
     if isinstance(controller, DMPCController | ConstrainedDMPC):
         design = controller.design
         name = getattr(controller, "name", "dmpc")

@@ -335,7 +335,7 @@ def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -
 
 
 def _loops(loops: LoopAnalysis | Sequence[LoopAnalysis]) -> list[LoopAnalysis]:
-    return [loops] if hasattr(loops, "margins") else list(loops)  # type: ignore[list-item,arg-type]
+    return [loops] if hasattr(loops, "margins") else list(loops)  # type: ignore[list-item]
 
 
 def _label(a: LoopAnalysis) -> str:

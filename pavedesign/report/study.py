@@ -140,6 +140,8 @@ class Study:
         ``(run, scenario) -> SimResult`` / metrics row of the side runs
         (:attr:`ReproduceSettings.side_runs`): ``(MRAC_TABLE_II, "step" | "block")`` and
         ``(controller, "step_fast")``, the step at :data:`FAST_SAMPLING_DT`.
+    loops
+        ``(controller, dt) -> LoopAnalysis`` of :mod:`pavedesign.report.loops`.
     """
 
     plant: Plant
@@ -156,6 +158,7 @@ class Study:
     constraints: ConstraintStudy | None = None
     side: dict[tuple[str, str], SimResult] = field(default_factory=dict)
     side_metrics: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
+    loops: dict[tuple[str, float | None], Any] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- controllers
@@ -239,10 +242,15 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
     )
     n_tasks += len(CONSTRAINT_VARIANTS) if settings.constraint_study is not None else 0
     n_tasks += (2 + len(CONTROLLERS)) if settings.side_runs else 0
+    n_tasks += 1  # the loop analysis
     bar = tqdm(total=n_tasks, desc="reproduce", unit="run", disable=not progress, leave=False)
     with _task(bar, "open loop"):
         open_loop = open_loop_step(plant)
     study = Study(plant, settings, open_loop, {}, {}, controller_notes=notes)
+    with _task(bar, "loop margins"):
+        from .loops import loop_analyses
+
+        study.loops = loop_analyses(plant)
     for s in SCENARIOS:
         for c in CONTROLLERS:
             with _task(bar, f"{c} / {s}"):

@@ -593,6 +593,10 @@ def beyond_section(study: Study) -> str:
             beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
     if study.constraints is not None:
         beyond.append(constraints_section(study.constraints, study))
+    if study.loops:
+        from .loops import loops_section
+
+        beyond.append(loops_section(study.loops, study.plant))
     return "\n".join(beyond)
 
 

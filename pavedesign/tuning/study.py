@@ -349,21 +349,42 @@ class TrialObjective:
         """Whether this trial has a place below the target (see the module docstring).
 
         Trials ahead of it: the complete ones, those waiting to be retried, and the running
-        ones with a smaller number.  While only running trials stand in the way it waits,
-        failing stale ones (:func:`optuna.storages.fail_stale_trials`); otherwise it
-        records the reason in the user attribute ``"surplus"`` and returns ``False``.
+        ones that are admitted or came first (retries before new trials, then by number).
+        While only running trials stand in the way it waits, failing stale ones
+        (:func:`optuna.storages.fail_stale_trials`); otherwise it records the reason in the user attribute ``"surplus"`` and returns ``False``.
         """
         if self.target is None:
             return True
         study = trial.study
+        retry = False  # set from the stored copy of this trial in the loop below
+
+        def ahead(t: FrozenTrial) -> bool:
+            # A running trial stands ahead when it is evaluating (admitted), or when it came
+            # first: for a retry, a retry with a smaller number; for a new trial, any trial
+            # with a smaller number or any retry.  Retries go first, so a killed trial is
+            # re-run even when new trials wait for the last places (no deadlock: a retry
+            # never waits for a new trial that is itself waiting).
+            if t.state != TrialState.RUNNING or t.number == trial.number:
+                return False
+            if t.user_attrs.get("admitted"):
+                return True
+            t_retry = "failed_trial" in t.system_attrs
+            if retry:
+                return t_retry and t.number < trial.number
+            return t_retry or t.number < trial.number
+
         while True:
             trials = study.get_trials(deepcopy=False)
+            retry = any(
+                t.number == trial.number and "failed_trial" in t.system_attrs for t in trials
+            )
             complete = sum(t.state == TrialState.COMPLETE for t in trials)
             waiting = sum(t.state == TrialState.WAITING for t in trials)
-            running = sum(t.state == TrialState.RUNNING and t.number < trial.number for t in trials)
+            running = sum(ahead(t) for t in trials)
             if complete >= self.target:
                 reason = f"the study reached its target of {self.target} complete trials"
             elif complete + waiting + running < self.target:
+                trial.set_user_attr("admitted", True)
                 return True
             elif waiting:
                 reason = f"{waiting} waiting (retried) trial(s) take the last places"

@@ -351,7 +351,8 @@ class TrialObjective:
         Trials ahead of it: the complete ones, those waiting to be retried, and the running
         ones that are admitted or came first (retries before new trials, then by number).
         While only running trials stand in the way it waits, failing stale ones
-        (:func:`optuna.storages.fail_stale_trials`); otherwise it records the reason in the user attribute ``"surplus"`` and returns ``False``.
+        (:func:`optuna.storages.fail_stale_trials`); otherwise it records the reason in
+        the user attribute ``"surplus"`` and returns ``False``.
         """
         if self.target is None:
             return True

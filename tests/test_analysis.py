@@ -62,6 +62,7 @@ from pavedesign.defaults import default_controller, default_design  # noqa: E402
 from pavedesign.dmpc import DMPCController  # noqa: E402
 from pavedesign.lti import StateSpace, frequency_response  # noqa: E402
 from pavedesign.pid import max_sensitivity  # noqa: E402
+from pavedesign.review import design_checks  # noqa: E402
 
 LOOPS = [("pid", None), ("pid", 0.1), ("mrac", None), ("mrac", 0.01), ("dmpc", None),
          ("dmpc", 0.01)]  # fmt: skip
@@ -202,7 +203,7 @@ def test_design_and_controller_give_the_same_loop(plant, loops):
 
 def test_dmpc_review_reports_the_loops_margins(plant, loops):
     design = default_design(plant)
-    rev = design.checks()
+    rev = design_checks(design)
     # the review's loop is on the design's own ZOH model, the same matrices as loop()'s
     assert rev.margins is not None
     assert rev.margins.gain_margin_db == pytest.approx(

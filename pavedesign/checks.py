@@ -16,12 +16,17 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import DesignError, PavedesignError, SettingsError
 
 __all__ = [
+    "DEFAULT_FAULT_AFTER",
+    "DEFAULT_SENSOR_MARGIN",
+    "MeasurementGuard",
+    "SignalLimits",
     "check_Np",
     "check_laguerre_parameters",
     "check_pid_gains",
@@ -250,3 +255,176 @@ def check_pid_gains(Kp: object, Ki: object, Kd: object, Tf: object) -> None:
         )
     if float(Tf) <= 0:  # type: ignore[arg-type]
         raise SettingsError(f"Tf = {Tf!r} s must be > 0 (derivative filter)")
+
+
+# --------------------------------------------------------------------------- measurements
+#: Consecutive bad samples after which a controller reports ``sensor_fault = 1``.
+#: Ten samples: 0.1 s for the PID at 100 Hz, 1 s for the MRAC and the DMPCs at 10 Hz --
+#: long enough that one spike or a short dropout is not a fault, short enough that a
+#: dead sensor is reported before the held voltage has moved the load much.
+DEFAULT_FAULT_AFTER: int = 10
+
+#: Default widening of the load sensor's plausible range beyond the reachable range
+#: ``static_load(u_min)..static_load(u_max)``, as a fraction of that span (25 %: about
+#: 2 t for the paper's plant, far above noise and transient overshoot, far below a
+#: 20 t spike or a 1e308 garbage word).  The model file's ``[sensors.load]`` sets it.
+DEFAULT_SENSOR_MARGIN: float = 0.25
+
+
+@dataclass(frozen=True)
+class SignalLimits:
+    """Plausible measurement range and reachable references of one loop (issue 20).
+
+    Attributes
+    ----------
+    y_min, y_max
+        Plausible range of the measured output (t for the load): a sample outside it is
+        a bad sample, handled like NaN.
+    r_min, r_max
+        Range of references the plant can reach at the valve limits
+        (``static_load(u_min)..static_load(u_max)``); references are clipped to it.
+    rate_max
+        Largest plausible ``|dy/dt|`` (t/s) between plausible samples; ``inf``: no rate
+        check.
+    fault_after
+        Consecutive bad samples after which the controller reports a sensor fault.
+
+    Raises
+    ------
+    SettingsError
+        For a range that is empty or not finite, a ``rate_max <= 0`` or ``fault_after < 1``.
+    """
+
+    y_min: float
+    y_max: float
+    r_min: float = -math.inf
+    r_max: float = math.inf
+    rate_max: float = math.inf
+    fault_after: int = DEFAULT_FAULT_AFTER
+
+    def __post_init__(self) -> None:
+        lo, hi = self.y_min, self.y_max
+        if not (_is_real(lo) and _is_real(hi) and math.isfinite(lo) and math.isfinite(hi)):
+            raise SettingsError(
+                f"measurement range (y_min, y_max) = ({lo!r}, {hi!r}) must be finite numbers "
+                "(t); give the sensor's plausible range ([sensors.load] of the model file)"
+            )
+        if not float(lo) < float(hi):
+            raise SettingsError(
+                f"measurement range y_min = {lo!r} >= y_max = {hi!r}; give y_min < y_max"
+            )
+        for name, v in (("r_min", self.r_min), ("r_max", self.r_max)):
+            if not _is_real(v) or math.isnan(float(v)):
+                raise SettingsError(f"{name} = {v!r} must be a number (t; +-inf: no limit)")
+        if not float(self.r_min) < float(self.r_max):
+            raise SettingsError(
+                f"reference range r_min = {self.r_min!r} >= r_max = {self.r_max!r}; give "
+                "the reachable loads at the valve limits, r_min < r_max"
+            )
+        if not (_is_real(self.rate_max) and float(self.rate_max) > 0):
+            raise SettingsError(
+                f"rate_max = {self.rate_max!r} must be > 0 (t/s; math.inf: no rate check)"
+            )
+        check_positive_int("fault_after", self.fault_after, what="consecutive bad samples")
+
+
+class MeasurementGuard:
+    """The one measurement plausibility check every controller runs (issue 20).
+
+    Each sample, :meth:`measurement` passes the measured output through unchanged when
+    it is plausible and returns NaN otherwise, so the controller takes its NaN path
+    (hold the last output, integrate and adapt nothing).  A sample is bad when it is
+    not finite, lies outside ``[y_min, y_max]``, or moves from the last plausible sample
+    by more than ``rate_max`` times the time since it.  :meth:`reference` clips the
+    reference to ``[r_min, r_max]`` (a non-finite reference passes unchanged: the
+    controller's own fallback handles it).  Nothing raises.
+
+    Parameters
+    ----------
+    limits
+        The ranges; ``None``: only non-finite samples are bad and references are not
+        limited (a controller built without a plant).
+    dt
+        Sampling time (s), for the rate check.
+
+    Notes
+    -----
+    Telemetry (:meth:`telemetry`): ``bad_samples`` (bad samples since the reset),
+    ``sensor_fault`` (1 while the last ``fault_after`` or more samples were all bad;
+    the next plausible sample clears it), ``r_limited`` (1 when the last reference was
+    clipped).  The generated C runs the same rule (``pave_<x>_guard`` in each wrapper).
+    """
+
+    def __init__(self, limits: SignalLimits | None, dt: float) -> None:
+        if limits is not None and not isinstance(limits, SignalLimits):
+            raise SettingsError(f"limits = {limits!r} must be a SignalLimits or None")
+        self.limits = limits
+        self.dt = check_positive("dt", dt)
+        lim = limits
+        self._y_lo = -math.inf if lim is None else float(lim.y_min)
+        self._y_hi = math.inf if lim is None else float(lim.y_max)
+        self._r_lo = -math.inf if lim is None else float(lim.r_min)
+        self._r_hi = math.inf if lim is None else float(lim.r_max)
+        self._rate = math.inf if lim is None else float(lim.rate_max)
+        self._k = DEFAULT_FAULT_AFTER if lim is None else int(lim.fault_after)
+        self.reset()
+
+    def reference_range(self) -> tuple[float, float]:
+        """``(r_min, r_max)`` (``-inf, inf`` without limits)."""
+        return self._r_lo, self._r_hi
+
+    def reset(self, y0: float | None = None) -> None:
+        """Forget the counters; ``y0`` (if plausible) is the last plausible sample."""
+        self.bad_samples = 0
+        self.bad_run = 0
+        self.r_limited = False
+        self._y_last: float | None = None
+        if y0 is not None and self.plausible(y0):
+            self._y_last = float(y0)
+
+    @property
+    def fault_after(self) -> int:
+        """Consecutive bad samples after which :attr:`fault` is set."""
+        return self._k
+
+    @property
+    def fault(self) -> bool:
+        """Whether the last ``fault_after`` samples or more were all bad."""
+        return self.bad_run >= self._k
+
+    def plausible(self, y: float) -> bool:
+        """Whether ``y`` lies in the plausible range (no rate check, nothing counted)."""
+        y = float(y)
+        return math.isfinite(y) and self._y_lo <= y <= self._y_hi
+
+    def measurement(self, y: float) -> float:
+        """``y`` when plausible, NaN otherwise (and the bad sample counted)."""
+        y = float(y)
+        ok = math.isfinite(y) and self._y_lo <= y <= self._y_hi
+        if ok and self._y_last is not None and self._rate != math.inf:
+            ok = abs(y - self._y_last) <= self._rate * self.dt * (self.bad_run + 1)
+        if not ok:
+            self.bad_samples += 1
+            self.bad_run += 1
+            return math.nan
+        self.bad_run = 0
+        self._y_last = y
+        return y
+
+    def reference(self, r: float) -> float:
+        """``r`` clipped to the reachable range (``r_limited`` set when it was clipped)."""
+        r = float(r)
+        if not math.isfinite(r):
+            self.r_limited = False
+            return r
+        lim = min(max(r, self._r_lo), self._r_hi)
+        self.r_limited = lim != r
+        return lim
+
+    def telemetry(self) -> dict[str, float]:
+        """``bad_samples``, ``sensor_fault`` (0/1), ``r_limited`` (0/1) as floats."""
+        return {
+            "bad_samples": float(self.bad_samples),
+            "sensor_fault": float(self.fault),
+            "r_limited": float(self.r_limited),
+        }

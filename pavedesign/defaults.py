@@ -18,7 +18,10 @@ name                   controller (:func:`default_controller`)
 =====================  =====================================================================
 
 Every controller gets the plant's valve range (``plant.valve_range``, 0-24 V for the
-paper's valve).  The numbers themselves stay with the modules that define them (the
+paper's valve) and its signal limits (``plant.signal_limits()``, issue 20): a load
+outside the sensor's plausible range of the model file is a bad sample, and the
+reference is clipped to the loads reachable at the valve limits.  The numbers
+themselves stay with the modules that define them (the
 signature of :func:`~pavedesign.dmpc.design_for_plant`, :class:`~pavedesign.mrac.MRAC`,
 :data:`~pavedesign.pid.DEFAULT_GAINS`); :func:`default_parameters` reads them from there,
 under the names of the tuning search spaces (:mod:`pavedesign.tuning.spaces`), and
@@ -214,11 +217,12 @@ def default_controller(
         )
     p = default_parameters(name, dt=dt, fast=fast)
     lo, hi = (float(v) for v in plant.valve_range)
+    limits = plant.signal_limits()
     if name == "pid":
         from .pid import PID, PIDGains
 
         gains = PIDGains(float(p["Kp"]), float(p["Ki"]), float(p["Kd"]), Tf=float(p["Tf"]))
-        return PID(gains, float(p["dt"]), u_min=lo, u_max=hi)
+        return PID(gains, float(p["dt"]), u_min=lo, u_max=hi, limits=limits)
     if name == "mrac":
         from .mrac import MRAC, reference_model
 
@@ -230,12 +234,13 @@ def default_controller(
             gamma_0=float(p["gamma_0"]),
             u_min=lo,
             u_max=hi,
+            limits=limits,
         )
     design = default_design(plant, dt=dt, fast=fast)
     if name == "dmpc":
         from .dmpc import DMPCController
 
-        return DMPCController(design, clamp=clamp)
+        return DMPCController(design, clamp=clamp, limits=limits)
     from .dmpc import ConstrainedDMPC
 
-    return ConstrainedDMPC(design, lo, hi, window=int(p["window"]))
+    return ConstrainedDMPC(design, lo, hi, window=int(p["window"]), limits=limits)

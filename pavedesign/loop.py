@@ -35,6 +35,7 @@ __all__ = [
     "LoopController",
     "Measurement",
     "as_loop_controller",
+    "with_faults",
 ]
 
 
@@ -116,3 +117,63 @@ def as_loop_controller(controller: Any) -> Any:
         if not hasattr(controller, attr):
             raise SettingsError(f"controller {controller!r} lacks '{attr}'; see pavedesign.loop")
     return _Adapter(controller)
+
+
+class _Faulty:
+    """A controller whose measured output or reference is replaced at given samples."""
+
+    def __init__(self, controller: Any, y: dict[int, float], r: dict[int, float]) -> None:
+        self.controller = controller
+        self.dt = float(controller.dt)
+        self.feedback = controller.feedback
+        self.name = getattr(controller, "name", type(controller).__name__)
+        self._y, self._r = dict(y), dict(r)
+        self._k = 0
+
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        self._k = 0
+        self.controller.reset(measurement, u0)
+
+    def step(self, *args: Any) -> Any:
+        args = list(args)
+        k, self._k = self._k, self._k + 1
+        if k in self._y:
+            args[-2] = self._y[k]
+        if k in self._r:
+            args[-1] = self._r[k]
+        return self.controller.step(*args)
+
+    def telemetry(self) -> dict[str, float]:
+        tele = getattr(self.controller, "telemetry", None)
+        return dict(tele()) if tele is not None else {}
+
+
+def with_faults(
+    controller: Any,
+    *,
+    y: dict[int, float] | None = None,
+    r: dict[int, float] | None = None,
+) -> Any:
+    """``controller`` with the measured output or the reference replaced at some samples.
+
+    The fault injection of issue 20 (a 20 t spike, ``y = 1e308``, ``r = 1e308`` for one
+    sample): sample ``k`` is the ``k``-th call of ``step`` after ``reset`` (0 at
+    ``t = 0``).  Only the value the controller sees changes; the plant is untouched.
+
+    Parameters
+    ----------
+    controller
+        A pavedesign controller (see :func:`as_loop_controller`).
+    y, r
+        Sample index -> the measured output (t) or the reference (t) given instead.
+
+    Raises
+    ------
+    SettingsError
+        When the controller does not follow the protocol or an index is negative.
+    """
+    as_loop_controller(controller)  # the protocol check
+    for name, faults in (("y", y or {}), ("r", r or {})):
+        if any(not isinstance(k, int) or k < 0 for k in faults):
+            raise SettingsError(f"{name} faults {faults!r}: sample indices must be ints >= 0")
+    return _Faulty(controller, y or {}, r or {})

@@ -62,6 +62,7 @@ __all__ = [
     "peak_error",
     "qp_failures",
     "record_substeps",
+    "recovery_time",
     "reference_period",
     "relief_valve_energy",
     "relief_valve_energy_batch",
@@ -837,3 +838,39 @@ def run_metrics(
         energy = relief_valve_energy_batch(t, x, k_q, k_c1) / 1e3
         out["energy"] = np.where(np.isfinite(energy), np.minimum(energy, 1e12), 1e12)
     return out
+
+
+def recovery_time(
+    t: np.ndarray, y: np.ndarray, y_ref: np.ndarray, *, t_fault: float, band: float
+) -> float:
+    """Time after a fault until ``y`` stays within ``band`` of ``y_ref`` (issue 20).
+
+    .. math:: T_{rec} = \\sup\\{t \\ge t_f : |y(t) - y_{ref}(t)| > \text{band}\\} - t_f
+
+    0 when ``y`` never leaves the band after ``t_fault``; ``inf`` when it is still
+    outside it at the last record (not recovered within the run).
+
+    Parameters
+    ----------
+    t, y, y_ref
+        Time (s), the faulted signal and the signal it must return to (the fault-free
+        run, or the MRAC's reference model), one entry per record.
+    t_fault
+        Time of the fault (s).
+    band
+        Half-width of the band (same unit as ``y``), > 0.
+    """
+    t, y, y_ref = (np.asarray(a, dtype=float).ravel() for a in (t, y, y_ref))
+    if not (t.shape == y.shape == y_ref.shape) or not (math.isfinite(band) and band > 0):
+        raise SettingsError(
+            f"recovery_time needs t, y, y_ref of one shape (got {t.shape}, {y.shape}, "
+            f"{y_ref.shape}) and band > 0 (got {band!r})"
+        )
+    after = t >= t_fault
+    out = after & ~(np.abs(y - y_ref) <= band)  # NaN counts as outside
+    if not out.any():
+        return 0.0
+    last = int(np.flatnonzero(out)[-1])
+    if last == t.size - 1:
+        return math.inf
+    return float(t[last + 1] - t_fault)

@@ -23,6 +23,7 @@ from typing import Any
 
 import pint
 
+from .checks import DEFAULT_SENSOR_MARGIN
 from .errors import ModelFileError, UnitDimensionError
 from .units import ureg
 
@@ -32,6 +33,7 @@ __all__ = [
     "ModelSpec",
     "PARAMETER_RULES",
     "ParameterRule",
+    "SensorSpec",
     "available_models",
     "model_directories",
     "read_model_file",
@@ -73,7 +75,8 @@ PARAMETER_RULES: dict[str, ParameterRule] = {
 #: The limits a model file declares, with the SI unit of each.
 LIMIT_RULES: dict[str, str] = {"valve_voltage": "V", "load": "N"}
 
-_TOP_KEYS = ("meta", "parameters", "limits", "corrections", "notes")
+_TOP_KEYS = ("meta", "parameters", "limits", "sensors", "corrections", "notes")
+_SENSOR_KEYS = ("description", "margin", "min", "max", "unit", "rate_max", "rate_unit")
 _PARAM_KEYS = ("description", "value", "unit", "printed_value", "printed_unit")
 _LIMIT_KEYS = ("description", "min", "max", "unit", "printed")
 _CORRECTION_KEYS = ("printed", "used", "reason")
@@ -88,6 +91,26 @@ class Correction:
     printed: str
     used: str
     reason: str
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """The load sensor's plausible range (``[sensors.load]`` of a model file, issue 20).
+
+    Attributes
+    ----------
+    margin
+        Widening of the reachable load range (``static_load`` at the valve limits) as a
+        fraction of its span, or ``None`` when ``range`` is given.
+    range
+        Explicit plausible range ``(min, max)`` in newton, or ``None`` (use ``margin``).
+    rate_max
+        Largest plausible ``|dF/dt|`` in N/s, or ``None`` (no rate check).
+    """
+
+    margin: float | None = DEFAULT_SENSOR_MARGIN
+    range: tuple[float, float] | None = None
+    rate_max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -115,6 +138,9 @@ class ModelSpec:
         ``(F_min, F_max)`` of the total load in newton.
     corrections
         Name -> :class:`Correction`.
+    sensor_load
+        The load sensor's plausible range, :class:`SensorSpec` (default: the reachable
+        range widened by :data:`~pavedesign.checks.DEFAULT_SENSOR_MARGIN`).
     notes
         Free-text notes of the file.
     """
@@ -130,6 +156,7 @@ class ModelSpec:
     load_range: tuple[float, float]
     corrections: MappingProxyType
     notes: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    sensor_load: SensorSpec = field(default_factory=SensorSpec)
 
 
 def model_directories() -> list[Path]:
@@ -259,6 +286,8 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
             )
         ranges[name] = (lo_si, hi_si)
 
+    sensor_load = _sensor_load(path, data.get("sensors", {}))
+
     corrections = {}
     corr_tbl = data.get("corrections", {})
     _check_table(path, "corrections", corr_tbl)
@@ -289,7 +318,66 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         load_range=ranges["load"],
         corrections=MappingProxyType(corrections),
         notes=MappingProxyType(dict(notes)),
+        sensor_load=sensor_load,
     )
+
+
+def _sensor_load(path: Path, sensors: Any) -> SensorSpec:
+    """Validate ``[sensors]`` (only ``load`` is known): a margin or an explicit range."""
+    _check_table(path, "sensors", sensors)
+    _check_keys(path, "sensors", sensors, ("load",))
+    entry = sensors.get("load", {})
+    where = "sensors.load"
+    _check_table(path, where, entry)
+    _check_keys(path, where, entry, _SENSOR_KEYS)
+    explicit = [k for k in ("min", "max", "unit") if k in entry]
+    if explicit and "margin" in entry:
+        raise ModelFileError(
+            path, f"{where}.margin", "give either margin or min/max/unit, not both"
+        )
+    rng: tuple[float, float] | None = None
+    margin: float | None = DEFAULT_SENSOR_MARGIN
+    if explicit:
+        missing = [k for k in ("min", "max", "unit") if k not in entry]
+        if missing:
+            raise ModelFileError(
+                path, f"{where}.{missing[0]}", "missing; an explicit range needs min, max, unit"
+            )
+        unit = _string(path, f"{where}.unit", entry["unit"])
+        rule = ParameterRule("N", "load sensor range", positive=False)
+        lo, hi = (
+            _to_si(path, f"{where}.unit", _quantity(path, f"{where}.unit", _number(
+                path, f"{where}.{k}", entry[k]), unit), rule)
+            for k in ("min", "max")
+        )  # fmt: skip
+        if not lo < hi:
+            raise ModelFileError(
+                path, where, f"empty range: min = {entry['min']!r} is not below max = "
+                f"{entry['max']!r} {unit}; give min < max"
+            )  # fmt: skip
+        rng, margin = (lo, hi), None
+    elif "margin" in entry:
+        margin = _number(path, f"{where}.margin", entry["margin"])
+        if margin < 0:
+            raise ModelFileError(
+                path, f"{where}.margin", f"margin = {margin!r} must be >= 0 (a fraction of "
+                "the reachable load span, e.g. 0.25)"
+            )  # fmt: skip
+    rate = None
+    if "rate_max" in entry or "rate_unit" in entry:
+        if "rate_max" not in entry or "rate_unit" not in entry:
+            raise ModelFileError(
+                path, f"{where}.rate_max", "give rate_max and rate_unit together "
+                "(e.g. rate_max = 50, rate_unit = \"force_metric_ton/s\")"
+            )  # fmt: skip
+        value = _number(path, f"{where}.rate_max", entry["rate_max"])
+        unit = _string(path, f"{where}.rate_unit", entry["rate_unit"])
+        rule = ParameterRule("N/s", "load sensor rate", positive=True)
+        rate = _to_si(path, f"{where}.rate_unit", _quantity(path, f"{where}.rate_unit",
+                      value, unit), rule)  # fmt: skip
+        if not rate > 0:
+            raise ModelFileError(path, f"{where}.rate_max", f"rate_max = {value!r} must be > 0")
+    return SensorSpec(margin, rng, rate)
 
 
 # --------------------------------------------------------------------------- helpers

@@ -31,7 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from .checks import check_pid_gains, check_positive, check_valve_limits
+from .checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_pid_gains,
+    check_positive,
+    check_valve_limits,
+)
 from .errors import DesignError, SettingsError
 from .loop import Measurement
 from .lti import StateSpace, apply_rows, feedback, law_rows
@@ -109,12 +115,19 @@ class PID:
         Tracking time of the anti-windup (s); ``math.inf`` disables it.
     b
         Set-point weight of the proportional term.
+    limits
+        Plausible load range and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`; ``None``: only non-finite
+        samples are bad, references are not limited).
 
     Notes
     -----
     ``reset(measurement, u0)`` starts bumpless: the integrator takes ``u0`` minus the
     proportional term at ``r = y``, the derivative state is zero.  A non-finite ``y`` or
     ``r`` holds the previous voltage and is counted in the telemetry (``bad_inputs``).
+    The measurement passes :class:`~pavedesign.checks.MeasurementGuard` first: an
+    implausible ``y`` is a bad sample (held, nothing integrated; ``bad_samples``,
+    ``sensor_fault``), the reference is clipped to the reachable range (``r_limited``).
     """
 
     feedback = "output"
@@ -129,6 +142,7 @@ class PID:
         Tt: float = 0.5,
         b: float = 1.0,
         name: str = "pid",
+        limits: SignalLimits | None = None,
     ) -> None:
         if not isinstance(gains, PIDGains):
             raise SettingsError(f"gains = {gains!r} must be a PIDGains")
@@ -144,6 +158,7 @@ class PID:
         self.Tt = float(Tt)
         self.b = float(b)
         self.name = name
+        self.guard = MeasurementGuard(limits, self.dt)
         self._u_rows, self._z_rows = law_rows(self.law())
         self.reset()
 
@@ -151,7 +166,8 @@ class PID:
         """Start bumpless from ``measurement`` (its ``y`` taken as the set-point) at ``u0``."""
         u0 = float(np.clip(u0, self.u_min, self.u_max)) if math.isfinite(u0) else self.u_min
         y0 = 0.0 if measurement is None else float(measurement.y)
-        if not math.isfinite(y0):
+        self.guard.reset(y0)
+        if not self.guard.plausible(y0):
             y0 = 0.0
         self._I = u0 - self.gains.Kp * (self.b - 1.0) * y0
         self._D = 0.0
@@ -162,8 +178,8 @@ class PID:
 
     def step(self, y: float, r: float) -> float:
         """One sample: measured load ``y`` and set-point ``r`` (t) in, valve voltage out."""
-        y = float(y)
-        r = float(r)
+        r = self.guard.reference(r)
+        y = self.guard.measurement(y)
         if not (math.isfinite(y) and math.isfinite(r)):
             self._bad += 1
             self._tele = dict(self._tele, saturated=0.0)
@@ -211,8 +227,9 @@ class PID:
         return feedback(plant_d, self.law())
 
     def telemetry(self) -> dict[str, float]:
-        """Terms of the last step (``P``, ``I``, ``D``), error, saturation flag, bad inputs."""
-        return dict(self._tele, bad_inputs=float(self._bad))
+        """Terms of the last step (``P``, ``I``, ``D``), error, saturation flag, bad inputs,
+        and the guard's ``bad_samples``, ``sensor_fault``, ``r_limited``."""
+        return dict(self._tele, bad_inputs=float(self._bad), **self.guard.telemetry())
 
 
 @dataclass(frozen=True)

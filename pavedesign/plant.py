@@ -10,6 +10,7 @@ returns a numpy :class:`~pavedesign.lti.StateSpace` from the CasADi Jacobians, a
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from types import SimpleNamespace
 from typing import overload
@@ -17,14 +18,16 @@ from typing import overload
 import casadi as ca
 import numpy as np
 
+from .checks import SignalLimits
 from .equations import (
     DISTURBANCE_NAMES,
     EQUATIONS,
     INPUT_NAMES,
     OUTPUTS,
+    STANDARD_GRAVITY,
     STATE_NAMES,
 )
-from .errors import DesignError
+from .errors import DesignError, SettingsError
 from .lti import StateSpace
 from .modelfile import PARAMETER_RULES, ModelSpec, read_model_file
 
@@ -263,6 +266,40 @@ class Plant:
         xs = np.array([self.steady_state(vi) for vi in v_arr])
         y = np.asarray(self.output(output, xs))  # xs is 2-D: already an array
         return y if np.ndim(v) else float(y[0])
+
+    def reachable_range(self, output: str = "load_t") -> tuple[float, float]:
+        """The output the plant reaches at the valve limits: ``static_load(u_min)`` and
+        ``static_load(u_max)`` (t for the load), sorted."""
+        a, b = (float(self.static_load(v, output)) for v in self.valve_range)
+        return (min(a, b), max(a, b))
+
+    def signal_limits(self, output: str = "load_t") -> SignalLimits:
+        """Plausible load range and reachable references of a loop on this plant (issue 20).
+
+        The sensor range is ``[sensors.load]`` of the model file: an explicit range, or
+        :meth:`reachable_range` widened by ``margin`` times its span on each side; the
+        references are limited to :meth:`reachable_range`.
+
+        Raises
+        ------
+        SettingsError
+            For an output other than ``"load_t"`` (only the load sensor is described).
+        """
+        if output != "load_t":
+            raise SettingsError(
+                f"output = {output!r}: the model file describes the load sensor only; "
+                "use output = 'load_t'"
+            )
+        lo, hi = self.reachable_range(output)
+        sensor = self.spec.sensor_load
+        if sensor.range is not None:
+            y_lo, y_hi = (v / (1000.0 * STANDARD_GRAVITY) for v in sensor.range)
+        else:
+            pad = float(sensor.margin or 0.0) * (hi - lo)
+            y_lo, y_hi = lo - pad, hi + pad
+        t_n = 1000.0 * STANDARD_GRAVITY  # N per tonne-force
+        rate = math.inf if sensor.rate_max is None else sensor.rate_max / t_n
+        return SignalLimits(y_lo, y_hi, lo, hi, rate_max=rate)
 
     def voltage_for_load(self, load: float, output: str = "load_t") -> float:
         """Valve voltage whose static load equals ``load`` (inverse of :meth:`static_load`)."""

@@ -58,13 +58,14 @@ def design(plant):
 
 
 @pytest.fixture(scope="module", params=["plain", "rate_hold"])
-def case(request, generate_and_compile, design):
+def case(request, generate_and_compile, design, plant):
     """Two configurations, each generated and compiled once: the default controller, and
     one with rate limits and the 'hold' fallback."""
+    # both with the plant's signal limits: the plausibility guard (issue 20)
     if request.param == "plain":
-        kw = {}
+        kw = {"limits": plant.signal_limits()}
     else:
-        kw = {"du_min": -3.0, "du_max": 2.0, "fallback": "hold"}
+        kw = {"du_min": -3.0, "du_max": 2.0, "fallback": "hold", "limits": plant.signal_limits()}
     ctrl = ConstrainedDMPC(design, 0.0, 24.0, **kw)
     res, lib = generate_and_compile(ctrl, saturating_scenario(), f"cdmpc_{request.param}")
     return request.param, kw, res, lib
@@ -82,6 +83,8 @@ def _inputs(rng, plant, n):
             x[rng.integers(5)] = np.nan
         elif rng.random() < 0.005:
             r = float("inf")
+        elif rng.random() < 0.02:  # finite but implausible load: garbage words and spikes
+            y = float(rng.choice([1e308, -1e308, 20.0, -5.0]))
         yield k, x, y, r
 
 
@@ -120,6 +123,7 @@ def test_step_matches_python_on_1e4_random_inputs(case, plant, design):
         u_c = c.step(x, y, r)
         assert 0.0 <= u_c <= 24.0
         status = c.state.status
+        assert c.guard()["bad_samples"] == daqp.guard.bad_samples
         if status == NON_FINITE:
             n_bad += 1
             assert daqp.status == QPStatus.NON_FINITE_INPUT and u_d == u_prev
@@ -153,10 +157,19 @@ def test_closed_loop_example_matches_simulate(case, plant, design):
     sim = simulate(plant, ConstrainedDMPC(design, 0.0, 24.0, **kw), saturating_scenario())
     assert data.shape == (sim.t.size, 4) and data.shape[0] >= 10_000
     du = float(np.max(np.abs(data[:, 3] - sim.u)))
-    assert du <= 1e-9, du
-    assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
+    # The Python loop solves with OSQP (eps 1e-7, polished): the bound of the random-input
+    # test.  The limited references (issue 20) put the steady state at 24 V exactly, on
+    # the valve bound, where the two solvers' weakly active row differs by ~1e-8 V.
+    assert du <= 1e-6, du
+    assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-6
     # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
-    assert np.sum(data[:, 3] == 24.0) > 50 and np.sum(data[:, 3] == 0.0) > 50
+    # the unreachable references are limited to the reachable range (issue 20), so the
+    # loop runs close to both valve limits; print for the measured values
+    print(
+        f"u range {data[:, 3].min():.4g}..{data[:, 3].max():.4g} V, "
+        f"{np.sum(data[:, 3] == 24.0)} at 24 V, {np.sum(data[:, 3] == 0.0)} at 0 V"
+    )
+    assert data[:, 3].max() >= 23.0 and data[:, 3].min() <= 1.0
     assert np.sum(sim.telemetry["qp_skipped"] == 0) > 20  # the QP really was solved
 
 

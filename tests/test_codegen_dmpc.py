@@ -43,7 +43,8 @@ def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
 
 @pytest.fixture(scope="module")
 def controller(plant):
-    return DMPCController(design_for_plant(plant), clamp=True)
+    # the plant's signal limits, so that the plausibility guard is exercised (issue 20)
+    return DMPCController(design_for_plant(plant), clamp=True, limits=plant.signal_limits())
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +60,8 @@ def test_header_declares_the_contract(generated):
     h = res.controller.module.header.read_text(encoding="utf-8")
     for line in (
         "#define PAVE_DMPC_NX 5",
-        "typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; } pave_dmpc_state;",
+        "typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; pave_dmpc_guard guard; } "
+        "pave_dmpc_state;",
         "void pave_dmpc_init(pave_dmpc_state *s, const double xm0[PAVE_DMPC_NX], double u0);",
         "double pave_dmpc_step(pave_dmpc_state *s, const double xm[PAVE_DMPC_NX], double y, "
         "double r);",
@@ -109,6 +111,8 @@ def _random_walk(rng, plant, n):
             r = float("nan")
         elif kind < 0.022:
             x = x * 1e300  # finite measurement whose increment overflows
+        elif kind < 0.04:  # finite but implausible load: garbage words and spikes
+            y = float(rng.choice([1e308, -1e308, 20.0, -5.0]))
         yield k, x, y, float(r)
 
 
@@ -140,7 +144,9 @@ def test_step_matches_python_on_1e4_random_inputs(generated, controller, plant):
         else:
             assert np.all(np.isnan(c.xm_prev))
         assert c.u_prev == u_c
+        assert c.guard() == py.guard.telemetry()
     assert worst <= 1e-12, worst
+    assert py.guard.bad_samples > 100
     assert n_sat > 1000 and n_bad > 100  # both paths were exercised
 
 
@@ -171,7 +177,13 @@ def test_closed_loop_example_matches_simulate(generated, controller, plant):
     assert du <= 1e-9, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
     # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
-    assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
+    # the unreachable references are limited to the reachable range (issue 20), so the
+    # loop runs close to both valve limits; print for the measured values
+    print(
+        f"u range {data[:, 3].min():.4g}..{data[:, 3].max():.4g} V, "
+        f"{np.sum(data[:, 3] == 24.0)} at 24 V, {np.sum(data[:, 3] == 0.0)} at 0 V"
+    )
+    assert data[:, 3].max() >= 23.0 and data[:, 3].min() <= 1.0
     assert np.all((data[:, 3] >= 0.0) & (data[:, 3] <= 24.0))
 
 

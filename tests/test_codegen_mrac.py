@@ -41,9 +41,10 @@ def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
 
 
 @pytest.fixture(scope="module")
-def mrac():
-    # sigma > 0 so the sigma-modification term is exercised as well.
-    return MRAC(sigma=0.01, theta_init=(1.0, 0.5), theta_max=6.0)
+def mrac(plant):
+    # sigma > 0 so the sigma-modification term is exercised as well; the plant's signal
+    # limits so that the plausibility guard and the reference limit are (issue 20).
+    return MRAC(sigma=0.01, theta_init=(1.0, 0.5), theta_max=6.0, limits=plant.signal_limits())
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +96,7 @@ def test_step_matches_python_on_1e4_random_inputs(generated, mrac):
     _, lib, _ = generated
     c = CMrac(lib)
     rng = np.random.default_rng(17)
-    worst, n_sat, n_frozen, n_fallback = 0.0, 0, 0, 0
+    worst, n_sat, n_frozen, n_fallback, n_limited = 0.0, 0, 0, 0, 0
     y = 0.5
     for k in range(10_000):
         if k % 500 == 0:
@@ -109,8 +110,10 @@ def test_step_matches_python_on_1e4_random_inputs(generated, mrac):
         y_in, r_in = y, r
         if rng.random() < 0.02:
             y_in = float(rng.choice([np.nan, np.inf, -np.inf]))
+        elif rng.random() < 0.03:  # finite but implausible: garbage words and spikes
+            y_in = float(rng.choice([1e308, -1e308, 20.0, -5.0]))
         if rng.random() < 0.02:
-            r_in = float(rng.choice([np.nan, -np.inf]))
+            r_in = float(rng.choice([np.nan, -np.inf, 1e308, 10.0]))
         u_py = mrac.step(y_in, r_in)
         u_c = c.step(y_in, r_in)
         tele = mrac.telemetry()
@@ -120,8 +123,10 @@ def test_step_matches_python_on_1e4_random_inputs(generated, mrac):
         assert 0.0 <= u_c <= 24.0
         worst = max(worst, abs(u_c - u_py) / abs(u_py) if u_py else abs(u_c))
         _assert_same_state(c, mrac)
+        assert c.guard() == mrac.guard.telemetry()
+        n_limited += int(tele["r_limited"])
     assert worst <= 1e-12, worst
-    assert n_sat > 500 and n_frozen > 100 and n_fallback > 300
+    assert n_sat > 500 and n_frozen > 100 and n_fallback > 300 and n_limited > 500
 
 
 def test_closed_loop_example_matches_simulate(generated, mrac, plant):
@@ -134,7 +139,13 @@ def test_closed_loop_example_matches_simulate(generated, mrac, plant):
     assert du <= 1e-9, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
     # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
-    assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
+    # the unreachable references are limited to the reachable range (issue 20), so the
+    # loop runs close to both valve limits; print for the measured values
+    print(
+        f"u range {data[:, 3].min():.4g}..{data[:, 3].max():.4g} V, "
+        f"{np.sum(data[:, 3] == 24.0)} at 24 V, {np.sum(data[:, 3] == 0.0)} at 0 V"
+    )
+    assert data[:, 3].max() >= 23.0 and data[:, 3].min() <= 1.0
 
 
 def test_casadi_function_is_the_python_step(mrac):

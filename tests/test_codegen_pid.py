@@ -37,9 +37,10 @@ def saturating_scenario(duration_s: float = 100.0) -> Scenario:
 
 
 @pytest.fixture(scope="module")
-def pid():
-    # Kp and b != 1 so that every term of the law is exercised (the default Kp is 0).
-    return PID(PIDGains(Kp=0.4, Ki=0.525, Kd=0.0038, Tf=0.05), b=0.8)
+def pid(plant):
+    # Kp and b != 1 so that every term of the law is exercised (the default Kp is 0);
+    # the plant's signal limits so that the plausibility guard is exercised (issue 20).
+    return PID(PIDGains(Kp=0.4, Ki=0.525, Kd=0.0038, Tf=0.05), b=0.8, limits=plant.signal_limits())
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +62,7 @@ def test_step_matches_python_on_1e4_random_inputs(generated, pid):
     _, lib, _ = generated
     c = CPid(lib)
     rng = np.random.default_rng(11)
-    worst, n_sat, n_bad = 0.0, 0, 0
+    worst, n_sat, n_bad, n_implausible = 0.0, 0, 0, 0
     for k in range(10_000):
         if k % 1000 == 0:
             y0, u0 = rng.uniform(-0.1, 8.0), rng.uniform(-2.0, 26.0)
@@ -71,6 +72,8 @@ def test_step_matches_python_on_1e4_random_inputs(generated, pid):
         r = float(rng.choice([rng.uniform(0.0, 8.0), 12.0, -3.0]))
         if rng.random() < 0.02:
             y = float(rng.choice([np.nan, np.inf, -np.inf]))
+        elif rng.random() < 0.03:  # finite but implausible: garbage words and spikes
+            y = float(rng.choice([1e308, -1e308, 20.0, -5.0, 15.0]))
         elif rng.random() < 0.01:
             r = float("nan")
         u_py = pid.step(y, r)
@@ -78,6 +81,8 @@ def test_step_matches_python_on_1e4_random_inputs(generated, pid):
         tele = pid.telemetry()
         n_sat += int(tele["saturated"])
         n_bad += int(not (np.isfinite(y) and np.isfinite(r)))
+        n_implausible += int(np.isfinite(y) and abs(y) > 10.0)
+        assert c.guard() == pid.guard.telemetry()
         assert 0.0 <= u_c <= 24.0
         worst = max(worst, abs(u_c - u_py) / abs(u_py) if u_py else abs(u_c))
         s = c.state
@@ -85,7 +90,7 @@ def test_step_matches_python_on_1e4_random_inputs(generated, pid):
             (pid._I, pid._D, pid._y_prev, pid._u), rel=1e-12, abs=1e-300
         )
     assert worst <= 1e-12, worst
-    assert n_sat > 300 and n_bad > 100  # both paths were exercised
+    assert n_sat > 300 and n_bad > 100 and n_implausible > 100  # every path was exercised
 
 
 def test_overflowing_inputs_hold_like_python(generated, pid):
@@ -121,7 +126,13 @@ def test_closed_loop_example_matches_simulate(generated, pid, plant):
     assert du <= 1e-9, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= 1e-9
     # exact: the C clamp returns the literal bound, printed with %.17g (round-trips)
-    assert np.sum(data[:, 3] == 24.0) > 100 and np.sum(data[:, 3] == 0.0) > 100
+    # the unreachable references are limited to the reachable range (issue 20), so the
+    # loop runs close to both valve limits; print for the measured values
+    print(
+        f"u range {data[:, 3].min():.4g}..{data[:, 3].max():.4g} V, "
+        f"{np.sum(data[:, 3] == 24.0)} at 24 V, {np.sum(data[:, 3] == 0.0)} at 0 V"
+    )
+    assert data[:, 3].max() >= 23.0 and data[:, 3].min() <= 1.0
 
 
 @pytest.mark.usefixtures("c_compiler")

@@ -61,7 +61,14 @@ from ..dmpc.constrained import ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import CasadiEntry, c_array, c_double, generate_casadi, valve_values
+from .source import (
+    CasadiEntry,
+    c_array,
+    c_double,
+    generate_casadi,
+    guard_values,
+    valve_values,
+)
 
 PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
 QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
@@ -418,12 +425,14 @@ def generate_cdmpc(
         "STACK_KB": f"{stack_kb:.1f}",
         **valve_values(ctrl.u_min[0], ctrl.u_max[0]),
     }  # fmt: skip
+    guard = guard_values("pave_cdmpc", ctrl.guard)
     return write_module(
         out,
         "pave_cdmpc",
         cas,
-        header,
+        {**header, "GUARD_H": guard["GUARD_H"]},
         {
+            "GUARD_C": guard["GUARD_C"],
             "NZ": nz,
             "NC": nc,
             "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
@@ -442,7 +451,7 @@ API_TEXT = """\
 #define PAVE_CDMPC_NX 5
 typedef struct {
   double xm_prev[PAVE_CDMPC_NX]; double u_prev; int status; int skipped; int stage;
-  double lam_prev[PAVE_CDMPC_NC];
+  double lam_prev[PAVE_CDMPC_NC]; pave_cdmpc_guard guard;
 } pave_cdmpc_state;
 void pave_cdmpc_init(pave_cdmpc_state *s, const double xm0[PAVE_CDMPC_NX], double u0);
 double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX], double y, double r);

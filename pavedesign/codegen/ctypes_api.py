@@ -21,6 +21,7 @@ __all__ = [
     "CMrac",
     "CPid",
     "CPlant",
+    "Guard",
     "load_library",
 ]
 
@@ -85,6 +86,27 @@ class CPlant:
         return float(self.lib.pave_plant_output(_ptr(_vec(x, self.nx, "x"))))
 
 
+class Guard(ctypes.Structure):
+    """The ``<prefix>_guard`` member of every generated state (issue 20)."""
+
+    _fields_ = [
+        ("y_last", ctypes.c_double),
+        ("has_y_last", ctypes.c_int),
+        ("bad_run", ctypes.c_int),
+        ("bad_samples", ctypes.c_int),
+        ("fault", ctypes.c_int),
+        ("r_limited", ctypes.c_int),
+    ]
+
+
+def _guard_telemetry(g: Guard) -> dict[str, float]:
+    return {
+        "bad_samples": float(g.bad_samples),
+        "sensor_fault": float(g.fault),
+        "r_limited": float(g.r_limited),
+    }
+
+
 def _nan_vector_or(v: object | None, n: int, name: str) -> np.ndarray | None:
     if v is None:
         return None
@@ -129,6 +151,7 @@ class CDmpc:
                 ("stage", ctypes.c_int),
                 ("lam_prev", ctypes.c_double * nc),
             ]
+        fields.append(("guard", Guard))
 
         class State(ctypes.Structure):
             _fields_ = fields
@@ -161,6 +184,10 @@ class CDmpc:
         return float(
             self._step(ctypes.byref(self.state), None if a is None else _ptr(a), float(y), float(r))
         )
+
+    def guard(self) -> dict[str, float]:
+        """``s.guard`` as the Python guard's telemetry."""
+        return _guard_telemetry(self.state.guard)
 
     @property
     def xm_prev(self) -> np.ndarray:
@@ -202,6 +229,11 @@ class _OutputFeedback:
         """``<prefix>_step(&s, y, r)``."""
         return float(self._step(ctypes.byref(self.state), float(y), float(r)))
 
+    def guard(self) -> dict[str, float]:
+        """``s.guard`` as the Python guard's telemetry (``bad_samples``, ``sensor_fault``,
+        ``r_limited``)."""
+        return _guard_telemetry(self.state.guard)
+
 
 class CPid(_OutputFeedback):
     """``pave_pid_init`` / ``pave_pid_step`` of a compiled ``pave_pid.c``."""
@@ -212,6 +244,7 @@ class CPid(_OutputFeedback):
         ("D", ctypes.c_double),
         ("y_prev", ctypes.c_double),
         ("u", ctypes.c_double),
+        ("guard", Guard),
     ]
 
 
@@ -230,4 +263,5 @@ class CMrac(_OutputFeedback):
         ("has_y0", ctypes.c_int),
         ("has_g_prev", ctypes.c_int),
         ("has_r_prev", ctypes.c_int),
+        ("guard", Guard),
     ]

@@ -14,12 +14,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..checks import MeasurementGuard
 from ..dmpc import DMPCController, DMPCDesign
 from ..errors import CodegenError
 from ..lti import apply_rows, law_rows
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import c_double, generate_casadi, valve_values
+from .source import c_double, generate_casadi, guard_values, valve_values
 
 STEP_FUNCTION = "pave_dmpc_casadi_step"
 
@@ -176,12 +177,18 @@ def generate_dmpc(
         "NX": design.n_x,
         **valve_values(lo, hi),
     }
+    # a bare design has no limits: only non-finite samples are bad
+    guard = guard_values(
+        "pave_dmpc",
+        controller.guard if isinstance(controller, DMPCController) else MeasurementGuard(None, dt),
+    )
     return write_module(
         out,
         "pave_dmpc",
         cas,
-        header,
+        {**header, "GUARD_H": guard["GUARD_H"]},
         {
+            "GUARD_C": guard["GUARD_C"],
             "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
@@ -192,7 +199,8 @@ def generate_dmpc(
 API_TEXT = """\
 ```c
 #define PAVE_DMPC_NX 5
-typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; } pave_dmpc_state;
+typedef struct { double xm_prev[PAVE_DMPC_NX]; double u_prev; pave_dmpc_guard guard; }
+    pave_dmpc_state;
 void pave_dmpc_init(pave_dmpc_state *s, const double xm0[PAVE_DMPC_NX], double u0);
 double pave_dmpc_step(pave_dmpc_state *s, const double xm[PAVE_DMPC_NX], double y, double r);
 ```

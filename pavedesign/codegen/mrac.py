@@ -11,6 +11,7 @@ state, so the C takes exactly the Python branches.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,7 @@ from ..mrac import MRAC
 from ..plant import Plant
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import c_array, c_double, generate_casadi, valve_values
+from .source import c_array, c_double, generate_casadi, guard_values, valve_values
 
 STEP_FUNCTION = "pave_mrac_casadi_step"
 
@@ -120,6 +121,13 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
         (Ad[0, 0] * x_m[0] + Ad[0, 1] * x_m[1]) + Bd[0] * v_in,
         (Ad[1, 0] * x_m[0] + Ad[1, 1] * x_m[1]) + Bd[1] * v_in,
     )
+    r_lo, r_hi = mrac.guard.reference_range()
+    if math.isfinite(r_lo) and math.isfinite(r_hi):
+        # keep_in_range: the model's load y0 + x_m[0] stays in the reachable range
+        y0b = ca.if_else(has_y0n, y0n, 0.0)
+        yb = y0b + xm_adv[0]
+        x0c = ca.if_else(yb < r_lo, r_lo - y0b, ca.if_else(yb > r_hi, r_hi - y0b, xm_adv[0]))
+        xm_adv = ca.vertcat(x0c, xm_adv[1])
     xm1 = ca.if_else(has_rp, xm_adv, x_m)
     normal = ca.logic_and(yf, rf)
 
@@ -215,12 +223,14 @@ def generate_mrac(
         "THMAX0": f"{mrac.u_max - mrac.u_min:.17g}",
         **valve_values(mrac.u_min, mrac.u_max),
     }
+    guard = guard_values("pave_mrac", mrac.guard)
     return write_module(
         out,
         "pave_mrac",
         cas,
-        header,
+        {**header, "GUARD_H": guard["GUARD_H"]},
         {
+            "GUARD_C": guard["GUARD_C"],
             "THETA_INIT": c_array(mrac.theta_init),
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
@@ -233,6 +243,7 @@ API_TEXT = """\
 typedef struct {
   double u0, y0, x_m[2], theta[3], g_prev[3], r_prev, u;
   int has_y0, has_g_prev, has_r_prev;
+  pave_mrac_guard guard;
 } pave_mrac_state;   /* see pave_mrac.h for the field list */
 void pave_mrac_init(pave_mrac_state *s, double y0, double u0);
 double pave_mrac_step(pave_mrac_state *s, double y, double r);

@@ -17,7 +17,7 @@ from ..lti import apply_rows, law_rows
 from ..pid import PID
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import c_double, generate_casadi, valve_values
+from .source import c_double, generate_casadi, guard_values, valve_values
 
 STEP_FUNCTION = "pave_pid_casadi_step"
 
@@ -113,12 +113,14 @@ def generate_pid(
         "DT_C": c_double(pid.dt),
         **valve_values(pid.u_min, pid.u_max),
     }
+    guard = guard_values("pave_pid", pid.guard)
     return write_module(
         out,
         "pave_pid",
         cas,
-        values,
+        {**values, "GUARD_H": guard["GUARD_H"]},
         {
+            "GUARD_C": guard["GUARD_C"],
             "KP_B1": c_double(g.Kp * (pid.b - 1.0)),
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
@@ -128,7 +130,8 @@ def generate_pid(
 
 API_TEXT = """\
 ```c
-typedef struct { double I; double D; double y_prev; double u; } pave_pid_state;
+typedef struct { double I; double D; double y_prev; double u; pave_pid_guard guard; }
+    pave_pid_state;
 void pave_pid_init(pave_pid_state *s, double y0, double u0);
 double pave_pid_step(pave_pid_state *s, double y, double r);
 ```

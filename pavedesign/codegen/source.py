@@ -33,6 +33,7 @@ __all__ = [
     "c_array",
     "c_double",
     "generate_casadi",
+    "guard_values",
     "read_template",
     "render",
     "valve_values",
@@ -102,6 +103,114 @@ def valve_values(u_min: float, u_max: float) -> dict[str, str]:
         "U_MAX": c_double(u_max),
         "U_MIN_TXT": f"{u_min:g}",
         "U_MAX_TXT": f"{u_max:g}",
+    }
+
+
+def _c_limit(value: float) -> str:
+    """A C double for a limit: exact, or ``HUGE_VAL`` (with its sign) for no limit."""
+    v = float(value)
+    if math.isinf(v):
+        return "(HUGE_VAL)" if v > 0 else "(-HUGE_VAL)"
+    return c_double(v)
+
+
+_GUARD_H = """/* Measurement plausibility and reachable references (issue 20), the rule of
+ * pavedesign.checks.MeasurementGuard: a measured load outside [Y_MIN, Y_MAX], not
+ * finite, or moving from the last plausible sample by more than RATE_DT per sample
+ * since it, is a bad sample: the step holds its last voltage and integrates or adapts
+ * nothing.  FAULT_AFTER consecutive bad samples set guard.fault (cleared by the next
+ * plausible sample).  The reference is clipped to [R_MIN, R_MAX] (guard.r_limited). */
+#define ${P}_Y_MIN ${Y_MIN}  /* plausible load, t */
+#define ${P}_Y_MAX ${Y_MAX}
+#define ${P}_R_MIN ${R_MIN}  /* reachable load at the valve limits, t */
+#define ${P}_R_MAX ${R_MAX}
+#define ${P}_RATE_DT ${RATE_DT}  /* plausible |y(k) - y_last| per sample, t */
+#define ${P}_FAULT_AFTER ${FAULT_AFTER}  /* consecutive bad samples -> fault */
+
+typedef struct {
+  double y_last;    /* last plausible load, t */
+  int has_y_last;   /* y_last is set */
+  int bad_run;      /* consecutive bad samples */
+  int bad_samples;  /* bad samples since init (stops at INT_MAX) */
+  int fault;        /* 1 while bad_run >= ${P}_FAULT_AFTER */
+  int r_limited;    /* 1 when the last reference was clipped */
+} ${p}_guard;"""
+
+_GUARD_C = """static int ${p}_plausible(double y) {
+  return isfinite(y) && y >= ${P}_Y_MIN && y <= ${P}_Y_MAX;
+}
+
+static void ${p}_guard_reset(${p}_guard *g, double y0) {
+  g->has_y_last = ${p}_plausible(y0);
+  g->y_last = g->has_y_last ? y0 : 0.0;
+  g->bad_run = 0;
+  g->bad_samples = 0;
+  g->fault = 0;
+  g->r_limited = 0;
+}
+
+/* y when plausible, NAN otherwise (the bad sample counted). */
+static double ${p}_guard_measurement(${p}_guard *g, double y) {
+  int ok = ${p}_plausible(y);
+  if (ok && g->has_y_last && ${P}_RATE_DT < HUGE_VAL)
+    ok = fabs(y - g->y_last) <= ${P}_RATE_DT * (double)(g->bad_run + 1);
+  if (!ok) {
+    if (g->bad_samples < INT_MAX) ++g->bad_samples;
+    if (g->bad_run < INT_MAX) ++g->bad_run;
+    g->fault = g->bad_run >= ${P}_FAULT_AFTER;
+    return NAN;
+  }
+  g->bad_run = 0;
+  g->fault = 0;
+  g->y_last = y;
+  g->has_y_last = 1;
+  return y;
+}
+
+/* r clipped to the reachable range (a non-finite r passes: the step's fallback). */
+static double ${p}_guard_reference(${p}_guard *g, double r) {
+  double lim;
+  if (!isfinite(r)) {
+    g->r_limited = 0;
+    return r;
+  }
+  lim = fmin(fmax(r, ${P}_R_MIN), ${P}_R_MAX);
+  g->r_limited = lim != r;
+  return lim;
+}"""
+
+
+def guard_values(prefix: str, guard: Any) -> dict[str, str]:
+    """Template values ``GUARD_H`` (macros and the ``<prefix>_guard`` struct) and
+    ``GUARD_C`` (its static functions) of a controller's
+    :class:`~pavedesign.checks.MeasurementGuard`: the same range, rate and ``K``
+    baked in as exact C doubles.
+
+    Parameters
+    ----------
+    prefix
+        Symbol prefix (``"pave_pid"``).
+    guard
+        The controller's ``guard``.
+    """
+    lim = guard.limits
+    y_lo, y_hi = (-math.inf, math.inf) if lim is None else (lim.y_min, lim.y_max)
+    r_lo, r_hi = guard.reference_range()
+    rate = math.inf if lim is None else float(lim.rate_max)
+    k = guard.fault_after
+    vals = {
+        "p": prefix,
+        "P": prefix.upper(),
+        "Y_MIN": _c_limit(y_lo),
+        "Y_MAX": _c_limit(y_hi),
+        "R_MIN": _c_limit(r_lo),
+        "R_MAX": _c_limit(r_hi),
+        "RATE_DT": _c_limit(rate * guard.dt),
+        "FAULT_AFTER": str(int(k)),
+    }
+    return {
+        "GUARD_H": string.Template(_GUARD_H).substitute(vals),
+        "GUARD_C": string.Template(_GUARD_C).substitute(vals),
     }
 
 

@@ -33,7 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import check_positive, check_positive_int, check_valve_limits
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_positive_int,
+    check_valve_limits,
+)
 from ..errors import SettingsError
 from ..loop import Measurement
 from .design import DMPCDesign
@@ -146,6 +152,11 @@ class ConstrainedDMPC:
         ``SOLVED_INACCURATE``): ``"unconstrained"`` (default) the unconstrained law with
         the rate limits, clamped to the valve range; ``"hold"`` the previous input.
         NaN/inf in the measurement or reference always holds the previous input.
+    limits
+        Plausible range of the measured output and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
+        ``y`` is a bad sample (held like NaN, status ``NON_FINITE_INPUT``), the reference
+        is clipped to the reachable range.  ``None``: only non-finite samples are bad.
 
     Attributes
     ----------
@@ -202,6 +213,7 @@ class ConstrainedDMPC:
         settings: QPSettings | None = None,
         skip_inactive: bool = True,
         fallback: str = "unconstrained",
+        limits: SignalLimits | None = None,
     ) -> None:
         if not isinstance(design, DMPCDesign):
             raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
@@ -346,6 +358,12 @@ class ConstrainedDMPC:
             self._qfull[Nt] = self.output_penalty
         self._L0T = np.ascontiguousarray(np.asarray(design.L0_matrix).T)  # (m, Nt)
         self._siso = m == 1 and q == 1
+        if limits is not None and q != 1:
+            raise SettingsError(
+                f"limits describe one measured output; this design has {q} outputs "
+                "(pass limits=None)"
+            )
+        self.guard = MeasurementGuard(limits, float(design.dt))
 
         # ---------------------------------------------------------- solver
         self.backend = make_backend(backend, settings)
@@ -421,6 +439,7 @@ class ConstrainedDMPC:
                     f"measurement.x must be {self._n} finite values, got {measurement.x!r}"
                 )
             self._x_prev = x
+        self.guard.reset(None)  # as the C init, which takes no y0
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self._last_z: np.ndarray | None = None
         self.status = QPStatus.NOT_RUN
@@ -497,9 +516,9 @@ class ConstrainedDMPC:
             x = np.asarray(x_m, dtype=float)
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
-            if siso:
-                rf = float(r)
-                ef = float(y) - rf
+            if siso:  # the one plausibility check (issue 20)
+                rf = self.guard.reference(r)
+                ef = self.guard.measurement(y) - rf
                 ok = isfinite(ef) and isfinite(rf) and all(map(isfinite, x.tolist()))
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
@@ -660,9 +679,10 @@ class ConstrainedDMPC:
         ``qp_skipped``, ``qp_certified`` (the solution carries a KKT certificate,
         :attr:`QPRecord.certified`), ``clamp_used``, ``fallback_used`` (0/1), cumulative
         ``clamp_count``/``fallback_count``, ``du`` (V, applied increment),
-        ``u_unconstrained`` (V, the unconstrained law's input), ``slack``."""
+        ``u_unconstrained`` (V, the unconstrained law's input), ``slack``; the guard's
+        ``bad_samples``, ``sensor_fault``, ``r_limited``."""
         status, iters, skipped, clamp, fb, du, u_unc, slack, certified = self._tele_vals
-        return {
+        return self.guard.telemetry() | {
             "qp_status": float(int(status)),
             "qp_iterations": float(iters),
             "qp_skipped": float(skipped),

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..checks import check_valve_limits
+from ..checks import MeasurementGuard, SignalLimits, check_valve_limits
 from ..errors import SettingsError
 from ..loop import Measurement
 from ..lti import apply_rows, law_rows
@@ -48,6 +48,11 @@ class DMPCController:
         law).
     u_min, u_max
         Clamp limits (default ``design.valve_range``).
+    limits
+        Plausible range of the measured output and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
+        ``y`` is a bad sample (held like NaN), the reference is clipped to the reachable
+        range.  ``None``: only non-finite samples are bad.
 
     Attributes
     ----------
@@ -76,6 +81,7 @@ class DMPCController:
         clamp: bool = False,
         u_min: float | None = None,
         u_max: float | None = None,
+        limits: SignalLimits | None = None,
     ) -> None:
         if not isinstance(design, DMPCDesign):
             raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
@@ -93,6 +99,12 @@ class DMPCController:
         # the law of DMPCDesign.law(), evaluated term by term as the generated C code does
         self._u_rows, self._z_rows = law_rows(design.law())
         self._n, self._m, self._q = design.n_x, design.n_u, design.n_y
+        if limits is not None and self._q != 1:
+            raise SettingsError(
+                f"limits describe one measured output; this design has {self._q} outputs "
+                "(pass limits=None)"
+            )
+        self.guard = MeasurementGuard(limits, self.dt)
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -120,6 +132,7 @@ class DMPCController:
         )
         self._tele = {"du": 0.0, "u_unclamped": float(self._u_prev[0]), "clamped": 0.0,
                       "input_ok": 1.0, "y_error": 0.0}  # fmt: skip
+        self.guard.reset(None)  # as the C init, which takes no y0
 
     def step(
         self, x_m: np.ndarray, y: float | np.ndarray, r: float | np.ndarray
@@ -141,6 +154,9 @@ class DMPCController:
             :math:`u(k)` (a float for one input).
         """
         try:
+            if self._q == 1:  # the one plausibility check (issue 20)
+                r = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
+                y = self.guard.measurement(float(np.ravel(np.asarray(y, dtype=float))[0]))
             x = np.asarray(x_m, dtype=float).reshape(self._n)
             yv = np.asarray(y, dtype=float).reshape(self._q)
             rv = np.asarray(r, dtype=float).reshape(self._q)
@@ -177,8 +193,9 @@ class DMPCController:
 
     def telemetry(self) -> dict[str, float]:
         """Last step: ``du`` (V), ``u_unclamped`` (V), ``clamped`` (0/1), ``input_ok`` (0/1),
-        ``y_error`` (y - r of the first output)."""
-        return dict(self._tele)
+        ``y_error`` (y - r of the first output), and the guard's ``bad_samples``,
+        ``sensor_fault``, ``r_limited``."""
+        return dict(self._tele, **self.guard.telemetry())
 
     @property
     def u_prev(self) -> np.ndarray:

@@ -17,6 +17,7 @@ __all__ = [
     "anti_windup_update",
     "check_bound",
     "clip_output",
+    "keep_in_range",
     "start_point",
     "trapezoid_update",
 ]
@@ -98,6 +99,21 @@ def trapezoid_update(
     else:
         delta = 0.5 * dt * (g_prev + g)
     return delta - dt * sigma * (theta - theta_init)
+
+
+def keep_in_range(x_m0: float, r_lo: float, r_hi: float, y0: float | None) -> float:
+    """The reference model's deviation ``x_m0`` kept so that ``y0 + x_m0`` lies in the
+    reachable range ``[r_lo, r_hi]`` (issue 20: the model's state never leaves it).
+
+    Fed references inside the range, the critically damped (or overdamped) model never
+    leaves it on its own (its impulse response is non-negative); the clip acts only
+    when a run starts at a load outside the reachable range."""
+    y = (y0 or 0.0) + x_m0
+    if y < r_lo:
+        return r_lo - (y0 or 0.0)
+    if y > r_hi:
+        return r_hi - (y0 or 0.0)
+    return x_m0
 
 
 def clip_output(u: float, u_hold: float, u_min: float, u_max: float) -> tuple[float, bool]:

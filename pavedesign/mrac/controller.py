@@ -53,9 +53,15 @@ import math
 
 import numpy as np
 
-from ..checks import check_positive, check_valve_limits, check_vector
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_valve_limits,
+    check_vector,
+)
 from ..loop import Measurement
-from ._common import adaptation_step, check_bound, start_point
+from ._common import adaptation_step, check_bound, keep_in_range, start_point
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -90,6 +96,12 @@ class MRAC:
         Leakage of the sigma-modification (1/s); 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
+    limits
+        Plausible load range and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`): an implausible load is a bad
+        sample (held, nothing adapted), the reference is clipped to the reachable range
+        before it reaches the reference model.  ``None``: only non-finite samples are
+        bad, references are not limited.
     name
         Controller name in results.
 
@@ -115,6 +127,7 @@ class MRAC:
         sigma: float = 0.0,
         u_min: float = 0.0,
         u_max: float = 24.0,
+        limits: SignalLimits | None = None,
         name: str = "mrac",
     ) -> None:
         self.reference = reference_model() if reference is None else reference
@@ -133,6 +146,8 @@ class MRAC:
         self.theta_init = np.array([init[0], init[1], 0.0])
         self._bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
         self.name = str(name)
+        self.guard = MeasurementGuard(limits, self.dt)
+        self._r_lo, self._r_hi = self.guard.reference_range()
         self.Ad, self.Bd = self.reference.discretize(self.dt)
         self.reset()
 
@@ -145,6 +160,9 @@ class MRAC:
         measurement the first finite ``y`` given to :meth:`step` is the operating point.
         """
         self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
+        self.guard.reset(self.y0)
+        if self.y0 is not None and not self.guard.plausible(self.y0):
+            self.y0 = None
         self.x_m = np.zeros(2)
         self.theta = self.theta_init.copy()
         self._g_prev: np.ndarray | None = None
@@ -154,7 +172,8 @@ class MRAC:
 
     def step(self, y: float, r: float) -> float:
         """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
-        y, r = float(y), float(r)
+        r = self.guard.reference(r)
+        y = self.guard.measurement(y)
         if not math.isfinite(r):
             r = self._r_prev if self._r_prev is not None else y
             bad_r = True
@@ -164,6 +183,7 @@ class MRAC:
             self.y0 = y
         if self._r_prev is not None:  # 1. reference model over [t_{k-1}, t_k]
             self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - (self.y0 or 0.0))
+            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
         if not math.isfinite(y) or not math.isfinite(r) or self.y0 is None or bad_r:
             self._r_prev = r if math.isfinite(r) else self._r_prev
             self._g_prev = None
@@ -189,7 +209,7 @@ class MRAC:
         """``y_m`` (t), ``theta_1``, ``theta_2`` (V/t), ``theta_0`` (V), ``e`` (t),
         ``saturated``, ``frozen`` (adaptation skipped by anti-windup), ``fallback``
         (measurement not finite: last voltage held) as floats."""
-        return dict(self._tele)
+        return dict(self._tele, **self.guard.telemetry())
 
     def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
         y_m = (self.y0 if self.y0 is not None else math.nan) + self.x_m[0]

@@ -31,10 +31,16 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ..checks import check_positive, check_valve_limits, check_vector
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_valve_limits,
+    check_vector,
+)
 from ..errors import SettingsError
 from ..loop import Measurement
-from ._common import adaptation_step, check_bound, start_point
+from ._common import adaptation_step, check_bound, keep_in_range, start_point
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -74,6 +80,12 @@ class StateSpaceMRAC:
         Leakage of the sigma-modification (1/s), 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
+    limits
+        Plausible load range and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`): an implausible load is a bad
+        sample (held, nothing adapted), the reference is clipped to the reachable range
+        before it reaches the reference model.  ``None``: only non-finite samples are
+        bad, references are not limited.
     name
         Controller name.
 
@@ -101,6 +113,7 @@ class StateSpaceMRAC:
         sigma: float = 0.0,
         u_min: float = 0.0,
         u_max: float = 24.0,
+        limits: SignalLimits | None = None,
         name: str = "mrac_ss",
     ) -> None:
         self.reference = reference_model() if reference is None else reference
@@ -136,12 +149,17 @@ class StateSpaceMRAC:
         self.K_init = np.append(init, 0.0)
         self._bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
         self.name = str(name)
+        self.guard = MeasurementGuard(limits, self.dt)
+        self._r_lo, self._r_hi = self.guard.reference_range()
         self.Ad, self.Bd = self.reference.discretize(self.dt)
         self.reset()
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
         """Start at the operating point ``(u0, measurement.y)`` with the filter at rest."""
         self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
+        self.guard.reset(self.y0)
+        if self.y0 is not None and not self.guard.plausible(self.y0):
+            self.y0 = None
         self.x_m = np.zeros(2)
         self.K = self.K_init.copy()
         self._y_prev: float | None = None
@@ -153,12 +171,14 @@ class StateSpaceMRAC:
 
     def step(self, y: float, r: float) -> float:
         """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
-        y, r = float(y), float(r)
+        r = self.guard.reference(r)
+        y = self.guard.measurement(y)
         bad = not (math.isfinite(y) and math.isfinite(r))
         if self.y0 is None and math.isfinite(y):
             self.y0 = y
         if self._r_prev is not None and self.y0 is not None:
             self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - self.y0)
+            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
         if bad or self.y0 is None:
             self._r_prev = r if math.isfinite(r) else self._r_prev
             self._g_prev = None
@@ -187,7 +207,7 @@ class StateSpaceMRAC:
         ``theta_1 r - theta_2 y`` as in :class:`~pavedesign.mrac.MRAC`), ``k_x2``,
         ``theta_0`` (= K_0), ``dy_f`` (filtered derivative, t/s), ``e``, ``saturated``,
         ``frozen``, ``fallback`` as floats."""
-        return dict(self._tele)
+        return dict(self._tele, **self.guard.telemetry())
 
     def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
         y_m = (self.y0 if self.y0 is not None else 0.0) + self.x_m[0]

@@ -199,3 +199,55 @@ def test_recovery_time_definition():
     assert recovery_time(t, np.ones_like(t), ref, t_fault=2.0, band=0.5) == math.inf
     with pytest.raises(SettingsError, match="band"):
         recovery_time(t, y, ref, t_fault=0.0, band=0.0)
+
+
+# --------------------------------------------------------------------------- the MRAC recovers
+def _mrac_recovery(plant, limits, **faults):
+    """Recovery of the MRAC to within 2 % (0.08 t) of its reference model after the fault
+    ends, on the step 0.5 -> 4 t with the fault at 100 s."""
+    from pavedesign.mrac import MRAC
+
+    m = MRAC(limits=limits)
+    k = 1000  # 100 s at dt = 0.1 s
+    fault = {key: {k + i: v for i in range(n)} for key, (v, n) in faults.items()}
+    n_max = max(n for _, n in faults.values())
+    run = simulate(plant, with_faults(m, **fault), step_scenario(0.5, 4.0, 1.0, 400.0))
+    t_end = 100.0 + 0.1 * n_max
+    return recovery_time(run.t, run.y, run.telemetry["y_m"], t_fault=t_end, band=0.08), run
+
+
+@pytest.mark.parametrize(
+    ("guarded", "faults", "measured_s"),
+    [
+        # (issue 20: the previous law never recovered from any of these; inf)
+        (False, {"y": (20.0, 1)}, 162.0),  # the law alone, the spike taken at face value
+        (True, {"y": (20.0, 1)}, 0.0),  # the default: the spike is a bad sample
+        (False, {"r": (10.0, 100)}, 27.7),  # r = 10 t held 10 s, then 4 t
+        (True, {"r": (10.0, 100)}, 25.2),  # the same, r limited to 7.87 t
+        (True, {"r": (1e308, 1)}, 15.2),  # one r = 1e308, limited to 7.87 t
+    ],
+)
+def test_mrac_recovers_within_2_percent_of_its_model(plant, guarded, faults, measured_s):
+    rec, run = _mrac_recovery(plant, plant.signal_limits() if guarded else None, **faults)
+    # measured (benchmarks/fault_recovery.py); margin 25 % + 5 s for other platforms' rounding
+    assert rec <= 1.25 * measured_s + 5.0, rec
+    # theta back inside the box, off its bound of 10 V/t
+    assert abs(run.telemetry["theta_2"][-1]) < 1.0
+    assert run.u.min() >= 0.0 and run.u.max() <= 24.0
+
+
+def test_mrac_adaptation_freezes_while_saturated(plant):
+    """Held at an unreachable 10 t without the reference limit, the valve saturates at
+    24 V and the gradient stops (anti-windup for theta): theta moves only by leakage."""
+    from pavedesign.mrac import MRAC
+
+    m = MRAC(limits=None)
+    run = simulate(plant, m, step_scenario(0.5, 10.0, 1.0, 120.0))
+    tele = run.telemetry
+    sat = (tele["saturated"] == 1.0) & (run.t > 60.0)
+    assert sat.sum() > 500  # the valve sits at 24 V for the last 60 s (600 samples)
+    frozen = tele["frozen"][sat]
+    assert frozen.mean() > 0.99
+    # theta_1 inside its M0 = 4 V/t: no leakage, so frozen means constant
+    th1 = tele["theta_1"][sat]
+    assert np.ptp(th1) == 0.0 or abs(th1[0]) > 4.0

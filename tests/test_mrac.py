@@ -61,10 +61,13 @@ def test_table_ii_gains_fail_but_stay_bounded(plant):
 
 
 def test_without_projection_table_ii_gains_drift(plant):
-    free = MRAC(gamma_1=5.0, gamma_2=1.0, gamma_0=0.0, dt=0.01, theta_max=1e12)
-    res = simulate(plant, free, step_scenario(duration_s=20.0))
+    # the unmodified law: no projection and no switching sigma-modification
+    free = MRAC(gamma_1=5.0, gamma_2=1.0, gamma_0=0.0, dt=0.01, theta_max=1e12, sigma_s=0.0)
+    res = simulate(plant, free, step_scenario(duration_s=60.0))
     _, _, theta_peak = _track(res)
-    assert theta_peak > 30.0  # measured 36.9 V/t at 20 s, 96.6 V/t at 60 s: no bound
+    # measured 23.9 V/t at 20 s, 41.9 V/t at 60 s (adaptation frozen while the valve
+    # saturates slows the drift; before that freeze: 36.9 and 96.6 V/t): no bound
+    assert theta_peak > 30.0
     e = np.abs(res.y - res.telemetry["y_m"])
     assert res.t[np.argmax(e > 1.0)] < 5.0  # 1 t off the model after 3.25 s
 

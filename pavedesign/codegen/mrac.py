@@ -1,8 +1,8 @@
 """C code for the paper's MRAC: ``pave_mrac.h`` / ``pave_mrac.c``.
 
 The whole sampled step of :class:`pavedesign.mrac.MRAC` -- reference model (exact
-ZOH), trapezoidal Lyapunov adaptation, sigma-modification, conditional-integration
-anti-windup, projection, valve clamp and the bad-measurement fallback -- is one
+ZOH), trapezoidal Lyapunov adaptation, switching sigma-modification, adaptation
+frozen while the valve saturates, projection, valve clamp and the bad-measurement fallback -- is one
 CasADi Function (:func:`mrac_step_function`) generated as C.  The Python
 controller's optional run-time values (``y0``, ``g_prev``, ``r_prev`` may be
 ``None``) become explicit flags ``has_y0``, ``has_g_prev``, ``has_r_prev`` of the C
@@ -93,7 +93,11 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     th_init = [float(v) for v in mrac.theta_init]
     bound = [float(v) for v in mrac._bound]
     lo, hi = float(mrac.u_min), float(mrac.u_max)
-    dt_sigma = dt * float(mrac.sigma)
+    sigma = float(mrac.sigma)
+    dt_sigma = dt * sigma
+    sigma_s = float(mrac.sigma_s)
+    m0 = [float(v) for v in mrac._m0]
+    two_m0 = [float(v) for v in 2.0 * mrac._m0]
     half_dt = 0.5 * dt
 
     u0, y0, r_prev, u_prev, y, r = (ca.SX.sym(n) for n in ("u0", "y0", "r_prev", "u", "y", "r"))
@@ -135,22 +139,36 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     e = yt - xm1[0]
     phi: list[ca.SX | float] = [rt, -yt, 1.0]
     g = [(-G[i] * phi[i]) * e for i in range(3)]
-    # 2. trapezoidal rule (rectangle on the first sample of a run, nothing before it).
-    delta = [
+    # 1. the gradient over the sample: trapezoidal rule (rectangle on the first sample of
+    #    a run, nothing before it).
+    grad = [
         ca.if_else(has_gp, half_dt * (g_prev[i] + g[i]), ca.if_else(has_rp, dt * g[i], 0.0))
         for i in range(3)
     ]
-    delta = [delta[i] - dt_sigma * (theta[i] - th_init[i]) for i in range(3)]
-    # 3.-4. anti-windup on the law with theta_{k-1}, then projection.
+    # 2. leakage: fixed sigma plus the switching sigma (mrac._common.switching_sigma).
+    dev = [theta[i] - th_init[i] for i in range(3)]
+    if sigma_s > 0.0:
+        sig = []
+        for i in range(3):
+            a = ca.fabs(dev[i])
+            sw = ca.if_else(
+                a <= m0[i], 0.0, ca.if_else(a <= two_m0[i], sigma_s * (a / m0[i] - 1.0), sigma_s)
+            )
+            sig.append(sigma + sw)
+        leak = [(dt * sig[i]) * dev[i] for i in range(3)]
+    else:
+        leak = [dt_sigma * dev[i] for i in range(3)]
+    # 3. anti-windup for theta: no gradient while the law with theta_{k-1} is beyond a
+    #    valve limit (or the gradient is not finite); the leakage acts always.
     u_before = u0 + _dot3([theta[0], theta[1], theta[2]], phi)
-    push = _dot3(delta, phi)
-    frozen = ca.logic_or(
-        ca.logic_and(u_before > hi, push > 0.0), ca.logic_and(u_before < lo, push < 0.0)
-    )
-    d_ok = ca.logic_and(ca.logic_and(finite(delta[0]), finite(delta[1])), finite(delta[2]))
-    keep = ca.logic_or(frozen, ca.logic_not(d_ok))
+    g_ok = ca.logic_and(ca.logic_and(finite(grad[0]), finite(grad[1])), finite(grad[2]))
+    frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
+    # 4. projection.
     th_new = [
-        ca.if_else(keep, theta[i], ca.fmin(ca.fmax(theta[i] + delta[i], -bound[i]), bound[i]))
+        ca.fmin(
+            ca.fmax(theta[i] + ca.if_else(frozen, -leak[i], grad[i] - leak[i]), -bound[i]),
+            bound[i],
+        )
         for i in range(3)
     ]
     # 5. the law with theta_k, clipped.
@@ -217,6 +235,8 @@ def generate_mrac(
         "G2": f"{mrac.Gamma[1]:.17g}",
         "G0": f"{mrac.Gamma[2]:.17g}",
         "SIGMA": f"{mrac.sigma:.17g}",
+        "SIGMA_S": f"{mrac.sigma_s:.17g}",
+        "M0": ", ".join(f"{v:.17g}" for v in mrac._m0),
         "TH1": f"{mrac.theta_init[0]:.17g}",
         "TH2": f"{mrac.theta_init[1]:.17g}",
         "THMAX": f"{mrac.theta_max:.17g}",

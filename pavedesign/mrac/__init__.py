@@ -10,6 +10,7 @@
 See docs/mrac.md for the paper's defects and the choices made here.
 """
 
+from ._common import DEFAULT_M0, DEFAULT_SIGMA_S, DEFAULT_SS_M0
 from .controller import DEFAULT_GAMMA, MRAC
 from .identification import (
     TABLE_II_RATES,
@@ -23,6 +24,9 @@ from .state_space import DEFAULT_SS_GAMMA, StateSpaceMRAC
 
 __all__ = [
     "DEFAULT_GAMMA",
+    "DEFAULT_M0",
+    "DEFAULT_SIGMA_S",
+    "DEFAULT_SS_M0",
     "DEFAULT_SS_GAMMA",
     "MRAC",
     "TABLE_II_RATES",

@@ -1,4 +1,4 @@
-"""Shared run-time helpers of the MRAC controllers: projection, anti-windup, the sample.
+"""Shared run-time helpers of the MRAC controllers: projection, anti-windup, leakage, the sample.
 
 The argument checks are those of :mod:`pavedesign.checks`."""
 
@@ -13,14 +13,33 @@ from ..errors import SettingsError
 from ..loop import Measurement
 
 __all__ = [
+    "DEFAULT_M0",
+    "DEFAULT_SIGMA_S",
+    "DEFAULT_SS_M0",
     "adaptation_step",
-    "anti_windup_update",
     "check_bound",
     "clip_output",
     "keep_in_range",
     "start_point",
+    "switching_sigma",
     "trapezoid_update",
 ]
+
+
+#: Largest leakage rate of the switching sigma-modification (1/s): a parameter far
+#: outside ``M0`` returns with a time constant of 3.3 s, well below the reference
+#: model's 25 s settling (measured: 0.1 1/s lets theta_2 reach 1.2 V/t in the
+#: saturation scenario of the C tests, 0.3 1/s keeps it below 0.95 V/t).
+DEFAULT_SIGMA_S: float = 0.3
+#: Where the switching sigma starts, ``(theta_1, theta_2)`` in V/t (the bias theta_0
+#: starts at 40 % of its box, 9.6 V for 0-24 V).  theta_1 (feedforward) 4 V/t: twice
+#: its largest value on the paper's runs (2.1 V/t).  theta_2 (feedback) 0.5 V/t: the
+#: paper's runs use |theta_2| <= 0.31 V/t, while a static load feedback above 0.08 V/t
+#: already makes the sampled loop unstable (the 19.7 rad/s mode), which is how the
+#: unmodified MRAC ends in a limit cycle between the valve limits (issue 20).
+DEFAULT_M0: tuple[float, float] = (4.0, 0.5)
+#: Where the switching sigma starts for the state-space MRAC's gains (scaled to each box).
+DEFAULT_SS_M0: float = 4.0
 
 
 def check_bound(theta_max: float, theta_init: np.ndarray, name: str = "theta_max") -> float:
@@ -32,33 +51,6 @@ def check_bound(theta_max: float, theta_init: np.ndarray, name: str = "theta_max
             f"|theta| <= {name} = {bound}; enlarge {name} or move the initial values"
         )
     return bound
-
-
-def anti_windup_update(
-    theta: np.ndarray,
-    delta: np.ndarray,
-    phi: np.ndarray,
-    u_unclipped: float,
-    u_min: float,
-    u_max: float,
-    bound: float | np.ndarray,
-) -> tuple[np.ndarray, bool]:
-    """Apply a parameter update with conditional integration and box projection.
-
-    The update ``delta`` is skipped when the voltage the law asks for,
-    ``u_unclipped``, lies beyond a valve limit and the update would push it further
-    out (``delta . phi`` of the same sign); otherwise it is applied and the result
-    projected onto the box ``|theta_i| <= bound_i``.
-
-    Returns
-    -------
-    (theta_new, frozen)
-    """
-    push = float(delta @ phi)
-    frozen = (u_unclipped > u_max and push > 0.0) or (u_unclipped < u_min and push < 0.0)
-    if frozen or not np.all(np.isfinite(delta)):
-        return theta, True
-    return np.clip(theta + delta, -bound, bound), False
 
 
 def start_point(
@@ -128,6 +120,25 @@ def clip_output(u: float, u_hold: float, u_min: float, u_max: float) -> tuple[fl
     return min(max(u, u_min), u_max), bool(u > u_max or u < u_min)
 
 
+def switching_sigma(
+    dev: np.ndarray, m0: np.ndarray, two_m0: np.ndarray, sigma_s: float
+) -> np.ndarray:
+    """Leakage rate of the switching sigma-modification, per parameter (1/s).
+
+    .. math::
+        \\sigma_s(|\tilde\theta_i|) = \begin{cases} 0 & |\tilde\theta_i| \\le M_{0,i} \\
+        \\sigma_0 (|\tilde\theta_i| / M_{0,i} - 1) & M_{0,i} < |\tilde\theta_i| \\le 2 M_{0,i} \\
+        \\sigma_0 & |\tilde\theta_i| > 2 M_{0,i} \\end{cases}
+
+    with :math:`\tilde\theta = \theta - \theta(0)` (Ioannou & Sun, *Robust Adaptive
+    Control*, 1996, Sec. 8.5.3, the continuous switching-sigma; here per parameter).
+    Inside :math:`M_0` there is no leakage, so the ideal (unmodified) law and its
+    convergence are kept; beyond it the leakage pulls the parameter back.
+    """
+    a = np.abs(dev)
+    return np.where(a <= m0, 0.0, np.where(a <= two_m0, sigma_s * (a / m0 - 1.0), sigma_s))
+
+
 def adaptation_step(
     theta: np.ndarray,
     g: np.ndarray,
@@ -143,20 +154,37 @@ def adaptation_step(
     u_hold: float,
     u_min: float,
     u_max: float,
+    sigma_s: float = 0.0,
+    m0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, bool, bool]:
     """One sample of a Lyapunov MRAC with regressor ``phi`` and adaptation rate ``g``.
 
-    The order both MRACs of this package share: the trapezoidal increment
-    (:func:`trapezoid_update`), conditional integration judged on the law with
-    :math:`\\theta_{k-1}` and projection (:func:`anti_windup_update`), then the law
-    :math:`u = u_0 + \\theta_k^T \\phi` clipped to the valve range (:func:`clip_output`).
+    The order both MRACs of this package share (issue 20: an MRAC that recovers):
+
+    1. the gradient increment over the sample, :math:`\\Delta_g` (trapezoidal rule,
+       :func:`trapezoid_update` without leakage);
+    2. the leakage :math:`\\Delta t\\,(\\sigma + \\sigma_s(|\tilde\theta|))\\,\tilde\theta`
+       (fixed ``sigma`` plus the switching sigma, :func:`switching_sigma`);
+    3. **anti-windup for theta**: while the law with :math:`\theta_{k-1}` lies beyond a
+       valve limit (or the gradient is not finite) the gradient is dropped (``frozen``)
+       and only the leakage acts, so a parameter at its bound comes back;
+    4. projection onto the box ``|theta_i| <= bound_i``, then the law
+       :math:`u = u_0 + \theta_k^T \\phi` clipped to the valve range (:func:`clip_output`).
 
     Returns
     -------
     (theta_new, u, saturated, frozen)
     """
-    delta = trapezoid_update(g_prev, g, first_sample, dt, sigma, theta, theta_init)
+    grad = trapezoid_update(g_prev, g, first_sample, dt, 0.0, theta, theta_init)
+    dev = theta - theta_init
+    if m0 is None or sigma_s == 0.0:
+        sig: float | np.ndarray = sigma
+    else:
+        sig = sigma + switching_sigma(dev, m0, 2.0 * m0, sigma_s)
+    leak = dt * sig * dev
     u_before = u0 + float(theta @ phi)
-    theta, frozen = anti_windup_update(theta, delta, phi, u_before, u_min, u_max, bound)
+    frozen = bool(u_before > u_max or u_before < u_min) or not bool(np.all(np.isfinite(grad)))
+    step = -leak if frozen else grad - leak
+    theta = np.clip(theta + step, -bound, bound)
     u, saturated = clip_output(u0 + float(theta @ phi), u_hold, u_min, u_max)
     return theta, u, saturated, frozen

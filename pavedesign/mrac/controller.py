@@ -60,8 +60,16 @@ from ..checks import (
     check_valve_limits,
     check_vector,
 )
+from ..errors import SettingsError
 from ..loop import Measurement
-from ._common import adaptation_step, check_bound, keep_in_range, start_point
+from ._common import (
+    DEFAULT_M0,
+    DEFAULT_SIGMA_S,
+    adaptation_step,
+    check_bound,
+    keep_in_range,
+    start_point,
+)
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -92,8 +100,15 @@ class MRAC:
     theta_max
         Half-width of the projection box of ``theta_1, theta_2`` (V/t).  The static
         inverse gain of the plant is about 3 V/t; the default 10 V/t is a generous bound.
+    sigma_s, M0
+        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        parameter that moves more than ``M0 = (M0_1, M0_2)`` (V/t; the bias: 40 % of its
+        box) from its initial value leaks back at up to ``sigma_s`` (1/s); inside ``M0``
+        the law is the ideal one.  ``sigma_s = 0`` disables it.  Defaults
+        :data:`~pavedesign.mrac.DEFAULT_SIGMA_S`, :data:`~pavedesign.mrac.DEFAULT_M0`;
+        see docs/mrac.md for the choice.
     sigma
-        Leakage of the sigma-modification (1/s); 0 (default) disables it.
+        Leakage of the fixed sigma-modification (1/s); 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
     limits
@@ -125,6 +140,8 @@ class MRAC:
         theta_init: tuple[float, float] = (0.0, 0.0),
         theta_max: float = 10.0,
         sigma: float = 0.0,
+        sigma_s: float = DEFAULT_SIGMA_S,
+        M0: tuple[float, float] = DEFAULT_M0,
         u_min: float = 0.0,
         u_max: float = 24.0,
         limits: SignalLimits | None = None,
@@ -140,11 +157,21 @@ class MRAC:
             ]
         )
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.sigma_s = check_positive("sigma_s", sigma_s, allow_zero=True)
+        m0 = check_vector("M0", M0, 2)
+        self.M0 = (check_positive("M0[0]", float(m0[0])), check_positive("M0[1]", float(m0[1])))
         self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("theta_init", theta_init, 2)
         self.theta_max = check_bound(theta_max, init)
         self.theta_init = np.array([init[0], init[1], 0.0])
         self._bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
+        if max(self.M0) >= self.theta_max:
+            raise SettingsError(
+                f"M0 = {self.M0!r} must lie below theta_max = {self.theta_max!r}: the leakage "
+                "must start inside the projection box (e.g. M0 = (4.0, 0.5) V/t)"
+            )
+        #: where the switching sigma starts, per parameter (the bias: 40 % of its box)
+        self._m0 = np.array([self.M0[0], self.M0[1], 0.4 * self._bound[2]])
         self.name = str(name)
         self.guard = MeasurementGuard(limits, self.dt)
         self._r_lo, self._r_hi = self.guard.reference_range()
@@ -199,7 +226,7 @@ class MRAC:
         self.theta, self._u, sat, frozen = adaptation_step(
             self.theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt,
             sigma=self.sigma, theta_init=self.theta_init, bound=self._bound, u0=self.u0,
-            u_hold=self._u, u_min=self.u_min, u_max=self.u_max,
+            u_hold=self._u, u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
         )  # fmt: skip
         self._g_prev, self._r_prev = g, r
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)

@@ -40,7 +40,14 @@ from ..checks import (
 )
 from ..errors import SettingsError
 from ..loop import Measurement
-from ._common import adaptation_step, check_bound, keep_in_range, start_point
+from ._common import (
+    DEFAULT_SIGMA_S,
+    DEFAULT_SS_M0,
+    adaptation_step,
+    check_bound,
+    keep_in_range,
+    start_point,
+)
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -76,8 +83,13 @@ class StateSpaceMRAC:
         Initial ``(K_x1, K_x2, K_r)``.
     K_max
         Half-width of the projection box of ``K_x1, K_x2, K_r``.
+    sigma_s, M0
+        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        parameter that moves more than ``M0`` (scaled to its box) from its initial value
+        leaks back at up to ``sigma_s`` (1/s); inside ``M0`` the law is the ideal one.
+        ``sigma_s = 0`` disables it.  See docs/mrac.md for the choice.
     sigma
-        Leakage of the sigma-modification (1/s), 0 (default) disables it.
+        Leakage of the fixed sigma-modification (1/s), 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
     limits
@@ -111,6 +123,8 @@ class StateSpaceMRAC:
         K_init: tuple[float, float, float] = (0.0, 0.0, 0.0),
         K_max: float = 10.0,
         sigma: float = 0.0,
+        sigma_s: float = DEFAULT_SIGMA_S,
+        M0: float = DEFAULT_SS_M0,
         u_min: float = 0.0,
         u_max: float = 24.0,
         limits: SignalLimits | None = None,
@@ -143,11 +157,20 @@ class StateSpaceMRAC:
             raise SettingsError(f"sign_b = {sign_b!r} must be +1 or -1")
         self.sign_b = float(sign_b)
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.sigma_s = check_positive("sigma_s", sigma_s, allow_zero=True)
+        self.M0 = check_positive("M0", M0)
         self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("K_init", K_init, 3)
         self.K_max = check_bound(K_max, init, "K_max")
         self.K_init = np.append(init, 0.0)
         self._bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
+        if self.M0 >= self.K_max:
+            raise SettingsError(
+                f"M0 = {self.M0!r} must lie below K_max = {self.K_max!r}: the leakage "
+                "must start inside the projection box (e.g. M0 = 0.4 K_max)"
+            )
+        #: where the switching sigma starts, per parameter: M0 scaled to each box
+        self._m0 = self.M0 * self._bound / self.K_max
         self.name = str(name)
         self.guard = MeasurementGuard(limits, self.dt)
         self._r_lo, self._r_hi = self.guard.reference_range()
@@ -196,7 +219,7 @@ class StateSpaceMRAC:
         self.K, self._u, sat, frozen = adaptation_step(
             self.K, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
             theta_init=self.K_init, bound=self._bound, u0=self.u0, u_hold=self._u,
-            u_min=self.u_min, u_max=self.u_max,
+            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
         )  # fmt: skip
         self._g_prev, self._r_prev = g, r
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))

@@ -135,13 +135,13 @@ class _Faulty:
         self.controller.reset(measurement, u0)
 
     def step(self, *args: Any) -> Any:
-        args = list(args)
+        values = list(args)
         k, self._k = self._k, self._k + 1
         if k in self._y:
-            args[-2] = self._y[k]
+            values[-2] = self._y[k]
         if k in self._r:
-            args[-1] = self._r[k]
-        return self.controller.step(*args)
+            values[-1] = self._r[k]
+        return self.controller.step(*values)
 
     def telemetry(self) -> dict[str, float]:
         tele = getattr(self.controller, "telemetry", None)

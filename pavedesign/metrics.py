@@ -845,7 +845,7 @@ def recovery_time(
 ) -> float:
     """Time after a fault until ``y`` stays within ``band`` of ``y_ref`` (issue 20).
 
-    .. math:: T_{rec} = \\sup\\{t \\ge t_f : |y(t) - y_{ref}(t)| > \text{band}\\} - t_f
+    .. math:: T_{rec} = \\sup\\{t \\ge t_f : |y(t) - y_{ref}(t)| > \\text{band}\\} - t_f
 
     0 when ``y`` never leaves the band after ``t_fault``; ``inf`` when it is still
     outside it at the last record (not recovered within the run).

@@ -71,7 +71,7 @@ def case(request, generate_and_compile, design, plant):
     return request.param, kw, res, lib
 
 
-def _inputs(rng, plant, n):
+def _inputs(rng, plant, n, garbage=False):
     x_0, x_1 = plant.steady_state(0.0), plant.steady_state(1.0)
     c = plant.linearize("load_t").C[0]
     for k in range(n):
@@ -83,7 +83,7 @@ def _inputs(rng, plant, n):
             x[rng.integers(5)] = np.nan
         elif rng.random() < 0.005:
             r = float("inf")
-        elif rng.random() < 0.02:  # finite but implausible load: garbage words and spikes
+        elif garbage and rng.random() < 0.02:  # finite but implausible load (issue 20)
             y = float(rng.choice([1e308, -1e308, 20.0, -5.0]))
         yield k, x, y, r
 
@@ -114,7 +114,7 @@ def test_step_matches_python_on_1e4_random_inputs(case, plant, design):
                 ctrl.reset(m, u_prev)
         c.init(x_prev, u_prev)
 
-    for k, x, y, r in _inputs(rng, plant, 10_000):
+    for k, x, y, r in _inputs(rng, plant, 10_000, garbage=True):
         if k % 100 == 0:
             restart(plant.steady_state(rng.uniform(0.0, 24.0)), rng.uniform(0.0, 24.0))
         x_prev, u_prev = daqp.x_prev, float(daqp.u_prev[0])

@@ -1,4 +1,4 @@
-"""Shared run-time helpers of the MRAC controllers: projection, anti-windup, leakage, the sample.
+"""Shared run-time helpers of the MRAC controllers: anti-windup, leakage, projection.
 
 The argument checks are those of :mod:`pavedesign.checks`."""
 
@@ -126,11 +126,12 @@ def switching_sigma(
     """Leakage rate of the switching sigma-modification, per parameter (1/s).
 
     .. math::
-        \\sigma_s(|\tilde\theta_i|) = \begin{cases} 0 & |\tilde\theta_i| \\le M_{0,i} \\
-        \\sigma_0 (|\tilde\theta_i| / M_{0,i} - 1) & M_{0,i} < |\tilde\theta_i| \\le 2 M_{0,i} \\
-        \\sigma_0 & |\tilde\theta_i| > 2 M_{0,i} \\end{cases}
+        \\sigma_s(|\\tilde\\theta_i|) = \\begin{cases} 0 & |\\tilde\\theta_i| \\le M_{0,i} \\\\
+        \\sigma_0 (|\\tilde\\theta_i| / M_{0,i} - 1)
+            & M_{0,i} < |\\tilde\\theta_i| \\le 2 M_{0,i} \\\\
+        \\sigma_0 & |\\tilde\\theta_i| > 2 M_{0,i} \\end{cases}
 
-    with :math:`\tilde\theta = \theta - \theta(0)` (Ioannou & Sun, *Robust Adaptive
+    with :math:`\\tilde\\theta = \\theta - \\theta(0)` (Ioannou & Sun, *Robust Adaptive
     Control*, 1996, Sec. 8.5.3, the continuous switching-sigma; here per parameter).
     Inside :math:`M_0` there is no leakage, so the ideal (unmodified) law and its
     convergence are kept; beyond it the leakage pulls the parameter back.
@@ -163,13 +164,13 @@ def adaptation_step(
 
     1. the gradient increment over the sample, :math:`\\Delta_g` (trapezoidal rule,
        :func:`trapezoid_update` without leakage);
-    2. the leakage :math:`\\Delta t\\,(\\sigma + \\sigma_s(|\tilde\theta|))\\,\tilde\theta`
+    2. the leakage :math:`\\Delta t\\,(\\sigma + \\sigma_s(|\\tilde\\theta|))\\,\\tilde\\theta`
        (fixed ``sigma`` plus the switching sigma, :func:`switching_sigma`);
-    3. **anti-windup for theta**: while the law with :math:`\theta_{k-1}` lies beyond a
+    3. **anti-windup for theta**: while the law with :math:`\\theta_{k-1}` lies beyond a
        valve limit (or the gradient is not finite) the gradient is dropped (``frozen``)
        and only the leakage acts, so a parameter at its bound comes back;
     4. projection onto the box ``|theta_i| <= bound_i``, then the law
-       :math:`u = u_0 + \theta_k^T \\phi` clipped to the valve range (:func:`clip_output`).
+       :math:`u = u_0 + \\theta_k^T \\phi` clipped to the valve range (:func:`clip_output`).
 
     Returns
     -------

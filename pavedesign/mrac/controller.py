@@ -36,15 +36,19 @@ Sampled implementation (``step`` at :math:`t_k`):
        \\theta_k = \\theta_{k-1} - \\tfrac{\\Delta t}{2}\\Gamma(\\varphi_{k-1} e_{k-1}
        + \\varphi_k e_k) - \\Delta t\\,\\sigma(\\theta_{k-1} - \\theta(0));
 
-3. **anti-windup** (conditional integration): the update is skipped when the
-   unclipped law lies beyond a valve limit and the update would push it further out;
-4. **projection**: the parameters are clipped to the box :math:`|\\theta_{1,2}| \\le
-   \\theta_{max}`, :math:`|\\theta_0| \\le u_{max} - u_{min}` (the robust modification
-   on by default; :math:`\\sigma`-modification is available, off by default);
+3. **anti-windup for theta**: while the law with :math:`\\theta_{k-1}` lies beyond a
+   valve limit, the gradient term is dropped (issue 20) and only the leakage acts;
+4. **robust modification**: the switching sigma-modification (Ioannou & Sun 1996,
+   Sec. 8.5.3; :func:`~pavedesign.mrac._common.switching_sigma`) pulls a parameter that
+   has moved more than :math:`M_0` back to :math:`\\theta(0)`, then **projection** onto
+   the box :math:`|\\theta_{1,2}| \\le \\theta_{max}`, :math:`|\\theta_0| \\le u_{max} -
+   u_{min}` (a fixed :math:`\\sigma`-modification is available, off by default);
 5. :math:`u_k` is clipped to :math:`[u_{min}, u_{max}]`.
 
-A measurement or reference that is not finite makes ``step`` hold the last voltage
-without adapting (telemetry ``fallback = 1``); ``step`` never raises.
+A measurement that is not finite or not plausible (``limits``, issue 20), or a
+reference that is not finite, makes ``step`` hold the last voltage without adapting
+(telemetry ``fallback = 1``); the reference is clipped to the reachable range and the
+reference model's load kept in it; ``step`` never raises.
 """
 
 from __future__ import annotations

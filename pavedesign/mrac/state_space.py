@@ -20,7 +20,8 @@ Only the load is measured, so :math:`\\dot y` comes from a filtered derivative,
 .. math:: \\dot y_{f,k} = \\frac{\\tau\\,\\dot y_{f,k-1} + (y_k - y_{k-1})}{\\tau + \\Delta t}.
 
 The sampled implementation (reference model by exact ZOH, trapezoidal
-adaptation, conditional-integration anti-windup, box projection, clipped output,
+adaptation, gradient frozen while the valve saturates, switching sigma-modification,
+box projection, clipped output,
 hold-last-voltage fallback) is the one of :class:`pavedesign.mrac.MRAC`.
 """
 

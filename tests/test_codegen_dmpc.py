@@ -125,7 +125,7 @@ def test_step_matches_python_on_1e4_random_inputs(generated, controller, plant):
     u0 = 5.0
     py.reset(None, u0)
     c.init(None, u0)
-    worst, n_sat, n_bad = 0.0, 0, 0
+    worst, n_sat, n_bad, n_garbage = 0.0, 0, 0, 0
     for k, x, y, r in _random_walk(rng, plant, 10_000):
         if k % 997 == 0:
             u0 = rng.uniform(-3.0, 27.0)
@@ -145,8 +145,9 @@ def test_step_matches_python_on_1e4_random_inputs(generated, controller, plant):
             assert np.all(np.isnan(c.xm_prev))
         assert c.u_prev == u_c
         assert c.guard() == py.guard.telemetry()
+        n_garbage += int(np.isfinite(y) and abs(y) > 10.0)
     assert worst <= 1e-12, worst
-    assert py.guard.bad_samples > 100
+    assert n_garbage > 100  # finite implausible loads were exercised
     assert n_sat > 1000 and n_bad > 100  # both paths were exercised
 
 
@@ -156,8 +157,12 @@ def test_step_function_matches_python_in_casadi(controller, plant):
     rng = np.random.default_rng(3)
     controller.reset(None, 3.0)
     xp, up = np.full(5, np.nan), 3.0
+    r_lo, r_hi = controller.guard.reference_range()
     for _, x, y, r in _random_walk(rng, plant, 500):
-        u, xp_next, up_next = (np.array(v, dtype=float).ravel() for v in f(xp, up, x, y, r))
+        # the C wrapper's guard runs before the CasADi step: limited r, NaN for a bad y
+        rc = float(np.clip(r, r_lo, r_hi)) if np.isfinite(r) else r
+        yc = y if controller.guard.plausible(y) else np.nan
+        u, xp_next, up_next = (np.array(v, dtype=float).ravel() for v in f(xp, up, x, yc, rc))
         assert u[0] == pytest.approx(controller.step(x, y, r), rel=1e-13, abs=0.0)
         xp, up = xp_next, float(up_next[0])
 

@@ -257,7 +257,8 @@ def test_bumpless_start_and_protocol(paper_design, plant):
     loop.reset(Measurement(0.0, x, y), u0)
     assert loop.step(Measurement(0.1, x, y), y) == pytest.approx(u0, abs=1e-12)
     tele = loop.telemetry()
-    assert set(tele) == {"du", "u_unclamped", "clamped", "input_ok", "y_error"}
+    assert set(tele) == {"du", "u_unclamped", "clamped", "input_ok", "y_error",
+                         "bad_samples", "sensor_fault", "r_limited"}  # fmt: skip
     assert all(isinstance(v, float) and math.isfinite(v) for v in tele.values())
 
 

@@ -517,8 +517,8 @@ class ConstrainedDMPC:
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
             if siso:  # the one plausibility check (issue 20)
-                rf = self.guard.reference(r)
-                ef = self.guard.measurement(y) - rf
+                rf = self.guard.reference(float(r))
+                ef = self.guard.measurement(float(y)) - rf
                 ok = isfinite(ef) and isfinite(rf) and all(map(isfinite, x.tolist()))
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)

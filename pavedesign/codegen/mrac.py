@@ -1,8 +1,8 @@
 """C code for the paper's MRAC: ``pave_mrac.h`` / ``pave_mrac.c``.
 
 The whole sampled step of :class:`pavedesign.mrac.MRAC` -- reference model (exact
-ZOH), trapezoidal Lyapunov adaptation, sigma-modification, conditional-integration
-anti-windup, projection, valve clamp and the bad-measurement fallback -- is one
+ZOH), trapezoidal Lyapunov adaptation, switching sigma-modification, adaptation
+frozen while the valve saturates, projection, valve clamp and the bad-measurement fallback -- is one
 CasADi Function (:func:`mrac_step_function`) generated as C.  The Python
 controller's optional run-time values (``y0``, ``g_prev``, ``r_prev`` may be
 ``None``) become explicit flags ``has_y0``, ``has_g_prev``, ``has_r_prev`` of the C
@@ -11,6 +11,7 @@ state, so the C takes exactly the Python branches.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,7 @@ from ..mrac import MRAC
 from ..plant import Plant
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import c_array, c_double, generate_casadi, valve_values
+from .source import c_array, c_double, generate_casadi, guard_values, valve_values
 
 STEP_FUNCTION = "pave_mrac_casadi_step"
 
@@ -92,7 +93,11 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     th_init = [float(v) for v in mrac.theta_init]
     bound = [float(v) for v in mrac._bound]
     lo, hi = float(mrac.u_min), float(mrac.u_max)
-    dt_sigma = dt * float(mrac.sigma)
+    sigma = float(mrac.sigma)
+    dt_sigma = dt * sigma
+    sigma_s = float(mrac.sigma_s)
+    m0 = [float(v) for v in mrac._m0]
+    two_m0 = [float(v) for v in 2.0 * mrac._m0]
     half_dt = 0.5 * dt
 
     u0, y0, r_prev, u_prev, y, r = (ca.SX.sym(n) for n in ("u0", "y0", "r_prev", "u", "y", "r"))
@@ -120,6 +125,13 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
         (Ad[0, 0] * x_m[0] + Ad[0, 1] * x_m[1]) + Bd[0] * v_in,
         (Ad[1, 0] * x_m[0] + Ad[1, 1] * x_m[1]) + Bd[1] * v_in,
     )
+    r_lo, r_hi = mrac.guard.reference_range()
+    if math.isfinite(r_lo) and math.isfinite(r_hi):
+        # keep_in_range: the model's load y0 + x_m[0] stays in the reachable range
+        y0b = ca.if_else(has_y0n, y0n, 0.0)
+        yb = y0b + xm_adv[0]
+        x0c = ca.if_else(yb < r_lo, r_lo - y0b, ca.if_else(yb > r_hi, r_hi - y0b, xm_adv[0]))
+        xm_adv = ca.vertcat(x0c, xm_adv[1])
     xm1 = ca.if_else(has_rp, xm_adv, x_m)
     normal = ca.logic_and(yf, rf)
 
@@ -127,22 +139,36 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     e = yt - xm1[0]
     phi: list[ca.SX | float] = [rt, -yt, 1.0]
     g = [(-G[i] * phi[i]) * e for i in range(3)]
-    # 2. trapezoidal rule (rectangle on the first sample of a run, nothing before it).
-    delta = [
+    # 1. the gradient over the sample: trapezoidal rule (rectangle on the first sample of
+    #    a run, nothing before it).
+    grad = [
         ca.if_else(has_gp, half_dt * (g_prev[i] + g[i]), ca.if_else(has_rp, dt * g[i], 0.0))
         for i in range(3)
     ]
-    delta = [delta[i] - dt_sigma * (theta[i] - th_init[i]) for i in range(3)]
-    # 3.-4. anti-windup on the law with theta_{k-1}, then projection.
+    # 2. leakage: fixed sigma plus the switching sigma (mrac._common.switching_sigma).
+    dev = [theta[i] - th_init[i] for i in range(3)]
+    if sigma_s > 0.0:
+        sig = []
+        for i in range(3):
+            a = ca.fabs(dev[i])
+            sw = ca.if_else(
+                a <= m0[i], 0.0, ca.if_else(a <= two_m0[i], sigma_s * (a / m0[i] - 1.0), sigma_s)
+            )
+            sig.append(sigma + sw)
+        leak = [(dt * sig[i]) * dev[i] for i in range(3)]
+    else:
+        leak = [dt_sigma * dev[i] for i in range(3)]
+    # 3. anti-windup for theta: no gradient while the law with theta_{k-1} is beyond a
+    #    valve limit (or the gradient is not finite); the leakage acts always.
     u_before = u0 + _dot3([theta[0], theta[1], theta[2]], phi)
-    push = _dot3(delta, phi)
-    frozen = ca.logic_or(
-        ca.logic_and(u_before > hi, push > 0.0), ca.logic_and(u_before < lo, push < 0.0)
-    )
-    d_ok = ca.logic_and(ca.logic_and(finite(delta[0]), finite(delta[1])), finite(delta[2]))
-    keep = ca.logic_or(frozen, ca.logic_not(d_ok))
+    g_ok = ca.logic_and(ca.logic_and(finite(grad[0]), finite(grad[1])), finite(grad[2]))
+    frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
+    # 4. projection.
     th_new = [
-        ca.if_else(keep, theta[i], ca.fmin(ca.fmax(theta[i] + delta[i], -bound[i]), bound[i]))
+        ca.fmin(
+            ca.fmax(theta[i] + ca.if_else(frozen, -leak[i], grad[i] - leak[i]), -bound[i]),
+            bound[i],
+        )
         for i in range(3)
     ]
     # 5. the law with theta_k, clipped.
@@ -209,18 +235,22 @@ def generate_mrac(
         "G2": f"{mrac.Gamma[1]:.17g}",
         "G0": f"{mrac.Gamma[2]:.17g}",
         "SIGMA": f"{mrac.sigma:.17g}",
+        "SIGMA_S": f"{mrac.sigma_s:.17g}",
+        "M0": ", ".join(f"{v:.17g}" for v in mrac._m0),
         "TH1": f"{mrac.theta_init[0]:.17g}",
         "TH2": f"{mrac.theta_init[1]:.17g}",
         "THMAX": f"{mrac.theta_max:.17g}",
         "THMAX0": f"{mrac.u_max - mrac.u_min:.17g}",
         **valve_values(mrac.u_min, mrac.u_max),
     }
+    guard = guard_values("pave_mrac", mrac.guard)
     return write_module(
         out,
         "pave_mrac",
         cas,
-        header,
+        {**header, "GUARD_H": guard["GUARD_H"]},
         {
+            "GUARD_C": guard["GUARD_C"],
             "THETA_INIT": c_array(mrac.theta_init),
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
@@ -233,6 +263,7 @@ API_TEXT = """\
 typedef struct {
   double u0, y0, x_m[2], theta[3], g_prev[3], r_prev, u;
   int has_y0, has_g_prev, has_r_prev;
+  pave_mrac_guard guard;
 } pave_mrac_state;   /* see pave_mrac.h for the field list */
 void pave_mrac_init(pave_mrac_state *s, double y0, double u0);
 double pave_mrac_step(pave_mrac_state *s, double y, double r);

@@ -33,7 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import check_positive, check_positive_int, check_valve_limits
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_positive_int,
+    check_valve_limits,
+)
 from ..errors import SettingsError
 from ..loop import Measurement
 from .design import DMPCDesign
@@ -168,6 +174,11 @@ class ConstrainedDMPC:
         the rate limits, clamped to the valve range; ``"hold"`` the previous input.
         NaN/inf in the measurement or reference, or a component beyond
         :data:`INPUT_LIMIT` (1e100) in magnitude, always holds the previous input.
+    limits
+        Plausible range of the measured output and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
+        ``y`` is a bad sample (held like NaN, status ``NON_FINITE_INPUT``), the reference
+        is clipped to the reachable range.  ``None``: only non-finite samples are bad.
 
     Attributes
     ----------
@@ -225,6 +236,7 @@ class ConstrainedDMPC:
         settings: QPSettings | None = None,
         skip_inactive: bool = True,
         fallback: str = "unconstrained",
+        limits: SignalLimits | None = None,
     ) -> None:
         _check_design(design)
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
@@ -237,6 +249,12 @@ class ConstrainedDMPC:
         self.skip_inactive = bool(skip_inactive)
         self.design = design
         self.dt = float(design.dt)  # type: ignore[arg-type]  # checked by _check_design
+        if limits is not None and q != 1:
+            raise SettingsError(
+                f"limits describe one measured output; this design has {q} outputs "
+                "(pass limits=None)"
+            )
+        self.guard = MeasurementGuard(limits, self.dt)
         self.output_penalty = float(output_penalty)
         self._m, self._q, self._n, self._ne, self._Nt = m, q, n, ne, Nt
         has_y = y_min is not None or y_max is not None
@@ -496,6 +514,7 @@ class ConstrainedDMPC:
                     f"measurement.x must be {self._n} finite values, got {measurement.x!r}"
                 )
             self._x_prev = x
+        self.guard.reset(None)  # as the C init, which takes no y0
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self._last_z: np.ndarray | None = None
         self.status = QPStatus.NOT_RUN
@@ -573,9 +592,9 @@ class ConstrainedDMPC:
             x = np.asarray(x_m, dtype=float)
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
-            if siso:
-                rf = float(r)
-                ef = float(y) - rf
+            if siso:  # the one plausibility check (issue 20), then the overflow guard
+                rf = self.guard.reference(float(r))
+                ef = self.guard.measurement(float(y)) - rf
                 xl = x.tolist()
                 # abs(v) <= lim is False for NaN; max(map(abs)) only after all finite
                 ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
@@ -739,9 +758,10 @@ class ConstrainedDMPC:
         ``qp_skipped``, ``qp_certified`` (the solution carries a KKT certificate,
         :attr:`QPRecord.certified`), ``clamp_used``, ``fallback_used`` (0/1), cumulative
         ``clamp_count``/``fallback_count``, ``du`` (V, applied increment),
-        ``u_unconstrained`` (V, the unconstrained law's input), ``slack``."""
+        ``u_unconstrained`` (V, the unconstrained law's input), ``slack``; the guard's
+        ``bad_samples``, ``sensor_fault``, ``r_limited``."""
         status, iters, skipped, clamp, fb, du, u_unc, slack, certified = self._tele_vals
-        return {
+        return self.guard.telemetry() | {
             "qp_status": float(int(status)),
             "qp_iterations": float(iters),
             "qp_skipped": float(skipped),

@@ -36,15 +36,19 @@ Sampled implementation (``step`` at :math:`t_k`):
        \\theta_k = \\theta_{k-1} - \\tfrac{\\Delta t}{2}\\Gamma(\\varphi_{k-1} e_{k-1}
        + \\varphi_k e_k) - \\Delta t\\,\\sigma(\\theta_{k-1} - \\theta(0));
 
-3. **anti-windup** (conditional integration): the update is skipped when the
-   unclipped law lies beyond a valve limit and the update would push it further out;
-4. **projection**: the parameters are clipped to the box :math:`|\\theta_{1,2}| \\le
-   \\theta_{max}`, :math:`|\\theta_0| \\le u_{max} - u_{min}` (the robust modification
-   on by default; :math:`\\sigma`-modification is available, off by default);
+3. **anti-windup for theta**: while the law with :math:`\\theta_{k-1}` lies beyond a
+   valve limit, the gradient term is dropped (issue 20) and only the leakage acts;
+4. **robust modification**: the switching sigma-modification (Ioannou & Sun 1996,
+   Sec. 8.5.3; :func:`~pavedesign.mrac._common.switching_sigma`) pulls a parameter that
+   has moved more than :math:`M_0` back to :math:`\\theta(0)`, then **projection** onto
+   the box :math:`|\\theta_{1,2}| \\le \\theta_{max}`, :math:`|\\theta_0| \\le u_{max} -
+   u_{min}` (a fixed :math:`\\sigma`-modification is available, off by default);
 5. :math:`u_k` is clipped to :math:`[u_{min}, u_{max}]`.
 
-A measurement or reference that is not finite makes ``step`` hold the last voltage
-without adapting (telemetry ``fallback = 1``); ``step`` never raises.
+A measurement that is not finite or not plausible (``limits``, issue 20), or a
+reference that is not finite, makes ``step`` hold the last voltage without adapting
+(telemetry ``fallback = 1``); the reference is clipped to the reachable range and the
+reference model's load kept in it; ``step`` never raises.
 """
 
 from __future__ import annotations
@@ -53,10 +57,24 @@ import math
 
 import numpy as np
 
-from ..checks import check_positive, check_valve_limits, check_vector
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_valve_limits,
+    check_vector,
+)
+from ..errors import SettingsError
 from ..loop import Measurement
 from ..lti import StateSpace
-from ._common import adaptation_step, check_bound, start_point
+from ._common import (
+    DEFAULT_M0,
+    DEFAULT_SIGMA_S,
+    adaptation_step,
+    check_bound,
+    keep_in_range,
+    start_point,
+)
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -87,10 +105,23 @@ class MRAC:
     theta_max
         Half-width of the projection box of ``theta_1, theta_2`` (V/t).  The static
         inverse gain of the plant is about 3 V/t; the default 10 V/t is a generous bound.
+    sigma_s, M0
+        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        parameter that moves more than ``M0 = (M0_1, M0_2)`` (V/t; the bias: 40 % of its
+        box) from its initial value leaks back at up to ``sigma_s`` (1/s); inside ``M0``
+        the law is the ideal one.  ``sigma_s = 0`` disables it.  Defaults
+        :data:`~pavedesign.mrac.DEFAULT_SIGMA_S`, :data:`~pavedesign.mrac.DEFAULT_M0`;
+        see docs/mrac.md for the choice.
     sigma
-        Leakage of the sigma-modification (1/s); 0 (default) disables it.
+        Leakage of the fixed sigma-modification (1/s); 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
+    limits
+        Plausible load range and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`): an implausible load is a bad
+        sample (held, nothing adapted), the reference is clipped to the reachable range
+        before it reaches the reference model.  ``None``: only non-finite samples are
+        bad, references are not limited.
     name
         Controller name in results.
 
@@ -114,8 +145,11 @@ class MRAC:
         theta_init: tuple[float, float] = (0.0, 0.0),
         theta_max: float = 10.0,
         sigma: float = 0.0,
+        sigma_s: float = DEFAULT_SIGMA_S,
+        M0: tuple[float, float] = DEFAULT_M0,
         u_min: float = 0.0,
         u_max: float = 24.0,
+        limits: SignalLimits | None = None,
         name: str = "mrac",
     ) -> None:
         self.reference = reference_model() if reference is None else reference
@@ -128,12 +162,24 @@ class MRAC:
             ]
         )
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.sigma_s = check_positive("sigma_s", sigma_s, allow_zero=True)
+        m0 = check_vector("M0", M0, 2)
+        self.M0 = (check_positive("M0[0]", float(m0[0])), check_positive("M0[1]", float(m0[1])))
         self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("theta_init", theta_init, 2)
         self.theta_max = check_bound(theta_max, init)
         self.theta_init = np.array([init[0], init[1], 0.0])
         self._bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
+        if max(self.M0) >= self.theta_max:
+            raise SettingsError(
+                f"M0 = {self.M0!r} must lie below theta_max = {self.theta_max!r}: the leakage "
+                "must start inside the projection box (e.g. M0 = (4.0, 0.5) V/t)"
+            )
+        #: where the switching sigma starts, per parameter (the bias: 40 % of its box)
+        self._m0 = np.array([self.M0[0], self.M0[1], 0.4 * self._bound[2]])
         self.name = str(name)
+        self.guard = MeasurementGuard(limits, self.dt)
+        self._r_lo, self._r_hi = self.guard.reference_range()
         self.Ad, self.Bd = self.reference.discretize(self.dt)
         self.reset()
 
@@ -146,6 +192,9 @@ class MRAC:
         measurement the first finite ``y`` given to :meth:`step` is the operating point.
         """
         self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
+        self.guard.reset(self.y0)
+        if self.y0 is not None and not self.guard.plausible(self.y0):
+            self.y0 = None
         self.x_m = np.zeros(2)
         self.theta = self.theta_init.copy()
         self._g_prev: np.ndarray | None = None
@@ -155,7 +204,8 @@ class MRAC:
 
     def step(self, y: float, r: float) -> float:
         """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
-        y, r = float(y), float(r)
+        r = self.guard.reference(r)
+        y = self.guard.measurement(y)
         if not math.isfinite(r):
             r = self._r_prev if self._r_prev is not None else y
             bad_r = True
@@ -165,6 +215,7 @@ class MRAC:
             self.y0 = y
         if self._r_prev is not None:  # 1. reference model over [t_{k-1}, t_k]
             self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - (self.y0 or 0.0))
+            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
         if not math.isfinite(y) or not math.isfinite(r) or self.y0 is None or bad_r:
             self._r_prev = r if math.isfinite(r) else self._r_prev
             self._g_prev = None
@@ -180,7 +231,7 @@ class MRAC:
         self.theta, self._u, sat, frozen = adaptation_step(
             self.theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt,
             sigma=self.sigma, theta_init=self.theta_init, bound=self._bound, u0=self.u0,
-            u_hold=self._u, u_min=self.u_min, u_max=self.u_max,
+            u_hold=self._u, u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
         )  # fmt: skip
         self._g_prev, self._r_prev = g, r
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
@@ -226,7 +277,7 @@ class MRAC:
         """``y_m`` (t), ``theta_1``, ``theta_2`` (V/t), ``theta_0`` (V), ``e`` (t),
         ``saturated``, ``frozen`` (adaptation skipped by anti-windup), ``fallback``
         (measurement not finite: last voltage held) as floats."""
-        return dict(self._tele)
+        return dict(self._tele, **self.guard.telemetry())
 
     def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
         y_m = (self.y0 if self.y0 is not None else math.nan) + self.x_m[0]

@@ -20,7 +20,8 @@ Only the load is measured, so :math:`\\dot y` comes from a filtered derivative,
 .. math:: \\dot y_{f,k} = \\frac{\\tau\\,\\dot y_{f,k-1} + (y_k - y_{k-1})}{\\tau + \\Delta t}.
 
 The sampled implementation (reference model by exact ZOH, trapezoidal
-adaptation, conditional-integration anti-windup, box projection, clipped output,
+adaptation, gradient frozen while the valve saturates, switching sigma-modification,
+box projection, clipped output,
 hold-last-voltage fallback) is the one of :class:`pavedesign.mrac.MRAC`.
 """
 
@@ -31,10 +32,23 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ..checks import check_positive, check_valve_limits, check_vector
+from ..checks import (
+    MeasurementGuard,
+    SignalLimits,
+    check_positive,
+    check_valve_limits,
+    check_vector,
+)
 from ..errors import SettingsError
 from ..loop import Measurement
-from ._common import adaptation_step, check_bound, start_point
+from ._common import (
+    DEFAULT_SIGMA_S,
+    DEFAULT_SS_M0,
+    adaptation_step,
+    check_bound,
+    keep_in_range,
+    start_point,
+)
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -70,10 +84,21 @@ class StateSpaceMRAC:
         Initial ``(K_x1, K_x2, K_r)``.
     K_max
         Half-width of the projection box of ``K_x1, K_x2, K_r``.
+    sigma_s, M0
+        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        parameter that moves more than ``M0`` (scaled to its box) from its initial value
+        leaks back at up to ``sigma_s`` (1/s); inside ``M0`` the law is the ideal one.
+        ``sigma_s = 0`` disables it.  See docs/mrac.md for the choice.
     sigma
-        Leakage of the sigma-modification (1/s), 0 (default) disables it.
+        Leakage of the fixed sigma-modification (1/s), 0 (default) disables it.
     u_min, u_max
         Valve limits (V).
+    limits
+        Plausible load range and reachable references
+        (:meth:`pavedesign.plant.Plant.signal_limits`): an implausible load is a bad
+        sample (held, nothing adapted), the reference is clipped to the reachable range
+        before it reaches the reference model.  ``None``: only non-finite samples are
+        bad, references are not limited.
     name
         Controller name.
 
@@ -99,8 +124,11 @@ class StateSpaceMRAC:
         K_init: tuple[float, float, float] = (0.0, 0.0, 0.0),
         K_max: float = 10.0,
         sigma: float = 0.0,
+        sigma_s: float = DEFAULT_SIGMA_S,
+        M0: float = DEFAULT_SS_M0,
         u_min: float = 0.0,
         u_max: float = 24.0,
+        limits: SignalLimits | None = None,
         name: str = "mrac_ss",
     ) -> None:
         self.reference = reference_model() if reference is None else reference
@@ -130,18 +158,32 @@ class StateSpaceMRAC:
             raise SettingsError(f"sign_b = {sign_b!r} must be +1 or -1")
         self.sign_b = float(sign_b)
         self.sigma = check_positive("sigma", sigma, allow_zero=True)
+        self.sigma_s = check_positive("sigma_s", sigma_s, allow_zero=True)
+        self.M0 = check_positive("M0", M0)
         self.u_min, self.u_max = check_valve_limits(u_min, u_max)
         init = check_vector("K_init", K_init, 3)
         self.K_max = check_bound(K_max, init, "K_max")
         self.K_init = np.append(init, 0.0)
         self._bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
+        if self.M0 >= self.K_max:
+            raise SettingsError(
+                f"M0 = {self.M0!r} must lie below K_max = {self.K_max!r}: the leakage "
+                "must start inside the projection box (e.g. M0 = 0.4 K_max)"
+            )
+        #: where the switching sigma starts, per parameter: M0 scaled to each box
+        self._m0 = self.M0 * self._bound / self.K_max
         self.name = str(name)
+        self.guard = MeasurementGuard(limits, self.dt)
+        self._r_lo, self._r_hi = self.guard.reference_range()
         self.Ad, self.Bd = self.reference.discretize(self.dt)
         self.reset()
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
         """Start at the operating point ``(u0, measurement.y)`` with the filter at rest."""
         self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
+        self.guard.reset(self.y0)
+        if self.y0 is not None and not self.guard.plausible(self.y0):
+            self.y0 = None
         self.x_m = np.zeros(2)
         self.K = self.K_init.copy()
         self._y_prev: float | None = None
@@ -153,12 +195,14 @@ class StateSpaceMRAC:
 
     def step(self, y: float, r: float) -> float:
         """One sample: measured load ``y`` and reference ``r`` (t) in, voltage out (V)."""
-        y, r = float(y), float(r)
+        r = self.guard.reference(r)
+        y = self.guard.measurement(y)
         bad = not (math.isfinite(y) and math.isfinite(r))
         if self.y0 is None and math.isfinite(y):
             self.y0 = y
         if self._r_prev is not None and self.y0 is not None:
             self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - self.y0)
+            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
         if bad or self.y0 is None:
             self._r_prev = r if math.isfinite(r) else self._r_prev
             self._g_prev = None
@@ -176,7 +220,7 @@ class StateSpaceMRAC:
         self.K, self._u, sat, frozen = adaptation_step(
             self.K, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
             theta_init=self.K_init, bound=self._bound, u0=self.u0, u_hold=self._u,
-            u_min=self.u_min, u_max=self.u_max,
+            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
         )  # fmt: skip
         self._g_prev, self._r_prev = g, r
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))
@@ -187,7 +231,7 @@ class StateSpaceMRAC:
         ``theta_1 r - theta_2 y`` as in :class:`~pavedesign.mrac.MRAC`), ``k_x2``,
         ``theta_0`` (= K_0), ``dy_f`` (filtered derivative, t/s), ``e``, ``saturated``,
         ``frozen``, ``fallback`` as floats."""
-        return dict(self._tele)
+        return dict(self._tele, **self.guard.telemetry())
 
     def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
         y_m = (self.y0 if self.y0 is not None else 0.0) + self.x_m[0]

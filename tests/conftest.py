@@ -280,8 +280,12 @@ def sanitized_harness(tmp_path_factory, plant, c_compiler):
     def make(variant: str):
         if variant not in built:
             if variant in CDMPC_VARIANT_KW:
-                ctrl = ConstrainedDMPC(
-                    design_for_plant(plant), 0.0, 24.0, **CDMPC_VARIANT_KW[variant]
+                ctrl = ConstrainedDMPC(  # with the plant's plausibility limits, as defaults
+                    design_for_plant(plant),
+                    0.0,
+                    24.0,
+                    limits=plant.signal_limits(),
+                    **CDMPC_VARIANT_KW[variant],
                 )
             else:
                 ctrl = variant

@@ -293,7 +293,7 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(
 
     name, kw, _, _ = case
     variant = {"plain": "cdmpc", "rate_hold": "cdmpc_rate_hold"}[name]
-    assert cdmpc_variant_kw[variant] == kw
+    assert {**cdmpc_variant_kw[variant], "limits": plant.signal_limits()} == kw
     _, exe = sanitized_harness(variant)  # the shipped fuzz harness, replay mode
     py = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
     x_0, x_24 = plant.steady_state(0.0), plant.steady_state(24.0)
@@ -344,8 +344,11 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(
     assert np.all(np.isfinite(out[:, 0])) and np.all((out[:, 0] >= 0.0) & (out[:, 0] <= 24.0))
     np.testing.assert_array_equal(out[:, 1], st_py)  # same bad samples on both sides
     bad = st_py == NON_FINITE
-    # exactly INPUT_LIMIT is accepted (abs(v) <= limit); the ones above it are bad
-    assert 104 <= bad.sum() < 124, bad.sum()
+    # exactly INPUT_LIMIT is accepted (abs(v) <= limit) by the overflow guard; the huge
+    # ones above it are bad, and so is every load outside the sensor's plausible range
+    # (the plausibility guard, issue 20): at least the 104 huge injections, at most the
+    # whole stream
+    assert 104 <= bad.sum() < len(expected), bad.sum()
     # a bad sample holds u(k-1) exactly (the clamped u0 after an init); elsewhere
     # the exact QP optimum: 1e-12 relative, the tolerance of the random-input test above
     held = [out[i - 1, 0] if e[2] is None else e[2] for i, e in enumerate(expected)]

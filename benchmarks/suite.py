@@ -807,6 +807,7 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
             render(
                 "bench_main.c.tmpl",
                 VERSION=pavedesign.__version__,
+                REAL="double",
                 STEP_NAME=f"{module.name}_step",
                 CONTROLLER_HEADER=binding.header,
                 N_INPUTS=T,

@@ -102,7 +102,9 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     from .outdir import output_dir
 
     with output_dir(args.out, field="--out") as out:
-        result = generate_code(args.controller, out, model=args.model, constrained=args.constrained)
+        result = generate_code(
+            args.controller, out, model=args.model, constrained=args.constrained, real=args.real
+        )
         exe = result.build_example() if args.build else None
     print(f"wrote {len(result.files)} files to {result.out_dir}:")
     for path in result.files:
@@ -177,6 +179,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="dmpc only: generate the constrained DMPC (pave_cdmpc: its QP solved in C by a "
         "dense dual active set, warm started and KKT-certified, with CasADi's qrqp as the "
         "recovery) instead of the unconstrained one",
+    )
+    p.add_argument(
+        "--real",
+        default="double",
+        choices=["double", "float"],
+        help="C type of every real number (casadi_real, wrappers, headers, example): float "
+        "for a microcontroller with a single-precision FPU (Cortex-M4F)",
     )
     p.add_argument("--build", action="store_true", help="also compile the example with gcc")
     p.set_defaults(func=_cmd_codegen)

@@ -282,3 +282,29 @@ def sanitized_harness(tmp_path_factory, plant, c_compiler):
         return built[variant]
 
     return make
+
+
+@pytest.fixture(scope="session")
+def generated_variant(tmp_path_factory, plant):
+    """Factory: ``make(variant, real="double") -> CodegenResult``: a name of
+    :data:`FUZZ_VARIANTS` generated for ``plant`` with C type ``real`` (not compiled),
+    each once per session."""
+    from pavedesign.codegen.generate import generate_code
+    from pavedesign.dmpc import design_for_plant
+    from pavedesign.dmpc.constrained import ConstrainedDMPC
+
+    made: dict[tuple[str, str], object] = {}
+
+    def make(variant: str, real: str = "double"):
+        if (variant, real) not in made:
+            if variant in CDMPC_VARIANT_KW:
+                ctrl = ConstrainedDMPC(
+                    design_for_plant(plant), 0.0, 24.0, **CDMPC_VARIANT_KW[variant]
+                )
+            else:
+                ctrl = variant
+            out = tmp_path_factory.mktemp(f"gen_{variant}_{real}")
+            made[variant, real] = generate_code(ctrl, out, plant=plant, real=real)
+        return made[variant, real]
+
+    return make

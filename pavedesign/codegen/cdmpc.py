@@ -61,7 +61,15 @@ from ..dmpc.constrained import INPUT_LIMIT, ConstrainedDMPC
 from ..errors import CodegenError
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import CasadiEntry, c_array, c_double, generate_casadi, valve_values
+from .source import (
+    CasadiEntry,
+    c_array,
+    c_double,
+    check_real,
+    generate_casadi,
+    valve_values,
+)
+from .stack import measure_stack
 
 PRE_FUNCTION = "pave_cdmpc_casadi_fn_pre"
 QP_FUNCTION = "pave_cdmpc_casadi_fn_qp"
@@ -196,7 +204,7 @@ def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Funct
 
 
 def cdmpc_functions(
-    ctrl: ConstrainedDMPC,
+    ctrl: ConstrainedDMPC, input_limit: float = INPUT_LIMIT
 ) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """The constrained DMPC step as CasADi Functions ``pre``, ``qp``, ``ip``, ``polish``.
 
@@ -206,6 +214,9 @@ def cdmpc_functions(
         A single-input :class:`~pavedesign.dmpc.ConstrainedDMPC` with
         ``skip_inactive=True`` and no output limits (any window, rate limits, either
         fallback).
+    input_limit
+        Largest accepted magnitude of a measurement (:func:`c_limits`; the Python rule
+        :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT` for ``double``).
 
     Returns
     -------
@@ -255,7 +266,7 @@ def cdmpc_functions(
         return ca.fabs(v) < ca.inf
 
     def plausible(v: ca.SX) -> ca.SX:  # the rule of ConstrainedDMPC.step (False for NaN)
-        return ca.fabs(v) <= INPUT_LIMIT
+        return ca.fabs(v) <= input_limit
 
     ok = plausible(y - r)
     ok = ca.logic_and(ok, plausible(r))
@@ -340,7 +351,29 @@ and the C and Python steps agree on which samples are bad.  Products of two data
 (about 1e240 at most) stay far below the double range."""
 
 
-def qp_data_bound(ctrl: ConstrainedDMPC) -> float:
+def c_limits(real: str = "double") -> tuple[float, float]:
+    """``(input_limit, qp_data_limit)`` of the C step for the C type ``real``.
+
+    ``double``: :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT` (the Python rule) and
+    :data:`QP_DATA_LIMIT`.  ``float`` (largest finite 3.4e38): :data:`FLOAT_INPUT_LIMIT`
+    and :data:`FLOAT_QP_DATA_LIMIT`, so that products of two data values stay finite.
+    """
+    if check_real(real) == "float":
+        return FLOAT_INPUT_LIMIT, FLOAT_QP_DATA_LIMIT
+    return INPUT_LIMIT, QP_DATA_LIMIT
+
+
+FLOAT_INPUT_LIMIT = 1e10
+"""Largest accepted ``|xm_i|``, ``|y - r|``, ``|r|`` of the single-precision C step: the
+states reach about 1e7 (pressure in Pa), 1000 times below; beyond it (and below the
+Python rule's 1e100) a sample is bad in the float C only."""
+
+FLOAT_QP_DATA_LIMIT = 1e18
+"""Largest QP datum of the single-precision C step (products of two stay below 1e36,
+inside the float range)."""
+
+
+def qp_data_bound(ctrl: ConstrainedDMPC, input_limit: float = INPUT_LIMIT) -> float:
     r"""Bound on ``|g|``, ``|lb|``, ``|ub|`` (finite ones) of the C step's QP for any sample
     the step accepts.
 
@@ -354,7 +387,7 @@ def qp_data_bound(ctrl: ConstrainedDMPC) -> float:
     R_inv, _, s = qp_transform(ctrl)
     Nt = design.N_total
     Mg = np.abs(R_inv[:Nt, :Nt].T @ np.asarray(design.Psi, dtype=float))
-    g_bound = INPUT_LIMIT * float(np.max(2.0 * Mg[:, :n].sum(axis=1) + Mg[:, n:].sum(axis=1)))
+    g_bound = input_limit * float(np.max(2.0 * Mg[:, :n].sum(axis=1) + Mg[:, n:].sum(axis=1)))
     lims = [ctrl.u_min[0], ctrl.u_max[0], ctrl.du_min[0], ctrl.du_max[0]]
     span = 2.0 * max(abs(float(v)) for v in lims if np.isfinite(v))
     return max(g_bound, span / float(np.min(s)))
@@ -373,7 +406,17 @@ DENSE_PIVOT = 1e-12
 it the active rows count as dependent and the step goes on to qrqp."""
 
 
-def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str | int]:
+FLOAT_DENSE_TOL = 1e-4
+""":data:`DENSE_TOL` of the single-precision C step: float's epsilon is 1.2e-7 and the
+data reach about 100 (``|lb|, |ub|`` up to 24 V over the smallest row norm), so a
+certificate at 1e-10 could never be given."""
+
+FLOAT_DENSE_PIVOT = 1e-6
+""":data:`DENSE_PIVOT` of the single-precision C step (the squared pivot of ``N^T N``
+computed in float)."""
+
+
+def dense_qp_values(ctrl: ConstrainedDMPC, real: str = "double") -> dict[str, str | int]:
     """Template values of the C step's dense dual active set (``pave_cdmpc_dense_qp``).
 
     The QP of :func:`qp_transform` baked in: ``A3`` (unit rows), its Gram matrix
@@ -386,20 +429,24 @@ def dense_qp_values(ctrl: ConstrainedDMPC) -> dict[str, str | int]:
     w_u = R_inv[: design.N_total, :].T @ L0
 
     def matrix(M: np.ndarray) -> str:
-        return "{" + ",\n  ".join(c_array(row) for row in M) + "}"
+        return "{" + ",\n  ".join(c_array(row, real) for row in M) + "}"
 
     return {
         "A3": matrix(A3),
         "GRAM": matrix(A3 @ A3.T),
-        "W_U": c_array(w_u),
+        "W_U": c_array(w_u, real),
         "AS_MAX_ITER": DENSE_MAX_ITER,
-        "AS_TOL": c_double(DENSE_TOL),
-        "AS_PIVOT": c_double(DENSE_PIVOT),
+        "AS_TOL": c_double(DENSE_TOL if real == "double" else FLOAT_DENSE_TOL, real),
+        "AS_PIVOT": c_double(DENSE_PIVOT if real == "double" else FLOAT_DENSE_PIVOT, real),
     }
 
 
 def generate_cdmpc(
-    ctrl: ConstrainedDMPC, out_dir: str | Path, *, model: str = "apt_load_system"
+    ctrl: ConstrainedDMPC,
+    out_dir: str | Path,
+    *,
+    model: str = "apt_load_system",
+    real: str = "double",
 ) -> GeneratedModule:
     """Write ``pave_cdmpc.h``, ``pave_cdmpc.c`` and ``pave_cdmpc_casadi.c`` into ``out_dir``.
 
@@ -411,21 +458,31 @@ def generate_cdmpc(
         Directory to write (created if missing).
     model
         Model name, for the header comment.
+    real
+        The C type of every real number (``"double"`` or ``"float"``): CasADi's
+        ``casadi_real``, the wrappers, the header and the baked-in constants.
 
     Returns
     -------
     GeneratedModule
     """
-    functions = cdmpc_functions(ctrl)
-    data_bound = qp_data_bound(ctrl)
-    if not data_bound <= 1e-6 * QP_DATA_LIMIT:
+    input_limit, data_limit = c_limits(real)
+    functions = cdmpc_functions(ctrl, input_limit)
+    data_bound = qp_data_bound(ctrl, input_limit)
+    if not data_bound <= 1e-6 * data_limit:
         raise CodegenError(
             f"the QP data of this controller reach {data_bound:.3g} for measurements within "
-            f"INPUT_LIMIT = {INPUT_LIMIT:g}, not 1e6 times below QP_DATA_LIMIT = "
-            f"{QP_DATA_LIMIT:g}; the design's gains are implausibly large (check r_w, a, N)"
+            f"the input limit {input_limit:g}, not 1e6 times below the QP data limit "
+            f"{data_limit:g} ({real}); the design's gains are implausibly large (check r_w, "
+            "a, N)"
         )
     out = Path(out_dir)
-    cas = generate_casadi(functions, out, "pave_cdmpc_casadi")
+    # avoid_stack: the SX scalars of the generated functions (Hildreth's sweep over 2 NC
+    # multipliers above all: 7.7 kB of x86 stack with rate limits) go to the work array w,
+    # which is in the caller's state: the step's stack stays below 8 kB (issue 20).
+    cas = generate_casadi(
+        functions, out, "pave_cdmpc_casadi", options={"avoid_stack": True}, real=real
+    )
     entries = list(cas.entries.values())
     work = CasadiEntry(
         "work",
@@ -438,12 +495,12 @@ def generate_cdmpc(
     limits = []
     if np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]):
         limits.append(f"rate limits [{ctrl.du_min[0]:g}, {ctrl.du_max[0]:g}] V/sample")
-    stack_kb = (8 * (work.sz_w + work.sz_arg + work.sz_res) + 8 * work.sz_iw) / 1024
+    work_kb = ((4 if real == "float" else 8) * work.sz_w + 8 * work.sz_iw) / 1024
     nz, nc = _sizes(ctrl)
     header = {
         "MODEL": model,
         "DT": f"{ctrl.dt:g}",  # float(design.dt), checked by ConstrainedDMPC
-        "DT_C": c_double(ctrl.dt),
+        "DT_C": c_double(ctrl.dt, real),
         "A": f"{design.a:g}",
         "N": design.N,
         "NP": design.Np,
@@ -456,28 +513,50 @@ def generate_cdmpc(
         "NZ": nz,
         "NC": nc,
         "NX": design.n_x,
-        "INPUT_LIMIT": c_double(INPUT_LIMIT),
+        "INPUT_LIMIT": c_double(input_limit, real),
         "SWEEPS": RECOVERY_SWEEPS,
-        "STACK_KB": f"{stack_kb:.1f}",
-        **valve_values(ctrl.u_min[0], ctrl.u_max[0]),
+        "WORK_KB": f"{work_kb:.1f}",
+        "WORK_SZ_W": work.sz_w,
+        "WORK_SZ_IW": work.sz_iw,
+        "STACK_TXT": "not measured",
+        **valve_values(ctrl.u_min[0], ctrl.u_max[0], real),
     }  # fmt: skip
-    return write_module(
-        out,
-        "pave_cdmpc",
-        cas,
-        header,
-        {
+    source_values = {
             "NZ": nz,
             "NC": nc,
-            "QP_DATA_LIMIT": c_double(QP_DATA_LIMIT),
+            "QP_DATA_LIMIT": c_double(data_limit, real),
             "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
             "PRE_FUNCTION": PRE_FUNCTION,
             "QP_FUNCTION": QP_FUNCTION,
             "IP_FUNCTION": IP_FUNCTION,
             "POLISH_FUNCTION": POLISH_FUNCTION,
-            **dense_qp_values(ctrl),
+            **dense_qp_values(ctrl, real),
             **work.sizes("WORK"),
-        },
+    }  # fmt: skip
+    module = write_module(out, "pave_cdmpc", cas, header, source_values, real)
+    header["STACK_TXT"] = stack_text(module.source, STEP_FUNCTION)
+    return write_module(out, "pave_cdmpc", cas, header, source_values, real)
+
+
+STEP_FUNCTION = "pave_cdmpc_step"
+"""The C entry point whose worst-case stack the header states."""
+
+
+def stack_text(source: Path, entry: str) -> str:
+    """The header's sentence on the stack of ``entry``.
+
+    Measured by :func:`~pavedesign.codegen.stack.measure_stack` with the host's GCC at
+    generation, or why it could not be measured (no GCC >= 10 found).
+    """
+    try:
+        use = measure_stack(source, entry)
+    except CodegenError as e:
+        first = str(e).splitlines()[0]
+        return f"not measured at generation ({first})"
+    return (
+        f"{use.bytes} bytes, measured at generation with {use.compiler}\n"
+        f" * (-fstack-usage -fcallgraph-info=su, frames summed along {' -> '.join(use.path)};\n"
+        " * another target: pavedesign.codegen.stack.measure_stack with its compiler)"
     )
 
 
@@ -487,6 +566,7 @@ API_TEXT = """\
 typedef struct {
   double xm_prev[PAVE_CDMPC_NX]; double u_prev; int status; int skipped; int stage;
   double lam_prev[PAVE_CDMPC_NC];
+  pave_cdmpc_work work;  /* the solvers' work arrays: per instance, not on the stack */
 } pave_cdmpc_state;
 void pave_cdmpc_init(pave_cdmpc_state *s, const double xm0[PAVE_CDMPC_NX], double u0);
 double pave_cdmpc_step(pave_cdmpc_state *s, const double xm[PAVE_CDMPC_NX], double y, double r);
@@ -514,8 +594,13 @@ __all__ = [
     "DENSE_MAX_ITER",
     "DENSE_PIVOT",
     "DENSE_TOL",
+    "FLOAT_DENSE_PIVOT",
+    "FLOAT_DENSE_TOL",
+    "FLOAT_INPUT_LIMIT",
+    "FLOAT_QP_DATA_LIMIT",
     "RECOVERY_SWEEPS",
     "IP_FUNCTION",
+    "STEP_FUNCTION",
     "POLISH_FUNCTION",
     "POLISH_OPTIONS",
     "PRE_FUNCTION",
@@ -527,6 +612,8 @@ __all__ = [
     "dense_qp_values",
     "generate_cdmpc",
     "hildreth_function",
+    "c_limits",
     "qp_data_bound",
     "qp_transform",
+    "stack_text",
 ]

@@ -130,6 +130,12 @@ class CDmpc:
                 ("lam_prev", ctypes.c_double * nc),
             ]
 
+        if prefix == "pave_cdmpc":
+            # The solvers' work arrays (pave_cdmpc_work, scratch): opaque, of its size.
+            work_size = self.lib.pave_cdmpc_work_size
+            work_size.restype = ctypes.c_int
+            fields.append(("work", ctypes.c_longlong * (work_size() // 8)))
+
         class State(ctypes.Structure):
             _fields_ = fields
 

@@ -134,6 +134,7 @@ def generate_dmpc(
     out_dir: str | Path,
     *,
     model: str = "apt_load_system",
+    real: str = "double",
 ) -> GeneratedModule:
     """Write ``pave_dmpc.h``, ``pave_dmpc.c`` and ``pave_dmpc_casadi.c`` into ``out_dir``.
 
@@ -145,6 +146,9 @@ def generate_dmpc(
         Directory to write (created if missing).
     model
         Model name, for the header comment.
+    real
+        The C type of every real number (``"double"`` or ``"float"``): CasADi's
+        ``casadi_real``, the wrappers, the header and the baked-in constants.
 
     Returns
     -------
@@ -157,7 +161,7 @@ def generate_dmpc(
     """
     design, lo, hi, dt = _resolve(controller)
     out = Path(out_dir)
-    cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi")
+    cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi", real=real)
     Kx = np.asarray(design.Kx, dtype=float)[0]
     Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
     header = {
@@ -165,7 +169,7 @@ def generate_dmpc(
         "OUTPUT": design.output_name,
         "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
         "DT": f"{dt:g}",
-        "DT_C": c_double(dt),
+        "DT_C": c_double(dt, real),
         "A": f"{design.a:g}",
         "N": design.N,
         "NP": design.Np,
@@ -174,7 +178,7 @@ def generate_dmpc(
         "KX": "[" + ", ".join(f"{v:.17g}" for v in Kx) + "]",
         "KY": f"{Ky:.17g}",
         "NX": design.n_x,
-        **valve_values(lo, hi),
+        **valve_values(lo, hi, real),
     }
     return write_module(
         out,
@@ -186,6 +190,7 @@ def generate_dmpc(
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
         },
+        real=real,
     )
 
 

@@ -25,7 +25,15 @@ from ..scenarios import Scenario, step_scenario
 from .binding import ControllerBinding
 from .build import CFLAGS, LIBS, compile_executable, format_command
 from .plant import GeneratedModule, generate_plant
-from .source import c_array, c_double, render, valve_values
+from .source import (
+    c_array,
+    c_double,
+    check_real,
+    float_literals,
+    real_values,
+    render,
+    valve_values,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -115,8 +123,11 @@ def default_controller(kind: str, plant: Plant, *, constrained: bool = False) ->
     return registry_default(kind, plant)
 
 
-def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> ControllerBinding:
-    """Generate the C module of a controller object (dispatch on its class).
+def generate_controller(
+    controller: Any, out_dir: str | Path, *, model: str, real: str = "double"
+) -> ControllerBinding:
+    """Generate the C module of a controller object (dispatch on its class), with every
+    real number of C type ``real`` (``"double"`` or ``"float"``).
 
     Raises
     ------
@@ -129,23 +140,23 @@ def generate_controller(controller: Any, out_dir: str | Path, *, model: str) -> 
     if isinstance(controller, ConstrainedDMPC):
         from .cdmpc import cdmpc_binding, generate_cdmpc
 
-        return cdmpc_binding(generate_cdmpc(controller, out_dir, model=model))
+        return cdmpc_binding(generate_cdmpc(controller, out_dir, model=model, real=real))
     if isinstance(controller, DMPCController):
         from .dmpc import dmpc_binding, generate_dmpc
 
-        return dmpc_binding(generate_dmpc(controller, out_dir, model=model))
+        return dmpc_binding(generate_dmpc(controller, out_dir, model=model, real=real))
     from ..pid import PID
 
     if isinstance(controller, PID):
         from .pid import generate_pid, pid_binding
 
-        return pid_binding(generate_pid(controller, out_dir, model=model))
+        return pid_binding(generate_pid(controller, out_dir, model=model, real=real))
     from .mrac import is_mrac
 
     if is_mrac(controller):
         from .mrac import generate_mrac, mrac_binding
 
-        return mrac_binding(generate_mrac(controller, out_dir, model=model))
+        return mrac_binding(generate_mrac(controller, out_dir, model=model, real=real))
     raise CodegenError(
         f"no C generator for {type(controller).__name__}; generate a DMPCController "
         "(clamp=True), a ConstrainedDMPC, an MRAC or a PID"
@@ -176,6 +187,7 @@ def generate_code(
     scenario: Scenario | None = None,
     model: str = "apt_load_system",
     constrained: bool = False,
+    real: str = "double",
 ) -> CodegenResult:
     """Generate a controller in C with the plant, an example client and a README.
 
@@ -197,6 +209,10 @@ def generate_code(
     constrained
         With ``controller="dmpc"``: generate the constrained DMPC (``pave_cdmpc``, QP
         solved by CasADi's generated qrqp) instead of the unconstrained one.
+    real
+        C type of every real number of the controller, the plant and the example:
+        ``"double"`` or ``"float"`` (single precision, for a microcontroller's FPU;
+        ``pavedesign codegen --real float``).
 
     Returns
     -------
@@ -214,14 +230,17 @@ def generate_code(
         obj = default_controller(controller, plant, constrained=constrained)
     else:
         obj = controller
-    binding = generate_controller(obj, out, model=str(model))
+    check_real(real)
+    binding = generate_controller(obj, out, model=str(model), real=real)
     dt = float(obj.dt)
     if not (math.isfinite(dt) and dt > 0):
         raise CodegenError(f"controller dt = {obj.dt!r} must be a positive number of seconds")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)
         sys_d = plant.linearize("load_t").discretize(dt)
-    plant_mod = generate_plant(sys_d, out, d_nominal=plant.nominal_disturbance, model=str(model))
+    plant_mod = generate_plant(
+        sys_d, out, d_nominal=plant.nominal_disturbance, model=str(model), real=real
+    )
 
     scenario = step_scenario() if scenario is None else scenario
     r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
@@ -229,26 +248,30 @@ def generate_code(
     sources = ["example_main.c", binding.module.source.name, plant_mod.source.name]
     build = format_command(["gcc", *CFLAGS, *sources, "-o", "example", *LIBS])
     example = out / "example_main.c"
+    literals = float_literals if real == "float" else str
     example.write_text(
-        render(
-            "example_main.c.tmpl",
-            VERSION=__version__,
-            CONTROLLER=binding.kind,
-            CONTROLLER_HEADER=binding.header,
-            BUILD_COMMAND=build,
-            SCENARIO=scenario.name,
-            SCENARIO_DESCRIPTION=scenario.description or scenario.name,
-            OUTPUT_UNIT="t",
-            U0_TXT=f"{u0:.6g}",
-            N_SAMPLES=r.size,
-            R_TABLE=_wrap([c_double(v) for v in r]),
-            D_TABLE=_wrap([c_array(row) for row in d], per_line=2),
-            **valve_values(lo, hi),
-            X0=c_array(x0),
-            U0=c_double(u0),
-            STATE_TYPE=binding.state_type,
-            INIT_CALL=binding.init_call("x", "pave_plant_output(x)", "u_plant"),
-            STEP_CALL=binding.step_call("x", "y", "r"),
+        literals(
+            render(
+                "example_main.c.tmpl",
+                VERSION=__version__,
+                CONTROLLER=binding.kind,
+                CONTROLLER_HEADER=binding.header,
+                BUILD_COMMAND=build,
+                SCENARIO=scenario.name,
+                SCENARIO_DESCRIPTION=scenario.description or scenario.name,
+                OUTPUT_UNIT="t",
+                U0_TXT=f"{u0:.6g}",
+                N_SAMPLES=r.size,
+                R_TABLE=_wrap([c_double(v, real) for v in r]),
+                D_TABLE=_wrap([c_array(row, real) for row in d], per_line=2),
+                **valve_values(lo, hi, real),
+                **real_values(real),
+                X0=c_array(x0, real),
+                U0=c_double(u0, real),
+                STATE_TYPE=binding.state_type,
+                INIT_CALL=binding.init_call("x", "pave_plant_output(x)", "u_plant"),
+                STEP_CALL=binding.step_call("x", "y", "r"),
+            )
         ),
         encoding="utf-8",
     )
@@ -264,6 +287,7 @@ def generate_code(
     readme = out / "README.md"
     kind_arg = "dmpc" if binding.kind == "cdmpc" else binding.kind
     flag = " --constrained" if binding.kind == "cdmpc" else ""
+    flag += " --real float" if real == "float" else ""
     readme.write_text(
         render(
             "README.md.tmpl",

@@ -178,7 +178,7 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
 
 
 def generate_mrac(
-    mrac: MRAC, out_dir: str | Path, *, model: str = "apt_load_system"
+    mrac: MRAC, out_dir: str | Path, *, model: str = "apt_load_system", real: str = "double"
 ) -> GeneratedModule:
     """Write ``pave_mrac.h``, ``pave_mrac.c`` and ``pave_mrac_casadi.c`` into ``out_dir``.
 
@@ -196,12 +196,12 @@ def generate_mrac(
     GeneratedModule
     """
     out = Path(out_dir)
-    cas = generate_casadi([mrac_step_function(mrac)], out, "pave_mrac_casadi")
+    cas = generate_casadi([mrac_step_function(mrac)], out, "pave_mrac_casadi", real=real)
     ref = mrac.reference
     header = {
         "MODEL": model,
         "DT": f"{mrac.dt:g}",
-        "DT_C": c_double(mrac.dt),
+        "DT_C": c_double(mrac.dt, real),
         "TS": f"{ref.t_s:g}",
         "RHO": f"{ref.rho:g}",
         "WN": f"{ref.w_n:.6g}",
@@ -213,7 +213,7 @@ def generate_mrac(
         "TH2": f"{mrac.theta_init[1]:.17g}",
         "THMAX": f"{mrac.theta_max:.17g}",
         "THMAX0": f"{mrac.u_max - mrac.u_min:.17g}",
-        **valve_values(mrac.u_min, mrac.u_max),
+        **valve_values(mrac.u_min, mrac.u_max, real),
     }
     return write_module(
         out,
@@ -221,10 +221,11 @@ def generate_mrac(
         cas,
         header,
         {
-            "THETA_INIT": c_array(mrac.theta_init),
+            "THETA_INIT": c_array(mrac.theta_init, real),
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
         },
+        real=real,
     )
 
 

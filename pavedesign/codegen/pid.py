@@ -81,7 +81,7 @@ def pid_step_function(pid: PID) -> ca.Function:
 
 
 def generate_pid(
-    pid: PID, out_dir: str | Path, *, model: str = "apt_load_system"
+    pid: PID, out_dir: str | Path, *, model: str = "apt_load_system", real: str = "double"
 ) -> GeneratedModule:
     """Write ``pave_pid.h``, ``pave_pid.c`` and ``pave_pid_casadi.c`` into ``out_dir``.
 
@@ -99,7 +99,7 @@ def generate_pid(
     GeneratedModule
     """
     out = Path(out_dir)
-    cas = generate_casadi([pid_step_function(pid)], out, "pave_pid_casadi")
+    cas = generate_casadi([pid_step_function(pid)], out, "pave_pid_casadi", real=real)
     g = pid.gains
     values = {
         "MODEL": model,
@@ -110,8 +110,8 @@ def generate_pid(
         "TT": f"{pid.Tt:.17g}",
         "B": f"{pid.b:.17g}",
         "DT": f"{pid.dt:g}",
-        "DT_C": c_double(pid.dt),
-        **valve_values(pid.u_min, pid.u_max),
+        "DT_C": c_double(pid.dt, real),
+        **valve_values(pid.u_min, pid.u_max, real),
     }
     return write_module(
         out,
@@ -119,10 +119,11 @@ def generate_pid(
         cas,
         values,
         {
-            "KP_B1": c_double(g.Kp * (pid.b - 1.0)),
+            "KP_B1": c_double(g.Kp * (pid.b - 1.0), real),
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
         },
+        real=real,
     )
 
 

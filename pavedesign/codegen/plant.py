@@ -17,7 +17,15 @@ import numpy as np
 from .. import __version__
 from ..errors import DesignError
 from ..lti import StateSpace
-from .source import CASADI_OPTIONS, CasadiSource, c_array, c_double, generate_casadi, render
+from .source import (
+    CasadiSource,
+    c_array,
+    c_double,
+    float_literals,
+    generate_casadi,
+    real_values,
+    render,
+)
 
 __all__ = [
     "GeneratedModule",
@@ -66,24 +74,34 @@ def write_module(
     cas: CasadiSource,
     header_values: Mapping[str, object],
     source_values: Mapping[str, object],
+    real: str = "double",
 ) -> GeneratedModule:
     """Write ``name.h`` and ``name.c`` from their templates next to ``cas``.
 
-    Both templates get ``VERSION``; the wrapper ``name.c`` also gets
-    ``CASADI_INCLUDE``, the ``#include`` of the CasADi-generated file.
+    Both templates get ``VERSION`` and the C type's :func:`real_values` (``REAL``,
+    ``MATH_HEADER``); the wrapper ``name.c`` also gets ``CASADI_INCLUDE``, the
+    ``#include`` of the CasADi-generated file with the ``casadi_real`` guard for ``real``
+    (the type ``cas`` was generated for).
     """
+    types = real_values(real)
+    literals = float_literals if real == "float" else str  # a float file has float constants
     header = out / f"{name}.h"
     header.write_text(
-        render(f"{name}.h.tmpl", VERSION=__version__, **header_values), encoding="utf-8"
+        literals(render(f"{name}.h.tmpl", VERSION=__version__, **types, **header_values)),
+        encoding="utf-8",
     )
     source = out / f"{name}.c"
-    include = render(
-        "casadi_include.c.tmpl",
-        CASADI_FILE=cas.path.name,
-        CASADI_REAL=str(CASADI_OPTIONS["casadi_real"]),
-    )
+    include = render("casadi_include.c.tmpl", CASADI_FILE=cas.path.name, CASADI_REAL=real)
     source.write_text(
-        render(f"{name}.c.tmpl", VERSION=__version__, CASADI_INCLUDE=include, **source_values),
+        literals(
+            render(
+                f"{name}.c.tmpl",
+                VERSION=__version__,
+                CASADI_INCLUDE=include,
+                **types,
+                **source_values,
+            )
+        ),
         encoding="utf-8",
     )
     return GeneratedModule(name, header, source, cas.path)
@@ -150,6 +168,7 @@ def generate_plant(
     *,
     d_nominal: np.ndarray,
     model: str = "apt_load_system",
+    real: str = "double",
 ) -> GeneratedModule:
     """Write ``pave_plant.h``, ``pave_plant.c`` and ``pave_plant_casadi.c`` into ``out_dir``.
 
@@ -164,6 +183,9 @@ def generate_plant(
         in as ``pave_plant_d_nominal``.
     model
         Model name, for the header comment.
+    real
+        The C type of every real number (``"double"`` or ``"float"``): CasADi's
+        ``casadi_real``, the wrappers, the header and the baked-in constants.
 
     Returns
     -------
@@ -177,13 +199,13 @@ def generate_plant(
         raise DesignError(
             f"d_nominal has shape {d_nominal.shape}; expected ({sys.E.shape[1]},) = (Q_B, F_d)"
         )
-    cas = generate_casadi([step, output], out, "pave_plant_casadi")
+    cas = generate_casadi([step, output], out, "pave_plant_casadi", real=real)
     common = {
         "MODEL": model,
         "OUTPUT": sys.output_names[0] if sys.output_names else "y",
         "OUTPUT_UNIT": sys.output_units[0] if sys.output_units else "-",
         "DT": f"{dt:g}",
-        "DT_C": c_double(dt),
+        "DT_C": c_double(dt, real),
         "NX": sys.n_states,
         "ND": sys.E.shape[1],
     }
@@ -193,10 +215,11 @@ def generate_plant(
         cas,
         common,
         {
-            "D_NOMINAL": c_array(d_nominal),
+            "D_NOMINAL": c_array(d_nominal, real),
             "STEP_FUNCTION": STEP_FUNCTION,
             "OUTPUT_FUNCTION": OUTPUT_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
             **cas.entries[OUTPUT_FUNCTION].sizes("OUTPUT"),
         },
+        real=real,
     )

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import importlib.resources
 import math
+import re
 import string
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,10 +31,15 @@ __all__ = [
     "CASADI_OPTIONS",
     "CasadiEntry",
     "CasadiSource",
+    "FLT_MAX",
+    "REALS",
     "c_array",
     "c_double",
+    "check_real",
+    "float_literals",
     "generate_casadi",
     "read_template",
+    "real_values",
     "render",
     "valve_values",
 ]
@@ -46,6 +52,58 @@ CASADI_OPTIONS: dict[str, Any] = {  # CasADi option values: bool and str here
     "casadi_real": "double",
 }
 """Options of :class:`casadi.CodeGenerator` used for every generated file."""
+
+
+REALS: tuple[str, ...] = ("double", "float")
+"""The C types the code can be generated for (``pavedesign codegen --real``)."""
+
+FLT_MAX = 3.4028234663852886e38
+"""The largest finite C ``float``."""
+
+
+def check_real(real: str) -> str:
+    """``real`` if it is one of :data:`REALS`, else a :class:`CodegenError`."""
+    if real not in REALS:
+        raise CodegenError(
+            f"real = {real!r} is not a C type the code can be generated for; choose one of "
+            f"{list(REALS)} (--real)"
+        )
+    return real
+
+
+def real_values(real: str) -> dict[str, str]:
+    """Template values of the C type: ``REAL`` (``double``/``float``) and ``MATH_INCLUDE``
+    (``<tgmath.h>`` for ``float``, so that ``fabs``, ``sqrt``, ``fmin``, ``fmax`` of a
+    float are the single-precision functions, with complex.h's macro ``I`` undefined as
+    C99 7.3.1 allows; ``<math.h>`` for ``double``)."""
+    check_real(real)
+    if real == "float":
+        include = (
+            "#include <tgmath.h> /* type-generic: fabs, sqrt, fmin, fmax of a float in float */\n"
+            "#undef I /* complex.h's imaginary unit (none here; a PID state field is I) */"
+        )
+    else:
+        include = "#include <math.h>"
+    return {"REAL": real, "MATH_INCLUDE": include}
+
+
+_C_TOKENS = re.compile(
+    r'(/\*.*?\*/|//[^\n]*|"(?:\\.|[^"\\\n])*"|\'(?:\\.|[^\'\\\n])*\')'  # comments, strings
+    r"|(?<![\w.])((?:\d+\.\d*|\.\d+)(?:[eE][-+]?\d+)?|\d+[eE][-+]?\d+)(?![\w.])",  # a double
+    re.DOTALL,
+)
+
+
+def float_literals(code: str) -> str:
+    """``code`` with every unsuffixed floating constant (``1.``, ``0.5``, ``1e-12``) made a
+    ``float`` constant (``1.f``): comments and string literals are left alone.
+
+    CasADi's generator with ``casadi_real = float`` still writes its runtime's constants
+    (qrqp's tolerances, ``x - 1.``) as doubles, so the arithmetic around them is done in
+    double: software-emulated calls on a single-precision FPU.  Every constant of the
+    generated code is a tolerance or a small integer, exact or near enough in float.
+    """
+    return _C_TOKENS.sub(lambda m: m.group(1) or m.group(2) + "f", code)
 
 
 def read_template(name: str) -> str:
@@ -75,31 +133,41 @@ def render(name: str, **values: object) -> str:
         raise CodegenError(f"template {name!r} needs a value for {e.args[0]!r}") from e
 
 
-def c_double(value: float) -> str:
-    """A C double literal that parses back to exactly ``value`` (17 significant digits).
+def c_double(value: float, real: str = "double") -> str:
+    """A C literal of type ``real`` for ``value``: for ``double`` one that parses back to
+    exactly ``value`` (17 significant digits); for ``float`` the same digits with the
+    ``f`` suffix (the compiler rounds them to the nearest float).
 
     Raises
     ------
     CodegenError
-        When ``value`` is NaN or infinite: no such gain may be baked into C.
+        When ``value`` is NaN or infinite (no such gain may be baked into C), or beyond
+        the range of ``float`` for ``real="float"``.
     """
     v = float(value)
     if not math.isfinite(v):
         raise CodegenError(f"cannot bake the non-finite value {v!r} into C; check the design")
+    if check_real(real) == "float":
+        if abs(v) > FLT_MAX:
+            raise CodegenError(
+                f"the value {v!r} exceeds the float range ({FLT_MAX:.7g}); generate with "
+                "real='double'"
+            )
+        return f"{v:.17e}f"
     return f"{v:.17e}"
 
 
-def c_array(values: Iterable[float]) -> str:
-    """A C initializer ``{a, b, ...}`` of exact double literals."""
-    return "{" + ", ".join(c_double(v) for v in values) + "}"
+def c_array(values: Iterable[float], real: str = "double") -> str:
+    """A C initializer ``{a, b, ...}`` of :func:`c_double` literals of type ``real``."""
+    return "{" + ", ".join(c_double(v, real) for v in values) + "}"
 
 
-def valve_values(u_min: float, u_max: float) -> dict[str, str]:
-    """Template values of the valve range: ``U_MIN``/``U_MAX`` as exact C doubles
-    (:func:`c_double`) and ``U_MIN_TXT``/``U_MAX_TXT`` as short text for comments."""
+def valve_values(u_min: float, u_max: float, real: str = "double") -> dict[str, str]:
+    """Template values of the valve range: ``U_MIN``/``U_MAX`` as exact C literals of
+    type ``real`` (:func:`c_double`) and ``U_MIN_TXT``/``U_MAX_TXT`` as short text."""
     return {
-        "U_MIN": c_double(u_min),
-        "U_MAX": c_double(u_max),
+        "U_MIN": c_double(u_min, real),
+        "U_MAX": c_double(u_max, real),
         "U_MIN_TXT": f"{u_min:g}",
         "U_MAX_TXT": f"{u_max:g}",
     }
@@ -153,7 +221,12 @@ class CasadiSource:
 
 
 def generate_casadi(
-    functions: Sequence[ca.Function], out_dir: str | Path, stem: str
+    functions: Sequence[ca.Function],
+    out_dir: str | Path,
+    stem: str,
+    *,
+    options: Mapping[str, Any] | None = None,
+    real: str = "double",
 ) -> CasadiSource:
     """Write ``functions`` as ``out_dir/stem.c`` with CasADi's code generator.
 
@@ -167,6 +240,12 @@ def generate_casadi(
         Directory to write into (created if missing).
     stem
         File name without ``.c``.
+    options
+        CasADi code-generator options added to :data:`CASADI_OPTIONS` (for instance
+        ``{"avoid_stack": True}``: the scalars of SX functions live in the work array
+        ``w`` instead of the C stack).
+    real
+        CasADi's ``casadi_real``: ``"double"`` or ``"float"`` (:data:`REALS`).
 
     Returns
     -------
@@ -180,13 +259,18 @@ def generate_casadi(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        gen = ca.CodeGenerator(f"{stem}.c", dict(CASADI_OPTIONS))
+        gen = ca.CodeGenerator(
+            f"{stem}.c", {**CASADI_OPTIONS, **(options or {}), "casadi_real": check_real(real)}
+        )
         for f in functions:
             gen.add(f)
         gen.generate(str(out_dir) + "/")
     except RuntimeError as e:
         names = ", ".join(f.name() for f in functions)
         raise CodegenError(f"CasADi could not generate C for {names}: {e}") from e
+    path = out_dir / f"{stem}.c"
+    if real == "float":
+        path.write_text(float_literals(path.read_text(encoding="utf-8")), encoding="utf-8")
     entries = {
         f.name(): CasadiEntry(
             f.name(),
@@ -197,4 +281,4 @@ def generate_casadi(
         )
         for f in functions
     }
-    return CasadiSource(out_dir / f"{stem}.c", entries)
+    return CasadiSource(path, entries)

@@ -8,8 +8,9 @@ is ever written half-filled.
 
 :func:`generate_casadi` writes one CasADi Function as C and records the sizes of
 its work arrays (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``) so that the wrapper
-can declare them as fixed-size arrays on the stack: the generated code never
-allocates.
+can declare them as fixed-size arrays (on the stack, or in the caller's state struct
+as the constrained DMPC does): the generated code never allocates.  ``real="float"``
+generates single-precision C (:func:`real_values`, :func:`float_literals`).
 """
 
 from __future__ import annotations

@@ -91,7 +91,7 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench_mcu_"))
     head = (
         "| variant | C type | x86-64 text (B) | x86-64 stack (B) | Cortex-M4F text (B) "
-        "| Cortex-M4F stack (B) | M4 soft-double calls | x86-64 ns/step |"
+        "| Cortex-M4F stack (B) | M4 soft-double symbols | x86-64 ns/step |"
     )
     lines = [head, "|" + "---|" * 8]
     ns: dict[tuple[str, str], float] = {}

@@ -76,6 +76,7 @@ def test_float_loop_follows_the_double_loop(variant, loops):
     u_d, u_f = d[:, 3], f[:, 3]
     assert np.all(np.isfinite(u_f)) and np.all((u_f >= 0.0) & (u_f <= 24.0))
     rel = float(np.max(np.abs(u_f - u_d)) / np.max(np.abs(u_d)))
+    print(f"{variant}: max |u_float - u_double| / max |u_double| = {rel:.2e}")  # -rP
     assert rel <= U_AGREEMENT, rel
     assert float(np.max(np.abs(u_d))) > 10.0  # the loop really moved the valve
 
@@ -108,3 +109,21 @@ def test_float_c_is_single_precision(variant, loops, c_compiler, tmp_path):
 def test_unknown_real_is_refused(tmp_path, plant):
     with pytest.raises(CodegenError, match="real = 'half'.*double"):
         generate_code("pid", tmp_path, plant=plant, real="half")
+
+
+def test_cli_real_float(tmp_path, capsys, c_compiler):
+    """``pavedesign codegen --real float --build``: float API, and the README's command
+    says how it was generated."""
+    from pavedesign.cli import main
+
+    out = tmp_path / "f"
+    assert (
+        main(["codegen", "--controller", "pid", "--real", "float", "--out", str(out), "--build"])
+        == 0
+    )
+    assert (
+        "float pave_pid_step(pave_pid_state *s, float y, float r);"
+        in (out / "pave_pid.h").read_text()
+    )
+    assert "--real float" in (out / "README.md").read_text()
+    assert (out / "example").exists()

@@ -14,8 +14,9 @@ documented, reentrant and allocation-free C API (templates in
 
 :func:`generate_code` (``pavedesign codegen``) writes one controller, the plant,
 ``example_main.c`` and a README; :mod:`.build` compiles with the project's strict
-flags; :mod:`.ctypes_api` loads compiled code into Python; :mod:`.stack` measures the worst-case stack
-of a step and :mod:`.mcu` cross-compiles for a Cortex-M4F; :mod:`.fuzz` builds and
+flags; :mod:`.ctypes_api` loads compiled code into Python; :mod:`.stack`
+measures the worst-case stack of a step and :mod:`.mcu` cross-compiles for a
+Cortex-M4F; :mod:`.fuzz` builds and
 runs the shipped memory-safety fuzz harness (``templates/fuzz_main.c``) under ASan and
 UBSan.  See ``docs/codegen.md``.
 """

@@ -16,6 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 from conftest import CDMPC_VARIANT_KW, FUZZ_VARIANTS  # tests/ is on sys.path under pytest
+from test_codegen_dmpc import saturating_scenario
 
 from pavedesign.codegen.build import CFLAGS, compile_executable
 from pavedesign.codegen.generate import generate_code
@@ -29,17 +30,20 @@ U_AGREEMENT = 1e-4
 relative to the largest |u| of the double loop, since u passes through 0 V)."""
 
 
-def loop_scenario() -> Scenario:
-    """1e4 samples at 0.1 s: the paper's step, to 6 t (reachable: the valve saturates at
-    24 V on the way up, so the constrained QP is active).
+def loop_scenario(variant: str) -> Scenario:
+    """The 1e4-sample closed loop of ``variant``.
 
-    Not the steps 1 -> 6 t and back of a richer scenario: on those the default MRAC's
-    double loop itself leaves the plausible range (the load swings +-170 t from t = 411 s,
-    the valve bangs 0/24 V: issue 20, "the MRAC never recovers"), and in a divergent
-    loop float and double part by 5.9e-3 relative, which measures the instability, not
-    the arithmetic.
+    test_codegen_dmpc's saturating scenario (steps, an unreachable 9 t that holds 24 V,
+    -0.5 t that holds 0 V, a ramp, a pump-flow drop and a load disturbance: the clamp and
+    the constrained QP are active), except for the MRAC: on it the default MRAC's double
+    loop itself diverges (the valve bangs 0/24 V, the load swings by about +-200 t:
+    issue 20, "the MRAC never recovers"), and float and double part by 1.5e-2 relative,
+    which measures the instability, not the arithmetic; the MRAC gets the paper's step,
+    0.5 -> 6 t, over 1000 s.
     """
-    return step_scenario(0.5, 6.0, 1.0, 1000.0)
+    if variant == "mrac":
+        return step_scenario(0.5, 6.0, 1.0, 1000.0)
+    return saturating_scenario()
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +62,9 @@ def loops(tmp_path_factory, plant, c_compiler):
             runs = {}
             for real in ("double", "float"):
                 out = tmp_path_factory.mktemp(f"{variant}_{real}")
-                res = generate_code(ctrl, out, plant=plant, scenario=loop_scenario(), real=real)
+                res = generate_code(
+                    ctrl, out, plant=plant, scenario=loop_scenario(variant), real=real
+                )
                 exe = res.build_example(cc=c_compiler)
                 text = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
                 runs[real] = (res, np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1))

@@ -135,6 +135,7 @@ def generate_dmpc(
     out_dir: str | Path,
     *,
     model: str = "apt_load_system",
+    real: str = "double",
 ) -> GeneratedModule:
     """Write ``pave_dmpc.h``, ``pave_dmpc.c`` and ``pave_dmpc_casadi.c`` into ``out_dir``.
 
@@ -146,6 +147,9 @@ def generate_dmpc(
         Directory to write (created if missing).
     model
         Model name, for the header comment.
+    real
+        The C type of every real number (``"double"`` or ``"float"``): CasADi's
+        ``casadi_real``, the wrappers, the header and the baked-in constants.
 
     Returns
     -------
@@ -158,7 +162,7 @@ def generate_dmpc(
     """
     design, lo, hi, dt = _resolve(controller)
     out = Path(out_dir)
-    cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi")
+    cas = generate_casadi([dmpc_step_function(controller)], out, "pave_dmpc_casadi", real=real)
     Kx = np.asarray(design.Kx, dtype=float)[0]
     Ky = float(np.asarray(design.Ky, dtype=float)[0, 0])
     header = {
@@ -166,7 +170,7 @@ def generate_dmpc(
         "OUTPUT": design.output_name,
         "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
         "DT": f"{dt:g}",
-        "DT_C": c_double(dt),
+        "DT_C": c_double(dt, real),
         "A": f"{design.a:g}",
         "N": design.N,
         "NP": design.Np,
@@ -175,12 +179,13 @@ def generate_dmpc(
         "KX": "[" + ", ".join(f"{v:.17g}" for v in Kx) + "]",
         "KY": f"{Ky:.17g}",
         "NX": design.n_x,
-        **valve_values(lo, hi),
+        **valve_values(lo, hi, real),
     }
     # a bare design has no limits: only non-finite samples are bad
     guard = guard_values(
         "pave_dmpc",
         controller.guard if isinstance(controller, DMPCController) else MeasurementGuard(None, dt),
+        real,
     )
     return write_module(
         out,
@@ -193,6 +198,7 @@ def generate_dmpc(
             "STEP_FUNCTION": STEP_FUNCTION,
             **cas.entries[STEP_FUNCTION].sizes("STEP"),
         },
+        real=real,
     )
 
 

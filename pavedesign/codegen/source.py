@@ -8,16 +8,18 @@ is ever written half-filled.
 
 :func:`generate_casadi` writes one CasADi Function as C and records the sizes of
 its work arrays (``sz_arg``, ``sz_res``, ``sz_iw``, ``sz_w``) so that the wrapper
-can declare them as fixed-size arrays on the stack: the generated code never
-allocates.
+can declare them as fixed-size arrays (on the stack, or in the caller's state struct
+as the constrained DMPC does): the generated code never allocates.  ``real="float"``
+generates single-precision C (:func:`real_values`, :func:`float_literals`).
 """
 
 from __future__ import annotations
 
 import importlib.resources
 import math
+import re
 import string
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,11 +32,16 @@ __all__ = [
     "CASADI_OPTIONS",
     "CasadiEntry",
     "CasadiSource",
+    "FLT_MAX",
+    "REALS",
     "c_array",
     "c_double",
+    "check_real",
+    "float_literals",
     "generate_casadi",
     "guard_values",
     "read_template",
+    "real_values",
     "render",
     "valve_values",
 ]
@@ -47,6 +54,58 @@ CASADI_OPTIONS: dict[str, Any] = {  # CasADi option values: bool and str here
     "casadi_real": "double",
 }
 """Options of :class:`casadi.CodeGenerator` used for every generated file."""
+
+
+REALS: tuple[str, ...] = ("double", "float")
+"""The C types the code can be generated for (``pavedesign codegen --real``)."""
+
+FLT_MAX = 3.4028234663852886e38
+"""The largest finite C ``float``."""
+
+
+def check_real(real: str) -> str:
+    """``real`` if it is one of :data:`REALS`, else a :class:`CodegenError`."""
+    if real not in REALS:
+        raise CodegenError(
+            f"real = {real!r} is not a C type the code can be generated for; choose one of "
+            f"{list(REALS)} (--real)"
+        )
+    return real
+
+
+def real_values(real: str) -> dict[str, str]:
+    """Template values of the C type: ``REAL`` (``double``/``float``) and ``MATH_INCLUDE``
+    (``<tgmath.h>`` for ``float``, so that ``fabs``, ``sqrt``, ``fmin``, ``fmax`` of a
+    float are the single-precision functions, with complex.h's macro ``I`` undefined as
+    C99 7.3.1 allows; ``<math.h>`` for ``double``)."""
+    check_real(real)
+    if real == "float":
+        include = (
+            "#include <tgmath.h> /* type-generic: fabs, sqrt, fmin, fmax of a float in float */\n"
+            "#undef I /* complex.h's imaginary unit (none here; a PID state field is I) */"
+        )
+    else:
+        include = "#include <math.h>"
+    return {"REAL": real, "MATH_INCLUDE": include}
+
+
+_C_TOKENS = re.compile(
+    r'(/\*.*?\*/|//[^\n]*|"(?:\\.|[^"\\\n])*"|\'(?:\\.|[^\'\\\n])*\')'  # comments, strings
+    r"|(?<![\w.])((?:\d+\.\d*|\.\d+)(?:[eE][-+]?\d+)?|\d+[eE][-+]?\d+)(?![\w.])",  # a double
+    re.DOTALL,
+)
+
+
+def float_literals(code: str) -> str:
+    """``code`` with every unsuffixed floating constant (``1.``, ``0.5``, ``1e-12``) made a
+    ``float`` constant (``1.f``): comments and string literals are left alone.
+
+    CasADi's generator with ``casadi_real = float`` still writes its runtime's constants
+    (qrqp's tolerances, ``x - 1.``) as doubles, so the arithmetic around them is done in
+    double: software-emulated calls on a single-precision FPU.  Every constant of the
+    generated code is a tolerance or a small integer, exact or near enough in float.
+    """
+    return _C_TOKENS.sub(lambda m: m.group(1) or m.group(2) + "f", code)
 
 
 def read_template(name: str) -> str:
@@ -76,42 +135,54 @@ def render(name: str, **values: object) -> str:
         raise CodegenError(f"template {name!r} needs a value for {e.args[0]!r}") from e
 
 
-def c_double(value: float) -> str:
-    """A C double literal that parses back to exactly ``value`` (17 significant digits).
+def c_double(value: float, real: str = "double") -> str:
+    """A C literal of type ``real`` for ``value``: for ``double`` one that parses back to
+    exactly ``value`` (17 significant digits); for ``float`` the same digits with the
+    ``f`` suffix (the compiler rounds them to the nearest float).
 
     Raises
     ------
     CodegenError
-        When ``value`` is NaN or infinite: no such gain may be baked into C.
+        When ``value`` is NaN or infinite (no such gain may be baked into C), or beyond
+        the range of ``float`` for ``real="float"``.
     """
     v = float(value)
     if not math.isfinite(v):
         raise CodegenError(f"cannot bake the non-finite value {v!r} into C; check the design")
+    if check_real(real) == "float":
+        if abs(v) > FLT_MAX:
+            raise CodegenError(
+                f"the value {v!r} exceeds the float range ({FLT_MAX:.7g}); generate with "
+                "real='double'"
+            )
+        return f"{v:.17e}f"
     return f"{v:.17e}"
 
 
-def c_array(values: Iterable[float]) -> str:
-    """A C initializer ``{a, b, ...}`` of exact double literals."""
-    return "{" + ", ".join(c_double(v) for v in values) + "}"
+def c_array(values: Iterable[float], real: str = "double") -> str:
+    """A C initializer ``{a, b, ...}`` of :func:`c_double` literals of type ``real``."""
+    return "{" + ", ".join(c_double(v, real) for v in values) + "}"
 
 
-def valve_values(u_min: float, u_max: float) -> dict[str, str]:
-    """Template values of the valve range: ``U_MIN``/``U_MAX`` as exact C doubles
-    (:func:`c_double`) and ``U_MIN_TXT``/``U_MAX_TXT`` as short text for comments."""
+def valve_values(u_min: float, u_max: float, real: str = "double") -> dict[str, str]:
+    """Template values of the valve range: ``U_MIN``/``U_MAX`` as exact C literals of
+    type ``real`` (:func:`c_double`) and ``U_MIN_TXT``/``U_MAX_TXT`` as short text."""
     return {
-        "U_MIN": c_double(u_min),
-        "U_MAX": c_double(u_max),
+        "U_MIN": c_double(u_min, real),
+        "U_MAX": c_double(u_max, real),
         "U_MIN_TXT": f"{u_min:g}",
         "U_MAX_TXT": f"{u_max:g}",
     }
 
 
-def _c_limit(value: float) -> str:
-    """A C double for a limit: exact, or ``HUGE_VAL`` (with its sign) for no limit."""
+def _c_limit(value: float, real: str = "double") -> str:
+    """A C ``real`` for a limit: exact, or ``HUGE_VAL`` / ``INFINITY`` (with its sign) for
+    no limit (``INFINITY`` is a float: no promotion in single-precision code)."""
     v = float(value)
     if math.isinf(v):
-        return "(HUGE_VAL)" if v > 0 else "(-HUGE_VAL)"
-    return c_double(v)
+        huge = "INFINITY" if real == "float" else "HUGE_VAL"
+        return f"({huge})" if v > 0 else f"(-{huge})"
+    return c_double(v, real)
 
 
 _GUARD_H = """/* Measurement plausibility and reachable references (issue 20), the rule of
@@ -128,7 +199,7 @@ _GUARD_H = """/* Measurement plausibility and reachable references (issue 20), t
 #define ${P}_FAULT_AFTER ${FAULT_AFTER}  /* consecutive bad samples -> fault */
 
 typedef struct {
-  double y_last;    /* last plausible load, t */
+  ${REAL} y_last;    /* last plausible load, t */
   int has_y_last;   /* y_last is set */
   int bad_run;      /* consecutive bad samples */
   int bad_samples;  /* bad samples since init (stops at INT_MAX) */
@@ -136,11 +207,11 @@ typedef struct {
   int r_limited;    /* 1 when the last reference was clipped */
 } ${p}_guard;"""
 
-_GUARD_C = """static int ${p}_plausible(double y) {
+_GUARD_C = """static int ${p}_plausible(${REAL} y) {
   return isfinite(y) && y >= ${P}_Y_MIN && y <= ${P}_Y_MAX;
 }
 
-static void ${p}_guard_reset(${p}_guard *g, double y0) {
+static void ${p}_guard_reset(${p}_guard *g, ${REAL} y0) {
   g->has_y_last = ${p}_plausible(y0);
   g->y_last = g->has_y_last ? y0 : 0.0;
   g->bad_run = 0;
@@ -150,10 +221,10 @@ static void ${p}_guard_reset(${p}_guard *g, double y0) {
 }
 
 /* y when plausible, NAN otherwise (the bad sample counted). */
-static double ${p}_guard_measurement(${p}_guard *g, double y) {
+static ${REAL} ${p}_guard_measurement(${p}_guard *g, ${REAL} y) {
   int ok = ${p}_plausible(y);
-  if (ok && g->has_y_last && ${P}_RATE_DT < HUGE_VAL)
-    ok = fabs(y - g->y_last) <= ${P}_RATE_DT * (double)(g->bad_run + 1);
+  if (ok && g->has_y_last && ${P}_RATE_DT < ${HUGE})
+    ok = fabs(y - g->y_last) <= ${P}_RATE_DT * (${REAL})(g->bad_run + 1);
   if (!ok) {
     if (g->bad_samples < INT_MAX) ++g->bad_samples;
     if (g->bad_run < INT_MAX) ++g->bad_run;
@@ -168,8 +239,8 @@ static double ${p}_guard_measurement(${p}_guard *g, double y) {
 }
 
 /* r clipped to the reachable range (a non-finite r passes: the step's fallback). */
-static double ${p}_guard_reference(${p}_guard *g, double r) {
-  double lim;
+static ${REAL} ${p}_guard_reference(${p}_guard *g, ${REAL} r) {
+  ${REAL} lim;
   if (!isfinite(r)) {
     g->r_limited = 0;
     return r;
@@ -180,7 +251,7 @@ static double ${p}_guard_reference(${p}_guard *g, double r) {
 }"""
 
 
-def guard_values(prefix: str, guard: Any) -> dict[str, str]:
+def guard_values(prefix: str, guard: Any, real: str = "double") -> dict[str, str]:
     """Template values ``GUARD_H`` (macros and the ``<prefix>_guard`` struct) and
     ``GUARD_C`` (its static functions) of a controller's
     :class:`~pavedesign.checks.MeasurementGuard`: the same range, rate and ``K``
@@ -192,6 +263,8 @@ def guard_values(prefix: str, guard: Any) -> dict[str, str]:
         Symbol prefix (``"pave_pid"``).
     guard
         The controller's ``guard``.
+    real
+        The generated C type (``double`` or ``float``).
     """
     lim = guard.limits
     y_lo, y_hi = (-math.inf, math.inf) if lim is None else (lim.y_min, lim.y_max)
@@ -201,11 +274,13 @@ def guard_values(prefix: str, guard: Any) -> dict[str, str]:
     vals = {
         "p": prefix,
         "P": prefix.upper(),
-        "Y_MIN": _c_limit(y_lo),
-        "Y_MAX": _c_limit(y_hi),
-        "R_MIN": _c_limit(r_lo),
-        "R_MAX": _c_limit(r_hi),
-        "RATE_DT": _c_limit(rate * guard.dt),
+        "REAL": real,
+        "HUGE": "INFINITY" if real == "float" else "HUGE_VAL",
+        "Y_MIN": _c_limit(y_lo, real),
+        "Y_MAX": _c_limit(y_hi, real),
+        "R_MIN": _c_limit(r_lo, real),
+        "R_MAX": _c_limit(r_hi, real),
+        "RATE_DT": _c_limit(rate * guard.dt, real),
         "FAULT_AFTER": str(int(k)),
     }
     return {
@@ -262,7 +337,12 @@ class CasadiSource:
 
 
 def generate_casadi(
-    functions: Sequence[ca.Function], out_dir: str | Path, stem: str
+    functions: Sequence[ca.Function],
+    out_dir: str | Path,
+    stem: str,
+    *,
+    options: Mapping[str, Any] | None = None,
+    real: str = "double",
 ) -> CasadiSource:
     """Write ``functions`` as ``out_dir/stem.c`` with CasADi's code generator.
 
@@ -276,6 +356,12 @@ def generate_casadi(
         Directory to write into (created if missing).
     stem
         File name without ``.c``.
+    options
+        CasADi code-generator options added to :data:`CASADI_OPTIONS` (for instance
+        ``{"avoid_stack": True}``: the scalars of SX functions live in the work array
+        ``w`` instead of the C stack).
+    real
+        CasADi's ``casadi_real``: ``"double"`` or ``"float"`` (:data:`REALS`).
 
     Returns
     -------
@@ -289,13 +375,18 @@ def generate_casadi(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        gen = ca.CodeGenerator(f"{stem}.c", dict(CASADI_OPTIONS))
+        gen = ca.CodeGenerator(
+            f"{stem}.c", {**CASADI_OPTIONS, **(options or {}), "casadi_real": check_real(real)}
+        )
         for f in functions:
             gen.add(f)
         gen.generate(str(out_dir) + "/")
     except RuntimeError as e:
         names = ", ".join(f.name() for f in functions)
         raise CodegenError(f"CasADi could not generate C for {names}: {e}") from e
+    path = out_dir / f"{stem}.c"
+    if real == "float":
+        path.write_text(float_literals(path.read_text(encoding="utf-8")), encoding="utf-8")
     entries = {
         f.name(): CasadiEntry(
             f.name(),
@@ -306,4 +397,4 @@ def generate_casadi(
         )
         for f in functions
     }
-    return CasadiSource(out_dir / f"{stem}.c", entries)
+    return CasadiSource(path, entries)

@@ -4,11 +4,15 @@
 text size and the step's worst-case stack are recorded (``-rP`` prints them), the stack
 is within the 8 kB budget, and the single-precision objects call no software double
 arithmetic (``__aeabi_d*``) -- which the double objects do, so the check can see them.
-The cross-compiler is part of the test image (``.ci/run`` installs it): a missing one
-fails these tests rather than skipping them.
+The cross-compiler is part of the CI image (``.ci/run`` installs it and runs with
+``CI=true``): there a missing one fails these tests.  On a developer's machine without it
+(``pip install ".[test]" && python -m pytest`` needs only Python and pip) they are skipped
+with the apt-get line that installs it.
 """
 
 from __future__ import annotations
+
+import os
 
 import pytest
 from conftest import FUZZ_VARIANTS  # tests/ is on sys.path under pytest
@@ -20,11 +24,17 @@ from pavedesign.codegen.mcu import (
     object_report,
     soft_double_calls,
 )
+from pavedesign.errors import CodegenError
 
 
 @pytest.fixture(scope="module")
 def arm_cc() -> str:
-    return find_arm_compiler()  # raises with the apt-get line when it is missing
+    try:
+        return find_arm_compiler()  # raises with the apt-get line when it is missing
+    except CodegenError as e:
+        if os.environ.get("CI"):  # CI installs it (.ci/run): never skipped there
+            raise
+        pytest.skip(f"no ARM cross-compiler on this machine (CI always has one): {e}")
 
 
 def test_soft_double_symbols():

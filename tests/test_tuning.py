@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 import warnings
 
 import numpy as np
@@ -616,3 +617,42 @@ def test_map_agrees_with_the_trials_of_notebook_06(tmp_path):
     # the grid of the notebook's figure uses the same settings as the trials
     node = stability_region(res.study, points=2)
     assert node.window_s == cfg.window_s and node.tol == cfg.tol and node.scenario == "step"
+
+
+def test_a_trial_failed_by_the_heartbeat_keeps_its_place_until_its_retry_is_enqueued(tmp_path):
+    """Between the two steps of optuna.storages.fail_stale_trials (trial set FAIL, then its
+    retry enqueued) a new trial must not take the failed trial's place: it waits, and once
+    the retry is there it is the surplus one (the retry then runs and completes)."""
+    import threading
+
+    from pavedesign.tuning.study import MAX_RETRY, TrialObjective, _RetryCallback
+
+    cfg = fast_config()
+    storage = make_storage(f"sqlite:///{tmp_path / 'w.db'}", heartbeat_interval=1,
+                           grace_period=1)  # fmt: skip
+    study = optuna.create_study(storage=storage, directions=cfg.directions)
+    killed = study.ask()
+    killed.set_user_attr("admitted", True)
+    killed.suggest_float("a", 0.0, 0.9)
+    # the first step of fail_stale_trials, alone: FAIL, no retry yet
+    assert storage.set_trial_state_values(killed._trial_id, state=TrialState.FAIL)
+    frozen = storage.get_trial(killed._trial_id)
+
+    def enqueue_retry() -> None:  # the second step, 0.3 s later
+        time.sleep(0.3)
+        _RetryCallback(max_retry=MAX_RETRY)(study, frozen)
+
+    newcomer = study.ask()
+    objective = TrialObjective(cfg, evaluator=None, target=1, poll_s=0.05)
+    thread = threading.Thread(target=enqueue_retry)
+    t0 = time.monotonic()
+    thread.start()
+    admitted = objective.admit(newcomer)
+    thread.join()
+    # it waited for the retry (>= 0.3 s) and then left the place to it
+    assert not admitted and time.monotonic() - t0 >= 0.3
+    assert "waiting (retried)" in newcomer.user_attrs["surplus"]
+    study.tell(newcomer, state=TrialState.PRUNED)
+    retry = study.ask()  # the waiting retry
+    assert storage.get_trial(retry._trial_id).system_attrs["failed_trial"] == killed.number
+    assert TrialObjective(cfg, None, target=1, poll_s=0.05).admit(retry)

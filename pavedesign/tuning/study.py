@@ -31,7 +31,8 @@ The target
     stand in the way (one of them may be killed: the heartbeat then fails it and its
     retry takes its place), and otherwise ends ``PRUNED`` at once, before any parameter
     is sampled, with the reason in the user attribute ``"surplus"``.  Pruned trials do
-    not count towards the target.
+    not count towards the target.  A trial the heartbeat has just failed keeps its place
+    until its retry is enqueued (:data:`RETRY_ENQUEUE_WINDOW_S`).
 
 Killed workers
     Optuna's heartbeat: every running trial records one every ``heartbeat_interval`` s;
@@ -51,6 +52,7 @@ Killed workers
 
 from __future__ import annotations
 
+import datetime
 import math
 import multiprocessing
 import os
@@ -381,7 +383,9 @@ class TrialObjective:
             )
             complete = sum(t.state == TrialState.COMPLETE for t in trials)
             waiting = sum(t.state == TrialState.WAITING for t in trials)
-            running = sum(ahead(t) for t in trials)
+            # a trial the heartbeat failed a moment ago whose retry is not enqueued yet
+            # keeps its place as a running one would (see _awaits_retry)
+            running = sum(ahead(t) for t in trials) + _awaiting_retry(trials)
             if complete >= self.target:
                 reason = f"the study reached its target of {self.target} complete trials"
             elif complete + waiting + running < self.target:
@@ -422,12 +426,47 @@ class TrialObjective:
         except PavedesignError as e:
             trial.set_user_attr("error", f"{type(e).__name__}: {e}")
             raise
+        except BaseException as e:  # a bug, Ctrl-C ...: Optuna fails the trial, no retry
+            trial.set_user_attr("aborted", type(e).__name__)
+            raise
         trial.set_user_attr("constraints", cons)
         if _HAS_SET_CONSTRAINT:
             for cname, value in zip(self.evaluator.constraint_names, cons, strict=True):
                 trial.set_constraint(cname, value)
         trial.set_user_attr("info", {k: v for k, v in info.items() if math.isfinite(v)})
         return values
+
+
+#: Seconds a trial failed by the heartbeat keeps its place while its retry is not yet
+#: enqueued.  :func:`optuna.storages.fail_stale_trials` first sets the trial ``FAIL`` and
+#: only then enqueues its retry (a few storage round trips later): in between, a new trial
+#: would see a free place, take it, and leave the retry to be pruned as surplus (the
+#: PostgreSQL kill test caught it in CI).  A retry that never comes (the failing worker
+#: died in those milliseconds) frees the place after this many seconds.
+RETRY_ENQUEUE_WINDOW_S = 30.0
+
+
+def _awaiting_retry(trials: Sequence[FrozenTrial]) -> int:
+    """How many admitted trials failed by the heartbeat have no retry enqueued yet.
+
+    A trial the heartbeat failed is ``FAIL`` without the ``"error"`` (design error) and
+    ``"aborted"`` (exception in the worker) user attributes; its retry, once enqueued,
+    lists its number in ``retry_history``.  Trials beyond :data:`MAX_RETRY` get no retry,
+    and one failed more than :data:`RETRY_ENQUEUE_WINDOW_S` ago no longer waits for it.
+    """
+    retried = {n for t in trials for n in t.system_attrs.get("retry_history") or ()}
+    now = datetime.datetime.now()  # Optuna's datetime_complete: naive local time
+    return sum(
+        t.state == TrialState.FAIL
+        and bool(t.user_attrs.get("admitted"))
+        and "error" not in t.user_attrs
+        and "aborted" not in t.user_attrs
+        and t.number not in retried
+        and len(t.system_attrs.get("retry_history") or ()) < MAX_RETRY
+        and t.datetime_complete is not None
+        and (now - t.datetime_complete).total_seconds() < RETRY_ENQUEUE_WINDOW_S
+        for t in trials
+    )
 
 
 class _DesignErrorLimit:

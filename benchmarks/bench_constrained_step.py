@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import gc
 import time
-import warnings
 
 import numpy as np
 import osqp
@@ -53,7 +52,6 @@ from pavedesign.dmpc import (
     design_for_plant,
 )
 from pavedesign.loop import Measurement
-from pavedesign.lti import DiscretizationWarning
 
 
 def references(kind: str, T: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -327,9 +325,7 @@ def main() -> None:
     print(f"osqp {osqp.__version__}, qpsolvers {qpsolvers.__version__}, numpy {np.__version__}")
     for key, dt, r_w in (("paper", 0.1, 1.0), ("fast", 0.01, 1e-3)):
         d = design_for_plant(plant, dt=dt, r_w=r_w)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DiscretizationWarning)
-            sd = plant.linearize("load_t").discretize(dt)
+        sd = plant.linearize("load_t").discretize(dt, warn=False)
         print(f"\n{key} design: dt = {dt} s, r_w = {r_w:g}, a = 0.5, N = 5, Np = 120, 0-24 V")
         _, med_plain_all = standard_loop(plant, d, sd, key, repeats)
         ablation = not args.quick and key == "fast"

@@ -13,7 +13,6 @@ Run: ``/work/venv/bin/python benchmarks/bench_dmpc_design.py``
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 import scipy.linalg
@@ -22,7 +21,6 @@ import pavedesign
 from pavedesign.defaults import default_design
 from pavedesign.dmpc import DEFAULT_R_W, classical_dmpc, design_dmpc
 from pavedesign.laguerre import laguerre_network
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.review import design_review
 
 
@@ -58,9 +56,7 @@ def plain_recursion(Ae, Be, Ce, a, N, Np, r_w):
 
 def main() -> None:
     plant = pavedesign.load_model()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = plant.linearize("load_t").discretize(0.1)
+    sd = plant.linearize("load_t").discretize(0.1, warn=False)
     A, B, C = sd.A, sd.B, sd.C
     r_w = DEFAULT_R_W
     d = design_dmpc(A, B, C, a=0.5, N=5, Np=120, r_w=r_w, dt=0.1)

@@ -13,7 +13,6 @@ import contextlib
 import gc
 import math
 import time
-import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
@@ -40,7 +39,6 @@ from pavedesign.dmpc import (
     design_for_plant,
 )
 from pavedesign.loop import Measurement
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.scenarios import step_scenario
 from pavedesign.simulate import simulate
 
@@ -220,9 +218,7 @@ def missing_row(task: str, case: str, pd_text: str, err: PeerMissingError, size:
 
 
 def _discrete(plant, dt: float):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        return plant.linearize("load_t").discretize(dt)
+    return plant.linearize("load_t").discretize(dt, warn=False)
 
 
 # --------------------------------------------------------------------------- task 1

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,12 +27,17 @@ __all__ = [
     "MeasurementGuard",
     "SignalLimits",
     "check_Np",
+    "check_finite",
+    "check_limit_vector",
     "check_laguerre_parameters",
     "check_pid_gains",
     "check_positive",
     "check_positive_int",
     "check_r_w",
     "check_reference_model",
+    "check_sampling_time",
+    "check_scenario_loads",
+    "check_scenario_times",
     "check_valve_limits",
     "check_vector",
 ]
@@ -136,7 +140,7 @@ def check_valve_limits(
 
 def check_vector(
     name: str,
-    value: Sequence[float] | np.ndarray,
+    value: object,
     n: int,
     *,
     error: type[PavedesignError] = SettingsError,
@@ -148,6 +152,55 @@ def check_vector(
         raise error(f"{name} = {value!r} must be {n} finite numbers") from e
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise error(f"{name} = {value!r} must be {n} finite numbers")
+    return arr
+
+
+def check_finite(name: str, value: object, *, error: type[PavedesignError] = DesignError) -> float:
+    """``value`` as a float; raise ``error`` naming ``name`` unless it is finite."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as e:
+        raise error(f"{name} = {value!r} must be finite") from e
+    if not math.isfinite(v):
+        raise error(f"{name} = {value!r} must be finite")
+    return v
+
+
+def check_sampling_time(
+    dt: object, *, optional: bool = False, error: type[PavedesignError] = DesignError
+) -> float | None:
+    """The sampling time ``dt`` (s): a positive finite number (or ``None`` when ``optional``).
+
+    Raises
+    ------
+    PavedesignError
+        Of class ``error`` (default :class:`~pavedesign.errors.DesignError`).
+    """
+    if dt is None and optional:
+        return None
+    if not (_is_real(dt) and math.isfinite(float(dt)) and float(dt) > 0):  # type: ignore[arg-type]
+        tail = " or None" if optional else ""
+        raise error(f"dt = {dt!r} must be a positive finite number of seconds{tail}")
+    return float(dt)  # type: ignore[arg-type]
+
+
+def check_limit_vector(name: str, value: object, size: int, default: float) -> np.ndarray:
+    """A limit per channel: ``None`` (``default`` everywhere), one number, or ``size`` numbers.
+
+    Raises
+    ------
+    SettingsError
+        For another number of entries or a value that is not finite.
+    """
+    if value is None:
+        return np.full(size, default)
+    arr = np.array(value, dtype=float).ravel()
+    if arr.size == 1:
+        arr = np.full(size, arr[0])
+    if arr.size != size:
+        raise SettingsError(f"{name} has {arr.size} entries; give one number or {size}")
+    if not np.all(np.isfinite(arr)):
+        raise SettingsError(f"{name} = {value!r} must be finite (or None for no limit)")
     return arr
 
 
@@ -255,6 +308,21 @@ def check_pid_gains(Kp: object, Ki: object, Kd: object, Tf: object) -> None:
         )
     if float(Tf) <= 0:  # type: ignore[arg-type]
         raise SettingsError(f"Tf = {Tf!r} s must be > 0 (derivative filter)")
+
+
+# --------------------------------------------------------------------------- scenarios
+def check_scenario_times(**times: object) -> None:
+    """Each keyword a time of a scenario (s): a finite number ``>= 0``."""
+    for name, value in times.items():
+        if not (_is_real(value) and math.isfinite(float(value)) and float(value) >= 0):  # type: ignore[arg-type]
+            raise SettingsError(f"{name} = {value!r} must be a finite time >= 0 s")
+
+
+def check_scenario_loads(**loads: object) -> None:
+    """Each keyword a load of a scenario (t): a finite number."""
+    for name, value in loads.items():
+        if not (_is_real(value) and math.isfinite(float(value))):  # type: ignore[arg-type]
+            raise SettingsError(f"{name} = {value!r} must be a finite load (t)")
 
 
 # --------------------------------------------------------------------------- measurements

@@ -30,6 +30,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .checks import check_finite, check_scenario_loads, check_scenario_times
 from .errors import SettingsError
 from .plant import Plant
 
@@ -123,18 +124,6 @@ class Scenario:
         return r, d
 
 
-def _check_times(**times: float) -> None:
-    for name, value in times.items():
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-            raise SettingsError(f"{name} = {value!r} must be a finite time >= 0 s")
-
-
-def _check_loads(**loads: float) -> None:
-    for name, value in loads.items():
-        if not (isinstance(value, int | float) and math.isfinite(value)):
-            raise SettingsError(f"{name} = {value!r} must be a finite load (t)")
-
-
 def step_scenario(
     r0: float = 0.5, r1: float = 4.0, t_step: float = 1.0, duration_s: float = 60.0
 ) -> Scenario:
@@ -151,8 +140,8 @@ def step_scenario(
     duration_s
         Length of the run (s).
     """
-    _check_loads(r0=r0, r1=r1)
-    _check_times(t_step=t_step)
+    check_scenario_loads(r0=r0, r1=r1)
+    check_scenario_times(t_step=t_step)
     if t_step >= duration_s:
         raise SettingsError(f"t_step = {t_step} s must lie before duration_s = {duration_s} s")
 
@@ -189,8 +178,8 @@ def block_scenario(
     duration_s
         Length of the run (s).
     """
-    _check_loads(r0=r0, r1=r1)
-    _check_times(t_on=t_on, t_off=t_off)
+    check_scenario_loads(r0=r0, r1=r1)
+    check_scenario_times(t_on=t_on, t_off=t_off)
     if not t_on < t_off < duration_s:
         raise SettingsError(
             f"need t_on < t_off < duration_s, got {t_on} s, {t_off} s, {duration_s} s"
@@ -242,11 +231,10 @@ def disturbance_scenario(
     duration_s
         Length of the run (s).
     """
-    _check_loads(r=r)
-    _check_times(t_pump=t_pump, t_force=t_force)
-    for name, value in (("dQ_B", dQ_B), ("F_d", F_d)):
-        if not (isinstance(value, int | float) and math.isfinite(value)):
-            raise SettingsError(f"{name} = {value!r} must be a finite number")
+    check_scenario_loads(r=r)
+    check_scenario_times(t_pump=t_pump, t_force=t_force)
+    check_finite("dQ_B", dQ_B, error=SettingsError)
+    check_finite("F_d", F_d, error=SettingsError)
     if max(t_pump, t_force) >= duration_s:
         raise SettingsError(
             f"disturbance times {t_pump} s and {t_force} s must lie before {duration_s} s"
@@ -313,8 +301,8 @@ def wheel_pass_scenario(
     duration_s
         Length of the run (s).
     """
-    _check_loads(r_base=r_base, r_peak=r_peak)
-    _check_times(t_first=t_first)
+    check_scenario_loads(r_base=r_base, r_peak=r_peak)
+    check_scenario_times(t_first=t_first)
     if not (math.isfinite(period_s) and math.isfinite(width_s) and 0 < width_s <= period_s):
         raise SettingsError(
             f"need 0 < width_s <= period_s, got width_s = {width_s!r}, period_s = {period_s!r}"

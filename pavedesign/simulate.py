@@ -126,10 +126,6 @@ def _as_float(value: Any) -> float:
         return math.nan
 
 
-def _discrete_model(plant: Plant, output: str, dt: float) -> StateSpace:
-    return plant.linearize(output).discretize(dt, warn=False)
-
-
 def simulate(
     plant: Plant,
     controller: Any,
@@ -189,7 +185,7 @@ def simulate(
     loop = as_loop_controller(controller)
     dt, n, substeps = _check_options(loop, scenario, noise_std, method, substeps)
     h = dt / substeps
-    sd = _discrete_model(plant, output, h)
+    sd = plant.linearize(output).discretize(h, warn=False)
     lo, hi = plant.valve_range
     t_ctrl = np.arange(n + 1) * dt
     r_ctrl, d_dev = scenario.signals(t_ctrl)

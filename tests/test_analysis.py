@@ -177,9 +177,9 @@ def test_pid_loop_is_the_laws_transfer_function(loops, plant):
     """L of the PID by hand from pid_law's equations: I(k+1) = I(k) + Ki h e(k) enters
     v(k) one sample later, C(z) = Kp + Ki h/(z - 1) + Kd (1 - 1/z)/(Tf + h - Tf/z).
 
-    pid.max_sensitivity (the MIGO tuning's constraint) writes Ki h z/(z - 1), an
-    integrator without that sample: it gives Ms = 1.40 where the law's loop has 1.33
-    (noted in the report of issue 19; the tuning is left as it is)."""
+    pid.max_sensitivity (the MIGO tuning's constraint) reads the same loop (before issue
+    13 it wrote Ki h z/(z - 1), an integrator without that sample: Ms 1.40 against the
+    law's 1.33)."""
     pid = default_controller("pid", plant)
     g, h = pid.gains, pid.dt
     sd = plant.linearize("load_t").discretize(h, warn=False)
@@ -191,7 +191,8 @@ def test_pid_loop_is_the_laws_transfer_function(loops, plant):
     # two evaluations of the same rational function: rounding, scaled by |L|
     assert np.allclose(a.frequency_response(w), C * G, rtol=1e-9, atol=1e-12)
     ms_tuning = max_sensitivity(g, sd.A, sd.B[:, 0], sd.C[0], h)
-    assert ms_tuning > a.margins.Ms + 0.05
+    # one loop, the same margins computation: rounding only
+    assert ms_tuning == pytest.approx(a.margins.Ms, abs=1e-9)
 
 
 def test_design_and_controller_give_the_same_loop(plant, loops):

@@ -4,6 +4,7 @@ import warnings
 import numpy as np
 import pytest
 
+from pavedesign.analysis import loop
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement
 from pavedesign.lti import DiscretizationWarning
@@ -83,13 +84,18 @@ def test_overflowing_inputs_hold_the_voltage():
 
 def test_default_gains_are_the_migo_tuning(plant):
     tu = tune_pid(plant)
-    # DEFAULT_GAINS are this tuning rounded (Kp at its bound 0, Ki = 0.525 to 3 digits, Kd =
-    # 0.0038 to 2): the tolerances are half a unit of the last digit kept (1e-3, 1.4e-2)
+    # DEFAULT_GAINS are this tuning rounded (Kp at its bound 0, Ki = 0.63 and Kd = 0.0044 to
+    # 2 digits): the tolerances are half a unit of the last digit kept (8e-3, 1.1e-2)
     assert tu.gains.Kp == pytest.approx(DEFAULT_GAINS.Kp, abs=1e-6)
-    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=1e-3)
-    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=1.4e-2)
-    # MIGO's constraint Ms <= 1.4 is active at the optimum, met to the optimiser's tolerance
-    assert tu.ms == pytest.approx(1.4, abs=1e-6) and tu.spectral_radius < 1
+    assert tu.gains.Ki == pytest.approx(DEFAULT_GAINS.Ki, rel=8e-3)
+    assert tu.gains.Kd == pytest.approx(DEFAULT_GAINS.Kd, rel=1.1e-2)
+    # MIGO's constraint Ms <= 1.4 is active at the optimum: the search holds it on the
+    # frequency grid, the reported Ms is the refined peak between grid points (1e-4)
+    assert tu.ms == pytest.approx(1.4, abs=1e-4) and tu.spectral_radius < 1
+    # one loop: the tuning's Ms is the Ms of the loop the PID runs (analysis.loop on
+    # PID.law()); the same computation on the same matrices, so only rounding (1e-9)
+    pid = PID(tu.gains, dt=tu.dt)
+    assert tu.ms == pytest.approx(loop(plant, pid).margins.Ms, abs=1e-9)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DiscretizationWarning)
         sd = plant.linearize("load_t").discretize(0.01)

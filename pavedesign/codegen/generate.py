@@ -10,7 +10,6 @@ controller module (``pave_dmpc``, ``pave_mrac`` or ``pave_pid``), the generated 
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,6 @@ import numpy as np
 
 from .. import __version__
 from ..errors import CodegenError
-from ..lti import DiscretizationWarning
 from ..plant import Plant, load_model
 from ..scenarios import Scenario, step_scenario
 from .binding import ControllerBinding
@@ -235,9 +233,7 @@ def generate_code(
     dt = float(obj.dt)
     if not (math.isfinite(dt) and dt > 0):
         raise CodegenError(f"controller dt = {obj.dt!r} must be a positive number of seconds")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sys_d = plant.linearize("load_t").discretize(dt)
+    sys_d = plant.linearize("load_t").discretize(dt, warn=False)
     plant_mod = generate_plant(
         sys_d, out, d_nominal=plant.nominal_disturbance, model=str(model), real=real
     )

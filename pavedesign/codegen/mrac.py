@@ -87,19 +87,6 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
             f"expected a pavedesign.mrac.MRAC, got {type(mrac).__name__}; the state-space "
             "MRAC has no C generator"
         )
-    dt = float(mrac.dt)
-    Ad, Bd = np.asarray(mrac.Ad, dtype=float), np.asarray(mrac.Bd, dtype=float)
-    G = [float(v) for v in mrac.Gamma]
-    th_init = [float(v) for v in mrac.theta_init]
-    bound = [float(v) for v in mrac._bound]
-    lo, hi = float(mrac.u_min), float(mrac.u_max)
-    sigma = float(mrac.sigma)
-    dt_sigma = dt * sigma
-    sigma_s = float(mrac.sigma_s)
-    m0 = [float(v) for v in mrac._m0]
-    two_m0 = [float(v) for v in 2.0 * mrac._m0]
-    half_dt = 0.5 * dt
-
     u0, y0, r_prev, u_prev, y, r = (ca.SX.sym(n) for n in ("u0", "y0", "r_prev", "u", "y", "r"))
     x_m = ca.SX.sym("x_m", 2)
     theta = ca.SX.sym("theta", 3)
@@ -107,79 +94,30 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     flags = ca.SX.sym("flags", 3)
     has_y0, has_gp, has_rp = flags[0], flags[1], flags[2]
 
-    def finite(v: ca.SX) -> ca.SX:
-        return ca.fabs(v) < ca.inf
-
-    def clamp(v: ca.SX) -> ca.SX:
-        return ca.fmin(ca.fmax(v, lo), hi)
-
-    yf, rf = finite(y), finite(r)
+    yf, rf = _finite(y), _finite(r)
     # A bad r is replaced by r_prev (or y when there is none) and forces the fallback.
     r1 = ca.if_else(rf, r, ca.if_else(has_rp, r_prev, y))
     # The first finite y becomes the operating point.
     y0n = ca.if_else(ca.logic_and(ca.logic_not(has_y0), yf), y, y0)
     has_y0n = ca.logic_or(has_y0, yf)
-    # 1. reference model over [t_{k-1}, t_k] (Python: r_prev - (y0 or 0.0)).
-    v_in = r_prev - ca.if_else(has_y0n, y0n, 0.0)
-    xm_adv = ca.vertcat(
-        (Ad[0, 0] * x_m[0] + Ad[0, 1] * x_m[1]) + Bd[0] * v_in,
-        (Ad[1, 0] * x_m[0] + Ad[1, 1] * x_m[1]) + Bd[1] * v_in,
-    )
-    r_lo, r_hi = mrac.guard.reference_range()
-    if math.isfinite(r_lo) and math.isfinite(r_hi):
-        # keep_in_range: the model's load y0 + x_m[0] stays in the reachable range
-        y0b = ca.if_else(has_y0n, y0n, 0.0)
-        yb = y0b + xm_adv[0]
-        x0c = ca.if_else(yb < r_lo, r_lo - y0b, ca.if_else(yb > r_hi, r_hi - y0b, xm_adv[0]))
-        xm_adv = ca.vertcat(x0c, xm_adv[1])
-    xm1 = ca.if_else(has_rp, xm_adv, x_m)
+    xm1 = _reference_model_sx(mrac, x_m, r_prev, y0n, has_y0n, has_rp)
     normal = ca.logic_and(yf, rf)
 
     rt, yt = r1 - y0n, y - y0n
     e = yt - xm1[0]
     phi: list[ca.SX | float] = [rt, -yt, 1.0]
-    g = [(-G[i] * phi[i]) * e for i in range(3)]
-    # 1. the gradient over the sample: trapezoidal rule (rectangle on the first sample of
-    #    a run, nothing before it).
-    grad = [
-        ca.if_else(has_gp, half_dt * (g_prev[i] + g[i]), ca.if_else(has_rp, dt * g[i], 0.0))
-        for i in range(3)
-    ]
-    # 2. leakage: fixed sigma plus the switching sigma (mrac._common.switching_sigma).
-    dev = [theta[i] - th_init[i] for i in range(3)]
-    if sigma_s > 0.0:
-        sig = []
-        for i in range(3):
-            a = ca.fabs(dev[i])
-            sw = ca.if_else(
-                a <= m0[i], 0.0, ca.if_else(a <= two_m0[i], sigma_s * (a / m0[i] - 1.0), sigma_s)
-            )
-            sig.append(sigma + sw)
-        leak = [(dt * sig[i]) * dev[i] for i in range(3)]
-    else:
-        leak = [dt_sigma * dev[i] for i in range(3)]
-    # 3. anti-windup for theta: no gradient while the law with theta_{k-1} is beyond a
-    #    valve limit (or the gradient is not finite); the leakage acts always.
-    u_before = u0 + _dot3([theta[0], theta[1], theta[2]], phi)
-    g_ok = ca.logic_and(ca.logic_and(finite(grad[0]), finite(grad[1])), finite(grad[2]))
-    frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
-    # 4. projection.
-    th_new = [
-        ca.fmin(
-            ca.fmax(theta[i] + ca.if_else(frozen, -leak[i], grad[i] - leak[i]), -bound[i]),
-            bound[i],
-        )
-        for i in range(3)
-    ]
+    g = [(-float(mrac.Gamma[i]) * phi[i]) * e for i in range(3)]
+    th_new = _adapted_theta_sx(mrac, theta, g, g_prev, has_gp, has_rp, phi, u0)
     # 5. the law with theta_k, clipped.
     u_raw = u0 + _dot3(th_new, phi)
-    u_new = clamp(ca.if_else(finite(u_raw), u_raw, u_prev))
+    lo, hi = float(mrac.u_min), float(mrac.u_max)
+    u_new = ca.fmin(ca.fmax(ca.if_else(_finite(u_raw), u_raw, u_prev), lo), hi)
 
     def pick(a: ca.SX | float, b: ca.SX | float) -> ca.SX:
         return ca.if_else(normal, a, b)
 
     # Fallback: r_prev := r1 when finite; g_prev := None; theta, u kept.
-    r1f = finite(r1)
+    r1f = _finite(r1)
     rp_fb = ca.if_else(r1f, r1, r_prev)
     has_rp_fb = ca.logic_or(has_rp, r1f)
     u_out = pick(u_new, u_prev)
@@ -201,6 +139,92 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
         ["u_out", "y0_next", "x_m_next", "theta_next", "g_prev_next", "r_prev_next",
          "u_next", "flags_next"],
     )  # fmt: skip
+
+
+def _finite(v: ca.SX) -> ca.SX:
+    """1 where ``v`` is finite (``math.isfinite``), else 0."""
+    return ca.fabs(v) < ca.inf
+
+
+def _reference_model_sx(
+    mrac: MRAC, x_m: ca.SX, r_prev: ca.SX, y0n: ca.SX, has_y0n: ca.SX, has_rp: ca.SX
+) -> ca.SX:
+    """Step 1 of :meth:`pavedesign.mrac.MRAC.step`: the reference model over
+    :math:`[t_{k-1}, t_k]` (exact ZOH, ``r_prev - (y0 or 0.0)`` held), its load kept in
+    the reachable range (:func:`pavedesign.mrac._common.keep_in_range`); unchanged on
+    the first sample of a run (no ``r_prev``)."""
+    Ad, Bd = np.asarray(mrac.Ad, dtype=float), np.asarray(mrac.Bd, dtype=float)
+    v_in = r_prev - ca.if_else(has_y0n, y0n, 0.0)
+    xm_adv = ca.vertcat(
+        (Ad[0, 0] * x_m[0] + Ad[0, 1] * x_m[1]) + Bd[0] * v_in,
+        (Ad[1, 0] * x_m[0] + Ad[1, 1] * x_m[1]) + Bd[1] * v_in,
+    )
+    r_lo, r_hi = mrac.guard.reference_range()
+    if math.isfinite(r_lo) and math.isfinite(r_hi):
+        # keep_in_range: the model's load y0 + x_m[0] stays in the reachable range
+        y0b = ca.if_else(has_y0n, y0n, 0.0)
+        yb = y0b + xm_adv[0]
+        x0c = ca.if_else(yb < r_lo, r_lo - y0b, ca.if_else(yb > r_hi, r_hi - y0b, xm_adv[0]))
+        xm_adv = ca.vertcat(x0c, xm_adv[1])
+    return ca.if_else(has_rp, xm_adv, x_m)
+
+
+def _leakage_sx(mrac: MRAC, theta: ca.SX) -> list[ca.SX]:
+    """Step 2: the leakage :math:`\\Delta t\\,(\\sigma + \\sigma_s(|\\tilde\\theta|))\\,
+    \\tilde\\theta` per parameter (:func:`pavedesign.mrac._common.switching_sigma`)."""
+    dt, sigma, sigma_s = float(mrac.dt), float(mrac.sigma), float(mrac.sigma_s)
+    dev = [theta[i] - float(mrac.theta_init[i]) for i in range(3)]
+    if sigma_s <= 0.0:
+        return [(dt * sigma) * dev[i] for i in range(3)]
+    m0 = [float(v) for v in mrac._m0]
+    two_m0 = [float(v) for v in 2.0 * mrac._m0]
+    leak = []
+    for i in range(3):
+        a = ca.fabs(dev[i])
+        sw = ca.if_else(
+            a <= m0[i], 0.0, ca.if_else(a <= two_m0[i], sigma_s * (a / m0[i] - 1.0), sigma_s)
+        )
+        leak.append((dt * (sigma + sw)) * dev[i])
+    return leak
+
+
+def _adapted_theta_sx(
+    mrac: MRAC,
+    theta: ca.SX,
+    g: list[ca.SX],
+    g_prev: ca.SX,
+    has_gp: ca.SX,
+    has_rp: ca.SX,
+    phi: list[ca.SX | float],
+    u0: ca.SX,
+) -> list[ca.SX]:
+    """Steps 1-4 of :func:`pavedesign.mrac._common.adaptation_step`: the trapezoidal
+    gradient, the leakage, the anti-windup freeze and the projection, giving
+    :math:`\\theta_k`."""
+    dt = float(mrac.dt)
+    half_dt = 0.5 * dt
+    # 1. the gradient over the sample: trapezoidal rule (rectangle on the first sample of
+    #    a run, nothing before it).
+    grad = [
+        ca.if_else(has_gp, half_dt * (g_prev[i] + g[i]), ca.if_else(has_rp, dt * g[i], 0.0))
+        for i in range(3)
+    ]
+    leak = _leakage_sx(mrac, theta)
+    # 3. anti-windup for theta: no gradient while the law with theta_{k-1} is beyond a
+    #    valve limit (or the gradient is not finite); the leakage acts always.
+    lo, hi = float(mrac.u_min), float(mrac.u_max)
+    u_before = u0 + _dot3([theta[0], theta[1], theta[2]], phi)
+    g_ok = ca.logic_and(ca.logic_and(_finite(grad[0]), _finite(grad[1])), _finite(grad[2]))
+    frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
+    # 4. projection.
+    bound = [float(v) for v in mrac._bound]
+    return [
+        ca.fmin(
+            ca.fmax(theta[i] + ca.if_else(frozen, -leak[i], grad[i] - leak[i]), -bound[i]),
+            bound[i],
+        )
+        for i in range(3)
+    ]
 
 
 def generate_mrac(

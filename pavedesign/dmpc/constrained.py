@@ -36,6 +36,7 @@ import numpy as np
 from ..checks import (
     MeasurementGuard,
     SignalLimits,
+    check_limit_vector,
     check_positive,
     check_positive_int,
     check_valve_limits,
@@ -105,19 +106,6 @@ class QPRecord:
     iterations: int
     skipped: bool
     certified: bool = False
-
-
-def _limits(name: str, value: object, size: int, default: float) -> np.ndarray:
-    if value is None:
-        return np.full(size, default)
-    arr = np.array(value, dtype=float).ravel()
-    if arr.size == 1:
-        arr = np.full(size, arr[0])
-    if arr.size != size:
-        raise SettingsError(f"{name} has {arr.size} entries; give one number or {size}")
-    if not np.all(np.isfinite(arr)):
-        raise SettingsError(f"{name} = {value!r} must be finite (or None for no limit)")
-    return arr
 
 
 def _check_design(design: object) -> None:
@@ -301,16 +289,16 @@ class ConstrainedDMPC:
         self.y_window = self.window
         if y_window is not None:
             self.y_window = check_positive_int("y_window", y_window, what="samples")
-        du_lo = _limits("du_min", du_min, m, -math.inf)
-        du_hi = _limits("du_max", du_max, m, math.inf)
+        du_lo = check_limit_vector("du_min", du_min, m, -math.inf)
+        du_hi = check_limit_vector("du_max", du_max, m, math.inf)
         if np.any(du_lo > 0) or np.any(du_hi < 0):
             raise SettingsError(
                 f"du_min = {du_min!r}, du_max = {du_max!r}: need du_min <= 0 <= du_max so "
                 "that holding the input is always admissible"
             )
         self.du_min, self.du_max = du_lo, du_hi
-        y_lo = _limits("y_min", y_min, q, -math.inf)
-        y_hi = _limits("y_max", y_max, q, math.inf)
+        y_lo = check_limit_vector("y_min", y_min, q, -math.inf)
+        y_hi = check_limit_vector("y_max", y_max, q, math.inf)
         if np.any(y_lo >= y_hi):
             raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
         self._y_lo, self._y_hi = y_lo, y_hi

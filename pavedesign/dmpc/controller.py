@@ -18,22 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..checks import MeasurementGuard, SignalLimits, check_valve_limits
+from ..checks import MeasurementGuard, SignalLimits, check_valve_limits, check_vector
 from ..errors import SettingsError
 from ..loop import Measurement
 from ..lti import apply_rows, law_rows
 from .design import DMPCDesign
 
 __all__ = ["DMPCController"]
-
-
-def _vector(name: str, value: object, size: int) -> np.ndarray:
-    arr = np.array(value, dtype=float).ravel()
-    if arr.size != size:
-        raise SettingsError(f"{name} has {arr.size} entries, expected {size}")
-    if not np.all(np.isfinite(arr)):
-        raise SettingsError(f"{name} = {value!r} must be finite")
-    return arr
 
 
 class DMPCController:
@@ -124,11 +115,11 @@ class DMPCController:
         SettingsError
             When ``u0`` or ``measurement.x`` has the wrong size or is not finite.
         """
-        self._u_prev = _vector("u0", u0, self._m)
+        self._u_prev = check_vector("u0", u0, self._m)
         if self.clamp:
             self._u_prev = np.clip(self._u_prev, self.u_min, self.u_max)
         self._x_prev = (
-            None if measurement is None else _vector("measurement.x", measurement.x, self._n)
+            None if measurement is None else check_vector("measurement.x", measurement.x, self._n)
         )
         self._tele = {"du": 0.0, "u_unclamped": float(self._u_prev[0]), "clamped": 0.0,
                       "input_ok": 1.0, "y_error": 0.0}  # fmt: skip

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
-from ..checks import check_Np, check_r_w
+from ..checks import check_finite, check_Np, check_r_w, check_sampling_time, check_valve_limits
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
 from ..lti import StateSpace, feedback
@@ -552,16 +552,11 @@ def _check_recorded(
     dt: float | None, valve_range: tuple[float, float], y_offset: float
 ) -> tuple[float, float]:
     """Check the values a design only records (``dt``, valve range, offset); the range."""
-    if dt is not None and not (
-        isinstance(dt, numbers.Real) and math.isfinite(float(dt)) and float(dt) > 0
-    ):
-        raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds or None")
-    lo, hi = (float(v) for v in valve_range)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise DesignError(f"valve_range = {valve_range!r} must be finite with u_min < u_max")
-    if not math.isfinite(float(y_offset)):
-        raise DesignError(f"y_offset = {y_offset!r} must be finite")
-    return lo, hi
+    check_sampling_time(dt, optional=True)
+    u_min, u_max = valve_range
+    limits = check_valve_limits(u_min, u_max, name="valve_range", error=DesignError)
+    check_finite("y_offset", y_offset)
+    return limits
 
 
 def _stacked_predictions(

@@ -20,8 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ..checks import check_reference_model
-from ..errors import DesignError
+from ..checks import check_reference_model, check_sampling_time
 from ..metrics import settling_time as _settling_time
 
 __all__ = [
@@ -84,8 +83,7 @@ class ReferenceModel:
         (A_d, B_d)
             ``x_m(k+1) = A_d x_m(k) + B_d r(k)``; ``A_d`` (2, 2), ``B_d`` (2,).
         """
-        if not (math.isfinite(dt) and dt > 0):
-            raise DesignError(f"dt = {dt!r} must be a positive finite number of seconds")
+        dt = check_sampling_time(dt)  # type: ignore[assignment]
         big = np.zeros((3, 3))
         big[:2, :2] = self.A_m
         big[:2, 2] = self.B_m

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SettingsError
-from ..lti import DiscretizationWarning
 from .claims import Claim, evaluate_claims
 from .figures import write_figures
 from .study import ReproduceSettings, run_study
@@ -72,9 +70,7 @@ def reproduce(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SettingsError(f"cannot create output directory {str(out)!r}: {e}") from e
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        study = run_study(settings, progress=progress)
+    study = run_study(settings, progress=progress)
     claims = evaluate_claims(study)
     files = write_figures(study, out)
     rows = metrics_table(study)

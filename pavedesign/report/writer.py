@@ -42,19 +42,10 @@ __all__ = [
 ]
 
 
-#: Columns of ``metrics.csv``.
-METRIC_COLUMNS: tuple[str, ...] = (
-    "controller",
-    "scenario",
-    "settling_time_s",
-    "overshoot_pct",
-    "iae",
-    "ise",
-    "iae_model",
-    "ise_model",
-    "rise_time_s",
-    "steady_state_error",
-    "max_deviation",
+#: The error integrals against r and against the reference model, in both CSV files.
+_ERROR_COLUMNS: tuple[str, ...] = ("iae", "ise", "iae_model", "ise_model")
+#: The control-signal, QP and energy columns, in both CSV files.
+_CONTROL_COLUMNS: tuple[str, ...] = (
     "u_max_V",
     "u_min_V",
     "saturated_pct",
@@ -62,6 +53,18 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "qp_failures",
     "energy_kJ",
     "energy_excess_kJ",
+)
+#: The step metrics after the error integrals (defined for a constant reference only).
+_STEP_TAIL_COLUMNS: tuple[str, ...] = ("rise_time_s", "steady_state_error", "max_deviation")
+#: Columns of ``metrics.csv``.
+METRIC_COLUMNS: tuple[str, ...] = (
+    "controller",
+    "scenario",
+    "settling_time_s",
+    "overshoot_pct",
+    *_ERROR_COLUMNS,
+    *_STEP_TAIL_COLUMNS,
+    *_CONTROL_COLUMNS,
     "settled",
 )
 #: Columns of ``metrics_constraints.csv``: those of ``metrics.csv``, then the valve,
@@ -91,22 +94,11 @@ BEYOND_COLUMNS: tuple[str, ...] = (
     "rms_error",
     "peak_error",
     "lag_s",
-    "iae",
-    "ise",
-    "iae_model",
-    "ise_model",
-    "u_max_V",
-    "u_min_V",
-    "saturated_pct",
-    "u_total_variation_V",
-    "qp_failures",
-    "energy_kJ",
-    "energy_excess_kJ",
+    *_ERROR_COLUMNS,
+    *_CONTROL_COLUMNS,
     "settling_time_s",
     "overshoot_pct",
-    "rise_time_s",
-    "steady_state_error",
-    "max_deviation",
+    *_STEP_TAIL_COLUMNS,
     "settled",
 )
 
@@ -227,6 +219,23 @@ def _settles(row: dict[str, float | str]) -> str:
 _TAIL_S = 10.0
 
 
+#: Columns of the constraint study's table in report.md: (key, header, format).
+_CONSTRAINT_SHOWN: tuple[tuple[str, str, str], ...] = (
+    ("settling_time_s", "t_s (s)", "{:.2f}"),
+    ("overshoot_pct", "OS (%)", "{:.1f}"),
+    ("iae", "IAE (t s)", "{:.3f}"),
+    ("u_max_V", "u cmd max (V)", "{:.4g}"),
+    ("u_min_V", "u cmd min (V)", "{:.4g}"),
+    ("u_applied_max_V", "u applied max (V)", "{:.2f}"),
+    ("u_applied_min_V", "u applied min (V)", "{:.2f}"),
+    ("valve_clipped_samples", "valve clipped", "{:.0f}"),
+    ("clamp_uses", "clamp uses", "{:.0f}"),
+    ("qp_solver_calls", "QP solved by OSQP", "{:.0f}"),
+    ("qp_skipped", "QP skipped", "{:.0f}"),
+    ("fallback_uses", "fallbacks", "{:.0f}"),
+)
+
+
 def constraints_section(cs: ConstraintStudy, study: Study) -> str:
     """The constraint study's section of report.md: setting, table, figure and verdict.
 
@@ -236,36 +245,55 @@ def constraints_section(cs: ConstraintStudy, study: Study) -> str:
     lo, hi = cs.design.valve_range
     M = cs.metrics
     rows = {r["controller"]: r for r in constraints_table(cs)}
+    c = M["dmpc_fast_constrained"]
+    lin = cs.linear
+    r = np.asarray(cs.results["dmpc_fast"].r, float)
+    return render(
+        "constraints.md",
+        lo=f"{lo:g}",
+        hi=f"{hi:g}",
+        paper_line=_paper_design_line(study),
+        description=cs.settings.description,
+        spectral_radius=f"{cs.design.spectral_radius:.4f}",
+        lin_umax=f"{float(lin.u.max()):.1f}",
+        lin_umin=f"{float(lin.u.min()):.1f}",
+        r0=f"{r[0]:g}",
+        r1=f"{r[-1]:g}",
+        c_calls=f"{c['qp_solver_calls']:.0f}",
+        c_samples=f"{c['samples']:.0f}",
+        table=metrics_markdown(list(rows.values()), _CONSTRAINT_SHOWN),
+        statuses="\n".join(f"- `{name}`: {_qp_statuses(m)}" for name, m in M.items()),
+        **_fast_design_texts(cs, rows),
+        figure=CONSTRAINT_FIGURE,
+    )
+
+
+def _paper_design_line(study: Study) -> str:
+    """How far apart ``dmpc`` and ``dmpc_constrained`` are on the paper's design ("" when
+    the study has no ``dmpc`` run)."""
     du, calls, samples = paper_design_difference(study.results, SCENARIOS)
     paper_u = [
         study.metrics[("dmpc", x)]["u_max_V"] for x in SCENARIOS if ("dmpc", x) in study.metrics
     ]
-    paper_line = (
+    if not paper_u:
+        return ""
+    return (
         f"On the paper's design (dt = 0.1 s, r_w = 1) the unconstrained law asks for at most "
         f"{max(paper_u):.2f} V over the three scenarios, so the 0-24 V limit is never touched "
         f"and `dmpc` and `dmpc_constrained` above are the same runs: their voltages differ "
         f"by at most {du:.2g} V, and the QP solver ran on {calls} of {samples} samples (where it "
         "did not run, the unconstrained optimum was admissible and was applied as the QP's "
         "solution).\n"
-        if paper_u
-        else ""
     )
-    shown = (
-        ("settling_time_s", "t_s (s)", "{:.2f}"),
-        ("overshoot_pct", "OS (%)", "{:.1f}"),
-        ("iae", "IAE (t s)", "{:.3f}"),
-        ("u_max_V", "u cmd max (V)", "{:.4g}"),
-        ("u_min_V", "u cmd min (V)", "{:.4g}"),
-        ("u_applied_max_V", "u applied max (V)", "{:.2f}"),
-        ("u_applied_min_V", "u applied min (V)", "{:.2f}"),
-        ("valve_clipped_samples", "valve clipped", "{:.0f}"),
-        ("clamp_uses", "clamp uses", "{:.0f}"),
-        ("qp_solver_calls", "QP solved by OSQP", "{:.0f}"),
-        ("qp_skipped", "QP skipped", "{:.0f}"),
-        ("fallback_uses", "fallbacks", "{:.0f}"),
-    )
-    table = metrics_markdown(list(rows.values()), shown)
-    statuses = "\n".join(f"- `{name}`: {_qp_statuses(m)}" for name, m in M.items())
+
+
+def _fast_design_texts(
+    cs: ConstraintStudy, rows: dict[Any, dict[str, float | str]]
+) -> dict[str, str]:
+    """``a_text``, ``b_text``, ``c_text`` and ``verdict`` of the constraint section: the
+    fast design (a) unconstrained, (b) clamped, (c) constrained."""
+    lo, hi = cs.design.valve_range
+    M = cs.metrics
     a, b, c = (M[name] for name in ("dmpc_fast", "dmpc_fast_clamped", "dmpc_fast_constrained"))
     res_a = cs.results["dmpc_fast"]
     tail = res_a.t >= res_a.t[-1] - _TAIL_S
@@ -315,29 +343,7 @@ def constraints_section(cs: ConstraintStudy, study: Study) -> str:
         f"{rows['dmpc_fast_constrained']['settling_time_s']:.3f} s instead of "
         f"{rows['dmpc_fast_clamped']['settling_time_s']:.3f} s."
     )
-    lin = cs.linear
-    r = np.asarray(cs.results["dmpc_fast"].r, float)
-    return render(
-        "constraints.md",
-        lo=f"{lo:g}",
-        hi=f"{hi:g}",
-        paper_line=paper_line,
-        description=cs.settings.description,
-        spectral_radius=f"{cs.design.spectral_radius:.4f}",
-        lin_umax=f"{float(lin.u.max()):.1f}",
-        lin_umin=f"{float(lin.u.min()):.1f}",
-        r0=f"{r[0]:g}",
-        r1=f"{r[-1]:g}",
-        c_calls=f"{c['qp_solver_calls']:.0f}",
-        c_samples=f"{c['samples']:.0f}",
-        table=table,
-        statuses=statuses,
-        a_text=a_text,
-        b_text=b_text,
-        c_text=c_text,
-        verdict=verdict,
-        figure=CONSTRAINT_FIGURE,
-    )
+    return {"a_text": a_text, "b_text": b_text, "c_text": c_text, "verdict": verdict}
 
 
 Section = Callable[[Study, list[Claim]], dict[str, str]]
@@ -502,95 +508,27 @@ REPORT_SECTIONS: list[Section] = [
 ]
 
 
+#: Columns of the wheel-pass table in report.md: (key, header, format).
+_WHEEL_SHOWN: tuple[tuple[str, str, str], ...] = (
+    ("rms_error", "RMS error (t)", "{:.3f}"),
+    ("peak_error", "peak error (t)", "{:.3f}"),
+    ("lag_s", "lag (s)", "{:.2f}"),
+    ("iae", "IAE (t s)", "{:.3f}"),
+    ("ise", "ISE (t^2 s)", "{:.3f}"),
+    ("u_max_V", "u max (V)", "{:.2f}"),
+    ("u_min_V", "u min (V)", "{:.2f}"),
+    ("u_total_variation_V", "TV(u) (V)", "{:.2f}"),
+    ("energy_kJ", "energy (kJ)", "{:.0f}"),
+)
+
+
 def beyond_section(study: Study) -> str:
     """The wheel passes, the Monte Carlo and the constraint study (where run)."""
-    s = study.settings
     beyond = []
     if study.beyond_metrics:
-        wheel = wheel_pass_scenario()
-        beyond.append(f"### Wheel passes\n\n{wheel.description}.\n")
-        beyond.append(
-            md_table(
-                [
-                    "controller",
-                    "RMS error (t)",
-                    "peak error (t)",
-                    "lag (s)",
-                    "IAE (t s)",
-                    "ISE (t^2 s)",
-                    "u max (V)",
-                    "u min (V)",
-                    "TV(u) (V)",
-                    "energy (kJ)",
-                ],
-                [
-                    [
-                        c,
-                        f"{m['rms_error']:.3f}",
-                        f"{m['peak_error']:.3f}",
-                        f"{m['lag_s']:.2f}",
-                        f"{m['iae']:.3f}",
-                        f"{m['ise']:.3f}",
-                        f"{m['u_max_V']:.2f}",
-                        f"{m['u_min_V']:.2f}",
-                        f"{m['u_total_variation_V']:.2f}",
-                        f"{m['energy_kJ']:.0f}",
-                    ]
-                    for (c, _), m in study.beyond_metrics.items()
-                ],
-            )
-        )
-        beyond.append(
-            "\nA periodic reference has no settling time, overshoot or steady-state error "
-            "(metrics_beyond.csv: n/a); it is judged by the RMS and peak of y - r and by the "
-            "lag, the delay d (within half a period; negative: a lead) at which y(t) "
-            "correlates best with r(t - d).\n"
-        )
-        beyond.append("\n![Wheel passes](fig13_wheel_pass.png)\n")
+        beyond += _wheel_pass_parts(study)
     if study.monte_carlo:
-        beyond.append(
-            f"### Monte Carlo over the plant parameters\n\n{s.monte_carlo_runs} plants, "
-            f"every Table I value multiplied by an independent factor from "
-            f"U(1 - {s.monte_carlo_spread:g}, 1 + {s.monte_carlo_spread:g}) (seed "
-            f"{s.monte_carlo_seed}); each controller designed on the nominal plant; the "
-            "step of the paper's step scenario.  Vectorised paths (pavedesign.batch): the DMPC "
-            "gain law and the "
-            "linear PID loop run for all plants at once; they are exact while u stays "
-            "inside 0-24 V (then the valve does not clip, the PID's anti-windup and the "
-            "constrained DMPC's QP are inactive); runs that leave the range, and every "
-            "MRAC run, are simulated with the controller itself ('full sims').\n"
-        )
-        beyond.append(
-            md_table(
-                [
-                    "controller",
-                    "full sims",
-                    "finite runs",
-                    "settled runs",
-                    "t_s median (s)",
-                    "t_s p95 (s)",
-                    "max OS (%)",
-                    "max |e_ss| (t)",
-                    "u range (V)",
-                ],
-                [
-                    [
-                        c,
-                        f"{m['full_simulations']:.0f}",
-                        f"{m['finite_runs']:.0f}/{m['runs']:.0f}",
-                        f"{m['settled_runs']:.0f}",
-                        f"{m['settling_median_s']:.1f}",
-                        f"{m['settling_p95_s']:.1f}",
-                        f"{m['overshoot_max_pct']:.1f}",
-                        f"{m['steady_state_error_max_t']:.4f}",
-                        f"{m['u_min_V']:.2f} to {m['u_max_V']:.2f}",
-                    ]
-                    for c, m in study.monte_carlo.items()
-                ],
-            )
-        )
-        if study.monte_carlo_runs:
-            beyond.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
+        beyond += _monte_carlo_parts(study)
     if study.constraints is not None:
         beyond.append(constraints_section(study.constraints, study))
     if study.loops:
@@ -598,6 +536,73 @@ def beyond_section(study: Study) -> str:
 
         beyond.append(loops_section(study.loops, study.plant))
     return "\n".join(beyond)
+
+
+def _wheel_pass_parts(study: Study) -> list[str]:
+    """The wheel-pass subsection: scenario, tracking table, what is judged, figure."""
+    table = md_table(
+        ["controller"] + [h for _, h, _ in _WHEEL_SHOWN],
+        [
+            [c] + [_cell(k, float(m[k]), f) for k, _, f in _WHEEL_SHOWN]
+            for (c, _), m in study.beyond_metrics.items()
+        ],
+    )
+    return [
+        f"### Wheel passes\n\n{wheel_pass_scenario().description}.\n",
+        table,
+        "\nA periodic reference has no settling time, overshoot or steady-state error "
+        "(metrics_beyond.csv: n/a); it is judged by the RMS and peak of y - r and by the "
+        "lag, the delay d (within half a period; negative: a lead) at which y(t) "
+        "correlates best with r(t - d).\n",
+        "\n![Wheel passes](fig13_wheel_pass.png)\n",
+    ]
+
+
+def _monte_carlo_parts(study: Study) -> list[str]:
+    """The Monte Carlo subsection: the perturbation, the summary table, the figure."""
+    s = study.settings
+    parts = [
+        f"### Monte Carlo over the plant parameters\n\n{s.monte_carlo_runs} plants, "
+        f"every Table I value multiplied by an independent factor from "
+        f"U(1 - {s.monte_carlo_spread:g}, 1 + {s.monte_carlo_spread:g}) (seed "
+        f"{s.monte_carlo_seed}); each controller designed on the nominal plant; the "
+        "step of the paper's step scenario.  Vectorised paths (pavedesign.batch): the DMPC "
+        "gain law and the "
+        "linear PID loop run for all plants at once; they are exact while u stays "
+        "inside 0-24 V (then the valve does not clip, the PID's anti-windup and the "
+        "constrained DMPC's QP are inactive); runs that leave the range, and every "
+        "MRAC run, are simulated with the controller itself ('full sims').\n",
+        md_table(
+            [
+                "controller",
+                "full sims",
+                "finite runs",
+                "settled runs",
+                "t_s median (s)",
+                "t_s p95 (s)",
+                "max OS (%)",
+                "max |e_ss| (t)",
+                "u range (V)",
+            ],
+            [
+                [
+                    c,
+                    f"{m['full_simulations']:.0f}",
+                    f"{m['finite_runs']:.0f}/{m['runs']:.0f}",
+                    f"{m['settled_runs']:.0f}",
+                    f"{m['settling_median_s']:.1f}",
+                    f"{m['settling_p95_s']:.1f}",
+                    f"{m['overshoot_max_pct']:.1f}",
+                    f"{m['steady_state_error_max_t']:.4f}",
+                    f"{m['u_min_V']:.2f} to {m['u_max_V']:.2f}",
+                ]
+                for c, m in study.monte_carlo.items()
+            ],
+        ),  # fmt: skip
+    ]
+    if study.monte_carlo_runs:
+        parts.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
+    return parts
 
 
 def write_report(study: Study, claims: list[Claim], out: Path, runtime_s: float) -> Path:

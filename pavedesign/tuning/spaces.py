@@ -45,6 +45,7 @@ from ..checks import (
     check_positive_int,
     check_r_w,
     check_reference_model,
+    check_sampling_time,
 )
 from ..defaults import default_parameters
 from ..errors import PavedesignError, SettingsError
@@ -446,6 +447,7 @@ class SearchSpace:
 # --------------------------------------------------------------------------- spaces
 #: The defaults of :mod:`pavedesign.defaults` that the spaces hold fixed.
 _DEFAULT = {name: default_parameters(name) for name in ("dmpc_constrained", "mrac", "pid")}
+#: The MRAC's and the PID's check of their sampling time (the DMPC's: design_dmpc's).
 _DT = Domain(partial(check_positive, "dt"), meaning="sampling time in s, > 0")
 _DMPC_DOMAINS = {
     "a": Domain(
@@ -458,7 +460,7 @@ _DMPC_DOMAINS = {
     ),
     "Np": Domain(check_Np, integer=True, meaning="prediction horizon in samples, >= 1"),
     "r_w": Domain(check_r_w, meaning="weight R_L = r_w I of Eq. 33, > 0"),
-    "dt": _DT,
+    "dt": Domain(check_sampling_time, meaning="sampling time in s, > 0"),
 }
 
 
@@ -553,7 +555,7 @@ class MRACSpace(SearchSpace):
 class PIDSpace(SearchSpace):
     """Search space of the PID baseline (:class:`~pavedesign.pid.PID`).
 
-    Around the MIGO tuning ``K_p = 0, K_i = 0.525, K_d = 0.0038`` at dt = 0.01 s.  The
+    Around the MIGO tuning ``K_p = 0, K_i = 0.63, K_d = 0.0044`` at dt = 0.01 s.  The
     robustness constraint ``M_s <= 1.4`` holds only in a small corner (``K_p`` of a few
     hundredths at most: a proportional gain excites the 19.7 rad/s resonance), so the
     default ranges stay near it; widen them to see the constraint bite harder.

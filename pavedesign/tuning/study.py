@@ -668,6 +668,62 @@ def _seed(base: int | None, worker: int, done: int, shared: bool) -> int | None:
     return (int(base) + 7919 * worker + done + salt) % 2**32
 
 
+def _check_run_arguments(
+    n_trials: int | None, *, jobs: int, resume: bool, storage: str | None
+) -> None:
+    """Raise :class:`SettingsError` for the arguments :func:`run_study` cannot run."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise SettingsError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
+    if n_trials is not None and (
+        isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1
+    ):
+        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
+    if n_trials is None and not resume:
+        raise SettingsError("n_trials is missing: give the study's target of complete trials")
+    if storage is None and jobs > 1:
+        raise SettingsError("an in-memory study cannot be shared by jobs > 1; give a storage URL")
+
+
+def _study_target(study: optuna.Study, n_trials: int | None) -> int:
+    """The study's target of complete trials: ``n_trials``, or the stored one to resume;
+    a larger target than the stored one is stored."""
+    stored = study.user_attrs.get(_TARGET_KEY)
+    if n_trials is None:
+        if stored is None:
+            raise SettingsError(
+                f"study {study.study_name!r} has no stored target to resume; give n_trials "
+                "(--trials N)"
+            )
+        target = int(stored)
+    else:
+        target = int(n_trials)
+    if stored is None or target > int(stored):
+        study.set_user_attr(_TARGET_KEY, target)
+    return target
+
+
+def _run_processes(worker_args: list[tuple], poll: Callable[[], None]) -> list[int]:
+    """Run :func:`_worker_main` once per argument tuple in spawned processes, calling
+    ``poll`` every 0.5 s until all have ended (all are terminated if this is
+    interrupted); their exit codes."""
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_worker_main, args=args, daemon=False) for args in worker_args]
+    for p in procs:
+        p.start()
+    try:
+        while any(p.is_alive() for p in procs):
+            time.sleep(0.5)
+            poll()
+    except BaseException:
+        for p in procs:
+            p.terminate()
+        raise
+    finally:
+        for p in procs:
+            p.join()
+    return [int(p.exitcode or 0) for p in procs]
+
+
 def run_study(
     config: StudyConfig,
     n_trials: int | None = None,
@@ -726,16 +782,7 @@ def run_study(
     """
     from tqdm import tqdm
 
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise SettingsError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
-    if n_trials is not None and (
-        isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1
-    ):
-        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
-    if n_trials is None and not resume:
-        raise SettingsError("n_trials is missing: give the study's target of complete trials")
-    if storage is None and jobs > 1:
-        raise SettingsError("an in-memory study cannot be shared by jobs > 1; give a storage URL")
+    _check_run_arguments(n_trials, jobs=jobs, resume=resume, storage=storage)
     t0 = time.perf_counter()
     name = study_name or config.controller
     verbosity = optuna.logging.get_verbosity()
@@ -748,17 +795,7 @@ def run_study(
         ev = make_evaluator(config) if evaluator is None else evaluator
         names = tuple(ev.constraint_names)
         study = open_study(config, store, name, constraint_names=names)
-        stored = study.user_attrs.get(_TARGET_KEY)
-        if n_trials is None:
-            if stored is None:
-                raise SettingsError(
-                    f"study {name!r} has no stored target to resume; give n_trials (--trials N)"
-                )
-            target = int(stored)
-        else:
-            target = int(n_trials)
-        if stored is None or target > int(stored):
-            study.set_user_attr(_TARGET_KEY, target)
+        target = _study_target(study, n_trials)
         done = count_done(study)
         if done < target:
             _fail_stale_trials(study)
@@ -772,48 +809,15 @@ def run_study(
                 bar.refresh()
 
             if jobs == 1:
-                run_worker(
-                    config,
-                    target,
-                    store,
-                    name,
-                    seed=_seed(config.seed, 0, done, storage is not None),
-                    evaluator=ev,
-                    callbacks=[show],
-                )
+                seed = _seed(config.seed, 0, done, storage is not None)
+                run_worker(config, target, store, name, seed=seed, evaluator=ev, callbacks=[show])
             else:
-                ctx = multiprocessing.get_context("spawn")
-                procs = [
-                    ctx.Process(
-                        target=_worker_main,
-                        args=(
-                            config,
-                            target,
-                            storage,
-                            name,
-                            _seed(config.seed, i, done, False),
-                            evaluator,
-                            heartbeat_interval,
-                            grace_period,
-                        ),
-                        daemon=False,
-                    )
+                worker_args = [
+                    (config, target, storage, name, _seed(config.seed, i, done, False),
+                     evaluator, heartbeat_interval, grace_period)
                     for i in range(jobs)
-                ]
-                for p in procs:
-                    p.start()
-                try:
-                    while any(p.is_alive() for p in procs):
-                        time.sleep(0.5)
-                        show(study, None)  # type: ignore[arg-type]
-                except BaseException:
-                    for p in procs:
-                        p.terminate()
-                    raise
-                finally:
-                    for p in procs:
-                        p.join()
-                exit_codes = [int(p.exitcode or 0) for p in procs]
+                ]  # fmt: skip
+                exit_codes = _run_processes(worker_args, lambda: show(study, None))  # type: ignore[arg-type]
             study = optuna.load_study(study_name=name, storage=store)
             show(study, None)  # type: ignore[arg-type]
             bar.close()

@@ -143,7 +143,12 @@ def bench_harness(out: Path, binding, rows, refs, init_x, init_u, reset, n_steps
         INIT_CALL=binding.init_call("x0", "x0[0]", "u0"),
         STEP_CALL=binding.step_call("m", f"m[{n_meas - 1}]" if fb_state else "m[0]", "r"),
     )
-    src = out / f"bench_{binding.module.name}_{label}.c"
+    return harness_ns(out, binding, out / f"bench_{binding.module.name}_{label}.c", text)
+
+
+def harness_ns(out: Path, binding, src: Path, text: str) -> float:
+    """Write the timing harness ``text`` to ``src``, compile it with the controller in
+    ``out`` and run it three times; the best ns/step it prints (also bench_mcu.py's)."""
     src.write_text(text, encoding="utf-8")
     exe = compile_executable([src, binding.module.source], out / src.stem, include_dirs=[out])
     best = np.inf

@@ -14,14 +14,13 @@ The float/double time ratio is measured in the same run.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from bench_codegen import harness_ns  # the sibling script (benchmarks/ is on sys.path)
 
 import pavedesign
-from pavedesign.codegen.build import compile_executable
 from pavedesign.codegen.generate import default_controller, generate_code
 from pavedesign.codegen.mcu import CORTEX_M4_FLAGS, find_arm_compiler, object_report
 from pavedesign.codegen.source import c_array, c_double, render
@@ -54,31 +53,22 @@ def ns_per_step(res, py, plant, real: str, out: Path, n_steps: int) -> float:
     state = binding.feedback == "state"
     meas = np.column_stack([sim.x[idx], y]) if state else y[:, None]
     ny = meas.shape[1] - 1
-    src = out / f"bench_main_{real}.c"
-    src.write_text(
-        render(
-            "bench_main.c.tmpl",
-            VERSION=pavedesign.__version__,
-            REAL=real,
-            STEP_NAME=f"{binding.module.name}_step ({real})",
-            CONTROLLER_HEADER=binding.header,
-            N_INPUTS=meas.shape[0],
-            N_MEAS=meas.shape[1],
-            MEASUREMENTS="{" + ",\n".join(c_array(m, real) for m in meas) + "}",
-            REFERENCES=c_array(sim.r[idx], real),
-            N_STEPS=n_steps,
-            STATE_TYPE=binding.state_type,
-            INIT_CALL=binding.init_call("meas[0]", f"meas[0][{ny}]", c_double(sim.u[0], real)),
-            STEP_CALL=binding.step_call("m", f"m[{ny}]", "r"),
-        ),
-        encoding="utf-8",
+    text = render(
+        "bench_main.c.tmpl",
+        VERSION=pavedesign.__version__,
+        REAL=real,
+        STEP_NAME=f"{binding.module.name}_step ({real})",
+        CONTROLLER_HEADER=binding.header,
+        N_INPUTS=meas.shape[0],
+        N_MEAS=meas.shape[1],
+        MEASUREMENTS="{" + ",\n".join(c_array(m, real) for m in meas) + "}",
+        REFERENCES=c_array(sim.r[idx], real),
+        N_STEPS=n_steps,
+        STATE_TYPE=binding.state_type,
+        INIT_CALL=binding.init_call("meas[0]", f"meas[0][{ny}]", c_double(sim.u[0], real)),
+        STEP_CALL=binding.step_call("m", f"m[{ny}]", "r"),
     )
-    exe = compile_executable([src, binding.module.source], out / src.stem, include_dirs=[out])
-    best = np.inf
-    for _ in range(3):
-        line = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
-        best = min(best, float(line.split()[1]))
-    return best
+    return harness_ns(out, binding, out / f"bench_main_{real}.c", text)
 
 
 def main() -> int:

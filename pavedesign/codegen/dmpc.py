@@ -19,8 +19,8 @@ from ..dmpc import DMPCController, DMPCDesign
 from ..errors import CodegenError
 from ..lti import apply_rows, law_rows
 from .binding import ControllerBinding
-from .plant import GeneratedModule, write_module
-from .source import c_double, generate_casadi, guard_values, valve_values
+from .plant import GeneratedModule, write_controller_module
+from .source import c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_dmpc_casadi_step"
 
@@ -182,23 +182,12 @@ def generate_dmpc(
         **valve_values(lo, hi, real),
     }
     # a bare design has no limits: only non-finite samples are bad
-    guard = guard_values(
-        "pave_dmpc",
-        controller.guard if isinstance(controller, DMPCController) else MeasurementGuard(None, dt),
-        real,
+    guard = (
+        controller.guard if isinstance(controller, DMPCController) else MeasurementGuard(None, dt)
     )
-    return write_module(
-        out,
-        "pave_dmpc",
-        cas,
-        {**header, "GUARD_H": guard["GUARD_H"]},
-        {
-            "GUARD_C": guard["GUARD_C"],
-            "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
-            "STEP_FUNCTION": STEP_FUNCTION,
-            **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        },
-        real=real,
+    nan_vector = "{" + ", ".join(["NAN"] * design.n_x) + "}"
+    return write_controller_module(
+        out, "pave_dmpc", cas, guard, STEP_FUNCTION, header, {"NAN_VECTOR": nan_vector}, real
     )
 
 

@@ -22,8 +22,8 @@ from ..errors import CodegenError
 from ..mrac import MRAC
 from ..plant import Plant
 from .binding import ControllerBinding
-from .plant import GeneratedModule, write_module
-from .source import c_array, c_double, generate_casadi, guard_values, valve_values
+from .plant import GeneratedModule, write_controller_module
+from .source import c_array, c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_mrac_casadi_step"
 
@@ -267,19 +267,9 @@ def generate_mrac(
         "THMAX0": f"{mrac.u_max - mrac.u_min:.17g}",
         **valve_values(mrac.u_min, mrac.u_max, real),
     }
-    guard = guard_values("pave_mrac", mrac.guard, real)
-    return write_module(
-        out,
-        "pave_mrac",
-        cas,
-        {**header, "GUARD_H": guard["GUARD_H"]},
-        {
-            "GUARD_C": guard["GUARD_C"],
-            "THETA_INIT": c_array(mrac.theta_init, real),
-            "STEP_FUNCTION": STEP_FUNCTION,
-            **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        },
-        real=real,
+    source = {"THETA_INIT": c_array(mrac.theta_init, real)}
+    return write_controller_module(
+        out, "pave_mrac", cas, mrac.guard, STEP_FUNCTION, header, source, real
     )
 
 

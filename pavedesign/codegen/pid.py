@@ -16,8 +16,8 @@ from ..errors import CodegenError
 from ..lti import apply_rows, law_rows
 from ..pid import PID
 from .binding import ControllerBinding
-from .plant import GeneratedModule, write_module
-from .source import c_double, generate_casadi, guard_values, valve_values
+from .plant import GeneratedModule, write_controller_module
+from .source import c_double, generate_casadi, valve_values
 
 STEP_FUNCTION = "pave_pid_casadi_step"
 
@@ -113,19 +113,9 @@ def generate_pid(
         "DT_C": c_double(pid.dt, real),
         **valve_values(pid.u_min, pid.u_max, real),
     }
-    guard = guard_values("pave_pid", pid.guard, real)
-    return write_module(
-        out,
-        "pave_pid",
-        cas,
-        {**values, "GUARD_H": guard["GUARD_H"]},
-        {
-            "GUARD_C": guard["GUARD_C"],
-            "KP_B1": c_double(g.Kp * (pid.b - 1.0), real),
-            "STEP_FUNCTION": STEP_FUNCTION,
-            **cas.entries[STEP_FUNCTION].sizes("STEP"),
-        },
-        real=real,
+    source = {"KP_B1": c_double(g.Kp * (pid.b - 1.0), real)}
+    return write_controller_module(
+        out, "pave_pid", cas, pid.guard, STEP_FUNCTION, values, source, real
     )
 
 

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from .. import __version__
+from ..checks import MeasurementGuard
 from ..errors import DesignError
 from ..lti import StateSpace
 from .source import (
@@ -23,6 +24,7 @@ from .source import (
     c_double,
     float_literals,
     generate_casadi,
+    guard_values,
     real_values,
     render,
 )
@@ -33,6 +35,7 @@ __all__ = [
     "STEP_FUNCTION",
     "generate_plant",
     "plant_functions",
+    "write_controller_module",
     "write_module",
 ]
 
@@ -105,6 +108,36 @@ def write_module(
         encoding="utf-8",
     )
     return GeneratedModule(name, header, source, cas.path)
+
+
+def write_controller_module(
+    out: Path,
+    name: str,
+    cas: CasadiSource,
+    guard: MeasurementGuard,
+    step_function: str,
+    header_values: Mapping[str, object],
+    source_values: Mapping[str, object],
+    real: str = "double",
+) -> GeneratedModule:
+    """:func:`write_module` for a controller whose step is the CasADi Function
+    ``step_function`` of ``cas``: adds its measurement guard (``GUARD_H``, ``GUARD_C`` of
+    :func:`~pavedesign.codegen.source.guard_values`), ``STEP_FUNCTION`` and the step's
+    work sizes (``STEP_*``) to the templates' values."""
+    g = guard_values(name, guard, real)
+    return write_module(
+        out,
+        name,
+        cas,
+        {**header_values, "GUARD_H": g["GUARD_H"]},
+        {
+            "GUARD_C": g["GUARD_C"],
+            **source_values,
+            "STEP_FUNCTION": step_function,
+            **cas.entries[step_function].sizes("STEP"),
+        },
+        real=real,
+    )
 
 
 def _check_discrete_siso(sys: StateSpace) -> float:

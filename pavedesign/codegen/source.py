@@ -15,7 +15,6 @@ generates single-precision C (:func:`real_values`, :func:`float_literals`).
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import re
 import string
@@ -27,6 +26,7 @@ from typing import Any
 import casadi as ca
 
 from ..errors import CodegenError
+from ..templates import fill_template, read_package_template
 
 __all__ = [
     "CASADI_OPTIONS",
@@ -110,13 +110,7 @@ def float_literals(code: str) -> str:
 
 def read_template(name: str) -> str:
     """The text of the template ``name`` shipped in ``pavedesign/codegen/templates``."""
-    res = importlib.resources.files("pavedesign.codegen").joinpath("templates", name)
-    try:
-        return res.read_text(encoding="utf-8")
-    except FileNotFoundError as e:
-        raise CodegenError(
-            f"template {name!r} is missing from pavedesign/codegen/templates; reinstall pavedesign"
-        ) from e
+    return read_package_template("pavedesign.codegen", name, CodegenError)
 
 
 def render(name: str, **values: object) -> str:
@@ -127,12 +121,7 @@ def render(name: str, **values: object) -> str:
     CodegenError
         When the template names a placeholder that is not given.
     """
-    try:
-        return string.Template(read_template(name)).substitute(
-            {k: str(v) for k, v in values.items()}
-        )
-    except KeyError as e:
-        raise CodegenError(f"template {name!r} needs a value for {e.args[0]!r}") from e
+    return fill_template(read_template(name), values, name, CodegenError)
 
 
 def c_double(value: float, real: str = "double") -> str:

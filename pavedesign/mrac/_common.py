@@ -5,10 +5,11 @@ The argument checks are those of :mod:`pavedesign.checks`."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
-from ..checks import check_positive
+from ..checks import MeasurementGuard, SignalLimits, check_positive
 from ..errors import SettingsError
 from ..loop import Measurement
 
@@ -16,6 +17,7 @@ __all__ = [
     "DEFAULT_M0",
     "DEFAULT_SIGMA_S",
     "DEFAULT_SS_M0",
+    "SampledMRAC",
     "adaptation_step",
     "check_bound",
     "clip_output",
@@ -189,3 +191,82 @@ def adaptation_step(
     theta = np.clip(theta + step, -bound, bound)
     u, saturated = clip_output(u0 + float(theta @ phi), u_hold, u_min, u_max)
     return theta, u, saturated, frozen
+
+
+class SampledMRAC:
+    """The run time both MRACs share: reference model, fallback and adaptation step.
+
+    A subclass sets ``reference``, ``dt``, ``Gamma``-like rates, ``sigma``,
+    ``sigma_s``, ``u_min``, ``u_max``, ``_bound`` and ``_m0`` in its ``__init__``, then
+    calls :meth:`_finish_init`; its ``reset`` calls :meth:`_start` before setting its
+    parameters, and it defines ``_telemetry(saturated, frozen, fallback, e)``.
+    """
+
+    reference: Any
+    dt: float
+    sigma: float
+    sigma_s: float
+    u_min: float
+    u_max: float
+    _bound: np.ndarray
+    _m0: np.ndarray
+    _tele: dict[str, float]
+
+    def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
+        raise NotImplementedError  # pragma: no cover
+
+    def _telemetry(self, saturated: float, frozen: float, fallback: float, e: float) -> dict:
+        raise NotImplementedError  # pragma: no cover
+
+    def _finish_init(self, limits: SignalLimits | None, name: str) -> None:
+        """Name, measurement guard, reachable references, the reference model's exact
+        ZOH over one sample; then :meth:`reset`."""
+        self.name = str(name)
+        self.guard = MeasurementGuard(limits, self.dt)
+        self._r_lo, self._r_hi = self.guard.reference_range()
+        self.Ad, self.Bd = self.reference.discretize(self.dt)
+        self.reset()
+
+    def _start(self, measurement: Measurement | None, u0: float) -> None:
+        """The start of ``reset``: operating point (an implausible load is no operating
+        point), reference model at rest, no previous sample."""
+        self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
+        self.guard.reset(self.y0)
+        if self.y0 is not None and not self.guard.plausible(self.y0):
+            self.y0 = None
+        self.x_m = np.zeros(2)
+        self._g_prev: np.ndarray | None = None
+        self._r_prev: float | None = None
+        self._u = self.u0
+
+    def _advance_reference(self) -> None:
+        """Step 1: the reference model over :math:`[t_{k-1}, t_k]` with ``r_prev`` held,
+        its load kept in the reachable range (:func:`keep_in_range`)."""
+        assert self._r_prev is not None
+        self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - (self.y0 or 0.0))
+        self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
+
+    def _hold(self, r: float) -> float:
+        """The fallback of a bad sample: the last voltage held, nothing adapted (the
+        next sample integrates by the rectangle rule), a finite ``r`` remembered."""
+        self._r_prev = r if math.isfinite(r) else self._r_prev
+        self._g_prev = None
+        self._tele = self._telemetry(self._tele["saturated"], 0.0, 1.0, self._tele["e"])
+        return self._u
+
+    def _adapt(
+        self, theta: np.ndarray, theta_init: np.ndarray, g: np.ndarray, phi: np.ndarray, r: float
+    ) -> tuple[np.ndarray, bool, bool]:
+        """Steps 2-5 (:func:`adaptation_step`); sets the voltage and remembers ``g``, ``r``.
+
+        Returns
+        -------
+        (theta_new, saturated, frozen)
+        """
+        theta, self._u, sat, frozen = adaptation_step(
+            theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
+            theta_init=theta_init, bound=self._bound, u0=self.u0, u_hold=self._u,
+            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
+        )  # fmt: skip
+        self._g_prev, self._r_prev = g, r
+        return theta, sat, frozen

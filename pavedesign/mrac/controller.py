@@ -58,7 +58,6 @@ import math
 import numpy as np
 
 from ..checks import (
-    MeasurementGuard,
     SignalLimits,
     check_positive,
     check_valve_limits,
@@ -67,14 +66,7 @@ from ..checks import (
 from ..errors import SettingsError
 from ..loop import Measurement
 from ..lti import StateSpace
-from ._common import (
-    DEFAULT_M0,
-    DEFAULT_SIGMA_S,
-    adaptation_step,
-    check_bound,
-    keep_in_range,
-    start_point,
-)
+from ._common import DEFAULT_M0, DEFAULT_SIGMA_S, SampledMRAC, check_bound
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -87,7 +79,7 @@ __all__ = [
 DEFAULT_GAMMA: tuple[float, float, float] = (0.05, 0.01, 0.2)
 
 
-class MRAC:
+class MRAC(SampledMRAC):
     """Lyapunov MRAC of Section II.B as a sampled output-feedback controller.
 
     Parameters
@@ -177,11 +169,7 @@ class MRAC:
             )
         #: where the switching sigma starts, per parameter (the bias: 40 % of its box)
         self._m0 = np.array([self.M0[0], self.M0[1], 0.4 * self._bound[2]])
-        self.name = str(name)
-        self.guard = MeasurementGuard(limits, self.dt)
-        self._r_lo, self._r_hi = self.guard.reference_range()
-        self.Ad, self.Bd = self.reference.discretize(self.dt)
-        self.reset()
+        self._finish_init(limits, name)
 
     # ------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
@@ -191,15 +179,8 @@ class MRAC:
         ``theta_init``, so the first command equals ``u0`` when ``r = y``.  Without a
         measurement the first finite ``y`` given to :meth:`step` is the operating point.
         """
-        self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
-        self.guard.reset(self.y0)
-        if self.y0 is not None and not self.guard.plausible(self.y0):
-            self.y0 = None
-        self.x_m = np.zeros(2)
+        self._start(measurement, u0)
         self.theta = self.theta_init.copy()
-        self._g_prev: np.ndarray | None = None
-        self._r_prev: float | None = None
-        self._u = self.u0
         self._tele = self._telemetry(0.0, 0.0, 0.0, 0.0)
 
     def step(self, y: float, r: float) -> float:
@@ -214,13 +195,9 @@ class MRAC:
         if self.y0 is None and math.isfinite(y):
             self.y0 = y
         if self._r_prev is not None:  # 1. reference model over [t_{k-1}, t_k]
-            self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - (self.y0 or 0.0))
-            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
+            self._advance_reference()
         if not math.isfinite(y) or not math.isfinite(r) or self.y0 is None or bad_r:
-            self._r_prev = r if math.isfinite(r) else self._r_prev
-            self._g_prev = None
-            self._tele = self._telemetry(self._tele["saturated"], 0.0, 1.0, self._tele["e"])
-            return self._u
+            return self._hold(r)
         rt, yt = r - self.y0, y - self.y0
         e = yt - self.x_m[0]
         phi = np.array([rt, -yt, 1.0])
@@ -228,12 +205,7 @@ class MRAC:
         # 2.-5. trapezoidal rule over the sample (rectangle on the first sample of a run),
         # anti-windup judged on the law with theta_{k-1}, projection, the law with theta_k
         # clipped to the valve range.
-        self.theta, self._u, sat, frozen = adaptation_step(
-            self.theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt,
-            sigma=self.sigma, theta_init=self.theta_init, bound=self._bound, u0=self.u0,
-            u_hold=self._u, u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
-        )  # fmt: skip
-        self._g_prev, self._r_prev = g, r
+        self.theta, sat, frozen = self._adapt(self.theta, self.theta_init, g, phi, r)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, e)
         return self._u
 

@@ -33,7 +33,6 @@ import numpy as np
 import scipy.linalg
 
 from ..checks import (
-    MeasurementGuard,
     SignalLimits,
     check_positive,
     check_valve_limits,
@@ -41,14 +40,7 @@ from ..checks import (
 )
 from ..errors import SettingsError
 from ..loop import Measurement
-from ._common import (
-    DEFAULT_SIGMA_S,
-    DEFAULT_SS_M0,
-    adaptation_step,
-    check_bound,
-    keep_in_range,
-    start_point,
-)
+from ._common import DEFAULT_SIGMA_S, DEFAULT_SS_M0, SampledMRAC, check_bound
 from .reference import ReferenceModel, reference_model
 
 __all__ = [
@@ -61,7 +53,7 @@ __all__ = [
 DEFAULT_SS_GAMMA: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.005)
 
 
-class StateSpaceMRAC:
+class StateSpaceMRAC(SampledMRAC):
     """State-space Lyapunov MRAC with a filtered derivative of the load.
 
     Parameters
@@ -172,25 +164,14 @@ class StateSpaceMRAC:
             )
         #: where the switching sigma starts, per parameter: M0 scaled to each box
         self._m0 = self.M0 * self._bound / self.K_max
-        self.name = str(name)
-        self.guard = MeasurementGuard(limits, self.dt)
-        self._r_lo, self._r_hi = self.guard.reference_range()
-        self.Ad, self.Bd = self.reference.discretize(self.dt)
-        self.reset()
+        self._finish_init(limits, name)
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
         """Start at the operating point ``(u0, measurement.y)`` with the filter at rest."""
-        self.u0, self.y0 = start_point(measurement, u0, self.u_min, self.u_max)
-        self.guard.reset(self.y0)
-        if self.y0 is not None and not self.guard.plausible(self.y0):
-            self.y0 = None
-        self.x_m = np.zeros(2)
+        self._start(measurement, u0)
         self.K = self.K_init.copy()
         self._y_prev: float | None = None
         self._dy = 0.0
-        self._g_prev: np.ndarray | None = None
-        self._r_prev: float | None = None
-        self._u = self.u0
         self._tele = self._telemetry(0.0, 0.0, 0.0, 0.0)
 
     def step(self, y: float, r: float) -> float:
@@ -201,13 +182,9 @@ class StateSpaceMRAC:
         if self.y0 is None and math.isfinite(y):
             self.y0 = y
         if self._r_prev is not None and self.y0 is not None:
-            self.x_m = self.Ad @ self.x_m + self.Bd * (self._r_prev - self.y0)
-            self.x_m[0] = keep_in_range(self.x_m[0], self._r_lo, self._r_hi, self.y0)
+            self._advance_reference()
         if bad or self.y0 is None:
-            self._r_prev = r if math.isfinite(r) else self._r_prev
-            self._g_prev = None
-            self._tele = self._telemetry(self._tele["saturated"], 0.0, 1.0, self._tele["e"])
-            return self._u
+            return self._hold(r)
         if self._y_prev is not None:
             self._dy = (self.tau * self._dy + (y - self._y_prev)) / (self.tau + self.dt)
         self._y_prev = y
@@ -217,12 +194,7 @@ class StateSpaceMRAC:
         s = float(e @ self.PB)
         phi = np.array([x[0], x[1], rt, 1.0])
         g = -self.Gamma * phi * s * self.sign_b
-        self.K, self._u, sat, frozen = adaptation_step(
-            self.K, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
-            theta_init=self.K_init, bound=self._bound, u0=self.u0, u_hold=self._u,
-            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
-        )  # fmt: skip
-        self._g_prev, self._r_prev = g, r
+        self.K, sat, frozen = self._adapt(self.K, self.K_init, g, phi, r)
         self._tele = self._telemetry(float(sat), float(frozen), 0.0, float(e[0]))
         return self._u
 

@@ -14,14 +14,13 @@ value raises, so no report is written half-filled.
 
 from __future__ import annotations
 
-import importlib.resources
 import re
-import string
 import tomllib
 from functools import lru_cache
 from typing import Any
 
 from ..errors import SettingsError
+from ..templates import fill_template, read_package_template
 
 __all__ = [
     "ALLOWED_LITERALS",
@@ -35,14 +34,7 @@ __all__ = [
 
 def read_template(name: str) -> str:
     """The text of the template ``name`` shipped in ``pavedesign/report/templates``."""
-    res = importlib.resources.files("pavedesign.report").joinpath("templates", name)
-    try:
-        return res.read_text(encoding="utf-8")
-    except FileNotFoundError as e:
-        raise SettingsError(
-            f"report template {name!r} is missing from pavedesign/report/templates; "
-            "reinstall pavedesign"
-        ) from e
+    return read_package_template("pavedesign.report", name, SettingsError, kind="report template")
 
 
 def render_text(text: str, values: dict[str, Any], where: str) -> str:
@@ -53,15 +45,8 @@ def render_text(text: str, values: dict[str, Any], where: str) -> str:
     SettingsError
         When the template names a placeholder that ``values`` does not give.
     """
-    try:
-        return string.Template(text).substitute({k: str(v) for k, v in values.items()})
-    except KeyError as e:
-        raise SettingsError(
-            f"report template {where!r} needs a value for {e.args[0]!r}; add it to the "
-            "values the writer fills in"
-        ) from e
-    except ValueError as e:
-        raise SettingsError(f"report template {where!r} is malformed: {e}") from e
+    fix = "add it to the values the writer fills in"
+    return fill_template(text, values, where, SettingsError, kind="report template", fix=fix)
 
 
 def render(name: str, **values: Any) -> str:

@@ -196,8 +196,9 @@ def ev_feasible(ev) -> bool:
 
 def test_pid_evaluation_migo_is_robust_aggressive_is_not():
     ev = make_evaluator(StudyConfig("pid", duration_s=15.0, window_s=5.0))
-    from pavedesign.pid import DEFAULT_GAINS as g
+    from pavedesign.pid import DEFAULT_GAINS
 
+    g = DEFAULT_GAINS
     migo = ev.evaluate({"Kp": g.Kp, "Ki": g.Ki, "Kd": g.Kd, "Tf": g.Tf, "dt": 0.01})
     # the MIGO gains rounded to 2 digits: Ms within 2e-3 of the constraint 1.4
     assert migo.info["ms"] == pytest.approx(1.4, abs=2e-3)

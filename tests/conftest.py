@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import re
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 import pavedesign
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.modelfile import resolve_model_path
 
 DEFAULT_MODEL_TEXT = resolve_model_path("apt_load_system").read_text(encoding="utf-8")
@@ -134,9 +132,7 @@ def plant_load_t(plant):
 @pytest.fixture(scope="session")
 def plant_d01(plant_load_t):
     """ZOH model at the paper's default sampling time dt = 0.1 s."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        return plant_load_t.discretize(0.1)
+    return plant_load_t.discretize(0.1, warn=False)
 
 
 @pytest.fixture()

@@ -5,7 +5,6 @@ import pytest
 
 from pavedesign.batch import discrete_models, simulate_batch, simulate_batch_scenario
 from pavedesign.errors import SettingsError
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.review import step_response
 from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
 from pavedesign.simulate import simulate
@@ -84,9 +83,7 @@ def test_record_states(plant, incremental_lqr_gain):
         plant, incremental_lqr_gain, step_scenario(duration_s=5.0), 0.1, record_states=True
     )
     assert b.x.shape == (1, 51, 5)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        c = plant.linearize("load_t").C[0]
+    c = plant.linearize("load_t").C[0]
     np.testing.assert_allclose(b.x[0] @ c, b.y[0], rtol=1e-12)
 
 

@@ -1,6 +1,5 @@
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -22,7 +21,6 @@ from pavedesign.dmpc.constrained import INPUT_LIMIT
 from pavedesign.dmpc.qp import OSQP_INFTY
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement, as_loop_controller
-from pavedesign.lti import DiscretizationWarning
 
 HYP = settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
@@ -35,9 +33,7 @@ def designs(plant):
     out = {}
     for key, dt, r_w in (("paper", 0.1, 1.0), ("fast", 0.01, 1e-3)):
         d = design_for_plant(plant, dt=dt, r_w=r_w)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DiscretizationWarning)
-            sd = plant.linearize("load_t").discretize(dt)
+        sd = plant.linearize("load_t").discretize(dt, warn=False)
         out[key] = (d, sd)
     return out
 

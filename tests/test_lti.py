@@ -1,5 +1,4 @@
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -11,9 +10,7 @@ from pavedesign.lti import DiscretizationWarning, StateSpace, discretization_dia
 
 @pytest.mark.parametrize("dt", [0.001, 0.01, 0.1])
 def test_zoh_poles_are_exp_lambda_dt(plant_load_t, dt):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = plant_load_t.discretize(dt)
+    sd = plant_load_t.discretize(dt, warn=False)
     expected = np.exp(plant_load_t.poles * dt)
     np.testing.assert_allclose(
         np.sort_complex(sd.poles), np.sort_complex(expected), rtol=1e-9, atol=1e-14
@@ -24,9 +21,7 @@ def test_zoh_matches_scipy_cont2discrete(plant_load_t):
     sys = plant_load_t
     BE = np.hstack([sys.B, sys.E])
     Ad, BEd, *_ = scipy.signal.cont2discrete((sys.A, BE, sys.C, np.zeros((1, 3))), 0.1, "zoh")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = sys.discretize(0.1)
+    sd = sys.discretize(0.1, warn=False)
     np.testing.assert_allclose(sd.A, Ad, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(
         np.hstack([sd.B, sd.E]), BEd, rtol=1e-9, atol=1e-12 * np.abs(BEd).max()

@@ -1,5 +1,4 @@
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -7,7 +6,6 @@ import pytest
 from pavedesign.analysis import loop
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import overshoot_pct, settling_time
 from pavedesign.pid import (
     DEFAULT_GAINS,
@@ -96,9 +94,7 @@ def test_default_gains_are_the_migo_tuning(plant):
     # PID.law()); the same computation on the same matrices, so only rounding (1e-9)
     pid = PID(tu.gains, dt=tu.dt)
     assert tu.ms == pytest.approx(loop(plant, pid).margins.Ms, abs=1e-9)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = plant.linearize("load_t").discretize(0.01)
+    sd = plant.linearize("load_t").discretize(0.01, warn=False)
     args = (sd.A, sd.B[:, 0], sd.C[0], 0.01)
     assert max_sensitivity(DEFAULT_GAINS, *args) <= 1.4 + 1e-3
     # the constraint is active: 10 % more integral gain breaks it
@@ -115,9 +111,7 @@ def test_loop_matrix_matches_the_simulation(plant):
     dt = 0.01
     pid = PID(PIDGains(0.0, 0.5, 0.004), dt=dt)
     res = simulate(plant, pid, step_scenario(2.0, 2.2, t_step=dt, duration_s=3.0))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = plant.linearize("load_t").discretize(dt)
+    sd = plant.linearize("load_t").discretize(dt, warn=False)
     M = pid_loop(pid.gains, sd.A, sd.B[:, 0], sd.C[0], dt)
     # deviation variables around the 2 t equilibrium, reference deviation 0.2 t
     n = 5
@@ -174,9 +168,7 @@ def test_closed_loop_of_the_pid_and_its_anti_windup(plant):
     saturates, so Tt = 0.5 s and Tt = inf give the same loop (1e-15: c*C added back,
     rounding only), equal to pid_loop; a plant sampled at another dt is refused."""
     dt = 0.01
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        sd = plant.linearize("load_t").discretize(dt)
+    sd = plant.linearize("load_t").discretize(dt, warn=False)
     g = PIDGains(0.05, 0.5, 0.004)
     a = PID(g, dt, Tt=0.5).closed_loop(sd)
     b = PID(g, dt, Tt=math.inf).closed_loop(sd)

@@ -1,7 +1,6 @@
 """The constraint study of ``pavedesign reproduce`` (pavedesign.report.constraints)."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -9,7 +8,6 @@ from reference_values import FAST_DMPC_LINEAR_U_LOW_V, FAST_DMPC_LINEAR_U_PEAK_V
 
 from pavedesign.dmpc import ConstrainedDMPC, QPStatus
 from pavedesign.errors import SettingsError
-from pavedesign.lti import DiscretizationWarning
 from pavedesign.report import (
     CONSTRAINT_COLUMNS,
     CONSTRAINT_VARIANTS,
@@ -28,9 +26,7 @@ from pavedesign.simulate import simulate
 
 @pytest.fixture(scope="module")
 def study(plant):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        return run_constraint_study(plant)
+    return run_constraint_study(plant)
 
 
 def test_the_three_variants_run_the_default_fast_design(study):
@@ -85,9 +81,7 @@ def test_clamped_law_stays_in_range_and_counts_its_clamps(study):
 
 
 def test_qp_counts_of_a_controller_that_always_solves(plant):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DiscretizationWarning)
-        design = ConstraintStudySettings().design(plant)
+    design = ConstraintStudySettings().design(plant)
     ctrl = ConstrainedDMPC(design, 0.0, 24.0, skip_inactive=False)
     res = simulate(plant, ctrl, step_scenario(duration_s=1.5))
     c = qp_counts(res)

@@ -307,6 +307,19 @@ def cdmpc_functions(
         ["ok", "feasible", "u_unc", "u_fb", "g", "lb", "ub", "xm_prev_next"],
     )
 
+    qp, pol = _qrqp_functions(ctrl, R_inv, A3)
+    return pre, qp, hildreth_function(A3), pol
+
+
+def _qrqp_functions(
+    ctrl: ConstrainedDMPC, R_inv: np.ndarray, A3: np.ndarray
+) -> tuple[ca.Function, ca.Function]:
+    """The ``qp`` and ``polish`` Functions of :func:`cdmpc_functions`: qrqp on the
+    transformed QP (unit Hessian, constraint matrix ``A3``), warm-started from the
+    multipliers ``lam0``, its optimum mapped back to :math:`u = u(k-1) + L(0)^T\\eta`."""
+    design = ctrl.design
+    Nt = design.N_total
+    nz, nc = _sizes(ctrl)
     H = ca.DM.eye(nz)
     A = ca.DM(A3)
     sp = {"h": H.sparsity(), "a": A.sparsity()}
@@ -328,7 +341,6 @@ def cdmpc_functions(
         ["g", "lb", "ub", "u_prev", "lam0"],
         ["u", "lam_a"],
     )
-    ip = hildreth_function(A3)
     sol = polish(h=H, g=gm, a=A, lba=lbm, uba=ubm, x0=z0, lam_a0=lam0)
     pol = ca.Function(
         POLISH_FUNCTION,
@@ -337,7 +349,7 @@ def cdmpc_functions(
         ["g", "lb", "ub", "u_prev", "z0", "lam0"],
         ["u", "lam_a"],
     )
-    return pre, qp, ip, pol
+    return qp, pol
 
 
 QP_DATA_LIMIT = 1e120

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..simulate import SimResult
 from .study import CONTROLLERS, Study
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.figure import Figure
 
 __all__ = [
     "BEYOND_FIGURES",
@@ -86,9 +90,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from ..plots import (
-        plot_constraint_study,
         plot_controls,
-        plot_envelopes,
         plot_errors,
         plot_open_loop,
         plot_responses,
@@ -136,6 +138,28 @@ def write_figures(study: Study, out: Path) -> list[Path]:
         figs["fig12_mrac_tracking.png"] = plot_tracking(
             R[("mrac", "step")], title="MRAC: set-point, reference model, load (paper Fig. 12)"
         )
+    figs.update(_beyond_paper_figures(study, have, labels))
+    paths = []
+    if study.loops:
+        from .loops import write_loops_figure
+
+        paths.append(write_loops_figure(study.loops, study.plant, out))
+    for name, fig in figs.items():
+        path = out / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _beyond_paper_figures(
+    study: Study, have: list[str], labels: dict[str, str]
+) -> dict[str, Figure]:
+    """The figures of the studies beyond the paper that ran: wheel passes (Fig. 13),
+    Monte Carlo envelopes (Fig. 14) and the constraint study."""
+    from ..plots import plot_constraint_study, plot_envelopes, plot_responses
+
+    figs: dict[str, Figure] = {}
     if study.beyond:
         figs["fig13_wheel_pass.png"] = plot_responses(
             [study.beyond[(c, "wheel_pass")] for c in have if (c, "wheel_pass") in study.beyond],
@@ -159,14 +183,4 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             "how the 0-24 V limit is met (beyond the paper)",
             window=CONSTRAINT_WINDOW_S,
         )
-    paths = []
-    if study.loops:
-        from .loops import write_loops_figure
-
-        paths.append(write_loops_figure(study.loops, study.plant, out))
-    for name, fig in figs.items():
-        path = out / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+    return figs

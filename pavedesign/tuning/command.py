@@ -222,6 +222,22 @@ class _NothingToRunError(Exception):
         self.result = result
 
 
+def _print_nothing_to_run(done: Any, *, as_json: bool) -> int:
+    """The one line (or JSON object) of a study that already holds its target; exit 0."""
+    if as_json:
+        import json
+
+        print(json.dumps({"study": done.study.study_name, "storage": done.storage,
+                          "trials_run": 0, "trials_done": done.n_done,
+                          "target": done.target, "reached_before": True}))  # fmt: skip
+    else:
+        print(
+            f"study {done.study.study_name!r} already has {done.n_done} complete trials "
+            f"(target {done.target}): nothing to run; give a larger --trials to extend it"
+        )
+    return 0
+
+
 def tune_command(args: argparse.Namespace) -> int:
     """Run ``pavedesign tune``; print the summary and the files written.
 
@@ -261,19 +277,7 @@ def tune_command(args: argparse.Namespace) -> int:
                 raise _NothingToRunError(result)
             files, skipped = write_outputs(result.study, out, map_points=args.map_points)
     except _NothingToRunError as e:
-        done = e.result
-        if args.json:
-            import json
-
-            print(json.dumps({"study": done.study.study_name, "storage": done.storage,
-                              "trials_run": 0, "trials_done": done.n_done,
-                              "target": done.target, "reached_before": True}))  # fmt: skip
-        else:
-            print(
-                f"study {done.study.study_name!r} already has {done.n_done} complete trials "
-                f"(target {done.target}): nothing to run; give a larger --trials to extend it"
-            )
-        return 0
+        return _print_nothing_to_run(e.result, as_json=args.json)
     for key, why in skipped.items():
         print(f"no {key} figure: {why}", file=sys.stderr)
     if args.json:

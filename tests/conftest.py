@@ -6,10 +6,12 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import pavedesign
 from pavedesign.modelfile import resolve_model_path
+from pavedesign.scenarios import Scenario
 
 DEFAULT_MODEL_TEXT = resolve_model_path("apt_load_system").read_text(encoding="utf-8")
 
@@ -207,6 +209,40 @@ def incremental_controller(incremental_lqr_gain):
         return IncrementalStateFeedback(incremental_lqr_gain if K is None else K, dt, **kw)
 
     return make
+
+
+def saturating_steps(
+    levels: list[tuple[float, float]],
+    *,
+    pump: tuple[float, float],
+    force: tuple[float, float],
+    duration_s: float,
+    description: str,
+    ramp: tuple[float, float, float, float] | None = None,
+) -> Scenario:
+    """The saturation scenario of the generated-code tests: a staircase reference
+    ``levels = [(t_i, r_i), ...]`` (with levels the valve cannot reach, 9 t and -0.5 t),
+    optionally a ramp ``(t0, t1, r0, slope)``, the pump flow down 0.18 L/s over
+    ``pump = (t0, t1)`` and a 2500 N reaction force over ``force = (t0, t1)``."""
+    t_lv = np.array([t for t, _ in levels])
+    r_lv = np.array([r for _, r in levels])
+
+    def reference(t):
+        t = np.asarray(t, dtype=float)
+        r = r_lv[np.searchsorted(t_lv, t, side="right") - 1]
+        if ramp is not None:
+            t0, t1, r0, slope = ramp
+            r = np.where((t >= t0) & (t < t1), r0 + slope * (t - t0), r)
+        return r.astype(float)
+
+    def disturbance(t):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, 2))
+        out[:, 0] = np.where((t >= pump[0]) & (t < pump[1]), -0.18e-3, 0.0)
+        out[:, 1] = np.where((t >= force[0]) & (t < force[1]), 2500.0, 0.0)
+        return out
+
+    return Scenario("saturating", duration_s, reference, disturbance, description)
 
 
 @pytest.fixture(scope="session")

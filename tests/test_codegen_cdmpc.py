@@ -7,6 +7,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import saturating_steps  # tests/ is on sys.path under pytest
 
 from pavedesign.codegen.cdmpc import cdmpc_functions
 from pavedesign.codegen.ctypes_api import CDmpc
@@ -35,21 +36,21 @@ class FailingBackend:
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
-    t_lv = np.array([0.0, 1.0, 100.0, 250.0, 400.0, 550.0, 700.0])
-    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 6.0, 1.0, 7.5])
-
-    def reference(t):
-        t = np.asarray(t, dtype=float)
-        return r_lv[np.searchsorted(t_lv, t, side="right") - 1].astype(float)
-
-    def disturbance(t):
-        t = np.asarray(t, dtype=float)
-        out = np.zeros((t.size, 2))
-        out[:, 0] = np.where((t >= 600.0) & (t < 650.0), -0.18e-3, 0.0)
-        out[:, 1] = np.where((t >= 300.0) & (t < 320.0), 2500.0, 0.0)
-        return out
-
-    return Scenario("saturating", duration_s, reference, disturbance, "cdmpc saturation test")
+    return saturating_steps(
+        [
+            (0.0, 0.5),
+            (1.0, 4.0),
+            (100.0, 9.0),
+            (250.0, -0.5),
+            (400.0, 6.0),
+            (550.0, 1.0),
+            (700.0, 7.5),
+        ],
+        pump=(600.0, 650.0),
+        force=(300.0, 320.0),
+        duration_s=duration_s,
+        description="cdmpc saturation test",
+    )
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import saturating_steps  # tests/ is on sys.path under pytest
 
 from pavedesign.codegen.ctypes_api import CDmpc
 from pavedesign.codegen.dmpc import dmpc_step_function
@@ -22,23 +23,22 @@ from pavedesign.simulate import simulate
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
     """1e4 samples at 0.1 s: steps, an unreachable 9 t (24 V held), -0.5 t (0 V held),
     a ramp and a pump-flow drop -- the clamp and its anti-windup are exercised."""
-    t_lv = np.array([0.0, 1.0, 100.0, 250.0, 400.0, 550.0, 700.0])
-    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 6.0, 1.0, 3.0])
-
-    def reference(t):
-        t = np.asarray(t, dtype=float)
-        r = r_lv[np.searchsorted(t_lv, t, side="right") - 1]
-        ramp = (t >= 850.0) & (t < 950.0)
-        return np.where(ramp, 3.0 + 0.05 * (t - 850.0), r).astype(float)
-
-    def disturbance(t):
-        t = np.asarray(t, dtype=float)
-        out = np.zeros((t.size, 2))
-        out[:, 0] = np.where((t >= 600.0) & (t < 650.0), -0.18e-3, 0.0)
-        out[:, 1] = np.where((t >= 300.0) & (t < 320.0), 2500.0, 0.0)
-        return out
-
-    return Scenario("saturating", duration_s, reference, disturbance, "steps with saturation")
+    return saturating_steps(
+        [
+            (0.0, 0.5),
+            (1.0, 4.0),
+            (100.0, 9.0),
+            (250.0, -0.5),
+            (400.0, 6.0),
+            (550.0, 1.0),
+            (700.0, 3.0),
+        ],
+        pump=(600.0, 650.0),
+        force=(300.0, 320.0),
+        ramp=(850.0, 950.0, 3.0, 0.05),
+        duration_s=duration_s,
+        description="steps with saturation",
+    )
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import saturating_steps  # tests/ is on sys.path under pytest
 
 from pavedesign.codegen.ctypes_api import CMrac
 from pavedesign.codegen.generate import generate_code
@@ -24,23 +25,23 @@ def saturating_scenario(duration_s: float = 1000.0) -> Scenario:
     pump-flow drop.  (Held for long at a reachable extreme, the MRAC enters a limit
     cycle between the valve limits, in which rounding differences grow: see
     docs/mrac.md.)"""
-    t_lv = np.array([0.0, 1.0, 150.0, 170.0, 300.0, 320.0, 450.0, 600.0])
-    r_lv = np.array([0.5, 4.0, 9.0, 4.0, -0.5, 3.0, 6.0, 2.0])
-
-    def reference(t):
-        t = np.asarray(t, dtype=float)
-        r = r_lv[np.searchsorted(t_lv, t, side="right") - 1]
-        ramp = (t >= 800.0) & (t < 900.0)
-        return np.where(ramp, 2.0 + 0.04 * (t - 800.0), r).astype(float)
-
-    def disturbance(t):
-        t = np.asarray(t, dtype=float)
-        out = np.zeros((t.size, 2))
-        out[:, 0] = np.where((t >= 650.0) & (t < 700.0), -0.18e-3, 0.0)
-        out[:, 1] = np.where((t >= 100.0) & (t < 120.0), 2500.0, 0.0)
-        return out
-
-    return Scenario("saturating", duration_s, reference, disturbance, "MRAC saturation test")
+    return saturating_steps(
+        [
+            (0.0, 0.5),
+            (1.0, 4.0),
+            (150.0, 9.0),
+            (170.0, 4.0),
+            (300.0, -0.5),
+            (320.0, 3.0),
+            (450.0, 6.0),
+            (600.0, 2.0),
+        ],
+        pump=(650.0, 700.0),
+        force=(100.0, 120.0),
+        ramp=(800.0, 900.0, 2.0, 0.04),
+        duration_s=duration_s,
+        description="MRAC saturation test",
+    )
 
 
 @pytest.fixture(scope="module")

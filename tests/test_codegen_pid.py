@@ -7,6 +7,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import saturating_steps  # tests/ is on sys.path under pytest
 
 from pavedesign.codegen.ctypes_api import CPid
 from pavedesign.codegen.generate import generate_code
@@ -19,21 +20,13 @@ from pavedesign.simulate import simulate
 def saturating_scenario(duration_s: float = 100.0) -> Scenario:
     """1e4 samples at 0.01 s: 0.5 -> 4 t, an unreachable 9 t (24 V), -0.5 t (0 V), 3 t,
     with a 2500 N force and a pump-flow drop."""
-    t_lv = np.array([0.0, 1.0, 20.0, 45.0, 70.0])
-    r_lv = np.array([0.5, 4.0, 9.0, -0.5, 3.0])
-
-    def reference(t):
-        t = np.asarray(t, dtype=float)
-        return r_lv[np.searchsorted(t_lv, t, side="right") - 1].astype(float)
-
-    def disturbance(t):
-        t = np.asarray(t, dtype=float)
-        out = np.zeros((t.size, 2))
-        out[:, 0] = np.where((t >= 80.0) & (t < 90.0), -0.18e-3, 0.0)
-        out[:, 1] = np.where((t >= 10.0) & (t < 15.0), 2500.0, 0.0)
-        return out
-
-    return Scenario("saturating", duration_s, reference, disturbance, "PID saturation test")
+    return saturating_steps(
+        [(0.0, 0.5), (1.0, 4.0), (20.0, 9.0), (45.0, -0.5), (70.0, 3.0)],
+        pump=(80.0, 90.0),
+        force=(10.0, 15.0),
+        duration_s=duration_s,
+        description="PID saturation test",
+    )
 
 
 @pytest.fixture(scope="module")

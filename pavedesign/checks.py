@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +28,7 @@ __all__ = [
     "MeasurementGuard",
     "SignalLimits",
     "check_Np",
+    "check_choice",
     "check_laguerre_parameters",
     "check_pid_gains",
     "check_positive",
@@ -93,6 +94,40 @@ def check_positive_int(
             f"{name} = {value!r} must be an integer >= {minimum}" + (f" ({what})" if what else "")
         )
     return int(value)
+
+
+def check_choice(
+    name: str,
+    value: object,
+    choices: Iterable[str],
+    *,
+    error: type[PavedesignError] = SettingsError,
+    what: str = "",
+) -> str:
+    """``value`` if it is one of the names ``choices``; raise naming the field otherwise.
+
+    Parameters
+    ----------
+    name
+        Field name for the message.
+    value
+        The value to check.
+    choices
+        The admissible names (a mapping's keys, a tuple ...).
+    error
+        Error class raised (default :class:`~pavedesign.errors.SettingsError`).
+    what
+        Meaning added to the message (``"aggregation over the plants"``).
+
+    Raises
+    ------
+    PavedesignError
+        Of class ``error``: ``"name = 'x'; choose one of ['a', 'b']"``.
+    """
+    names = list(choices)
+    if not isinstance(value, str) or value not in names:
+        raise error(f"{name} = {value!r}; choose one of {names}" + (f" ({what})" if what else ""))
+    return value
 
 
 def check_valve_limits(

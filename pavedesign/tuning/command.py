@@ -22,6 +22,7 @@ from .config import (
     DEFAULT_OBJECTIVES,
     DEFAULT_STORAGE,
     OBJECTIVES,
+    ROBUST,
     SAMPLERS,
     SCENARIOS,
     StudyConfig,
@@ -139,7 +140,21 @@ _TUNE_OPTIONS: tuple[tuple[tuple[str, ...], dict[str, Any]], ...] = (
         dict(
             type=positive_int,
             default=1,
-            help="evaluate on the nominal plant and PLANTS - 1 perturbed ones",
+            metavar="K",
+            help="evaluate every trial on K plants: the nominal one and K - 1 seeded Monte "
+            "Carlo plants with each Table I parameter perturbed by up to +-SPREAD (the same "
+            "plants for every trial); the objectives are aggregated over them as --robust "
+            "says, the constraints must hold on every plant",
+        ),
+    ),
+    (
+        ("--robust",),
+        dict(
+            choices=list(ROBUST),
+            default="mean",
+            help="objectives optimised over the --plants: their mean, or the worst plant's "
+            "(largest) value; either way a trial is feasible only if every plant meets the "
+            "constraints",
         ),
     ),
     (
@@ -149,6 +164,10 @@ _TUNE_OPTIONS: tuple[tuple[tuple[str, ...], dict[str, Any]], ...] = (
             default=0.1,
             help="relative perturbation of Table I for the extra plants",
         ),
+    ),
+    (
+        ("--plant-seed",),
+        dict(type=nonnegative_int, default=0, help="seed of the perturbed plants"),
     ),
     (("--seed",), dict(type=nonnegative_int, default=0, help="sampler seed")),
     (
@@ -208,6 +227,8 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
         duration_s=args.duration,
         n_plants=args.plants,
         rel_spread=args.spread,
+        plant_seed=args.plant_seed,
+        robust=args.robust,
         sampler=args.sampler,
         grid_points=args.grid_points,
         seed=args.seed,
@@ -292,6 +313,8 @@ def tune_command(args: argparse.Namespace) -> int:
                     "trials_done": result.n_done,
                     "target": result.target,
                     "reached_before": False,
+                    "n_plants": config.n_plants,
+                    "robust": config.robust,
                     "retried": [list(p) for p in result.retried],
                     "elapsed_s": round(result.elapsed_s, 3),
                     "out": str(out),

@@ -16,7 +16,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from ..checks import check_positive, check_positive_int
+import numpy as np
+
+from ..checks import check_choice, check_positive, check_positive_int
 from ..errors import SettingsError
 from ..scenarios import (
     Scenario,
@@ -34,9 +36,11 @@ __all__ = [
     "DEFAULT_OBJECTIVES",
     "DEFAULT_STORAGE",
     "OBJECTIVES",
+    "ROBUST",
     "SAMPLERS",
     "SCENARIOS",
     "StudyConfig",
+    "aggregation_text",
     "default_space",
 ]
 
@@ -67,6 +71,12 @@ OBJECTIVES: Mapping[str, str] = {
 #: Default objectives: tracking (IAE) against smoothness of the valve command.
 DEFAULT_OBJECTIVES: tuple[str, ...] = ("iae", "tv")
 
+#: How the objectives of a trial are aggregated over its plant set (``--robust``): the
+#: mean, or the worst plant (the largest value, every objective being minimised).  The
+#: constraints always take the worst plant, whichever is chosen: a trial is feasible only
+#: if every plant meets them.
+ROBUST: Mapping[str, Callable[..., Any]] = {"mean": np.mean, "worst": np.max}
+
 #: Samplers: ``tpe`` (multi-objective TPE, constraint-aware), ``nsga2`` (NSGA-II,
 #: constraint-aware), ``random``, ``grid`` (Optuna's GridSampler over
 #: :meth:`~pavedesign.tuning.spaces.SearchSpace.grid`).
@@ -90,6 +100,7 @@ EVALUATION_FIELDS: tuple[str, ...] = (
     "n_plants",
     "rel_spread",
     "plant_seed",
+    "robust",
     "tol",
     "window_s",
     "model",
@@ -104,10 +115,28 @@ EVALUATION_FIELDS: tuple[str, ...] = (
 SEARCH_FIELDS: tuple[str, ...] = ("space", "sampler", "grid_points", "population_size")
 
 
+def aggregation_text(
+    n_plants: int, robust: str, rel_spread: float = 0.1, plant_seed: int = 0
+) -> str:
+    """What a study's objective and constraint values are over its plant set, in words
+    (the summary, the CSV's readers and the Pareto plot say it so).
+
+    ``aggregation_text(10, "worst")`` is ``"objectives: worst of 10 plants (nominal + 9
+    with Table I +-10 %, plant seed 0); constraints: every plant"``; with one plant it is
+    ``"objectives and constraints: nominal plant"``.
+    """
+    if n_plants <= 1:
+        return "objectives and constraints: nominal plant"
+    how = "worst" if robust == "worst" else "mean"
+    return (
+        f"objectives: {how} of {n_plants} plants (nominal + {n_plants - 1} with Table I "
+        f"+-{100 * rel_spread:.3g} %, plant seed {plant_seed}); constraints: every plant"
+    )
+
+
 def default_space(controller: str) -> SearchSpace:
     """The default search space of ``controller`` (see :data:`CONTROLLERS`)."""
-    if controller not in CONTROLLERS:
-        raise SettingsError(f"controller = {controller!r}; choose one of {list(CONTROLLERS)}")
+    check_choice("controller", controller, CONTROLLERS)
     return CONTROLLERS[controller]()
 
 
@@ -133,11 +162,15 @@ class StudyConfig:
     n_plants: int = 1
     """Plants each trial is evaluated on: the nominal one plus ``n_plants - 1`` with
     Table I perturbed (:func:`pavedesign.scenarios.perturbed_plants`).  Objectives are
-    averaged over them, constraints take the worst plant."""
+    aggregated over them as ``robust`` says, constraints take the worst plant."""
     rel_spread: float = 0.1
     """Relative half-width of the parameter perturbation of the extra plants."""
     plant_seed: int = 0
     """Seed of the perturbed plants (the same plants for every trial)."""
+    robust: str = "mean"
+    """Objectives optimised over the plant set, a name of :data:`ROBUST`: ``"mean"`` (the
+    average plant) or ``"worst"`` (the largest value of each objective over the plants,
+    a min-max design).  The constraints apply to every plant either way."""
     tol: float = 0.02
     """Tracking tolerance of the stability classification, as a fraction of the
     reference step (the criterion of :func:`pavedesign.analysis.stability_map`)."""
@@ -164,10 +197,7 @@ class StudyConfig:
     """Free-form notes stored with the study (not used by the evaluation)."""
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise SettingsError(
-                f"controller = {self.controller!r}; choose one of {list(CONTROLLERS)}"
-            )
+        check_choice("controller", self.controller, CONTROLLERS)
         space = default_space(self.controller) if self.space is None else self.space
         if not isinstance(space, CONTROLLERS[self.controller]):
             raise SettingsError(
@@ -184,8 +214,7 @@ class StudyConfig:
         if len(set(objectives)) != len(objectives):
             raise SettingsError(f"objectives = {self.objectives!r} lists an objective twice")
         object.__setattr__(self, "objectives", objectives)
-        if self.scenario not in SCENARIOS:
-            raise SettingsError(f"scenario = {self.scenario!r}; choose one of {list(SCENARIOS)}")
+        check_choice("scenario", self.scenario, SCENARIOS)
         if self.duration_s is not None:
             check_positive("duration_s", self.duration_s)
         check_positive_int("n_plants", self.n_plants)
@@ -193,6 +222,9 @@ class StudyConfig:
             raise SettingsError(f"rel_spread = {self.rel_spread!r} must lie in [0, 1)")
         if isinstance(self.plant_seed, bool) or not isinstance(self.plant_seed, numbers.Integral):
             raise SettingsError(f"plant_seed = {self.plant_seed!r} must be an integer")
+        check_choice(
+            "robust", self.robust, ROBUST, what="how the objectives are aggregated over the plants"
+        )
         if not (_finite(self.tol) and 0 < self.tol < 1):
             raise SettingsError(f"tol = {self.tol!r} must be a fraction in (0, 1), e.g. 0.02")
         check_positive("window_s", self.window_s)
@@ -202,8 +234,7 @@ class StudyConfig:
             )
         if self.ms_max is not None and not (_finite(self.ms_max) and self.ms_max > 1):
             raise SettingsError(f"ms_max = {self.ms_max!r} must be > 1 (e.g. 1.4) or None")
-        if self.sampler not in SAMPLERS:
-            raise SettingsError(f"sampler = {self.sampler!r}; choose one of {list(SAMPLERS)}")
+        check_choice("sampler", self.sampler, SAMPLERS)
         if self.sampler == "grid":
             space.grid(self.grid_points)  # raises for a bad grid
         check_positive_int("population_size", self.population_size, minimum=2)
@@ -236,6 +267,11 @@ class StudyConfig:
         if self.space is None:
             raise SettingsError("StudyConfig.space is None; build the configuration normally")
         return self.space
+
+    @property
+    def aggregation(self) -> str:
+        """:func:`aggregation_text` of this configuration."""
+        return aggregation_text(self.n_plants, self.robust, self.rel_spread, self.plant_seed)
 
     @property
     def directions(self) -> list[Literal["minimize"]]:
@@ -280,11 +316,17 @@ class StudyConfig:
 
     def mismatch(self, stored: Mapping[str, Any]) -> list[str]:
         """Fields of :data:`EVALUATION_FIELDS` and :data:`SEARCH_FIELDS` that differ from a
-        stored configuration, each as ``"name: stored X, now Y"``."""
+        stored configuration, each as ``"name: stored X, now Y"``.
+
+        A field missing from the stored configuration (a study stored before the field
+        existed, e.g. ``robust``) counts as its default, which is what that study ran.
+        """
         mine = self.to_dict()
+        fields = dataclasses.fields(self)
+        defaults = {f.name: f.default for f in fields if f.default is not dataclasses.MISSING}
         out = []
         for name in EVALUATION_FIELDS + SEARCH_FIELDS:
-            a, b = mine.get(name), stored.get(name)
+            a, b = mine.get(name), stored.get(name, defaults.get(name))
             if isinstance(a, list | tuple) and isinstance(b, list | tuple):
                 a, b = list(a), list(b)
             if a != b:

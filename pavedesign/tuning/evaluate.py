@@ -5,7 +5,9 @@ search space into an :class:`Evaluation`: objective values (minimised) and
 constraint values in Optuna's convention (``c <= 0`` is feasible), all finite.
 
 Objectives (:data:`~pavedesign.tuning.config.OBJECTIVES`), over the run of the
-scenario, averaged over the plant set:
+scenario, aggregated over the plant set :math:`P` as ``config.robust`` says
+(:data:`~pavedesign.tuning.config.ROBUST`): the mean :math:`\\frac{1}{|P|}\\sum_{p \\in P}
+f_p` or the worst plant :math:`\\max_{p \\in P} f_p`:
 
 .. math::
     \\mathrm{IAE} = \\int |y - r|\\,dt,\\quad \\mathrm{ISE} = \\int (y - r)^2 dt,\\quad
@@ -14,7 +16,8 @@ scenario, averaged over the plant set:
 
 (trapezoidal rule, as :func:`pavedesign.metrics.iae`).
 
-Constraints, dimensionless, worst plant of the set:
+Constraints, dimensionless, worst plant of the set whatever ``robust`` says (a trial is
+feasible only if every plant meets them): :math:`c = \\max_{p \\in P} c_p`.
 
 ``voltage``
     Unconstrained DMPC, run **unclamped** (the paper's law, Eq. 39): how far the
@@ -83,7 +86,7 @@ from ..pid import PID, PIDGains, max_sensitivity, pid_loop
 from ..plant import Plant, load_model
 from ..scenarios import perturbed_plants
 from ..simulate import SimResult, simulate
-from .config import StudyConfig
+from .config import ROBUST, StudyConfig
 
 __all__ = [
     "U_CAP",
@@ -136,17 +139,37 @@ class Evaluator(Protocol):
 
 # --------------------------------------------------------------------------- metrics
 def _aggregate(
-    per_run: Mapping[str, np.ndarray], objectives: Sequence[str]
+    per_run: Mapping[str, np.ndarray], objectives: Sequence[str], robust: str = "mean"
 ) -> tuple[dict[str, float], dict[str, float]]:
-    """Objectives: mean over the plants; info: worst case (peak, low, tracking)."""
-    obj = {name: float(np.mean(per_run[name])) for name in objectives}
+    """Objectives over the plants, and the worst-case figures of the trial.
+
+    Parameters
+    ----------
+    per_run
+        :func:`run_metrics` of the runs, one per plant.
+    objectives
+        Names of the objectives.
+    robust
+        A name of :data:`~pavedesign.tuning.config.ROBUST`: the objectives are the
+        ``"mean"`` over the plants or their ``"worst"`` (largest) value.
+
+    Returns
+    -------
+    (objectives, info)
+        The aggregated objectives; info: peak and lowest voltage, tracking (worst plant),
+        diverged runs, and ``<objective>_mean`` and ``<objective>_worst`` of every
+        objective (and of ``iae`` and ``tv``), whichever aggregation is optimised.
+    """
+    reduce = ROBUST[robust]
+    obj = {name: float(reduce(per_run[name])) for name in objectives}
     info = {
         "u_peak_V": float(np.max(per_run["u_peak"])),
         "u_low_V": float(np.min(per_run["u_low"])),
         "tracking": float(np.max(per_run["tracking"])),
         "diverged_runs": float(np.sum(per_run["diverged"])),
     }
-    for name in ("iae", "tv"):
+    for name in dict.fromkeys(("iae", "tv", *objectives)):
+        info[f"{name}_mean"] = float(np.mean(per_run[name]))
         info[f"{name}_worst"] = float(np.max(per_run[name]))
     return obj, info
 
@@ -374,7 +397,7 @@ class DMPCEvaluator(_Base):
         """Design on the nominal plant, run on the plant set (one vectorised call)."""
         design = self.design(params)
         per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
-        obj, info = _aggregate(per_run, self.objectives)
+        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         rho = design.spectral_radius
         info["spectral_radius"] = rho
         cons = {
@@ -402,7 +425,7 @@ class ConstrainedDMPCEvaluator(_Base):
         window = int(params.get("window", 10))
         results = self._simulate_all(lambda: ConstrainedDMPC(design, lo, hi, window=window))
         per_run = self._sim_metrics(results)
-        obj, info = _aggregate(per_run, self.objectives)
+        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)
         active = [np.mean(res.telemetry["qp_skipped"] == 0.0) for res in results]
         u_unc = np.concatenate([res.telemetry["u_unconstrained"] for res in results])
@@ -445,7 +468,7 @@ class MRACEvaluator(_Base):
         self.make_controller(params)  # settings errors raise before any run
         results = self._simulate_all(lambda: self.make_controller(params))
         per_run = self._sim_metrics(results, y_ref="y_m", saturated="saturated")
-        obj, info = _aggregate(per_run, self.objectives)
+        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         sat_late = float(np.max(per_run["saturated_late"]))
         info["saturated_late"] = sat_late
         track = float(np.max(per_run["tracking"])) - self.config.tol
@@ -461,7 +484,7 @@ class PIDEvaluator(_Base):
 
     Constraints ``instability`` (closed-loop spectral radius of the linear loop on every
     plant, :func:`pavedesign.pid.pid_loop`, and tracking) and ``robustness``
-    (:func:`pavedesign.pid.max_sensitivity` on the nominal plant against ``ms_max``).
+    (:func:`pavedesign.pid.max_sensitivity` against ``ms_max``, largest over the plants).
     """
 
     controller = "pid"
@@ -514,12 +537,15 @@ class PIDEvaluator(_Base):
         vectorised = per_run is not None
         if per_run is None:
             per_run = self._sim_metrics(self._simulate_all(lambda: PID(gains, dt)))
-        obj, info = _aggregate(per_run, self.objectives)
+        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         info["spectral_radius"] = rho
         info["vectorised"] = float(vectorised)
         cons = {"instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol)}
         if self.config.ms_max is not None:
-            ms = max_sensitivity(gains, m["Ad"][0], m["Bd"][0], m["Cd"][0], dt)
+            ms = max(  # every plant of the set, as the other constraints
+                max_sensitivity(gains, Ad, Bd, Cd, dt)
+                for Ad, Bd, Cd in zip(m["Ad"], m["Bd"], m["Cd"], strict=True)
+            )
             ms = ms if math.isfinite(ms) else 1e6
             info["ms"] = ms
             cons["robustness"] = (ms - self.config.ms_max) / self.config.ms_max

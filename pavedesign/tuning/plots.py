@@ -17,7 +17,13 @@ from matplotlib.figure import Figure  # noqa: E402
 from ..analysis import StabilityMap  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
-from .results import is_feasible, map_parameters, objective_names, pareto_front  # noqa: E402
+from .results import (  # noqa: E402
+    aggregation,
+    is_feasible,
+    map_parameters,
+    objective_names,
+    pareto_front,
+)
 
 #: The parameters other than the gains that define the map of an MRAC (a trial with other
 #: values ran another reference model, and is not drawn on the map).
@@ -31,8 +37,12 @@ __all__ = [
 ]
 
 
-def _label(name: str) -> str:
-    return OBJECTIVES.get(name, name)
+def _label(name: str, study: optuna.Study | None = None) -> str:
+    """The objective's label; with several plants, how it is aggregated over them."""
+    label = OBJECTIVES.get(name, name)
+    if study is not None and (agg := aggregation(study))["n_plants"] > 1:
+        label = f"{label}, {agg['robust']} of {agg['n_plants']} plants"
+    return label
 
 
 def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 1)) -> Figure:
@@ -74,7 +84,7 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
                 [t.number for t in order], best, where="post", color="C3", label="best feasible"
             )
         ax.set_xlabel("trial")
-        ax.set_ylabel(_label(names[0]))
+        ax.set_ylabel(_label(names[0], study))
         ax.set_title(f"Study '{study.study_name}': history of {names[0]}")
     else:
         i, j = objectives
@@ -102,8 +112,8 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
             fy = [t.values[j] for t in front]
             ax.step(fx, fy, where="post", color="C3", lw=1.2)
             ax.scatter(fx, fy, color="C3", s=30, zorder=3, label=f"Pareto front ({len(front)})")
-        ax.set_xlabel(_label(names[i]))
-        ax.set_ylabel(_label(names[j]))
+        ax.set_xlabel(_label(names[i], study))
+        ax.set_ylabel(_label(names[j], study))
         if feas:  # the axes show the feasible trials; infeasible ones may lie outside
             values = np.array([[t.values[i], t.values[j]] for t in feas])
             log = bool(np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2)

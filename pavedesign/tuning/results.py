@@ -21,10 +21,11 @@ from ..errors import SettingsError
 from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
-from .config import StudyConfig
+from .config import StudyConfig, aggregation_text
 from .spaces import Choice, FloatRange, IntRange, MRACSpace, ParamSpec
 
 __all__ = [
+    "aggregation",
     "best_trial",
     "constraint_names",
     "format_summary",
@@ -59,6 +60,23 @@ def objective_names(study: optuna.Study) -> list[str]:
         if len(names) == len(study.directions)
         else [f"objective_{i}" for i in range(len(study.directions))]
     )
+
+
+def aggregation(study: optuna.Study) -> dict[str, Any]:
+    """How a study's objectives are aggregated over its plants, from its stored settings.
+
+    Returns
+    -------
+    dict
+        ``n_plants``, ``robust`` (``"mean"`` or ``"worst"``; a study stored before the
+        setting existed ran ``"mean"``) and ``text`` (:func:`aggregation_text`).
+    """
+    stored = study.user_attrs.get("pavedesign_config") or {}
+    defaults = StudyConfig.__dataclass_fields__
+    get = lambda name: stored.get(name, defaults[name].default)  # noqa: E731
+    n, robust = int(get("n_plants")), str(get("robust"))
+    text = aggregation_text(n, robust, float(get("rel_spread")), int(get("plant_seed")))
+    return {"n_plants": n, "robust": robust, "text": text}
 
 
 def constraint_names(study: optuna.Study) -> list[str]:
@@ -110,19 +128,24 @@ def best_trial(study: optuna.Study, objective: int | str = 0) -> FrozenTrial | N
 def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
     """One dict per trial: number, state, objectives, parameters, constraints, figures.
 
-    Columns: ``number``, ``state``, ``<objective>``, ``param_<name>``,
-    ``c_<constraint>``, ``feasible``, ``pareto``, ``info_<name>``, ``duration_s``,
+    Columns: ``number``, ``state``, ``<objective>``, ``n_plants`` and ``robust`` (the
+    objectives are the ``mean`` or the ``worst`` over that many plants; the constraints
+    the worst plant), ``param_<name>``, ``c_<constraint>``, ``feasible``, ``pareto``,
+    ``info_<name>`` (with ``info_<objective>_mean`` and ``_worst``), ``duration_s``,
     ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``, ``surplus`` (why a
     ``PRUNED`` trial was not run: the study's target was covered).
     """
     objs = objective_names(study)
     cons = constraint_names(study)
     front = {t.number for t in pareto_front(study)}
+    agg = aggregation(study)
     rows = []
     for t in study.get_trials(deepcopy=False):
         row: dict[str, Any] = {"number": t.number, "state": t.state.name}
         for i, name in enumerate(objs):
             row[name] = t.values[i] if t.values is not None else ""
+        row["n_plants"] = agg["n_plants"]
+        row["robust"] = agg["robust"]
         for k, v in t.params.items():
             row[f"param_{k}"] = v
         stored = t.user_attrs.get("constraints") or []
@@ -373,6 +396,7 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
             if (n_surplus := sum(t.state == TrialState.PRUNED for t in trials))
             else ""
         ),
+        aggregation(study)["text"],
     ]
     front = summary_rows(study, limit)
     if not front:

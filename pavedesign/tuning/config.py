@@ -269,11 +269,6 @@ class StudyConfig:
         return self.space
 
     @property
-    def aggregation(self) -> str:
-        """:func:`aggregation_text` of this configuration."""
-        return aggregation_text(self.n_plants, self.robust, self.rel_spread, self.plant_seed)
-
-    @property
     def directions(self) -> list[Literal["minimize"]]:
         """Optuna directions: every objective is minimised."""
         return ["minimize"] * len(self.objectives)

@@ -7,6 +7,7 @@ No plotting here (see :mod:`pavedesign.tuning.plots`).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import inspect
 import math
 import warnings
@@ -72,8 +73,8 @@ def aggregation(study: optuna.Study) -> dict[str, Any]:
         setting existed ran ``"mean"``) and ``text`` (:func:`aggregation_text`).
     """
     stored = study.user_attrs.get("pavedesign_config") or {}
-    defaults = StudyConfig.__dataclass_fields__
-    get = lambda name: stored.get(name, defaults[name].default)  # noqa: E731
+    defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
+    get = lambda name: stored.get(name, defaults[name])  # noqa: E731
     n, robust = int(get("n_plants")), str(get("robust"))
     text = aggregation_text(n, robust, float(get("rel_spread")), int(get("plant_seed")))
     return {"n_plants": n, "robust": robust, "text": text}

@@ -1,0 +1,320 @@
+"""The named results the docs quote (``<!-- value: NAME -->x`` in ``docs/*.md``, README.md).
+
+Each group is a function of no arguments returning ``{key: value}``; the named result is
+``group.key``.  Everything goes through the public API, computed once per test session
+(:func:`named_value` caches the groups), and costs a few seconds in all: the DMPC designs
+and their reviews, the plant's poles, the paper's constants and one tuning evaluation.
+``tests/test_docs_numbers.py`` checks every quote against these values and that every name
+group here is quoted somewhere (no dead groups).
+
+To quote a new number: add it to a group (or a new group), write the marker before the
+number in the doc, and run ``python -m pytest tests/test_docs_numbers.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from functools import cache
+
+import numpy as np
+
+GROUPS: dict[str, Callable[[], dict[str, float]]] = {}
+
+
+def group(name: str) -> Callable[[Callable[[], dict[str, float]]], Callable[[], dict[str, float]]]:
+    """Register a group of named results under ``name``."""
+
+    def register(func: Callable[[], dict[str, float]]) -> Callable[[], dict[str, float]]:
+        GROUPS[name] = cache(func)
+        return GROUPS[name]
+
+    return register
+
+
+@cache
+def _plant():
+    import pavedesign
+
+    return pavedesign.load_model()
+
+
+def _review_row(prefix: str, design) -> dict[str, float]:
+    """Review figures of a design, on the record grid and on the controller's samples."""
+    from pavedesign.metrics import overshoot_pct, settling_time
+    from pavedesign.review import design_checks, step_response
+
+    rv = design_checks(design)
+    resp = step_response(design)
+    return {
+        f"{prefix}spectral_radius": rv.spectral_radius,
+        f"{prefix}u_peak": rv.u_peak,
+        f"{prefix}u_low": rv.u_low,
+        f"{prefix}overshoot_pct": rv.overshoot_pct,
+        f"{prefix}settling_s": rv.settling_time,
+        f"{prefix}samples_overshoot_pct": overshoot_pct(resp.y, y_final=4.0, y_initial=0.5),
+        f"{prefix}samples_settling_s": settling_time(resp.t, resp.y, y_final=4.0, y_initial=0.5),
+    }
+
+
+# --------------------------------------------------------------------------- the plant
+@group("plant")
+def _plant_values() -> dict[str, float]:
+    plant = _plant()
+    poles = np.asarray(plant.linearize().poles)
+    real = poles[np.abs(poles.imag) < 1e-9].real
+    pairs = np.sort(np.abs(poles[poles.imag > 0]))  # natural frequencies (rad/s)
+    return {
+        "fast_pole": float(real.min()),
+        "mode_low_rad_s": float(pairs[0]),
+        "mode_high_rad_s": float(pairs[1]),
+        "static_load_24V_t": float(plant.static_load(24.0)),
+    }
+
+
+# --------------------------------------------------------------------------- Laguerre DMPC
+@group("dmpc.paper")
+def _dmpc_paper() -> dict[str, float]:
+    """The paper's design (Table II with dt = 0.1 s, r_w = 1), docs/dmpc.md and README."""
+    from pavedesign.defaults import default_design, default_parameters
+    from pavedesign.review import design_checks
+
+    p = default_parameters("dmpc")
+    design = default_design(_plant())
+    rv = design_checks(design)
+    eig = np.asarray(design.eigenvalues)
+    upper = eig[eig.imag > 1e-9]
+    upper = upper[np.argsort(upper.real)]
+    real = np.sort(eig[np.abs(eig.imag) <= 1e-9].real)
+    out = {
+        "N": float(p["N"]),
+        "Np": float(p["Np"]),
+        "dt": float(p["dt"]),
+        "horizon_s": p["Np"] * p["dt"],
+        "nyquist_rad_s": math.pi / p["dt"],
+        "omega_min_eigenvalue": rv.omega_min_eigenvalue,
+        "omega_condition": rv.omega_condition,
+        "u0": rv.u0,
+        "eig1_re": float(upper[0].real),
+        "eig1_im": float(upper[0].imag),
+        "eig2_re": float(upper[1].real),
+        "eig2_im": float(upper[1].imag),
+        "eig_real": float(real[-1]),
+        "dc_gain": rv.dc_gain,
+    }
+    out.update(_review_row("", design))
+    return out
+
+
+@group("dmpc.rw_table")
+def _dmpc_rw_table() -> dict[str, float]:
+    """The r_w table of docs/dmpc.md: Table II with dt = 0.1 s, one row per weight."""
+    from pavedesign.dmpc import design_for_plant
+
+    out: dict[str, float] = {}
+    for key, r_w in (("1e-3", 1e-3), ("0.1", 0.1), ("1", 1.0), ("10", 10.0)):
+        design = design_for_plant(_plant(), dt=0.1, a=0.5, N=5, Np=120, r_w=r_w)
+        out[f"r_w[{key}]"] = r_w
+        out.update(_review_row(f"{key}.", design))
+    return out
+
+
+@group("dmpc.fast")
+def _dmpc_fast() -> dict[str, float]:
+    """The fast design (defaults.FAST_DMPC: dt = 0.01 s, r_w = 1e-3) on the linear plant."""
+    from pavedesign.defaults import default_design
+    from pavedesign.review import design_checks
+
+    rv = design_checks(default_design(_plant(), fast=True))
+    return {
+        "u_peak": rv.u_peak,
+        "u_low": rv.u_low,
+        "spectral_radius": rv.spectral_radius,
+        "omega_condition": rv.omega_condition,
+    }
+
+
+@group("dmpc.laguerre")
+def _dmpc_laguerre() -> dict[str, float]:
+    """How fast the Laguerre functions of Table II (a = 0.5, N = 5) decay."""
+    from pavedesign.laguerre import laguerre_sequences
+
+    L = np.abs(laguerre_sequences(0.5, 5, 400))
+    small = L < 0.01 * L.max(axis=0)
+    # first sample from which function i stays below 1 % of its peak
+    stays = np.flip(np.cumprod(np.flip(small, axis=0), axis=0), axis=0).astype(bool)
+    first = stays.argmax(axis=0)
+    return {"first_below_1pct": float(first[0]), "last_below_1pct": float(first.max())}
+
+
+@group("dmpc.constrained")
+def _dmpc_constrained() -> dict[str, float]:
+    """Defaults of ConstrainedDMPC."""
+    import inspect
+
+    from pavedesign.dmpc import ConstrainedDMPC
+
+    window = inspect.signature(ConstrainedDMPC).parameters["window"].default
+    return {"window": float(window), "window_s_at_0.1": 0.1 * window}
+
+
+@group("metrics")
+def _metrics() -> dict[str, float]:
+    """The grid of every metric."""
+    from pavedesign.metrics import RECORD_DT
+
+    return {"record_dt": RECORD_DT}
+
+
+# --------------------------------------------------------------------------- README
+@group("model")
+def _model() -> dict[str, float]:
+    """The corrected model against the printed one (README's table, pavedesign audit)."""
+    import re
+
+    import pavedesign
+    from pavedesign.audit import LEAKAGE_VALUES, leakage_sensitivity, literal_eq45_pressure_term
+
+    plant = _plant()
+    printed = pavedesign.load_model(as_printed=True)
+    spec_kl = plant.spec.params["K_l"]
+    poles = np.asarray(plant.linearize().poles)
+    low = poles[(poles.imag > 0)][np.argmin(np.abs(poles[poles.imag > 0]))]
+    leak = {row.K_l: row.load_max_t for row in leakage_sensitivity(plant)}
+    detail = literal_eq45_pressure_term(plant).detail
+    literal = float(re.search(r"largest eigenvalue is ([-+][\d.]+) 1/s", detail)[1])
+    ev = np.linalg.eigvals(np.asarray(printed.linearize().A, float))
+    g = 9.80665  # N per kilogram-force: the load in t times 1000 g is in N
+    import tomllib
+    from pathlib import Path
+
+    toml = tomllib.loads(
+        (Path(__file__).resolve().parents[1] / "models" / "apt_load_system.toml").read_text()
+    )
+    return {
+        "K_l": float(spec_kl),
+        "K_l_printed": float(toml["parameters"]["K_l"]["printed_value"]),
+        "printed_fast_pole": float(ev[np.abs(ev.imag) < 1e-9].real.min()),
+        "printed_load_24V_N": float(printed.static_load(24.0)) * 1000.0 * g,
+        "no_leakage_load_24V_t": leak[0.0],
+        "leakage_K_l": LEAKAGE_VALUES[2],
+        "leakage_8.3e-11_load_24V_t": leak[LEAKAGE_VALUES[2]],
+        "literal_eq45_eigenvalue": literal,
+        "damping_low_mode": float(-low.real / abs(low)),
+    }
+
+
+@group("study")
+def _study() -> dict[str, float]:
+    """The scenarios and the step settling times of `pavedesign reproduce` (README)."""
+    import inspect
+
+    from pavedesign.defaults import default_controller, default_parameters
+    from pavedesign.metrics import summarize
+    from pavedesign.mrac import DEFAULT_GAMMA, TABLE_II_RATES
+    from pavedesign.openloop import open_loop_step
+    from pavedesign.report import ReproduceSettings
+    from pavedesign.scenarios import block_scenario, disturbance_scenario, step_scenario
+
+    plant = _plant()
+    block = inspect.signature(block_scenario).parameters
+    dist = inspect.signature(disturbance_scenario).parameters
+    settings = ReproduceSettings()
+    out = {
+        "block_r0": block["r0"].default,
+        "block_r1": block["r1"].default,
+        "disturbance_force_N": dist["F_d"].default,
+        "monte_carlo_runs": settings.monte_carlo_runs,
+        "monte_carlo_spread_pct": 100 * settings.monte_carlo_spread,
+        "mrac_t_s": default_parameters("mrac")["t_s"],
+        "mrac_gamma_1": DEFAULT_GAMMA[0],
+        "mrac_gamma_2": DEFAULT_GAMMA[1],
+        "table_ii_rate_1": TABLE_II_RATES[0],
+        "table_ii_rate_2": TABLE_II_RATES[1],
+        "open_loop_settling_s": open_loop_step(plant).settling_time_s,
+    }
+    for name in ("pid", "mrac"):
+        ctrl = default_controller(name, plant)
+        res = simulate_recorded(plant, ctrl, step_scenario())
+        row = summarize(res, k_q=plant.params["k_q"], k_c1=plant.params["k_c1"])
+        out[f"{name}_settling_s"] = row["settling_time_s"]
+    return out
+
+
+def simulate_recorded(plant, controller, scenario):
+    """A run as ``pavedesign reproduce`` records it (every RECORD_DT)."""
+    from pavedesign.metrics import record_substeps
+    from pavedesign.simulate import simulate
+
+    return simulate(plant, controller, scenario, substeps=record_substeps(float(controller.dt)))
+
+
+# --------------------------------------------------------------------------- tuning
+#: Parameters of trials quoted in docs/tuning.md, as `pavedesign tune dmpc --trials 40`
+#: (seed 0) sampled them (its trials.csv); the docs quote their evaluation.
+TUNE_DMPC_TRIALS: dict[str, dict[str, float]] = {
+    "trial8": {"a": 0.5300157539326741, "N": 8, "Np": 150, "r_w": 0.04740350965808577, "dt": 0.01},
+    "trial25": {"a": 0.09352247853045048, "N": 7, "Np": 80, "r_w": 7.311325069200448, "dt": 0.2},
+    "paper": {"a": 0.5, "N": 5, "Np": 120, "r_w": 1.0, "dt": 0.1},
+    "fast_small_weight": {"a": 0.5, "N": 5, "Np": 120, "r_w": 0.01, "dt": 0.01},
+}
+
+
+@group("tuning.dmpc")
+def _tuning_dmpc() -> dict[str, float]:
+    """The tuning's own evaluation (make_evaluator) of the trials of TUNE_DMPC_TRIALS."""
+    from pavedesign.tuning.config import StudyConfig
+    from pavedesign.tuning.evaluate import make_evaluator
+
+    evaluator = make_evaluator(StudyConfig("dmpc"))
+    out: dict[str, float] = {}
+    for name, params in TUNE_DMPC_TRIALS.items():
+        ev = evaluator.evaluate(params)
+        out[f"{name}.iae"] = ev.objectives["iae"]
+        out[f"{name}.tv"] = ev.objectives["tv"]
+        out[f"{name}.c_voltage"] = ev.constraints["voltage"]
+        out[f"{name}.u_peak"] = ev.info["u_peak_V"]
+        out[f"{name}.u_low"] = ev.info["u_low_V"]
+        out[f"{name}.feasible"] = float(ev.feasible)
+    return out
+
+
+# --------------------------------------------------------------------------- the paper
+@group("paper")
+def _paper() -> dict[str, float]:
+    """Numbers the paper prints, as pavedesign.report.claims stores them."""
+    from pavedesign.report import PAPER_CLOSED_LOOP_SETTLING_S, PAPER_OPEN_LOOP_SETTLING_S
+
+    return {
+        "open_loop_settling_s": float(PAPER_OPEN_LOOP_SETTLING_S),
+        "closed_loop_settling_s": float(PAPER_CLOSED_LOOP_SETTLING_S),
+    }
+
+
+# --------------------------------------------------------------------------- lookup
+@cache
+def _all() -> dict[str, float]:
+    out: dict[str, float] = {}
+    for gname, func in GROUPS.items():
+        for key, value in func().items():
+            out[f"{gname}.{key}"] = float(value)
+    return out
+
+
+def named_value(name: str) -> float:
+    """The value of the named result ``name`` (``group.key``)."""
+    gname = next(
+        (g for g in sorted(GROUPS, key=len, reverse=True) if name.startswith(g + ".")), None
+    )
+    if gname is None:
+        raise KeyError(f"no group of named results for {name!r}; groups: {sorted(GROUPS)}")
+    values = GROUPS[gname]()
+    key = name[len(gname) + 1 :]
+    if key not in values:
+        raise KeyError(f"{name!r}: group {gname!r} has {sorted(values)}")
+    return float(values[key])
+
+
+def all_names() -> tuple[str, ...]:
+    """Every named result (computes every group)."""
+    return tuple(sorted(_all()))

@@ -249,6 +249,166 @@ def simulate_recorded(plant, controller, scenario):
     return simulate(plant, controller, scenario, substeps=record_substeps(float(controller.dt)))
 
 
+# --------------------------------------------------------------------------- simulation.md
+@group("sim")
+def _sim() -> dict[str, float]:
+    """Scenarios, signal limits, the disturbances' static effect, the energy scale."""
+    import inspect
+
+    from pavedesign.metrics import (
+        SETTLING_TAIL_FRACTION,
+        SETTLING_TAIL_MIN_S,
+        record_substeps,
+        rise_time,
+        steady_state_error,
+    )
+    from pavedesign.report import CONTROLLERS, SCENARIOS
+    from pavedesign.scenarios import (
+        block_scenario,
+        disturbance_scenario,
+        step_scenario,
+        wheel_pass_scenario,
+    )
+
+    plant = _plant()
+
+    def defaults(func) -> dict[str, float]:
+        return {
+            k: v.default
+            for k, v in inspect.signature(func).parameters.items()
+            if isinstance(v.default, (int, float)) and not isinstance(v.default, bool)
+        }
+
+    out: dict[str, float] = {}
+    for name, func in (
+        ("step", step_scenario),
+        ("block", block_scenario),
+        ("disturbance", disturbance_scenario),
+        ("wheel", wheel_pass_scenario),
+    ):
+        out.update({f"{name}.{k}": float(v) for k, v in defaults(func).items()})
+    P = plant.params
+    out["Q_B_L_s"] = P["Q_B"] * 1e3
+    out["dQ_B_L_s"] = out["disturbance.dQ_B"] * 1e3
+    out["dQ_B_pct"] = 100 * out["disturbance.dQ_B"] / P["Q_B"]
+    lim = plant.signal_limits()
+    out.update({"y_min": lim.y_min, "y_max": lim.y_max, "r_min": lim.r_min, "r_max": lim.r_max})
+    # static effect of the disturbances on the load: -C A^-1 E
+    lin = plant.linearize()
+    A, E, C = (np.asarray(m, float) for m in (lin.A, lin.E, lin.C))
+    dc = -(C @ np.linalg.solve(A, E))[0]
+    out["dQ_B_effect_t"] = float(dc[0] * out["disturbance.dQ_B"])
+    out["F_d_effect_t"] = float(dc[1] * out["disturbance.F_d"])
+    out["F_d_gain_t_N"] = float(dc[1])
+    # the equilibrium at 4 t (Eq. 5): relief-valve flow and power
+    x = plant.steady_state(plant.voltage_for_load(4.0))
+    q_s = P["k_q"] * x[2] + P["k_c1"] * x[4]
+    out["energy.load_t"] = 4.0
+    out["energy.x_m"] = float(x[0])
+    out["energy.spool_m"] = float(x[2])
+    out["energy.Q_S_L_s"] = float(q_s * 1e3)
+    out["energy.Q_S_over_Q_B"] = float(q_s / P["Q_B"])
+    out["energy.power_MW"] = float(x[4] * q_s / 1e6)
+    out["voltage_for_4t"] = float(plant.voltage_for_load(4.0))
+    out["substeps_0.1"] = float(record_substeps(0.1))
+    out["substeps_0.01"] = float(record_substeps(0.01))
+    out["tail_min_s"] = SETTLING_TAIL_MIN_S
+    out["tail_pct"] = 100 * SETTLING_TAIL_FRACTION
+    rt = inspect.signature(rise_time).parameters
+    out["rise_low_pct"] = 100 * rt["low"].default
+    out["rise_high_pct"] = 100 * rt["high"].default
+    out["ss_window_s"] = inspect.signature(steady_state_error).parameters["window_s"].default
+    out["metrics_rows"] = float(len(CONTROLLERS) * len(SCENARIOS))
+    return out
+
+
+@group("pid")
+def _pid() -> dict[str, float]:
+    """The PID's MIGO gains and its loop on the ZOH plant (pavedesign.pid)."""
+    from pavedesign.pid import DEFAULT_DT, DEFAULT_GAINS, max_sensitivity, pid_loop
+
+    plant = _plant()
+    g = DEFAULT_GAINS
+    d = plant.linearize().discretize(DEFAULT_DT, warn=False)
+    Ad, Bd, Cd = np.asarray(d.A), np.asarray(d.B)[:, :1], np.asarray(d.C)[:1]
+    lin = plant.linearize()
+    A, B, C = np.asarray(lin.A), np.asarray(lin.B)[:, :1], np.asarray(lin.C)[:1]
+    mode = _plant_values()["mode_low_rad_s"]
+    w = np.linspace(0.95 * mode, 1.05 * mode, 2001)
+    G = np.array(
+        [abs((C @ np.linalg.solve(1j * wk * np.eye(A.shape[0]) - A, B))[0, 0]) for wk in w]
+    )
+    return {
+        "Kp": g.Kp,
+        "Ki": g.Ki,
+        "Kd": g.Kd,
+        "Tf": g.Tf,
+        "dt": DEFAULT_DT,
+        "rate_Hz": 1.0 / DEFAULT_DT,
+        "Ms": max_sensitivity(g, Ad, Bd, Cd, DEFAULT_DT),
+        "spectral_radius": float(
+            np.max(np.abs(np.linalg.eigvals(pid_loop(g, Ad, Bd, Cd, DEFAULT_DT))))
+        ),
+        "peak_gain_t_V": float(G.max()),
+        "static_gain_t_V": float(abs((C @ np.linalg.solve(-A, B))[0, 0])),
+    }
+
+
+@group("constraints")
+def _constraints() -> dict[str, float]:
+    """The constraint study of `pavedesign reproduce` (run_constraint_study) and the paper
+    design's dmpc_constrained runs on the three paper scenarios."""
+    from pavedesign.defaults import default_controller
+    from pavedesign.report import run_constraint_study
+    from pavedesign.scenarios import paper_scenarios
+
+    plant = _plant()
+    study = run_constraint_study(plant)
+    out: dict[str, float] = {}
+    for name, m in study.metrics.items():
+        for k in (
+            "settling_time_s",
+            "overshoot_pct",
+            "iae",
+            "u_max_V",
+            "u_min_V",
+            "u_applied_max_V",
+            "u_applied_min_V",
+            "samples",
+            "valve_clipped_samples",
+            "clamp_uses",
+            "fallback_uses",
+            "qp_solver_calls",
+            "qp_skipped",
+            "qp_solved",
+            "qp_failures",
+        ):
+            out[f"{name}.{k}"] = m[k]
+    a = study.results["dmpc_fast"]
+    late = a.t >= a.t[-1] - 10.0
+    out["dmpc_fast.late_y_min"] = float(a.y[late].min())
+    out["dmpc_fast.late_y_max"] = float(a.y[late].max())
+    b, c = study.metrics["dmpc_fast_clamped"], study.metrics["dmpc_fast_constrained"]
+    out["iae_ratio"] = c["iae"] / b["iae"]
+    from pavedesign.report import qp_counts
+
+    # the paper's design: dmpc_constrained on the three scenarios (its QP never runs, so
+    # its voltages are those of the unconstrained dmpc: tests/test_report.py)
+    u_max, calls, samples = 0.0, 0, 0
+    for sname in ("step", "block", "disturbance"):
+        res = simulate_recorded(
+            plant, default_controller("dmpc_constrained", plant), paper_scenarios()[sname]
+        )
+        counts = qp_counts(res)
+        u_max = max(u_max, float(np.max(res.u)))
+        calls += int(counts["qp_solver_calls"])
+        samples += int(counts["samples"])
+    out["paper.u_max"] = u_max
+    out["paper.solver_calls"] = float(calls)
+    out["paper.samples"] = float(samples)
+    return out
+
+
 # --------------------------------------------------------------------------- tuning
 #: Parameters of trials quoted in docs/tuning.md, as `pavedesign tune dmpc --trials 40`
 #: (seed 0) sampled them (its trials.csv); the docs quote their evaluation.

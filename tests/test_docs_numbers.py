@@ -31,7 +31,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 #: The files where every number must be tied; the others have their markers checked only.
-STRICT = ("docs/dmpc.md", "README.md")
+STRICT = ("docs/dmpc.md", "docs/simulation.md", "README.md")
 
 NUMBER = re.compile(r"(?<![\w.])[-−+]?\d+(?:[  ]\d{3})*(?:\.\d+)?(?:e[-+−]?\d+)?j?(?![\w]|\.\d)")
 MARKER = re.compile(r"<!-- value: ([\w.\[\]-]+) -->\s*(" + NUMBER.pattern + ")")
@@ -39,7 +39,7 @@ BENCHMARK = re.compile(r"<!-- benchmark: (.+?) -->(.*?)<!-- /benchmark -->", re.
 
 _NUM = r"\d+(?:\.\d+)*[a-z]?"
 _REF_WORDS = (
-    r"Eqs?\.|Figs?\.|Fig|Tables?|Sections?|ch\.|chapters?-?|issues?-?|notebooks?|[Ss]tages?-?|"
+    r"Eqs?\.|Figs?\.|Fig|Tables?|Sections?|ch\.|chapters?-?|issues?-?|[Nn]otebooks?|[Ss]tages?-?|"
     r"rule|[Ww]ang(?: \(?2009\)?,?)?"
     r"(?: Eq\.| Section| ch\.)?"
 )
@@ -74,7 +74,8 @@ ALLOWED: tuple[tuple[str, str], ...] = (
 #: against the code (test_given_literals_are_the_codes).
 GIVEN: tuple[tuple[str, str], ...] = (
     (r"0\s*[-–]\s*24 V", "valve range 0-24 V (Plant.valve_range)"),
-    (r"(?<![\d.])2 %(?= band| settling|\)| of the)", "settling band SETTLING_BAND = 0.02"),
+    (r"(?<![\d.])2 %(?= band| settling|\)|\s+of\s)", "settling band SETTLING_BAND = 0.02"),
+    (r"(?<![\d.])(?:0|24) V\b", "a limit of the valve range (Plant.valve_range)"),
     (r"0\.5 t\s*(?:->|→)\s*4 t", "the paper's step 0.5 t -> 4 t (step_scenario defaults)"),
 )
 
@@ -135,7 +136,7 @@ def test_quoted_values_are_the_named_results(path, values):
     assert wrong == [], f"{_rel(path)} quotes numbers the code does not give: {wrong}"
 
 
-@pytest.mark.parametrize("path", [ROOT / f for f in STRICT], ids=str)
+@pytest.mark.parametrize("path", [ROOT / f for f in STRICT], ids=_rel)
 def test_no_untied_number(path):
     """No number of a STRICT file stands outside a marker, a benchmark block or ALLOWED."""
     found = untied_numbers(path.read_text())

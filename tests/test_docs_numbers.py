@@ -66,7 +66,7 @@ ALLOWED: tuple[tuple[str, str], ...] = (
     (
         r"\b(?:dt|r_w|a|N|Np|Nc|window|y_window|seed|n|runs|max_iter|gamma_\d|t_s|rho|"
         r"exact_tol|eps_abs|eps_rel|eps_refine|scaling|alpha|y_max|polish_refine_iter|"
-        r"check_termination|Kp|Ki|Kd|Tf|Tt|s|b|k|i|m|η|ρ|margin|penalty)\s*(?:=|<=|>=|<|>)\s*[-−]?\d[\w.+-]*",
+        r"check_termination|Tf|Tt|s|b|k|i|m|η|ρ|margin|penalty)\s*(?:=|<=|>=|<|>)\s*[-−]?\d[\w.+-]*",
         "setting written name = value: an input of what the sentence describes",
     ),
 )

@@ -40,7 +40,9 @@ from .scenarios import Scenario
 
 __all__ = [
     "SimResult",
+    "ZOHLoop",
     "simulate",
+    "zoh_loop",
 ]
 
 
@@ -268,12 +270,80 @@ def _initial_state(
     return u0, x
 
 
+def _disturbance_term(sd: StateSpace, d_all: np.ndarray) -> np.ndarray:
+    """``W[k] = E_d d(k)``, the disturbance term of Eq. 6 held over sample ``k``."""
+    return d_all @ sd.E.T
+
+
+@dataclass(frozen=True)
+class ZOHLoop:
+    """What :func:`simulate` feeds its per-sample loop with ``method="zoh"``, no noise and
+    ``substeps=1``: for a compiled loop that repeats it (:mod:`pavedesign.codegen.cdmpc_loop`).
+
+    Attributes
+    ----------
+    sd
+        Exact ZOH model of the linearised plant at ``dt`` (Eq. 6).
+    t, r, d
+        Sampling instants ``(T,)``, reference ``(T,)``, disturbance ``(T, 2)`` (nominal
+        plus the scenario's deviation).
+    W
+        ``E_d d(k)``, ``(T, n)``: :math:`x(k+1) = A_d x(k) + B_d u(k) + W(k)`.
+    u0, x0
+        Initial voltage and state (the equilibrium at ``r(0)``, as :func:`simulate`).
+    valve_range
+        The plant's valve range (V).
+    """
+
+    sd: StateSpace
+    t: np.ndarray
+    r: np.ndarray
+    d: np.ndarray
+    W: np.ndarray
+    u0: float
+    x0: np.ndarray
+    valve_range: tuple[float, float]
+
+
+def zoh_loop(plant: Plant, dt: float, scenario: Scenario, *, output: str = "load_t") -> ZOHLoop:
+    """The inputs of :func:`simulate`'s loop (Eq. 6 at ``dt``, default ``u0`` and ``x0``).
+
+    Parameters
+    ----------
+    plant, scenario, output
+        As :func:`simulate`.
+    dt
+        The controller's sampling time (s).
+
+    Raises
+    ------
+    SettingsError
+        For a ``dt`` that is not positive or a scenario shorter than ``dt``.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
+    n = int(round(scenario.duration_s / dt))
+    if n < 1:
+        raise SettingsError(
+            f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
+        )
+    sd = _discrete_model(plant, output, dt)
+    t = np.arange(n + 1) * dt
+    r, d_dev = scenario.signals(t)
+    d_all = plant.nominal_disturbance + d_dev
+    u0, x0 = _initial_state(plant, sd, output, float(r[0]), d_all[0], None, None)
+    lo, hi = plant.valve_range
+    W = _disturbance_term(sd, d_all)
+    arrays = [_frozen(a) for a in (t, r, d_all, W, x0)]
+    return ZOHLoop(sd, *arrays[:4], u0, arrays[4], (float(lo), float(hi)))
+
+
 def _plant_stepper(
     plant: Plant, sd: StateSpace, method: str, h: float, d_all: np.ndarray
 ) -> Callable[[np.ndarray, float, int], np.ndarray]:
     """``x(k+1) = step_plant(x(k), u, k)`` over ``h``: exact ZOH (Eq. 6) or the integrator."""
     if method == "zoh":
-        W = d_all @ sd.E.T  # disturbance term E_d d(k), held over sample k
+        W = _disturbance_term(sd, d_all)
         Ad, Bd = sd.A, sd.B[:, 0]
 
         def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:

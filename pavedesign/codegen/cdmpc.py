@@ -153,18 +153,105 @@ def qp_transform(ctrl: ConstrainedDMPC) -> tuple[np.ndarray, np.ndarray, np.ndar
     return R_inv, A2 / s[:, None], s
 
 
-def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Function:
+RUNTIME_PARTS: tuple[str, ...] = ("A3", "G", "w_u", "s", "R_inv", "A_eta", "Psi", "K_eta", "K")
+"""The parts of the run-time data vector ``d`` (:func:`runtime_data`), in its order: the
+QP of :func:`qp_transform` (``A3``, its Gram matrix ``G``, ``w_u`` with
+:math:`u = u(k-1) + w_u^T z`, the row norms ``s``, ``R_inv``), the constraint rows
+``A_eta`` of :attr:`ConstrainedDMPC.A` and the design's ``Psi``, ``K_eta``, ``K``."""
+
+
+def runtime_layout(nz: int, nc: int, ne: int) -> dict[str, tuple[int, int, int]]:
+    """``part -> (offset, rows, cols)`` of the run-time data vector, each part row-major.
+
+    Parameters
+    ----------
+    nz, nc, ne
+        QP variables (``N_total``), constraint rows and the augmented state size
+        :math:`n_e = n + 1`.
+    """
+    shapes = {
+        "A3": (nc, nz), "G": (nc, nc), "w_u": (nz, 1), "s": (nc, 1), "R_inv": (nz, nz),
+        "A_eta": (nc, nz), "Psi": (nz, ne), "K_eta": (nz, ne), "K": (ne, 1),
+    }  # fmt: skip
+    out, o = {}, 0
+    for name in RUNTIME_PARTS:
+        r, c = shapes[name]
+        out[name] = (o, r, c)
+        o += r * c
+    return out
+
+
+def runtime_data_size(nz: int, nc: int, ne: int) -> int:
+    """Length of the run-time data vector of :func:`runtime_layout`."""
+    o, r, c = runtime_layout(nz, nc, ne)[RUNTIME_PARTS[-1]]
+    return o + r * c
+
+
+def runtime_data(ctrl: ConstrainedDMPC) -> np.ndarray:
+    """The run-time data vector ``d`` of a controller (:func:`runtime_layout`).
+
+    What the run-time build (``generate_cdmpc(..., runtime=True)``) reads at every step
+    instead of baked-in constants: the same numbers the baked build writes as literals
+    (:func:`qp_transform`, :func:`dense_qp_values`, the design's gains), so that one
+    build serves every design of the same shape.
+    """
+    _check(ctrl)
+    design = ctrl.design
+    nz, nc = _sizes(ctrl)
+    R_inv, A3, s = qp_transform(ctrl)
+    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
+    parts = {
+        "A3": A3,
+        "G": A3 @ A3.T,
+        "w_u": R_inv[: design.N_total, :].T @ L0,
+        "s": s,
+        "R_inv": R_inv,
+        "A_eta": np.asarray(ctrl.A, dtype=float)[:, : design.N_total],
+        "Psi": np.asarray(design.Psi, dtype=float),
+        "K_eta": np.asarray(design.K_eta, dtype=float),
+        "K": np.asarray(design.K, dtype=float)[0],
+    }
+    d = np.concatenate([np.ascontiguousarray(parts[k], dtype=float).ravel() for k in RUNTIME_PARTS])
+    if d.size != runtime_data_size(nz, nc, design.n_e):
+        raise CodegenError(
+            f"run-time data of {d.size} numbers; pavedesign.codegen.cdmpc needs updating"
+        )
+    return d
+
+
+def _runtime_part(d: Any, layout: dict[str, tuple[int, int, int]], name: str) -> Any:
+    """Part ``name`` of the symbolic data vector ``d`` as a (rows, cols) matrix."""
+    o, r, c = layout[name]
+    return ca.reshape(d[o : o + r * c], c, r).T  # row-major storage, column-major reshape
+
+
+def hildreth_function(
+    A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS, *, runtime_size: int | None = None
+) -> ca.Function:
     r"""Hildreth's dual coordinate ascent for ``min 1/2 z'z + g'z, lb <= A3 z <= ub``.
 
     The recovery stage's active-set finder (Wang 2009, Section 2.4, the QP method of
     the DMPC textbook the paper follows), as a CasADi Function whose sweeps are a
     loop in the generated C (``Function.fold``).
 
+    Parameters
+    ----------
+    A3
+        The constraint rows of :func:`qp_transform` (baked in; with ``runtime`` only
+        their shape is used).
+    sweeps
+        Sweeps of the coordinate ascent.
+    runtime_size
+        ``None``: ``A3`` and its Gram matrix are baked in.  Otherwise the length of the
+        run-time data vector ``d`` of :func:`runtime_data`, a last input from which they
+        are read.
+
     Returns
     -------
     casadi.Function
-        ``pave_cdmpc_casadi_fn_ip(g, lb, ub) -> (z, lam_a)`` with CasADi's sign
-        convention for ``lam_a`` (positive: upper bound active).
+        ``pave_cdmpc_casadi_fn_ip(g, lb, ub) -> (z, lam_a)`` (``(g, lb, ub, d)`` with
+        ``runtime_size``) with CasADi's sign convention for ``lam_a`` (positive: upper bound
+        active).
 
     Notes
     -----
@@ -179,24 +266,54 @@ def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Funct
     and :math:`z = -g - M^T\lambda`.
     """
     nc, nz = A3.shape
-    M = np.vstack([A3, -A3])
-    Hd = M @ M.T
     lam = ca.SX.sym("lam", 2 * nc)
     K = ca.SX.sym("K", 2 * nc)
+    runtime = runtime_size is not None
+    Gs = ca.SX.sym("G", nc * nc) if runtime else None
+    if runtime:
+        # Hd = M M^T = [[G, -G], [-G, G]] with the run-time G (row-major in the state)
+        def hd(i: int, j: int) -> ca.SX:
+            v = Gs[(i % nc) * nc + (j % nc)]
+            return v if (i < nc) == (j < nc) else -v
+
+        pairs = [[(j, hd(i, j)) for j in range(2 * nc) if j != i] for i in range(2 * nc)]
+        diag = [hd(i, i) for i in range(2 * nc)]
+    else:
+        M = np.vstack([A3, -A3])
+        Hd = M @ M.T
+        pairs = [
+            [(j, float(Hd[i, j])) for j in range(2 * nc) if j != i and Hd[i, j] != 0.0]
+            for i in range(2 * nc)
+        ]
+        diag = [float(Hd[i, i]) for i in range(2 * nc)]
     cur = [lam[i] for i in range(2 * nc)]
     for i in range(2 * nc):
         acc = K[i]
-        for j in range(2 * nc):
-            if j != i and Hd[i, j] != 0.0:
-                acc = acc + float(Hd[i, j]) * cur[j]
-        cur[i] = ca.fmax(0.0, -acc / float(Hd[i, i]))
-    # One accumulated state [lam; K] (K passes through), so the loop stores nothing per sweep.
-    state = ca.vertcat(lam, K)
-    sweep = ca.Function("pave_cdmpc_casadi_sweep", [state], [ca.vertcat(*cur, K)])
+        for j, h in pairs[i]:
+            acc = acc + h * cur[j]
+        cur[i] = ca.fmax(0.0, -acc / diag[i])
+    # One accumulated state [lam; K] (K, and a run-time G, pass through), so the loop
+    # stores nothing per sweep.
+    state = ca.vertcat(lam, K) if Gs is None else ca.vertcat(lam, K, Gs)
+    out = ca.vertcat(*cur, K) if Gs is None else ca.vertcat(*cur, K, Gs)
+    sweep = ca.Function("pave_cdmpc_casadi_sweep", [state], [out])
     loop = sweep.fold(int(sweeps))
     gm = ca.MX.sym("g", nz)
     lbm = ca.MX.sym("lb", nc)
     ubm = ca.MX.sym("ub", nc)
+    if runtime:
+        dm = ca.MX.sym("d", int(runtime_size))  # type: ignore[arg-type]
+        A3m = _runtime_part(dm, runtime_layout(nz, nc, 0), "A3")
+        o, r, c = runtime_layout(nz, nc, 0)["G"]
+        Gv = dm[o : o + r * c]
+        Ag = ca.mtimes(A3m, gm)
+        Kv = ca.vertcat(ubm, -lbm) + ca.vertcat(Ag, -Ag)
+        lam_all = loop(ca.vertcat(ca.DM.zeros(2 * nc), Kv, Gv))[: 2 * nc]
+        lam_a = lam_all[:nc] - lam_all[nc:]
+        z = -gm - ca.mtimes(A3m.T, lam_a)
+        return ca.Function(
+            IP_FUNCTION, [gm, lbm, ubm, dm], [z, lam_a], ["g", "lb", "ub", "d"], ["z", "lam_a"]
+        )
     Kv = ca.vertcat(ubm, -lbm) + ca.mtimes(ca.DM(M), gm)
     lam_all = loop(ca.vertcat(ca.DM.zeros(2 * nc), Kv))[: 2 * nc]
     z = -gm - ca.mtimes(ca.DM(M.T), lam_all)
@@ -205,7 +322,7 @@ def hildreth_function(A3: np.ndarray, sweeps: int = RECOVERY_SWEEPS) -> ca.Funct
 
 
 def cdmpc_functions(
-    ctrl: ConstrainedDMPC, input_limit: float = INPUT_LIMIT
+    ctrl: ConstrainedDMPC, input_limit: float = INPUT_LIMIT, *, runtime: bool = False
 ) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """The constrained DMPC step as CasADi Functions ``pre``, ``qp``, ``ip``, ``polish``.
 
@@ -218,6 +335,11 @@ def cdmpc_functions(
     input_limit
         Largest accepted magnitude of a measurement (:func:`c_limits`; the Python rule
         :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT` for ``double``).
+    runtime
+        Read the design's matrices (:func:`runtime_layout`) from a last input ``d`` of
+        every Function instead of baking them in: one build then serves every design of
+        the same shape (state size, ``N``, window, rate limits, fallback, valve range;
+        :mod:`pavedesign.codegen.cdmpc_loop`).
 
     Returns
     -------
@@ -246,16 +368,29 @@ def cdmpc_functions(
     """
     _check(ctrl)
     design = ctrl.design
-    n, Nt = design.n_x, design.N_total
+    n = design.n_x
     nz, nc = _sizes(ctrl)
     w = int(ctrl.window)
-    R_inv, A3, s = qp_transform(ctrl)
-    A_eta = np.asarray(ctrl.A, dtype=float)[:, :Nt]
-    Psi = np.asarray(design.Psi, dtype=float)
-    K_eta = np.asarray(design.K_eta, dtype=float)
-    K = np.asarray(design.K, dtype=float)[0]
     lo, hi = float(ctrl.u_min[0]), float(ctrl.u_max[0])
     du_lo, du_hi = float(ctrl.du_min[0]), float(ctrl.du_max[0])
+    layout = runtime_layout(nz, nc, design.n_e)
+    n_d = runtime_data_size(nz, nc, design.n_e)
+    values = dict(zip(RUNTIME_PARTS, np.split(runtime_data(ctrl), np.cumsum(
+        [layout[k][1] * layout[k][2] for k in RUNTIME_PARTS])[:-1]), strict=True))  # fmt: skip
+    d_sx = ca.SX.sym("d", n_d)
+    d_mx = ca.MX.sym("d", n_d)
+
+    def part(name: str, d: Any = d_sx) -> Any:
+        """A matrix of the design: a symbol of ``d`` (run time) or a constant."""
+        if runtime:
+            return _runtime_part(d, layout, name)
+        _, r, c = layout[name]
+        return ca.DM(values[name].reshape(r, c))
+
+    Psi, K_eta, K = part("Psi"), part("K_eta"), part("K")
+    A_eta, R_inv, s = part("A_eta"), part("R_inv"), part("s")
+    extra_sx, extra_mx = ([d_sx], [d_mx]) if runtime else ([], [])
+    extra_names = ["d"] if runtime else []
 
     xp = ca.SX.sym("xm_prev", n)
     up = ca.SX.sym("u_prev")
@@ -281,12 +416,12 @@ def cdmpc_functions(
     # The QP data of ConstrainedDMPC (input window, then the optional rate window):
     #   q = Psi x_e,  u_min - u_prev <= sum_{j<=i} L(j)' eta <= u_max - u_prev,
     #   du_min <= L(i)' eta <= du_max;  eta* = -K_eta x_e,  du* = -K x_e.
-    q = ca.mtimes(ca.DM(Psi), x_e)
-    eta_star = -ca.mtimes(ca.DM(K_eta), x_e)
-    du_star = -ca.dot(ca.DM(K), x_e)
+    q = ca.mtimes(Psi, x_e)
+    eta_star = -ca.mtimes(K_eta, x_e)
+    du_star = -ca.dot(K, x_e)
     lb_rows = [lo - up] * w + [ca.SX(du_lo)] * (nc - w)
     ub_rows = [hi - up] * w + [ca.SX(du_hi)] * (nc - w)
-    c_star = ca.mtimes(ca.DM(A_eta), eta_star)
+    c_star = ca.mtimes(A_eta, eta_star)
     margins = ca.vertcat(*[c_star[i] - lb_rows[i] for i in range(nc)],
                          *[ub_rows[i] - c_star[i] for i in range(nc)])  # fmt: skip
     feasible = ca.mmin(margins) >= 0.0
@@ -295,21 +430,21 @@ def cdmpc_functions(
         u_fb = up
     else:
         u_fb = up + ca.fmin(ca.fmax(du_star, du_lo), du_hi)
-    g = ca.mtimes(ca.DM(R_inv.T), q)
+    g = ca.mtimes(R_inv.T, q)
     # Absent rate bounds are +-inf (the Python QP stores OSQP's 1e30): the solvers get inf.
     lb_s = ca.vertcat(*[lb_rows[i] / s[i] for i in range(nc)])
     ub_s = ca.vertcat(*[ub_rows[i] / s[i] for i in range(nc)])
     pre = ca.Function(
         PRE_FUNCTION,
-        [xp, up, x, y, r],
+        [xp, up, x, y, r, *extra_sx],
         [ok, feasible, u_unc, u_fb, g, lb_s, ub_s, ca.if_else(ok, x, xp)],
-        ["xm_prev", "u_prev", "xm", "y", "r"],
+        ["xm_prev", "u_prev", "xm", "y", "r", *extra_names],
         ["ok", "feasible", "u_unc", "u_fb", "g", "lb", "ub", "xm_prev_next"],
     )
 
     H = ca.DM.eye(nz)
-    A = ca.DM(A3)
-    sp = {"h": H.sparsity(), "a": A.sparsity()}
+    A = part("A3", d_mx) if runtime else ca.DM(values["A3"].reshape(nc, nz))
+    sp = {"h": H.sparsity(), "a": ca.Sparsity.dense(nc, nz) if runtime else A.sparsity()}
     qrqp = ca.conic("pave_cdmpc_casadi_qrqp", "qrqp", sp, QRQP_OPTIONS)
     polish = ca.conic("pave_cdmpc_casadi_polish", "qrqp", sp, POLISH_OPTIONS)
     gm = ca.MX.sym("g", nz)
@@ -318,23 +453,23 @@ def cdmpc_functions(
     upm = ca.MX.sym("u_prev")
     z0 = ca.MX.sym("z0", nz)
     lam0 = ca.MX.sym("lam0", nc)
-    L0 = np.asarray(design.L0_matrix, dtype=float)[:, 0]
-    w_u = ca.DM(R_inv[:Nt, :].T @ L0)  # u = u_prev + L(0)' eta = u_prev + w' z
+    # u = u_prev + L(0)' eta = u_prev + w' z
+    w_u = part("w_u", d_mx) if runtime else ca.DM(values["w_u"])
     sol = qrqp(h=H, g=gm, a=A, lba=lbm, uba=ubm, lam_a0=lam0)
     qp = ca.Function(
         QP_FUNCTION,
-        [gm, lbm, ubm, upm, lam0],
+        [gm, lbm, ubm, upm, lam0, *extra_mx],
         [upm + ca.dot(w_u, sol["x"]), sol["lam_a"]],
-        ["g", "lb", "ub", "u_prev", "lam0"],
+        ["g", "lb", "ub", "u_prev", "lam0", *extra_names],
         ["u", "lam_a"],
     )
-    ip = hildreth_function(A3)
+    ip = hildreth_function(values["A3"].reshape(nc, nz), runtime_size=n_d if runtime else None)
     sol = polish(h=H, g=gm, a=A, lba=lbm, uba=ubm, x0=z0, lam_a0=lam0)
     pol = ca.Function(
         POLISH_FUNCTION,
-        [gm, lbm, ubm, upm, z0, lam0],
+        [gm, lbm, ubm, upm, z0, lam0, *extra_mx],
         [upm + ca.dot(w_u, sol["x"]), sol["lam_a"]],
-        ["g", "lb", "ub", "u_prev", "z0", "lam0"],
+        ["g", "lb", "ub", "u_prev", "z0", "lam0", *extra_names],
         ["u", "lam_a"],
     )
     return pre, qp, ip, pol
@@ -448,6 +583,7 @@ def generate_cdmpc(
     *,
     model: str = "apt_load_system",
     real: str = "double",
+    runtime: bool = False,
 ) -> GeneratedModule:
     """Write ``pave_cdmpc.h``, ``pave_cdmpc.c`` and ``pave_cdmpc_casadi.c`` into ``out_dir``.
 
@@ -462,15 +598,23 @@ def generate_cdmpc(
     real
         The C type of every real number (``"double"`` or ``"float"``): CasADi's
         ``casadi_real``, the wrappers, the header and the baked-in constants.
+    runtime
+        ``False`` (``pavedesign codegen``): the design's matrices are baked in.
+        ``True``: they are read from the data vector of :func:`runtime_data`, to which
+        the caller points ``pave_cdmpc_state.data`` after ``pave_cdmpc_init``; the
+        state also records ``u_unc`` (the unconstrained law's input, telemetry).  Only
+        the shape (``N``, window, rate limits, fallback, valve range, guard) is baked
+        in; the caller checks each design's :func:`qp_data_bound`
+        (:mod:`pavedesign.codegen.cdmpc_loop`).
 
     Returns
     -------
     GeneratedModule
     """
     input_limit, data_limit = c_limits(real)
-    functions = cdmpc_functions(ctrl, input_limit)
+    functions = cdmpc_functions(ctrl, input_limit, runtime=runtime)
     data_bound = qp_data_bound(ctrl, input_limit)
-    if not data_bound <= 1e-6 * data_limit:
+    if not runtime and not data_bound <= 1e-6 * data_limit:
         raise CodegenError(
             f"the QP data of this controller reach {data_bound:.3g} for measurements within "
             f"the input limit {input_limit:g}, not 1e6 times below the QP data limit "
@@ -498,14 +642,22 @@ def generate_cdmpc(
         limits.append(f"rate limits [{ctrl.du_min[0]:g}, {ctrl.du_max[0]:g}] V/sample")
     work_kb = ((4 if real == "float" else 8) * work.sz_w + 8 * work.sz_iw) / 1024
     nz, nc = _sizes(ctrl)
+    if runtime:
+        design_txt = (
+            f"Shape baked in: N = {design.N} ({design.N_total} coefficients), "
+            f"{design.n_x} states;\n * the design's matrices are run-time data "
+            "(pave_cdmpc_state.data, pavedesign.codegen.cdmpc.runtime_data)"
+        )
+    else:
+        design_txt = (
+            f"Design baked in: model {model}, dt = {ctrl.dt:g} s, a = {design.a:g}, "
+            f"N = {design.N},\n * Np = {design.Np}, r_w = {design.r_w:g}"
+        )
     header = {
-        "MODEL": model,
-        "DT": f"{ctrl.dt:g}",  # float(design.dt), checked by ConstrainedDMPC
-        "DT_C": c_double(ctrl.dt, real),
-        "A": f"{design.a:g}",
-        "N": design.N,
-        "NP": design.Np,
-        "R_W": f"{design.r_w:g}",
+        "DESIGN_TXT": design_txt,
+        # float(design.dt), checked by ConstrainedDMPC; a run-time build has none
+        "DT_C": "0.0 /* not baked in: run-time design */" if runtime else c_double(ctrl.dt, real),
+        "STATE_RUNTIME": RUNTIME_STATE if runtime else "",
         "WINDOW": ctrl.window,
         "EXTRA_LIMITS": ", ".join(limits) if limits else "no rate or output limits",
         "FALLBACK": ctrl.fallback,
@@ -534,12 +686,61 @@ def generate_cdmpc(
             "QP_FUNCTION": QP_FUNCTION,
             "IP_FUNCTION": IP_FUNCTION,
             "POLISH_FUNCTION": POLISH_FUNCTION,
-            **dense_qp_values(ctrl, real),
             **work.sizes("WORK"),
+            **_qp_matrix_values(ctrl, real, runtime),
     }  # fmt: skip
     module = write_module(out, "pave_cdmpc", cas, header, source_values, real)
-    header["STACK_TXT"] = stack_text(module.source, STEP_FUNCTION)
+    if runtime:
+        header["STACK_TXT"] = "not measured (run-time build for simulation)"
+    else:
+        header["STACK_TXT"] = stack_text(module.source, STEP_FUNCTION)
     return write_module(out, "pave_cdmpc", cas, header, source_values, real)
+
+
+RUNTIME_STATE = """\
+  const double *data;             /* run-time QP data (pavedesign.codegen.cdmpc.runtime_data),
+                                     set by the caller after pave_cdmpc_init */
+  double u_unc;                   /* the unconstrained law's input of the last step, V
+                                     (u_prev on a bad sample; telemetry) */
+"""
+
+
+def _qp_matrix_values(ctrl: ConstrainedDMPC, real: str, runtime: bool) -> dict[str, str | int]:
+    """Template values of the QP's matrices in ``pave_cdmpc.c``: baked-in constant arrays
+    (:func:`dense_qp_values`), or macros that read the run-time data vector ``d``."""
+    dense = dense_qp_values(ctrl, real)
+    if not runtime:
+        qp = (
+            f"static const {real} pave_cdmpc_A3[PAVE_CDMPC_NC][PAVE_CDMPC_NZ] = {dense['A3']};\n"
+            f"static const {real} pave_cdmpc_G[PAVE_CDMPC_NC][PAVE_CDMPC_NC] = {dense['GRAM']};\n"
+            f"static const {real} pave_cdmpc_w[PAVE_CDMPC_NZ] = {dense['W_U']};\n"
+            "#define PAVE_CDMPC_A3(i, j) pave_cdmpc_A3[i][j]\n"
+            "#define PAVE_CDMPC_G(i, j) pave_cdmpc_G[i][j]\n"
+            "#define PAVE_CDMPC_W(i) pave_cdmpc_w[i]\n"
+            "#define PAVE_CDMPC_DATA_ARG(i) /* the QP data are baked in */"
+        )
+        extra = {"DATA_POINTER": "0", "RECORD_U_UNC": "/* (u_unc: not recorded) */"}
+    else:
+        if real != "double":
+            raise CodegenError("the run-time build is for simulation in double precision only")
+        nz, nc = _sizes(ctrl)
+        lay = runtime_layout(nz, nc, ctrl.design.n_e)
+        qp = (
+            "/* run-time data d (pavedesign.codegen.cdmpc.runtime_layout, row-major parts) */\n"
+            f"#define PAVE_CDMPC_A3(i, j) d[{lay['A3'][0]} + (i) * PAVE_CDMPC_NZ + (j)]\n"
+            f"#define PAVE_CDMPC_G(i, j) d[{lay['G'][0]} + (i) * PAVE_CDMPC_NC + (j)]\n"
+            f"#define PAVE_CDMPC_W(i) d[{lay['w_u'][0]} + (i)]\n"
+            "#define PAVE_CDMPC_DATA_ARG(i) arg[i] = d;"
+        )
+        extra = {
+            "DATA_POINTER": "s->data",
+            "RECORD_U_UNC": "s->u_unc = (!pre_fail && ok != 0.0) ? u_unc : s->u_prev;",
+        }
+    return {
+        "QP_MATRICES": qp,
+        **{k: v for k, v in dense.items() if k not in ("A3", "GRAM", "W_U")},
+        **extra,
+    }
 
 
 STEP_FUNCTION = "pave_cdmpc_step"

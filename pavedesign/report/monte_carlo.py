@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..batch import discrete_models, simulate_batch_scenario, simulate_pid_batch
+from ..codegen.cdmpc_loop import simulate_plants
 from ..errors import SettingsError
 from ..metrics import (
     detect_events,
@@ -28,7 +29,6 @@ from ..metrics import (
 )
 from ..plant import Plant
 from ..scenarios import Scenario, step_scenario
-from ..simulate import simulate
 
 __all__ = [
     "monte_carlo_step",
@@ -44,9 +44,18 @@ def _simulate_runs(
     Ys: list[np.ndarray],
     Us: list[np.ndarray],
 ) -> int:
-    """Replace the batch runs ``which`` by full simulations; return how many."""
-    for i in which:
-        res = simulate(plants[i], factory(), sc)
+    """Replace the batch runs ``which`` by full simulations; return how many.
+
+    The constrained DMPC runs through the compiled closed loop when a C compiler is
+    present (:func:`pavedesign.codegen.cdmpc_loop.simulate_plants`), every other
+    controller (and the constrained DMPC without a compiler) through
+    :func:`pavedesign.simulate.simulate`.
+    """
+    which = [int(i) for i in which]
+    if not which:
+        return 0
+    results = simulate_plants([plants[i] for i in which], factory, sc)
+    for i, res in zip(which, results, strict=True):
         Ys[i], Us[i] = res.y, res.u
     return len(which)
 

@@ -53,9 +53,11 @@ discrete models cached per sampling time); :meth:`DMPCEvaluator.evaluate_gains`
 runs many candidate gains at once.  The PID runs the plant set through
 :func:`pavedesign.batch.simulate_pid_batch` when that linear loop is exact (no
 disturbance, the valve never saturated, a stable loop) and through
-:func:`pavedesign.simulate.simulate` otherwise; the constrained DMPC and the MRAC
-(a QP, an adaptive law) always through :func:`~pavedesign.simulate.simulate`, one
-plant after the other.
+:func:`pavedesign.simulate.simulate` otherwise; the MRAC (an adaptive law) always
+through :func:`~pavedesign.simulate.simulate`, one plant after the other; the
+constrained DMPC (a QP per sample) through the compiled closed loop of
+:func:`pavedesign.codegen.cdmpc_loop.simulate_plants` when a C compiler is present (the
+same runs, to about 1e-12 V), else through the same Python loop.
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..batch import simulate_batch, simulate_pid_batch
+from ..codegen.cdmpc_loop import simulate_plants
 from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
 from ..errors import SettingsError
 from ..metrics import (
@@ -396,11 +399,18 @@ class ConstrainedDMPCEvaluator(_Base):
     constraint_names = ("qp_failures", "instability")
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """Design on the nominal plant, one :func:`~pavedesign.simulate.simulate` per plant."""
+        """Design on the nominal plant, one closed-loop run per plant: compiled
+        (:func:`pavedesign.codegen.cdmpc_loop.simulate_plants`, one C build per problem
+        shape), or :func:`~pavedesign.simulate.simulate` without a C compiler."""
         design = self.design(params)
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
-        results = self._simulate_all(lambda: ConstrainedDMPC(design, lo, hi, window=window))
+        results = simulate_plants(
+            self.plants,
+            lambda: ConstrainedDMPC(design, lo, hi, window=window),
+            self.scenario,
+            output=self.config.output,
+        )
         per_run = self._sim_metrics(results)
         obj, info = _aggregate(per_run, self.objectives)
         fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)

@@ -190,7 +190,8 @@ def test_one_build_serves_every_trial_of_one_shape(plant, fresh, monkeypatch, c_
     for p, c in zip(trials, compiled, strict=True):
         py = ev.evaluate(p)
         for name, value in c.objectives.items():
-            # IAE/ISE/TV of runs equal to 1e-12 V (test above): equal to 1e-9 relative
+            # the Python loop solves with DAQP (exact): runs equal to about 3e-12 V (test
+            # above), so the integrals agree far within 1e-9 relative
             assert value == pytest.approx(py.objectives[name], rel=1e-9, abs=1e-12)
         assert c.constraints == pytest.approx(dict(py.constraints), rel=1e-9, abs=1e-12)
         assert c.info["qp_active_share"] == py.info["qp_active_share"] > 0

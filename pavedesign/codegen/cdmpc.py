@@ -424,7 +424,11 @@ def cdmpc_functions(
     c_star = ca.mtimes(A_eta, eta_star)
     margins = ca.vertcat(*[c_star[i] - lb_rows[i] for i in range(nc)],
                          *[ub_rows[i] - c_star[i] for i in range(nc)])  # fmt: skip
-    feasible = ca.mmin(margins) >= 0.0
+    # every margin >= 0 (an AND of comparisons: libm's fmin is a call per margin; a NaN
+    # margin is infeasible, as in the Python step's argmin test)
+    feasible = margins[0] >= 0.0
+    for i in range(1, 2 * nc):
+        feasible = ca.logic_and(feasible, margins[i] >= 0.0)
     u_unc = up + du_star
     if ctrl.fallback == "hold":
         u_fb = up
@@ -624,9 +628,11 @@ def generate_cdmpc(
     out = Path(out_dir)
     # avoid_stack: the SX scalars of the generated functions (Hildreth's sweep over 2 NC
     # multipliers above all: 7.7 kB of x86 stack with rate limits) go to the work array w,
-    # which is in the caller's state: the step's stack stays below 8 kB (issue 20).
+    # which is in the caller's state: the step's stack stays below 8 kB (issue 20).  The
+    # run-time build is for simulation on a desktop: its scalars stay C locals, which the
+    # compiler keeps in registers (the step is then about twice as fast).
     cas = generate_casadi(
-        functions, out, "pave_cdmpc_casadi", options={"avoid_stack": True}, real=real
+        functions, out, "pave_cdmpc_casadi", options={"avoid_stack": not runtime}, real=real
     )
     entries = list(cas.entries.values())
     work = CasadiEntry(

@@ -14,13 +14,16 @@ limits (its rows), the fallback, the valve range and the measurement guard.  A w
 :class:`~pavedesign.dmpc.ConstrainedDMPC` (``method="zoh"``, no noise, one record per
 sample): the same :class:`~pavedesign.simulate.SimResult` (the telemetry holds
 ``qp_status``, ``qp_skipped``, ``qp_stage``, ``fallback_used`` and ``u_unconstrained``),
-equal to the Python loop to about 1e-12 V (the QP's exact optimum against OSQP's
-polished one; ``tests/test_cdmpc_loop.py`` checks 1e-9 V on every sample).
+equal on every sample to the Python loop with an exact QP solver
+(``backend="qpsolvers:daqp"``) to about 3e-12 V (``tests/test_cdmpc_loop.py`` checks
+1e-9 V).  The Python loop's default back end, OSQP (eps 1e-7, polished), is itself up to
+about 1e-8 V from the exact optimum on some active samples, and 1e-12 V on the paper's
+and the fast design's step.
 
 **Where the builds live.**  A build is keyed by the SHA-256 of everything its source
-depends on (the shape above, the templates, the pavedesign and CasADi versions, the
-compiler and :data:`~pavedesign.codegen.build.CFLAGS`) and cached on disk in
-``$PAVEDESIGN_CACHE_DIR``, else ``$XDG_CACHE_HOME/pavedesign``, else
+depends on (the shape above, the templates and the generator's modules, the pavedesign
+and CasADi versions, the compiler and :data:`~pavedesign.codegen.build.CFLAGS`) and
+cached on disk in ``$PAVEDESIGN_CACHE_DIR``, else ``$XDG_CACHE_HOME/pavedesign``, else
 ``~/.cache/pavedesign``, under ``cdmpc_loop/<key>/``; a process builds a shape at
 most once (generation and compilation take a few seconds), and later processes load the
 cached library.  Several processes may build the same key at once: each builds in its
@@ -84,6 +87,7 @@ log = logging.getLogger(__name__)
 
 _TEMPLATES = ("pave_cdmpc.c.tmpl", "pave_cdmpc.h.tmpl", "pave_cdmpc_run.c.tmpl",
               "casadi_include.c.tmpl")  # fmt: skip
+_GENERATOR_MODULES = ("cdmpc", "cdmpc_loop", "source", "plant", "build")
 _LOOPS: dict[str, CompiledLoop | None] = {}  # key -> loaded build (None: the build failed)
 _BUILDS = 0  # compilations in this process
 _WARNED = False
@@ -121,8 +125,11 @@ def _warn_once(reason: str) -> None:
 
 
 def _templates() -> str:
+    """The templates and the generator's own code: a change of either is a new key."""
     if not _TEMPLATE_TEXT:
-        _TEMPLATE_TEXT.append("\n".join(read_template(name) for name in _TEMPLATES))
+        here = Path(__file__).resolve().parent
+        code = [(here / f"{m}.py").read_text(encoding="utf-8") for m in _GENERATOR_MODULES]
+        _TEMPLATE_TEXT.append("\n".join([*(read_template(n) for n in _TEMPLATES), *code]))
     return _TEMPLATE_TEXT[0]
 
 

@@ -388,7 +388,7 @@ class DMPCEvaluator(_Base):
 
 
 class ConstrainedDMPCEvaluator(_Base):
-    """Constrained Laguerre DMPC (:class:`~pavedesign.dmpc.ConstrainedDMPC`, OSQP).
+    """Constrained Laguerre DMPC (:class:`~pavedesign.dmpc.ConstrainedDMPC`, exact QP).
 
     Constraints ``qp_failures`` and ``instability``; info ``qp_active_share`` (share of
     samples at which a constraint was active and the QP was solved),
@@ -401,13 +401,19 @@ class ConstrainedDMPCEvaluator(_Base):
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """Design on the nominal plant, one closed-loop run per plant: compiled
         (:func:`pavedesign.codegen.cdmpc_loop.simulate_plants`, one C build per problem
-        shape), or :func:`~pavedesign.simulate.simulate` without a C compiler."""
+        shape), or :func:`~pavedesign.simulate.simulate` without a C compiler.
+
+        Both solve each QP exactly -- the generated C step's dense active set, or DAQP
+        (``backend="qpsolvers:daqp"``, an exact active-set solver, whose set-up is also far
+        cheaper than OSQP's workspace) in the Python loop -- so the two paths give the same
+        runs to about 1e-12 V (OSQP would differ by its tolerance, up to 1e-8 V).
+        """
         design = self.design(params)
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
         results = simulate_plants(
             self.plants,
-            lambda: ConstrainedDMPC(design, lo, hi, window=window),
+            lambda: ConstrainedDMPC(design, lo, hi, window=window, backend="qpsolvers:daqp"),
             self.scenario,
             output=self.config.output,
         )

@@ -54,75 +54,86 @@ def rate(fn, seconds: float, min_calls: int = 3) -> tuple[float, float, int]:
     return n / wall, n / max(cpu, 1e-9), n
 
 
+def measure(seconds: float, *, trials: bool = True) -> dict[str, float]:
+    """The figures of the module docstring (``trials``: also 3), each timed ``seconds``;
+    empty when there is no compiled loop (no C compiler or a failed build)."""
+    plant = load_model()
+    sc = step_scenario(duration_s=6.0)
+    design = design_for_plant(plant, dt=0.01, r_w=1e-3)
+    ctrl = ConstrainedDMPC(design, 0.0, 24.0)
+    t0 = time.perf_counter()
+    builds = cdmpc_loop.build_count()
+    loop = cdmpc_loop.compiled_loop(ctrl)
+    out: dict[str, float] = {"build_s": time.perf_counter() - t0}
+    if loop is None:
+        return {}
+    out["built"] = float(cdmpc_loop.build_count() > builds)
+    res_c = cdmpc_loop.simulate_constrained(plant, ctrl, sc)
+    res_p = simulate(plant, ConstrainedDMPC(design, 0.0, 24.0), sc)
+    out["max_du_V"] = float(np.max(np.abs(res_c.u - res_p.u)))
+    out["active"] = float(np.sum(res_c.telemetry["qp_skipped"] == 0.0))
+    out["samples"] = float(res_c.t.size)
+    c = rate(lambda: cdmpc_loop.simulate_constrained(plant, ctrl, sc), seconds)
+    py_ctrl = ConstrainedDMPC(design, 0.0, 24.0)
+    p = rate(lambda: simulate(plant, py_ctrl, sc), seconds)
+    out.update(compiled_wall=c[0], compiled_cpu=c[1], compiled_n=c[2],
+               python_wall=p[0], python_cpu=p[1], python_n=p[2])  # fmt: skip
+    if trials:
+        ev = make_evaluator(StudyConfig("dmpc_constrained", duration_s=6.0, window_s=2.0))
+        rng = np.random.default_rng(0)
+
+        def trial() -> None:
+            a, Np, r_w = rng.uniform(0.1, 0.8), rng.integers(40, 160), 10 ** rng.uniform(-3, -1)
+            params = {"a": a, "N": 5, "Np": int(Np), "r_w": r_w, "dt": 0.01, "window": 10}
+            ev.evaluate(params)
+
+        e = rate(trial, seconds)
+        os.environ["PAVEDESIGN_NO_COMPILE"] = "1"
+        try:
+            ep = rate(trial, seconds)
+        finally:
+            del os.environ["PAVEDESIGN_NO_COMPILE"]
+        out.update(eval_wall=e[0], eval_cpu=e[1], eval_n=e[2],
+                   eval_py_wall=ep[0], eval_py_cpu=ep[1], eval_py_n=ep[2])  # fmt: skip
+    out["load"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict[str, float]:
     """Run the benchmark and print its table; return the figures."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="about 1 s per figure")
     ap.add_argument("--seconds", type=float, default=5.0, help="time per figure (s)")
     args = ap.parse_args(argv)
-    seconds = 1.0 if args.quick else args.seconds
-    plant = load_model()
-    sc = step_scenario(duration_s=6.0)
-    design = design_for_plant(plant, dt=0.01, r_w=1e-3)
-    ctrl = ConstrainedDMPC(design, 0.0, 24.0)
-
-    t0 = time.perf_counter()
-    builds = cdmpc_loop.build_count()
-    loop = cdmpc_loop.compiled_loop(ctrl)
-    t_build = time.perf_counter() - t0
-    if loop is None:
+    m = measure(1.0 if args.quick else args.seconds)
+    if not m:
         print("no compiled loop (no C compiler or a failed build): nothing to compare")
-        return {}
-    how = "built" if cdmpc_loop.build_count() > builds else "loaded from the cache"
-    res_c = cdmpc_loop.simulate_constrained(plant, ctrl, sc)
-    res_p = simulate(plant, ConstrainedDMPC(design, 0.0, 24.0), sc)
-    du = float(np.max(np.abs(res_c.u - res_p.u)))
-    active = int(np.sum(res_c.telemetry["qp_skipped"] == 0.0))
-
-    c_wall, c_cpu, c_n = rate(lambda: cdmpc_loop.simulate_constrained(plant, ctrl, sc), seconds)
-    py_ctrl = ConstrainedDMPC(design, 0.0, 24.0)
-    p_wall, p_cpu, p_n = rate(lambda: simulate(plant, py_ctrl, sc), seconds)
-
-    ev = make_evaluator(StudyConfig("dmpc_constrained", duration_s=6.0, window_s=2.0))
-    rng = np.random.default_rng(0)
-
-    def trial() -> None:
-        ev.evaluate({"a": float(rng.uniform(0.1, 0.8)), "N": 5,
-                     "Np": int(rng.integers(40, 160)), "r_w": float(10 ** rng.uniform(-3, -1)),
-                     "dt": 0.01, "window": 10})  # fmt: skip
-
-    e_wall, e_cpu, e_n = rate(trial, seconds)
-    os.environ["PAVEDESIGN_NO_COMPILE"] = "1"
-    try:
-        ep_wall, ep_cpu, ep_n = rate(trial, seconds)
-    finally:
-        del os.environ["PAVEDESIGN_NO_COMPILE"]
-
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        return m
+    how = "built" if m["built"] else "loaded from the cache"
     print(f"constrained DMPC, 600-step runs (dt = 0.01 s, r_w = 1e-3, QP solved on "
-          f"{active} of {res_c.t.size} samples); load average {load:.1f} on "
-          f"{os.cpu_count()} CPUs")  # fmt: skip
-    print(f"compiled loop {how} in {t_build:.2f} s; max |u_C - u_py| = {du:.1e} V")
+          f"{m['active']:.0f} of {m['samples']:.0f} samples); load average {m['load']:.1f} "
+          f"on {os.cpu_count()} CPUs")  # fmt: skip
+    print(f"compiled loop {how} in {m['build_s']:.2f} s; max |u_C - u_py| = "
+          f"{m['max_du_V']:.1e} V")  # fmt: skip
     print("| path | runs/s (wall) | runs/s (CPU time) | runs timed |")
     print("|---|---|---|---|")
     rows = [
-        ("compiled: simulate_constrained (C loop, one call per run)", c_wall, c_cpu, c_n),
-        ("Python: simulate() with ConstrainedDMPC (OSQP)", p_wall, p_cpu, p_n),
-        ("tuning evaluate(), a new design per trial, compiled", e_wall, e_cpu, e_n),
-        ("tuning evaluate(), a new design per trial, Python loop", ep_wall, ep_cpu, ep_n),
+        ("compiled: simulate_constrained (C loop, one call per run)", "compiled"),
+        ("Python: simulate() with ConstrainedDMPC (OSQP)", "python"),
+        ("tuning evaluate(), a new design per trial, compiled", "eval"),
+        ("tuning evaluate(), a new design per trial, Python loop (DAQP)", "eval_py"),
     ]
-    for name, w, c, n in rows:
-        print(f"| {name} | {w:,.0f} | {c:,.0f} | {n} |")
-    print(f"ratio compiled / Python: runs {c_wall / p_wall:,.0f}x (wall), "
-          f"{c_cpu / p_cpu:,.0f}x (CPU); tuning evaluations {e_wall / ep_wall:,.0f}x (wall), "
-          f"{e_cpu / ep_cpu:,.0f}x (CPU)")  # fmt: skip
-    print(f"target 2,000 runs/s per process: {'met' if c_wall >= 2000 else 'MISSED'} on the "
-          f"wall clock, {'met' if c_cpu >= 2000 else 'MISSED'} on CPU time")  # fmt: skip
-    return {
-        "compiled_runs_per_s": c_wall, "compiled_runs_per_cpu_s": c_cpu,
-        "python_runs_per_s": p_wall, "python_runs_per_cpu_s": p_cpu,
-        "eval_compiled_per_s": e_wall, "eval_python_per_s": ep_wall, "max_du_V": du,
-    }  # fmt: skip
+    for name, key in rows:
+        print(f"| {name} | {m[key + '_wall']:,.0f} | {m[key + '_cpu']:,.0f} | "
+              f"{m[key + '_n']:.0f} |")  # fmt: skip
+    print(f"ratio compiled / Python: runs {m['compiled_wall'] / m['python_wall']:,.0f}x (wall), "
+          f"{m['compiled_cpu'] / m['python_cpu']:,.0f}x (CPU); tuning evaluations "
+          f"{m['eval_wall'] / m['eval_py_wall']:,.1f}x (wall), "
+          f"{m['eval_cpu'] / m['eval_py_cpu']:,.1f}x (CPU)")  # fmt: skip
+    print(f"target 2,000 runs/s per process: "
+          f"{'met' if m['compiled_wall'] >= 2000 else 'MISSED'} on the wall clock, "
+          f"{'met' if m['compiled_cpu'] >= 2000 else 'MISSED'} on CPU time")  # fmt: skip
+    return m
 
 
 if __name__ == "__main__":

@@ -17,7 +17,10 @@ versions, goal) to ``--output`` and prints it.  Tasks:
    and control.forced_response in a Python loop (runs per second);
 4. the generated C step vs the Python step (when the codegen package provides it);
 5. scale: the figures of 1 and 2 against Np (60, 120, 240, 480) and N (3, 5, 10, 20),
-   a table and a log-log plot.
+   a table and a log-log plot;
+6. constrained DMPC closed-loop runs per second: the compiled C loop of
+   ``pavedesign.codegen.cdmpc_loop`` vs the per-sample Python loop
+   (``bench_constrained_runs.py``, issue 16).
 
 ``--quick`` uses reduced sizes (under a minute).  Peers are the optional ``bench``
 extra (``pip install 'pavedesign[bench]'``); a missing peer gives a row that says so.
@@ -219,6 +222,12 @@ def goals(rows: Sequence[Row]) -> list[str]:
         else:
             out.append(f"simulation >= 10x faster than a dlsim loop: "
                        f"{'met' if r.ratio >= 10 else 'MISSED'} ({r.ratio:,.3g}x)")  # fmt: skip
+    for r in find(lambda r: r.task.startswith("6")):
+        head = "constrained 600-step runs >= 2,000 per second per process (compiled loop): "
+        if r.missing:
+            out.append(head + f"not measured ({r.peer})")
+        else:
+            out.append(head + f"{r.goal.split(': ', 1)[1]}; {r.pavedesign}, against {r.peer}")
     return out
 
 
@@ -312,6 +321,7 @@ def run(quick: bool = False, *, scale: bool = True, log=print) -> tuple[list[Row
         tasks.append(task4)
     else:
         notes.append("task 4 (generated C step) is not available in this checkout")
+    tasks.append(suite.task6_constrained_runs)
     for task in tasks:
         t0 = time.perf_counter()
         rows += task(plant, cfg)

@@ -53,6 +53,7 @@ __all__ = [
     "task3_simulation",
     "task4_codegen",
     "task5_scale",
+    "task6_constrained_runs",
 ]
 
 
@@ -854,3 +855,42 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
             )  # fmt: skip
         )
     return rows
+
+
+# --------------------------------------------------------------------------- task 6
+def task6_constrained_runs(plant, cfg: Config) -> list[Row]:
+    """Constrained DMPC closed-loop runs per second, compiled against Python (issue 16).
+
+    The figures of ``bench_constrained_runs.py`` (its :func:`measure`, without the
+    tuning trials): 600-step runs of the fast design through the compiled C loop
+    (:mod:`pavedesign.codegen.cdmpc_loop`) and through :func:`pavedesign.simulate.simulate`
+    in the same run; the target is 2,000 runs/s per process.
+    """
+    from bench_constrained_runs import measure
+
+    m = measure(0.5 if cfg.quick else 3.0, trials=False)
+    case = "600-step ConstrainedDMPC runs (fast design), runs per second"
+    size = "600 steps, n = 5, dt = 0.01 s, r_w = 1e-3, window 10"
+    if not m:
+        return [Row("6 constrained runs", case, "n/a", "no compiled loop (no C compiler)",
+                    None, "skipped", size, versions(), missing=True)]  # fmt: skip
+    ok = m["max_du_V"] <= 1e-7  # OSQP's accuracy (eps 1e-7) on the Python side
+    goal = "met" if m["compiled_wall"] >= 2000 else "MISSED"
+    goal_cpu = "met" if m["compiled_cpu"] >= 2000 else "MISSED"
+    return [
+        Row(
+            "6 constrained runs",
+            case,
+            f"compiled C loop (cdmpc_loop): {m['compiled_wall']:,.0f} runs/s "
+            f"({m['compiled_cpu']:,.0f} per CPU-second)",
+            f"pavedesign.simulate (per-sample Python loop, OSQP): {m['python_wall']:,.1f} "
+            f"runs/s ({m['python_cpu']:,.1f} per CPU-second)",
+            m["compiled_wall"] / m["python_wall"] if ok else None,
+            f"max |u_C - u_py| = {m['max_du_V']:.1e} V over {m['samples']:.0f} samples "
+            f"({m['active']:.0f} with the QP solved)" + ("" if ok else ": ANSWERS DIFFER"),
+            size,
+            versions("casadi", "osqp"),
+            goal=f">= 2,000 runs/s: {goal} (wall), {goal_cpu} (CPU time)",
+            agree=ok,
+        )
+    ]

@@ -334,8 +334,10 @@ def zoh_loop(plant: Plant, dt: float, scenario: Scenario, *, output: str = "load
     u0, x0 = _initial_state(plant, sd, output, float(r[0]), d_all[0], None, None)
     lo, hi = plant.valve_range
     W = _disturbance_term(sd, d_all)
-    arrays = [_frozen(a) for a in (t, r, d_all, W, x0)]
-    return ZOHLoop(sd, *arrays[:4], u0, arrays[4], (float(lo), float(hi)))
+    return ZOHLoop(
+        sd, _frozen(t), _frozen(r), _frozen(d_all), _frozen(W), u0, _frozen(x0),
+        (float(lo), float(hi)),
+    )  # fmt: skip
 
 
 def _plant_stepper(

@@ -44,7 +44,7 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
         by_peer.setdefault((r.task[0], r.case[0] if r.task[0] == "2" else "", r.peer.split(":")[0]),
                            r)  # fmt: skip
     tasks = {r.task[0] for r in rows}
-    assert tasks == {"1", "2", "3", "4"}
+    assert tasks == {"1", "2", "3", "4", "6"}
     expected_2 = {
         ("A", "qpsolvers daqp (cold)"),
         ("A", "qpsolvers osqp (cold)"),

@@ -270,10 +270,14 @@ def hildreth_function(
     K = ca.SX.sym("K", 2 * nc)
     runtime = runtime_size is not None
     Gs = ca.SX.sym("G", nc * nc) if runtime else None
-    if runtime:
+    pairs: list[list[tuple[int, Any]]]
+    diag: list[Any]
+    if Gs is not None:
+        G_sym = Gs
+
         # Hd = M M^T = [[G, -G], [-G, G]] with the run-time G (row-major in the state)
-        def hd(i: int, j: int) -> ca.SX:
-            v = Gs[(i % nc) * nc + (j % nc)]
+        def hd(i: int, j: int) -> Any:
+            v = G_sym[(i % nc) * nc + (j % nc)]
             return v if (i < nc) == (j < nc) else -v
 
         pairs = [[(j, hd(i, j)) for j in range(2 * nc) if j != i] for i in range(2 * nc)]

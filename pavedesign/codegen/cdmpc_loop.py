@@ -152,7 +152,7 @@ def _shape_key(ctrl: ConstrainedDMPC, cc: str) -> str:
     nz, nc = _sizes(ctrl)
     guard = guard_values("pave_cdmpc", ctrl.guard)
     parts = [
-        __version__, ca.__version__, cc, " ".join(CFLAGS),
+        __version__, str(ca.CasadiMeta.version()), cc, " ".join(CFLAGS),
         f"nx={design.n_x} N={design.N} nz={nz} nc={nc} window={ctrl.window}",
         f"u={ctrl.u_min[0]!r},{ctrl.u_max[0]!r} du={ctrl.du_min[0]!r},{ctrl.du_max[0]!r}",
         f"fallback={ctrl.fallback}", guard["GUARD_H"], guard["GUARD_C"],

@@ -194,6 +194,17 @@ def runtime_data(ctrl: ConstrainedDMPC) -> np.ndarray:
     instead of baked-in constants: the same numbers the baked build writes as literals
     (:func:`qp_transform`, :func:`dense_qp_values`, the design's gains), so that one
     build serves every design of the same shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        The parts of :data:`RUNTIME_PARTS` for the QP of Wang (2009), Section 3.6 (see
+        :func:`cdmpc_functions`), each row-major, concatenated.
+
+    Raises
+    ------
+    CodegenError
+        For a controller the generated C does not cover (see :func:`cdmpc_functions`).
     """
     _check(ctrl)
     design = ctrl.design
@@ -822,6 +833,7 @@ __all__ = [
     "QP_DATA_LIMIT",
     "QP_FUNCTION",
     "QRQP_OPTIONS",
+    "RUNTIME_PARTS",
     "cdmpc_binding",
     "cdmpc_functions",
     "dense_qp_values",
@@ -830,5 +842,8 @@ __all__ = [
     "c_limits",
     "qp_data_bound",
     "qp_transform",
+    "runtime_data",
+    "runtime_data_size",
+    "runtime_layout",
     "stack_text",
 ]

@@ -28,7 +28,10 @@ __all__ = [
     "MeasurementGuard",
     "SignalLimits",
     "check_Np",
+    "check_covariance",
     "check_laguerre_parameters",
+    "check_measured_signals",
+    "check_observer_poles",
     "check_pid_gains",
     "check_positive",
     "check_positive_int",
@@ -428,3 +431,104 @@ class MeasurementGuard:
             "sensor_fault": float(self.fault),
             "r_limited": float(self.r_limited),
         }
+
+
+def check_measured_signals(measured: object, known: Sequence[str]) -> tuple[str, ...]:
+    """The measured signals as a tuple of names; raise unless each is a known output.
+
+    Parameters
+    ----------
+    measured
+        One name or a sequence of names (the observer's ``measured``).
+    known
+        The plant's output names (:meth:`pavedesign.plant.Plant.output_names`).
+
+    Raises
+    ------
+    DesignError
+        For an empty selection, a repeated name or an unknown signal (the message lists
+        the known ones).
+    """
+    names = (measured,) if isinstance(measured, str) else measured
+    try:
+        names = tuple(names)  # type: ignore[arg-type]
+    except TypeError:
+        names = ()
+    if not names or not all(isinstance(n, str) for n in names):
+        raise DesignError(
+            f"measured = {measured!r} must name one or more measured signals, e.g. "
+            f"('load_t',); choose from {list(known)}"
+        )
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise DesignError(
+            f"measured signal {unknown[0]!r} is not an output of the plant; choose from "
+            f"{list(known)}"
+        )
+    if len(set(names)) != len(names):
+        raise DesignError(f"measured = {names!r} names a signal twice; give each once")
+    return names
+
+
+def check_covariance(name: str, value: object, size: int, *, definite: bool) -> np.ndarray:
+    """A noise covariance as a symmetric ``(size, size)`` array; raise unless it is
+    positive definite (``definite``) or positive semi-definite.
+
+    Raises
+    ------
+    DesignError
+        For a wrong shape, a non-finite entry, an asymmetric matrix or a negative (or,
+        with ``definite``, zero) eigenvalue; the message gives the smallest eigenvalue.
+    """
+    arr = np.array(value, dtype=float)
+    if arr.shape != (size, size):
+        raise DesignError(f"{name} has shape {arr.shape}; expected ({size}, {size})")
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f"{name} contains NaN or inf; every entry must be finite")
+    scale = max(float(np.abs(arr).max()), 1e-300)
+    if np.abs(arr - arr.T).max() > 1e-12 * scale:
+        raise DesignError(f"{name} is not symmetric; give a covariance matrix (W = W^T)")
+    arr = (arr + arr.T) / 2.0
+    low = float(np.linalg.eigvalsh(arr).min())
+    if low <= 0.0 if definite else low < -1e-12 * scale:
+        need = "positive definite" if definite else "positive semi-definite"
+        raise DesignError(
+            f"{name} is not {need} (smallest eigenvalue {low:.6g}); give "
+            + (
+                "a positive standard deviation for every measured signal"
+                if definite
+                else "a covariance with no negative eigenvalue, or a positive input variance"
+            )
+        )
+    return arr
+
+
+def check_observer_poles(poles: object, size: int) -> np.ndarray:
+    """Observer poles as a complex array of ``size``; raise unless inside the unit disc.
+
+    Raises
+    ------
+    DesignError
+        For the wrong number, a non-finite value, or a pole with ``|p| >= 1``.
+    """
+    try:
+        p = np.atleast_1d(np.asarray(poles, dtype=complex)).ravel()
+    except (TypeError, ValueError):
+        p = np.zeros(0, dtype=complex)
+    if p.size != size:
+        raise DesignError(
+            f"poles = {poles!r}: give {size} observer poles (n + n_s for the augmented model)"
+        )
+    if not np.all(np.isfinite(p)):
+        raise DesignError(f"poles = {poles!r} must be finite")
+    bad = p[np.abs(p) >= 1.0]
+    if bad.size:
+        raise DesignError(
+            f"observer pole {bad[0]:.6g} lies outside the unit disc (|p| = "
+            f"{abs(bad[0]):.6g}); a discrete observer needs |p| < 1, e.g. 0.8"
+        )
+    if np.any(p.imag != 0):
+        real = p.real if np.allclose(np.sort_complex(p), np.sort_complex(p.conj())) else None
+        if real is None:
+            raise DesignError(f"poles = {poles!r}: complex poles must come in conjugate pairs")
+    return p

@@ -144,5 +144,11 @@ OUTPUTS: dict[str, OutputDefinition] = {
             "total load of all cylinders in tonne-force, n A_2 p / (1000 g)",
             lambda s: s.n_cylinders * s.A_2 * s.p / (1000.0 * STANDARD_GRAVITY),
         ),
+        OutputDefinition(
+            "piston_stroke", "m", "displacement x of the rod-piston (state x)", lambda s: s.x
+        ),
+        OutputDefinition(
+            "spool_position", "m", "displacement y of the valve spool (state y)", lambda s: s.y
+        ),
     )
 }

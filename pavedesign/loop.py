@@ -6,7 +6,9 @@ attribute that says what it measures:
 
 - ``feedback = "state"``: ``step(x_m, y, r)`` with the measured plant state ``x_m``
   (full-state feedback, the paper's MPC loop of Fig. 4) and output ``y``;
-- ``feedback = "output"``: ``step(y, r)`` (the MRAC and PID loops of Fig. 4).
+- ``feedback = "output"``: ``step(y, r)`` (the MRAC and PID loops of Fig. 4, and the
+  observer-based DMPC, whose ``measured`` names the signals it reads: it gets
+  :attr:`Measurement.signals`).
 
 A controller may also offer ``telemetry() -> dict[str, float]`` (for instance the
 MRAC's reference-model output and parameters, or the QP status of the constrained
@@ -51,11 +53,15 @@ class Measurement:
         Measured plant state (5,), in SI (the states of Eq. 6).
     y
         Measured controlled output (total load in tonne-force by default).
+    signals
+        The signals an output-feedback controller with ``measured`` reads, in that
+        order (with their sensor noise), or ``None``.
     """
 
     t: float
     x: np.ndarray
     y: float
+    signals: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -79,6 +85,7 @@ class _Adapter:
         self.dt = float(controller.dt)
         self.name = getattr(controller, "name", type(controller).__name__)
         self._state = controller.feedback == "state"
+        self.measured = getattr(controller, "measured", None)
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
         self.controller.reset(measurement, u0)
@@ -86,6 +93,8 @@ class _Adapter:
     def step(self, measurement: Measurement, r: float) -> float:
         if self._state:
             return float(self.controller.step(measurement.x, measurement.y, r))
+        if self.measured and measurement.signals is not None:
+            return float(self.controller.step(measurement.signals, r))
         return float(self.controller.step(measurement.y, r))
 
     def telemetry(self) -> dict[str, float]:
@@ -126,6 +135,7 @@ class _Faulty:
         self.controller = controller
         self.dt = float(controller.dt)
         self.feedback = controller.feedback
+        self.measured = getattr(controller, "measured", None)
         self.name = getattr(controller, "name", type(controller).__name__)
         self._y, self._r = dict(y), dict(r)
         self._k = 0

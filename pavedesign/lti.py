@@ -282,31 +282,35 @@ def discretization_diagnostics(
     return DiscretizationDiagnostics(dt, lam, stiffness, tuple(light), tuple(alias), tuple(msgs))
 
 
-def _measurement_map(plant: StateSpace, law: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+def _measurement_map(
+    plant: StateSpace, law: StateSpace, n_ref: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``w = Wx x + Wr r + [0; u_a]``: what a law in measurement form reads of the plant."""
     n, m, q = plant.n_states, plant.n_inputs, plant.n_outputs
+    qr = q if n_ref is None else n_ref
     n_w = law.n_inputs
     Wx = np.zeros((n_w, n))
-    Wr = np.zeros((n_w, q))
-    o = n if n_w == n + 2 * q + m else 0
+    Wr = np.zeros((n_w, qr))
+    o = n if n_w == n + q + qr + m else 0
     if o:
         Wx[:n] = np.eye(n)
     Wx[o : o + q] = plant.C
-    Wr[o + q : o + 2 * q] = np.eye(q)
+    Wr[o + q : o + q + qr] = np.eye(qr)
     return Wx, Wr
 
 
-def _check_loop(plant: StateSpace, law: StateSpace) -> None:
+def _check_loop(plant: StateSpace, law: StateSpace, n_ref: int | None = None) -> None:
     if plant.dt is None or law.dt is None:
         raise DesignError("feedback needs discrete models: discretize the plant (dt set)")
     if np.any(plant.D != 0.0):
         raise DesignError("the plant has feed-through D != 0; feedback takes y = C x")
     n, m, q = plant.n_states, plant.n_inputs, plant.n_outputs
+    qr = q if n_ref is None else n_ref
     n_w = law.n_inputs
-    if law.n_outputs != m or n_w not in (n + 2 * q + m, 2 * q + m):
+    if law.n_outputs != m or n_w not in (n + q + qr + m, q + qr + m):
         raise DesignError(
             f"the law has {n_w} inputs and {law.n_outputs} outputs; for this plant it needs "
-            f"{m} outputs and inputs [x_m ({n}); y ({q}); r ({q}); u_applied ({m})] or "
+            f"{m} outputs and inputs [x_m ({n}); y ({q}); r ({qr}); u_applied ({m})] or "
             "[y; r; u_applied]"
         )
     if np.any(law.D[:, n_w - m :] != 0.0):
@@ -401,7 +405,7 @@ def frequency_grid(Ad: np.ndarray, dt: float, n_log: int = 3000) -> np.ndarray:
     return w[(w > 0) & (w < math.pi / dt)]
 
 
-def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
+def feedback(plant: StateSpace, law: StateSpace, *, n_ref: int | None = None) -> StateSpace:
     """Closed loop of a discrete plant and a sampled linear control law.
 
     The law is written in *measurement form*: its input is what the controller reads
@@ -427,6 +431,11 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
     law
         Discrete law in measurement form; its ``D`` must not depend on :math:`u_a`
         (no algebraic loop).
+    n_ref
+        Number of references (default: one per plant output).  An observer-based law
+        measures more signals than it controls: the plant's outputs are the measured
+        signals ``y`` and ``r`` has ``n_ref`` entries
+        (:meth:`pavedesign.estimation.ObserverDesign.closed_loop`).
 
     Returns
     -------
@@ -440,10 +449,11 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
         For a continuous model, a plant with feed-through, sizes that do not fit, or a
         law whose output depends on :math:`u_a`.
     """
-    _check_loop(plant, law)
+    _check_loop(plant, law, n_ref)
     m, q, nz = plant.n_inputs, plant.n_outputs, law.n_states
+    qr = q if n_ref is None else n_ref
     n_w = law.n_inputs
-    Wx, Wr = _measurement_map(plant, law)
+    Wx, Wr = _measurement_map(plant, law, n_ref)
     Dm, Dua = law.D[:, : n_w - m], law.B[:, n_w - m :]
     # u = Cc z + Dm (Wx x + Wr r) =: Kx x + Kz z + Kr r
     Kx, Kz, Kr = Dm @ Wx[: n_w - m], law.C, Dm @ Wr[: n_w - m]
@@ -457,7 +467,7 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
     B = np.vstack([plant.B @ Kr, Bm @ Wr[: n_w - m] + Dua @ Kr])
     E = np.vstack([plant.E, np.zeros((nz, plant.E.shape[1]))])
     C = np.block([[plant.C, np.zeros((q, nz))], [Kx, Kz]])
-    D = np.vstack([np.zeros((q, q)), Kr])
+    D = np.vstack([np.zeros((q, qr)), Kr])
 
     def names(a: tuple[str, ...], b: tuple[str, ...]) -> tuple[str, ...]:
         return a + b if a and b else ()
@@ -470,7 +480,7 @@ def feedback(plant: StateSpace, law: StateSpace) -> StateSpace:
         D,
         plant.dt,
         names(plant.state_names, law.state_names),
-        tuple(f"r[{i}]" for i in range(q)) if q > 1 else ("r",),
+        tuple(f"r[{i}]" for i in range(qr)) if qr > 1 else ("r",),
         plant.disturbance_names,
         names(plant.output_names, law.output_names),
     )

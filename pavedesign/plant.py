@@ -11,6 +11,7 @@ returns a numpy :class:`~pavedesign.lti.StateSpace` from the CasADi Jacobians, a
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import overload
@@ -154,7 +155,7 @@ class Plant:
     # ----------------------------------------------------------------- derived models
     def linearize(
         self,
-        output: str = "load_t",
+        output: str | Sequence[str] = "load_t",
         x0: np.ndarray | None = None,
         u0: np.ndarray | None = None,
         d0: np.ndarray | None = None,
@@ -165,7 +166,10 @@ class Plant:
         ----------
         output
             Output used for ``C``: ``"pressure"`` (Pa), ``"force"`` (N per cylinder),
-            ``"load_kN"`` or ``"load_t"`` (total load).
+            ``"load_kN"`` or ``"load_t"`` (total load), ``"piston_stroke"`` or
+            ``"spool_position"`` (m); or a sequence of them for a multi-output ``C``
+            (one row each, in that order: the measured signals of an observer,
+            :mod:`pavedesign.estimation`).
         x0, u0, d0
             Operating point (defaults: zero state, zero input, nominal disturbance).
             Eq. 6 is affine, so the matrices do not depend on it.
@@ -175,25 +179,29 @@ class Plant:
         StateSpace
             ``A = df/dx``, ``B = df/du``, ``E = df/dd``, ``C = dy/dx``, ``D = 0``.
         """
-        self._check_output(output)
+        names = (output,) if isinstance(output, str) else tuple(output)
+        if not names:
+            raise DesignError(f"output = {output!r}: give at least one output name")
+        for name in names:
+            self._check_output(name)
         x0 = np.zeros(len(STATE_NAMES)) if x0 is None else np.asarray(x0, float)
         u0 = np.zeros(len(INPUT_NAMES)) if u0 is None else np.asarray(u0, float)
         d0 = self.nominal_disturbance if d0 is None else np.asarray(d0, float)
         theta0 = self.parameter_vector
         A, B, E, _ = (np.array(m) for m in self._jacobians(x0, u0, d0, theta0))
-        C = np.array(self._output_jacobians[output](x0, theta0))
+        C = np.vstack([np.array(self._output_jacobians[o](x0, theta0)) for o in names])
         return StateSpace(
             A,
             B,
             E,
             C,
-            np.zeros((1, 1)),
+            np.zeros((len(names), 1)),
             None,
             STATE_NAMES,
             INPUT_NAMES,
             DISTURBANCE_NAMES,
-            (output,),
-            (OUTPUTS[output].unit,),
+            names,
+            tuple(OUTPUTS[o].unit for o in names),
         )
 
     def parameter_jacobian(

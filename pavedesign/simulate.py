@@ -25,7 +25,7 @@ which shows the lightly damped modes that a 0.1 s sampling aliases.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,6 +142,7 @@ def simulate(
     substeps: int = 1,
     u0: float | None = None,
     x0: np.ndarray | None = None,
+    sensor_noise: Mapping[str, float] | Sequence[float] | None = None,
 ) -> SimResult:
     """Run one scenario in closed loop with a sampled controller (paper Fig. 4).
 
@@ -170,6 +171,14 @@ def simulate(
     u0, x0
         Initial voltage and state.  Default: ``u0`` = the voltage whose static load is
         ``r(0)`` (clipped to the valve range), ``x0`` = the equilibrium at ``u0``.
+    sensor_noise
+        For a controller that declares ``measured`` signals (the observer-based DMPC):
+        the standard deviation of white Gaussian noise on each, in its unit, by name or
+        in the order of ``measured`` (``None``: exact signals).  The signals are
+        :math:`C_s x` of *this* plant (:meth:`pavedesign.plant.Plant.linearize` with the
+        names) plus the noise, drawn from the run's seeded generator after the
+        ``noise_std`` draws; ``pavedesign.estimation.default_sensor_noise(plant)`` is the
+        default transducer's.
 
     Returns
     -------
@@ -198,9 +207,11 @@ def simulate(
     step_plant = _plant_stepper(plant, sd, method, h, d_all)
     rng = np.random.default_rng(seed)
     noise = rng.normal(0.0, noise_std, n + 1) if noise_std > 0 else np.zeros(n + 1)
+    signals = _signal_model(plant, loop, sensor_noise, rng, n, output)
     xs, us, ua, ym, tele = _run(
-        loop, sd, step_plant, x, u0, (lo, hi), t_ctrl, r_ctrl, noise, noise_std > 0, substeps
-    )
+        loop, sd, step_plant, x, u0, (lo, hi), t_ctrl, r_ctrl, noise, noise_std > 0, substeps,
+        signals,
+    )  # fmt: skip
     T = n * substeps + 1
     t = np.arange(T) * h
     r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
@@ -243,6 +254,48 @@ def _check_options(
             f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
         )
     return dt, n, substeps
+
+
+def _signal_model(
+    plant: Plant,
+    loop: Any,
+    sensor_noise: Mapping[str, float] | Sequence[float] | None,
+    rng: np.random.Generator,
+    n: int,
+    output: str,
+) -> tuple[np.ndarray, np.ndarray, int | None] | None:
+    """``(C_s, noise (n + 1, n_s), index of output)`` of a controller's measured signals."""
+    measured = getattr(loop, "measured", None)
+    if not measured:
+        if sensor_noise is not None:
+            raise SettingsError(
+                "sensor_noise is for a controller that declares measured signals (the "
+                "observer-based DMPC); use noise_std for the load sensor"
+            )
+        return None
+    measured = tuple(measured)
+    Cs = plant.linearize(measured).C
+    if sensor_noise is None:
+        std = np.zeros(len(measured))
+    elif isinstance(sensor_noise, Mapping):
+        unknown = [k for k in sensor_noise if k not in measured]
+        if unknown:
+            raise SettingsError(
+                f"sensor_noise names {unknown}, which the controller does not measure; "
+                f"it measures {list(measured)}"
+            )
+        std = np.array([float(sensor_noise.get(k, 0.0)) for k in measured])
+    else:
+        std = np.atleast_1d(np.asarray(sensor_noise, dtype=float)).ravel()
+        if std.size != len(measured):
+            raise SettingsError(
+                f"sensor_noise has {std.size} entries; give one standard deviation per "
+                f"measured signal {list(measured)}"
+            )
+    if not (np.all(np.isfinite(std)) and np.all(std >= 0)):
+        raise SettingsError(f"sensor_noise = {sensor_noise!r} must be finite numbers >= 0")
+    noise = rng.normal(0.0, 1.0, (n + 1, len(measured))) * std
+    return Cs, noise, measured.index(output) if output in measured else None
 
 
 def _initial_state(
@@ -303,6 +356,7 @@ def _run(
     noise: np.ndarray,
     noisy: bool,
     substeps: int,
+    signals: tuple[np.ndarray, np.ndarray, int | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, float]]]:
     """The per-sample loop (steps 1-5 of the module docstring); states, inputs, telemetry."""
     lo, hi = valve
@@ -317,7 +371,9 @@ def _run(
     tele: list[dict[str, float]] = []
 
     y0 = float(c @ x)
-    loop.reset(Measurement(0.0, x.copy(), y0 + noise[0]), u0)
+    Cs, s_noise, i_out = signals if signals is not None else (None, None, None)
+    s0 = None if Cs is None else Cs @ x + s_noise[0]  # type: ignore[index]
+    loop.reset(Measurement(0.0, x.copy(), y0 + noise[0], s0), u0)
     u_prev = u0
     ctrl_step = loop.step
     ctrl_tele = loop.telemetry
@@ -328,7 +384,12 @@ def _run(
         xs[i] = x
         yk = float(c @ x) + noise[k]
         xm = x + c_pinv * noise[k] if noisy else x.copy()
-        u_cmd = float(ctrl_step(Measurement(t_list[k], xm, yk), r_list[k]))
+        sk = None
+        if Cs is not None:
+            sk = Cs @ x + s_noise[k]  # type: ignore[index]
+            if i_out is not None:
+                yk = float(sk[i_out])
+        u_cmd = float(ctrl_step(Measurement(t_list[k], xm, yk, sk), r_list[k]))
         u_app = min(max(u_cmd, lo), hi) if math.isfinite(u_cmd) else u_prev
         u_prev = u_app
         us[k], ua[k], ym[k] = u_cmd, u_app, yk

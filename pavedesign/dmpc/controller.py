@@ -12,6 +12,12 @@ definition of the law) by :func:`pavedesign.lti.apply_rows`, as the generated C 
 
 The paper's law is unclamped; ``clamp=True`` clips ``u(k)`` to the valve range and
 stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
+
+Output feedback (issue 15): with ``observer=`` (a
+:class:`pavedesign.estimation.KalmanDesign` or ``ObserverDesign`` of this design) the
+controller measures only the observer's signals, ``feedback = "output"``, and
+``step(y_meas, r)`` evaluates the law of
+:meth:`pavedesign.estimation.ObserverDesign.law` (the estimate replaces the state).
 """
 
 from __future__ import annotations
@@ -54,14 +60,24 @@ class DMPCController:
         ``y`` is a bad sample (held like NaN), the reference is clipped to the reachable
         range.  ``None``: only non-finite samples are bad.
 
+    observer
+        An observer of this design (:func:`pavedesign.estimation.design_kalman` or
+        :func:`~pavedesign.estimation.design_observer`): the controller measures only
+        ``observer.measured``; ``step(y_meas, r)``.  ``None`` (default): full-state
+        feedback, ``step(x_m, y, r)``.  With an observer ``clamp`` defaults to ``True``
+        (the observer predicts with the voltage applied).
+
     Attributes
     ----------
     dt
         Sampling time (s).
     name
-        ``"dmpc"``.
+        ``"dmpc"`` (``"dmpc_observer"`` with an observer).
     feedback
-        ``"state"``: :meth:`step` takes ``(x_m, y, r)``.
+        ``"state"``: :meth:`step` takes ``(x_m, y, r)``; ``"output"`` with an observer:
+        ``step(y_meas, r)`` (:meth:`step_output`).
+    measured
+        The observer's signal names (``None`` without one).
 
     Notes
     -----
@@ -69,6 +85,10 @@ class DMPCController:
     controller holds ``u(k-1)`` (clipped when ``clamp``), keeps the last valid
     ``x_m(k-1)``, never raises, and reports ``input_ok = 0`` in :meth:`telemetry`.
     The next valid sample then uses :math:`x_m(k) - x_m(k_{last})`.
+
+    With an observer: a NaN (or implausible load) measurement skips the correction and
+    the law runs on the prediction (counted in ``skipped_corrections``); a non-finite
+    reference holds ``u(k-1)`` and the observer predicts with a zero increment.
     """
 
     name = "dmpc"
@@ -78,10 +98,11 @@ class DMPCController:
         self,
         design: DMPCDesign,
         *,
-        clamp: bool = False,
+        clamp: bool | None = None,
         u_min: float | None = None,
         u_max: float | None = None,
         limits: SignalLimits | None = None,
+        observer: object | None = None,
     ) -> None:
         if not isinstance(design, DMPCDesign):
             raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
@@ -92,7 +113,13 @@ class DMPCController:
             )
         self.design = design
         self.dt = float(design.dt)
-        self.clamp = bool(clamp)
+        if observer is not None and getattr(observer, "design", None) is not design:
+            raise SettingsError(
+                f"observer = {observer!r} was not designed for this design; pass "
+                "design_kalman(plant, design) of the same DMPCDesign"
+            )
+        self.observer = observer
+        self.clamp = bool(observer is not None if clamp is None else clamp)
         lo = design.valve_range[0] if u_min is None else u_min
         hi = design.valve_range[1] if u_max is None else u_max
         self.u_min, self.u_max = check_valve_limits(lo, hi)
@@ -105,6 +132,24 @@ class DMPCController:
                 "(pass limits=None)"
             )
         self.guard = MeasurementGuard(limits, self.dt)
+        self.measured: tuple[str, ...] | None = None
+        if observer is not None:
+            self.name = "dmpc_observer"
+            self.feedback = "output"
+            self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
+            self._ns = len(self.measured)
+            # the guard checks the controlled output when it is measured
+            self._i_guard = (
+                self.measured.index(design.output_name)
+                if design.output_name in self.measured
+                else None
+            )
+            self._obs_rows = law_rows(observer.law())  # type: ignore[attr-defined]
+            self._obs_rows0 = law_rows(observer.law(correct=False))  # type: ignore[attr-defined]
+            self._no = int(observer.n_o)  # type: ignore[attr-defined]
+            self._L = np.asarray(observer.L)  # type: ignore[attr-defined]
+            self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
+            self.step = self.step_output  # type: ignore[method-assign]
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -127,6 +172,9 @@ class DMPCController:
         self._u_prev = _vector("u0", u0, self._m)
         if self.clamp:
             self._u_prev = np.clip(self._u_prev, self.u_min, self.u_max)
+        if self.observer is not None:
+            self._reset_observer(measurement)
+            return
         self._x_prev = (
             None if measurement is None else _vector("measurement.x", measurement.x, self._n)
         )
@@ -191,10 +239,109 @@ class DMPCController:
         self._x_prev, self._u_prev = z[: self._n], z[self._n :]
         return float(u[0]) if self._m == 1 else u.copy()
 
+    # ------------------------------------------------------------------ output feedback
+    def _reset_observer(self, measurement: object) -> None:
+        """Observer reset: :math:`\\bar\\chi = [0; z_0]`, ``u(k-1) = u0``."""
+        try:
+            z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
+        except (TypeError, ValueError) as e:
+            raise SettingsError(
+                f"measurement = {measurement!r}: give the {self._ns} measured signals "
+                f"{self.measured!r} at the start (or a Measurement)"
+            ) from e
+        z0 = np.where(np.isfinite(z0), z0, 0.0)
+        self._zeta = [0.0] * (self._no - self._ns) + z0.tolist() + self._u_prev.tolist()
+        self._skipped = 0
+        self._x_prev = None
+        self._chi_hat = np.array(self._zeta[: self._no])
+        self._tele = self._observer_tele(0.0, float(self._u_prev[0]), False, True, True, 0.0)
+        self.guard.reset(None)
+
+    def _observer_tele(
+        self, du: float, u_raw: float, clamped: bool, ok: bool, meas_ok: bool, e: float
+    ) -> dict[str, float]:
+        n = self._no - self._ns
+        tele = {"du": du, "u_unclamped": u_raw, "clamped": float(clamped),
+                "input_ok": float(ok), "y_error": e, "measurement_ok": float(meas_ok),
+                "skipped_corrections": float(self._skipped),
+                "y_hat": float(self._Mrow @ self._chi_hat[n:])}  # fmt: skip
+        for i in range(n):
+            tele[f"dx_hat[{i}]"] = float(self._chi_hat[i])
+        for j, name in enumerate(self.measured or ()):
+            tele[f"z_hat[{name}]"] = float(self._chi_hat[n + j])
+        return tele
+
+    def step_output(self, y_meas: float | np.ndarray, r: float) -> float:
+        """One sample of the observer-based law (output feedback); never raises.
+
+        Parameters
+        ----------
+        y_meas
+            The measured signals: a float for one, else an array in the order of
+            :attr:`measured`.  NaN (or, for the controlled output, a value the guard
+            finds implausible) skips the observer's correction (prediction only).
+        r
+            Reference of the controlled output.
+
+        Returns
+        -------
+        float
+            :math:`u(k)`, inside ``[u_min, u_max]`` when ``clamp``.
+        """
+        ns, no = self._ns, self._no
+        try:
+            rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
+            z = np.array(y_meas, dtype=float).reshape(ns)
+            if self._i_guard is not None:
+                z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
+        except (TypeError, ValueError, IndexError):
+            rf, z = float("nan"), np.full(ns, np.nan)
+        meas_ok = bool(np.isfinite(z).all())
+        ok = meas_ok and np.isfinite(rf)
+        u_prev = self._u_prev
+        zeta = self._zeta
+        if not np.isfinite(rf):
+            # hold u(k-1); the observer predicts with a zero increment (u_a = u_prev)
+            u = np.clip(u_prev, self.u_min, self.u_max) if self.clamp else u_prev
+            v = zeta + [0.0] * ns + [0.0] + u.tolist()
+            self._skipped += 1
+            self._chi_hat = np.array(zeta[:no])
+            self._zeta = apply_rows(self._obs_rows0[1], v)
+            self._u_prev = u
+            self._tele = self._observer_tele(0.0, float(u[0]), False, False, meas_ok, 0.0)
+            return float(u[0])
+        u_rows, z_rows = self._obs_rows if meas_ok else self._obs_rows0
+        v = zeta + (z.tolist() if meas_ok else [0.0] * ns) + [rf]
+        u_raw = float(apply_rows(u_rows, v)[0])
+        if not np.isfinite(u_raw):  # cannot happen with finite data; be safe
+            u_raw, ok = float(u_prev[0]), False
+        u = min(max(u_raw, self.u_min), self.u_max) if self.clamp else u_raw
+        if meas_ok:
+            zb = np.array(zeta[:no])
+            self._chi_hat = zb + self._L @ (z - zb[no - ns :])
+        else:
+            self._skipped += 1
+            self._chi_hat = np.array(zeta[:no])
+        self._zeta = apply_rows(z_rows, v + [u])
+        du = u - float(u_prev[0])
+        self._u_prev = np.array([u])
+        e = float(self._Mrow @ self._chi_hat[no - ns :]) - rf
+        self._tele = self._observer_tele(du, u_raw, u != u_raw, ok, meas_ok, e)
+        return u
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The observer's last estimate :math:`\\hat\\chi(k|k) = [\\Delta\\hat x_m; \\hat z]`
+        (``None`` without an observer)."""
+        return None if self.observer is None else self._chi_hat.copy()
+
     def telemetry(self) -> dict[str, float]:
         """Last step: ``du`` (V), ``u_unclamped`` (V), ``clamped`` (0/1), ``input_ok`` (0/1),
         ``y_error`` (y - r of the first output), and the guard's ``bad_samples``,
-        ``sensor_fault``, ``r_limited``."""
+        ``sensor_fault``, ``r_limited``.  With an observer also ``measurement_ok``
+        (0/1), ``skipped_corrections`` (since the reset), the estimate ``y_hat``,
+        ``dx_hat[i]`` and ``z_hat[<signal>]`` (:attr:`estimate`), and ``y_error`` is
+        :math:`\\hat y - r`."""
         return dict(self._tele, **self.guard.telemetry())
 
     @property

@@ -33,6 +33,7 @@ import numpy as np
 
 from .dmpc import ConstrainedDMPC, DMPCController, DMPCDesign
 from .errors import SettingsError
+from .estimation import ObserverDesign
 from .lti import (
     Margins,
     StateSpace,
@@ -137,7 +138,10 @@ def loop(
         :class:`~pavedesign.dmpc.DMPCDesign`, :class:`~pavedesign.dmpc.DMPCController`,
         :class:`~pavedesign.dmpc.ConstrainedDMPC` (its unconstrained law: the loop while
         no constraint is active), :class:`~pavedesign.pid.PID`, or
-        :class:`~pavedesign.mrac.MRAC` frozen at ``theta``.
+        :class:`~pavedesign.mrac.MRAC` frozen at ``theta``; a DMPC controller with an
+        observer, or the observer (:class:`~pavedesign.estimation.ObserverDesign`)
+        itself: the loop of :meth:`~pavedesign.estimation.ObserverDesign.law`, which
+        reads the measured signals only (issue 15).
     theta
         MRAC only: ``(theta_1, theta_2)`` (V/t) to freeze; default the *final*
         parameters of the paper's step run (:func:`mrac_final_theta`), the loop the
@@ -160,6 +164,20 @@ def loop(
             f"theta = {theta!r} freezes an MRAC; {type(controller).__name__} has no "
             "parameters to freeze (leave theta out)"
         )
+    observer = getattr(controller, "observer", None)
+    if isinstance(controller, ObserverDesign):
+        observer, controller = controller, controller.design
+    if isinstance(observer, ObserverDesign):
+        # the observer-based DMPC (issue 15): it reads the measured signals only
+        law = observer.law()
+        dt = float(law.dt)  # type: ignore[arg-type]
+        plant_d = plant.linearize(observer.measured).discretize(dt, warn=False)
+        L = loop_transfer(plant_d, law, n_ref=observer.design.n_y)
+        cl = feedback(plant_d, law, n_ref=observer.design.n_y)
+        name = str(getattr(controller, "name", "dmpc_observer"))
+        if name in ("dmpc", "dmpc_constrained"):
+            name = f"{name}_observer"
+        return LoopAnalysis(L, margins(L), name, "", cl)
     design: DMPCDesign | None
     if isinstance(controller, DMPCController | ConstrainedDMPC):
         design = controller.design

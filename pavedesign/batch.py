@@ -45,6 +45,7 @@ __all__ = [
     "discrete_models",
     "simulate_batch",
     "simulate_batch_scenario",
+    "simulate_observer_batch_scenario",
     "simulate_pid_batch",
 ]
 
@@ -610,6 +611,80 @@ def simulate_batch_scenario(
         dt=dt,
         record_states=record_states,
     )
+
+
+def simulate_observer_batch_scenario(
+    plants: Plant | Sequence[Plant],
+    law: StateSpace,
+    scenario: Scenario,
+    *,
+    measured: Sequence[str] = ("load_t",),
+    output: str = "load_t",
+    clamp: bool = True,
+) -> tuple[BatchResult, np.ndarray]:
+    """Run a scenario for an observer-based law on many plants with :func:`simulate_loops`.
+
+    The law is :meth:`pavedesign.estimation.ObserverDesign.law` (measurement form, state
+    :math:`[\bar\\chi;\\ u(k-1)]` with :math:`\bar\\chi = [\\Delta x_m; z]`, input
+    :math:`[z; r; u_a]`); each plant's outputs are the measured signals ``measured``
+    (exact, no noise).  Each plant starts in its equilibrium at the voltage whose
+    static load is ``r(0)`` (clipped to its valve range), where the law starts at rest:
+    :math:`\bar\\chi = [0; C_s x_0]`, :math:`u(k-1) = u_0`, as the controller's reset
+    with that measurement.
+
+    Parameters
+    ----------
+    plants
+        One plant or one per run.
+    law
+        The observer-based law (``dt`` set).
+    scenario
+        Reference and disturbance deviation.
+    measured
+        The observer's signals (the law's first inputs), in its order.
+    output
+        The controlled output, returned for each run.
+    clamp
+        Clamp ``u`` to the valve range of the first plant (the controller's own clamp:
+        the law reads the applied voltage back).
+
+    Returns
+    -------
+    (BatchResult, Y)
+        The batch (its ``y`` are the measured signals) and the controlled output
+        ``(R, T)``.
+    """
+    seq = [plants] if isinstance(plants, Plant) else list(plants)
+    if not seq:
+        raise SettingsError("plants is empty; give at least one Plant")
+    if law.dt is None:
+        raise SettingsError("the law has no dt; build it with ObserverDesign.law()")
+    dt = float(law.dt)
+    measured = tuple(measured)
+    models = [p.linearize(measured + (output,)).discretize(dt, warn=False) for p in seq]
+    ns = len(measured)
+    Ad = np.stack([m.A for m in models])
+    Bd = np.stack([m.B for m in models])
+    Cs = np.stack([m.C[:ns] for m in models])
+    Cy = np.stack([m.C[ns] for m in models])
+    Ed = np.stack([m.E for m in models])
+    n_steps = int(round(scenario.duration_s / dt))
+    t = np.arange(n_steps + 1) * dt
+    r, d_dev = scenario.signals(t)
+    lo, hi = seq[0].valve_range
+    u0 = np.array([float(np.clip(p.voltage_for_load(float(r[0]), output), lo, hi)) for p in seq])
+    d_tot = np.stack([p.nominal_disturbance for p in seq])[:, None, :] + d_dev[None]
+    x0 = np.stack([p.steady_state(u, dk[0]) for p, u, dk in zip(seq, u0, d_tot, strict=True)])
+    n, nz = Ad.shape[-1], law.n_states
+    z0 = np.zeros((len(seq), nz))
+    z0[:, n : n + ns] = np.einsum("rsn,rn->rs", Cs, x0)
+    z0[:, -1] = u0
+    res = simulate_loops(
+        (Ad, Bd, Cs, Ed), law, r, x0=x0, z0=z0, d=d_tot,
+        u_min=lo if clamp else None, u_max=hi if clamp else None, dt=dt, record_states=True,
+    )  # fmt: skip
+    Y = np.einsum("rtn,rn->rt", res.x, Cy)  # type: ignore[arg-type]
+    return res, Y
 
 
 def simulate_pid_batch(

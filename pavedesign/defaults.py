@@ -1,4 +1,4 @@
-"""The default controllers: the one place reproduce, codegen, tuning, the notebooks and the
+r"""The default controllers: the one place reproduce, codegen, tuning, the notebooks and the
 benchmarks take them from.
 
 =====================  =====================================================================
@@ -15,7 +15,29 @@ name                   controller (:func:`default_controller`)
                        N = 5, Np = 120; dt = 0.1 s, r_w = 1), unclamped (the paper's law)
 ``dmpc_constrained``   :class:`~pavedesign.dmpc.ConstrainedDMPC` on the same design, the
                        plant's valve range in the QP, window 10 samples
+``dmpc_observer``      :class:`~pavedesign.dmpc.DMPCController` on the same design with
+                       the steady-state Kalman filter of
+                       :func:`~pavedesign.estimation.design_kalman` (issue 15): it
+                       measures the load only, clamps to the valve range
 =====================  =====================================================================
+
+The observer of ``dmpc_observer`` (the numbers live in :mod:`pavedesign.estimation`,
+which :func:`default_parameters` reads, as for the other controllers):
+
+``measured = ("load_t",)`` (:data:`~pavedesign.estimation.DEFAULT_MEASURED`)
+    What a load-application machine measures: the load, through a pressure transducer.
+``measurement_noise``: 0.0127 t (:func:`~pavedesign.estimation.default_sensor_noise`)
+    A pressure transducer of 0.1 % (:data:`~pavedesign.estimation.SENSOR_ACCURACY`) of
+    a 40 MPa full scale (:data:`~pavedesign.estimation.PRESSURE_FULL_SCALE`): 40 kPa,
+    converted to the load through the piston area, :math:`n A_2 \cdot 40\,kPa /
+    (1000 g)` with :math:`n A_2` = 3.12e-3 m^2.
+``process_noise = 1e-4`` V^2 (:data:`~pavedesign.estimation.DEFAULT_PROCESS_NOISE`)
+    Chosen for robustness, not speed: the variance of a random valve-voltage increment
+    per sample.  The plant's lightly damped modes (zeta = 0.0037 and 0.0145) make a fast
+    filter fragile: over the 100 seeded +-10 % Table I plants of
+    :func:`~pavedesign.scenarios.perturbed_plants` (seed 0) q = 1e-2 leaves 30 loops
+    unstable, 1e-3 leaves 4, 1e-4 none (worst spectral radius 0.9952;
+    ``benchmarks/observer_monte_carlo.py``).
 
 Every controller gets the plant's valve range (``plant.valve_range``, 0-24 V for the
 paper's valve) and its signal limits (``plant.signal_limits()``, issue 20): a load
@@ -68,7 +90,7 @@ __all__ = [
 ]
 
 #: Names :func:`default_controller` knows.
-CONTROLLERS: tuple[str, ...] = ("pid", "mrac", "dmpc", "dmpc_constrained")
+CONTROLLERS: tuple[str, ...] = ("pid", "mrac", "dmpc", "dmpc_constrained", "dmpc_observer")
 
 #: The aggressive DMPC design (``fast=True``): only what departs from Table II.
 FAST_DMPC: Mapping[str, float] = MappingProxyType({"dt": 0.01, "r_w": 1e-3})
@@ -109,7 +131,8 @@ def default_parameters(
     dict
         ``pid``: ``Kp, Ki, Kd, Tf, dt``; ``mrac``: ``gamma_1, gamma_2, gamma_0, t_s, rho,
         dt``; ``dmpc``: ``a, N, Np, r_w, dt`` (Table II, Eq. 26-39);
-        ``dmpc_constrained``: those and ``window``.
+        ``dmpc_constrained``: those and ``window``; ``dmpc_observer``: those of ``dmpc``
+        and ``process_noise`` (V^2, the Kalman filter's input-channel variance).
 
     Raises
     ------
@@ -148,6 +171,10 @@ def default_parameters(
             params.update(FAST_DMPC)
         if name == "dmpc_constrained":
             params.update(_signature_defaults(ConstrainedDMPC, ("window",)))
+        if name == "dmpc_observer":
+            from .estimation import DEFAULT_PROCESS_NOISE
+
+            params["process_noise"] = DEFAULT_PROCESS_NOISE
     if dt is not None:
         params["dt"] = dt
     return params
@@ -187,7 +214,7 @@ def default_controller(
     Parameters
     ----------
     name
-        ``"pid"``, ``"mrac"``, ``"dmpc"`` or ``"dmpc_constrained"``.
+        ``"pid"``, ``"mrac"``, ``"dmpc"``, ``"dmpc_constrained"`` or ``"dmpc_observer"``.
     plant
         The plant of :func:`pavedesign.plant.load_model`; its ``valve_range`` is the
         controller's voltage range and the DMPC is designed on its linearisation.
@@ -197,11 +224,12 @@ def default_controller(
         ``dmpc`` only: clip the law to the valve range (what codegen generates,
         :data:`CODEGEN_CLAMP`).
     fast
-        ``dmpc`` and ``dmpc_constrained`` only: the design :data:`FAST_DMPC`.
+        The DMPCs only: the design :data:`FAST_DMPC`.
 
     Returns
     -------
     PID, MRAC, DMPCController or ConstrainedDMPC
+        (``dmpc_observer``: a DMPCController with ``observer`` set)
 
     Raises
     ------
@@ -237,6 +265,12 @@ def default_controller(
             limits=limits,
         )
     design = default_design(plant, dt=dt, fast=fast)
+    if name == "dmpc_observer":
+        from .dmpc import DMPCController
+        from .estimation import design_kalman
+
+        kd = design_kalman(plant, design, process_noise=float(p["process_noise"]))
+        return DMPCController(design, observer=kd, limits=limits)
     if name == "dmpc":
         from .dmpc import DMPCController
 

@@ -317,7 +317,7 @@ def _check_loop(plant: StateSpace, law: StateSpace, n_ref: int | None = None) ->
         raise DesignError("the law's output depends on u_applied (an algebraic loop)")
 
 
-def loop_transfer(plant: StateSpace, law: StateSpace) -> StateSpace:
+def loop_transfer(plant: StateSpace, law: StateSpace, *, n_ref: int | None = None) -> StateSpace:
     """The loop of :func:`feedback` broken at the plant input: :math:`L(z)`.
 
     The signal cut is the plant input :math:`u_p`.  The law keeps its own output as
@@ -336,6 +336,8 @@ def loop_transfer(plant: StateSpace, law: StateSpace) -> StateSpace:
     ----------
     plant, law
         As for :func:`feedback` (one input).
+    n_ref
+        Number of references, as for :func:`feedback`.
 
     Returns
     -------
@@ -348,14 +350,14 @@ def loop_transfer(plant: StateSpace, law: StateSpace) -> StateSpace:
     DesignError
         As :func:`feedback`, or for a plant with more than one input.
     """
-    _check_loop(plant, law)
+    _check_loop(plant, law, n_ref)
     if plant.n_inputs != 1:
         raise DesignError(
             f"loop_transfer breaks a single loop; the plant has {plant.n_inputs} inputs"
         )
     n, m, nz = plant.n_states, plant.n_inputs, law.n_states
     n_w = law.n_inputs
-    Wx, _ = _measurement_map(plant, law)
+    Wx, _ = _measurement_map(plant, law, n_ref)
     Dm, Dua = law.D[:, : n_w - m], law.B[:, n_w - m :]
     Bm = law.B[:, : n_w - m]
     # the law with u_a = its own output: z+ = (Ac + Dua Cc) z + (Bm + Dua Dm) w_m

@@ -31,17 +31,24 @@ import numpy as np
 
 from .batch import simulate_loops
 from .errors import DesignError
-from .lti import Margins, loop_transfer, margins
+from .lti import Margins, feedback, loop_transfer, margins
 from .metrics import overshoot_pct_batch, record_substeps, settling_time_batch
 
 if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Sequence
+
     from .dmpc.design import DMPCDesign
+    from .estimation import ObserverDesign
+    from .plant import Plant
+    from .scenarios import Scenario
 
 __all__ = [
     "DesignReview",
+    "ObserverMonteCarlo",
     "StepResponse",
     "design_checks",
     "design_review",
+    "observer_monte_carlo",
     "recorded_step",
     "step_response",
 ]
@@ -367,3 +374,136 @@ def design_review(
     if file is not None:
         print(str(rev), file=file)
     return rev
+
+
+@dataclass(frozen=True)
+class ObserverMonteCarlo:
+    """Output feedback against full-state feedback over Monte Carlo plants (issue 15).
+
+    Every loop is designed on the nominal plant and run on each perturbed plant
+    (:func:`pavedesign.scenarios.perturbed_plants`) on the same scenario, by the
+    vectorised linear simulator (:func:`pavedesign.batch.simulate_loops`, the valve
+    clamp included): the observer-based law of
+    :meth:`pavedesign.estimation.ObserverDesign.law` reading the measured signals
+    exactly, and the full-state law of :meth:`pavedesign.dmpc.DMPCDesign.law`.
+
+    Attributes
+    ----------
+    spectral_radius
+        ``(R,)``: spectral radius of each plant's linear closed loop with the observer
+        (:meth:`~pavedesign.estimation.ObserverDesign.closed_loop` on the plant).
+    spectral_radius_full_state
+        ``(R,)``: the same for full-state feedback.
+    steady_state_error
+        ``(R,)``: mean load error over the last ``window_s`` (t), observer loop.
+    iae, iae_full_state
+        ``(R,)``: IAE of each loop (t s, :func:`pavedesign.metrics.iae_batch`).
+    u_min, u_max
+        Lowest and highest valve voltage of the observer loops (V, after the clamp).
+    setpoint, window_s
+        The final set-point (t) and the averaging window (s).
+    """
+
+    spectral_radius: np.ndarray
+    spectral_radius_full_state: np.ndarray
+    steady_state_error: np.ndarray
+    iae: np.ndarray
+    iae_full_state: np.ndarray
+    u_min: float
+    u_max: float
+    setpoint: float
+    window_s: float
+
+    @property
+    def worst_spectral_radius(self) -> float:
+        """The largest spectral radius over the plants (< 1: robustly stable)."""
+        return float(np.max(self.spectral_radius))
+
+    @property
+    def worst_steady_state_error_pct(self) -> float:
+        """``max |e_ss| / r`` over the plants, in % of the set-point."""
+        return float(np.max(np.abs(self.steady_state_error)) / abs(self.setpoint) * 100.0)
+
+    @property
+    def iae_ratio(self) -> np.ndarray:
+        """``(R,)``: IAE with the observer over IAE with full-state feedback."""
+        return self.iae / self.iae_full_state
+
+    def summary(self) -> str:
+        """One line of the figures."""
+        ratio = self.iae_ratio
+        return (
+            f"{self.spectral_radius.size} plants: worst spectral radius "
+            f"{self.worst_spectral_radius:.5f} (full state "
+            f"{np.max(self.spectral_radius_full_state):.5f}), worst steady-state error "
+            f"{self.worst_steady_state_error_pct:.4f} % of {self.setpoint:g} t, IAE / "
+            f"full-state IAE mean {ratio.mean():.4f} (max {ratio.max():.4f}), u in "
+            f"[{self.u_min:.3f}, {self.u_max:.3f}] V"
+        )
+
+
+def observer_monte_carlo(
+    plants: Sequence[Plant],
+    observer: ObserverDesign,
+    *,
+    scenario: Scenario | None = None,
+    window_s: float = 5.0,
+) -> ObserverMonteCarlo:
+    """Run the observer-based and the full-state DMPC on many plants (issue 15).
+
+    Parameters
+    ----------
+    plants
+        The true plants (e.g. :func:`pavedesign.scenarios.perturbed_plants` of the
+        nominal one); each starts in its equilibrium at the voltage whose static load is
+        ``r(0)`` (clipped to the valve range).
+    observer
+        The observer (its ``design`` is the DMPC) designed on the nominal plant.
+    scenario
+        Default :func:`pavedesign.scenarios.step_scenario` (0.5 -> 4 t at 1 s, 60 s).
+    window_s
+        Window of the steady-state error at the end of the run (s).
+
+    Returns
+    -------
+    ObserverMonteCarlo
+    """
+    from .batch import simulate_batch_scenario, simulate_observer_batch_scenario
+    from .metrics import iae_batch, steady_state_error_batch
+    from .scenarios import step_scenario
+
+    design = observer.design
+    if design.dt is None:
+        raise DesignError("the design has no dt; use design_for_plant")
+    dt = float(design.dt)
+    sc = step_scenario() if scenario is None else scenario
+    seq = list(plants)
+    if not seq:
+        raise DesignError("plants is empty; give at least one Plant")
+    out = design.output_name
+    res_o, Y = simulate_observer_batch_scenario(
+        seq, observer.law(), sc, measured=observer.measured, output=out
+    )
+    res_f = simulate_batch_scenario(seq, design.K[0], sc, dt, output=out)
+    t, r = res_o.t, sc.signals(res_o.t)[0]
+    E_o = Y - r[None, :]
+    E_f = res_f.y - r[None, :]
+    rho = np.array([observer.review([p])["worst_spectral_radius"] for p in seq])
+    rho_f = np.array(
+        [
+            float(np.max(np.abs(feedback(p.linearize(out).discretize(dt, warn=False),
+                                         design.law()).poles)))
+            for p in seq
+        ]
+    )  # fmt: skip
+    return ObserverMonteCarlo(
+        spectral_radius=rho,
+        spectral_radius_full_state=rho_f,
+        steady_state_error=steady_state_error_batch(t, E_o, window_s=window_s),
+        iae=iae_batch(t, E_o),
+        iae_full_state=iae_batch(t, E_f),
+        u_min=float(np.min(res_o.u)),
+        u_max=float(np.max(res_o.u)),
+        setpoint=float(r[-1]),
+        window_s=float(window_s),
+    )

@@ -26,8 +26,8 @@ from pavedesign.tuning.spaces import ConstrainedDMPCSpace, MRACSpace, PIDSpace
 
 
 def test_names_and_unknown_name(plant):
-    assert CONTROLLERS == ("pid", "mrac", "dmpc", "dmpc_constrained")
-    valid = r"\['pid', 'mrac', 'dmpc', 'dmpc_constrained'\]"
+    assert CONTROLLERS == ("pid", "mrac", "dmpc", "dmpc_constrained", "dmpc_observer")
+    valid = r"\['pid', 'mrac', 'dmpc', 'dmpc_constrained', 'dmpc_observer'\]"
     with pytest.raises(SettingsError, match=r"'lqr'.*" + valid):
         default_controller("lqr", plant)
     with pytest.raises(SettingsError, match="choose one of"):

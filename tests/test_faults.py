@@ -154,7 +154,13 @@ def test_one_implausible_sample_is_held_and_counted(plant, name, value):
     tele = run.telemetry
     assert tele["bad_samples"][i] == 1.0 and tele["bad_samples"][-1] == 1.0
     assert tele["sensor_fault"].max() == 0.0
-    assert run.u[i] == run.u[i - 1]  # the last voltage held
+    if "skipped_corrections" in tele:
+        # the observer-based DMPC (issue 15): the bad sample skips the observer's
+        # correction and the law runs on the prediction (no hold)
+        assert tele["measurement_ok"][i] == 0.0 and tele["measurement_ok"][i - 1] == 1.0
+        assert tele["skipped_corrections"][i] == 1.0 and tele["skipped_corrections"][-1] == 1.0
+    else:
+        assert run.u[i] == run.u[i - 1]  # the last voltage held
     # held for one sample: the load stays within 2 % of the set-point of the clean run
     assert recovery_time(run.t, run.y, nominal.y, t_fault=T_FAULT, band=0.08) == 0.0
 

@@ -179,11 +179,21 @@ class ConstrainedDMPC:
         (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
         ``y`` is a bad sample (held like NaN, status ``NON_FINITE_INPUT``), the reference
         is clipped to the reachable range.  ``None``: only non-finite samples are bad.
+    observer
+        An observer of this design (:func:`pavedesign.estimation.design_kalman`): output
+        feedback, ``step(y_meas, r)`` (:meth:`step_output`).  Each sample the observer
+        corrects its prediction with the measured signals (skipped for a NaN or
+        implausible sample), the QP runs on the estimate
+        :math:`[\\Delta\\hat x_m; M\\hat z - r]`, and the observer predicts with the
+        increment applied.  ``None`` (default): full-state feedback.
 
     Attributes
     ----------
     dt, name, feedback
-        Sampling time (s), ``"dmpc_constrained"``, ``"state"``.
+        Sampling time (s), ``"dmpc_constrained"`` (``"dmpc_constrained_observer"`` with
+        an observer), ``"state"`` (``"output"`` with an observer).
+    measured
+        The observer's signal names (``None`` without one).
     P, A
         Fixed QP matrices (dense): ``P = blockdiag(Omega, w_s)``, rows of ``A``: input
         window, rate window, output rows, slack.
@@ -237,8 +247,29 @@ class ConstrainedDMPC:
         skip_inactive: bool = True,
         fallback: str = "unconstrained",
         limits: SignalLimits | None = None,
+        observer: object | None = None,
     ) -> None:
         _check_design(design)
+        if observer is not None and getattr(observer, "design", None) is not design:
+            raise SettingsError(
+                f"observer = {observer!r} was not designed for this design; pass "
+                "design_kalman(plant, design) of the same DMPCDesign"
+            )
+        self.observer = observer
+        self.measured: tuple[str, ...] | None = None
+        self._obs = None
+        if observer is not None:
+            self.name = "dmpc_constrained_observer"
+            self.feedback = "output"
+            self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
+            self._obs = observer.runtime()  # type: ignore[attr-defined]
+            self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
+            self._i_guard = (
+                self.measured.index(design.output_name)
+                if design.output_name in self.measured
+                else None
+            )
+            self.step = self.step_output  # type: ignore[method-assign]
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
         self._set_limits(m, q, u_min, u_max, window, y_window, du_min, du_max, y_min, y_max)
         for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
@@ -515,6 +546,16 @@ class ConstrainedDMPC:
                 )
             self._x_prev = x
         self.guard.reset(None)  # as the C init, which takes no y0
+        if self._obs is not None:
+            try:
+                z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
+            except (TypeError, ValueError) as e:
+                raise SettingsError(
+                    f"measurement = {measurement!r}: give the measured signals "
+                    f"{self.measured!r} at the start (or a Measurement)"
+                ) from e
+            self._obs.reset(z0)
+            self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self._last_z: np.ndarray | None = None
         self.status = QPStatus.NOT_RUN
@@ -592,7 +633,13 @@ class ConstrainedDMPC:
             x = np.asarray(x_m, dtype=float)
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
-            if siso:  # the one plausibility check (issue 20), then the overflow guard
+            if siso and self._obs is not None:  # checked by step_output
+                rf = float(r)
+                ef = float(y) - rf
+                xl = x.tolist()
+                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
+                ok = ok and max(map(abs, xl)) <= lim
+            elif siso:  # the one plausibility check (issue 20), then the overflow guard
                 rf = self.guard.reference(float(r))
                 ef = self.guard.measurement(float(y)) - rf
                 xl = x.tolist()
@@ -753,6 +800,40 @@ class ConstrainedDMPC:
                 z, yd = None, None
         return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)
 
+    def step_output(self, y_meas: float | np.ndarray, r: float) -> float | np.ndarray:
+        """One sample with the observer (output feedback); never raises.
+
+        Parameters
+        ----------
+        y_meas
+            The measured signals: a float for one, else an array in the order of
+            :attr:`measured`.  NaN (or an implausible load) skips the correction.
+        r
+            Reference of the controlled output.
+
+        Returns
+        -------
+        float
+            :math:`u(k)` inside ``[u_min, u_max]``.
+        """
+        obs = self._obs
+        ns = len(self.measured or ())
+        try:
+            rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
+            z = np.array(y_meas, dtype=float).reshape(ns)
+            if self._i_guard is not None:
+                z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
+        except (TypeError, ValueError, IndexError):
+            rf, z = math.nan, np.full(ns, np.nan)
+        self._meas_ok = obs.correct(z)  # type: ignore[union-attr]
+        chi = obs.chi_hat  # type: ignore[union-attr]
+        n = self._n
+        u_before = self._u0
+        self._x_prev = np.zeros(n)  # the QP's state increment is the estimate's
+        u = ConstrainedDMPC.step(self, chi[:n], float(self._Mrow @ chi[n:]), rf)
+        obs.predict(self._u0 - u_before)  # type: ignore[union-attr]
+        return u
+
     def telemetry(self) -> dict[str, float]:
         """Last step: ``qp_status`` (code of :class:`QPStatus`), ``qp_iterations``,
         ``qp_skipped``, ``qp_certified`` (the solution carries a KKT certificate,
@@ -761,19 +842,40 @@ class ConstrainedDMPC:
         ``u_unconstrained`` (V, the unconstrained law's input), ``slack``; the guard's
         ``bad_samples``, ``sensor_fault``, ``r_limited``."""
         status, iters, skipped, clamp, fb, du, u_unc, slack, certified = self._tele_vals
-        return self.guard.telemetry() | {
-            "qp_status": float(int(status)),
-            "qp_iterations": float(iters),
-            "qp_skipped": float(skipped),
-            "qp_certified": float(certified),
-            "clamp_used": float(clamp),
-            "fallback_used": float(fb),
-            "clamp_count": float(self.clamp_count),
-            "fallback_count": float(self.fallback_count),
-            "du": float(du),
-            "u_unconstrained": float(u_unc),
-            "slack": float(slack),
+        return (
+            self.guard.telemetry()
+            | {
+                "qp_status": float(int(status)),
+                "qp_iterations": float(iters),
+                "qp_skipped": float(skipped),
+                "qp_certified": float(certified),
+                "clamp_used": float(clamp),
+                "fallback_used": float(fb),
+                "clamp_count": float(self.clamp_count),
+                "fallback_count": float(self.fallback_count),
+                "du": float(du),
+                "u_unconstrained": float(u_unc),
+                "slack": float(slack),
+            }
+            | self._observer_telemetry()
+        )
+
+    def _observer_telemetry(self) -> dict[str, float]:
+        """``measurement_ok``, ``skipped_corrections``, ``y_hat``, ``dx_hat[i]``,
+        ``z_hat[<signal>]`` with an observer; else nothing."""
+        if self._obs is None:
+            return {}
+        chi, n = self._obs.chi_hat, self._n
+        tele = {
+            "measurement_ok": float(getattr(self, "_meas_ok", True)),
+            "skipped_corrections": float(self._obs.skipped),
+            "y_hat": float(self._Mrow @ chi[n:]),
         }
+        for i in range(n):
+            tele[f"dx_hat[{i}]"] = float(chi[i])
+        for j, name in enumerate(self.measured or ()):
+            tele[f"z_hat[{name}]"] = float(chi[n + j])
+        return tele
 
     @property
     def u_prev(self) -> np.ndarray:

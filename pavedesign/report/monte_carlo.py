@@ -18,7 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from ..batch import discrete_models, simulate_batch_scenario, simulate_pid_batch
+from ..batch import (
+    discrete_models,
+    simulate_batch_scenario,
+    simulate_observer_batch_scenario,
+    simulate_pid_batch,
+)
 from ..errors import SettingsError
 from ..metrics import (
     detect_events,
@@ -165,8 +170,9 @@ def monte_carlo_step(
     :math:`\\Delta u(k) = -K [\\Delta x_m(k); y(k) - r]` (Eq. 39) for all plants at
     once.  Where its u stays in the valve range it is exact for both (the valve does not
     clip and the constrained DMPC's QP is inactive: it equals the gain law).  ``pid``:
-    the linear PID loop, exact while it does not saturate.  Elsewhere the controller
-    itself is simulated.
+    the linear PID loop, exact while it does not saturate.  ``dmpc_observer``: the law
+    of :meth:`pavedesign.estimation.ObserverDesign.law` with its own clamp, exact.
+    Elsewhere the controller itself is simulated.
     """
     sc = step_scenario()
     ctrl = factory()
@@ -176,6 +182,13 @@ def monte_carlo_step(
         lo, hi = nominal.valve_range
         outside = np.nonzero(np.any((b.u < lo) | (b.u > hi), axis=1) | b.diverged)[0]
         full = _simulate_runs(plants, outside, factory, sc, Ys, Us)
+    elif getattr(ctrl, "observer", None) is not None:
+        # the observer-based DMPC clamps itself: the batch loop is exact, clamp included
+        b, Y = simulate_observer_batch_scenario(
+            plants, ctrl.observer.law(), sc, measured=ctrl.observer.measured
+        )
+        t, Ys, Us = b.t, list(Y), list(b.u)
+        full = _simulate_runs(plants, np.nonzero(b.diverged)[0], factory, sc, Ys, Us)
     elif name == "pid":
         Ad, Bd, Cd, _ = discrete_models(plants, ctrl.dt)
         t = np.arange(int(round(sc.duration_s / ctrl.dt)) + 1) * ctrl.dt

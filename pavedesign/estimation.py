@@ -694,9 +694,10 @@ def design_observer(
 
     Notes
     -----
-    ``place_poles(A_o^T, (C_o A_o)^T, poles)`` returns :math:`G` with
-    :math:`\\lambda(A_o^T - A_o^T C_o^T G) = ` ``poles``; the filter gain is
-    :math:`L = G^T`, so that :math:`A_o - A_o L C_o` has the requested eigenvalues.
+    ``place_poles(A_o^T, (C_o A_o)^T, poles)`` (on the diagonally balanced pair, then
+    scaled back) returns :math:`G` with :math:`\\lambda(A_o^T - A_o^T C_o^T G) = `
+    ``poles``; the filter gain is :math:`L = G^T`, so that :math:`A_o - A_o L C_o` has
+    the requested eigenvalues (checked to 1e-6, else :class:`DesignError`).
     """
     design = _check_design(design)
     names, units, Cs, M = measurement_model(plant, design, measured)
@@ -704,11 +705,22 @@ def design_observer(
     no = Ao.shape[0]
     p = check_observer_poles(poles, no)
     _detectable(Ao, Co, names)
+    # balance first (the states span ten orders of magnitude): chi = S xi
+    _, (sc, _perm) = scipy.linalg.matrix_balance(Ao, permute=False, separate=True)
+    Ab = Ao * sc[None, :] / sc[:, None]
+    Cb = Co * sc[None, :]
     try:
-        res = scipy.signal.place_poles(Ao.T, (Co @ Ao).T, p)
+        res = scipy.signal.place_poles(Ab.T, (Cb @ Ab).T, p)
     except ValueError as e:
         raise DesignError(f"poles = {list(p)!r} cannot be placed: {e}") from e
-    L = np.asarray(res.gain_matrix).T
+    L = sc[:, None] * np.asarray(res.gain_matrix).T  # L = S L_xi
+    got = np.linalg.eigvals(Ao - Ao @ L @ Co)
+    worst = max(float(np.min(np.abs(got - pk))) for pk in p)
+    if not worst <= 1e-6:
+        raise DesignError(
+            f"poles = {list(p)!r} were placed only to {worst:.3g} (achieved "
+            f"{np.round(got, 6).tolist()}); choose poles nearer the open-loop ones"
+        )
     return _finish(design, names, units, Cs, M, Ao, Bo, Co, L, ObserverDesign)
 
 

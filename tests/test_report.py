@@ -53,7 +53,7 @@ def test_metrics_csv_has_every_row_with_numbers_inf_or_n_a(reproduced):
     assert {(r["controller"], r["scenario"]) for r in rows} == {
         (c, s) for c in CONTROLLERS for s in SCENARIOS
     }
-    assert len(rows) == 12
+    assert len(rows) == 15  # 5 controllers (dmpc_observer since issue 15) x 3 scenarios
     for r in rows:
         key = (r["controller"], r["scenario"])
         assert "nan" not in r.values(), key  # a metric that does not apply reads n/a

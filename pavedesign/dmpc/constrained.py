@@ -536,7 +536,7 @@ class ConstrainedDMPC:
             )
         self._u_prev = np.clip(u, self.u_min, self.u_max)
         self._u0 = float(self._u_prev[0])
-        if measurement is None:
+        if measurement is None or self.observer is not None:
             self._x_prev = None
         else:
             x = np.array(measurement.x, dtype=float).ravel()

@@ -410,14 +410,61 @@ def _flows(study: Study) -> Values:
     }
 
 
+#: Offset-free criterion of the output-feedback DMPC (share of the set-point): the mean
+#: load over the last 5 s of the step within 0.1 % of it (issue 15).
+OFFSET_FREE_TOLERANCE = 1e-3
+
+
 def _full_state(study: Study, common: Values) -> tuple[str, Values]:
-    from ..defaults import default_design
+    from ..defaults import default_design, default_parameters
 
     design = default_design(study.plant)
     n = len(study.plant.state_names)
     K = np.asarray(design.Kx, float).ravel()
     nonzero = int(np.sum(np.abs(K[:n]) > 1e-12))
-    return (HOLDS if nonzero == n else FAILS), {"n_states": str(n), "nonzero": str(nonzero)}
+    r = _step_target()
+    lo, hi = study.plant.valve_range
+    values = {
+        "n_states": str(n),
+        "nonzero": str(nonzero),
+        "tol_sse_pct": f"{OFFSET_FREE_TOLERANCE * 100:g}",
+        "q": f"{float(default_parameters('dmpc_observer')['process_noise']):g}",
+        "iae_obs": "n/a",
+        "iae_full": "n/a",
+        "sse_obs_pct": "n/a",
+        "u_range": "n/a",
+        "mc_text": "no Monte Carlo run",
+    }
+    obs, full = study.metrics.get(("dmpc_observer", "step")), study.metrics.get(("dmpc", "step"))
+    if obs is None or full is None:
+        return NOT_RUN, values
+    sse = abs(float(obs["steady_state_error"])) / r
+    values.update(
+        iae_obs=_f(obs["iae"], "{:.3f}"),
+        iae_full=_f(full["iae"], "{:.3f}"),
+        sse_obs_pct=_f(sse * 100, "{:.2g}"),
+        u_range=f"{float(obs['u_min_V']):.2f}-{float(obs['u_max_V']):.2f} V",
+    )
+    ok = sse <= OFFSET_FREE_TOLERANCE and lo <= obs["u_min_V"] and obs["u_max_V"] <= hi
+    mc_o, mc_f = study.monte_carlo.get("dmpc_observer"), study.monte_carlo.get("dmpc")
+    if mc_o is not None and mc_f is not None:
+        runs = int(mc_o["runs"])
+        mc_ok = (
+            mc_o["finite_runs"] == runs
+            and mc_o["settled_runs"] == runs
+            and mc_o["steady_state_error_max_t"] <= OFFSET_FREE_TOLERANCE * r
+            and lo <= mc_o["u_min_V"]
+            and mc_o["u_max_V"] <= hi
+        )
+        ok = ok and mc_ok
+        values["mc_text"] = (
+            f"on the {runs} perturbed plants it settles on {int(mc_o['settled_runs'])}, "
+            f"steady-state error at most {mc_o['steady_state_error_max_t']:.2g} t, t_s p95 "
+            f"{mc_o['settling_p95_s']:.2f} s and overshoot up to "
+            f"{mc_o['overshoot_max_pct']:.1f} % against {mc_f['settling_p95_s']:.2f} s and "
+            f"{mc_f['overshoot_max_pct']:.1f} % with the full state"
+        )
+    return (FAILS if ok else HOLDS), values
 
 
 def _laguerre_cost(study: Study, common: Values) -> tuple[str, Values]:

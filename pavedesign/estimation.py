@@ -746,6 +746,7 @@ class ObserverState:
         self._A = np.asarray(obs.A)
         self._B = np.asarray(obs.B)[:, 0]
         self._L = np.asarray(obs.L)
+        self._L0 = np.ascontiguousarray(self._L[:, 0])
         self._ns = obs.n_s
         self._n = obs.n_o - obs.n_s
         self.reset(np.zeros(obs.n_s))
@@ -758,9 +759,17 @@ class ObserverState:
         self.chi_hat = self.chi_bar.copy()
         self.skipped = 0
 
-    def correct(self, z: np.ndarray) -> bool:
+    def correct(self, z: np.ndarray | float) -> bool:
         """:math:`\\hat\\chi = \\bar\\chi + L (z - C_o \\bar\\chi)`; a non-finite ``z`` skips
-        it (:math:`\\hat\\chi = \\bar\\chi`, counted).  Returns whether it corrected."""
+        it (:math:`\\hat\\chi = \\bar\\chi`, counted).  Returns whether it corrected.
+        ``z`` is ``(n_s,)``, or a float for one signal."""
+        if isinstance(z, float):
+            if math.isfinite(z):
+                self.chi_hat = self.chi_bar + self._L0 * (z - self.chi_bar[-1])
+                return True
+            self.chi_hat = self.chi_bar.copy()
+            self.skipped += 1
+            return False
         ok = bool(np.all(np.isfinite(z)))
         if ok:
             self.chi_hat = self.chi_bar + self._L @ (z - self.chi_bar[self._n :])

@@ -819,10 +819,14 @@ class ConstrainedDMPC:
         obs = self._obs
         ns = len(self.measured or ())
         try:
-            rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
-            z = np.array(y_meas, dtype=float).reshape(ns)
-            if self._i_guard is not None:
-                z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
+            if ns == 1 and self._i_guard == 0 and isinstance(y_meas, float | int):
+                rf = self.guard.reference(float(r))  # the SISO fast path
+                z = self.guard.measurement(float(y_meas))
+            else:
+                rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
+                z = np.array(y_meas, dtype=float).reshape(ns)
+                if self._i_guard is not None:
+                    z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
         except (TypeError, ValueError, IndexError):
             rf, z = math.nan, np.full(ns, np.nan)
         self._meas_ok = obs.correct(z)  # type: ignore[union-attr]

@@ -413,10 +413,13 @@ def _flows(study: Study) -> Values:
 #: Offset-free criterion of the output-feedback DMPC (share of the set-point): the mean
 #: load over the last 5 s of the step within 0.1 % of it (issue 15).
 OFFSET_FREE_TOLERANCE = 1e-3
+#: The window of that mean (s): the steady-state error of :mod:`pavedesign.metrics`.
+OFFSET_FREE_WINDOW_S = 5.0
 
 
 def _full_state(study: Study, common: Values) -> tuple[str, Values]:
     from ..defaults import default_design, default_parameters
+    from ..estimation import PRESSURE_FULL_SCALE, SENSOR_ACCURACY
 
     design = default_design(study.plant)
     n = len(study.plant.state_names)
@@ -428,6 +431,9 @@ def _full_state(study: Study, common: Values) -> tuple[str, Values]:
         "n_states": str(n),
         "nonzero": str(nonzero),
         "tol_sse_pct": f"{OFFSET_FREE_TOLERANCE * 100:g}",
+        "window_s": f"{OFFSET_FREE_WINDOW_S:g}",
+        "sensor_pct": f"{SENSOR_ACCURACY * 100:g}",
+        "full_scale_mpa": f"{PRESSURE_FULL_SCALE / 1e6:g}",
         "q": f"{float(default_parameters('dmpc_observer')['process_noise']):g}",
         "iae_obs": "n/a",
         "iae_full": "n/a",

@@ -163,7 +163,7 @@ class Study:
 
 # --------------------------------------------------------------------------- controllers
 def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], dict[str, str]]:
-    """Factories of the four default controllers (:func:`pavedesign.defaults.default_controller`),
+    """Factories of the five default controllers (:func:`pavedesign.defaults.default_controller`),
     and a note on each.
 
     The PID of :mod:`pavedesign.pid` (MIGO tuning), the MRAC of :mod:`pavedesign.mrac`
@@ -203,6 +203,13 @@ def controller_factories(plant: Plant) -> tuple[dict[str, Callable[[], Any]], di
             f"(dt = {design.dt} s)"
         ),
     }
+    obs = default_controller("dmpc_observer", plant).observer
+    notes["dmpc_observer"] = (
+        f"the same design measuring the load only: a steady-state Kalman filter on the "
+        f"augmented model (process noise {obs.process_noise:g} V^2 through the input, "
+        f"load noise {obs.measurement_noise[0]:.3g} t), observer spectral radius "
+        f"{obs.spectral_radius:.4f}; clamped to the valve range"
+    )
     factories: dict[str, Callable[[], Any]] = {
         name: functools.partial(default_controller, name, plant) for name in CONTROLLERS
     }

@@ -1,7 +1,7 @@
 """``pavedesign reproduce``: re-run the paper's study and compare it with its claims.
 
-:func:`reproduce` runs the four controllers (``pid``, ``mrac``, ``dmpc``,
-``dmpc_constrained``) on the three scenarios of Section III (``step``, ``block``,
+:func:`reproduce` runs the five controllers (``pid``, ``mrac``, ``dmpc``,
+``dmpc_constrained``, ``dmpc_observer``) on the three scenarios of Section III (``step``, ``block``,
 ``disturbance``), plus two studies beyond the paper (haversine wheel passes and a
 Monte Carlo over perturbed Table I parameters), and a constraint study (a fast DMPC
 design whose unconstrained law leaves 0-24 V, run unclamped, clamped and constrained),

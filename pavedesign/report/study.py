@@ -1,6 +1,6 @@
 """The simulations of ``pavedesign reproduce``: settings, controllers, runs, metrics.
 
-:func:`run_study` runs the open loop (Fig. 3), the four controllers on the paper's three
+:func:`run_study` runs the open loop (Fig. 3), the five controllers on the paper's three
 scenarios, the wheel passes and the Monte Carlo (:mod:`pavedesign.report.monte_carlo`)
 and returns a :class:`Study`, the input of the claims, figures and writers.
 """

@@ -449,9 +449,10 @@ def check_measured_signals(measured: object, known: Sequence[str]) -> tuple[str,
         For an empty selection, a repeated name or an unknown signal (the message lists
         the known ones).
     """
-    names = (measured,) if isinstance(measured, str) else measured
+    raw = (measured,) if isinstance(measured, str) else measured
+    names: tuple[str, ...]
     try:
-        names = tuple(names)  # type: ignore[arg-type]
+        names = tuple(raw)  # type: ignore[arg-type]
     except TypeError:
         names = ()
     if not names or not all(isinstance(n, str) for n in names):

@@ -357,7 +357,7 @@ class ObserverDesign:
                 return np.asarray(sig, dtype=float).reshape(self.n_s)
             if self.measured == (self.design.output_name,):
                 return np.array([float(measurement.y)])  # type: ignore[attr-defined]
-            return self.Cs @ np.asarray(measurement.x, dtype=float)  # type: ignore[attr-defined]
+            return self.Cs @ np.asarray(measurement.x, dtype=float)
         return np.asarray(measurement, dtype=float).reshape(self.n_s)
 
     def law(self, *, correct: bool = True) -> StateSpace:
@@ -524,7 +524,7 @@ def _finish(
         eigenvalues=_readonly(eig),
         closed_loop_eigenvalues=_readonly(np.zeros(0)),
         method="kalman" if cls is KalmanDesign else "poles",
-        **extra,  # type: ignore[arg-type]
+        **extra,
     )
     cl_eig = np.linalg.eigvals(obs.closed_loop().A)
     object.__setattr__(obs, "closed_loop_eigenvalues", _readonly(cl_eig))
@@ -636,7 +636,7 @@ def design_kalman(
     V = check_covariance("measurement_noise", np.diag(sigma**2), ns, definite=True)
     q_set: float | None
     if process_noise is None or np.ndim(process_noise) == 0:
-        q_set = DEFAULT_PROCESS_NOISE if process_noise is None else float(process_noise)  # type: ignore[arg-type]
+        q_set = DEFAULT_PROCESS_NOISE if process_noise is None else float(process_noise)
         if not (math.isfinite(q_set) and q_set > 0):
             raise DesignError(
                 f"process_noise = {process_noise!r} must be a positive variance (V^2) or an "

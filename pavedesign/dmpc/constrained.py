@@ -269,7 +269,7 @@ class ConstrainedDMPC:
                 if design.output_name in self.measured
                 else None
             )
-            self.step = self.step_output  # type: ignore[method-assign]
+            self.step = self.step_output  # type: ignore[method-assign, assignment]
         m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
         self._set_limits(m, q, u_min, u_max, window, y_window, du_min, du_max, y_min, y_max)
         for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
@@ -818,6 +818,7 @@ class ConstrainedDMPC:
         """
         obs = self._obs
         ns = len(self.measured or ())
+        z: float | np.ndarray
         try:
             if ns == 1 and self._i_guard == 0 and isinstance(y_meas, float | int):
                 rf = self.guard.reference(float(r))  # the SISO fast path

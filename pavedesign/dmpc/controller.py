@@ -149,7 +149,7 @@ class DMPCController:
             self._no = int(observer.n_o)  # type: ignore[attr-defined]
             self._L = np.asarray(observer.L)  # type: ignore[attr-defined]
             self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
-            self.step = self.step_output  # type: ignore[method-assign]
+            self.step = self.step_output  # type: ignore[method-assign, assignment]
         self.reset()
 
     # ------------------------------------------------------------------ protocol

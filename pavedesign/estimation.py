@@ -81,11 +81,13 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "DEFAULT_MEASURED",
+    "DISPLACEMENT_ACCURACY",
     "DEFAULT_PROCESS_NOISE",
     "PRESSURE_FULL_SCALE",
     "SENSOR_ACCURACY",
     "KalmanDesign",
     "ObserverDesign",
+    "ObserverState",
     "default_sensor_noise",
     "design_kalman",
     "design_observer",

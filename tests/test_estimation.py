@@ -268,3 +268,20 @@ def test_analysis_loop_takes_the_observer_dmpc(plant, design, kd):
     assert _match(np.linalg.eigvals(la.closed_loop.A), kd.closed_loop_eigenvalues) < 1e-9
     assert la.margins.gain_margin_db > 6.0  # a usable loop (the full state has 11 dB)
     assert isinstance(kd, KalmanDesign)
+
+
+def test_two_measured_signals_in_the_loop(plant, design):
+    names = ("load_t", "piston_stroke")
+    kd = design_kalman(plant, design, measured=names)
+    sigma = default_sensor_noise(plant, names)
+    np.testing.assert_allclose(kd.measurement_noise, sigma, rtol=0)
+    c = DMPCController(design, observer=kd)
+    res = simulate(plant, c, step_scenario(), sensor_noise=list(sigma), seed=5)
+    assert 0.0 <= res.u.min() and res.u.max() <= 24.0
+    assert "z_hat[piston_stroke]" in res.telemetry
+    # the averaged load over the last 5 s: offset-free within the noise of the mean
+    assert abs(res.y[-50:].mean() - 4.0) < 4 * sigma[0] / math.sqrt(50) + 4e-3
+    with pytest.raises(SettingsError, match="one standard deviation per measured signal"):
+        simulate(plant, c, step_scenario(), sensor_noise=[0.01])
+    # the law reads both signals: [z (2); r; u_applied]
+    assert kd.law().input_names[:2] == names and kd.law().n_inputs == 4

@@ -376,7 +376,7 @@ def zoh_loop(plant: Plant, dt: float, scenario: Scenario, *, output: str = "load
         raise SettingsError(
             f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
         )
-    sd = _discrete_model(plant, output, dt)
+    sd = plant.linearize(output).discretize(dt, warn=False)
     t = np.arange(n + 1) * dt
     r, d_dev = scenario.signals(t)
     d_all = plant.nominal_disturbance + d_dev

@@ -439,6 +439,41 @@ def _tuning_dmpc() -> dict[str, float]:
     return out
 
 
+#: Trials of `pavedesign tune mrac --trials 20` (seed 0) quoted in docs/tuning.md.
+TUNE_MRAC_TRIALS: dict[str, dict[str, float]] = {
+    "trial18": {"gamma_1": 0.27739536751531757, "gamma_2": 0.7644806273108754,
+                "t_s": 6.231903915001118, "rho": 0.8200356404806604},
+    "trial3": {"gamma_1": 1.6014987745427098, "gamma_2": 0.01265540395107686,
+               "t_s": 15.015436268351651, "rho": 0.6727125668405293},
+    "trial7": {"gamma_1": 0.009184060073744537, "gamma_2": 0.0013472171378083877,
+               "t_s": 16.76098174433934, "rho": 1.301515117450673},
+}  # fmt: skip
+
+
+@group("tuning.mrac")
+def _tuning_mrac() -> dict[str, float]:
+    """The tuning's evaluation of TUNE_MRAC_TRIALS and of the default MRAC (Table II model);
+    gamma_0 and dt are the search space's fixed values."""
+    from pavedesign.defaults import default_parameters
+    from pavedesign.tuning.config import StudyConfig, default_space
+    from pavedesign.tuning.evaluate import make_evaluator
+
+    space = default_space("mrac")
+    fixed = {"gamma_0": space.gamma_0, "dt": space.dt}
+    evaluator = make_evaluator(StudyConfig("mrac"))
+    d = default_parameters("mrac")
+    trials = {
+        **TUNE_MRAC_TRIALS,
+        "defaults": {k: d[k] for k in ("gamma_1", "gamma_2", "t_s", "rho")},
+    }
+    out: dict[str, float] = {}
+    for name, params in trials.items():
+        ev = evaluator.evaluate({**params, **fixed})
+        out[f"{name}.iae"] = ev.objectives["iae"]
+        out[f"{name}.c_instability"] = ev.constraints["instability"]
+    return out
+
+
 # --------------------------------------------------------------------------- the paper
 @group("paper")
 def _paper() -> dict[str, float]:

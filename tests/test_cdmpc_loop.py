@@ -40,6 +40,23 @@ def up_and_down(duration_s: float = 6.0) -> Scenario:
     return Scenario("up_and_down", duration_s, reference, disturbance, "limits bind both ways")
 
 
+def bad_reference(duration_s: float = 6.0) -> Scenario:
+    """The 0.5 t -> 4 t step with an absurd reference (1e200 t over 2-2.05 s, 1e101 t at
+    4 s: beyond INPUT_LIMIT, as a corrupted set-point; a scenario refuses NaN): bad
+    samples, on which the controller holds its input (status NON_FINITE_INPUT)."""
+
+    def reference(t):
+        t = np.asarray(t, dtype=float)
+        r = np.where(t < 1.0, 0.5, 4.0)
+        r = np.where((t >= 2.0) & (t < 2.045), 1e200, r)
+        return np.where(np.isclose(t, 4.0), 1e101, r)
+
+    def disturbance(t):
+        return np.zeros((np.asarray(t).size, 2))
+
+    return Scenario("bad_reference", duration_s, reference, disturbance, "faulty reference")
+
+
 CASES = {
     # the paper's design (dt = 0.1 s, 60 s step, 600 steps): the QP is never active
     "paper": ({}, {}, lambda: step_scenario()),
@@ -47,6 +64,8 @@ CASES = {
     "fast": ({"dt": 0.01, "r_w": 1e-3}, {}, lambda: step_scenario(duration_s=6.0)),
     # the fast design up and down: the input limits bind both ways
     "fast_both_ways": ({"dt": 0.01, "r_w": 1e-3}, {}, up_and_down),
+    # the fast design with bad samples in the reference: hold, never raise
+    "fast_bad_reference": ({"dt": 0.01, "r_w": 1e-3}, {}, bad_reference),
     # fast, with rate limits, the 'hold' fallback, a short window and the plant's guard
     "fast_rate_hold": (
         {"dt": 0.01, "r_w": 1e-3},
@@ -90,8 +109,12 @@ def test_compiled_runs_equal_python_on_every_sample(case, plant, c_compiler):
                 res_c.telemetry["qp_status"], res_d.telemetry["qp_status"]
             )
         else:  # OSQP reports SOLVED_INACCURATE (2, usable) on 2 samples of up and down
-            assert set(res_o.telemetry["qp_status"]) <= {1.0, 2.0}
-        assert qp_failures(res_c.telemetry) == qp_failures(res_p.telemetry) == 0
+            st_c, st_o = res_c.telemetry["qp_status"], res_o.telemetry["qp_status"]
+            np.testing.assert_array_equal(st_c >= 3, st_o >= 3)
+            assert set(st_o[st_c == 1.0]) <= {1.0, 2.0}
+        # the failures counted as the Python loop counts them: only the bad samples
+        bad = 6 if sc.name == "bad_reference" else 0
+        assert qp_failures(res_c.telemetry) == qp_failures(res_p.telemetry) == bad
     # the plant states (SI: the pressure is of order 1e6 Pa) to the same relative accuracy
     np.testing.assert_allclose(res_c.x, res_d.x, rtol=1e-9, atol=1e-9)
     assert np.all((res_c.u >= 0.0) & (res_c.u <= 24.0))

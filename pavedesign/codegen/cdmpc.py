@@ -51,6 +51,7 @@ them as the Python step does.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -383,11 +384,7 @@ def cdmpc_functions(
     """
     _check(ctrl)
     design = ctrl.design
-    n = design.n_x
     nz, nc = _sizes(ctrl)
-    w = int(ctrl.window)
-    lo, hi = float(ctrl.u_min[0]), float(ctrl.u_max[0])
-    du_lo, du_hi = float(ctrl.du_min[0]), float(ctrl.du_max[0])
     layout = runtime_layout(nz, nc, design.n_e)
     n_d = runtime_data_size(nz, nc, design.n_e)
     values = dict(zip(RUNTIME_PARTS, np.split(runtime_data(ctrl), np.cumsum(
@@ -402,11 +399,34 @@ def cdmpc_functions(
         _, r, c = layout[name]
         return ca.DM(values[name].reshape(r, c))
 
-    Psi, K_eta, K = part("Psi"), part("K_eta"), part("K")
-    A_eta, R_inv, s = part("A_eta"), part("R_inv"), part("s")
     extra_sx, extra_mx = ([d_sx], [d_mx]) if runtime else ([], [])
     extra_names = ["d"] if runtime else []
+    pre = _pre_function(ctrl, part, input_limit, extra_sx, extra_names)
+    A = part("A3", d_mx) if runtime else ca.DM(values["A3"].reshape(nc, nz))
+    w_u = part("w_u", d_mx) if runtime else ca.DM(values["w_u"])
+    qp, pol = _qrqp_functions(nz, nc, A, w_u, runtime, extra_mx, extra_names)
+    ip = hildreth_function(values["A3"].reshape(nc, nz), runtime_size=n_d if runtime else None)
+    return pre, qp, ip, pol
 
+
+def _pre_function(
+    ctrl: ConstrainedDMPC,
+    part: Callable[[str], Any],
+    input_limit: float,
+    extra_sx: list[Any],
+    extra_names: list[str],
+) -> ca.Function:
+    """The ``pre`` Function of :func:`cdmpc_functions`: the measurement checks, the
+    unconstrained optimum and its feasibility test, and the transformed QP data (the
+    design's matrices from ``part``: constants, or symbols of the run-time data)."""
+    design = ctrl.design
+    n = design.n_x
+    nz, nc = _sizes(ctrl)
+    w = int(ctrl.window)
+    lo, hi = float(ctrl.u_min[0]), float(ctrl.u_max[0])
+    du_lo, du_hi = float(ctrl.du_min[0]), float(ctrl.du_max[0])
+    Psi, K_eta, K = part("Psi"), part("K_eta"), part("K")
+    A_eta, R_inv, s = part("A_eta"), part("R_inv"), part("s")
     xp = ca.SX.sym("xm_prev", n)
     up = ca.SX.sym("u_prev")
     x = ca.SX.sym("xm", n)
@@ -461,8 +481,22 @@ def cdmpc_functions(
         ["ok", "feasible", "u_unc", "u_fb", "g", "lb", "ub", "xm_prev_next"],
     )
 
+    return pre
+
+
+def _qrqp_functions(
+    nz: int,
+    nc: int,
+    A: Any,
+    w_u: Any,
+    runtime: bool,
+    extra_mx: list[Any],
+    extra_names: list[str],
+) -> tuple[ca.Function, ca.Function]:
+    """The ``qp`` and ``polish`` Functions of :func:`cdmpc_functions`: qrqp on the
+    transformed QP (unit Hessian, constraint matrix ``A``), warm-started from the
+    multipliers ``lam0``, its optimum mapped back to :math:`u = u(k-1) + w_u^T z`."""
     H = ca.DM.eye(nz)
-    A = part("A3", d_mx) if runtime else ca.DM(values["A3"].reshape(nc, nz))
     sp = {"h": H.sparsity(), "a": ca.Sparsity.dense(nc, nz) if runtime else A.sparsity()}
     qrqp = ca.conic("pave_cdmpc_casadi_qrqp", "qrqp", sp, QRQP_OPTIONS)
     polish = ca.conic("pave_cdmpc_casadi_polish", "qrqp", sp, POLISH_OPTIONS)
@@ -473,7 +507,6 @@ def cdmpc_functions(
     z0 = ca.MX.sym("z0", nz)
     lam0 = ca.MX.sym("lam0", nc)
     # u = u_prev + L(0)' eta = u_prev + w' z
-    w_u = part("w_u", d_mx) if runtime else ca.DM(values["w_u"])
     sol = qrqp(h=H, g=gm, a=A, lba=lbm, uba=ubm, lam_a0=lam0)
     qp = ca.Function(
         QP_FUNCTION,
@@ -482,7 +515,6 @@ def cdmpc_functions(
         ["g", "lb", "ub", "u_prev", "lam0", *extra_names],
         ["u", "lam_a"],
     )
-    ip = hildreth_function(values["A3"].reshape(nc, nz), runtime_size=n_d if runtime else None)
     sol = polish(h=H, g=gm, a=A, lba=lbm, uba=ubm, x0=z0, lam_a0=lam0)
     pol = ca.Function(
         POLISH_FUNCTION,
@@ -491,7 +523,7 @@ def cdmpc_functions(
         ["g", "lb", "ub", "u_prev", "z0", "lam0", *extra_names],
         ["u", "lam_a"],
     )
-    return pre, qp, ip, pol
+    return qp, pol
 
 
 QP_DATA_LIMIT = 1e120
@@ -657,6 +689,42 @@ def generate_cdmpc(
         max(e.sz_iw for e in entries),
         max(e.sz_w for e in entries),
     )
+    header = _header_values(ctrl, model, real, runtime, input_limit, work)
+    design = ctrl.design
+    nz, nc = _sizes(ctrl)
+    guard = guard_values("pave_cdmpc", ctrl.guard, real)
+    header["GUARD_H"] = guard["GUARD_H"]
+    source_values = {
+            "GUARD_C": guard["GUARD_C"],
+            "NZ": nz,
+            "NC": nc,
+            "QP_DATA_LIMIT": c_double(data_limit, real),
+            "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
+            "PRE_FUNCTION": PRE_FUNCTION,
+            "QP_FUNCTION": QP_FUNCTION,
+            "IP_FUNCTION": IP_FUNCTION,
+            "POLISH_FUNCTION": POLISH_FUNCTION,
+            **work.sizes("WORK"),
+            **_qp_matrix_values(ctrl, real, runtime),
+    }  # fmt: skip
+    module = write_module(out, "pave_cdmpc", cas, header, source_values, real)
+    if runtime:
+        header["STACK_TXT"] = "not measured (run-time build for simulation)"
+    else:
+        header["STACK_TXT"] = stack_text(module.source, STEP_FUNCTION)
+    return write_module(out, "pave_cdmpc", cas, header, source_values, real)
+
+
+def _header_values(
+    ctrl: ConstrainedDMPC,
+    model: str,
+    real: str,
+    runtime: bool,
+    input_limit: float,
+    work: CasadiEntry,
+) -> dict[str, str | int]:
+    """The template values of ``pave_cdmpc.h`` (:func:`generate_cdmpc`): what is baked in,
+    the limits, the sizes and the work array (the stack line is filled in afterwards)."""
     design = ctrl.design
     limits = []
     if np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]):
@@ -695,27 +763,7 @@ def generate_cdmpc(
         "STACK_TXT": "not measured",
         **valve_values(ctrl.u_min[0], ctrl.u_max[0], real),
     }  # fmt: skip
-    guard = guard_values("pave_cdmpc", ctrl.guard, real)
-    header["GUARD_H"] = guard["GUARD_H"]
-    source_values = {
-            "GUARD_C": guard["GUARD_C"],
-            "NZ": nz,
-            "NC": nc,
-            "QP_DATA_LIMIT": c_double(data_limit, real),
-            "NAN_VECTOR": "{" + ", ".join(["NAN"] * design.n_x) + "}",
-            "PRE_FUNCTION": PRE_FUNCTION,
-            "QP_FUNCTION": QP_FUNCTION,
-            "IP_FUNCTION": IP_FUNCTION,
-            "POLISH_FUNCTION": POLISH_FUNCTION,
-            **work.sizes("WORK"),
-            **_qp_matrix_values(ctrl, real, runtime),
-    }  # fmt: skip
-    module = write_module(out, "pave_cdmpc", cas, header, source_values, real)
-    if runtime:
-        header["STACK_TXT"] = "not measured (run-time build for simulation)"
-    else:
-        header["STACK_TXT"] = stack_text(module.source, STEP_FUNCTION)
-    return write_module(out, "pave_cdmpc", cas, header, source_values, real)
+    return header
 
 
 RUNTIME_STATE = """\

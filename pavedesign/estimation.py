@@ -73,7 +73,7 @@ from .checks import (
     check_observer_poles,
 )
 from .dmpc.design import DMPCDesign
-from .errors import DesignError
+from .errors import DesignError, SettingsError
 from .lti import StateSpace, feedback
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -350,17 +350,28 @@ class ObserverDesign:
         :attr:`measured`), or a :class:`pavedesign.loop.Measurement`: its ``signals``
         when set, else its ``y`` for load-only feedback, else :math:`C_s x`.  ``None``
         gives zeros (the first correction then sees the whole measurement).
+
+        Raises
+        ------
+        SettingsError
+            When ``measurement`` is none of these (a controller's reset raises it).
         """
         if measurement is None:
             return np.zeros(self.n_s)
-        if hasattr(measurement, "x"):
-            sig = getattr(measurement, "signals", None)
-            if sig is not None:
-                return np.asarray(sig, dtype=float).reshape(self.n_s)
-            if self.measured == (self.design.output_name,):
-                return np.array([float(measurement.y)])  # type: ignore[attr-defined]
-            return self.Cs @ np.asarray(measurement.x, dtype=float)
-        return np.asarray(measurement, dtype=float).reshape(self.n_s)
+        try:
+            if hasattr(measurement, "x"):
+                sig = getattr(measurement, "signals", None)
+                if sig is not None:
+                    return np.asarray(sig, dtype=float).reshape(self.n_s)
+                if self.measured == (self.design.output_name,):
+                    return np.array([float(measurement.y)])  # type: ignore[attr-defined]
+                return self.Cs @ np.asarray(measurement.x, dtype=float)
+            return np.asarray(measurement, dtype=float).reshape(self.n_s)
+        except (TypeError, ValueError) as e:
+            raise SettingsError(
+                f"measurement = {measurement!r}: give the {self.n_s} measured signals "
+                f"{self.measured!r} at the start (or a Measurement)"
+            ) from e
 
     def law(self, *, correct: bool = True) -> StateSpace:
         """The observer-based DMPC law in measurement form (:func:`observer_law`).

@@ -154,6 +154,9 @@ def test_controller_protocol_nan_and_telemetry(plant, design, kd):
     c = DMPCController(design, observer=kd)
     assert c.feedback == "output" and c.measured == ("load_t",) and c.clamp
     assert DMPCController(design).feedback == "state"  # without an observer: as before
+    for ctrl in (c, ConstrainedDMPC(design, observer=kd)):  # one message for both
+        with pytest.raises(SettingsError, match=r"give the 1 measured signals \('load_t',\)"):
+            ctrl.reset("four tonnes", u0=1.55)
     c.reset(0.5, u0=1.55)
     u1 = c.step(0.5, 4.0)
     u2 = c.step(np.array([0.6]), 4.0)

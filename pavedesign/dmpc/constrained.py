@@ -535,13 +535,7 @@ class ConstrainedDMPC:
             self._x_prev = x
         self.guard.reset(None)  # as the C init, which takes no y0
         if self._obs is not None:
-            try:
-                z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
-            except (TypeError, ValueError) as e:
-                raise SettingsError(
-                    f"measurement = {measurement!r}: give the measured signals "
-                    f"{self.measured!r} at the start (or a Measurement)"
-                ) from e
+            z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
             self._obs.reset(z0)
             self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset

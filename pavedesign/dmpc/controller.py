@@ -233,13 +233,7 @@ class DMPCController:
     # ------------------------------------------------------------------ output feedback
     def _reset_observer(self, measurement: object) -> None:
         """Observer reset: :math:`\\bar\\chi = [0; z_0]`, ``u(k-1) = u0``."""
-        try:
-            z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
-        except (TypeError, ValueError) as e:
-            raise SettingsError(
-                f"measurement = {measurement!r}: give the {self._ns} measured signals "
-                f"{self.measured!r} at the start (or a Measurement)"
-            ) from e
+        z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
         z0 = np.where(np.isfinite(z0), z0, 0.0)
         self._zeta = [0.0] * (self._no - self._ns) + z0.tolist() + self._u_prev.tolist()
         self._skipped = 0

@@ -63,12 +63,37 @@ def _plant_values() -> dict[str, float]:
     plant = _plant()
     poles = np.asarray(plant.linearize().poles)
     real = poles[np.abs(poles.imag) < 1e-9].real
-    pairs = np.sort(np.abs(poles[poles.imag > 0]))  # natural frequencies (rad/s)
+    upper = poles[poles.imag > 0]
+    upper = upper[np.argsort(np.abs(upper))]
+    pairs = np.abs(upper)  # natural frequencies (rad/s)
+    damping = -upper.real / pairs
     return {
+        "damping_low": float(damping[0]),
+        "damping_high": float(damping[1]),
         "fast_pole": float(real.min()),
         "mode_low_rad_s": float(pairs[0]),
         "mode_high_rad_s": float(pairs[1]),
         "static_load_24V_t": float(plant.static_load(24.0)),
+    }
+
+
+# --------------------------------------------------------------------------- estimation.md
+@group("estimation")
+def _estimation() -> dict[str, float]:
+    """The Kalman filter's default noise settings (pavedesign.estimation)."""
+    from pavedesign.estimation import (
+        DEFAULT_PROCESS_NOISE,
+        PRESSURE_FULL_SCALE,
+        SENSOR_ACCURACY,
+        default_sensor_noise,
+    )
+
+    return {
+        "process_noise": DEFAULT_PROCESS_NOISE,
+        "accuracy_pct": 100 * SENSOR_ACCURACY,
+        "full_scale_MPa": PRESSURE_FULL_SCALE / 1e6,
+        "sigma_p_kPa": SENSOR_ACCURACY * PRESSURE_FULL_SCALE / 1e3,
+        "sigma_load_t": float(default_sensor_noise(_plant())[0]),
     }
 
 

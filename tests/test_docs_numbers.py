@@ -31,7 +31,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 #: The files where every number must be tied; the others have their markers checked only.
-STRICT = ("docs/dmpc.md", "docs/simulation.md", "README.md")
+STRICT = (
+    "docs/dmpc.md",
+    "docs/simulation.md",
+    "README.md",
+    "docs/estimation.md",
+)
 
 NUMBER = re.compile(r"(?<![\w.])[-−+]?\d+(?:[  ]\d{3})*(?:\.\d+)?(?:e[-+−]?\d+)?j?(?![\w]|\.\d)")
 MARKER = re.compile(r"<!-- value: ([\w.\[\]-]+) -->\s*(" + NUMBER.pattern + ")")

@@ -77,6 +77,52 @@ def _plant_values() -> dict[str, float]:
     }
 
 
+# --------------------------------------------------------------------------- codegen.md
+@group("codegen")
+def _codegen() -> dict[str, float]:
+    """Constants of the generated C (pavedesign.codegen, the constrained DMPC's limits)."""
+    from pavedesign.checks import DEFAULT_FAULT_AFTER
+    from pavedesign.codegen.cdmpc import (
+        DENSE_MAX_ITER,
+        DENSE_TOL,
+        FLOAT_DENSE_TOL,
+        FLOAT_INPUT_LIMIT,
+        FLOAT_QP_DATA_LIMIT,
+        QP_DATA_LIMIT,
+        RECOVERY_SWEEPS,
+        qp_data_bound,
+    )
+    from pavedesign.defaults import default_controller
+    from pavedesign.dmpc import ConstrainedDMPC
+    from pavedesign.dmpc.constrained import INPUT_LIMIT
+    from pavedesign.dmpc.qp import OSQP_INFTY, QPStatus
+
+    plant = _plant()
+    ctrl = default_controller("dmpc_constrained", plant)
+    out = {
+        "fault_after": DEFAULT_FAULT_AFTER,
+        "dense_max_iter": DENSE_MAX_ITER,
+        "dense_tol": DENSE_TOL,
+        "float_dense_tol": FLOAT_DENSE_TOL,
+        "float_input_limit": FLOAT_INPUT_LIMIT,
+        "float_qp_data_limit": FLOAT_QP_DATA_LIMIT,
+        "qp_data_limit": QP_DATA_LIMIT,
+        "recovery_sweeps": RECOVERY_SWEEPS,
+        "input_limit": INPUT_LIMIT,
+        "osqp_infty": OSQP_INFTY,
+        "qp_data_bound": qp_data_bound(ctrl),
+        # the constraint rows of the QP with rate limits (the tests' du in [-3, 2] V/sample)
+        "rate_rows": float(
+            ConstrainedDMPC(ctrl.design, 0.0, 24.0, du_min=-3.0, du_max=2.0).A.shape[0]
+        ),
+        "float_eps": float(np.finfo(np.float32).eps),
+        "pressure_24V_MPa": float(plant.steady_state(24.0)[-1]) / 1e6,
+    }
+    for name in ("SOLVED", "NON_FINITE_INPUT", "SOLVER_ERROR"):
+        out[f"status.{name}"] = float(QPStatus[name].value)
+    return out
+
+
 # --------------------------------------------------------------------------- estimation.md
 @group("estimation")
 def _estimation() -> dict[str, float]:

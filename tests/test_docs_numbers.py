@@ -36,6 +36,7 @@ STRICT = (
     "docs/simulation.md",
     "README.md",
     "docs/estimation.md",
+    "docs/codegen.md",
 )
 
 NUMBER = re.compile(r"(?<![\w.])[-−+]?\d+(?:[  ]\d{3})*(?:\.\d+)?(?:e[-+−]?\d+)?j?(?![\w]|\.\d)")
@@ -61,11 +62,12 @@ ALLOWED: tuple[tuple[str, str], ...] = (
     ),
     (r"\b(?:19|20)\d\d\b(?=\)|,|;| ch| Section| Eq)", "year of a reference"),
     (
-        r"\b(?:osqp|qpsolvers|DAQP|numpy|scipy|casadi|CasADi|optuna|Optuna|Python|PostgreSQL|gcc)"
+        r"\b(?:osqp|qpsolvers|DAQP|numpy|scipy|casadi|CasADi|optuna|Optuna|Python|PostgreSQL|gcc|GCC)"
         r" \d+(?:\.\d+)*\b",
         "version of a tool",
     ),
     (r"(?<![\w.])1/s\b", "unit 1/s"),
+    (r"\bx86-64\b", "name of the architecture"),
     (r"\^\d+", "exponent of a unit or a power (m^3, a^2)"),
     (r"(?m)^\s*\d+\.\s", "list numbering"),
     (

@@ -510,6 +510,52 @@ def _tuning_dmpc() -> dict[str, float]:
     return out
 
 
+@group("tuning.space")
+def _tuning_space() -> dict[str, float]:
+    """The default search spaces (pavedesign.tuning.config.default_space): range bounds,
+    the step of an integer range, the options of a choice."""
+    from pavedesign.tuning import Choice, FloatRange, IntRange
+    from pavedesign.tuning.config import default_space
+
+    out: dict[str, float] = {}
+    for controller in ("dmpc", "mrac", "pid"):
+        space = default_space(controller)
+        for name, spec in vars(space).items():
+            key = f"{controller}.{name}"
+            if isinstance(spec, (FloatRange, IntRange)):
+                out[f"{key}.low"], out[f"{key}.high"] = spec.low, spec.high
+                if isinstance(spec, IntRange):
+                    out[f"{key}.step"] = spec.step
+            elif isinstance(spec, Choice):
+                out.update({f"{key}.{i}": v for i, v in enumerate(spec.options)})
+    return out
+
+
+@group("tuning.config")
+def _tuning_config() -> dict[str, float]:
+    """Defaults of StudyConfig, of the storage and of the metrics' caps."""
+    from pavedesign.metrics import ERROR_CAP_STEPS, U_CAP
+    from pavedesign.tuning.config import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, StudyConfig
+    from pavedesign.tuning.study import MAX_RETRY, SQLITE_TIMEOUT_S
+
+    c = StudyConfig("dmpc")
+    return {
+        "window_s": c.window_s,
+        "tol": c.tol,
+        "max_qp_failure_rate": c.max_qp_failure_rate,
+        "rel_spread": c.rel_spread,
+        "spread_pct": 100 * c.rel_spread,
+        "plant_seed": c.plant_seed,
+        "population_size": c.population_size,
+        "error_cap_steps": ERROR_CAP_STEPS,
+        "u_cap": U_CAP,
+        "heartbeat_s": DEFAULT_HEARTBEAT_S,
+        "grace_s": DEFAULT_GRACE_S,
+        "max_retry": MAX_RETRY,
+        "sqlite_timeout_s": SQLITE_TIMEOUT_S,
+    }
+
+
 #: Trials of `pavedesign tune mrac --trials 20` (seed 0) quoted in docs/tuning.md.
 TUNE_MRAC_TRIALS: dict[str, dict[str, float]] = {
     "trial18": {"gamma_1": 0.27739536751531757, "gamma_2": 0.7644806273108754,

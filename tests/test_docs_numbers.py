@@ -37,6 +37,7 @@ STRICT = (
     "README.md",
     "docs/estimation.md",
     "docs/codegen.md",
+    "docs/tuning.md",
 )
 
 NUMBER = re.compile(r"(?<![\w.])[-−+]?\d+(?:[  ]\d{3})*(?:\.\d+)?(?:e[-+−]?\d+)?j?(?![\w]|\.\d)")
@@ -46,7 +47,7 @@ BENCHMARK = re.compile(r"<!-- benchmark: (.+?) -->(.*?)<!-- /benchmark -->", re.
 _NUM = r"\d+(?:\.\d+)*[a-z]?"
 _REF_WORDS = (
     r"Eqs?\.|Figs?\.|Fig|Tables?|Sections?|ch\.|chapters?-?|issues?-?|[Nn]otebooks?|[Ss]tages?-?|"
-    r"rule|[Ww]ang(?: \(?2009\)?,?)?"
+    r"rule|[Tt]rials?|[Ww]ang(?: \(?2009\)?,?)?"
     r"(?: Eq\.| Section| ch\.)?"
 )
 #: Allowed patterns (regex, reason); they are removed from the text before numbers are sought.
@@ -58,11 +59,12 @@ ALLOWED: tuple[tuple[str, str], ...] = (
     (
         rf"(?:{_REF_WORDS})\s*(?:{_NUM}|[IVX]+(?:\.[A-Z])?)"
         rf"(?:\s*(?:[-–,]|and|to|or)\s*(?:{_NUM}|[IVX]+))*",
-        "reference to an equation, figure, table, section, chapter or issue",
+        "reference to an equation, figure, table, section, chapter, issue or trial",
     ),
     (r"\b(?:19|20)\d\d\b(?=\)|,|;| ch| Section| Eq)", "year of a reference"),
     (
-        r"\b(?:osqp|qpsolvers|DAQP|numpy|scipy|casadi|CasADi|optuna|Optuna|Python|PostgreSQL|gcc|GCC)"
+        r"\b(?:osqp|qpsolvers|DAQP|numpy|scipy|casadi|CasADi|optuna|Optuna|Python|PostgreSQL|"
+        r"psycopg version|gcc|GCC)"
         r" \d+(?:\.\d+)*\b",
         "version of a tool",
     ),

@@ -96,6 +96,10 @@ __all__ = [
 
 #: How often an interrupted trial is re-run at most.
 MAX_RETRY = 3
+
+#: Seconds a SQLite storage waits for the write lock when several processes share it.
+SQLITE_TIMEOUT_S = 120
+
 _HAS_SET_CONSTRAINT = hasattr(optuna.trial.Trial, "set_constraint")
 _CONFIG_KEY = "pavedesign_config"
 _TARGET_KEY = "target_trials"
@@ -148,7 +152,7 @@ def make_storage(
     memory = url.startswith("sqlite") and (":memory:" in url or url.rstrip("/") == "sqlite:")
     if url.startswith("sqlite"):
         # Several processes write one SQLite file: wait for the lock instead of failing.
-        engine_kwargs["connect_args"] = {"timeout": 120}
+        engine_kwargs["connect_args"] = {"timeout": SQLITE_TIMEOUT_S}
     kwargs: dict[str, Any] = {}
     try:
         with warnings.catch_warnings():

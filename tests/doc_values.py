@@ -591,6 +591,77 @@ def _tuning_mrac() -> dict[str, float]:
     return out
 
 
+# --------------------------------------------------------------------------- mrac.md
+@group("mrac")
+def _mrac() -> dict[str, float]:
+    """The MRAC's defaults and Table II, the reference model's settling, the second-order
+    fit of Eq. 8 (fit_second_order, about 3 s) and the static output feedback limits."""
+    import inspect
+
+    from pavedesign.analysis import stability_map
+    from pavedesign.mrac import DEFAULT_M0, DEFAULT_SIGMA_S, MRAC, TABLE_II_RATES, fit_second_order
+
+    plant = _plant()
+    ctrl = MRAC()
+    ref = ctrl.reference
+    fit = fit_second_order(plant)
+    sig = inspect.signature(fit_second_order).parameters
+    g1, g2 = fit.paper_gains()
+    m0_bias = float(ctrl._m0[2])  # the bias's switching radius (MRAC: 40 % of its box)
+    out = {
+        "table_ii_rate_1": TABLE_II_RATES[0],
+        "table_ii_rate_2": TABLE_II_RATES[1],
+        "table_ii_t_s": ref.t_s,
+        # Eq. 23's factor: t_s = 4.6 / (rho w_n), read back from the model Table II builds
+        "eq23_factor": ref.t_s * ref.rho * ref.w_n,
+        "one_pct": 1.0,
+        "model_settling_2pct_s": ref.settling_time(),
+        "model_settling_1pct_s": ref.settling_time(band=0.01),
+        "sigma_s": DEFAULT_SIGMA_S,
+        "M0_1": DEFAULT_M0[0],
+        "M0_2": DEFAULT_M0[1],
+        "M0_0": m0_bias,
+        "M0_0_pct": 100 * m0_bias / (ctrl.u_max - ctrl.u_min),
+        "theta_max": ctrl.theta_max,
+        "map_window_s": inspect.signature(stability_map).parameters["window_s"].default,
+        "fit.v0": fit.v0,
+        "fit.v1": fit.v1,
+        "fit.t_end": sig["t_end"].default,
+        "fit.dt_ms": 1e3 * sig["dt"].default,
+        "fit.a_1": fit.a_1,
+        "fit.a_0": fit.a_0,
+        "fit.b": fit.b,
+        "fit.dc_gain": fit.dc_gain,
+        "fit.w_n": fit.w_n,
+        "fit.zeta": fit.zeta,
+        "fit.rms_error": fit.rms_error,
+        "fit.relative_error_pct": 100 * fit.relative_error,
+        "fit.max_error": fit.max_error,
+        "fit.r_squared": fit.r_squared,
+        "fit.paper_gamma_1": g1,
+        "fit.paper_gamma_2": g2,
+    }
+    # static output feedback u = -k y on the ZOH plant: the stable interval around k = 0
+    # (the open loop is stable), found by bisection on the spectral radius
+    for dt in (0.01, 0.1):
+        d = plant.linearize("load_t").discretize(dt, warn=False)
+        loop = (np.asarray(d.A), np.asarray(d.B)[:, :1], np.asarray(d.C)[:1])
+        out[f"static_k_min_{dt}"] = _static_feedback_edge(*loop, far=-100.0)
+        out[f"static_k_max_{dt}"] = _static_feedback_edge(*loop, far=100.0)
+    return out
+
+
+def _static_feedback_edge(A, B, C, far: float) -> float:
+    """The stability edge of ``u = -k y`` (spectral radius of ``A - k B C`` below 1) between
+    ``k = 0`` (stable) and ``far``, by bisection."""
+    lo, hi = 0.0, far
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        stable = np.max(np.abs(np.linalg.eigvals(A - mid * B @ C))) < 1.0
+        lo, hi = (mid, hi) if stable else (lo, mid)
+    return lo
+
+
 # --------------------------------------------------------------------------- the paper
 @group("paper")
 def _paper() -> dict[str, float]:

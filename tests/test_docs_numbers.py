@@ -38,6 +38,7 @@ STRICT = (
     "docs/estimation.md",
     "docs/codegen.md",
     "docs/tuning.md",
+    "docs/mrac.md",
 )
 
 NUMBER = re.compile(r"(?<![\w.])[-−+]?\d+(?:[  ]\d{3})*(?:\.\d+)?(?:e[-+−]?\d+)?j?(?![\w]|\.\d)")
@@ -47,7 +48,7 @@ BENCHMARK = re.compile(r"<!-- benchmark: (.+?) -->(.*?)<!-- /benchmark -->", re.
 _NUM = r"\d+(?:\.\d+)*[a-z]?"
 _REF_WORDS = (
     r"Eqs?\.|Figs?\.|Fig|Tables?|Sections?|ch\.|chapters?-?|issues?-?|[Nn]otebooks?|[Ss]tages?-?|"
-    r"rule|[Tt]rials?|[Ww]ang(?: \(?2009\)?,?)?"
+    r"rule|[Tt]rials?|[Ff]indings?|[Ww]ang(?: \(?2009\)?,?)?"
     r"(?: Eq\.| Section| ch\.)?"
 )
 #: Allowed patterns (regex, reason); they are removed from the text before numbers are sought.

@@ -1,9 +1,11 @@
 """The named results the docs quote (``<!-- value: NAME -->x`` in ``docs/*.md``, README.md).
 
 Each group is a function of no arguments returning ``{key: value}``; the named result is
-``group.key``.  Everything goes through the public API, computed once per test session
-(:func:`named_value` caches the groups), and costs a few seconds in all: the DMPC designs
-and their reviews, the plant's poles, the paper's constants and one tuning evaluation.
+``group.key``.  Everything goes through the public API (one exception: the MRAC's bias
+radius, which has no public name), computed once per test session (:func:`named_value`
+caches the groups), and costs about 15 s in all: the DMPC designs and their reviews, the
+plant's poles, the paper's and the code's constants, a few tuning evaluations and the
+MRAC's second-order fit (about 3 s).
 ``tests/test_docs_numbers.py`` checks every quote against these values and that every name
 group here is quoted somewhere (no dead groups).
 

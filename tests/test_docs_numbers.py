@@ -17,7 +17,8 @@ Every number quoted in the prose of ``docs/*.md`` and ``README.md`` is one of:
 
 Anything else in a file of :data:`STRICT` fails ``test_no_untied_number``.  Files not (yet)
 in :data:`STRICT` still have every marker checked.  The computations behind the named
-results are cheap (a few designs and short simulations, about 10 s in all).
+results are cheap (a few designs, short simulations and one second-order fit, about 15 s
+in all).
 """
 
 from __future__ import annotations

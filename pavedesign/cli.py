@@ -106,7 +106,12 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 
     with output_dir(args.out, field="--out") as out:
         result = generate_code(
-            args.controller, out, model=args.model, constrained=args.constrained, real=args.real
+            args.controller,
+            out,
+            model=args.model,
+            constrained=args.constrained,
+            observer=args.observer,
+            real=args.real,
         )
         exe = result.build_example() if args.build else None
     print(f"wrote {len(result.files)} files to {result.out_dir}:")
@@ -182,6 +187,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="dmpc only: generate the constrained DMPC (pave_cdmpc: its QP solved in C by a "
         "dense dual active set, warm started and KKT-certified, with CasADi's qrqp as the "
         "recovery) instead of the unconstrained one",
+    )
+    p.add_argument(
+        "--observer",
+        action="store_true",
+        help="dmpc only: generate the output-feedback DMPC that measures only the load "
+        "(pave_dmpc_obs: the steady-state Kalman filter of the defaults' dmpc_observer; "
+        "with --constrained around the constrained step)",
     )
     p.add_argument(
         "--real",

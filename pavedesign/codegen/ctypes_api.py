@@ -18,6 +18,7 @@ from ..errors import CodegenError
 
 __all__ = [
     "CDmpc",
+    "CDmpcObs",
     "CMrac",
     "CPid",
     "CPlant",
@@ -271,3 +272,86 @@ class CMrac(_OutputFeedback):
         ("has_r_prev", ctypes.c_int),
         ("guard", Guard),
     ]
+
+
+class CDmpcObs:
+    """``pave_dmpc_obs_init`` / ``pave_dmpc_obs_step`` of a compiled ``pave_dmpc_obs.c``.
+
+    Holds one ``pave_dmpc_obs_state`` (its leading fields as a ctypes structure, the
+    constrained step's ``qp`` member opaque) like the C caller would.
+
+    Parameters
+    ----------
+    lib
+        A library (path or loaded) that contains ``pave_dmpc_obs.c``.
+    nx, ny
+        ``PAVE_DMPC_OBS_NX`` and ``PAVE_DMPC_OBS_NY``.
+    """
+
+    def __init__(self, lib: str | Path | ctypes.CDLL, nx: int = 5, ny: int = 1) -> None:
+        self.lib = lib if isinstance(lib, ctypes.CDLL) else load_library(lib)
+        self.nx, self.ny, self.no = nx, ny, nx + ny
+        fields: list[tuple[str, Any]] = [
+            ("chi_bar", ctypes.c_double * self.no),
+            ("chi_hat", ctypes.c_double * self.no),
+            ("u_prev", ctypes.c_double),
+            ("skipped", ctypes.c_int),
+            ("measurement_ok", ctypes.c_int),
+            ("guard", Guard),
+        ]
+
+        class Head(ctypes.Structure):
+            _fields_ = fields
+
+        size_fn = self.lib.pave_dmpc_obs_state_size
+        size_fn.restype = ctypes.c_int
+        size = int(size_fn())
+        rest = size - ctypes.sizeof(Head)
+        if rest < 0 or rest % 8:
+            raise CodegenError(
+                f"pave_dmpc_obs_state has {size} bytes in the library, its leading fields "
+                f"{ctypes.sizeof(Head)} with nx = {nx}, ny = {ny}; pass PAVE_DMPC_OBS_NX/NY"
+            )
+        if rest:
+            fields = [*fields, ("qp", ctypes.c_longlong * (rest // 8))]
+
+        class State(ctypes.Structure):
+            _fields_ = fields
+
+        self.State = State
+        self.state = State()
+        self._init = self.lib.pave_dmpc_obs_init
+        self._init.argtypes = [ctypes.POINTER(State), _PD, _D]
+        self._init.restype = None
+        self._step = self.lib.pave_dmpc_obs_step
+        self._step.argtypes = [ctypes.POINTER(State), _PD, _D]
+        self._step.restype = _D
+
+    def init(self, y0: object | None, u0: float) -> None:
+        """``pave_dmpc_obs_init(&s, y0, u0)`` (``None`` passes ``NULL``)."""
+        a = _nan_vector_or(y0, self.ny, "y0")
+        self._init(ctypes.byref(self.state), None if a is None else _ptr(a), float(u0))
+
+    def step(self, y: object | None, r: float) -> float:
+        """``pave_dmpc_obs_step(&s, y, r)`` (``None`` passes ``NULL``)."""
+        a = _nan_vector_or(y, self.ny, "y")
+        return float(self._step(ctypes.byref(self.state), None if a is None else _ptr(a), float(r)))
+
+    def guard(self) -> dict[str, float]:
+        """``s.guard`` as the Python guard's telemetry."""
+        return _guard_telemetry(self.state.guard)
+
+    @property
+    def chi_bar(self) -> np.ndarray:
+        """``s.chi_bar``, the prediction."""
+        return np.array(self.state.chi_bar[:], dtype=float)
+
+    @property
+    def chi_hat(self) -> np.ndarray:
+        """``s.chi_hat``, the last estimate."""
+        return np.array(self.state.chi_hat[:], dtype=float)
+
+    @property
+    def u_prev(self) -> float:
+        """``s.u_prev``."""
+        return float(self.state.u_prev)

@@ -94,18 +94,23 @@ def _wrap(values: list[str], per_line: int = 4, indent: str = "  ") -> str:
     return "{\n" + ",\n".join(indent + line for line in lines) + "}"
 
 
-def default_controller(kind: str, plant: Plant, *, constrained: bool = False) -> Any:
+def default_controller(
+    kind: str, plant: Plant, *, constrained: bool = False, observer: bool = False
+) -> Any:
     """The controller ``pavedesign codegen --controller KIND`` generates by default.
 
     :func:`pavedesign.defaults.default_controller` of ``kind`` (``"dmpc_constrained"``
     for ``dmpc`` with ``constrained=True``), the DMPC with
     ``clamp =`` :data:`pavedesign.defaults.CODEGEN_CLAMP` (the one departure of codegen
-    from the defaults, stated there).
+    from the defaults, stated there).  ``observer=True`` (``dmpc`` only): the load-only
+    output-feedback DMPC ``dmpc_observer`` of the defaults; with ``constrained=True``
+    the ``dmpc_constrained`` controller on its design with its observer.
 
     Raises
     ------
     CodegenError
-        For an unknown ``kind``, or ``constrained`` with another kind than ``dmpc``.
+        For an unknown ``kind``, or ``constrained``/``observer`` with another kind than
+        ``dmpc``.
     """
     from ..defaults import CODEGEN_CLAMP
     from ..defaults import default_controller as registry_default
@@ -114,8 +119,25 @@ def default_controller(kind: str, plant: Plant, *, constrained: bool = False) ->
         raise CodegenError(
             f"constrained=True applies to the dmpc only, not to controller = {kind!r}"
         )
+    if observer and kind != "dmpc":
+        raise CodegenError(f"observer=True applies to the dmpc only, not to controller = {kind!r}")
     if kind not in CONTROLLERS:
         raise CodegenError(f"controller = {kind!r} is not known; choose one of {list(CONTROLLERS)}")
+    if observer:
+        ctrl = registry_default("dmpc_observer", plant)
+        if not constrained:
+            return ctrl
+        from ..dmpc.constrained import ConstrainedDMPC
+
+        ref = registry_default("dmpc_constrained", plant)
+        return ConstrainedDMPC(
+            ctrl.design,
+            float(ref.u_min[0]),
+            float(ref.u_max[0]),
+            window=int(ref.window),
+            limits=ref.guard.limits,
+            observer=ctrl.observer,
+        )
     if kind == "dmpc":
         if constrained:
             return registry_default("dmpc_constrained", plant)
@@ -136,7 +158,11 @@ def generate_controller(
     """
     from ..dmpc import DMPCController
     from ..dmpc.constrained import ConstrainedDMPC
+    from .observer import dmpc_obs_binding, generate_dmpc_obs, is_observer_controller
 
+    if is_observer_controller(controller):
+        module = generate_dmpc_obs(controller, out_dir, model=model, real=real)
+        return dmpc_obs_binding(module, real)
     if isinstance(controller, ConstrainedDMPC):
         from .cdmpc import cdmpc_binding, generate_cdmpc
 
@@ -187,6 +213,7 @@ def generate_code(
     scenario: Scenario | None = None,
     model: str = "apt_load_system",
     constrained: bool = False,
+    observer: bool = False,
     real: str = "double",
 ) -> CodegenResult:
     """Generate a controller in C with the plant, an example client and a README.
@@ -209,6 +236,10 @@ def generate_code(
     constrained
         With ``controller="dmpc"``: generate the constrained DMPC (``pave_cdmpc``, QP
         solved by CasADi's generated qrqp) instead of the unconstrained one.
+    observer
+        With ``controller="dmpc"``: the output-feedback DMPC that measures only the load
+        (``pave_dmpc_obs``, ``pavedesign codegen --observer``; with ``constrained`` the
+        constrained one); ``example_main.c`` then passes it the load alone.
     real
         C type of every real number of the controller, the plant and the example:
         ``"double"`` or ``"float"`` (single precision, for a microcontroller's FPU;
@@ -227,10 +258,17 @@ def generate_code(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if isinstance(controller, str):
-        obj = default_controller(controller, plant, constrained=constrained)
+        obj = default_controller(controller, plant, constrained=constrained, observer=observer)
     else:
         obj = controller
     check_real(real)
+    measured = getattr(obj, "measured", None)
+    if measured is not None and tuple(measured) != ("load_t",):
+        raise CodegenError(
+            f"the observer measures {tuple(measured)!r}, but example_main.c's plant outputs "
+            "the load only; design the observer with measured=('load_t',) (the default) "
+            "or call pavedesign.codegen.observer.generate_dmpc_obs directly"
+        )
     binding = generate_controller(obj, out, model=str(model), real=real)
     dt = float(obj.dt)
     if not (math.isfinite(dt) and dt > 0):
@@ -262,6 +300,7 @@ def _write_example(
     """Write ``example_main.c``, the closed loop of ``scenario``; its path and samples."""
     r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
     lo, hi = plant.valve_range
+
     example = out / "example_main.c"
     literals = float_literals if real == "float" else str
     example.write_text(
@@ -309,14 +348,16 @@ def _write_readme(
         (binding.module.header.name, f"API of the {binding.title} (read this)"),
         (binding.module.source.name, "wrapper: the API around the CasADi-generated step"),
         (binding.module.casadi_source.name, "CasADi-generated step (included by the wrapper)"),
+        *((p.name, "constrained DMPC (included by the wrapper)") for p in binding.module.extra),
         ("pave_plant.h", "API of the zero-order-hold plant model"),
         ("pave_plant.c", "wrapper of the generated plant step"),
         ("pave_plant_casadi.c", "CasADi-generated plant step (included by the wrapper)"),
         ("example_main.c", "closed-loop example, prints t,r,y,u as CSV"),
     ]
     readme = out / "README.md"
-    kind_arg = "dmpc" if binding.kind == "cdmpc" else binding.kind
-    flag = " --constrained" if binding.kind == "cdmpc" else ""
+    kind_arg = "dmpc" if binding.kind.startswith(("cdmpc", "dmpc")) else binding.kind
+    flag = " --observer" if binding.kind.startswith("dmpc_obs") else ""
+    flag += " --constrained" if binding.kind in ("cdmpc", "dmpc_obs_constrained") else ""
     flag += " --real float" if real == "float" else ""
     readme.write_text(
         render(

@@ -55,17 +55,21 @@ class GeneratedModule:
         The wrapper to compile (``pave_plant.c``); it ``#include``s ``casadi_source``.
     casadi_source
         The CasADi-generated file (not compiled on its own).
+    extra
+        Further files the wrapper ``#include``s (the observer-based constrained DMPC
+        includes the constrained DMPC's module ``pave_cdmpc``); not compiled on their own.
     """
 
     name: str
     header: Path
     source: Path
     casadi_source: Path
+    extra: tuple[Path, ...] = ()
 
     @property
     def files(self) -> tuple[Path, ...]:
         """Every file of the module."""
-        return (self.header, self.source, self.casadi_source)
+        return (self.header, self.source, self.casadi_source, *self.extra)
 
 
 def write_module(
@@ -75,13 +79,16 @@ def write_module(
     header_values: Mapping[str, object],
     source_values: Mapping[str, object],
     real: str = "double",
+    *,
+    source_template: str | None = None,
 ) -> GeneratedModule:
     """Write ``name.h`` and ``name.c`` from their templates next to ``cas``.
 
-    Both templates get ``VERSION`` and the C type's :func:`real_values` (``REAL``,
-    ``MATH_HEADER``); the wrapper ``name.c`` also gets ``CASADI_INCLUDE``, the
-    ``#include`` of the CasADi-generated file with the ``casadi_real`` guard for ``real``
-    (the type ``cas`` was generated for).
+    The templates are ``name.h.tmpl`` and ``name.c.tmpl`` (``source_template`` names
+    another one for ``name.c``).  Both templates get ``VERSION`` and the C type's
+    :func:`real_values` (``REAL``, ``MATH_HEADER``); the wrapper ``name.c`` also gets
+    ``CASADI_INCLUDE``, the ``#include`` of the CasADi-generated file with the
+    ``casadi_real`` guard for ``real`` (the type ``cas`` was generated for).
     """
     types = real_values(real)
     literals = float_literals if real == "float" else str  # a float file has float constants
@@ -95,7 +102,7 @@ def write_module(
     source.write_text(
         literals(
             render(
-                f"{name}.c.tmpl",
+                source_template or f"{name}.c.tmpl",
                 VERSION=__version__,
                 CASADI_INCLUDE=include,
                 **types,

@@ -248,7 +248,15 @@ def generate_and_compile(tmp_path_factory, plant, c_compiler):
 
 # The generated variants the memory-safety tests build with the sanitizers (issue 20):
 # the three default controllers and two constrained DMPCs.
-FUZZ_VARIANTS: tuple[str, ...] = ("dmpc", "cdmpc", "cdmpc_rate_hold", "mrac", "pid")
+FUZZ_VARIANTS: tuple[str, ...] = (
+    "dmpc", "cdmpc", "cdmpc_rate_hold", "dmpc_obs", "dmpc_obs_constrained", "mrac", "pid",
+)  # fmt: skip
+
+# generate_code keywords of the output-feedback variants (issue 15: pave_dmpc_obs)
+OBS_VARIANT_KW: dict[str, dict] = {
+    "dmpc_obs": {"observer": True},
+    "dmpc_obs_constrained": {"observer": True, "constrained": True},
+}
 
 # keyword arguments of ConstrainedDMPC per constrained variant (test_codegen_cdmpc's cases)
 CDMPC_VARIANT_KW: dict[str, dict] = {
@@ -287,10 +295,12 @@ def sanitized_harness(tmp_path_factory, plant, c_compiler):
                     limits=plant.signal_limits(),
                     **CDMPC_VARIANT_KW[variant],
                 )
+            elif variant in OBS_VARIANT_KW:
+                ctrl = "dmpc"
             else:
                 ctrl = variant
             out = tmp_path_factory.mktemp(f"fuzz_{variant}")
-            res = generate_code(ctrl, out, plant=plant)
+            res = generate_code(ctrl, out, plant=plant, **OBS_VARIANT_KW.get(variant, {}))
             built[variant] = (res, build_fuzz_harness(res, cc=c_compiler))
         return built[variant]
 

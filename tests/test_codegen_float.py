@@ -15,7 +15,11 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import CDMPC_VARIANT_KW, FUZZ_VARIANTS  # tests/ is on sys.path under pytest
+from conftest import (  # tests/ is on sys.path under pytest
+    CDMPC_VARIANT_KW,
+    FUZZ_VARIANTS,
+    OBS_VARIANT_KW,
+)
 from test_codegen_dmpc import saturating_scenario
 
 from pavedesign.codegen.build import CFLAGS, compile_executable
@@ -57,14 +61,17 @@ def loops(tmp_path_factory, plant, c_compiler):
                 ctrl = ConstrainedDMPC(
                     design_for_plant(plant), 0.0, 24.0, **CDMPC_VARIANT_KW[variant]
                 )
+            elif variant in OBS_VARIANT_KW:
+                ctrl = "dmpc"
             else:
                 ctrl = variant
             runs = {}
             for real in ("double", "float"):
                 out = tmp_path_factory.mktemp(f"{variant}_{real}")
                 res = generate_code(
-                    ctrl, out, plant=plant, scenario=loop_scenario(variant), real=real
-                )
+                    ctrl, out, plant=plant, scenario=loop_scenario(variant), real=real,
+                    **OBS_VARIANT_KW.get(variant, {}),
+                )  # fmt: skip
                 exe = res.build_example(cc=c_compiler)
                 text = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
                 runs[real] = (res, np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1))

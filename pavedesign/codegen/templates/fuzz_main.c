@@ -3,7 +3,8 @@
  * Shipped with pavedesign (pavedesign/codegen/templates/fuzz_main.c), not generated: the
  * same file drives every generated controller.  Build it in a directory written by
  * `pavedesign codegen` with the project's flags, the sanitizers and one of
- * -DPAVE_FUZZ_DMPC, -DPAVE_FUZZ_CDMPC, -DPAVE_FUZZ_MRAC, -DPAVE_FUZZ_PID:
+ * -DPAVE_FUZZ_DMPC, -DPAVE_FUZZ_CDMPC, -DPAVE_FUZZ_DMPC_OBS, -DPAVE_FUZZ_DMPC_OBS_CONSTRAINED,
+ * -DPAVE_FUZZ_MRAC, -DPAVE_FUZZ_PID:
  *
  *   gcc -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off -O2 \
  *       -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g \
@@ -69,6 +70,23 @@ typedef pave_cdmpc_state fz_state;
 #define FZ_U_MIN PAVE_CDMPC_U_MIN
 #define FZ_U_MAX PAVE_CDMPC_U_MAX
 #define FZ_STATUS(s) ((s)->status)
+#elif defined(PAVE_FUZZ_DMPC_OBS) || defined(PAVE_FUZZ_DMPC_OBS_CONSTRAINED)
+#include "pave_dmpc_obs.h"
+typedef pave_dmpc_obs_state fz_state;
+#if defined(PAVE_FUZZ_DMPC_OBS)
+#define FZ_KIND "dmpc_obs"
+#else
+#define FZ_KIND "dmpc_obs_constrained"
+#define FZ_STATUS(s) ((s)->qp.status)
+#endif
+#define FZ_STATE_FEEDBACK 0
+/* output feedback on the measured load (the first signal; further ones zero) */
+#define FZ_INIT(s, xm0, y0, u0) \
+  pave_dmpc_obs_init((s), (const double[PAVE_DMPC_OBS_NY]){(y0)}, (u0))
+#define FZ_STEP(s, xm, y, r) \
+  pave_dmpc_obs_step((s), (const double[PAVE_DMPC_OBS_NY]){(y)}, (r))
+#define FZ_U_MIN PAVE_DMPC_OBS_U_MIN
+#define FZ_U_MAX PAVE_DMPC_OBS_U_MAX
 #elif defined(PAVE_FUZZ_MRAC)
 #include "pave_mrac.h"
 typedef pave_mrac_state fz_state;
@@ -92,7 +110,7 @@ typedef pave_pid_state fz_state;
 #define FZ_STATUS(s) 0
 #endif
 #if !defined(FZ_KIND)
-#error "define one of PAVE_FUZZ_DMPC, PAVE_FUZZ_CDMPC, PAVE_FUZZ_MRAC, PAVE_FUZZ_PID"
+#error "define one of PAVE_FUZZ_DMPC, PAVE_FUZZ_CDMPC, PAVE_FUZZ_DMPC_OBS, PAVE_FUZZ_DMPC_OBS_CONSTRAINED, PAVE_FUZZ_MRAC, PAVE_FUZZ_PID"
 #endif
 
 #define NX PAVE_PLANT_NX

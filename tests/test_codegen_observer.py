@@ -237,6 +237,7 @@ def test_example_measures_only_the_load_and_matches_simulate(built, kind, plant,
     # (certified to 1e-10) part by up to ~5e-7 V (measured): the bound of
     # test_codegen_cdmpc's closed loop, 1e-6 V.  With noise (the loop off the bound's
     # degenerate point) the constrained loop agrees to 1e-9 V (the test above).
+    print(f"{kind}: example vs simulate, max |du| = {du:.3g} V")
     tol = 1e-9 if kind == "dmpc" else 1e-6
     assert du <= tol, du
     assert float(np.max(np.abs(data[:, 2] - sim.y))) <= tol

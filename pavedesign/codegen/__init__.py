@@ -8,6 +8,8 @@ documented, reentrant and allocation-free C API (templates in
 
 - ``pave_dmpc_*``: unconstrained Laguerre DMPC (:mod:`.dmpc`);
 - ``pave_cdmpc_*``: constrained Laguerre DMPC, QP by CasADi's qrqp (:mod:`.cdmpc`);
+- ``pave_dmpc_obs_*``: the output-feedback DMPC (observer on the load; unconstrained or
+  around the constrained step) (:mod:`.observer`, issue 15);
 - ``pave_mrac_*``: the paper's MRAC (:mod:`.mrac`);
 - ``pave_pid_*``: the PID baseline (:mod:`.pid`);
 - ``pave_plant_*``: the zero-order-hold plant (:mod:`.plant`).
@@ -22,12 +24,13 @@ UBSan.  See ``docs/codegen.md``.
 """
 
 from .build import CFLAGS, compile_executable, compile_shared, find_compiler
-from .ctypes_api import CDmpc, CMrac, CPid, CPlant, load_library
+from .ctypes_api import CDmpc, CDmpcObs, CMrac, CPid, CPlant, load_library
 from .generate import CONTROLLERS, CodegenResult, default_controller, generate_code
 from .plant import GeneratedModule, generate_plant
 
 __all__ = [
     "CDmpc",
+    "CDmpcObs",
     "CFLAGS",
     "CMrac",
     "CPid",

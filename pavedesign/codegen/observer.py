@@ -163,10 +163,9 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
     # the estimate chi(k|k) (telemetry): chi_bar + L (z - chi_bar[n:]), as the Python step
     corr = []
     for i in range(no):
-        acc = None
-        for j in range(ns):
-            t = float(L[i, j]) * (z[j] - chi[n + j])
-            acc = t if acc is None else acc + t
+        acc = float(L[i, 0]) * (z[0] - chi[n])
+        for j in range(1, ns):
+            acc = acc + float(L[i, j]) * (z[j] - chi[n + j])
         corr.append(chi[i] + acc)
     corrected = ca.logic_and(meas_ok, r_ok)
     chi_hat = [ca.if_else(corrected, corr[i], chi[i]) for i in range(no)]
@@ -221,10 +220,9 @@ def generate_dmpc_obs(
     design = controller.design
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    constrained = isinstance(controller, ConstrainedDMPC)
     n, ns, no = design.n_x, int(obs.n_s), int(obs.n_o)
     dt = float(controller.dt)
-    if constrained:
+    if isinstance(controller, ConstrainedDMPC):
         lo, hi = float(controller.u_min[0]), float(controller.u_max[0])
     else:
         lo, hi = float(controller.u_min), float(controller.u_max)
@@ -263,7 +261,7 @@ def generate_dmpc_obs(
         **valve_values(lo, hi, real),
     }
     source: dict[str, object] = {"GUARD_C": guard["GUARD_C"], "GUARD_CALL": guard_call}
-    if constrained:
+    if isinstance(controller, ConstrainedDMPC):
         from .cdmpc import generate_cdmpc
 
         qp = generate_cdmpc(controller, out, model=model, real=real)

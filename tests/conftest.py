@@ -324,10 +324,14 @@ def generated_variant(tmp_path_factory, plant):
                 ctrl = ConstrainedDMPC(
                     design_for_plant(plant), 0.0, 24.0, **CDMPC_VARIANT_KW[variant]
                 )
+            elif variant in OBS_VARIANT_KW:
+                ctrl = "dmpc"
             else:
                 ctrl = variant
             out = tmp_path_factory.mktemp(f"gen_{variant}_{real}")
-            made[variant, real] = generate_code(ctrl, out, plant=plant, real=real)
+            made[variant, real] = generate_code(
+                ctrl, out, plant=plant, real=real, **OBS_VARIANT_KW.get(variant, {})
+            )
         return made[variant, real]
 
     return make

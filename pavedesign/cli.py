@@ -124,6 +124,37 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_codegen_arguments(p: argparse.ArgumentParser, model_help: str) -> None:
+    """The options of ``pavedesign codegen``."""
+    p.add_argument(
+        "--controller", required=True, choices=["dmpc", "mrac", "pid"], help="controller"
+    )
+    p.add_argument("--out", default="pave_codegen", help="output directory")
+    p.add_argument("--model", default="apt_load_system", help=model_help)
+    p.add_argument(
+        "--constrained",
+        action="store_true",
+        help="dmpc only: generate the constrained DMPC (pave_cdmpc: its QP solved in C by a "
+        "dense dual active set, warm started and KKT-certified, with CasADi's qrqp as the "
+        "recovery) instead of the unconstrained one",
+    )
+    p.add_argument(
+        "--observer",
+        action="store_true",
+        help="dmpc only: generate the output-feedback DMPC that measures only the load "
+        "(pave_dmpc_obs: the steady-state Kalman filter of the defaults' dmpc_observer; "
+        "with --constrained around the constrained step)",
+    )
+    p.add_argument(
+        "--real",
+        default="double",
+        choices=["double", "float"],
+        help="C type of every real number (casadi_real, wrappers, headers, example): float "
+        "for a microcontroller with a single-precision FPU (Cortex-M4F)",
+    )
+    p.add_argument("--build", action="store_true", help="also compile the example with gcc")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand (each option's help gives its default)."""
     from . import __version__
@@ -176,33 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "codegen", "generate C for a controller (CasADi codegen), the ZOH plant and an example"
     )
-    p.add_argument(
-        "--controller", required=True, choices=["dmpc", "mrac", "pid"], help="controller"
-    )
-    p.add_argument("--out", default="pave_codegen", help="output directory")
-    p.add_argument("--model", default="apt_load_system", help=model_help)
-    p.add_argument(
-        "--constrained",
-        action="store_true",
-        help="dmpc only: generate the constrained DMPC (pave_cdmpc: its QP solved in C by a "
-        "dense dual active set, warm started and KKT-certified, with CasADi's qrqp as the "
-        "recovery) instead of the unconstrained one",
-    )
-    p.add_argument(
-        "--observer",
-        action="store_true",
-        help="dmpc only: generate the output-feedback DMPC that measures only the load "
-        "(pave_dmpc_obs: the steady-state Kalman filter of the defaults' dmpc_observer; "
-        "with --constrained around the constrained step)",
-    )
-    p.add_argument(
-        "--real",
-        default="double",
-        choices=["double", "float"],
-        help="C type of every real number (casadi_real, wrappers, headers, example): float "
-        "for a microcontroller with a single-precision FPU (Cortex-M4F)",
-    )
-    p.add_argument("--build", action="store_true", help="also compile the example with gcc")
+    _add_codegen_arguments(p, model_help)
     p.set_defaults(func=_cmd_codegen)
 
     return parser

@@ -217,50 +217,10 @@ def generate_dmpc_obs(
         settings the constrained generator refuses.
     """
     obs = _check(controller)
-    design = controller.design
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    n, ns, no = design.n_x, int(obs.n_s), int(obs.n_o)
-    dt = float(controller.dt)
-    if isinstance(controller, ConstrainedDMPC):
-        lo, hi = float(controller.u_min[0]), float(controller.u_max[0])
-    else:
-        lo, hi = float(controller.u_min), float(controller.u_max)
-    guard = guard_values("pave_dmpc_obs", controller.guard, real)
-    measured = tuple(obs.measured)
-    i_guard = measured.index(design.output_name) if design.output_name in measured else None
-    guard_call = (
-        "/* the controlled output is not measured: no plausibility check */"
-        if i_guard is None
-        else f"z[{i_guard}] = pave_dmpc_obs_guard_measurement(&s->guard, z[{i_guard}]);"
-    )
+    header, source = _common_values(controller, obs, model, real)
     L = np.asarray(obs.L, dtype=float)
-    units = dict(zip(measured, obs.units, strict=True))
-    header: dict[str, object] = {
-        "MODEL": model,
-        "OUTPUT": design.output_name,
-        "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
-        "DT": f"{dt:g}",
-        "DT_C": c_double(dt, real),
-        "A": f"{design.a:g}",
-        "N": design.N,
-        "NP": design.Np,
-        "R_W": f"{design.r_w:g}",
-        "METHOD": obs.method,
-        "OBS_RHO": f"{obs.spectral_radius:.6f}",
-        "CL_RHO": f"{float(np.max(np.abs(obs.closed_loop_eigenvalues))):.6f}",
-        "MEASURED_TXT": ", ".join(f"{m} ({units[m]})" for m in measured),
-        "L_TXT": "["
-        + ", ".join(f"{v:.17g}" for v in L.ravel())
-        + "]"
-        + (f" ({no} x {ns}, row-major)" if ns > 1 else ""),
-        "NX": n,
-        "NY": ns,
-        "NO": no,
-        "GUARD_H": guard["GUARD_H"],
-        **valve_values(lo, hi, real),
-    }
-    source: dict[str, object] = {"GUARD_C": guard["GUARD_C"], "GUARD_CALL": guard_call}
     if isinstance(controller, ConstrainedDMPC):
         from .cdmpc import generate_cdmpc
 
@@ -310,6 +270,56 @@ def generate_dmpc_obs(
     )
     source.update(STEP_FUNCTION=STEP_FUNCTION, **cas.entries[STEP_FUNCTION].sizes("STEP"))
     return write_module(out, "pave_dmpc_obs", cas, header, source, real)
+
+
+def _common_values(
+    controller: DMPCController | ConstrainedDMPC, obs: Any, model: str, real: str
+) -> tuple[dict[str, object], dict[str, object]]:
+    """Template values of ``pave_dmpc_obs`` shared by both variants (:func:`generate_dmpc_obs`):
+    the design and observer in the header comment, the sizes, the valve and the guard."""
+    design = controller.design
+    n, ns, no = design.n_x, int(obs.n_s), int(obs.n_o)
+    dt = float(controller.dt)
+    if isinstance(controller, ConstrainedDMPC):
+        lo, hi = float(controller.u_min[0]), float(controller.u_max[0])
+    else:
+        lo, hi = float(controller.u_min), float(controller.u_max)
+    guard = guard_values("pave_dmpc_obs", controller.guard, real)
+    measured = tuple(obs.measured)
+    i_guard = measured.index(design.output_name) if design.output_name in measured else None
+    guard_call = (
+        "/* the controlled output is not measured: no plausibility check */"
+        if i_guard is None
+        else f"z[{i_guard}] = pave_dmpc_obs_guard_measurement(&s->guard, z[{i_guard}]);"
+    )
+    L = np.asarray(obs.L, dtype=float)
+    units = dict(zip(measured, obs.units, strict=True))
+    header: dict[str, object] = {
+        "MODEL": model,
+        "OUTPUT": design.output_name,
+        "OUTPUT_UNIT": "t" if design.output_name == "load_t" else design.output_name,
+        "DT": f"{dt:g}",
+        "DT_C": c_double(dt, real),
+        "A": f"{design.a:g}",
+        "N": design.N,
+        "NP": design.Np,
+        "R_W": f"{design.r_w:g}",
+        "METHOD": obs.method,
+        "OBS_RHO": f"{obs.spectral_radius:.6f}",
+        "CL_RHO": f"{float(np.max(np.abs(obs.closed_loop_eigenvalues))):.6f}",
+        "MEASURED_TXT": ", ".join(f"{m} ({units[m]})" for m in measured),
+        "L_TXT": "["
+        + ", ".join(f"{v:.17g}" for v in L.ravel())
+        + "]"
+        + (f" ({no} x {ns}, row-major)" if ns > 1 else ""),
+        "NX": n,
+        "NY": ns,
+        "NO": no,
+        "GUARD_H": guard["GUARD_H"],
+        **valve_values(lo, hi, real),
+    }
+    source: dict[str, object] = {"GUARD_C": guard["GUARD_C"], "GUARD_CALL": guard_call}
+    return header, source
 
 
 class _NoCasadi:

@@ -16,6 +16,7 @@ NAMES = [
     "04_mrac_lyapunov",
     "05_codegen",
     "06_tuning_study",
+    "07_output_feedback",
     "08_controller_comparison",
 ]
 

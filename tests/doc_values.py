@@ -530,6 +530,8 @@ def _tuning_space() -> dict[str, float]:
                     out[f"{key}.step"] = spec.step
             elif isinstance(spec, Choice):
                 out.update({f"{key}.{i}": v for i, v in enumerate(spec.options)})
+    q = default_space("dmpc", observer=True).process_noise  # tune dmpc --observer's q range
+    out["dmpc_observer.process_noise.low"], out["dmpc_observer.process_noise.high"] = q.low, q.high
     return out
 
 

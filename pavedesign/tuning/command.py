@@ -1,5 +1,5 @@
 """``pavedesign tune dmpc|dmpc_constrained|mrac|pid --trials N [--storage URL] [--study NAME]
-[--jobs K]``: the arguments and the command (thin: it calls :func:`run_study` and
+[--jobs K] [--observer]``: the arguments and the command (thin: it calls :func:`run_study` and
 :func:`~pavedesign.tuning.outputs.write_outputs`).
 
 ``--trials N`` is the study's total target of complete trials, shared by every command
@@ -26,6 +26,7 @@ from .config import (
     SAMPLERS,
     SCENARIOS,
     StudyConfig,
+    space_class,
 )
 
 __all__ = ["add_tune_arguments", "tune_command"]
@@ -169,6 +170,18 @@ _TUNE_OPTIONS: tuple[tuple[tuple[str, ...], dict[str, Any]], ...] = (
         ("--plant-seed",),
         dict(type=nonnegative_int, default=0, help="seed of the perturbed plants"),
     ),
+    (
+        ("--observer",),
+        dict(
+            action="store_true",
+            help="dmpc, dmpc_constrained: tune the load-only output-feedback DMPC (a Kalman "
+            "filter on the load, issue 15): the search space gains process_noise, the "
+            "filter's process-noise variance q in V^2 (log-uniform by default), and every "
+            "run has the default transducer noise, seeded with --plant-seed (the same for "
+            "every trial); dmpc_constrained then runs the Python loop (the compiled loop is "
+            "full-state only). Stored with the study",
+        ),
+    ),
     (("--seed",), dict(type=nonnegative_int, default=0, help="sampler seed")),
     (
         ("--out",),
@@ -218,10 +231,11 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
                 f"{args.controller!r}"
             )
         return config
-    space = CONTROLLERS[args.controller]().with_overrides(_overrides(args.space))
+    space = space_class(args.controller, args.observer)().with_overrides(_overrides(args.space))
     return StudyConfig(
         args.controller,
         space,
+        observer=args.observer,
         objectives=tuple(o.strip() for o in args.objectives.split(",") if o.strip()),
         scenario=args.scenario,
         duration_s=args.duration,

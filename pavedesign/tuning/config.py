@@ -27,7 +27,15 @@ from ..scenarios import (
     step_scenario,
     wheel_pass_scenario,
 )
-from .spaces import ConstrainedDMPCSpace, DMPCSpace, MRACSpace, PIDSpace, SearchSpace
+from .spaces import (
+    ConstrainedDMPCObserverSpace,
+    ConstrainedDMPCSpace,
+    DMPCObserverSpace,
+    DMPCSpace,
+    MRACSpace,
+    PIDSpace,
+    SearchSpace,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -41,7 +49,9 @@ __all__ = [
     "SCENARIOS",
     "StudyConfig",
     "aggregation_text",
+    "OBSERVER_SPACES",
     "default_space",
+    "space_class",
 ]
 
 #: Default storage of the studies: an SQLite file in the working directory.
@@ -58,6 +68,13 @@ CONTROLLERS: Mapping[str, type[SearchSpace]] = {
     "dmpc_constrained": ConstrainedDMPCSpace,
     "mrac": MRACSpace,
     "pid": PIDSpace,
+}
+
+#: Controllers that take ``observer = True`` (load-only output feedback), with the search
+#: spaces that add the Kalman filter's process-noise variance.
+OBSERVER_SPACES: Mapping[str, type[SearchSpace]] = {
+    "dmpc": DMPCObserverSpace,
+    "dmpc_constrained": ConstrainedDMPCObserverSpace,
 }
 
 #: Objectives (all minimised), with their unit for tables and plot labels.
@@ -94,6 +111,7 @@ SCENARIOS: Mapping[str, Callable[..., Scenario]] = {
 #: study accepts a new run only when they are unchanged.
 EVALUATION_FIELDS: tuple[str, ...] = (
     "controller",
+    "observer",
     "objectives",
     "scenario",
     "duration_s",
@@ -134,10 +152,32 @@ def aggregation_text(
     )
 
 
-def default_space(controller: str) -> SearchSpace:
-    """The default search space of ``controller`` (see :data:`CONTROLLERS`)."""
+def space_class(controller: str, observer: bool = False) -> type[SearchSpace]:
+    """The search-space class of ``controller`` (:data:`CONTROLLERS`), or with
+    ``observer`` its output-feedback variant (:data:`OBSERVER_SPACES`).
+
+    Raises
+    ------
+    SettingsError
+        For an unknown controller, or ``observer`` with a controller that has none.
+    """
     check_choice("controller", controller, CONTROLLERS)
-    return CONTROLLERS[controller]()
+    if not isinstance(observer, bool):
+        raise SettingsError(f"observer = {observer!r} must be True or False")
+    if not observer:
+        return CONTROLLERS[controller]
+    if controller not in OBSERVER_SPACES:
+        raise SettingsError(
+            f"observer = True with controller = {controller!r}: only {list(OBSERVER_SPACES)} "
+            "have an observer; drop --observer or tune a DMPC"
+        )
+    return OBSERVER_SPACES[controller]
+
+
+def default_space(controller: str, observer: bool = False) -> SearchSpace:
+    """The default search space of ``controller`` (see :data:`CONTROLLERS`; with
+    ``observer``, :data:`OBSERVER_SPACES`)."""
+    return space_class(controller, observer)()
 
 
 @dataclass(frozen=True)
@@ -151,7 +191,7 @@ class StudyConfig:
     """``"dmpc"`` (unconstrained Laguerre DMPC, vectorised evaluation),
     ``"dmpc_constrained"`` (OSQP every sample), ``"mrac"`` or ``"pid"``."""
     space: SearchSpace | None = None
-    """Search space (default: :func:`default_space` of the controller)."""
+    """Search space (default: :func:`default_space` of the controller and ``observer``)."""
     objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
     """Objectives to minimise, from :data:`OBJECTIVES` (one or more: multi-objective)."""
     scenario: str = "step"
@@ -184,6 +224,12 @@ class StudyConfig:
     """Constrained DMPC: admissible share of samples whose QP failed (0: none)."""
     ms_max: float | None = 1.4
     """PID: robustness constraint on the maximum sensitivity (``None``: none)."""
+    observer: bool = False
+    """DMPC and constrained DMPC: load-only output feedback (issue 15).  Each trial
+    designs a Kalman filter (:func:`pavedesign.estimation.design_kalman`) with the
+    space's ``process_noise`` (:data:`OBSERVER_SPACES`) and runs every plant with the
+    default transducer noise (:func:`pavedesign.estimation.default_sensor_noise`) seeded
+    with ``plant_seed``, the same noise for every trial."""
     sampler: str = "tpe"
     """One of :data:`SAMPLERS`."""
     grid_points: int = 3
@@ -197,12 +243,13 @@ class StudyConfig:
     """Free-form notes stored with the study (not used by the evaluation)."""
 
     def __post_init__(self) -> None:
-        check_choice("controller", self.controller, CONTROLLERS)
-        space = default_space(self.controller) if self.space is None else self.space
-        if not isinstance(space, CONTROLLERS[self.controller]):
+        cls = space_class(self.controller, self.observer)
+        space = cls() if self.space is None else self.space
+        if type(space) is not cls:
+            with_obs = " with observer = True" if self.observer else ""
             raise SettingsError(
-                f"space = {type(space).__name__} does not fit controller {self.controller!r}; "
-                f"use {CONTROLLERS[self.controller].__name__}"
+                f"space = {type(space).__name__} does not fit controller {self.controller!r}"
+                f"{with_obs}; use {cls.__name__}"
             )
         object.__setattr__(self, "space", space)
         objectives = (self.objectives,) if isinstance(self.objectives, str) else self.objectives
@@ -302,7 +349,7 @@ class StudyConfig:
         if unknown:
             raise SettingsError(f"stored configuration has unknown fields {sorted(unknown)}")
         space_text = data.pop("space", None)
-        space = default_space(controller)
+        space = default_space(controller, bool(data.get("observer", False)))
         if space_text is not None:
             space = space.with_overrides(dict(space_text))
         if "objectives" in data:

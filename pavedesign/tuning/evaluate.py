@@ -60,7 +60,11 @@ disturbance, the valve never saturated, a stable loop) and through
 through :func:`~pavedesign.simulate.simulate`, one plant after the other; the
 constrained DMPC (a QP per sample) through the compiled closed loop of
 :func:`pavedesign.codegen.cdmpc_loop.simulate_plants` when a C compiler is present (the
-same runs, to about 1e-12 V), else through the same Python loop.
+same runs, to about 1e-12 V), else through the same Python loop.  With
+``config.observer`` (load-only output feedback, issue 15) both DMPCs run one
+:func:`~pavedesign.simulate.simulate` per plant with the default transducer noise: the
+batch observer loop takes no sensor noise and the compiled constrained loop is full-state
+only.
 """
 
 from __future__ import annotations
@@ -74,8 +78,9 @@ import numpy as np
 
 from ..batch import simulate_batch, simulate_pid_batch
 from ..codegen.cdmpc_loop import simulate_plants
-from ..dmpc import ConstrainedDMPC, DMPCDesign, design_dmpc
+from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_dmpc
 from ..errors import SettingsError
+from ..estimation import KalmanDesign, default_sensor_noise, design_kalman
 from ..metrics import (
     ERROR_CAP_STEPS,
     SETTLING_BAND,
@@ -294,6 +299,29 @@ class _Base:
             output_name=self.config.output,
         )
 
+    def observer(self, design: DMPCDesign, params: Mapping[str, float]) -> KalmanDesign:
+        """The load-only Kalman filter of a trial (``config.observer``): on the nominal
+        plant, :func:`pavedesign.estimation.design_kalman` with the trial's
+        ``process_noise`` and the default transducer noise."""
+        return design_kalman(self.plants[0], design, process_noise=float(params["process_noise"]))
+
+    def _observer_runs(self, make: Any) -> list[SimResult]:
+        """One :func:`~pavedesign.simulate.simulate` per plant of an output-feedback
+        controller ``make()``, with each plant's default transducer noise
+        (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
+        ``config.plant_seed``: the same noise for every trial."""
+        return [
+            simulate(
+                p,
+                make(),
+                self.scenario,
+                output=self.config.output,
+                sensor_noise=default_sensor_noise(p),
+                seed=self.config.plant_seed,
+            )  # fmt: skip
+            for p in self.plants
+        ]
+
     def _simulate_all(self, make: Any) -> list[SimResult]:
         return [simulate(p, make(), self.scenario, output=self.config.output) for p in self.plants]
 
@@ -397,11 +425,27 @@ class DMPCEvaluator(_Base):
         )
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """Design on the nominal plant, run on the plant set (one vectorised call)."""
+        """Design on the nominal plant, run on the plant set (one vectorised call).
+
+        With ``config.observer``: the load-only output-feedback DMPC,
+        ``DMPCController(design, observer=design_kalman(...))`` (:meth:`observer`), one
+        noisy :func:`~pavedesign.simulate.simulate` per plant (:meth:`_observer_runs`;
+        the batch observer loop has no sensor noise).  That controller clamps (its
+        observer predicts with the applied voltage), so ``voltage`` is met by
+        construction and a saturated design shows in the tracking; the spectral radius
+        is the larger of the controller's and the observer's (the separation principle).
+        """
         design = self.design(params)
-        per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
+        if self.config.observer:
+            kd = self.observer(design, params)
+            per_run = self._sim_metrics(
+                self._observer_runs(lambda: DMPCController(design, observer=kd))
+            )
+            rho = max(design.spectral_radius, kd.spectral_radius)
+        else:
+            per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
+            rho = design.spectral_radius
         obj, info = _aggregate(per_run, self.objectives, self.config.robust)
-        rho = design.spectral_radius
         info["spectral_radius"] = rho
         cons = {
             "voltage": float(np.max(per_run["voltage"])),
@@ -430,23 +474,39 @@ class ConstrainedDMPCEvaluator(_Base):
         (``backend="qpsolvers:daqp"``, an exact active-set solver, whose set-up is also far
         cheaper than OSQP's workspace) in the Python loop -- so the two paths give the same
         runs to about 1e-12 V (OSQP would differ by its tolerance, up to 1e-8 V).
+
+        With ``config.observer``: ``ConstrainedDMPC(design, lo, hi, observer=kd, ...)`` with
+        the trial's Kalman filter (:meth:`observer`), always through the Python loop (the
+        compiled loop is full-state only), one noisy run per plant
+        (:meth:`_observer_runs`).
         """
         design = self.design(params)
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
-        results = simulate_plants(
-            self.plants,
-            lambda: ConstrainedDMPC(design, lo, hi, window=window, backend="qpsolvers:daqp"),
-            self.scenario,
-            output=self.config.output,
-        )
+        if self.config.observer:
+            kd = self.observer(design, params)
+            results = self._observer_runs(
+                lambda: ConstrainedDMPC(
+                    design, lo, hi, window=window, backend="qpsolvers:daqp", observer=kd
+                )
+            )
+        else:
+            results = simulate_plants(
+                self.plants,
+                lambda: ConstrainedDMPC(design, lo, hi, window=window, backend="qpsolvers:daqp"),
+                self.scenario,
+                output=self.config.output,
+            )
         per_run = self._sim_metrics(results)
         obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)
         active = [np.mean(res.telemetry["qp_skipped"] == 0.0) for res in results]
         u_unc = np.concatenate([res.telemetry["u_unconstrained"] for res in results])
+        rho = design.spectral_radius
+        if self.config.observer:
+            rho = max(rho, kd.spectral_radius)
         info.update(
-            spectral_radius=design.spectral_radius,
+            spectral_radius=rho,
             qp_failure_rate=float(fail_rate),
             qp_active_share=float(np.max(active)),
             u_unconstrained_peak_V=float(np.max(finite_capped(u_unc, U_CAP))),

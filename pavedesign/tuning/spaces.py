@@ -55,7 +55,9 @@ if TYPE_CHECKING:  # typing.TypeIs is Python >= 3.13; only mypy reads this annot
 
 __all__ = [
     "Choice",
+    "ConstrainedDMPCObserverSpace",
     "ConstrainedDMPCSpace",
+    "DMPCObserverSpace",
     "DMPCSpace",
     "Domain",
     "FloatRange",
@@ -502,6 +504,51 @@ class ConstrainedDMPCSpace(DMPCSpace):
 
     window: ParamSpec = _DEFAULT["dmpc_constrained"]["window"]
     """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
+
+
+#: The observer's check of its process-noise variance (design_kalman's: finite, > 0).
+_PROCESS_NOISE = Domain(
+    partial(check_positive, "process_noise"),
+    meaning="process-noise variance q of design_kalman in V^2, > 0",
+)
+#: Default range of the observer's noise ratio: the process-noise variance ``q`` (V^2) of
+#: :func:`pavedesign.estimation.design_kalman` against the fixed default transducer noise.
+_PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
+
+
+@dataclass(frozen=True)
+class DMPCObserverSpace(DMPCSpace):
+    """Search space of the load-only output-feedback DMPC (``tune dmpc --observer``): the
+    DMPC's and the Kalman filter's process-noise variance ``q``
+    (:func:`pavedesign.estimation.design_kalman`, :math:`W = q B_o B_o^T`).
+
+    With the measurement noise fixed at the default transducer's, ``q`` is the filter's
+    noise ratio: a larger ``q`` gives a faster, more noise-sensitive estimate (issue 15:
+    ``q = 1e-2`` left some +-10 % plants unstable at dt = 0.1 s, ``1e-4`` none).
+    """
+
+    domains: ClassVar[Mapping[str, Domain]] = {
+        **_DMPC_DOMAINS,
+        "process_noise": _PROCESS_NOISE,
+    }
+
+    process_noise: ParamSpec = _PROCESS_NOISE_RANGE
+    """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
+
+
+@dataclass(frozen=True)
+class ConstrainedDMPCObserverSpace(ConstrainedDMPCSpace):
+    """Search space of the constrained output-feedback DMPC
+    (``tune dmpc_constrained --observer``): :class:`ConstrainedDMPCSpace`'s and the Kalman
+    filter's process-noise variance ``q`` (as :class:`DMPCObserverSpace`)."""
+
+    domains: ClassVar[Mapping[str, Domain]] = {
+        **ConstrainedDMPCSpace.domains,
+        "process_noise": _PROCESS_NOISE,
+    }
+
+    process_noise: ParamSpec = _PROCESS_NOISE_RANGE
+    """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
 
 
 def _rate(name: str) -> Callable[[object], object]:

@@ -316,9 +316,9 @@ class _Base:
                 make(),
                 self.scenario,
                 output=self.config.output,
-                sensor_noise=default_sensor_noise(p),
+                sensor_noise=default_sensor_noise(p).tolist(),
                 seed=self.config.plant_seed,
-            )  # fmt: skip
+            )
             for p in self.plants
         ]
 

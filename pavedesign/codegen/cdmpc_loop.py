@@ -91,12 +91,35 @@ _GENERATOR_MODULES = ("cdmpc", "cdmpc_loop", "source", "plant", "build")
 _LOOPS: dict[str, CompiledLoop | None] = {}  # key -> loaded build (None: the build failed)
 _BUILDS = 0  # compilations in this process
 _WARNED = False
-_INPUTS: dict[tuple, tuple[Plant, Scenario, ZOHLoop]] = {}
-_DATA: dict[int, tuple[ConstrainedDMPC, np.ndarray]] = {}
+_INPUTS: dict[tuple, tuple[tuple, ZOHLoop]] = {}  # (plant, scenario, dt, output)
+_DATA: dict[tuple, tuple[tuple, np.ndarray]] = {}  # controller -> runtime_data
 
 _COMPILER: list[str | CodegenError] = []  # find_compiler() of this process, once
 _TEMPLATE_TEXT: list[str] = []
-_BY_CTRL: dict[int, tuple[ConstrainedDMPC, CompiledLoop | None]] = {}
+_BY_CTRL: dict[tuple, tuple[tuple, CompiledLoop | None]] = {}  # controller -> its build
+
+
+def _cached(
+    cache: dict[tuple, tuple[tuple, Any]],
+    objs: tuple,
+    compute: Callable[[], Any],
+    extra: tuple = (),
+    limit: int = 64,
+) -> Any:
+    """``compute()`` memoised on the identity of ``objs`` (and the values ``extra``).
+
+    The objects themselves are stored next to the value and compared with ``is``: an id
+    is reused once its object is gone.  Beyond ``limit`` entries the cache starts over.
+    """
+    key = (*map(id, objs), *extra)
+    hit = cache.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], objs, strict=True)):
+        return hit[1]
+    value = compute()
+    if len(cache) > limit:
+        cache.clear()
+    cache[key] = (objs, value)
+    return value
 
 
 def build_count() -> int:
@@ -278,13 +301,7 @@ def compiled_loop(ctrl: ConstrainedDMPC) -> CompiledLoop | None:
     when the Python loop must be used (no compiler, a failed build, an unsupported
     controller, ``PAVEDESIGN_NO_COMPILE=1``).  Never raises for those reasons; the first
     fallback of the process is logged."""
-    hit = _BY_CTRL.get(id(ctrl))
-    if hit is not None and hit[0] is ctrl:
-        return hit[1]
-    found = _find_loop(ctrl)
-    if len(_BY_CTRL) > 64:
-        _BY_CTRL.clear()
-    _BY_CTRL[id(ctrl)] = (ctrl, found)
+    found: CompiledLoop | None = _cached(_BY_CTRL, (ctrl,), lambda: _find_loop(ctrl))
     return found
 
 
@@ -313,25 +330,18 @@ def _find_loop(ctrl: ConstrainedDMPC) -> CompiledLoop | None:
 def _loop_inputs(plant: Plant, dt: float, scenario: Scenario, output: str) -> ZOHLoop:
     """:func:`~pavedesign.simulate.zoh_loop`, cached for the same plant and scenario
     objects (a tuning study runs one plant set and one scenario at a few ``dt``)."""
-    key = (id(plant), id(scenario), float(dt), output)
-    hit = _INPUTS.get(key)
-    if hit is not None and hit[0] is plant and hit[1] is scenario:
-        return hit[2]
-    loop = zoh_loop(plant, dt, scenario, output=output)
-    if len(_INPUTS) > 256:
-        _INPUTS.clear()
-    _INPUTS[key] = (plant, scenario, loop)
+    loop: ZOHLoop = _cached(
+        _INPUTS,
+        (plant, scenario),
+        lambda: zoh_loop(plant, dt, scenario, output=output),
+        extra=(float(dt), output),
+        limit=256,
+    )
     return loop
 
 
 def _data(ctrl: ConstrainedDMPC) -> np.ndarray:
-    hit = _DATA.get(id(ctrl))
-    if hit is not None and hit[0] is ctrl:
-        return hit[1]
-    d = runtime_data(ctrl)
-    if len(_DATA) > 64:
-        _DATA.clear()
-    _DATA[id(ctrl)] = (ctrl, d)
+    d: np.ndarray = _cached(_DATA, (ctrl,), lambda: runtime_data(ctrl))
     return d
 
 

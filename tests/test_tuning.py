@@ -608,15 +608,20 @@ def test_map_agrees_with_the_trials_of_notebook_06(tmp_path):
         t_s=20.0,
         rho=1.0,
     )
-    cfg = StudyConfig("mrac", space=space)
-    res = run_study(cfg, 8, storage=f"sqlite:///{tmp_path / 'm.db'}", study_name="m",
+    # A 3 x 3 grid, not the notebook's TPE: on a stored study each worker's sampler seed
+    # mixes in the host and process id (tuning.study._seed), so 8 TPE trials may all land on
+    # one side (CI of stop 21 drew 8 stable ones).  The grid's nine points are the same on
+    # every machine and Optuna release, and (0.158, *) is stable while gamma_1 = 0.005 or 5
+    # is not, so both sides are sampled.
+    cfg = StudyConfig("mrac", space=space, sampler="grid", grid_points=3)
+    res = run_study(cfg, 9, storage=f"sqlite:///{tmp_path / 'm.db'}", study_name="m",
                     progress=False)  # fmt: skip
     trials = res.study.get_trials(deepcopy=False)
     verdicts = map_at_trials(res.study)
     assert set(verdicts) == {t.number for t in trials}
     feasible = {t.number: is_feasible(t) for t in trials}
     assert verdicts == feasible
-    assert any(feasible.values()) and not all(feasible.values())  # both sides sampled
+    assert sum(feasible.values()) == 3  # gamma_1 = 0.158 with each gamma_2 (see above)
     # the grid of the notebook's figure uses the same settings as the trials
     node = stability_region(res.study, points=2)
     assert node.window_s == cfg.window_s and node.tol == cfg.tol and node.scenario == "step"

@@ -611,7 +611,7 @@ def _mrac() -> dict[str, float]:
     fit = fit_second_order(plant)
     sig = inspect.signature(fit_second_order).parameters
     g1, g2 = fit.paper_gains()
-    m0_bias = float(ctrl._m0[2])  # the bias's switching radius (MRAC: 40 % of its box)
+    m0_bias = float(ctrl.m0[2])  # the bias's switching radius (MRAC: 40 % of its box)
     out = {
         "table_ii_rate_1": TABLE_II_RATES[0],
         "table_ii_rate_2": TABLE_II_RATES[1],

@@ -176,8 +176,8 @@ def _leakage_sx(mrac: MRAC, theta: ca.SX) -> list[ca.SX]:
     dev = [theta[i] - float(mrac.theta_init[i]) for i in range(3)]
     if sigma_s <= 0.0:
         return [(dt * sigma) * dev[i] for i in range(3)]
-    m0 = [float(v) for v in mrac._m0]
-    two_m0 = [float(v) for v in 2.0 * mrac._m0]
+    m0 = [float(v) for v in mrac.m0]
+    two_m0 = [float(v) for v in 2.0 * mrac.m0]
     leak = []
     for i in range(3):
         a = ca.fabs(dev[i])
@@ -217,7 +217,7 @@ def _adapted_theta_sx(
     g_ok = ca.logic_and(ca.logic_and(_finite(grad[0]), _finite(grad[1])), _finite(grad[2]))
     frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
     # 4. projection.
-    bound = [float(v) for v in mrac._bound]
+    bound = [float(v) for v in mrac.bound]
     return [
         ca.fmin(
             ca.fmax(theta[i] + ca.if_else(frozen, -leak[i], grad[i] - leak[i]), -bound[i]),
@@ -260,7 +260,7 @@ def generate_mrac(
         "G0": f"{mrac.Gamma[2]:.17g}",
         "SIGMA": f"{mrac.sigma:.17g}",
         "SIGMA_S": f"{mrac.sigma_s:.17g}",
-        "M0": ", ".join(f"{v:.17g}" for v in mrac._m0),
+        "M0": ", ".join(f"{v:.17g}" for v in mrac.m0),
         "TH1": f"{mrac.theta_init[0]:.17g}",
         "TH2": f"{mrac.theta_init[1]:.17g}",
         "THMAX": f"{mrac.theta_max:.17g}",

@@ -197,7 +197,7 @@ class SampledMRAC:
     """The run time both MRACs share: reference model, fallback and adaptation step.
 
     A subclass sets ``reference``, ``dt``, ``Gamma``-like rates, ``sigma``,
-    ``sigma_s``, ``u_min``, ``u_max``, ``_bound`` and ``_m0`` in its ``__init__``, then
+    ``sigma_s``, ``u_min``, ``u_max``, ``bound`` and ``m0`` in its ``__init__``, then
     calls :meth:`_finish_init`; its ``reset`` calls :meth:`_start` before setting its
     parameters, and it defines ``_telemetry(saturated, frozen, fallback, e)``.
     """
@@ -208,8 +208,11 @@ class SampledMRAC:
     sigma_s: float
     u_min: float
     u_max: float
-    _bound: np.ndarray
-    _m0: np.ndarray
+    bound: np.ndarray
+    """Box of each adapted parameter (|theta_i| <= bound_i; the bias's box is the valve's
+    range), the projection of the adaptation step; read by the generated C."""
+    m0: np.ndarray
+    """Switching-sigma radius of each parameter (leakage starts beyond m0, full at 2 m0)."""
     _tele: dict[str, float]
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:
@@ -265,8 +268,8 @@ class SampledMRAC:
         """
         theta, self._u, sat, frozen = adaptation_step(
             theta, g, self._g_prev, self._r_prev is None, phi, dt=self.dt, sigma=self.sigma,
-            theta_init=theta_init, bound=self._bound, u0=self.u0, u_hold=self._u,
-            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self._m0,
+            theta_init=theta_init, bound=self.bound, u0=self.u0, u_hold=self._u,
+            u_min=self.u_min, u_max=self.u_max, sigma_s=self.sigma_s, m0=self.m0,
         )  # fmt: skip
         self._g_prev, self._r_prev = g, r
         return theta, sat, frozen

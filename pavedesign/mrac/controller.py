@@ -161,14 +161,14 @@ class MRAC(SampledMRAC):
         init = check_vector("theta_init", theta_init, 2)
         self.theta_max = check_bound(theta_max, init)
         self.theta_init = np.array([init[0], init[1], 0.0])
-        self._bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
+        self.bound = np.array([self.theta_max, self.theta_max, self.u_max - self.u_min])
         if max(self.M0) >= self.theta_max:
             raise SettingsError(
                 f"M0 = {self.M0!r} must lie below theta_max = {self.theta_max!r}: the leakage "
                 "must start inside the projection box (e.g. M0 = (4.0, 0.5) V/t)"
             )
         #: where the switching sigma starts, per parameter (the bias: 40 % of its box)
-        self._m0 = np.array([self.M0[0], self.M0[1], 0.4 * self._bound[2]])
+        self.m0 = np.array([self.M0[0], self.M0[1], 0.4 * self.bound[2]])
         self._finish_init(limits, name)
 
     # ------------------------------------------------------------------ protocol

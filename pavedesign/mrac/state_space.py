@@ -156,14 +156,14 @@ class StateSpaceMRAC(SampledMRAC):
         init = check_vector("K_init", K_init, 3)
         self.K_max = check_bound(K_max, init, "K_max")
         self.K_init = np.append(init, 0.0)
-        self._bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
+        self.bound = np.array([self.K_max] * 3 + [self.u_max - self.u_min])
         if self.M0 >= self.K_max:
             raise SettingsError(
                 f"M0 = {self.M0!r} must lie below K_max = {self.K_max!r}: the leakage "
                 "must start inside the projection box (e.g. M0 = 0.4 K_max)"
             )
         #: where the switching sigma starts, per parameter: M0 scaled to each box
-        self._m0 = self.M0 * self._bound / self.K_max
+        self.m0 = self.M0 * self.bound / self.K_max
         self._finish_init(limits, name)
 
     def reset(self, measurement: Measurement | None = None, u0: float = 0.0) -> None:

@@ -32,8 +32,8 @@ class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
             or not action.option_strings
         ):
             return text
-        if isinstance(action, argparse._StoreTrueAction):  # noqa: SLF001 - argparse's own class
-            return f"{text} (default: off)"
+        if action.nargs == 0 and action.const is True and action.default is False:
+            return f"{text} (default: off)"  # a store_true flag (its public attributes)
         return super()._get_help_string(action) or text
 
 

@@ -59,8 +59,13 @@ def test_kalman_gain_solves_the_riccati_equation_and_matches_python_control(kd):
     assert np.abs(resid).max() <= 1e-9 * np.abs(P).max()
     np.testing.assert_allclose(kd.L, P @ C.T @ np.linalg.inv(S), rtol=1e-12)
     # python-control's dlqe (predictor form) gives the same estimator poles
-    Bo = kd.B
-    _, _, E = control.dlqe(A, Bo, C, np.array([[kd.process_noise]]), V)
+    # The noise enters through B; dlqe is given G = I and Q = q B B^T (np.outer, exactly
+    # symmetric): with G = B it forms G Q G^T itself, whose rounding is not always
+    # symmetric to its check's absolute 2.2e-16 (entries ~1e5 here; "QN must be a
+    # symmetric matrix" in CI of 2026-12-21).
+    Bo = np.asarray(kd.B).reshape(-1)
+    Qn = kd.process_noise * np.outer(Bo, Bo)
+    _, _, E = control.dlqe(A, np.eye(A.shape[0]), C, Qn, V)
     # eigenvalues of a 6x6 matrix with entries up to 1e7: 1e-9 absolute is rounding
     assert _match(np.asarray(E), kd.eigenvalues) < 1e-9
     assert kd.process_noise == DEFAULT_PROCESS_NOISE == 1e-4
@@ -95,7 +100,10 @@ def test_pole_placement_places_the_poles_and_separates(plant, design):
     # itself rejects worse than 1e-6
     assert _match(ob.eigenvalues, np.array(poles, dtype=complex)) < 1e-7
     union = np.concatenate([design.eigenvalues, ob.eigenvalues])
-    assert _match(ob.closed_loop_eigenvalues, union) < 1e-9
+    # the same ill-conditioning moves the closed loop's eigenvalues by BLAS rounding:
+    # 1.5e-9 was measured in one CI run under load (below 1e-9 on an idle machine), so
+    # 1e-8 is that rounding with a margin (the Kalman filter's loop holds 1e-9, above)
+    assert _match(ob.closed_loop_eigenvalues, union) < 1e-8
 
 
 def test_default_sensor_noise_is_the_pressure_transducer(plant):

@@ -98,6 +98,56 @@ def test_space_suggests_searched_and_fixed_values():
     assert space.grid_size(3) == 2 * 3 * 3 * 3
 
 
+def test_space_distributions_are_what_optuna_draws_from():
+    """The space's fields are Optuna's distributions (built here by hand); every trial of a
+    study, drawn through suggest() or through study.ask(distributions()), stores exactly
+    them, and the fixed fields are passed to the design but not to Optuna."""
+    space = DMPCSpace(dt=0.1, a=Choice(0.3, 0.5), N=IntRange(2, 6, step=2))
+    expected = {
+        "a": optuna.distributions.CategoricalDistribution([0.3, 0.5]),
+        "N": optuna.distributions.IntDistribution(2, 6, step=2),
+        "Np": optuna.distributions.IntDistribution(20, 200, step=10),
+        "r_w": optuna.distributions.FloatDistribution(1e-3, 10.0, log=True),
+    }
+    assert space.distributions() == expected
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    points = []
+    study.optimize(lambda t: points.append(space.suggest(t)) or 0.0, n_trials=6)
+    for t, p in zip(study.trials, points, strict=True):
+        assert t.distributions == expected and p == {**t.params, "dt": 0.1}
+        assert p["a"] in (0.3, 0.5) and p["N"] in (2, 4, 6) and p["Np"] in range(20, 201, 10)
+        assert 1e-3 <= p["r_w"] <= 10.0
+    asked = study.ask(space.distributions())  # the same draw by the other public route
+    assert space.suggest(asked) == {**asked.params, "dt": 0.1}
+    assert asked.distributions == expected
+
+
+def test_bad_specifications_name_the_value_and_the_fix():
+    with pytest.raises(SettingsError, match=r"FloatRange\(low=1.0, high=0.5.*give low < high"):
+        FloatRange(1.0, 0.5)
+    with pytest.raises(SettingsError, match=r"low=0.0.*log=True.*low > 0 with log=True"):
+        FloatRange(0.0, 1.0, log=True)
+    with pytest.raises(SettingsError, match=r"step=0, log=False\).*step >= 1"):
+        IntRange(2, 8, step=0)
+    with pytest.raises(SettingsError, match=r"IntRange\(low=3, high=3.*single value.*plain number"):
+        IntRange(3, 3)
+    with (
+        pytest.warns(UserWarning, match="not divisible"),
+        pytest.raises(SettingsError, match="single"),
+    ):
+        IntRange(1, 3, step=3)  # Optuna lowers high to 1: one value
+    with pytest.raises(SettingsError, match=r"Choice\(0.1, 0.1\).*two different values"):
+        Choice(0.1, 0.1)
+    # from text, the field's name comes first
+    with pytest.raises(SettingsError, match=r"r_w = '1:0.5': FloatRange\(low=1.0, high=0.5"):
+        DMPCSpace().with_overrides({"r_w": "1:0.5"})
+    with pytest.raises(
+        SettingsError,
+        match=r"N = FloatRange\(low=2.0, high=5.0, log=False\) is an integer.*use IntRange",
+    ):
+        DMPCSpace(N=FloatRange(2.0, 5.0))
+
+
 def test_config_round_trip_and_checks():
     cfg = fast_config(objectives=("iae", "energy"), n_plants=3)
     back = StudyConfig.from_dict(cfg.to_dict())

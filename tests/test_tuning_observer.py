@@ -95,12 +95,14 @@ def test_cli_observer_study_stores_process_noise_and_refuses_a_mismatch(tmp_path
     study = optuna.load_study(study_name="dmpc", storage=url)
     done = [t for t in study.trials if t.state == TrialState.COMPLETE]
     assert len(done) == 3
-    low, high = DMPCObserverSpace().process_noise.values()
-    for t in done:
-        assert low <= t.params["process_noise"] <= high
-    assert len({t.params["process_noise"] for t in done}) == 3  # sampled, not fixed
     cfg = load_config(make_storage(url), "dmpc")  # what --resume runs
     assert cfg.observer and isinstance(cfg.space, DMPCObserverSpace)
+    q = DMPCObserverSpace().process_noise
+    assert cfg.space.distributions()["process_noise"] == q.distribution()
+    for t in done:  # Optuna drew every trial from the space's distributions
+        assert t.distributions == cfg.space.distributions()
+        assert q.low <= t.params["process_noise"] <= q.high
+    assert len({t.params["process_noise"] for t in done}) == 3  # sampled, not fixed
     # the same study without --observer is refused, naming the field
     plain = [a for a in args if a != "--observer"]
     assert main(plain) == 2

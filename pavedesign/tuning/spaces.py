@@ -1,12 +1,10 @@
-"""Search spaces of the tuning studies, as frozen dataclasses a user can change.
+"""Search spaces of the tuning studies: frozen dataclasses over Optuna's distributions.
 
-A search space has one field per design parameter.  Each field holds a
-*parameter specification*:
-
-- :class:`FloatRange` ``(low, high, log)``: a continuous parameter;
-- :class:`IntRange` ``(low, high, step, log)``: an integer parameter;
-- :class:`Choice` ``(values)``: one of a few values (categorical);
-- a plain number: the parameter is **fixed** (not searched, but passed to the design).
+A search space has one field per design parameter, holding a *parameter specification*:
+:class:`FloatRange` ``(low, high, log)``, :class:`IntRange` ``(low, high, step, log)``,
+:class:`Choice` ``(values)`` -- which are Optuna's ``FloatDistribution``,
+``IntDistribution`` and ``CategoricalDistribution`` (:meth:`SearchSpace.distributions`) --
+or a plain number: the parameter is **fixed** (not searched, but passed to the design).
 
 Change a space with :func:`dataclasses.replace` or, from text (the CLI's
 ``--space NAME=SPEC``), with :meth:`SearchSpace.with_overrides`, where ``SPEC`` is
@@ -15,14 +13,13 @@ Change a space with :func:`dataclasses.replace` or, from text (the CLI's
 
     space = DMPCSpace().with_overrides({"r_w": "0.01:10:log", "dt": "0.1"})
 
-Every specification is checked when the space is built with the checks the design
-itself applies (:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre
-pole, Eq. 26), so a space that could propose an impossible design raises
-:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later, and
-:meth:`SearchSpace.check_point` validates a whole parameter set the same way.
-
-The same space drives random/TPE/NSGA-II sampling (:meth:`SearchSpace.suggest`) and
-grid sweeps (:meth:`SearchSpace.grid`, for Optuna's ``GridSampler``).
+Optuna checks a specification's form (``low <= high``, ``low > 0`` with ``log`` ...);
+the space checks every value it may propose with the design's own checks
+(:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre pole, Eq. 26), so
+a space that could propose an impossible design raises
+:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later.
+Trials draw through Optuna's ``suggest_*`` (:meth:`SearchSpace.suggest`); grid sweeps
+take :meth:`SearchSpace.grid` (for Optuna's ``GridSampler``) from the same distributions.
 """
 
 from __future__ import annotations
@@ -33,9 +30,15 @@ import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING, Any, ClassVar, Union
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar, Union
 
 import numpy as np
+from optuna.distributions import (
+    BaseDistribution,
+    CategoricalDistribution,
+    FloatDistribution,
+    IntDistribution,
+)
 
 from ..checks import (
     check_laguerre_parameters,
@@ -69,19 +72,62 @@ __all__ = [
     "parse_spec",
 ]
 
+_D = TypeVar("_D", bound=BaseDistribution)
 
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SettingsError(f"{name} = {value!r} must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise SettingsError(f"{name} = {value!r} must be finite")
-    return v
+
+def _optuna(spec: object, make: Callable[[], _D], fix: str) -> _D:
+    """Optuna's distribution of ``spec`` (its ``ValueError`` as :class:`SettingsError`).
+
+    Optuna admits a range of one value; a search space wants a plain number for that."""
+    try:
+        dist = make()
+    except (TypeError, ValueError) as e:
+        raise SettingsError(f"{spec!r}: {str(e).rstrip('.')}; {fix}") from e
+    if dist.single():
+        raise SettingsError(f"{spec!r} holds a single value; give a plain number to fix it")
+    return dist
+
+
+def _grid(dist: BaseDistribution, points: int) -> list[Any]:
+    """``points`` values of a numeric distribution from ``low`` to ``high`` (geometric when
+    ``log``; for integers the admissible ones nearest to them), all choices of a
+    categorical one."""
+    if isinstance(dist, CategoricalDistribution):
+        return list(dist.choices)
+    if isinstance(dist, IntDistribution):
+        vals = np.arange(dist.low, dist.high + 1, dist.step)
+        idx = np.unique(np.round(np.linspace(0, vals.size - 1, points)).astype(int))
+        return [int(v) for v in vals[idx]]
+    assert isinstance(dist, FloatDistribution)
+    make = np.geomspace if dist.log else np.linspace
+    return [float(v) for v in np.clip(make(dist.low, dist.high, points), dist.low, dist.high)]
+
+
+def _suggest(trial: Any, name: str, dist: BaseDistribution) -> Any:
+    """``dist`` drawn through the trial's public ``suggest_*`` method."""
+    if isinstance(dist, CategoricalDistribution):
+        return trial.suggest_categorical(name, dist.choices)
+    assert isinstance(dist, FloatDistribution | IntDistribution)
+    suggest = trial.suggest_int if isinstance(dist, IntDistribution) else trial.suggest_float
+    return suggest(name, dist.low, dist.high, step=dist.step, log=dist.log)
+
+
+class _Spec:
+    """What the three specifications share: a grid of their Optuna distribution."""
+
+    def distribution(self) -> BaseDistribution:  # pragma: no cover - each one overrides
+        """Optuna's distribution of this specification."""
+        raise NotImplementedError
+
+    def grid(self, points: int) -> list[Any]:
+        """Up to ``points`` values from ``low`` to ``high`` (geometric when ``log``); all
+        values of a choice."""
+        return _grid(self.distribution(), points)
 
 
 @dataclass(frozen=True)
-class FloatRange:
-    """A continuous parameter sampled on ``[low, high]``."""
+class FloatRange(_Spec):
+    """A continuous parameter on ``[low, high]`` (Optuna's ``FloatDistribution``)."""
 
     low: float
     """Lower bound."""
@@ -91,123 +137,64 @@ class FloatRange:
     """Sample uniformly in ``log`` (needs ``low > 0``); grids are then geometric."""
 
     def __post_init__(self) -> None:
-        lo, hi = _real("low", self.low), _real("high", self.high)
-        if not lo < hi:
-            raise SettingsError(f"FloatRange low = {lo!r} must be < high = {hi!r}")
-        if self.log and lo <= 0:
-            raise SettingsError(f"FloatRange(log=True) needs low > 0, got low = {lo!r}")
-        object.__setattr__(self, "low", lo)
-        object.__setattr__(self, "high", hi)
+        self.distribution()
 
-    def suggest(self, trial: Any, name: str) -> float:
-        """Ask an Optuna trial for a value (``trial.suggest_float``)."""
-        return float(trial.suggest_float(name, self.low, self.high, log=self.log))
-
-    def grid(self, points: int) -> tuple[float, ...]:
-        """``points`` values from ``low`` to ``high`` (geometric when ``log``)."""
-        make = np.geomspace if self.log else np.linspace
-        vals = np.clip(make(self.low, self.high, points), self.low, self.high)
-        return tuple(float(v) for v in vals)
-
-    def values(self) -> tuple[float, ...]:
-        """The two bounds (checked against the parameter's domain)."""
-        return (self.low, self.high)
+    def distribution(self) -> FloatDistribution:
+        """``FloatDistribution(low, high, log=log)``."""
+        fix = "give low < high, and low > 0 with log=True"
+        return _optuna(self, lambda: FloatDistribution(self.low, self.high, log=self.log), fix)
 
     def __str__(self) -> str:
         return f"{self.low:g}:{self.high:g}" + (":log" if self.log else "")
 
 
 @dataclass(frozen=True)
-class IntRange:
-    """An integer parameter sampled from ``low, low + step, ..., <= high``."""
+class IntRange(_Spec):
+    """An integer parameter ``low, low + step, ..., <= high`` (Optuna's ``IntDistribution``)."""
 
     low: int
     """Lower bound."""
     high: int
-    """Upper bound (``>= low + step``)."""
+    """Upper bound (``>= low + step``; Optuna lowers it to the last admissible value)."""
     step: int = 1
-    """Spacing of the admissible values (Optuna needs ``step = 1`` with ``log``)."""
+    """Spacing of the admissible values (``1`` with ``log``)."""
     log: bool = False
     """Sample uniformly in ``log`` (needs ``low >= 1``)."""
 
     def __post_init__(self) -> None:
-        for name in ("low", "high", "step"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                raise SettingsError(f"IntRange {name} = {v!r} must be an integer")
-            object.__setattr__(self, name, int(v))
-        if self.step < 1:
-            raise SettingsError(f"IntRange step = {self.step} must be >= 1")
-        if self.low + self.step > self.high:
-            raise SettingsError(
-                f"IntRange low = {self.low}, high = {self.high}, step = {self.step} holds a "
-                "single value; give a wider range or a fixed integer"
-            )
-        if self.log and (self.low < 1 or self.step != 1):
-            raise SettingsError("IntRange(log=True) needs low >= 1 and step = 1")
+        self.distribution()
 
-    def suggest(self, trial: Any, name: str) -> int:
-        """Ask an Optuna trial for a value (``trial.suggest_int``)."""
-        return int(trial.suggest_int(name, self.low, self.high, step=self.step, log=self.log))
-
-    def admissible(self) -> np.ndarray:
-        """All admissible values."""
-        return np.arange(self.low, self.high + 1, self.step)
-
-    def grid(self, points: int) -> tuple[int, ...]:
-        """Up to ``points`` admissible values spread from ``low`` to the largest one."""
-        vals = self.admissible()
-        if vals.size <= points:
-            return tuple(int(v) for v in vals)
-        idx = np.unique(np.round(np.linspace(0, vals.size - 1, points)).astype(int))
-        return tuple(int(v) for v in vals[idx])
-
-    def values(self) -> tuple[int, ...]:
-        """The smallest and largest admissible values."""
-        vals = self.admissible()
-        return (int(vals[0]), int(vals[-1]))
+    def distribution(self) -> IntDistribution:
+        """``IntDistribution(low, high, log=log, step=step)``."""
+        fix = "give low < high, step >= 1, and low >= 1 and step = 1 with log=True"
+        make = partial(IntDistribution, self.low, self.high, log=self.log, step=self.step)
+        return _optuna(self, make, fix)
 
     def __str__(self) -> str:
-        text = f"{self.low}:{self.high}"
-        if self.step != 1:
-            text += f":{self.step}"
-        return text + (":log" if self.log else "")
+        step = f":{self.step}" if self.step != 1 else ""
+        return f"{self.low}:{self.high}{step}" + (":log" if self.log else "")
 
 
 @dataclass(frozen=True)
-class Choice:
-    """A parameter that takes one of a few values (Optuna's categorical distribution)."""
+class Choice(_Spec):
+    """One of a few values (Optuna's ``CategoricalDistribution``)."""
 
     options: tuple[float | int, ...]
-    """The values, at least two (give a plain number to fix a parameter)."""
+    """The values, at least two different ones (give a plain number to fix a parameter)."""
 
     def __init__(self, *values: float | int) -> None:
         if len(values) == 1 and isinstance(values[0], list | tuple):
             values = tuple(values[0])
-        vals = []
-        for v in values:
-            if isinstance(v, numbers.Integral) and not isinstance(v, bool):
-                vals.append(int(v))
-            else:
-                vals.append(_real("Choice value", v))
-        if len(set(vals)) < 2:
+        object.__setattr__(self, "options", tuple(values))
+        if len(set(values)) < 2:
             raise SettingsError(
                 f"Choice{tuple(values)!r} needs at least two different values; "
                 "give a plain number to fix the parameter"
             )
-        object.__setattr__(self, "options", tuple(vals))
 
-    def suggest(self, trial: Any, name: str) -> float | int:
-        """Ask an Optuna trial for one of the values (``trial.suggest_categorical``)."""
-        return trial.suggest_categorical(name, list(self.options))
-
-    def grid(self, points: int) -> tuple[float | int, ...]:
-        """All values (``points`` is ignored)."""
-        return self.options
-
-    def values(self) -> tuple[float | int, ...]:
-        """All values."""
-        return self.options
+    def distribution(self) -> CategoricalDistribution:
+        """``CategoricalDistribution(options)``."""
+        return CategoricalDistribution(self.options)
 
     def __str__(self) -> str:
         return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.options)
@@ -228,7 +215,7 @@ class Domain:
         this parameter, called with one value; it raises a
         :class:`~pavedesign.errors.PavedesignError` for an inadmissible one.
     integer
-        Whether the parameter is an integer.
+        Whether the parameter is an integer (read as one from text; no ``FloatRange``).
     meaning
         Short description for error messages.
     """
@@ -239,8 +226,6 @@ class Domain:
 
     def check(self, name: str, value: object) -> None:
         """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
-        if self.integer and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-            raise SettingsError(f"{name} = {value!r} must be an integer ({self.meaning})")
         try:
             self.check_value(value)
         except PavedesignError as e:
@@ -256,7 +241,15 @@ def _one(check: Callable[..., object], field: str, **others: object) -> Callable
 
 
 def _is_fixed(spec: object) -> TypeIs[float | int]:
-    return not isinstance(spec, FloatRange | IntRange | Choice)
+    return not isinstance(spec, _Spec)
+
+
+def _extremes(dist: BaseDistribution) -> tuple[Any, ...]:
+    """The values of ``dist`` that decide whether the design admits all of them."""
+    if isinstance(dist, CategoricalDistribution):
+        return dist.choices
+    assert isinstance(dist, FloatDistribution | IntDistribution)
+    return (dist.low, dist.high)
 
 
 def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpec:
@@ -279,36 +272,31 @@ def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpe
     Raises
     ------
     SettingsError
-        For text that is none of these forms.
+        For text that is none of these forms, or a range Optuna rejects.
     """
     s = str(text).strip()
     conv = int if integer else float
-    hint = (
-        f"write {name}=low:high, {name}=low:high:log"
-        + (f", {name}=low:high:step" if integer else "")
-        + f", {name}=v1,v2,... or {name}=value"
-    )
+    parts = [p.strip() for p in s.split(":")]
+    log = len(parts) == 3 and parts[2].lower() == "log"
     try:
-        if ":" in s:
-            parts = [p.strip() for p in s.split(":")]
-            if len(parts) == 2:
-                if integer:
-                    return IntRange(int(parts[0]), int(parts[1]))
-                return FloatRange(float(parts[0]), float(parts[1]))
-            if len(parts) == 3 and parts[2].lower() == "log":
-                if integer:
-                    return IntRange(int(parts[0]), int(parts[1]), log=True)
-                return FloatRange(float(parts[0]), float(parts[1]), log=True)
-            if len(parts) == 3 and integer:
-                return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
-            raise ValueError(s)
-        if "," in s:
+        if len(parts) == 2 or log:
+            rng = IntRange if integer else FloatRange
+            return rng(conv(parts[0]), conv(parts[1]), log=log)  # type: ignore[arg-type]
+        if len(parts) == 3 and integer:
+            return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
+        if len(parts) == 1 and "," in s:
             return Choice(*(conv(p.strip()) for p in s.split(",") if p.strip()))
-        return conv(s)
+        if len(parts) == 1:
+            return conv(s)
+        raise ValueError(s)
+    except SettingsError as e:
+        raise SettingsError(f"{name} = {text!r}: {e}") from e
     except ValueError as e:
-        if isinstance(e, SettingsError):
-            raise SettingsError(f"{name} = {text!r}: {e}") from e
-        raise SettingsError(f"cannot read {name} = {text!r}; {hint}") from e
+        steps = f", {name}=low:high:step" if integer else ""
+        raise SettingsError(
+            f"cannot read {name} = {text!r}; write {name}=low:high, {name}=low:high:log"
+            f"{steps}, {name}=v1,v2,... or {name}=value"
+        ) from e
 
 
 @dataclass(frozen=True)
@@ -324,38 +312,31 @@ class SearchSpace:
     domains: ClassVar[Mapping[str, Domain]] = {}
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            spec = getattr(self, f.name)
-            dom = self.domains[f.name]
+        for name, spec in self.parameters().items():
+            dom = self.domains[name]
             if _is_fixed(spec):
                 if dom.integer and isinstance(spec, float) and spec.is_integer():
-                    spec = int(spec)
-                    object.__setattr__(self, f.name, spec)
-                elif not dom.integer and isinstance(spec, numbers.Integral):
-                    if not isinstance(spec, bool):
-                        spec = float(spec)
-                        object.__setattr__(self, f.name, spec)
-                dom.check(f.name, spec)
+                    object.__setattr__(self, name, spec := int(spec))
+                dom.check(name, spec)
                 continue
             if dom.integer and isinstance(spec, FloatRange):
                 raise SettingsError(
-                    f"{f.name} is an integer ({dom.meaning}); use IntRange, not FloatRange"
+                    f"{name} = {spec!r} is an integer ({dom.meaning}); use IntRange, not FloatRange"
                 )
-            for v in spec.values():
-                dom.check(f.name, v)
+            for v in _extremes(spec.distribution()):
+                dom.check(name, v)
 
-    # ------------------------------------------------------------------ views
     def parameters(self) -> dict[str, ParamSpec]:
         """Every field and its specification."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def searched(self) -> dict[str, ParamSpec]:
-        """The fields that are searched (ranges and choices)."""
-        return {k: v for k, v in self.parameters().items() if not _is_fixed(v)}
-
     def fixed(self) -> dict[str, float | int]:
         """The fields held at a fixed value."""
         return {k: v for k, v in self.parameters().items() if _is_fixed(v)}
+
+    def distributions(self) -> dict[str, BaseDistribution]:
+        """Optuna's distribution of every searched field (what each trial records)."""
+        return {k: v.distribution() for k, v in self.parameters().items() if not _is_fixed(v)}
 
     def describe(self) -> dict[str, str]:
         """Each field as ``--space`` text (stored with the study)."""
@@ -381,7 +362,7 @@ class SearchSpace:
         SettingsError
             For a missing or unknown field, or a value the design rejects.
         """
-        names = [f.name for f in dataclasses.fields(self)]
+        names = list(self.parameters())
         if sorted(point) != sorted(names):
             raise SettingsError(
                 f"point {dict(point)!r} of {type(self).__name__} must give exactly {names}"
@@ -390,20 +371,17 @@ class SearchSpace:
             self.domains[name].check(name, point[name])
         return dict(point)  # type: ignore[arg-type]
 
-    # ------------------------------------------------------------------ sampling
     def suggest(self, trial: Any) -> dict[str, float | int]:
-        """Ask an Optuna trial for every searched field; add the fixed ones.
+        """Draw every searched field from its distribution through the trial's
+        ``suggest_float`` / ``suggest_int`` / ``suggest_categorical``; add the fixed ones.
 
         Returns
         -------
         dict
-            Parameter name -> value, ready for the design function (checked by
-            :meth:`check_point`).
+            Parameter name -> value, ready for the design (checked by :meth:`check_point`).
         """
-        out: dict[str, float | int] = {}
-        for name, spec in self.parameters().items():
-            out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)
-        return self.check_point(out)
+        drawn = {k: _suggest(trial, k, d) for k, d in self.distributions().items()}
+        return self.check_point({k: drawn.get(k, v) for k, v in self.parameters().items()})
 
     def grid(self, points: int = 3) -> dict[str, list[float | int]]:
         """Grid for Optuna's ``GridSampler``: ``points`` values per range, all choices.
@@ -415,16 +393,15 @@ class SearchSpace:
         """
         if isinstance(points, bool) or not isinstance(points, numbers.Integral) or points < 2:
             raise SettingsError(f"grid points = {points!r} must be an integer >= 2")
-        grid = {k: list(v.grid(int(points))) for k, v in self.searched().items()}
+        grid = {k: _grid(d, int(points)) for k, d in self.distributions().items()}
         if not grid:
             raise SettingsError("every parameter of the search space is fixed; nothing to sweep")
         return grid
 
     def grid_size(self, points: int = 3) -> int:
         """Number of points of :meth:`grid`."""
-        return int(np.prod([len(v) for v in self.grid(points).values()]))
+        return math.prod(len(v) for v in self.grid(points).values())
 
-    # ------------------------------------------------------------------ changes
     def with_overrides(self, overrides: Mapping[str, str | ParamSpec]) -> SearchSpace:
         """A copy with some fields replaced; text values are read by :func:`parse_spec`.
 
@@ -433,16 +410,17 @@ class SearchSpace:
         SettingsError
             For an unknown field name or an unreadable / inadmissible specification.
         """
-        names = [f.name for f in dataclasses.fields(self)]
         changes: dict[str, Any] = {}
         for name, value in overrides.items():
-            if name not in names:
+            if name not in self.domains:
                 raise SettingsError(
-                    f"unknown parameter {name!r} for {type(self).__name__}; choose from {names}"
+                    f"unknown parameter {name!r} for {type(self).__name__}; "
+                    f"choose from {list(self.parameters())}"
                 )
-            if isinstance(value, str):
-                value = parse_spec(value, integer=self.domains[name].integer, name=name)
-            changes[name] = value
+            integer = self.domains[name].integer
+            changes[name] = (
+                parse_spec(value, integer=integer, name=name) if isinstance(value, str) else value
+            )
         return dataclasses.replace(self, **changes)
 
 

@@ -62,7 +62,6 @@ __all__ = [
     "ConstrainedDMPCSpace",
     "DMPCObserverSpace",
     "DMPCSpace",
-    "Domain",
     "FloatRange",
     "IntRange",
     "MRACSpace",
@@ -204,35 +203,19 @@ class Choice(_Spec):
 ParamSpec = Union[FloatRange, IntRange, Choice, float, int]  # noqa: UP007 (runtime alias)
 
 
-@dataclass(frozen=True)
-class Domain:
-    """Admissible values of one design parameter: the design's own check on it.
+#: The design's own check of one parameter value (:mod:`pavedesign.checks`): it raises a
+#: :class:`~pavedesign.errors.PavedesignError` naming the field for an inadmissible one.
+Check = Callable[[object], object]
 
-    Attributes
-    ----------
-    check_value
-        The check of :mod:`pavedesign.checks` that the design or controller applies to
-        this parameter, called with one value; it raises a
-        :class:`~pavedesign.errors.PavedesignError` for an inadmissible one.
-    integer
-        Whether the parameter is an integer (read as one from text; no ``FloatRange``).
-    meaning
-        Short description for error messages.
-    """
 
-    check_value: Callable[[object], object]
-    integer: bool = False
-    meaning: str = ""
-
-    def check(self, name: str, value: object) -> None:
-        """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
-        try:
-            self.check_value(value)
-        except PavedesignError as e:
-            raise SettingsError(
-                f"{e} ({self.meaning}); change the search space so that every value of "
-                f"{name} is admissible"
-            ) from e
+def _check(name: str, check: Check, value: object) -> None:
+    """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
+    try:
+        check(value)
+    except PavedesignError as e:
+        raise SettingsError(
+            f"{e}; change the search space so that every value of {name} is admissible"
+        ) from e
 
 
 def _one(check: Callable[..., object], field: str, **others: object) -> Callable[[object], object]:
@@ -242,14 +225,6 @@ def _one(check: Callable[..., object], field: str, **others: object) -> Callable
 
 def _is_fixed(spec: object) -> TypeIs[float | int]:
     return not isinstance(spec, _Spec)
-
-
-def _extremes(dist: BaseDistribution) -> tuple[Any, ...]:
-    """The values of ``dist`` that decide whether the design admits all of them."""
-    if isinstance(dist, CategoricalDistribution):
-        return dist.choices
-    assert isinstance(dist, FloatDistribution | IntDistribution)
-    return (dist.low, dist.high)
 
 
 def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpec:
@@ -303,28 +278,26 @@ def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpe
 class SearchSpace:
     """Common behaviour of the search-space dataclasses (see the module docstring).
 
-    Subclasses are frozen dataclasses whose fields are :data:`ParamSpec` and that set
-    the class variable ``domains`` (one :class:`Domain` per field).  The base is a
-    field-less frozen dataclass itself, so that ``dataclasses.fields`` and
-    ``dataclasses.replace`` apply to ``self`` here.
+    Subclasses are frozen dataclasses whose fields are :data:`ParamSpec`; they set the
+    class variables ``checks`` (the design's :data:`Check` of each field) and ``integers``
+    (the integer fields).  The base is a field-less frozen dataclass itself, so that
+    ``dataclasses.fields`` and ``dataclasses.replace`` apply to ``self`` here.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {}
+    checks: ClassVar[Mapping[str, Check]] = {}
+    integers: ClassVar[frozenset[str]] = frozenset()
 
     def __post_init__(self) -> None:
         for name, spec in self.parameters().items():
-            dom = self.domains[name]
-            if _is_fixed(spec):
-                if dom.integer and isinstance(spec, float) and spec.is_integer():
-                    object.__setattr__(self, name, spec := int(spec))
-                dom.check(name, spec)
+            if not _is_fixed(spec):
+                if name in self.integers and isinstance(spec, FloatRange):
+                    raise SettingsError(f"{name} = {spec!r} is an integer; use IntRange")
+                for v in _grid(spec.distribution(), 2):  # a range's two ends, every choice
+                    _check(name, self.checks[name], v)
                 continue
-            if dom.integer and isinstance(spec, FloatRange):
-                raise SettingsError(
-                    f"{name} = {spec!r} is an integer ({dom.meaning}); use IntRange, not FloatRange"
-                )
-            for v in _extremes(spec.distribution()):
-                dom.check(name, v)
+            if name in self.integers and isinstance(spec, float) and spec.is_integer():
+                object.__setattr__(self, name, spec := int(spec))
+            _check(name, self.checks[name], spec)
 
     def parameters(self) -> dict[str, ParamSpec]:
         """Every field and its specification."""
@@ -345,17 +318,7 @@ class SearchSpace:
         }
 
     def check_point(self, point: Mapping[str, object]) -> dict[str, float | int]:
-        """Validate one parameter set with the design's own checks.
-
-        Parameters
-        ----------
-        point
-            A value for every field (as :meth:`suggest` returns).
-
-        Returns
-        -------
-        dict
-            The same point.
+        """``point`` (a value for every field), validated with the design's own checks.
 
         Raises
         ------
@@ -368,18 +331,13 @@ class SearchSpace:
                 f"point {dict(point)!r} of {type(self).__name__} must give exactly {names}"
             )
         for name in names:
-            self.domains[name].check(name, point[name])
+            _check(name, self.checks[name], point[name])
         return dict(point)  # type: ignore[arg-type]
 
     def suggest(self, trial: Any) -> dict[str, float | int]:
-        """Draw every searched field from its distribution through the trial's
-        ``suggest_float`` / ``suggest_int`` / ``suggest_categorical``; add the fixed ones.
-
-        Returns
-        -------
-        dict
-            Parameter name -> value, ready for the design (checked by :meth:`check_point`).
-        """
+        """Every searched field drawn from its distribution by the trial's
+        ``suggest_float`` / ``suggest_int`` / ``suggest_categorical``, with the fixed ones:
+        the parameters of the design (checked by :meth:`check_point`)."""
         drawn = {k: _suggest(trial, k, d) for k, d in self.distributions().items()}
         return self.check_point({k: drawn.get(k, v) for k, v in self.parameters().items()})
 
@@ -412,36 +370,32 @@ class SearchSpace:
         """
         changes: dict[str, Any] = {}
         for name, value in overrides.items():
-            if name not in self.domains:
+            if name not in self.checks:
                 raise SettingsError(
                     f"unknown parameter {name!r} for {type(self).__name__}; "
                     f"choose from {list(self.parameters())}"
                 )
-            integer = self.domains[name].integer
-            changes[name] = (
-                parse_spec(value, integer=integer, name=name) if isinstance(value, str) else value
-            )
+            if isinstance(value, str):
+                value = parse_spec(value, integer=name in self.integers, name=name)
+            changes[name] = value
         return dataclasses.replace(self, **changes)
 
 
 # --------------------------------------------------------------------------- spaces
 #: The defaults of :mod:`pavedesign.defaults` that the spaces hold fixed.
 _DEFAULT = {name: default_parameters(name) for name in ("dmpc_constrained", "mrac", "pid")}
-#: The MRAC's and the PID's check of their sampling time (the DMPC's: design_dmpc's).
-_DT = Domain(partial(check_positive, "dt"), meaning="sampling time in s, > 0")
-_DMPC_DOMAINS = {
-    "a": Domain(
-        _one(check_laguerre_parameters, "a", N=1), meaning="Laguerre pole, Eq. 26: 0 <= a < 1"
-    ),
-    "N": Domain(
-        _one(check_laguerre_parameters, "N", a=0.0),
-        integer=True,
-        meaning="number of Laguerre functions, >= 1",
-    ),
-    "Np": Domain(check_Np, integer=True, meaning="prediction horizon in samples, >= 1"),
-    "r_w": Domain(check_r_w, meaning="weight R_L = r_w I of Eq. 33, > 0"),
-    "dt": Domain(check_sampling_time, meaning="sampling time in s, > 0"),
+_DMPC_CHECKS: dict[str, Check] = {
+    "a": _one(check_laguerre_parameters, "a", N=1),
+    "N": _one(check_laguerre_parameters, "N", a=0.0),
+    "Np": check_Np,
+    "r_w": check_r_w,
+    "dt": check_sampling_time,
 }
+#: design_kalman's check of the process-noise variance (finite, > 0).
+_PROCESS_NOISE = partial(check_positive, "process_noise", what="variance q of design_kalman, V^2")
+#: Default range of the observer's noise ratio: the process-noise variance ``q`` (V^2) of
+#: :func:`pavedesign.estimation.design_kalman` against the fixed default transducer noise.
+_PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
 
 
 @dataclass(frozen=True)
@@ -453,7 +407,8 @@ class DMPCSpace(SearchSpace):
     (fast sampling with a small weight) and designs that are sluggish.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = _DMPC_DOMAINS
+    checks: ClassVar[Mapping[str, Check]] = _DMPC_CHECKS
+    integers: ClassVar[frozenset[str]] = frozenset({"N", "Np"})
 
     a: ParamSpec = FloatRange(0.0, 0.9)
     """Laguerre pole ``a`` (Eq. 26-30); ``a = 0`` is the classical DMPC."""
@@ -471,27 +426,14 @@ class DMPCSpace(SearchSpace):
 class ConstrainedDMPCSpace(DMPCSpace):
     """Search space of the constrained DMPC: the DMPC's and the constraint window."""
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **_DMPC_DOMAINS,
-        "window": Domain(
-            partial(check_positive_int, "window"),
-            integer=True,
-            meaning="constraint window N_w in samples",
-        ),
+    checks: ClassVar[Mapping[str, Check]] = {
+        **_DMPC_CHECKS,
+        "window": partial(check_positive_int, "window", what="constraint window N_w, samples"),
     }
+    integers: ClassVar[frozenset[str]] = frozenset({"N", "Np", "window"})
 
     window: ParamSpec = _DEFAULT["dmpc_constrained"]["window"]
     """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
-
-
-#: The observer's check of its process-noise variance (design_kalman's: finite, > 0).
-_PROCESS_NOISE = Domain(
-    partial(check_positive, "process_noise"),
-    meaning="process-noise variance q of design_kalman in V^2, > 0",
-)
-#: Default range of the observer's noise ratio: the process-noise variance ``q`` (V^2) of
-#: :func:`pavedesign.estimation.design_kalman` against the fixed default transducer noise.
-_PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
 
 
 @dataclass(frozen=True)
@@ -505,10 +447,7 @@ class DMPCObserverSpace(DMPCSpace):
     ``q = 1e-2`` left some +-10 % plants unstable at dt = 0.1 s, ``1e-4`` none).
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **_DMPC_DOMAINS,
-        "process_noise": _PROCESS_NOISE,
-    }
+    checks: ClassVar[Mapping[str, Check]] = {**_DMPC_CHECKS, "process_noise": _PROCESS_NOISE}
 
     process_noise: ParamSpec = _PROCESS_NOISE_RANGE
     """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
@@ -520,8 +459,8 @@ class ConstrainedDMPCObserverSpace(ConstrainedDMPCSpace):
     (``tune dmpc_constrained --observer``): :class:`ConstrainedDMPCSpace`'s and the Kalman
     filter's process-noise variance ``q`` (as :class:`DMPCObserverSpace`)."""
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **ConstrainedDMPCSpace.domains,
+    checks: ClassVar[Mapping[str, Check]] = {
+        **ConstrainedDMPCSpace.checks,
         "process_noise": _PROCESS_NOISE,
     }
 
@@ -529,12 +468,12 @@ class ConstrainedDMPCObserverSpace(ConstrainedDMPCSpace):
     """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
 
 
-def _rate(name: str) -> Callable[[object], object]:
+def _rate(name: str, what: str) -> Check:
     """The MRAC's check of an adaptation rate (>= 0)."""
-    return partial(check_positive, name, allow_zero=True)
+    return partial(check_positive, name, allow_zero=True, what=what)
 
 
-def _gain(name: str) -> Callable[[object], object]:
+def _gain(name: str) -> Check:
     """:class:`~pavedesign.pid.PIDGains`' check of one gain, the others admissible."""
     return _one(check_pid_gains, name, Kp=0.0, Ki=0.0, Kd=0.0, Tf=1.0)
 
@@ -548,18 +487,13 @@ class MRACSpace(SearchSpace):
     instability constraint is active in part of the space.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        "gamma_1": Domain(_rate("gamma_1"), meaning="adaptation rate of Eq. 18, >= 0"),
-        "gamma_2": Domain(_rate("gamma_2"), meaning="adaptation rate of Eq. 19, >= 0"),
-        "t_s": Domain(
-            _one(check_reference_model, "t_s", rho=1.0),
-            meaning="reference-model settling time, Eq. 23",
-        ),
-        "rho": Domain(
-            _one(check_reference_model, "rho", t_s=1.0), meaning="reference-model damping, Eq. 23"
-        ),
-        "gamma_0": Domain(_rate("gamma_0"), meaning="rate of the adaptive bias, >= 0"),
-        "dt": _DT,
+    checks: ClassVar[Mapping[str, Check]] = {
+        "gamma_1": _rate("gamma_1", "adaptation rate of Eq. 18"),
+        "gamma_2": _rate("gamma_2", "adaptation rate of Eq. 19"),
+        "t_s": _one(check_reference_model, "t_s", rho=1.0),
+        "rho": _one(check_reference_model, "rho", t_s=1.0),
+        "gamma_0": _rate("gamma_0", "rate of the adaptive bias"),
+        "dt": partial(check_positive, "dt", what="sampling time, s"),
     }
 
     gamma_1: ParamSpec = FloatRange(1e-3, 2.0, log=True)
@@ -586,12 +520,9 @@ class PIDSpace(SearchSpace):
     default ranges stay near it; widen them to see the constraint bite harder.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        "Kp": Domain(_gain("Kp"), meaning="proportional gain in V/t, >= 0"),
-        "Ki": Domain(_gain("Ki"), meaning="integral gain in V/(t s), >= 0"),
-        "Kd": Domain(_gain("Kd"), meaning="derivative gain in V s/t, >= 0"),
-        "Tf": Domain(_gain("Tf"), meaning="derivative filter time constant, > 0"),
-        "dt": _DT,
+    checks: ClassVar[Mapping[str, Check]] = {
+        **{k: _gain(k) for k in ("Kp", "Ki", "Kd", "Tf")},
+        "dt": MRACSpace.checks["dt"],
     }
 
     Kp: ParamSpec = FloatRange(0.0, 0.05)

@@ -323,33 +323,20 @@ class StudyConfig:
     # ------------------------------------------------------------------ storage
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (stored in the study's user attributes)."""
-        out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.name == "space":
-                v = v.describe()
-            elif f.name == "objectives":
-                v = list(v)
-            elif f.name == "extra":
-                v = dict(v)
-            out[f.name] = v
-        return out
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out.update(space=self.search_space.describe(), objectives=list(self.objectives))
+        return {**out, "extra": dict(self.extra)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StudyConfig:
         """Rebuild a configuration from :meth:`to_dict` (the search space from its text)."""
         data = dict(data)
-        controller = data.get("controller")
-        if not isinstance(controller, str) or controller not in CONTROLLERS:
-            raise SettingsError(
-                f"stored controller = {controller!r} is not one of {list(CONTROLLERS)}"
-            )
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
             raise SettingsError(f"stored configuration has unknown fields {sorted(unknown)}")
         space_text = data.pop("space", None)
-        space = default_space(controller, bool(data.get("observer", False)))
+        space = default_space(data.get("controller", ""), bool(data.get("observer", False)))
         if space_text is not None:
             space = space.with_overrides(dict(space_text))
         if "objectives" in data:

@@ -111,6 +111,11 @@ def _suggest(trial: Any, name: str, dist: BaseDistribution) -> Any:
     return suggest(name, dist.low, dist.high, step=dist.step, log=dist.log)
 
 
+def _text(value: object) -> str:
+    """A value as ``--space`` text (floats as ``%g``)."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 class _Spec:
     """What the three specifications share: a grid of their Optuna distribution."""
 
@@ -196,7 +201,7 @@ class Choice(_Spec):
         return CategoricalDistribution(self.options)
 
     def __str__(self) -> str:
-        return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.options)
+        return ",".join(_text(v) for v in self.options)
 
 
 #: A parameter specification: a range, a choice, or a fixed number.
@@ -313,9 +318,7 @@ class SearchSpace:
 
     def describe(self) -> dict[str, str]:
         """Each field as ``--space`` text (stored with the study)."""
-        return {
-            k: (f"{v:g}" if isinstance(v, float) else str(v)) for k, v in self.parameters().items()
-        }
+        return {k: _text(v) for k, v in self.parameters().items()}
 
     def check_point(self, point: Mapping[str, object]) -> dict[str, float | int]:
         """``point`` (a value for every field), validated with the design's own checks.

@@ -33,12 +33,6 @@ from functools import partial
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar, Union
 
 import numpy as np
-from optuna.distributions import (
-    BaseDistribution,
-    CategoricalDistribution,
-    FloatDistribution,
-    IntDistribution,
-)
 
 from ..checks import (
     check_laguerre_parameters,
@@ -52,6 +46,7 @@ from ..checks import (
 )
 from ..defaults import default_parameters
 from ..errors import PavedesignError, SettingsError
+from ._optuna import optuna  # (Optuna's import warning in Jupyter filtered)
 
 if TYPE_CHECKING:  # typing.TypeIs is Python >= 3.13; only mypy reads this annotation
     from typing_extensions import TypeIs
@@ -71,6 +66,10 @@ __all__ = [
     "parse_spec",
 ]
 
+BaseDistribution = optuna.distributions.BaseDistribution
+CategoricalDistribution = optuna.distributions.CategoricalDistribution
+FloatDistribution = optuna.distributions.FloatDistribution
+IntDistribution = optuna.distributions.IntDistribution
 _D = TypeVar("_D", bound=BaseDistribution)
 
 

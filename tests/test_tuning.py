@@ -122,6 +122,22 @@ def test_space_distributions_are_what_optuna_draws_from():
     assert asked.distributions == expected
 
 
+def test_grid_sampler_sweeps_the_grid_inside_the_distributions():
+    """GridSampler on space.grid(3) proposes every grid point once, each inside the
+    distribution the trial records (Optuna warns for a grid value outside it)."""
+    space = DMPCSpace(dt=0.1, Np=60, a=Choice(0.3, 0.5), N=IntRange(2, 6, step=2))
+    sampler = optuna.samplers.GridSampler(space.grid(3), seed=0)
+    study = optuna.create_study(sampler=sampler)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a grid value out of its distribution would warn
+        study.optimize(lambda t: space.suggest(t) and 0.0, n_trials=space.grid_size(3))
+    seen = sorted((t.params["a"], t.params["N"], t.params["r_w"]) for t in study.trials)
+    # 3 points: geometric on 1e-3..10 (1e-3, 0.1, 10), even on 2..6 step 2 (2, 4, 6)
+    expected = [(a, n, r) for a in (0.3, 0.5) for n in (2, 4, 6) for r in (1e-3, 0.1, 10.0)]
+    np.testing.assert_allclose(seen, expected, rtol=1e-12)  # geomspace's rounding only
+    assert all(t.distributions == space.distributions() for t in study.trials)
+
+
 def test_bad_specifications_name_the_value_and_the_fix():
     with pytest.raises(SettingsError, match=r"FloatRange\(low=1.0, high=0.5.*give low < high"):
         FloatRange(1.0, 0.5)

@@ -1,12 +1,10 @@
-"""Search spaces of the tuning studies, as frozen dataclasses a user can change.
+"""Search spaces of the tuning studies: frozen dataclasses over Optuna's distributions.
 
-A search space has one field per design parameter.  Each field holds a
-*parameter specification*:
-
-- :class:`FloatRange` ``(low, high, log)``: a continuous parameter;
-- :class:`IntRange` ``(low, high, step, log)``: an integer parameter;
-- :class:`Choice` ``(values)``: one of a few values (categorical);
-- a plain number: the parameter is **fixed** (not searched, but passed to the design).
+A search space has one field per design parameter, holding a *parameter specification*:
+:class:`FloatRange` ``(low, high, log)``, :class:`IntRange` ``(low, high, step, log)``,
+:class:`Choice` ``(values)`` -- which are Optuna's ``FloatDistribution``,
+``IntDistribution`` and ``CategoricalDistribution`` (:meth:`SearchSpace.distributions`) --
+or a plain number: the parameter is **fixed** (not searched, but passed to the design).
 
 Change a space with :func:`dataclasses.replace` or, from text (the CLI's
 ``--space NAME=SPEC``), with :meth:`SearchSpace.with_overrides`, where ``SPEC`` is
@@ -15,14 +13,13 @@ Change a space with :func:`dataclasses.replace` or, from text (the CLI's
 
     space = DMPCSpace().with_overrides({"r_w": "0.01:10:log", "dt": "0.1"})
 
-Every specification is checked when the space is built with the checks the design
-itself applies (:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre
-pole, Eq. 26), so a space that could propose an impossible design raises
-:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later, and
-:meth:`SearchSpace.check_point` validates a whole parameter set the same way.
-
-The same space drives random/TPE/NSGA-II sampling (:meth:`SearchSpace.suggest`) and
-grid sweeps (:meth:`SearchSpace.grid`, for Optuna's ``GridSampler``).
+Optuna checks a specification's form (``low <= high``, ``low > 0`` with ``log`` ...);
+the space checks every value it may propose with the design's own checks
+(:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre pole, Eq. 26), so
+a space that could propose an impossible design raises
+:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later.
+Trials draw through Optuna's ``suggest_*`` (:meth:`SearchSpace.suggest`); grid sweeps
+take :meth:`SearchSpace.grid` (for Optuna's ``GridSampler``) from the same distributions.
 """
 
 from __future__ import annotations
@@ -33,7 +30,7 @@ import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING, Any, ClassVar, Union
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar, Union
 
 import numpy as np
 
@@ -49,6 +46,7 @@ from ..checks import (
 )
 from ..defaults import default_parameters
 from ..errors import PavedesignError, SettingsError
+from ._optuna import optuna  # (Optuna's import warning in Jupyter filtered)
 
 if TYPE_CHECKING:  # typing.TypeIs is Python >= 3.13; only mypy reads this annotation
     from typing_extensions import TypeIs
@@ -59,7 +57,6 @@ __all__ = [
     "ConstrainedDMPCSpace",
     "DMPCObserverSpace",
     "DMPCSpace",
-    "Domain",
     "FloatRange",
     "IntRange",
     "MRACSpace",
@@ -69,19 +66,71 @@ __all__ = [
     "parse_spec",
 ]
 
+BaseDistribution = optuna.distributions.BaseDistribution
+CategoricalDistribution = optuna.distributions.CategoricalDistribution
+FloatDistribution = optuna.distributions.FloatDistribution
+IntDistribution = optuna.distributions.IntDistribution
+_D = TypeVar("_D", bound=BaseDistribution)
 
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SettingsError(f"{name} = {value!r} must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise SettingsError(f"{name} = {value!r} must be finite")
-    return v
+
+def _optuna(spec: object, make: Callable[[], _D], fix: str) -> _D:
+    """Optuna's distribution of ``spec`` (its ``ValueError`` as :class:`SettingsError`).
+
+    Optuna admits a range of one value; a search space wants a plain number for that."""
+    try:
+        dist = make()
+    except (TypeError, ValueError) as e:
+        raise SettingsError(f"{spec!r}: {str(e).rstrip('.')}; {fix}") from e
+    if dist.single():
+        raise SettingsError(f"{spec!r} holds a single value; give a plain number to fix it")
+    return dist
+
+
+def _grid(dist: BaseDistribution, points: int) -> list[Any]:
+    """``points`` values of a numeric distribution from ``low`` to ``high`` (geometric when
+    ``log``; for integers the admissible ones nearest to them), all choices of a
+    categorical one."""
+    if isinstance(dist, CategoricalDistribution):
+        return list(dist.choices)
+    if isinstance(dist, IntDistribution):
+        vals = np.arange(dist.low, dist.high + 1, dist.step)
+        idx = np.unique(np.round(np.linspace(0, vals.size - 1, points)).astype(int))
+        return [int(v) for v in vals[idx]]
+    assert isinstance(dist, FloatDistribution)
+    make = np.geomspace if dist.log else np.linspace
+    return [float(v) for v in np.clip(make(dist.low, dist.high, points), dist.low, dist.high)]
+
+
+def _suggest(trial: Any, name: str, dist: BaseDistribution) -> Any:
+    """``dist`` drawn through the trial's public ``suggest_*`` method."""
+    if isinstance(dist, CategoricalDistribution):
+        return trial.suggest_categorical(name, dist.choices)
+    assert isinstance(dist, FloatDistribution | IntDistribution)
+    suggest = trial.suggest_int if isinstance(dist, IntDistribution) else trial.suggest_float
+    return suggest(name, dist.low, dist.high, step=dist.step, log=dist.log)
+
+
+def _text(value: object) -> str:
+    """A value as ``--space`` text (floats as ``%g``)."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+class _Spec:
+    """What the three specifications share: a grid of their Optuna distribution."""
+
+    def distribution(self) -> BaseDistribution:  # pragma: no cover - each one overrides
+        """Optuna's distribution of this specification."""
+        raise NotImplementedError
+
+    def grid(self, points: int) -> list[Any]:
+        """Up to ``points`` values from ``low`` to ``high`` (geometric when ``log``); all
+        values of a choice."""
+        return _grid(self.distribution(), points)
 
 
 @dataclass(frozen=True)
-class FloatRange:
-    """A continuous parameter sampled on ``[low, high]``."""
+class FloatRange(_Spec):
+    """A continuous parameter on ``[low, high]`` (Optuna's ``FloatDistribution``)."""
 
     low: float
     """Lower bound."""
@@ -91,163 +140,86 @@ class FloatRange:
     """Sample uniformly in ``log`` (needs ``low > 0``); grids are then geometric."""
 
     def __post_init__(self) -> None:
-        lo, hi = _real("low", self.low), _real("high", self.high)
-        if not lo < hi:
-            raise SettingsError(f"FloatRange low = {lo!r} must be < high = {hi!r}")
-        if self.log and lo <= 0:
-            raise SettingsError(f"FloatRange(log=True) needs low > 0, got low = {lo!r}")
-        object.__setattr__(self, "low", lo)
-        object.__setattr__(self, "high", hi)
+        self.distribution()
 
-    def suggest(self, trial: Any, name: str) -> float:
-        """Ask an Optuna trial for a value (``trial.suggest_float``)."""
-        return float(trial.suggest_float(name, self.low, self.high, log=self.log))
-
-    def grid(self, points: int) -> tuple[float, ...]:
-        """``points`` values from ``low`` to ``high`` (geometric when ``log``)."""
-        make = np.geomspace if self.log else np.linspace
-        vals = np.clip(make(self.low, self.high, points), self.low, self.high)
-        return tuple(float(v) for v in vals)
-
-    def values(self) -> tuple[float, ...]:
-        """The two bounds (checked against the parameter's domain)."""
-        return (self.low, self.high)
+    def distribution(self) -> FloatDistribution:
+        """``FloatDistribution(low, high, log=log)``."""
+        fix = "give low < high, and low > 0 with log=True"
+        return _optuna(self, lambda: FloatDistribution(self.low, self.high, log=self.log), fix)
 
     def __str__(self) -> str:
         return f"{self.low:g}:{self.high:g}" + (":log" if self.log else "")
 
 
 @dataclass(frozen=True)
-class IntRange:
-    """An integer parameter sampled from ``low, low + step, ..., <= high``."""
+class IntRange(_Spec):
+    """An integer parameter ``low, low + step, ..., <= high`` (Optuna's ``IntDistribution``)."""
 
     low: int
     """Lower bound."""
     high: int
-    """Upper bound (``>= low + step``)."""
+    """Upper bound (``>= low + step``; Optuna lowers it to the last admissible value)."""
     step: int = 1
-    """Spacing of the admissible values (Optuna needs ``step = 1`` with ``log``)."""
+    """Spacing of the admissible values (``1`` with ``log``)."""
     log: bool = False
     """Sample uniformly in ``log`` (needs ``low >= 1``)."""
 
     def __post_init__(self) -> None:
-        for name in ("low", "high", "step"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                raise SettingsError(f"IntRange {name} = {v!r} must be an integer")
-            object.__setattr__(self, name, int(v))
-        if self.step < 1:
-            raise SettingsError(f"IntRange step = {self.step} must be >= 1")
-        if self.low + self.step > self.high:
-            raise SettingsError(
-                f"IntRange low = {self.low}, high = {self.high}, step = {self.step} holds a "
-                "single value; give a wider range or a fixed integer"
-            )
-        if self.log and (self.low < 1 or self.step != 1):
-            raise SettingsError("IntRange(log=True) needs low >= 1 and step = 1")
+        self.distribution()
 
-    def suggest(self, trial: Any, name: str) -> int:
-        """Ask an Optuna trial for a value (``trial.suggest_int``)."""
-        return int(trial.suggest_int(name, self.low, self.high, step=self.step, log=self.log))
-
-    def admissible(self) -> np.ndarray:
-        """All admissible values."""
-        return np.arange(self.low, self.high + 1, self.step)
-
-    def grid(self, points: int) -> tuple[int, ...]:
-        """Up to ``points`` admissible values spread from ``low`` to the largest one."""
-        vals = self.admissible()
-        if vals.size <= points:
-            return tuple(int(v) for v in vals)
-        idx = np.unique(np.round(np.linspace(0, vals.size - 1, points)).astype(int))
-        return tuple(int(v) for v in vals[idx])
-
-    def values(self) -> tuple[int, ...]:
-        """The smallest and largest admissible values."""
-        vals = self.admissible()
-        return (int(vals[0]), int(vals[-1]))
+    def distribution(self) -> IntDistribution:
+        """``IntDistribution(low, high, log=log, step=step)``."""
+        fix = "give low < high, step >= 1, and low >= 1 and step = 1 with log=True"
+        make = partial(IntDistribution, self.low, self.high, log=self.log, step=self.step)
+        return _optuna(self, make, fix)
 
     def __str__(self) -> str:
-        text = f"{self.low}:{self.high}"
-        if self.step != 1:
-            text += f":{self.step}"
-        return text + (":log" if self.log else "")
+        step = f":{self.step}" if self.step != 1 else ""
+        return f"{self.low}:{self.high}{step}" + (":log" if self.log else "")
 
 
 @dataclass(frozen=True)
-class Choice:
-    """A parameter that takes one of a few values (Optuna's categorical distribution)."""
+class Choice(_Spec):
+    """One of a few values (Optuna's ``CategoricalDistribution``)."""
 
     options: tuple[float | int, ...]
-    """The values, at least two (give a plain number to fix a parameter)."""
+    """The values, at least two different ones (give a plain number to fix a parameter)."""
 
     def __init__(self, *values: float | int) -> None:
         if len(values) == 1 and isinstance(values[0], list | tuple):
             values = tuple(values[0])
-        vals = []
-        for v in values:
-            if isinstance(v, numbers.Integral) and not isinstance(v, bool):
-                vals.append(int(v))
-            else:
-                vals.append(_real("Choice value", v))
-        if len(set(vals)) < 2:
+        object.__setattr__(self, "options", tuple(values))
+        if len(set(values)) < 2:
             raise SettingsError(
                 f"Choice{tuple(values)!r} needs at least two different values; "
                 "give a plain number to fix the parameter"
             )
-        object.__setattr__(self, "options", tuple(vals))
 
-    def suggest(self, trial: Any, name: str) -> float | int:
-        """Ask an Optuna trial for one of the values (``trial.suggest_categorical``)."""
-        return trial.suggest_categorical(name, list(self.options))
-
-    def grid(self, points: int) -> tuple[float | int, ...]:
-        """All values (``points`` is ignored)."""
-        return self.options
-
-    def values(self) -> tuple[float | int, ...]:
-        """All values."""
-        return self.options
+    def distribution(self) -> CategoricalDistribution:
+        """``CategoricalDistribution(options)``."""
+        return CategoricalDistribution(self.options)
 
     def __str__(self) -> str:
-        return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.options)
+        return ",".join(_text(v) for v in self.options)
 
 
 #: A parameter specification: a range, a choice, or a fixed number.
 ParamSpec = Union[FloatRange, IntRange, Choice, float, int]  # noqa: UP007 (runtime alias)
 
 
-@dataclass(frozen=True)
-class Domain:
-    """Admissible values of one design parameter: the design's own check on it.
+#: The design's own check of one parameter value (:mod:`pavedesign.checks`): it raises a
+#: :class:`~pavedesign.errors.PavedesignError` naming the field for an inadmissible one.
+Check = Callable[[object], object]
 
-    Attributes
-    ----------
-    check_value
-        The check of :mod:`pavedesign.checks` that the design or controller applies to
-        this parameter, called with one value; it raises a
-        :class:`~pavedesign.errors.PavedesignError` for an inadmissible one.
-    integer
-        Whether the parameter is an integer.
-    meaning
-        Short description for error messages.
-    """
 
-    check_value: Callable[[object], object]
-    integer: bool = False
-    meaning: str = ""
-
-    def check(self, name: str, value: object) -> None:
-        """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
-        if self.integer and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
-            raise SettingsError(f"{name} = {value!r} must be an integer ({self.meaning})")
-        try:
-            self.check_value(value)
-        except PavedesignError as e:
-            raise SettingsError(
-                f"{e} ({self.meaning}); change the search space so that every value of "
-                f"{name} is admissible"
-            ) from e
+def _check(name: str, check: Check, value: object) -> None:
+    """Raise :class:`SettingsError` naming ``name`` when the design rejects ``value``."""
+    try:
+        check(value)
+    except PavedesignError as e:
+        raise SettingsError(
+            f"{e}; change the search space so that every value of {name} is admissible"
+        ) from e
 
 
 def _one(check: Callable[..., object], field: str, **others: object) -> Callable[[object], object]:
@@ -256,7 +228,7 @@ def _one(check: Callable[..., object], field: str, **others: object) -> Callable
 
 
 def _is_fixed(spec: object) -> TypeIs[float | int]:
-    return not isinstance(spec, FloatRange | IntRange | Choice)
+    return not isinstance(spec, _Spec)
 
 
 def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpec:
@@ -279,131 +251,97 @@ def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpe
     Raises
     ------
     SettingsError
-        For text that is none of these forms.
+        For text that is none of these forms, or a range Optuna rejects.
     """
     s = str(text).strip()
     conv = int if integer else float
-    hint = (
-        f"write {name}=low:high, {name}=low:high:log"
-        + (f", {name}=low:high:step" if integer else "")
-        + f", {name}=v1,v2,... or {name}=value"
-    )
+    parts = [p.strip() for p in s.split(":")]
+    log = len(parts) == 3 and parts[2].lower() == "log"
     try:
-        if ":" in s:
-            parts = [p.strip() for p in s.split(":")]
-            if len(parts) == 2:
-                if integer:
-                    return IntRange(int(parts[0]), int(parts[1]))
-                return FloatRange(float(parts[0]), float(parts[1]))
-            if len(parts) == 3 and parts[2].lower() == "log":
-                if integer:
-                    return IntRange(int(parts[0]), int(parts[1]), log=True)
-                return FloatRange(float(parts[0]), float(parts[1]), log=True)
-            if len(parts) == 3 and integer:
-                return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
-            raise ValueError(s)
-        if "," in s:
+        if len(parts) == 2 or log:
+            rng = IntRange if integer else FloatRange
+            return rng(conv(parts[0]), conv(parts[1]), log=log)  # type: ignore[arg-type]
+        if len(parts) == 3 and integer:
+            return IntRange(int(parts[0]), int(parts[1]), step=int(parts[2]))
+        if len(parts) == 1 and "," in s:
             return Choice(*(conv(p.strip()) for p in s.split(",") if p.strip()))
-        return conv(s)
+        if len(parts) == 1:
+            return conv(s)
+        raise ValueError(s)
+    except SettingsError as e:
+        raise SettingsError(f"{name} = {text!r}: {e}") from e
     except ValueError as e:
-        if isinstance(e, SettingsError):
-            raise SettingsError(f"{name} = {text!r}: {e}") from e
-        raise SettingsError(f"cannot read {name} = {text!r}; {hint}") from e
+        steps = f", {name}=low:high:step" if integer else ""
+        raise SettingsError(
+            f"cannot read {name} = {text!r}; write {name}=low:high, {name}=low:high:log"
+            f"{steps}, {name}=v1,v2,... or {name}=value"
+        ) from e
 
 
 @dataclass(frozen=True)
 class SearchSpace:
     """Common behaviour of the search-space dataclasses (see the module docstring).
 
-    Subclasses are frozen dataclasses whose fields are :data:`ParamSpec` and that set
-    the class variable ``domains`` (one :class:`Domain` per field).  The base is a
-    field-less frozen dataclass itself, so that ``dataclasses.fields`` and
-    ``dataclasses.replace`` apply to ``self`` here.
+    Subclasses are frozen dataclasses whose fields are :data:`ParamSpec`; they set the
+    class variables ``checks`` (the design's :data:`Check` of each field) and ``integers``
+    (the integer fields).  The base is a field-less frozen dataclass itself, so that
+    ``dataclasses.fields`` and ``dataclasses.replace`` apply to ``self`` here.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {}
+    checks: ClassVar[Mapping[str, Check]] = {}
+    integers: ClassVar[frozenset[str]] = frozenset()
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            spec = getattr(self, f.name)
-            dom = self.domains[f.name]
-            if _is_fixed(spec):
-                if dom.integer and isinstance(spec, float) and spec.is_integer():
-                    spec = int(spec)
-                    object.__setattr__(self, f.name, spec)
-                elif not dom.integer and isinstance(spec, numbers.Integral):
-                    if not isinstance(spec, bool):
-                        spec = float(spec)
-                        object.__setattr__(self, f.name, spec)
-                dom.check(f.name, spec)
+        for name, spec in self.parameters().items():
+            if not _is_fixed(spec):
+                if name in self.integers and isinstance(spec, FloatRange):
+                    raise SettingsError(f"{name} = {spec!r} is an integer; use IntRange")
+                for v in _grid(spec.distribution(), 2):  # a range's two ends, every choice
+                    _check(name, self.checks[name], v)
                 continue
-            if dom.integer and isinstance(spec, FloatRange):
-                raise SettingsError(
-                    f"{f.name} is an integer ({dom.meaning}); use IntRange, not FloatRange"
-                )
-            for v in spec.values():
-                dom.check(f.name, v)
+            if name in self.integers and isinstance(spec, float) and spec.is_integer():
+                object.__setattr__(self, name, spec := int(spec))
+            _check(name, self.checks[name], spec)
 
-    # ------------------------------------------------------------------ views
     def parameters(self) -> dict[str, ParamSpec]:
         """Every field and its specification."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    def searched(self) -> dict[str, ParamSpec]:
-        """The fields that are searched (ranges and choices)."""
-        return {k: v for k, v in self.parameters().items() if not _is_fixed(v)}
 
     def fixed(self) -> dict[str, float | int]:
         """The fields held at a fixed value."""
         return {k: v for k, v in self.parameters().items() if _is_fixed(v)}
 
+    def distributions(self) -> dict[str, BaseDistribution]:
+        """Optuna's distribution of every searched field (what each trial records)."""
+        return {k: v.distribution() for k, v in self.parameters().items() if not _is_fixed(v)}
+
     def describe(self) -> dict[str, str]:
         """Each field as ``--space`` text (stored with the study)."""
-        return {
-            k: (f"{v:g}" if isinstance(v, float) else str(v)) for k, v in self.parameters().items()
-        }
+        return {k: _text(v) for k, v in self.parameters().items()}
 
     def check_point(self, point: Mapping[str, object]) -> dict[str, float | int]:
-        """Validate one parameter set with the design's own checks.
-
-        Parameters
-        ----------
-        point
-            A value for every field (as :meth:`suggest` returns).
-
-        Returns
-        -------
-        dict
-            The same point.
+        """``point`` (a value for every field), validated with the design's own checks.
 
         Raises
         ------
         SettingsError
             For a missing or unknown field, or a value the design rejects.
         """
-        names = [f.name for f in dataclasses.fields(self)]
+        names = list(self.parameters())
         if sorted(point) != sorted(names):
             raise SettingsError(
                 f"point {dict(point)!r} of {type(self).__name__} must give exactly {names}"
             )
         for name in names:
-            self.domains[name].check(name, point[name])
+            _check(name, self.checks[name], point[name])
         return dict(point)  # type: ignore[arg-type]
 
-    # ------------------------------------------------------------------ sampling
     def suggest(self, trial: Any) -> dict[str, float | int]:
-        """Ask an Optuna trial for every searched field; add the fixed ones.
-
-        Returns
-        -------
-        dict
-            Parameter name -> value, ready for the design function (checked by
-            :meth:`check_point`).
-        """
-        out: dict[str, float | int] = {}
-        for name, spec in self.parameters().items():
-            out[name] = spec if _is_fixed(spec) else spec.suggest(trial, name)
-        return self.check_point(out)
+        """Every searched field drawn from its distribution by the trial's
+        ``suggest_float`` / ``suggest_int`` / ``suggest_categorical``, with the fixed ones:
+        the parameters of the design (checked by :meth:`check_point`)."""
+        drawn = {k: _suggest(trial, k, d) for k, d in self.distributions().items()}
+        return self.check_point({k: drawn.get(k, v) for k, v in self.parameters().items()})
 
     def grid(self, points: int = 3) -> dict[str, list[float | int]]:
         """Grid for Optuna's ``GridSampler``: ``points`` values per range, all choices.
@@ -415,16 +353,15 @@ class SearchSpace:
         """
         if isinstance(points, bool) or not isinstance(points, numbers.Integral) or points < 2:
             raise SettingsError(f"grid points = {points!r} must be an integer >= 2")
-        grid = {k: list(v.grid(int(points))) for k, v in self.searched().items()}
+        grid = {k: _grid(d, int(points)) for k, d in self.distributions().items()}
         if not grid:
             raise SettingsError("every parameter of the search space is fixed; nothing to sweep")
         return grid
 
     def grid_size(self, points: int = 3) -> int:
         """Number of points of :meth:`grid`."""
-        return int(np.prod([len(v) for v in self.grid(points).values()]))
+        return math.prod(len(v) for v in self.grid(points).values())
 
-    # ------------------------------------------------------------------ changes
     def with_overrides(self, overrides: Mapping[str, str | ParamSpec]) -> SearchSpace:
         """A copy with some fields replaced; text values are read by :func:`parse_spec`.
 
@@ -433,15 +370,15 @@ class SearchSpace:
         SettingsError
             For an unknown field name or an unreadable / inadmissible specification.
         """
-        names = [f.name for f in dataclasses.fields(self)]
         changes: dict[str, Any] = {}
         for name, value in overrides.items():
-            if name not in names:
+            if name not in self.checks:
                 raise SettingsError(
-                    f"unknown parameter {name!r} for {type(self).__name__}; choose from {names}"
+                    f"unknown parameter {name!r} for {type(self).__name__}; "
+                    f"choose from {list(self.parameters())}"
                 )
             if isinstance(value, str):
-                value = parse_spec(value, integer=self.domains[name].integer, name=name)
+                value = parse_spec(value, integer=name in self.integers, name=name)
             changes[name] = value
         return dataclasses.replace(self, **changes)
 
@@ -449,21 +386,18 @@ class SearchSpace:
 # --------------------------------------------------------------------------- spaces
 #: The defaults of :mod:`pavedesign.defaults` that the spaces hold fixed.
 _DEFAULT = {name: default_parameters(name) for name in ("dmpc_constrained", "mrac", "pid")}
-#: The MRAC's and the PID's check of their sampling time (the DMPC's: design_dmpc's).
-_DT = Domain(partial(check_positive, "dt"), meaning="sampling time in s, > 0")
-_DMPC_DOMAINS = {
-    "a": Domain(
-        _one(check_laguerre_parameters, "a", N=1), meaning="Laguerre pole, Eq. 26: 0 <= a < 1"
-    ),
-    "N": Domain(
-        _one(check_laguerre_parameters, "N", a=0.0),
-        integer=True,
-        meaning="number of Laguerre functions, >= 1",
-    ),
-    "Np": Domain(check_Np, integer=True, meaning="prediction horizon in samples, >= 1"),
-    "r_w": Domain(check_r_w, meaning="weight R_L = r_w I of Eq. 33, > 0"),
-    "dt": Domain(check_sampling_time, meaning="sampling time in s, > 0"),
+_DMPC_CHECKS: dict[str, Check] = {
+    "a": _one(check_laguerre_parameters, "a", N=1),
+    "N": _one(check_laguerre_parameters, "N", a=0.0),
+    "Np": check_Np,
+    "r_w": check_r_w,
+    "dt": check_sampling_time,
 }
+#: design_kalman's check of the process-noise variance (finite, > 0).
+_PROCESS_NOISE = partial(check_positive, "process_noise", what="variance q of design_kalman, V^2")
+#: Default range of the observer's noise ratio: the process-noise variance ``q`` (V^2) of
+#: :func:`pavedesign.estimation.design_kalman` against the fixed default transducer noise.
+_PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
 
 
 @dataclass(frozen=True)
@@ -475,7 +409,8 @@ class DMPCSpace(SearchSpace):
     (fast sampling with a small weight) and designs that are sluggish.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = _DMPC_DOMAINS
+    checks: ClassVar[Mapping[str, Check]] = _DMPC_CHECKS
+    integers: ClassVar[frozenset[str]] = frozenset({"N", "Np"})
 
     a: ParamSpec = FloatRange(0.0, 0.9)
     """Laguerre pole ``a`` (Eq. 26-30); ``a = 0`` is the classical DMPC."""
@@ -493,27 +428,14 @@ class DMPCSpace(SearchSpace):
 class ConstrainedDMPCSpace(DMPCSpace):
     """Search space of the constrained DMPC: the DMPC's and the constraint window."""
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **_DMPC_DOMAINS,
-        "window": Domain(
-            partial(check_positive_int, "window"),
-            integer=True,
-            meaning="constraint window N_w in samples",
-        ),
+    checks: ClassVar[Mapping[str, Check]] = {
+        **_DMPC_CHECKS,
+        "window": partial(check_positive_int, "window", what="constraint window N_w, samples"),
     }
+    integers: ClassVar[frozenset[str]] = frozenset({"N", "Np", "window"})
 
     window: ParamSpec = _DEFAULT["dmpc_constrained"]["window"]
     """Constraint window ``N_w`` (samples) of :class:`~pavedesign.dmpc.ConstrainedDMPC`."""
-
-
-#: The observer's check of its process-noise variance (design_kalman's: finite, > 0).
-_PROCESS_NOISE = Domain(
-    partial(check_positive, "process_noise"),
-    meaning="process-noise variance q of design_kalman in V^2, > 0",
-)
-#: Default range of the observer's noise ratio: the process-noise variance ``q`` (V^2) of
-#: :func:`pavedesign.estimation.design_kalman` against the fixed default transducer noise.
-_PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
 
 
 @dataclass(frozen=True)
@@ -527,10 +449,7 @@ class DMPCObserverSpace(DMPCSpace):
     ``q = 1e-2`` left some +-10 % plants unstable at dt = 0.1 s, ``1e-4`` none).
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **_DMPC_DOMAINS,
-        "process_noise": _PROCESS_NOISE,
-    }
+    checks: ClassVar[Mapping[str, Check]] = {**_DMPC_CHECKS, "process_noise": _PROCESS_NOISE}
 
     process_noise: ParamSpec = _PROCESS_NOISE_RANGE
     """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
@@ -542,8 +461,8 @@ class ConstrainedDMPCObserverSpace(ConstrainedDMPCSpace):
     (``tune dmpc_constrained --observer``): :class:`ConstrainedDMPCSpace`'s and the Kalman
     filter's process-noise variance ``q`` (as :class:`DMPCObserverSpace`)."""
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        **ConstrainedDMPCSpace.domains,
+    checks: ClassVar[Mapping[str, Check]] = {
+        **ConstrainedDMPCSpace.checks,
         "process_noise": _PROCESS_NOISE,
     }
 
@@ -551,12 +470,12 @@ class ConstrainedDMPCObserverSpace(ConstrainedDMPCSpace):
     """Process-noise variance ``q`` (V^2) of the Kalman filter (log-uniform by default)."""
 
 
-def _rate(name: str) -> Callable[[object], object]:
+def _rate(name: str, what: str) -> Check:
     """The MRAC's check of an adaptation rate (>= 0)."""
-    return partial(check_positive, name, allow_zero=True)
+    return partial(check_positive, name, allow_zero=True, what=what)
 
 
-def _gain(name: str) -> Callable[[object], object]:
+def _gain(name: str) -> Check:
     """:class:`~pavedesign.pid.PIDGains`' check of one gain, the others admissible."""
     return _one(check_pid_gains, name, Kp=0.0, Ki=0.0, Kd=0.0, Tf=1.0)
 
@@ -570,18 +489,13 @@ class MRACSpace(SearchSpace):
     instability constraint is active in part of the space.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        "gamma_1": Domain(_rate("gamma_1"), meaning="adaptation rate of Eq. 18, >= 0"),
-        "gamma_2": Domain(_rate("gamma_2"), meaning="adaptation rate of Eq. 19, >= 0"),
-        "t_s": Domain(
-            _one(check_reference_model, "t_s", rho=1.0),
-            meaning="reference-model settling time, Eq. 23",
-        ),
-        "rho": Domain(
-            _one(check_reference_model, "rho", t_s=1.0), meaning="reference-model damping, Eq. 23"
-        ),
-        "gamma_0": Domain(_rate("gamma_0"), meaning="rate of the adaptive bias, >= 0"),
-        "dt": _DT,
+    checks: ClassVar[Mapping[str, Check]] = {
+        "gamma_1": _rate("gamma_1", "adaptation rate of Eq. 18"),
+        "gamma_2": _rate("gamma_2", "adaptation rate of Eq. 19"),
+        "t_s": _one(check_reference_model, "t_s", rho=1.0),
+        "rho": _one(check_reference_model, "rho", t_s=1.0),
+        "gamma_0": _rate("gamma_0", "rate of the adaptive bias"),
+        "dt": partial(check_positive, "dt", what="sampling time, s"),
     }
 
     gamma_1: ParamSpec = FloatRange(1e-3, 2.0, log=True)
@@ -608,12 +522,9 @@ class PIDSpace(SearchSpace):
     default ranges stay near it; widen them to see the constraint bite harder.
     """
 
-    domains: ClassVar[Mapping[str, Domain]] = {
-        "Kp": Domain(_gain("Kp"), meaning="proportional gain in V/t, >= 0"),
-        "Ki": Domain(_gain("Ki"), meaning="integral gain in V/(t s), >= 0"),
-        "Kd": Domain(_gain("Kd"), meaning="derivative gain in V s/t, >= 0"),
-        "Tf": Domain(_gain("Tf"), meaning="derivative filter time constant, > 0"),
-        "dt": _DT,
+    checks: ClassVar[Mapping[str, Check]] = {
+        **{k: _gain(k) for k in ("Kp", "Ki", "Kd", "Tf")},
+        "dt": MRACSpace.checks["dt"],
     }
 
     Kp: ParamSpec = FloatRange(0.0, 0.05)

@@ -151,7 +151,8 @@ def bench_unconstrained(R: int, single: int, repeat: int = 3) -> dict[str, float
 
 
 def _constrained_config():
-    from pavedesign.tuning import ConstrainedDMPCSpace, FloatRange, StudyConfig
+    from pavedesign.tuning import FloatRange, StudyConfig
+    from pavedesign.tuning.spaces import ConstrainedDMPCSpace
 
     space = ConstrainedDMPCSpace(a=0.5, N=5, Np=120, dt=0.01, r_w=FloatRange(1e-3, 1e-1, log=True))
     return StudyConfig("dmpc_constrained", space=space, duration_s=6.0, window_s=2.0)

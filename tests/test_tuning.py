@@ -29,7 +29,7 @@ from pavedesign.analysis import stability_map
 from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import PavedesignError, SettingsError, TuningError
 from pavedesign.lti import DiscretizationWarning
-from pavedesign.metrics import iae, total_variation
+from pavedesign.metrics import iae, run_metrics, total_variation
 from pavedesign.mrac import MRAC, reference_model
 from pavedesign.simulate import simulate
 from pavedesign.tuning import (
@@ -39,17 +39,14 @@ from pavedesign.tuning import (
     IntRange,
     MRACSpace,
     StudyConfig,
-    count_done,
     make_evaluator,
-    make_storage,
-    param_importances,
     pareto_front,
-    parse_spec,
-    run_metrics,
     run_study,
-    trial_rows,
     write_trials_csv,
 )
+from pavedesign.tuning.results import param_importances, trial_rows
+from pavedesign.tuning.spaces import parse_spec
+from pavedesign.tuning.study import count_done, make_storage
 
 # A cheap study: 15 s runs at dt = 0.1 s (150 steps), three searched parameters.
 FAST_SPACE = DMPCSpace(dt=0.1, Np=IntRange(40, 120, step=20))
@@ -247,7 +244,7 @@ def test_study_twice_on_one_sqlite_file_keeps_both_runs(tmp_path):
     workers = {t.user_attrs["worker"] for t in trials}
     assert len(workers) == 1 and workers.pop().endswith(f":{os.getpid()}")
     for t in trials:  # constraints stored for the samplers and for the CSV
-        assert len(t.user_attrs["constraints"]) == 2
+        assert set(t.constraints) == {"voltage", "instability"}
         assert set(t.params) == {"a", "N", "Np", "r_w"}
     # the first run's trials are unchanged by the second
     assert first_params == {t.number: t.params for t in trials if t.number < 3}
@@ -398,7 +395,7 @@ def _synthetic_study(points, constraints):
     for k, (p, c) in enumerate(zip(points, constraints, strict=True)):
         study.add_trial(optuna.trial.create_trial(
             params={"a": float(k)}, distributions=dist, values=list(p),
-            user_attrs={"constraints": [c]},
+            constraints={"voltage": c},
         ))  # fmt: skip
     return study
 
@@ -580,7 +577,7 @@ def test_stability_map_draws_only_the_trials_of_its_reference_model():
                   "dt": 0.1}  # fmt: skip
         study.add_trial(optuna.trial.create_trial(
             params=params, distributions=dist, values=[1.0, 1.0],
-            user_attrs={"constraints": [-1.0]},
+            constraints={"instability": -1.0},
         ))  # fmt: skip
     g = np.array([0.01, 0.1])
     smap = StabilityMap(g, g, np.ones((2, 2), bool), np.zeros((2, 2)), np.zeros((2, 2)),
@@ -600,7 +597,7 @@ def test_map_agrees_with_the_trials_of_notebook_06(tmp_path):
     as the trial's instability constraint does.  The contradictions issue 19 saw came
     from the 4 x 4 grid's nearest node (e.g. gamma_1 = 1.19 between the nodes 0.5 and 5),
     not from a different model, dt or criterion; the plot now draws nodes, not cells."""
-    from pavedesign.tuning import is_feasible, map_at_trials, run_study, stability_region
+    from pavedesign.tuning.results import is_feasible, map_at_trials, stability_region
 
     space = MRACSpace(
         gamma_1=FloatRange(0.005, 5.0, log=True),
@@ -633,7 +630,9 @@ def test_a_trial_failed_by_the_heartbeat_keeps_its_place_until_its_retry_is_enqu
     the retry is there it is the surplus one (the retry then runs and completes)."""
     import threading
 
-    from pavedesign.tuning.study import MAX_RETRY, TrialObjective, _RetryCallback
+    from optuna.storages import RetryHeartbeatStaleTrialCallback as Retry
+
+    from pavedesign.tuning.study import MAX_RETRY, TrialObjective
 
     cfg = fast_config()
     storage = make_storage(f"sqlite:///{tmp_path / 'w.db'}", heartbeat_interval=1,
@@ -643,24 +642,22 @@ def test_a_trial_failed_by_the_heartbeat_keeps_its_place_until_its_retry_is_enqu
     killed.set_user_attr("admitted", True)
     killed.suggest_float("a", 0.0, 0.9)
     # the first step of fail_stale_trials, alone: FAIL, no retry yet
-    assert storage.set_trial_state_values(killed._trial_id, state=TrialState.FAIL)
-    frozen = storage.get_trial(killed._trial_id)
+    study.tell(killed, state=TrialState.FAIL)
+    frozen = study.trials[killed.number]
 
     def enqueue_retry() -> None:  # the second step, 0.3 s later
         time.sleep(0.3)
-        _RetryCallback(max_retry=MAX_RETRY)(study, frozen)
+        Retry(max_retry=MAX_RETRY)(study, frozen)
 
     newcomer = study.ask()
     objective = TrialObjective(cfg, evaluator=None, target=1, poll_s=0.05)
     thread = threading.Thread(target=enqueue_retry)
-    t0 = time.monotonic()
     thread.start()
     admitted = objective.admit(newcomer)
     thread.join()
-    # it waited for the retry (>= 0.3 s) and then left the place to it
-    assert not admitted and time.monotonic() - t0 >= 0.3
-    assert "waiting (retried)" in newcomer.user_attrs["surplus"]
+    # it waited until the retry was enqueued (the reason names it) and left the place to it
+    assert not admitted and "waiting (retried)" in newcomer.user_attrs["surplus"]
     study.tell(newcomer, state=TrialState.PRUNED)
     retry = study.ask()  # the waiting retry
-    assert storage.get_trial(retry._trial_id).system_attrs["failed_trial"] == killed.number
+    assert Retry.retried_trial_number(study.trials[retry.number]) == killed.number
     assert TrialObjective(cfg, None, target=1, poll_s=0.05).admit(retry)

@@ -23,7 +23,7 @@ from optuna.trial import TrialState
 from pg import PG_BIN
 from workers import SLOW_EVALUATOR, assert_killed_trial_retried_once, kill_inside_a_trial
 
-from pavedesign.tuning import make_storage
+from pavedesign.tuning.study import make_storage
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "tuning.md"
 

@@ -17,16 +17,9 @@ from pavedesign.metrics import iae
 from pavedesign.plant import load_model
 from pavedesign.scenarios import step_scenario
 from pavedesign.simulate import simulate
-from pavedesign.tuning import (
-    ConstrainedDMPCObserverSpace,
-    DMPCObserverSpace,
-    DMPCSpace,
-    FloatRange,
-    StudyConfig,
-    load_config,
-    make_evaluator,
-    make_storage,
-)
+from pavedesign.tuning import DMPCSpace, FloatRange, StudyConfig, make_evaluator
+from pavedesign.tuning.spaces import ConstrainedDMPCObserverSpace, DMPCObserverSpace
+from pavedesign.tuning.study import load_config, make_storage
 
 DURATION_S = 20.0
 #: One design point (Table II's Laguerre settings at dt = 0.1 s) and the default q.

@@ -1,21 +1,21 @@
 """Constraint-aware tuning studies on Optuna (the last stage: it calls design and simulation).
 
-- :mod:`.spaces`: search spaces as dataclasses (:class:`DMPCSpace`, :class:`MRACSpace`,
-  :class:`PIDSpace`, :class:`ConstrainedDMPCSpace`) of :class:`FloatRange`,
+The package exports what a study needs from start to report (eleven names) and its public
+submodules; everything else is imported from its submodule:
+
+- :mod:`.spaces`: search spaces (:class:`DMPCSpace`, :class:`MRACSpace`, ``PIDSpace``,
+  ``ConstrainedDMPCSpace``, the observer variants) of :class:`FloatRange`,
   :class:`IntRange`, :class:`Choice` or fixed values;
 - :mod:`.config`: :class:`StudyConfig` (controller, objectives, scenario, plant set,
   sampler);
-- :mod:`.evaluate`: one trial -> objectives and constraints (:class:`Evaluation`); the
-  unconstrained DMPC through the vectorised closed loop of :mod:`pavedesign.batch`;
-- :mod:`.study`: storages (SQLite by default, PostgreSQL for several machines), samplers
-  with ``constraints_func``, workers sharing one total target (Optuna's
-  ``MaxTrialsCallback``), killed workers retried by Optuna's heartbeat (:func:`run_study`);
-- :mod:`.results`: CSV of trials, feasible Pareto front, PED-ANOVA importances, the MRAC's
-  stable region.
+- :mod:`.evaluate`: one trial -> objectives and constraints (:func:`make_evaluator`);
+- :mod:`.study`: storages, samplers, workers on Optuna's own mechanisms
+  (:func:`run_study`, ``run_worker``, ``make_storage``, ``load_config``, ``count_done``);
+- :mod:`.results`: :func:`pareto_front` (``study.best_trials``, feasible),
+  :func:`format_summary`, :func:`write_trials_csv`, ``param_importances``,
+  ``is_feasible``, the MRAC's ``stability_region`` and ``map_at_trials``;
+- :mod:`.plots` (matplotlib) and :mod:`.outputs` (the files of ``pavedesign tune``).
 
-Figures are in :mod:`pavedesign.tuning.plots` (matplotlib; imported on first use of a
-``plot_*`` name of this package) and
-:mod:`pavedesign.tuning.outputs` writes the CSV and the figures of a study.
 See ``docs/tuning.md``.
 """
 
@@ -24,66 +24,32 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-# The names are loaded on first use (PEP 562), so that ``pavedesign --help`` and the
-# other commands do not import Optuna.
+# Loaded on first use (PEP 562), so that ``pavedesign --help`` does not import Optuna.
 _SUBMODULE = {
-    "CONTROLLERS": "config",
     "Choice": "spaces",
-    "ConstrainedDMPCEvaluator": "evaluate",
-    "ConstrainedDMPCObserverSpace": "spaces",
-    "ConstrainedDMPCSpace": "spaces",
-    "DEFAULT_OBJECTIVES": "config",
-    "DEFAULT_STORAGE": "config",
-    "DMPCEvaluator": "evaluate",
-    "DMPCObserverSpace": "spaces",
     "DMPCSpace": "spaces",
-    "Evaluation": "evaluate",
-    "Evaluator": "evaluate",
     "FloatRange": "spaces",
     "IntRange": "spaces",
-    "MRACEvaluator": "evaluate",
     "MRACSpace": "spaces",
-    "OBJECTIVES": "config",
-    "PIDEvaluator": "evaluate",
-    "PIDSpace": "spaces",
-    "ROBUST": "config",
-    "SAMPLERS": "config",
-    "SCENARIOS": "config",
-    "SearchSpace": "spaces",
     "StudyConfig": "config",
-    "TuningResult": "study",
-    "aggregation": "results",
-    "best_trial": "results",
-    "count_done": "study",
     "format_summary": "results",
-    "is_feasible": "results",
-    "load_config": "study",
     "make_evaluator": "evaluate",
-    "make_storage": "study",
-    "map_at_trials": "results",
-    "open_study": "study",
-    "param_importances": "results",
     "pareto_front": "results",
-    "plot_param_importances": "plots",
-    "plot_pareto_front": "plots",
-    "plot_stability_region": "plots",
-    "parse_spec": "spaces",
-    "run_metrics": "evaluate",
     "run_study": "study",
-    "run_worker": "study",
-    "stability_region": "results",
-    "study_config": "results",
-    "trial_rows": "results",
     "write_trials_csv": "results",
 }
 
-__all__ = sorted(_SUBMODULE)
+#: The public submodules, imported on first use too.
+_MODULES = ("config", "evaluate", "plots", "results", "spaces", "study")
+
+__all__ = sorted(_SUBMODULE) + list(_MODULES)
 
 
 def __getattr__(name: str) -> Any:
+    if name in _MODULES:
+        return importlib.import_module(f".{name}", __name__)
     if name in _SUBMODULE:
-        module = importlib.import_module(f".{_SUBMODULE[name]}", __name__)
-        value = getattr(module, name)
+        value = getattr(importlib.import_module(f".{_SUBMODULE[name]}", __name__), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -257,20 +257,14 @@ class _NothingToRunError(Exception):
         self.result = result
 
 
-def _print_nothing_to_run(done: Any, *, as_json: bool) -> int:
-    """The one line (or JSON object) of a study that already holds its target; exit 0."""
-    if as_json:
-        import json
+def _json_summary(result: Any, **more: Any) -> str:
+    """The run as one JSON object (``--json``); non-finite floats as ``null``."""
+    import json
 
-        print(json.dumps({"study": done.study.study_name, "storage": done.storage,
-                          "trials_run": 0, "trials_done": done.n_done,
-                          "target": done.target, "reached_before": True}))  # fmt: skip
-    else:
-        print(
-            f"study {done.study.study_name!r} already has {done.n_done} complete trials "
-            f"(target {done.target}): nothing to run; give a larger --trials to extend it"
-        )
-    return 0
+    fields = {"study": result.study.study_name, "storage": result.storage,
+              "trials_run": result.n_run, "trials_done": result.n_done, "target": result.target,
+              "reached_before": result.reached_before, **more}  # fmt: skip
+    return json.dumps(fields, indent=2, default=str)
 
 
 def tune_command(args: argparse.Namespace) -> int:
@@ -297,50 +291,39 @@ def tune_command(args: argparse.Namespace) -> int:
     out_arg = args.out or f"tuning_{args.study or config.controller}"
     try:
         with output_dir(out_arg, field="--out") as out:
-            result = run_study(
-                config,
-                n_trials,
-                storage=args.storage,
-                study_name=args.study,
-                jobs=args.jobs,
-                resume=args.resume,
-                progress=not args.no_progress,
-                heartbeat_interval=args.heartbeat_interval,
-                grace_period=args.grace_period,
-            )
+            result = run_study(config, n_trials, storage=args.storage, study_name=args.study,
+                               jobs=args.jobs, resume=args.resume, progress=not args.no_progress,
+                               heartbeat_interval=args.heartbeat_interval,
+                               grace_period=args.grace_period)  # fmt: skip
             if result.reached_before:  # leave no new, empty directory behind
                 raise _NothingToRunError(result)
             files, skipped = write_outputs(result.study, out, map_points=args.map_points)
     except _NothingToRunError as e:
-        return _print_nothing_to_run(e.result, as_json=args.json)
+        done = e.result
+        print(
+            _json_summary(done)
+            if args.json
+            else (
+                f"study {done.study.study_name!r} already has {done.n_done} complete trials "
+                f"(target {done.target}): nothing to run; give a larger --trials to extend it"
+            )
+        )
+        return 0
     for key, why in skipped.items():
         print(f"no {key} figure: {why}", file=sys.stderr)
     if args.json:
-        import json
-
-        front = [
-            {k: (v if not isinstance(v, float) or v == v else None) for k, v in row.items()}
-            for row in summary_rows(result.study, 10)
-        ]
+        front = [{k: (None if isinstance(v, float) and v != v else v) for k, v in row.items()}
+                 for row in summary_rows(result.study, 10)]  # fmt: skip
         print(
-            json.dumps(
-                {
-                    "study": result.study.study_name,
-                    "storage": result.storage,
-                    "trials_run": result.n_run,
-                    "trials_done": result.n_done,
-                    "target": result.target,
-                    "reached_before": False,
-                    "n_plants": config.n_plants,
-                    "robust": config.robust,
-                    "retried": [list(p) for p in result.retried],
-                    "elapsed_s": round(result.elapsed_s, 3),
-                    "out": str(out),
-                    "files": {k: str(v) for k, v in files.items()},
-                    "pareto_front": front,
-                },
-                indent=2,
-                default=str,
+            _json_summary(
+                result,
+                n_plants=config.n_plants,
+                robust=config.robust,
+                retried=[list(p) for p in result.retried],
+                elapsed_s=round(result.elapsed_s, 3),
+                out=str(out),
+                files={k: str(v) for k, v in files.items()},
+                pareto_front=front,
             )
         )
         return 0

@@ -43,7 +43,7 @@ feasible only if every plant meets them): :math:`c = \\max_{p \\in P} c_p`.
     PID: :math:`(M_s - M_{s,max}) / M_{s,max}` (the MIGO constraint of
     :mod:`pavedesign.pid`).
 
-The per-run figures are :func:`pavedesign.metrics.run_metrics` (re-exported here), built
+The per-run figures are :func:`pavedesign.metrics.run_metrics`, built
 on the batch metrics of :mod:`pavedesign.metrics`.  A diverging run (an unstable
 design) has non-finite signals; errors are capped at ten reference steps and voltages at
 :data:`~pavedesign.metrics.U_CAP` before integration, so that such a trial is a finite,
@@ -76,7 +76,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..batch import simulate_batch, simulate_pid_batch
+from ..batch import discrete_models, simulate_batch, simulate_pid_batch
 from ..codegen.cdmpc_loop import simulate_plants
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_dmpc
 from ..errors import SettingsError
@@ -97,7 +97,6 @@ from ..simulate import SimResult, simulate
 from .config import ROBUST, StudyConfig
 
 __all__ = [
-    "U_CAP",
     "ConstrainedDMPCEvaluator",
     "DMPCEvaluator",
     "Evaluation",
@@ -105,7 +104,7 @@ __all__ = [
     "MRACEvaluator",
     "PIDEvaluator",
     "make_evaluator",
-    "run_metrics",
+    "reference_gap",
 ]
 
 
@@ -239,7 +238,6 @@ class _Base:
         self.valve_range = (float(lo_v), float(hi_v))
         self.k_q = np.array([p.params["k_q"] for p in self.plants])
         self.k_c1 = np.array([p.params["k_c1"] for p in self.plants])
-        self._continuous = [p.linearize(config.output) for p in self.plants]
         r0 = float(self.scenario.signals(np.zeros(1))[0][0])
         lo, hi = self.valve_range
         self.u0 = np.array(
@@ -261,20 +259,12 @@ class _Base:
             return self._cache[dt]
         if not (math.isfinite(dt) and dt > 0):
             raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
-        disc = [m.discretize(dt, warn=False) for m in self._continuous]
-        n_steps = int(round(self.scenario.duration_s / dt))
-        t = np.arange(n_steps + 1) * dt
+        t = np.arange(int(round(self.scenario.duration_s / dt)) + 1) * dt
         r, d_dev = self.scenario.signals(t)
         nominal = np.stack([p.nominal_disturbance for p in self.plants])
-        entry = {
-            "Ad": np.stack([m.A for m in disc]),
-            "Bd": np.stack([m.B[:, 0] for m in disc]),
-            "Cd": np.stack([m.C[0] for m in disc]),
-            "Ed": np.stack([m.E for m in disc]),
-            "t": t,
-            "r": r,
-            "d": nominal[:, None, :] + d_dev[None],
-        }
+        Ad, Bd, Cd, Ed = discrete_models(self.plants, dt, self.config.output)
+        entry = {"Ad": Ad, "Bd": Bd, "Cd": Cd, "Ed": Ed, "t": t, "r": r,
+                 "d": nominal[:, None, :] + d_dev[None]}  # fmt: skip
         if len(self._cache) > 16:
             self._cache.clear()
         self._cache[dt] = entry
@@ -305,25 +295,18 @@ class _Base:
         ``process_noise`` and the default transducer noise."""
         return design_kalman(self.plants[0], design, process_noise=float(params["process_noise"]))
 
-    def _observer_runs(self, make: Any) -> list[SimResult]:
-        """One :func:`~pavedesign.simulate.simulate` per plant of an output-feedback
-        controller ``make()``, with each plant's default transducer noise
-        (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
-        ``config.plant_seed``: the same noise for every trial."""
-        return [
-            simulate(
-                p,
-                make(),
-                self.scenario,
-                output=self.config.output,
-                sensor_noise=default_sensor_noise(p).tolist(),
-                seed=self.config.plant_seed,
-            )
-            for p in self.plants
-        ]
-
-    def _simulate_all(self, make: Any) -> list[SimResult]:
-        return [simulate(p, make(), self.scenario, output=self.config.output) for p in self.plants]
+    def _simulate_all(self, make: Any, *, noisy: bool = False) -> list[SimResult]:
+        """One :func:`~pavedesign.simulate.simulate` per plant of the controller ``make()``;
+        ``noisy`` (an output-feedback controller): with each plant's default transducer
+        noise (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
+        ``config.plant_seed``, the same noise for every trial."""
+        noise = lambda p: (  # noqa: E731
+            {"sensor_noise": default_sensor_noise(p).tolist(), "seed": self.config.plant_seed}
+            if noisy
+            else {}
+        )
+        out = self.config.output
+        return [simulate(p, make(), self.scenario, output=out, **noise(p)) for p in self.plants]
 
     def _sim_metrics(
         self,
@@ -429,7 +412,7 @@ class DMPCEvaluator(_Base):
 
         With ``config.observer``: the load-only output-feedback DMPC,
         ``DMPCController(design, observer=design_kalman(...))`` (:meth:`observer`), one
-        noisy :func:`~pavedesign.simulate.simulate` per plant (:meth:`_observer_runs`;
+        noisy :func:`~pavedesign.simulate.simulate` per plant (:meth:`_simulate_all`;
         the batch observer loop has no sensor noise).  That controller clamps (its
         observer predicts with the applied voltage), so ``voltage`` is met by
         construction and a saturated design shows in the tracking; the spectral radius
@@ -439,7 +422,7 @@ class DMPCEvaluator(_Base):
         if self.config.observer:
             kd = self.observer(design, params)
             per_run = self._sim_metrics(
-                self._observer_runs(lambda: DMPCController(design, observer=kd))
+                self._simulate_all(lambda: DMPCController(design, observer=kd), noisy=True)
             )
             rho = max(design.spectral_radius, kd.spectral_radius)
         else:
@@ -478,17 +461,18 @@ class ConstrainedDMPCEvaluator(_Base):
         With ``config.observer``: ``ConstrainedDMPC(design, lo, hi, observer=kd, ...)`` with
         the trial's Kalman filter (:meth:`observer`), always through the Python loop (the
         compiled loop is full-state only), one noisy run per plant
-        (:meth:`_observer_runs`).
+        (:meth:`_simulate_all`).
         """
         design = self.design(params)
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
         if self.config.observer:
             kd = self.observer(design, params)
-            results = self._observer_runs(
+            results = self._simulate_all(
                 lambda: ConstrainedDMPC(
                     design, lo, hi, window=window, backend="qpsolvers:daqp", observer=kd
-                )
+                ),
+                noisy=True,
             )
         else:
             results = simulate_plants(

@@ -7,13 +7,8 @@ from pathlib import Path
 
 from ..errors import SettingsError
 from ._optuna import optuna
-from .results import (
-    map_parameters,
-    param_importances,
-    stability_region,
-    study_config,
-    write_trials_csv,
-)
+from .results import map_parameters, param_importances, stability_region, write_trials_csv
+from .study import study_config
 
 __all__ = ["write_outputs"]
 

@@ -70,65 +70,58 @@ def plot_pareto_front(study: optuna.Study, *, objectives: tuple[int, int] = (0, 
     infeas = [t for t in trials if not is_feasible(t)]
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     if len(names) == 1:
-        groups: tuple[tuple[list[optuna.trial.FrozenTrial], dict[str, Any]], ...] = (
-            (feas, {"marker": "o", "color": "C0", "label": "feasible"}),
-            (infeas, {"marker": "x", "color": "0.6", "label": "infeasible"}),
-        )
-        for group, style in groups:
-            if group:
-                ax.plot([t.number for t in group], [t.values[0] for t in group], ls="", **style)
-        if feas:
-            order = sorted(feas, key=lambda t: t.number)
-            best = np.minimum.accumulate([t.values[0] for t in order])
-            ax.step(
-                [t.number for t in order], best, where="post", color="C3", label="best feasible"
-            )
+        _draw_history(ax, feas, infeas)
         ax.set_xlabel("trial")
         ax.set_ylabel(_label(names[0], study))
         ax.set_title(f"Study '{study.study_name}': history of {names[0]}")
     else:
         i, j = objectives
-        if infeas:
-            ax.scatter(
-                [t.values[i] for t in infeas],
-                [t.values[j] for t in infeas],
-                marker="x",
-                color="0.75",
-                alpha=0.6,
-                zorder=1,
-                label=f"infeasible ({len(infeas)})",
-            )
-        if feas:
-            ax.scatter(
-                [t.values[i] for t in feas],
-                [t.values[j] for t in feas],
-                color="C0",
-                s=18,
-                label=f"feasible ({len(feas)})",
-            )
-        front = sorted(pareto_front(study), key=lambda t: t.values[i])
-        if front:
-            fx = [t.values[i] for t in front]
-            fy = [t.values[j] for t in front]
-            ax.step(fx, fy, where="post", color="C3", lw=1.2)
-            ax.scatter(fx, fy, color="C3", s=30, zorder=3, label=f"Pareto front ({len(front)})")
+        _draw_front(ax, feas, infeas, sorted(pareto_front(study), key=lambda t: t.values[i]), i, j)
         ax.set_xlabel(_label(names[i], study))
         ax.set_ylabel(_label(names[j], study))
-        if feas:  # the axes show the feasible trials; infeasible ones may lie outside
-            values = np.array([[t.values[i], t.values[j]] for t in feas])
-            log = bool(np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2)
-            if log:
-                ax.set_xscale("log")
-                ax.set_yscale("log")
-            ax.set_xlim(*_limits(values[:, 0], log))
-            ax.set_ylim(*_limits(values[:, 1], log))
-        if front:
-            _annotate(ax, front, fx, fy)
         ax.set_title(f"Study '{study.study_name}': feasible Pareto front")
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best")
     return fig
+
+
+def _draw_history(ax: Any, feas: list, infeas: list) -> None:
+    """Value per trial (feasible dots, infeasible crosses) and the best feasible so far."""
+    styles = ({"marker": "o", "color": "C0", "label": "feasible"},
+              {"marker": "x", "color": "0.6", "label": "infeasible"})  # fmt: skip
+    for group, style in zip((feas, infeas), styles, strict=True):
+        if group:
+            ax.plot([t.number for t in group], [t.values[0] for t in group], ls="", **style)
+    if feas:
+        order = sorted(feas, key=lambda t: t.number)
+        best = np.minimum.accumulate([t.values[0] for t in order])
+        ax.step([t.number for t in order], best, where="post", color="C3", label="best feasible")
+
+
+def _draw_front(ax: Any, feas: list, infeas: list, front: list, i: int, j: int) -> None:
+    """Objectives ``i`` and ``j`` of the trials and the front, the axes scaled to the
+    feasible trials (log axes when they span more than two decades)."""
+    if infeas:
+        ax.scatter([t.values[i] for t in infeas], [t.values[j] for t in infeas], marker="x",
+                   color="0.75", alpha=0.6, zorder=1,
+                   label=f"infeasible ({len(infeas)})")  # fmt: skip
+    if feas:
+        ax.scatter([t.values[i] for t in feas], [t.values[j] for t in feas], color="C0", s=18,
+                   label=f"feasible ({len(feas)})")  # fmt: skip
+        values = np.array([[t.values[i], t.values[j]] for t in feas])
+        log = bool(np.all(values > 0) and np.ptp(np.log10(values), axis=0).max() > 2)
+        if log:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+        ax.set_xlim(*_limits(values[:, 0], log))
+        ax.set_ylim(*_limits(values[:, 1], log))
+    if front:
+        fx = [t.values[i] for t in front]
+        fy = [t.values[j] for t in front]
+        ax.step(fx, fy, where="post", color="C3", lw=1.2)
+        ax.scatter(fx, fy, color="C3", s=30, zorder=3, label=f"Pareto front ({len(front)})")
+        _annotate(ax, front, fx, fy)
 
 
 def plot_param_importances(

@@ -8,13 +8,10 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import inspect
 import math
 import warnings
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from ..analysis import StabilityMap, stability_map
 from ..defaults import default_parameters
@@ -23,7 +20,7 @@ from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig, aggregation_text
-from .spaces import Choice, FloatRange, IntRange, MRACSpace, ParamSpec
+from .study import retry_history, study_config
 
 __all__ = [
     "aggregation",
@@ -37,30 +34,17 @@ __all__ = [
     "param_importances",
     "pareto_front",
     "stability_region",
-    "study_config",
     "summary_rows",
     "trial_rows",
     "write_trials_csv",
 ]
 
 
-def study_config(study: optuna.Study) -> StudyConfig:
-    """The :class:`~pavedesign.tuning.config.StudyConfig` stored with a study."""
-    stored = study.user_attrs.get("pavedesign_config")
-    if stored is None:
-        raise SettingsError(f"study {study.study_name!r} was not created by pavedesign tune")
-    return StudyConfig.from_dict(stored)
-
-
 def objective_names(study: optuna.Study) -> list[str]:
     """Names of the objectives, in the order of ``trial.values``."""
-    stored = study.user_attrs.get("pavedesign_config", {})
-    names = list(stored.get("objectives", []))
-    return (
-        names
-        if len(names) == len(study.directions)
-        else [f"objective_{i}" for i in range(len(study.directions))]
-    )
+    names = list(study.user_attrs.get("pavedesign_config", {}).get("objectives", []))
+    n = len(study.directions)
+    return names if len(names) == n else [f"objective_{i}" for i in range(n)]
 
 
 def aggregation(study: optuna.Study) -> dict[str, Any]:
@@ -81,40 +65,23 @@ def aggregation(study: optuna.Study) -> dict[str, Any]:
 
 
 def constraint_names(study: optuna.Study) -> list[str]:
-    """Names of the constraints stored with each trial."""
+    """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order."""
     return list(study.user_attrs.get("constraint_names", []))
 
 
 def is_feasible(trial: FrozenTrial) -> bool:
-    """A complete trial whose stored constraints are all ``<= 0``."""
-    cons = trial.user_attrs.get("constraints")
-    return (
-        trial.state == TrialState.COMPLETE
-        and isinstance(cons, list)
-        and all(float(c) <= 0.0 for c in cons)
-    )
+    """A complete trial whose constraints (:attr:`FrozenTrial.constraints`) are all ``<= 0``."""
+    return trial.state == TrialState.COMPLETE and all(v <= 0.0 for v in trial.constraints.values())
 
 
-def _complete(study: optuna.Study) -> list[FrozenTrial]:
-    return list(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+def pareto_front(study: optuna.Study) -> list[FrozenTrial]:
+    """The feasible non-dominated trials (all objectives minimised), by the first objective.
 
-
-def pareto_front(study: optuna.Study, *, feasible_only: bool = True) -> list[FrozenTrial]:
-    """Non-dominated trials (all objectives minimised), sorted by the first objective.
-
-    Trial ``a`` dominates ``b`` when :math:`f_i(a) \\le f_i(b)` for every objective
-    and :math:`f_j(a) < f_j(b)` for one.  With ``feasible_only`` only trials whose
-    constraints hold take part (constraint-dominance as in NSGA-II: a feasible trial
-    beats every infeasible one).
+    :attr:`optuna.study.Study.best_trials`: with constraints (set by
+    :meth:`optuna.trial.Trial.set_constraint`) the front of the feasible trials; the
+    filter by :func:`is_feasible` only drops trials of a study without any.
     """
-    trials = [t for t in _complete(study) if (is_feasible(t) or not feasible_only)]
-    if not trials:
-        return []
-    F = np.array([t.values for t in trials], dtype=float)
-    le = np.all(F[:, None, :] <= F[None, :, :], axis=2)
-    lt = np.any(F[:, None, :] < F[None, :, :], axis=2)
-    dominated = np.any(le & lt, axis=0)  # column j dominated by some row i
-    front = [t for t, d in zip(trials, dominated, strict=True) if not d]
+    front = [t for t in study.best_trials if is_feasible(t)]
     return sorted(front, key=lambda t: (t.values[0], t.number))
 
 
@@ -122,7 +89,7 @@ def best_trial(study: optuna.Study, objective: int | str = 0) -> FrozenTrial | N
     """The feasible trial with the smallest value of one objective (``None`` if none)."""
     names = objective_names(study)
     i = names.index(objective) if isinstance(objective, str) else int(objective)
-    feas = [t for t in _complete(study) if is_feasible(t)]
+    feas = [t for t in study.get_trials(deepcopy=False) if is_feasible(t)]
     return min(feas, key=lambda t: (t.values[i], t.number)) if feas else None
 
 
@@ -149,9 +116,8 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         row["robust"] = agg["robust"]
         for k, v in t.params.items():
             row[f"param_{k}"] = v
-        stored = t.user_attrs.get("constraints") or []
-        for i, name in enumerate(cons):
-            row[f"c_{name}"] = stored[i] if i < len(stored) else ""
+        for name in cons:
+            row[f"c_{name}"] = t.constraints.get(name, "")
         row["feasible"] = int(is_feasible(t))
         row["pareto"] = int(t.number in front)
         for k, v in (t.user_attrs.get("info") or {}).items():
@@ -159,7 +125,8 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         dur = t.duration
         row["duration_s"] = "" if dur is None else dur.total_seconds()
         row["worker"] = t.user_attrs.get("worker", "")
-        row["retry_of"] = t.system_attrs.get("failed_trial", "")
+        history = retry_history(t)
+        row["retry_of"] = history[0] if history else ""
         row["error"] = t.user_attrs.get("error", "")
         row["surplus"] = t.user_attrs.get("surplus", "")
         rows.append(row)
@@ -181,25 +148,15 @@ def write_trials_csv(study: optuna.Study, path: str | Path) -> Path:
     return path
 
 
-def _ped_anova(quantile: float) -> optuna.importance.BaseImportanceEvaluator:
-    cls = optuna.importance.PedAnovaImportanceEvaluator
-    params = inspect.signature(cls).parameters
-    for key in ("target_quantile", "baseline_quantile"):  # Optuna >= 4 / 3.6
-        if key in params:
-            kwargs: dict[str, Any] = {key: quantile}  # the name depends on the version
-            return cls(**kwargs)
-    return cls()  # pragma: no cover
-
-
 def param_importances(
     study: optuna.Study, *, quantile: float = 0.25
 ) -> dict[str, dict[str, float]]:
     """PED-ANOVA importance of each searched parameter for each objective.
 
-    Uses :class:`optuna.importance.PedAnovaImportanceEvaluator` (Watanabe et al.,
-    IJCAI 2023; no scikit-learn needed) on the complete trials: how much each
-    parameter's distribution among the best ``quantile`` of the trials differs from its
-    distribution over all of them, normalised to sum to one.
+    :class:`optuna.importance.PedAnovaImportanceEvaluator` (Watanabe et al., IJCAI 2023;
+    no scikit-learn needed) on the complete trials: how much each parameter's
+    distribution among the best ``quantile`` of the trials differs from its distribution
+    over all of them, normalised to sum to one.
 
     Parameters
     ----------
@@ -207,7 +164,7 @@ def param_importances(
         The study.
     quantile
         Share of the best trials that defines "good" (0.25: the best quarter; the
-        method wants at least about 5 trials there).
+        method wants at least about 5 trials there), in ``(0, 1)``.
 
     Returns
     -------
@@ -219,25 +176,22 @@ def param_importances(
     SettingsError
         With fewer than two complete trials or no parameter that varies.
     """
-    if not (isinstance(quantile, float | int) and 0 < quantile <= 1):
-        raise SettingsError(f"quantile = {quantile!r} must lie in (0, 1], e.g. 0.25")
-    trials = _complete(study)
+    if not (isinstance(quantile, float | int) and 0 < quantile < 1):
+        raise SettingsError(f"quantile = {quantile!r} must lie in (0, 1), e.g. 0.25")
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if len(trials) < 2:
         raise SettingsError(
             f"study {study.study_name!r} has {len(trials)} complete trial(s); parameter "
             "importances need at least 2 (run more trials)"
         )
-    varying = sorted(
-        {k for t in trials for k in t.params if len({u.params.get(k) for u in trials}) > 1}
-    )
-    if not varying:
+    if not any(len({str(t.params.get(k)) for t in trials}) > 1 for k in trials[0].params):
         raise SettingsError("no parameter varies across the complete trials; nothing to rank")
+    evaluator = optuna.importance.PedAnovaImportanceEvaluator(target_quantile=float(quantile))
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(objective_names(study)):
-        evaluator = _ped_anova(quantile)
 
         def target(t: FrozenTrial, i: int = i) -> float:
-            return t.values[i]
+            return float(t.values[i])
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -251,14 +205,6 @@ def param_importances(
     return out
 
 
-def _axis(spec: ParamSpec, points: int) -> np.ndarray:
-    if isinstance(spec, FloatRange):
-        return np.asarray(spec.grid(points))
-    if isinstance(spec, IntRange | Choice):
-        return np.asarray(spec.grid(points), dtype=float)
-    return np.array([float(spec)])
-
-
 def map_parameters(
     study_or_config: optuna.Study | StudyConfig, *, at: dict[str, float] | None = None
 ) -> dict[str, float]:
@@ -266,10 +212,8 @@ def map_parameters(
     ``at``, else the feasible trial with the smallest first objective, else the search
     space's fixed values and the defaults of :func:`pavedesign.defaults.default_parameters`
     (Table II: t_s = 20 s, rho = 1; dt = 0.1 s, gamma_0 = 0.2)."""
-    if isinstance(study_or_config, StudyConfig):
-        config, study = study_or_config, None
-    else:
-        study, config = study_or_config, study_config(study_or_config)
+    study = None if isinstance(study_or_config, StudyConfig) else study_or_config
+    config = _mrac_config(study_or_config)
     defaults = default_parameters("mrac")
     base: dict[str, float] = {k: float(defaults[k]) for k in ("t_s", "rho", "dt", "gamma_0")}
     base.update({k: float(v) for k, v in config.search_space.fixed().items()})
@@ -277,9 +221,38 @@ def map_parameters(
     if best is not None:
         base.update({k: float(v) for k, v in best.params.items()})
         base["trial"] = float(best.number)
-    if at:
-        base.update({k: float(v) for k, v in at.items()})
+    base.update({k: float(v) for k, v in (at or {}).items()})
     return base
+
+
+def _mrac_config(study_or_config: optuna.Study | StudyConfig) -> StudyConfig:
+    config = (
+        study_or_config
+        if isinstance(study_or_config, StudyConfig)
+        else study_config(study_or_config)
+    )
+    if config.controller != "mrac":
+        raise SettingsError(
+            f"the map over (gamma_1, gamma_2) is an MRAC map; this study tunes "
+            f"{config.controller!r}"
+        )
+    return config
+
+
+def _mrac_map(config: StudyConfig, g1: list, g2: list, p: dict[str, float]) -> StabilityMap:
+    """:func:`pavedesign.analysis.stability_map` with the study's model, scenario, ``tol``
+    and ``window_s`` and the parameters ``p`` (``t_s``, ``rho``, ``dt``, ``gamma_0``)."""
+    return stability_map(
+        load_model(config.model),
+        [float(g) for g in g1],
+        [float(g) for g in g2],
+        scenario=config.make_scenario(),
+        tol=config.tol,
+        window_s=config.window_s,
+        reference=reference_model(p["t_s"], p["rho"]),
+        dt=p["dt"],
+        gamma_0=p["gamma_0"],
+    )
 
 
 def stability_region(
@@ -290,132 +263,78 @@ def stability_region(
 ) -> StabilityMap:
     """The MRAC's stable region over ``(gamma_1, gamma_2)`` for a study's search space.
 
-    Calls :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid
-    spanning the search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges),
-    with the study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters
-    (``t_s``, ``rho``, ``gamma_0``, ``dt``) of ``at`` -- by default those of the
-    feasible trial with the smallest first objective, else the space's fixed values or
-    Table II (t_s = 20 s, rho = 1).
+    :func:`pavedesign.analysis.stability_map` on a ``points x points`` grid spanning the
+    search space of ``gamma_1`` and ``gamma_2`` (geometric for log ranges), with the
+    study's scenario, ``tol`` and ``window_s``, and the other MRAC parameters of
+    :func:`map_parameters` (``at``, by default the best feasible trial's).
 
     Raises
     ------
     SettingsError
-        For a study that is not an MRAC study.
+        For a study that is not an MRAC study, or ``points < 2``.
     """
-    config = (
-        study_or_config
-        if isinstance(study_or_config, StudyConfig)
-        else study_config(study_or_config)
-    )
-    if config.controller != "mrac":
-        raise SettingsError(
-            f"the stable region over (gamma_1, gamma_2) is an MRAC map; this study tunes "
-            f"{config.controller!r}"
-        )
+    config = _mrac_config(study_or_config)
     if isinstance(points, bool) or not isinstance(points, int) or points < 2:
         raise SettingsError(f"points = {points!r} must be an integer >= 2")
     space = config.search_space
-    if not isinstance(space, MRACSpace):  # StudyConfig ties the space to the controller
-        raise SettingsError(f"an MRAC study needs an MRACSpace, got {type(space).__name__}")
-    base = map_parameters(study_or_config, at=at)
-    plant = load_model(config.model)
-    return stability_map(
-        plant,
-        _axis(space.gamma_1, points).tolist(),
-        _axis(space.gamma_2, points).tolist(),
-        scenario=config.make_scenario(),
-        tol=config.tol,
-        window_s=config.window_s,
-        reference=reference_model(base["t_s"], base["rho"]),
-        dt=base["dt"],
-        gamma_0=base["gamma_0"],
-    )
+    grid = space.grid(points)
+    g1, g2 = (list(grid.get(k, [getattr(space, k)])) for k in ("gamma_1", "gamma_2"))
+    return _mrac_map(config, g1, g2, map_parameters(study_or_config, at=at))
 
 
 def map_at_trials(study: optuna.Study) -> dict[int, bool]:
     """The map's classification at each complete trial's own ``(gamma_1, gamma_2)``.
 
     :func:`pavedesign.analysis.stability_map` on a one-point grid at the trial's own
-    parameters (its ``dt``, ``gamma_0``, ``t_s``, ``rho`` where the space varies them,
-    else those of :func:`map_parameters`), with the study's scenario, ``tol`` and
-    ``window_s``: the same model, sampling time and criterion as the trial's
-    ``instability`` constraint, so it equals :func:`is_feasible` of the trial.  A
-    :func:`stability_region` grid shows the verdict of its *nodes*; a trial between
-    nodes across the boundary can differ from its nearest node.
+    parameters (those of :func:`map_parameters` where the space fixes them): the same
+    model, sampling time and criterion as the trial's ``instability`` constraint, so it
+    equals :func:`is_feasible` of the trial.  A :func:`stability_region` grid shows the
+    verdict of its *nodes*; a trial between nodes can differ from its nearest node.
 
     Returns
     -------
     dict
         ``trial number -> stable``.
     """
-    config = study_config(study)
-    if config.controller != "mrac":
-        raise SettingsError(
-            f"the map over (gamma_1, gamma_2) is an MRAC map; this study tunes "
-            f"{config.controller!r}"
-        )
+    config = _mrac_config(study)
     base = map_parameters(study)
-    plant = load_model(config.model)
-    scenario = config.make_scenario()
     out: dict[int, bool] = {}
     for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         p = {**base, **{k: float(v) for k, v in t.params.items()}}
-        m = stability_map(
-            plant,
-            [p["gamma_1"]],
-            [p["gamma_2"]],
-            scenario=scenario,
-            tol=config.tol,
-            window_s=config.window_s,
-            reference=reference_model(p["t_s"], p["rho"]),
-            dt=p["dt"],
-            gamma_0=p["gamma_0"],
-        )
-        out[t.number] = bool(m.stable[0, 0])
+        out[t.number] = bool(_mrac_map(config, [p["gamma_1"]], [p["gamma_2"]], p).stable[0, 0])
     return out
 
 
 def summary_rows(study: optuna.Study, limit: int = 10) -> list[dict[str, Any]]:
     """The Pareto-front rows of :func:`trial_rows` (at most ``limit``), for printing."""
-    front = [t.number for t in pareto_front(study)][:limit]
     rows = {r["number"]: r for r in trial_rows(study)}
-    return [rows[n] for n in front]
+    return [rows[t.number] for t in pareto_front(study)[:limit]]
 
 
 def format_summary(study: optuna.Study, limit: int = 10) -> str:
     """A short text report: counts and the feasible Pareto front."""
     trials = study.get_trials(deepcopy=False)
-    complete = [t for t in trials if t.state == TrialState.COMPLETE]
-    feas = [t for t in complete if is_feasible(t)]
-    objs = objective_names(study)
+    n = {s: sum(t.state == s for t in trials) for s in TrialState}
+    surplus = f", {n[TrialState.PRUNED]} surplus (pruned unrun)" if n[TrialState.PRUNED] else ""
     lines = [
-        f"study {study.study_name!r}: {len(trials)} trials, {len(complete)} complete, "
-        f"{len(feas)} feasible, "
-        f"{sum(t.state == TrialState.FAIL for t in trials)} failed or interrupted"
-        + (
-            f", {n_surplus} surplus (pruned unrun)"
-            if (n_surplus := sum(t.state == TrialState.PRUNED for t in trials))
-            else ""
-        ),
+        f"study {study.study_name!r}: {len(trials)} trials, {n[TrialState.COMPLETE]} complete, "
+        f"{sum(map(is_feasible, trials))} feasible, {n[TrialState.FAIL]} failed or "
+        f"interrupted{surplus}",
         aggregation(study)["text"],
     ]
+    n_front = len(pareto_front(study))
     front = summary_rows(study, limit)
     if not front:
         lines.append("no feasible trial yet: widen the search space or relax the constraints")
         return "\n".join(lines)
-    params = [k for k in front[0] if k.startswith("param_")]
-    header = ["trial", *objs, *(p[len("param_") :] for p in params)]
-    n_front = len(pareto_front(study))
+    columns = ["number", *objective_names(study), *(k for k in front[0] if k.startswith("param_"))]
     shown = f", the first {len(front)} shown" if len(front) < n_front else ""
     lines.append(f"feasible Pareto front ({n_front} trials{shown}):")
-    lines.append("  " + "  ".join(f"{h:>10}" for h in header))
-    for row in front:
-        cells = [str(row["number"]), *(_fmt(row[o]) for o in objs), *(_fmt(row[p]) for p in params)]
+    header = ["trial", *(c.removeprefix("param_") for c in columns[1:])]
+    for cells in [header, *([_fmt(row[c]) for c in columns] for row in front)]:
         lines.append("  " + "  ".join(f"{c:>10}" for c in cells))
     return "\n".join(lines)
 
 
 def _fmt(v: object) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+    return f"{v:.4g}" if isinstance(v, float) else str(v)

@@ -1,53 +1,35 @@
-"""Optuna studies: storage, samplers, workers, the shared target, killed workers.
+"""Optuna studies: storage, sampler, workers on one shared target, killed workers retried.
 
 Storage
-    Any SQLAlchemy URL (:func:`make_storage`); the default is the embedded SQLite
-    file ``sqlite:///tuning.db`` (:data:`DEFAULT_STORAGE`).  Several workers -- the
-    ``jobs`` processes of :func:`run_study`, or ``pavedesign tune`` started on several
-    machines against one PostgreSQL URL (``postgresql+psycopg://user:pw@host/db``, driver
-    from ``pip install "pavedesign[postgres]"``) -- share one study by name
-    (``load_if_exists``); each of them runs :meth:`optuna.study.Study.optimize`.
+    Any SQLAlchemy URL (:func:`make_storage`, default ``sqlite:///tuning.db``); several
+    workers -- the ``jobs`` processes of :func:`run_study`, or ``pavedesign tune`` on
+    several machines against one PostgreSQL URL -- share one study by name
+    (``load_if_exists``), each running :meth:`optuna.study.Study.optimize`.
 
 Constraints
-    Each trial stores its constraint values (``c <= 0`` feasible) in the user
-    attribute ``"constraints"``; the constraint-aware samplers (TPE, NSGA-II) read them
-    through ``constraints_func`` (:class:`StoredConstraints`), and the CSV, the Pareto
-    front and the plots read the same attribute, whatever the sampler.
+    The objective sets each constraint with :meth:`optuna.trial.Trial.set_constraint`
+    (``c <= 0`` feasible): the samplers, ``study.best_trials`` and
+    :attr:`optuna.trial.FrozenTrial.constraints` all read them, whatever the sampler.
 
 The target
-    ``n_trials`` is the study's *total*: the number of ``COMPLETE`` trials, shared by
-    every worker that joins, whatever machine it runs on.  Each worker stops through
-    Optuna's :class:`optuna.study.MaxTrialsCallback` (``states=(COMPLETE,)``) once the
-    study holds that many; a worker that finds it reached runs nothing.  The same call
-    with a larger ``n_trials`` extends the study to the new total.  The largest target
-    given so far is stored with the study (user attribute ``"target_trials"``), which
-    ``resume=True`` (``pavedesign tune ... --resume``) runs to.
-
-    ``MaxTrialsCallback`` only stops a worker after its trial; workers that started a
-    trial meanwhile would overshoot.  So that a study ends with exactly ``n_trials``
-    complete trials, a trial first checks that the trials ahead of it -- complete ones,
-    trials waiting to be retried, and running ones with a smaller number -- leave room
-    for it (:class:`TrialObjective`).  If they do not, it waits while only running trials
-    stand in the way (one of them may be killed: the heartbeat then fails it and its
-    retry takes its place), and otherwise ends ``PRUNED`` at once, before any parameter
-    is sampled, with the reason in the user attribute ``"surplus"``.  Pruned trials do
-    not count towards the target.  A trial the heartbeat has just failed keeps its place
-    until its retry is enqueued (:data:`RETRY_ENQUEUE_WINDOW_S`).
+    ``n_trials`` is the study's total of ``COMPLETE`` trials, shared by every worker.  Each
+    stops through :class:`optuna.study.MaxTrialsCallback` (``states=(COMPLETE,)``); the
+    largest target given is stored with the study (user attribute ``"target_trials"``,
+    what ``resume=True`` runs to).  That callback only looks after a worker's own trial,
+    so that workers do not overshoot, a trial first checks that the trials ahead of it
+    leave it a place (:meth:`TrialObjective.admit`): it waits while only running trials
+    stand in the way, else it ends ``PRUNED`` before sampling, with the reason in the user
+    attribute ``"surplus"``.
 
 Killed workers
-    Optuna's heartbeat: every running trial records one every ``heartbeat_interval`` s;
-    a trial whose last heartbeat is older than ``grace_period`` s is failed by
-    :func:`optuna.storages.fail_stale_trials` (Optuna calls it before each trial of a
-    worker; :func:`run_study` and a waiting trial call it too) and re-enqueued with the
-    same parameters by ``RetryFailedTrialCallback`` (``RetryHeartbeatStaleTrialCallback``
-    since Optuna 4.9; at most :data:`MAX_RETRY` times; the retry records
-    ``failed_trial`` and ``retry_history`` in its system attributes), which the next
-    worker runs before sampling anything new.  The failed trial does not count; its
-    retry does, once.  Trials that failed because of a design error
-    (:class:`~pavedesign.errors.PavedesignError`, message in the user attribute
-    ``"error"``) do not count either; a worker gives up (:class:`SettingsError`) when
-    the study holds as many of them as its target (at least 10).  A worker *process* that ends
-    abnormally is a :class:`~pavedesign.errors.TuningError`.
+    Optuna's heartbeat: a trial whose heartbeat is ``grace_period`` s old is failed by
+    :func:`optuna.storages.fail_stale_trials` and re-enqueued with its parameters by
+    :class:`optuna.storages.RetryHeartbeatStaleTrialCallback` (at most :data:`MAX_RETRY`
+    times); the next worker runs the retry first, which counts once.  Trials failed by a
+    design error (user attribute ``"error"``) do not count; a worker gives up
+    (:class:`~pavedesign.errors.SettingsError`) when the study holds as many of them as its
+    target (at least 10).  A worker *process* that ends abnormally is a
+    :class:`~pavedesign.errors.TuningError`.  See ``docs/tuning.md``.
 """
 
 from __future__ import annotations
@@ -61,7 +43,7 @@ import time
 import warnings
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import sqlalchemy.exc
@@ -71,18 +53,11 @@ from ._optuna import FrozenTrial, TrialState, optuna
 from .config import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, DEFAULT_STORAGE, StudyConfig
 from .evaluate import make_evaluator
 
-try:  # Optuna >= 4.9: RetryFailedTrialCallback renamed, the storage argument too
-    from optuna.storages import RetryHeartbeatStaleTrialCallback as _RetryCallback
-
-    _CALLBACK_KW = "heartbeat_stale_trial_callback"
-except ImportError:  # pragma: no cover - Optuna 3.6 - 4.8
-    from optuna.storages import RetryFailedTrialCallback as _RetryCallback
-
-    _CALLBACK_KW = "failed_trial_callback"
-
 __all__ = [
     "DEFAULT_STORAGE",
-    "StoredConstraints",
+    "MAX_RETRY",
+    "RETRY_ENQUEUE_WINDOW_S",
+    "SQLITE_TIMEOUT_S",
     "TrialObjective",
     "TuningResult",
     "count_done",
@@ -90,8 +65,10 @@ __all__ = [
     "make_sampler",
     "make_storage",
     "open_study",
+    "retry_history",
     "run_study",
     "run_worker",
+    "study_config",
 ]
 
 #: How often an interrupted trial is re-run at most.
@@ -100,16 +77,35 @@ MAX_RETRY = 3
 #: Seconds a SQLite storage waits for the write lock when several processes share it.
 SQLITE_TIMEOUT_S = 120
 
-_HAS_SET_CONSTRAINT = hasattr(optuna.trial.Trial, "set_constraint")
+#: Seconds a trial failed by the heartbeat keeps its place while its retry is not yet
+#: enqueued: :func:`optuna.storages.fail_stale_trials` sets the trial ``FAIL`` and only
+#: then enqueues its retry; in between, a new trial would take the place and leave the
+#: retry to be pruned (the PostgreSQL kill test caught it in CI).
+RETRY_ENQUEUE_WINDOW_S = 30.0
+
 _CONFIG_KEY = "pavedesign_config"
 _TARGET_KEY = "target_trials"
 _CONSTRAINTS_KEY = "constraint_names"
+_Retry = optuna.storages.RetryHeartbeatStaleTrialCallback
 #: Attempts at opening a storage whose tables other workers are creating at that moment.
 _SCHEMA_ATTEMPTS = 5
 
 
 def _worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _ignore_experimental() -> None:
+    warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+
+
+def retry_history(trial: FrozenTrial) -> list[int]:
+    """:meth:`optuna.storages.RetryHeartbeatStaleTrialCallback.retry_history` (without its
+    ``ExperimentalWarning``): the trials a retry re-runs, the first failed one first; empty
+    for a trial that is not a retry."""
+    with warnings.catch_warnings():
+        _ignore_experimental()
+        return list(_Retry.retry_history(trial))
 
 
 # --------------------------------------------------------------------------- storage
@@ -124,14 +120,11 @@ def make_storage(
     Parameters
     ----------
     url
-        ``sqlite:///tuning.db`` (default), ``postgresql://user:pw@host/db``, ... or
-        ``None`` for :class:`optuna.storages.InMemoryStorage`.
+        ``sqlite:///tuning.db`` (default), ``postgresql+psycopg://user:pw@host/db``, ...
+        or ``None`` for :class:`optuna.storages.InMemoryStorage`.
     heartbeat_interval, grace_period
-        Heartbeat of running trials (s, integers; ``None`` disables it).
-
-    Returns
-    -------
-    optuna.storages.BaseStorage
+        Heartbeat of running trials (s, integers; ``None`` disables it), with
+        :class:`optuna.storages.RetryHeartbeatStaleTrialCallback`.
 
     Raises
     ------
@@ -148,28 +141,23 @@ def make_storage(
     for name, v in (("heartbeat_interval", heartbeat_interval), ("grace_period", grace_period)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
             raise SettingsError(f"{name} = {v!r} must be a whole number of seconds >= 1 or None")
-    engine_kwargs: dict[str, Any] = {}
-    memory = url.startswith("sqlite") and (":memory:" in url or url.rstrip("/") == "sqlite:")
-    if url.startswith("sqlite"):
-        # Several processes write one SQLite file: wait for the lock instead of failing.
-        engine_kwargs["connect_args"] = {"timeout": SQLITE_TIMEOUT_S}
-    kwargs: dict[str, Any] = {}
+    sqlite = url.startswith("sqlite")
+    memory = sqlite and (":memory:" in url or url.rstrip("/") == "sqlite:")
+    # several processes write one SQLite file: wait for the lock instead of failing
+    engine = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}} if sqlite else {}
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            _ignore_experimental()
+            beat: dict[str, Any] = {}
             if heartbeat_interval is not None and not memory:
-                kwargs = {
-                    "heartbeat_interval": heartbeat_interval,
-                    "grace_period": grace_period,
-                    _CALLBACK_KW: _RetryCallback(max_retry=MAX_RETRY),
-                }
+                beat = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period,
+                        "heartbeat_stale_trial_callback": _Retry(max_retry=MAX_RETRY)}  # fmt: skip
             for attempt in range(_SCHEMA_ATTEMPTS):
                 try:
-                    return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, **kwargs)
+                    return optuna.storages.RDBStorage(url, engine_kwargs=engine, **beat)
                 except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
-                    # Workers started at once on an empty PostgreSQL database all create
-                    # Optuna's tables; all but one fail on "already exists".  The tables
-                    # are there after the winner's commit: open the storage again.
+                    # workers started at once on an empty PostgreSQL database all create
+                    # Optuna's tables and all but one fail on "already exists": try again
                     if attempt == _SCHEMA_ATTEMPTS - 1:
                         raise
                     time.sleep(0.5 * (attempt + 1))
@@ -182,61 +170,40 @@ def make_storage(
         ) from e
 
 
-def _storage_url(storage: Any) -> str | None:
-    return getattr(storage, "url", None)
+def make_sampler(config: StudyConfig, seed: int | None = None) -> optuna.samplers.BaseSampler:
+    """The sampler of ``config.sampler``.
 
-
-# --------------------------------------------------------------------------- samplers
-class StoredConstraints:
-    """``constraints_func`` of the samplers: the trial's user attribute ``"constraints"``.
-
-    Parameters
-    ----------
-    n
-        Number of constraints (a trial without them counts as infeasible).
+    ``tpe``: :class:`optuna.samplers.TPESampler` (multivariate, constant liar for parallel
+    workers); ``nsga2``: :class:`optuna.samplers.NSGAIISampler`; both read the constraints
+    of :meth:`optuna.trial.Trial.set_constraint`.  ``random``; ``grid``:
+    :class:`optuna.samplers.GridSampler` over ``config.search_space.grid(grid_points)``.
     """
-
-    def __init__(self, n: int) -> None:
-        self.n = int(n)
-
-    def __call__(self, trial: FrozenTrial) -> list[float]:
-        values = trial.user_attrs.get("constraints")
-        if not isinstance(values, list) or len(values) != self.n:
-            return [1.0] * self.n
-        return [float(v) for v in values]
-
-
-def make_sampler(
-    config: StudyConfig, n_constraints: int, seed: int | None = None
-) -> optuna.samplers.BaseSampler:
-    """The sampler of ``config.sampler``, constraint-aware where Optuna allows it.
-
-    ``tpe``: :class:`optuna.samplers.TPESampler` (multivariate, constant liar for
-    parallel workers, ``constraints_func``); ``nsga2``:
-    :class:`optuna.samplers.NSGAIISampler` with ``constraints_func``; ``random``;
-    ``grid``: :class:`optuna.samplers.GridSampler` over
-    :meth:`~pavedesign.tuning.spaces.SearchSpace.grid` (the study stops when the grid
-    is exhausted).
-    """
-    # Optuna >= 5 reads the constraints set by Trial.set_constraint (TrialObjective does);
-    # older versions need constraints_func.
-    cons = None if _HAS_SET_CONSTRAINT else StoredConstraints(n_constraints)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        _ignore_experimental()
         if config.sampler == "tpe":
-            return optuna.samplers.TPESampler(
-                seed=seed, multivariate=True, constant_liar=True, constraints_func=cons
-            )
+            return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
         if config.sampler == "nsga2":
-            return optuna.samplers.NSGAIISampler(
-                seed=seed, population_size=config.population_size, constraints_func=cons
-            )
+            return optuna.samplers.NSGAIISampler(seed=seed, population_size=config.population_size)
         if config.sampler == "random":
             return optuna.samplers.RandomSampler(seed=seed)
         return optuna.samplers.GridSampler(config.search_space.grid(config.grid_points), seed=seed)
 
 
 # --------------------------------------------------------------------------- studies
+def study_config(study: optuna.Study) -> StudyConfig:
+    """The :class:`~pavedesign.tuning.config.StudyConfig` stored with a study.
+
+    Raises
+    ------
+    SettingsError
+        When the study was not created by pavedesign.
+    """
+    stored = study.user_attrs.get(_CONFIG_KEY)
+    if stored is None:
+        raise SettingsError(f"study {study.study_name!r} was not created by pavedesign tune")
+    return StudyConfig.from_dict(stored)
+
+
 def open_study(
     config: StudyConfig,
     storage: optuna.storages.BaseStorage,
@@ -251,32 +218,23 @@ def open_study(
     ------
     SettingsError
         When the stored study was run with other evaluation settings (controller,
-        objectives, scenario, plant set ...) or another search (space, sampler): their
-        trials would not be comparable; use another ``study_name``.
+        objectives, scenario, plant set ...) or another search (space, sampler); use
+        another ``study_name``.
     """
     name = study_name or config.controller
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        study = optuna.create_study(
-            storage=storage,
-            study_name=name,
-            directions=config.directions,
-            sampler=sampler,
-            load_if_exists=True,
-        )
+    study = optuna.create_study(storage=storage, study_name=name, directions=config.directions,
+                                sampler=sampler, load_if_exists=True)  # fmt: skip
     stored = study.user_attrs.get(_CONFIG_KEY)
     if stored is None:
         study.set_user_attr(_CONFIG_KEY, config.to_dict())
         study.set_user_attr(_CONSTRAINTS_KEY, list(constraint_names))
-    else:
-        diff = config.mismatch(stored)
-        if diff:
-            raise SettingsError(
-                f"study {name!r} in {_storage_url(storage) or 'memory'} was run with other "
-                f"settings ({'; '.join(diff)}); its trials would not be comparable. Use the "
-                "same settings, --resume to continue with the stored ones, or start a new "
-                "study with --study NAME"
-            )
+    elif diff := config.mismatch(stored):
+        raise SettingsError(
+            f"study {name!r} in {getattr(storage, 'url', 'memory')} was run with other "
+            f"settings ({'; '.join(diff)}); its trials would not be comparable. Use the "
+            "same settings, --resume to continue with the stored ones, or start a new "
+            "study with --study NAME"
+        )
     if [d.name for d in study.directions] != ["MINIMIZE"] * len(config.objectives):
         raise SettingsError(
             f"study {name!r} has directions {[d.name for d in study.directions]}, not one "
@@ -298,30 +256,27 @@ def load_config(storage: optuna.storages.BaseStorage, study_name: str) -> StudyC
     except KeyError as e:
         names = optuna.get_all_study_names(storage)
         raise SettingsError(
-            f"no study {study_name!r} in {_storage_url(storage)}; studies there: {names}"
+            f"no study {study_name!r} in {getattr(storage, 'url', None)}; studies there: {names}"
         ) from e
-    stored = study.user_attrs.get(_CONFIG_KEY)
-    if stored is None:
-        raise SettingsError(f"study {study_name!r} was not created by pavedesign tune")
-    return StudyConfig.from_dict(stored)
+    return study_config(study)
 
 
 def count_done(study: optuna.Study) -> int:
     """Trials that count towards the target: the ``COMPLETE`` ones (what
-    :class:`optuna.study.MaxTrialsCallback` counts).  Interrupted trials (``FAIL``, their
-    retry counts instead), design errors (``FAIL``) and surplus trials (``PRUNED``) do not."""
+    :class:`optuna.study.MaxTrialsCallback` counts); interrupted trials (their retry counts
+    instead), design errors (``FAIL``) and surplus trials (``PRUNED``) do not."""
     return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
 
 def _fail_stale_trials(study: optuna.Study) -> None:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        _ignore_experimental()
         optuna.storages.fail_stale_trials(study)
 
 
 # --------------------------------------------------------------------------- objective
 class TrialObjective:
-    """The Optuna objective: admit, suggest, evaluate, store constraints and figures.
+    """The Optuna objective: admit, suggest, evaluate, set the constraints and figures.
 
     Parameters
     ----------
@@ -330,12 +285,11 @@ class TrialObjective:
     evaluator
         An :class:`~pavedesign.tuning.evaluate.Evaluator`.
     target
-        The study's target of complete trials; ``None``: no admission check (every trial
-        is evaluated, e.g. when the caller runs ``study.optimize(n_trials=...)`` itself).
+        The study's target of complete trials; ``None``: every trial is evaluated.
     poll_s
         Seconds between two looks at the study while a trial waits for running ones;
         ``None`` when the storage has no heartbeat (a killed worker's trial would never
-        end, so a trial does not wait for running ones but ends as surplus).
+        end, so a trial does not wait but ends as surplus).
     """
 
     def __init__(
@@ -352,44 +306,25 @@ class TrialObjective:
         self.worker = _worker_id()
 
     def admit(self, trial: optuna.Trial) -> bool:
-        """Whether this trial has a place below the target (see the module docstring).
+        """Whether this trial has a place below the target.
 
-        Trials ahead of it: the complete ones, those waiting to be retried, and the running
-        ones that are admitted or came first (retries before new trials, then by number).
-        While only running trials stand in the way it waits, failing stale ones
-        (:func:`optuna.storages.fail_stale_trials`); otherwise it records the reason in
-        the user attribute ``"surplus"`` and returns ``False``.
+        Ahead of it: the complete trials, the waiting (retried) ones, a trial the heartbeat
+        failed whose retry is not enqueued yet (:data:`RETRY_ENQUEUE_WINDOW_S`) and the
+        running ones that are admitted or came first (retries before new trials, then by
+        number: a retry never waits for a new trial, so no deadlock).  While only running
+        trials stand in the way it waits, failing stale ones; otherwise it records the
+        reason in the user attribute ``"surplus"`` and returns ``False``.
         """
         if self.target is None:
             return True
         study = trial.study
-        retry = False  # set from the stored copy of this trial in the loop below
-
-        def ahead(t: FrozenTrial) -> bool:
-            # A running trial stands ahead when it is evaluating (admitted), or when it came
-            # first: for a retry, a retry with a smaller number; for a new trial, any trial
-            # with a smaller number or any retry.  Retries go first, so a killed trial is
-            # re-run even when new trials wait for the last places (no deadlock: a retry
-            # never waits for a new trial that is itself waiting).
-            if t.state != TrialState.RUNNING or t.number == trial.number:
-                return False
-            if t.user_attrs.get("admitted"):
-                return True
-            t_retry = "failed_trial" in t.system_attrs
-            if retry:
-                return t_retry and t.number < trial.number
-            return t_retry or t.number < trial.number
-
         while True:
             trials = study.get_trials(deepcopy=False)
-            retry = any(
-                t.number == trial.number and "failed_trial" in t.system_attrs for t in trials
-            )
+            retry = any(t.number == trial.number and retry_history(t) for t in trials)
             complete = sum(t.state == TrialState.COMPLETE for t in trials)
             waiting = sum(t.state == TrialState.WAITING for t in trials)
-            # a trial the heartbeat failed a moment ago whose retry is not enqueued yet
-            # keeps its place as a running one would (see _awaits_retry)
-            running = sum(ahead(t) for t in trials) + _awaiting_retry(trials)
+            running = sum(_ahead(t, trial.number, retry) for t in trials)
+            running += _awaiting_retry(trials)
             if complete >= self.target:
                 reason = f"the study reached its target of {self.target} complete trials"
             elif complete + waiting + running < self.target:
@@ -415,16 +350,9 @@ class TrialObjective:
         try:
             ev = self.evaluator.evaluate(params)
             values = tuple(float(ev.objectives[o]) for o in self.config.objectives)
-            cons = [float(ev.constraints[c]) for c in self.evaluator.constraint_names]
-            info = {k: float(v) for k, v in ev.info.items()}
-            bad = [
-                k
-                for k, v in [
-                    *zip(self.config.objectives, values, strict=True),
-                    *ev.constraints.items(),
-                ]
-                if not math.isfinite(float(v))
-            ]
+            cons = {c: float(ev.constraints[c]) for c in self.evaluator.constraint_names}
+            bad = [k for k, v in [*zip(self.config.objectives, values, strict=True),
+                                  *cons.items()] if not math.isfinite(v)]  # fmt: skip
             if bad:
                 raise SettingsError(f"the evaluation of {params} gave non-finite {bad}")
         except PavedesignError as e:
@@ -433,40 +361,37 @@ class TrialObjective:
         except BaseException as e:  # a bug, Ctrl-C ...: Optuna fails the trial, no retry
             trial.set_user_attr("aborted", type(e).__name__)
             raise
-        trial.set_user_attr("constraints", cons)
-        if _HAS_SET_CONSTRAINT:
-            for cname, value in zip(self.evaluator.constraint_names, cons, strict=True):
-                trial.set_constraint(cname, value)
+        for name, value in cons.items():
+            trial.set_constraint(name, value)
+        info = {k: float(v) for k, v in ev.info.items()}
         trial.set_user_attr("info", {k: v for k, v in info.items() if math.isfinite(v)})
         return values
 
 
-#: Seconds a trial failed by the heartbeat keeps its place while its retry is not yet
-#: enqueued.  :func:`optuna.storages.fail_stale_trials` first sets the trial ``FAIL`` and
-#: only then enqueues its retry (a few storage round trips later): in between, a new trial
-#: would see a free place, take it, and leave the retry to be pruned as surplus (the
-#: PostgreSQL kill test caught it in CI).  A retry that never comes (the failing worker
-#: died in those milliseconds) frees the place after this many seconds.
-RETRY_ENQUEUE_WINDOW_S = 30.0
+def _ahead(t: FrozenTrial, number: int, retry: bool) -> bool:
+    """Whether the running trial ``t`` stands ahead of trial ``number`` (a ``retry`` or
+    not): it is evaluating (admitted), or it came first (see :meth:`TrialObjective.admit`)."""
+    if t.state != TrialState.RUNNING or t.number == number:
+        return False
+    if t.user_attrs.get("admitted"):
+        return True
+    t_retry = bool(retry_history(t))
+    return t_retry and t.number < number if retry else t_retry or t.number < number
 
 
 def _awaiting_retry(trials: Sequence[FrozenTrial]) -> int:
-    """How many admitted trials failed by the heartbeat have no retry enqueued yet.
-
-    A trial the heartbeat failed is ``FAIL`` without the ``"error"`` (design error) and
-    ``"aborted"`` (exception in the worker) user attributes; its retry, once enqueued,
-    lists its number in ``retry_history``.  Trials beyond :data:`MAX_RETRY` get no retry,
-    and one failed more than :data:`RETRY_ENQUEUE_WINDOW_S` ago no longer waits for it.
-    """
-    retried = {n for t in trials for n in t.system_attrs.get("retry_history") or ()}
+    """Admitted trials failed by the heartbeat (``FAIL`` without ``"error"`` or
+    ``"aborted"``) whose retry is not enqueued yet: none lists them in its
+    ``retry_history``, they have fewer than :data:`MAX_RETRY` retries before them, and
+    they failed less than :data:`RETRY_ENQUEUE_WINDOW_S` ago."""
+    retried = {n for t in trials for n in retry_history(t)}
     now = datetime.datetime.now()  # Optuna's datetime_complete: naive local time
     return sum(
         t.state == TrialState.FAIL
         and bool(t.user_attrs.get("admitted"))
-        and "error" not in t.user_attrs
-        and "aborted" not in t.user_attrs
+        and not {"error", "aborted"} & set(t.user_attrs)
         and t.number not in retried
-        and len(t.system_attrs.get("retry_history") or ()) < MAX_RETRY
+        and len(retry_history(t)) < MAX_RETRY
         and t.datetime_complete is not None
         and (now - t.datetime_complete).total_seconds() < RETRY_ENQUEUE_WINDOW_S
         for t in trials
@@ -501,36 +426,14 @@ def run_worker(
     heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S,
     grace_period: int | None = DEFAULT_GRACE_S,
     callbacks: Sequence[Callable[[optuna.Study, FrozenTrial], None]] = (),
-) -> int:
-    """Run one worker of a study in this process, until it holds ``n_trials`` complete trials.
+) -> None:
+    """One worker of a study in this process, until it holds ``n_trials`` complete trials.
 
     :meth:`optuna.study.Study.optimize` with :class:`optuna.study.MaxTrialsCallback`
-    (``states=(COMPLETE,)``); waiting (retried) trials run first.  Other workers, in other
-    processes or on other machines, may run on the same study at the same time.
-
-    Parameters
-    ----------
-    config
-        Study configuration.
-    n_trials
-        The study's target: complete trials in total, counting those of every worker.
-    storage
-        URL, ``None`` (memory) or an open storage.
-    study_name
-        Default ``config.controller``.
-    seed
-        Sampler seed of this worker.
-    evaluator
-        Default :func:`~pavedesign.tuning.evaluate.make_evaluator` of ``config``.
-    heartbeat_interval, grace_period
-        See :func:`make_storage`.
-    callbacks
-        Optuna callbacks after each trial.
-
-    Returns
-    -------
-    int
-        Number of trials this worker completed (0 when the target was already reached).
+    (``states=(COMPLETE,)``) and :class:`TrialObjective`; other workers, in other processes
+    or on other machines, may run on the same study at the same time.  The arguments are
+    those of :func:`run_study`, with ``storage`` also an open storage, the sampler ``seed``
+    of this worker and Optuna ``callbacks`` after each trial.
 
     Raises
     ------
@@ -545,63 +448,30 @@ def run_worker(
             storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period
         )
     evaluator = make_evaluator(config) if evaluator is None else evaluator
-    names = tuple(evaluator.constraint_names)
-    sampler = make_sampler(config, len(names), seed)
-    study = open_study(config, storage, study_name, constraint_names=names, sampler=sampler)
+    study = open_study(config, storage, study_name, sampler=make_sampler(config, seed),
+                       constraint_names=tuple(evaluator.constraint_names))  # fmt: skip
     if count_done(study) >= n_trials:
-        return 0
-    heartbeat = getattr(storage, "get_heartbeat_interval", lambda: None)()  # RDBStorage's
-    # a waiting trial looks at the study twice a second: running trials end at that pace
-    poll_s = None if heartbeat is None else 0.5
-    completed = [0]
-
-    def count(study: optuna.Study, trial: FrozenTrial) -> None:
-        completed[0] += trial.state == TrialState.COMPLETE
-
+        return
+    # a waiting trial looks at the study twice a second, if a heartbeat fails killed trials
+    poll_s = None if getattr(storage, "get_heartbeat_interval", lambda: None)() is None else 0.5
     limit = _DesignErrorLimit(max(n_trials, 10))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        study.optimize(
-            TrialObjective(config, evaluator, target=n_trials, poll_s=poll_s),
-            n_trials=None,
-            catch=(PavedesignError,),
-            callbacks=[
-                optuna.study.MaxTrialsCallback(n_trials, states=(TrialState.COMPLETE,)),
-                count,
-                limit,
-                *callbacks,
-            ],
-        )
+    study.optimize(
+        TrialObjective(config, evaluator, target=n_trials, poll_s=poll_s),
+        catch=(PavedesignError,),
+        callbacks=[optuna.study.MaxTrialsCallback(n_trials, states=(TrialState.COMPLETE,)),
+                   limit, *callbacks],
+    )  # fmt: skip
     if limit.last is not None:
         raise SettingsError(
             f"study {study.study_name!r}: {limit.n} trials failed on a design error (the "
             f"last: {limit.last}); narrow the search space with --space NAME=SPEC"
         )
-    return completed[0]
 
 
-def _worker_main(
-    config: StudyConfig,
-    n_trials: int,
-    url: str,
-    study_name: str,
-    seed: int | None,
-    evaluator: Any,
-    heartbeat_interval: int | None,
-    grace_period: int | None,
-) -> None:
+def _worker_main(config: StudyConfig, n_trials: int, url: str, study_name: str, kw: dict) -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run_worker(
-        config,
-        n_trials,
-        url,
-        study_name,
-        seed=seed,
-        evaluator=evaluator,
-        heartbeat_interval=heartbeat_interval,
-        grace_period=grace_period,
-    )
+    run_worker(config, n_trials, url, study_name, **kw)
 
 
 @dataclass(frozen=True)
@@ -635,7 +505,7 @@ class TuningResult:
     target: int
     retried: tuple[tuple[int, int], ...] = ()
     elapsed_s: float = 0.0
-    exit_codes: tuple[int, ...] = field(default_factory=tuple)
+    exit_codes: tuple[int, ...] = ()
 
     @property
     def n_run(self) -> int:
@@ -654,12 +524,8 @@ class TuningResult:
 
 
 def _retried(study: optuna.Study) -> tuple[tuple[int, int], ...]:
-    pairs = []
-    for t in study.get_trials(deepcopy=False):
-        history = t.system_attrs.get("retry_history") or []
-        if history:
-            pairs.append((int(history[-1]), t.number))
-    return tuple(sorted(pairs))
+    pairs = ((retry_history(t), t.number) for t in study.get_trials(deepcopy=False))
+    return tuple(sorted((int(h[-1]), n) for h, n in pairs if h))
 
 
 def _seed(base: int | None, worker: int, done: int, shared: bool) -> int | None:
@@ -691,16 +557,15 @@ def _check_run_arguments(
 def _study_target(study: optuna.Study, n_trials: int | None) -> int:
     """The study's target of complete trials: ``n_trials``, or the stored one to resume;
     a larger target than the stored one is stored."""
-    stored = study.user_attrs.get(_TARGET_KEY)
+    stored: int | None = study.user_attrs.get(_TARGET_KEY)
     if n_trials is None:
         if stored is None:
             raise SettingsError(
                 f"study {study.study_name!r} has no stored target to resume; give n_trials "
                 "(--trials N)"
             )
-        target = int(stored)
-    else:
-        target = int(n_trials)
+        n_trials = stored
+    target = int(n_trials)
     if stored is None or target > int(stored):
         study.set_user_attr(_TARGET_KEY, target)
     return target
@@ -711,7 +576,7 @@ def _run_processes(worker_args: list[tuple], poll: Callable[[], None]) -> list[i
     ``poll`` every 0.5 s until all have ended (all are terminated if this is
     interrupted); their exit codes."""
     ctx = multiprocessing.get_context("spawn")
-    procs = [ctx.Process(target=_worker_main, args=args, daemon=False) for args in worker_args]
+    procs = [ctx.Process(target=_worker_main, args=args) for args in worker_args]
     for p in procs:
         p.start()
     try:
@@ -743,34 +608,28 @@ def run_study(
 ) -> TuningResult:
     """Run a tuning study up to ``n_trials`` complete trials in total.
 
-    ``n_trials`` is the study's target, shared with every other worker on the same
-    study (other calls, other machines): this call runs only what is missing, and nothing
-    when the study already holds that many.  The same call with a larger ``n_trials``
-    extends the study to the new total.
+    ``n_trials`` is the study's target, shared with every other worker on the study (other
+    calls, other machines): this call runs only what is missing (nothing when the study
+    holds that many); a larger ``n_trials`` extends the study.
 
     Parameters
     ----------
     config
         What to tune and how (:class:`~pavedesign.tuning.config.StudyConfig`).
-    n_trials
-        The target: complete trials in total (required unless ``resume``).
-    storage
-        SQLAlchemy URL (default ``sqlite:///tuning.db``) or ``None`` (memory, one job).
-    study_name
-        Default: the controller's name.
-    jobs
-        Worker processes (``1``: this process).  Each loads the study from the storage
-        and runs :meth:`optuna.study.Study.optimize` until the target is reached.
-    resume
-        Without ``n_trials``: run to the target stored with the study (the largest one
-        given so far).
-    progress
-        Show a progress bar of the complete trials (tqdm, on stderr).
+    n_trials, resume
+        The target of complete trials; without it, ``resume`` runs to the target stored
+        with the study (the largest one given so far).
+    storage, study_name
+        SQLAlchemy URL (default ``sqlite:///tuning.db``) or ``None`` (memory, one job);
+        default name: the controller's.
+    jobs, progress
+        Worker processes (``1``: this process), each a :func:`run_worker`; a progress bar
+        of the complete trials (tqdm, on stderr).
     evaluator
         Custom evaluator (default from ``config``); with ``jobs > 1`` it must pickle.
     heartbeat_interval, grace_period
-        See :func:`make_storage`: a trial left running by a killed worker is failed and
-        retried once its heartbeat is ``grace_period`` s old.
+        See :func:`make_storage`: a killed worker's trial is failed and retried once its
+        heartbeat is ``grace_period`` s old.
 
     Returns
     -------
@@ -784,65 +643,74 @@ def run_study(
         When a worker process ended abnormally (its trial is retried by the next worker:
         run the same command again).
     """
-    from tqdm import tqdm
-
     _check_run_arguments(n_trials, jobs=jobs, resume=resume, storage=storage)
     t0 = time.perf_counter()
     name = study_name or config.controller
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    exit_codes: list[int] = []
+    beat = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period}
     try:
-        store = make_storage(
-            storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period
-        )
+        store = make_storage(storage, **beat)
         ev = make_evaluator(config) if evaluator is None else evaluator
-        names = tuple(ev.constraint_names)
-        study = open_study(config, store, name, constraint_names=names)
+        study = open_study(config, store, name, constraint_names=tuple(ev.constraint_names))
         target = _study_target(study, n_trials)
         done = count_done(study)
+        exit_codes: list[int] = []
         if done < target:
             _fail_stale_trials(study)
-            bar = tqdm(
-                total=target, initial=done, desc=f"tune {config.controller}", unit="trial",
-                disable=not progress,
-            )  # fmt: skip
-
-            def show(study: optuna.Study, trial: FrozenTrial) -> None:
-                bar.n = min(count_done(study), target)
-                bar.refresh()
-
-            if jobs == 1:
-                seed = _seed(config.seed, 0, done, storage is not None)
-                run_worker(config, target, store, name, seed=seed, evaluator=ev, callbacks=[show])
-            else:
-                worker_args = [
-                    (config, target, storage, name, _seed(config.seed, i, done, False),
-                     evaluator, heartbeat_interval, grace_period)
-                    for i in range(jobs)
-                ]  # fmt: skip
-                exit_codes = _run_processes(worker_args, lambda: show(study, None))  # type: ignore[arg-type]
+            kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
+            exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
+                                      progress=progress, kw=kw)  # fmt: skip
             study = optuna.load_study(study_name=name, storage=store)
-            show(study, None)  # type: ignore[arg-type]
-            bar.close()
         n_done = count_done(study)
     finally:
         optuna.logging.set_verbosity(verbosity)
-    if any(code != 0 for code in exit_codes):
+    if any(exit_codes):
         raise TuningError(
             f"worker processes of study {name!r} ended with exit codes {exit_codes} (see "
             f"their messages above); {n_done} of {target} trials are complete. Run the same "
             "command again to finish them: the trial of a killed worker is retried once its "
             f"heartbeat is {grace_period} s old"
         )
-    return TuningResult(
-        study=study,
-        config=config,
-        storage=storage if isinstance(storage, str) or storage is None else None,
-        n_before=done,
-        n_done=n_done,
-        target=target,
-        retried=_retried(study),
-        elapsed_s=time.perf_counter() - t0,
-        exit_codes=tuple(exit_codes),
-    )
+    return TuningResult(study, config, storage, done, n_done, target, _retried(study),
+                        time.perf_counter() - t0, tuple(exit_codes))  # fmt: skip
+
+
+def _run_workers(
+    study: optuna.Study,
+    config: StudyConfig,
+    target: int,
+    url: str | None,
+    store: optuna.storages.BaseStorage,
+    evaluator: Any,
+    *,
+    jobs: int,
+    progress: bool,
+    kw: dict[str, Any],
+) -> list[int]:
+    """The workers of :func:`run_study`: this process (``jobs == 1``) or ``jobs`` spawned
+    ones on the storage ``url``, with one progress bar of the complete trials; the
+    processes' exit codes."""
+    from tqdm import tqdm
+
+    done = count_done(study)
+    bar = tqdm(total=target, initial=done, desc=f"tune {config.controller}", unit="trial",
+               disable=not progress)  # fmt: skip
+
+    def show(*_: Any) -> None:
+        bar.n = min(count_done(study), target)
+        bar.refresh()
+
+    exit_codes: list[int] = []
+    with bar:
+        if jobs == 1:
+            seed = _seed(config.seed, 0, done, url is not None)
+            run_worker(config, target, store, study.study_name, seed=seed, evaluator=evaluator,
+                       callbacks=[show])  # fmt: skip
+        else:
+            name = study.study_name
+            args = [(config, target, url, name, {**kw, "seed": _seed(config.seed, i, done, False)})
+                    for i in range(jobs)]  # fmt: skip
+            exit_codes = _run_processes(args, show)
+        show()
+    return exit_codes

@@ -1,35 +1,17 @@
 """Optuna studies: storage, sampler, workers on one shared target, killed workers retried.
 
-Storage
-    Any SQLAlchemy URL (:func:`make_storage`, default ``sqlite:///tuning.db``); several
-    workers -- the ``jobs`` processes of :func:`run_study`, or ``pavedesign tune`` on
-    several machines against one PostgreSQL URL -- share one study by name
-    (``load_if_exists``), each running :meth:`optuna.study.Study.optimize`.
-
-Constraints
-    The objective sets each constraint with :meth:`optuna.trial.Trial.set_constraint`
-    (``c <= 0`` feasible): the samplers, ``study.best_trials`` and
-    :attr:`optuna.trial.FrozenTrial.constraints` all read them, whatever the sampler.
-
-The target
-    ``n_trials`` is the study's total of ``COMPLETE`` trials, shared by every worker.  Each
-    stops through :class:`optuna.study.MaxTrialsCallback` (``states=(COMPLETE,)``); the
-    largest target given is stored with the study (user attribute ``"target_trials"``,
-    what ``resume=True`` runs to).  That callback only looks after a worker's own trial,
-    so that workers do not overshoot, a trial first checks that the trials ahead of it
-    leave it a place (:meth:`TrialObjective.admit`): it waits while only running trials
-    stand in the way, else it ends ``PRUNED`` before sampling, with the reason in the user
-    attribute ``"surplus"``.
-
-Killed workers
-    Optuna's heartbeat: a trial whose heartbeat is ``grace_period`` s old is failed by
-    :func:`optuna.storages.fail_stale_trials` and re-enqueued with its parameters by
-    :class:`optuna.storages.RetryHeartbeatStaleTrialCallback` (at most :data:`MAX_RETRY`
-    times); the next worker runs the retry first, which counts once.  Trials failed by a
-    design error (user attribute ``"error"``) do not count; a worker gives up
-    (:class:`~pavedesign.errors.SettingsError`) when the study holds as many of them as its
-    target (at least 10).  A worker *process* that ends abnormally is a
-    :class:`~pavedesign.errors.TuningError`.  See ``docs/tuning.md``.
+Every worker -- a ``jobs`` process of :func:`run_study`, or ``pavedesign tune`` on another
+machine against the same storage URL -- runs :meth:`optuna.study.Study.optimize` on one
+study (``load_if_exists``).  The objective sets the constraints with
+:meth:`optuna.trial.Trial.set_constraint` (``c <= 0`` feasible), which the samplers and
+``study.best_trials`` read.  ``n_trials`` is the study's total of ``COMPLETE`` trials:
+:class:`optuna.study.MaxTrialsCallback` stops each worker, and so that workers running at
+once do not overshoot, a trial first takes a place below the target
+(:meth:`TrialObjective.admit`) or ends ``PRUNED`` unsampled.  Killed workers: Optuna's
+heartbeat, :func:`optuna.storages.fail_stale_trials` and
+:class:`optuna.storages.RetryHeartbeatStaleTrialCallback` re-run their trials; a worker
+*process* that ends abnormally is a :class:`~pavedesign.errors.TuningError`.  The whole
+story, with the user attributes each trial records: ``docs/tuning.md``.
 """
 
 from __future__ import annotations

@@ -77,6 +77,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..batch import discrete_models, simulate_batch, simulate_pid_batch
+from ..checks import check_positive
 from ..codegen.cdmpc_loop import simulate_plants
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_dmpc
 from ..errors import SettingsError
@@ -254,11 +255,9 @@ class _Base:
     def models(self, dt: float) -> dict[str, np.ndarray]:
         """Stacked exact ZOH models ``Ad, Bd, Cd, Ed`` of the plant set at ``dt``, the time
         grid ``t``, the reference ``r`` and the total disturbance ``d`` ``(R, T, 2)``."""
-        dt = float(dt)
+        dt = check_positive("dt", dt, what="s")
         if dt in self._cache:
             return self._cache[dt]
-        if not (math.isfinite(dt) and dt > 0):
-            raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
         t = np.arange(int(round(self.scenario.duration_s / dt)) + 1) * dt
         r, d_dev = self.scenario.signals(t)
         nominal = np.stack([p.nominal_disturbance for p in self.plants])

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis import StabilityMap, stability_map
+from ..checks import check_positive_int
 from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
@@ -274,8 +275,7 @@ def stability_region(
         For a study that is not an MRAC study, or ``points < 2``.
     """
     config = _mrac_config(study_or_config)
-    if isinstance(points, bool) or not isinstance(points, int) or points < 2:
-        raise SettingsError(f"points = {points!r} must be an integer >= 2")
+    check_positive_int("points", points, minimum=2)
     space = config.search_space
     grid = space.grid(points)
     g1, g2 = (list(grid.get(k, [getattr(space, k)])) for k in ("gamma_1", "gamma_2"))

@@ -30,6 +30,7 @@ from typing import Any
 
 import sqlalchemy.exc
 
+from ..checks import check_positive_int
 from ..errors import PavedesignError, SettingsError, TuningError
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, DEFAULT_STORAGE, StudyConfig
@@ -121,8 +122,8 @@ def make_storage(
             "'postgresql://user:password@host/db'"
         )
     for name, v in (("heartbeat_interval", heartbeat_interval), ("grace_period", grace_period)):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
-            raise SettingsError(f"{name} = {v!r} must be a whole number of seconds >= 1 or None")
+        if v is not None:
+            check_positive_int(name, v, what="seconds, or None")
     sqlite = url.startswith("sqlite")
     memory = sqlite and (":memory:" in url or url.rstrip("/") == "sqlite:")
     # several processes write one SQLite file: wait for the lock instead of failing
@@ -423,8 +424,7 @@ def run_worker(
         When the study holds as many trials failed by a design error as its target (at
         least 10): the search space proposes designs that cannot be built.
     """
-    if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
-        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
+    check_positive_int("n_trials", n_trials, what="total target")
     if not isinstance(storage, optuna.storages.BaseStorage):
         storage = make_storage(
             storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period
@@ -524,13 +524,10 @@ def _check_run_arguments(
     n_trials: int | None, *, jobs: int, resume: bool, storage: str | None
 ) -> None:
     """Raise :class:`SettingsError` for the arguments :func:`run_study` cannot run."""
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise SettingsError(f"jobs = {jobs!r} must be an integer >= 1 (worker processes)")
-    if n_trials is not None and (
-        isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1
-    ):
-        raise SettingsError(f"n_trials = {n_trials!r} must be an integer >= 1 (total target)")
-    if n_trials is None and not resume:
+    check_positive_int("jobs", jobs, what="worker processes")
+    if n_trials is not None:
+        check_positive_int("n_trials", n_trials, what="total target")
+    elif not resume:
         raise SettingsError("n_trials is missing: give the study's target of complete trials")
     if storage is None and jobs > 1:
         raise SettingsError("an in-memory study cannot be shared by jobs > 1; give a storage URL")

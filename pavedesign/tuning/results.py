@@ -7,7 +7,6 @@ No plotting here (see :mod:`pavedesign.tuning.plots`).
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import warnings
 from pathlib import Path
@@ -43,9 +42,7 @@ __all__ = [
 
 def objective_names(study: optuna.Study) -> list[str]:
     """Names of the objectives, in the order of ``trial.values``."""
-    names = list(study.user_attrs.get("pavedesign_config", {}).get("objectives", []))
-    n = len(study.directions)
-    return names if len(names) == n else [f"objective_{i}" for i in range(n)]
+    return list(study_config(study).objectives)
 
 
 def aggregation(study: optuna.Study) -> dict[str, Any]:
@@ -55,14 +52,11 @@ def aggregation(study: optuna.Study) -> dict[str, Any]:
     -------
     dict
         ``n_plants``, ``robust`` (``"mean"`` or ``"worst"``; a study stored before the
-        setting existed ran ``"mean"``) and ``text`` (:func:`aggregation_text`).
+        setting existed ran the default, ``"mean"``) and ``text`` (:func:`aggregation_text`).
     """
-    stored = study.user_attrs.get("pavedesign_config") or {}
-    defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
-    get = lambda name: stored.get(name, defaults[name])  # noqa: E731
-    n, robust = int(get("n_plants")), str(get("robust"))
-    text = aggregation_text(n, robust, float(get("rel_spread")), int(get("plant_seed")))
-    return {"n_plants": n, "robust": robust, "text": text}
+    c = study_config(study)
+    text = aggregation_text(c.n_plants, c.robust, c.rel_spread, c.plant_seed)
+    return {"n_plants": c.n_plants, "robust": c.robust, "text": text}
 
 
 def constraint_names(study: optuna.Study) -> list[str]:

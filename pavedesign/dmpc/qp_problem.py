@@ -1,0 +1,120 @@
+"""The constrained DMPC's QP as data, and the one interface every QP back end implements.
+
+The design side (:func:`pavedesign.dmpc.constrained.design_constrained`, pure numpy, no
+solver) produces a frozen :class:`ConstrainedQP`: the fixed Hessian ``P`` and constraint
+matrix ``A`` and the affine maps from the step's parameter vector
+
+.. math::
+    p_1 = [x_e(k);\\ u(k-1);\\ r(k);\\ 1]
+
+to the QP's data ``q = F_q p_1``, ``l = F_l p_1``, ``u = F_u p_1`` of
+
+.. math::
+    \\min_z\\ \\tfrac12 z^T P z + q^T z \\quad \\text{s.t.}\\quad l \\le A z \\le u .
+
+A back end (:class:`QPBackend`) is set up once with the :class:`ConstrainedQP` and then
+solves one step from ``p_1`` alone, returning a frozen :class:`QPSolution`.  Absent bounds
+are ``+-OSQP_INFTY`` (1e30, also DAQP's infinity).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .qp import QPStatus
+
+__all__ = ["ConstrainedQP", "QPBackend", "QPSolution"]
+
+
+@dataclass(frozen=True)
+class ConstrainedQP:
+    """One sample's QP of the constrained DMPC as fixed matrices and affine maps.
+
+    Attributes
+    ----------
+    P
+        ``(nz, nz)`` Hessian (symmetric positive definite): ``Omega`` of the Laguerre
+        design, plus the slack weight when the output limit is soft.
+    A
+        ``(nc, nz)`` constraint matrix.
+    q_map, l_map, u_map
+        ``(nz, np1)``, ``(nc, np1)``, ``(nc, np1)``: ``q = q_map @ p1`` and likewise ``l``
+        and ``u``, with ``p1 = [x_e; u_prev; r; 1]`` (:meth:`data`).
+    """
+
+    P: np.ndarray
+    A: np.ndarray
+    q_map: np.ndarray
+    l_map: np.ndarray
+    u_map: np.ndarray
+
+    @property
+    def n_var(self) -> int:
+        """Number of QP variables ``nz``."""
+        return int(self.P.shape[0])
+
+    @property
+    def n_con(self) -> int:
+        """Number of constraint rows ``nc``."""
+        return int(self.A.shape[0])
+
+    @property
+    def n_param(self) -> int:
+        """Length of ``p1`` (the state, the previous input, the reference and a 1)."""
+        return int(self.q_map.shape[1])
+
+    def data(self, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, l, u)`` of the step with parameters ``p1``."""
+        return self.q_map @ p1, self.l_map @ p1, self.u_map @ p1
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """Result of one QP solve (the fields of qpsolvers' ``Solution`` that a step needs).
+
+    Attributes
+    ----------
+    found
+        A solution usable by the controller was returned (``status.usable``).
+    status
+        Mapped status (:class:`~pavedesign.dmpc.qp.QPStatus`).
+    x
+        Primal solution ``z`` (``None`` when none was returned).
+    y
+        Duals of the rows ``l <= A z <= u`` (``None`` when not returned).
+    primal_residual, dual_residual
+        ``max`` norms of the primal and dual KKT residuals (``nan`` when not computed).
+    certified
+        The solution passed the back end's KKT certificate.
+    iterations
+        Solver iterations (0 when not reported).
+    """
+
+    found: bool
+    status: QPStatus
+    x: np.ndarray | None
+    y: np.ndarray | None = None
+    primal_residual: float = float("nan")
+    dual_residual: float = float("nan")
+    certified: bool = False
+    iterations: int = 0
+
+
+@runtime_checkable
+class QPBackend(Protocol):
+    """What :class:`~pavedesign.dmpc.constrained.ConstrainedDMPC` needs of a QP solver."""
+
+    name: str
+
+    def setup(self, qp: ConstrainedQP) -> None:
+        """Build the workspace for the fixed ``P`` and ``A`` (and precompute the maps)."""
+
+    def solve(self, p1: np.ndarray, *, cold: bool = False) -> QPSolution:
+        """Solve the step with parameters ``p1``; never raises.
+
+        ``cold = True``: forget the previous solution and any internal adaptation, so that
+        the result depends only on ``p1``.  ``cold = False``: warm start from the previous
+        solution when the solver can."""

@@ -4,6 +4,8 @@
   (gain ``K``, ``Omega``, ``Psi``, law and closed loop; its review is
   :mod:`pavedesign.review`);
 - :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
+- :func:`design_constrained` (:class:`ConstrainedSettings`) -> frozen
+  :class:`ConstrainedQP`, the constrained law's QP as data (no solver);
 - :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP or
   qpsolvers back ends, :class:`QPStatus`), the valve range never left;
 - :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
@@ -14,14 +16,18 @@ See ``docs/dmpc.md`` for the formulation and where it departs from the paper's p
 from .augmented import augmented_model
 from .classical import ClassicalDMPC, classical_dmpc
 from .constrained import ConstrainedDMPC, QPRecord
+from .constrained_design import ConstrainedSettings, design_constrained
 from .controller import DMPCController
 from .design import DEFAULT_R_W, DMPCDesign, design_dmpc, design_for_plant
 from .qp import OSQPBackend, QPBackend, QPResult, QPSettings, QpsolversBackend, QPStatus
+from .qp_problem import ConstrainedQP, QPSolution
 
 __all__ = [
     "DEFAULT_R_W",
     "ClassicalDMPC",
     "ConstrainedDMPC",
+    "ConstrainedQP",
+    "ConstrainedSettings",
     "DMPCController",
     "DMPCDesign",
     "OSQPBackend",
@@ -29,10 +35,12 @@ __all__ = [
     "QPRecord",
     "QPResult",
     "QPSettings",
+    "QPSolution",
     "QPStatus",
     "QpsolversBackend",
     "augmented_model",
     "classical_dmpc",
+    "design_constrained",
     "design_dmpc",
     "design_for_plant",
 ]

@@ -20,10 +20,12 @@ are ``+-OSQP_INFTY`` (1e30, also DAQP's infinity).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import SettingsError
 from .qp import QPStatus
 
 __all__ = ["ConstrainedQP", "QPBackend", "QPSolution"]
@@ -32,6 +34,10 @@ __all__ = ["ConstrainedQP", "QPBackend", "QPSolution"]
 @dataclass(frozen=True)
 class ConstrainedQP:
     """One sample's QP of the constrained DMPC as fixed matrices and affine maps.
+
+    Built by :func:`~pavedesign.dmpc.constrained_design.design_constrained`; its arrays
+    are read-only.  Besides the QP itself it holds the maps of the unconstrained law, from
+    which the skip rule and the fallback of the controller are computed.
 
     Attributes
     ----------
@@ -43,6 +49,18 @@ class ConstrainedQP:
     q_map, l_map, u_map
         ``(nz, np1)``, ``(nc, np1)``, ``(nc, np1)``: ``q = q_map @ p1`` and likewise ``l``
         and ``u``, with ``p1 = [x_e; u_prev; r; 1]`` (:meth:`data`).
+    z_free_map
+        ``(nz, np1)``: the unconstrained optimum with zero slack,
+        :math:`z^\\circ = [\\eta^*; 0]`, :math:`\\eta^* = -\\Omega^{-1}\\Psi x_e` (Eq. 36's
+        coefficients): the QP's optimum whenever it meets every row
+        (:attr:`margin_map`), and the cold start of the back ends.
+    du_free_map
+        ``(m, np1)``: the unconstrained increment :math:`L(0)^T\\eta^* = -K x_e`.
+    du_of_z
+        ``(m, nz)``: the applied increment of a solution,
+        :math:`u(k) = u(k-1) + L(0)^T\\eta` (zero column for the slack).
+    n_eta
+        Number of Laguerre coefficients ``N_total`` (``nz - 1`` with a slack, else ``nz``).
     """
 
     P: np.ndarray
@@ -50,6 +68,29 @@ class ConstrainedQP:
     q_map: np.ndarray
     l_map: np.ndarray
     u_map: np.ndarray
+    z_free_map: np.ndarray
+    du_free_map: np.ndarray
+    du_of_z: np.ndarray
+    n_eta: int
+
+    def __post_init__(self) -> None:
+        nz, nc, k = self.P.shape[0], self.A.shape[0], self.q_map.shape[1]
+        m = self.du_of_z.shape[0]
+        shapes = {
+            "P": (nz, nz), "A": (nc, nz), "q_map": (nz, k), "l_map": (nc, k),
+            "u_map": (nc, k), "z_free_map": (nz, k), "du_free_map": (m, k), "du_of_z": (m, nz),
+        }  # fmt: skip
+        for name, shape in shapes.items():
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != shape:
+                raise SettingsError(
+                    f"ConstrainedQP.{name} has shape {arr.shape}; expected {shape} "
+                    f"(nz = {nz} variables, nc = {nc} rows, {k} parameters, {m} inputs)"
+                )
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if not 0 < self.n_eta <= nz:
+            raise SettingsError(f"ConstrainedQP.n_eta = {self.n_eta!r} must be in 1..{nz}")
 
     @property
     def n_var(self) -> int:
@@ -65,6 +106,26 @@ class ConstrainedQP:
     def n_param(self) -> int:
         """Length of ``p1`` (the state, the previous input, the reference and a 1)."""
         return int(self.q_map.shape[1])
+
+    @property
+    def n_input(self) -> int:
+        """Number of inputs ``m``."""
+        return int(self.du_of_z.shape[0])
+
+    @property
+    def soft(self) -> bool:
+        """Whether the QP has the slack of soft output limits (variable ``n_eta``)."""
+        return self.n_var > self.n_eta
+
+    @cached_property
+    def margin_map(self) -> np.ndarray:
+        """``(2 nc, np1)``: the margins :math:`[A z^\\circ - l;\\ u - A z^\\circ]` of the
+        unconstrained optimum; :math:`z^\\circ` is the QP's optimum iff all are >= 0."""
+        Nt = self.n_eta
+        C = self.A[:, :Nt] @ self.z_free_map[:Nt]
+        out = np.ascontiguousarray(np.vstack([C - self.l_map, self.u_map - C]))
+        out.setflags(write=False)
+        return out
 
     def data(self, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, l, u)`` of the step with parameters ``p1``."""

@@ -148,7 +148,7 @@ def cold_daqp(ctrl, recs):
     for rec in recs:
         h = np.concatenate([rec.ub[up], -rec.lb[lo]])
         t0 = time.perf_counter()
-        z = qpsolvers.solve_qp(ctrl.P, rec.q, G, h, solver="daqp")
+        z = qpsolvers.solve_qp(np.array(ctrl.P), rec.q, G, h, solver="daqp")
         td.append(time.perf_counter() - t0)
         zs.append(z)
     gc.enable()

@@ -14,7 +14,7 @@ from pavedesign.codegen.ctypes_api import CDmpc
 from pavedesign.codegen.generate import generate_code
 from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained import ConstrainedDMPC
-from pavedesign.dmpc.qp import QPResult, QPStatus
+from pavedesign.dmpc.qp_problem import QPSolution, QPStatus
 from pavedesign.errors import CodegenError
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
@@ -28,11 +28,11 @@ class FailingBackend:
 
     name = "failing"
 
-    def setup(self, P, A, q, lb, ub):
+    def setup(self, qp):
         pass
 
-    def solve(self, q, lb, ub, x0, y0, cold):
-        return QPResult(None, None, QPStatus.MAX_ITER, 0)
+    def solve(self, p1, *, cold=False):
+        return QPSolution(False, QPStatus.MAX_ITER, None)
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:

@@ -9,10 +9,11 @@ from hypothesis import strategies as st
 
 from pavedesign.dmpc import (
     ConstrainedDMPC,
+    ConstrainedQP,
     DMPCController,
     OSQPBackend,
-    QPResult,
     QPSettings,
+    QPSolution,
     QpsolversBackend,
     QPStatus,
     design_for_plant,
@@ -147,18 +148,18 @@ class FakeBackend:
         self.outcome = outcome
         self.colds = []
 
-    def setup(self, P, A, q, lb, ub):
-        self.nz, self.nc = P.shape[0], A.shape[0]
+    def setup(self, qp):
+        self.nz, self.nc = qp.n_var, qp.n_con
 
-    def solve(self, q, lb, ub, x0, y0, cold):
+    def solve(self, p1, *, cold=False):
         self.colds.append(cold)
         if self.outcome == "raises":
             raise RuntimeError("injected")
         if self.outcome == "not_a_result":
             return "garbage"
         if self.outcome == "nan_solution":
-            return QPResult(np.full(self.nz, np.nan), np.zeros(self.nc), QPStatus.SOLVED, 3)
-        return QPResult(np.zeros(self.nz), np.zeros(self.nc), self.outcome, 7)
+            return QPSolution(True, QPStatus.SOLVED, np.full(self.nz, np.nan), np.zeros(self.nc))
+        return QPSolution(False, self.outcome, np.zeros(self.nz), np.zeros(self.nc), iterations=7)
 
 
 @pytest.mark.parametrize("outcome", BAD)
@@ -375,7 +376,7 @@ def daqp_u(d, ctrl, u_prev):
     up, lo = np.abs(rec.ub) < 1e30, np.abs(rec.lb) < 1e30
     G = np.vstack([ctrl.A[up], -ctrl.A[lo]])
     h = np.concatenate([rec.ub[up], -rec.lb[lo]])
-    z = qpsolvers.solve_qp(ctrl.P, rec.q, G, h, solver="daqp")
+    z = qpsolvers.solve_qp(np.array(ctrl.P), rec.q, G, h, solver="daqp")
     return u_prev + float(d.L0 @ z[: d.N_total])
 
 
@@ -499,25 +500,47 @@ def test_skip_false_feasible_qp_is_certified_unconstrained_law(plant, designs):
 
 
 class Delegating:
-    """An OSQPBackend behind the plain QPBackend protocol (the controller's generic path)."""
+    """A foreign back end that hands every call to an OSQPBackend (the protocol only)."""
 
     name = "osqp-delegating"
 
     def __init__(self, **kw):
         self.inner = OSQPBackend(**kw)
 
-    def setup(self, P, A, q, lb, ub):
-        self.inner.setup(P, A, q, lb, ub)
+    def setup(self, qp):
+        self.inner.setup(qp)
 
-    def solve(self, q, lb, ub, x0, y0, cold):
-        return self.inner.solve(q, lb, ub, x0, y0, cold)
+    def solve(self, p1, *, cold=False):
+        return self.inner.solve(p1, cold=cold)
 
 
-@pytest.mark.parametrize("variant", ["public_api", "generic_path"])
+def test_osqp_extension_is_reachable():
+    """osqp's private compiled workspace (``osqp.OSQP._solver``, read in one adapter,
+    pavedesign.dmpc.osqp_backend._extension_workspace) is there on the installed osqp.
+    If an osqp release removes or changes it, the back end silently uses the public API
+    (same answers, about 40 us slower per solve): this test says so loudly."""
+    import osqp
+
+    be = OSQPBackend()
+    be.setup(
+        ConstrainedQP(
+            P=np.eye(1), A=np.eye(1), q_map=np.zeros((1, 1)), l_map=-np.ones((1, 1)),
+            u_map=np.ones((1, 1)), z_free_map=np.zeros((1, 1)), du_free_map=np.zeros((1, 1)),
+            du_of_z=np.zeros((1, 1)), n_eta=1,
+        )
+    )  # fmt: skip
+    assert be.extension, (
+        f"osqp {osqp.__version__}: osqp.OSQP()._solver is missing or lacks update_data_vec/"
+        "solve/update_rho/warm_start/update_settings/get_settings; update "
+        "pavedesign.dmpc.osqp_backend._extension_workspace or drop it"
+    )
+
+
+@pytest.mark.parametrize("variant", ["public_api", "foreign_backend"])
 def test_osqp_paths_agree(plant, designs, variant):
     """Direct workspace calls and the public osqp.OSQP API give the same inputs bit for bit;
-    the generic QPBackend path (original coordinates, mapped by OSQPBackend.solve) the
-    same up to rounding."""
+    an OSQPBackend behind a foreign object (the protocol alone, no special case in the
+    controller) gives the same too."""
     d, sd = designs["fast"]
     fast = ConstrainedDMPC(d)
     assert fast.backend.extension
@@ -530,14 +553,12 @@ def test_osqp_paths_agree(plant, designs, variant):
     for (ua, ta, ra), (ub, tb, rb) in zip(
         active_run(plant, sd, fast, n=250), active_run(plant, sd, other, n=250), strict=True
     ):
-        assert abs(ua - ub) <= (0.0 if variant == "public_api" else 1e-10)
+        assert ua == ub  # exact: the same data bit for bit gives the same iterates
         assert ta["qp_status"] == tb["qp_status"] and ta["qp_certified"] == tb["qp_certified"]
-        if variant == "public_api":  # the same data bit for bit: the same iterates
-            assert ta["qp_iterations"] == tb["qp_iterations"]
+        assert ta["qp_iterations"] == tb["qp_iterations"]
         if not ra.skipped:
             n_active += 1
-            np.testing.assert_allclose(ra.z, rb.z, atol=1e-10)
-            np.testing.assert_allclose(ra.y, rb.y, atol=1e-8)
+            assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
     assert n_active >= 10
 
 
@@ -560,6 +581,16 @@ def test_preconditioning_off_gives_the_same_optimum(plant, designs):
     assert n_active >= 10
 
 
+def constant_qp(P, A, q, lb, ub):
+    """A ConstrainedQP whose data do not depend on the parameters (p1 = [1])."""
+    col = lambda v: np.asarray(v, float)[:, None]  # noqa: E731
+    n = P.shape[0]
+    return ConstrainedQP(
+        P=P, A=A, q_map=col(q), l_map=col(lb), u_map=col(ub), z_free_map=np.zeros((n, 1)),
+        du_free_map=np.zeros((1, 1)), du_of_z=np.zeros((1, n)), n_eta=n,
+    )  # fmt: skip
+
+
 def test_osqp_backend_known_answer_and_psd_hessian():
     """min x0^2/2 - x0 - x1, x0 <= 0.5, 2 x1 <= 4: x = (0.5, 2), y = (0.5, 0.5, 0).
 
@@ -570,24 +601,40 @@ def test_osqp_backend_known_answer_and_psd_hessian():
     lb = np.array([-OSQP_INFTY, -OSQP_INFTY, -OSQP_INFTY])
     ub = np.array([0.5, 4.0, OSQP_INFTY])
     be = OSQPBackend()
-    be.setup(P, A, q, lb, ub)
+    be.setup(constant_qp(P, A, q, lb, ub))
     assert np.allclose(be.R, np.eye(2))  # PSD: not factorised
     np.testing.assert_allclose(be.row_scale, [1.0, 0.5, 1 / np.sqrt(2.0)])
-    res = be.solve(q, lb, ub, cold=True)
-    assert res.status == QPStatus.SOLVED and res.certified
+    res = be.solve(np.ones(1), cold=True)
+    assert res.found and res.status == QPStatus.SOLVED and res.certified
     np.testing.assert_allclose(res.x, [0.5, 2.0], atol=1e-10)
     # KKT: P x + q + A^T y = 0 with y >= 0 on the two active upper bounds
     np.testing.assert_allclose(P @ res.x + q + A.T @ res.y, 0.0, atol=1e-10)
     np.testing.assert_allclose(res.y, [0.5, 0.5, 0.0], atol=1e-10)
+    assert res.primal_residual <= 1e-9 and res.dual_residual <= 1e-9  # the certificate's
     # positive definite P: the workspace sees the identity Hessian
     be2 = OSQPBackend()
     P2 = np.array([[4.0, 1.0], [1.0, 3.0]])
-    be2.setup(P2, A, q, lb, ub)
+    be2.setup(constant_qp(P2, A, q, lb, ub))
     np.testing.assert_allclose(be2.R.T @ be2.R, P2, atol=1e-12)
-    res2 = be2.solve(q, lb, ub, cold=True)
+    res2 = be2.solve(np.ones(1), cold=True)
     ref = qpsolvers.solve_qp(P2, q, A[:2], ub[:2], solver="daqp")
     assert res2.certified
     np.testing.assert_allclose(res2.x, ref, atol=1e-10)
+    # the qpsolvers back end on the same QP: same optimum, its residuals computed
+    be3 = QpsolversBackend("daqp")
+    be3.setup(constant_qp(P2, A, q, lb, ub))
+    res3 = be3.solve(np.ones(1), cold=True)
+    assert res3.found and res3.status == QPStatus.SOLVED and not res3.certified
+    np.testing.assert_allclose(res3.x, ref, atol=1e-10)
+    np.testing.assert_allclose(res3.y, res2.y, atol=1e-8)
+    assert res3.primal_residual <= 1e-10 and res3.dual_residual <= 1e-10
+
+
+def test_backend_before_setup_and_unknown_names_fail_cleanly(designs):
+    res = OSQPBackend().solve(np.ones(3))  # no workspace: a failed solution, no raise
+    assert not res.found and res.status == QPStatus.SOLVER_ERROR and res.x is None
+    with pytest.raises(SettingsError, match="qpsolvers solver 'nope'"):
+        ConstrainedDMPC(designs["paper"][0], backend="qpsolvers:nope")
 
 
 @pytest.mark.parametrize(

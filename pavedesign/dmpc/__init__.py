@@ -6,8 +6,8 @@
 - :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
 - :func:`design_constrained` (:class:`ConstrainedSettings`) -> frozen
   :class:`ConstrainedQP`, the constrained law's QP as data (no solver);
-- :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP or
-  qpsolvers back ends, :class:`QPStatus`), the valve range never left;
+- :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP, DAQP or
+  qpsolvers back ends of :class:`QPBackend`, :class:`QPStatus`), the valve range never left;
 - :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
 
 See ``docs/dmpc.md`` for the formulation and where it departs from the paper's print.
@@ -19,8 +19,10 @@ from .constrained import ConstrainedDMPC, QPRecord
 from .constrained_design import ConstrainedSettings, design_constrained
 from .controller import DMPCController
 from .design import DEFAULT_R_W, DMPCDesign, design_dmpc, design_for_plant
-from .qp import OSQPBackend, QPBackend, QPResult, QPSettings, QpsolversBackend, QPStatus
-from .qp_problem import ConstrainedQP, QPSolution
+from .osqp_backend import OSQPBackend
+from .qp import QPSettings, make_backend
+from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
+from .qpsolvers_backend import QpsolversBackend
 
 __all__ = [
     "DEFAULT_R_W",
@@ -33,7 +35,6 @@ __all__ = [
     "OSQPBackend",
     "QPBackend",
     "QPRecord",
-    "QPResult",
     "QPSettings",
     "QPSolution",
     "QPStatus",
@@ -43,4 +44,5 @@ __all__ = [
     "design_constrained",
     "design_dmpc",
     "design_for_plant",
+    "make_backend",
 ]

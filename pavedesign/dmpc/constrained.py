@@ -24,35 +24,30 @@ with :math:`x(k) = [x_m(k) - x_m(k-1);\\ y(k) - r(k)]` and :math:`g_m, h_m` of
 :math:`\\rho s` is exact: when the hard problem is feasible and :math:`\\rho` exceeds
 the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied input is
 :math:`u(k) = u(k-1) + L(0)^T\\eta^*`.
+
+Design and run time apart: :func:`~pavedesign.dmpc.constrained_design.design_constrained`
+builds this QP as a frozen :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` from the
+design and a :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`; the
+:class:`ConstrainedDMPC` of this module holds the back end, ``u(k-1)``, ``x_m(k-1)``,
+whether the next solve starts cold, and its counters.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ..checks import (
-    MeasurementGuard,
-    SignalLimits,
-    check_limit_vector,
-    check_positive,
-    check_positive_int,
-    check_valve_limits,
-)
+from ..checks import MeasurementGuard, SignalLimits, check_limit_vector
 from ..errors import SettingsError
 from ..loop import Measurement
+from .constrained_design import ConstrainedSettings, check_design, design_constrained
 from .design import DMPCDesign
-from .qp import (
-    OSQP_INFTY,
-    OSQPBackend,
-    QPBackend,
-    QPResult,
-    QPSettings,
-    QPStatus,
-    make_backend,
-)
+from .qp import QPSettings, make_backend
+from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
@@ -66,9 +61,6 @@ sample) many orders below overflow, so no solver's arithmetic overflows.  Issue 
 measurement of about 1e265 overflowed the QP data of the generated C step, whose dense
 active set then wrote out of bounds.  The generated C (``PAVE_CDMPC_INPUT_LIMIT``) is
 given this value by :mod:`pavedesign.codegen.cdmpc`: the one rule of both."""
-
-_INF = OSQP_INFTY  # absent bounds are +-1e30, OSQP's infinity (no inf arithmetic)
-_FROM_BACKEND = object()  # QPRecord marker: the solution is read from the back end on demand
 
 
 @dataclass(frozen=True)
@@ -108,16 +100,6 @@ class QPRecord:
     certified: bool = False
 
 
-def _check_design(design: object) -> None:
-    """Raise unless ``design`` is a DMPCDesign with ``dt`` and positive input weights."""
-    if not isinstance(design, DMPCDesign):
-        raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
-    if design.dt is None:
-        raise SettingsError("design.dt is None; pass dt= to design_dmpc or use design_for_plant")
-    for i, rw in enumerate(design.r_w_i):
-        check_positive(f"design r_w[{i}]", rw, what="Omega must be positive definite")
-
-
 class ConstrainedDMPC:
     """Laguerre DMPC with input, rate and soft output constraints, one QP per sample.
 
@@ -125,43 +107,20 @@ class ConstrainedDMPC:
     ----------
     design
         A :class:`~pavedesign.dmpc.design.DMPCDesign` with ``dt``.
-    u_min, u_max
-        Valve range (V), scalars or one per input; ``u_min < u_max``.
-    window
-        Constraint window :math:`N_w` (samples, >= 1; default 10 = 1 s at 0.1 s): the
-        input (and rate) limits are imposed on :math:`u(k), \\dots, u(k+N_w-1)`.  The
-        first row is the applied input itself, so :math:`u(k)` is always constrained;
-        the later rows keep the predicted trajectory admissible while the Laguerre
-        increments decay (with a = 0.5 they are below 1 % after about 10 samples).
-    du_min, du_max
-        Optional limits on :math:`\\Delta u` per sample (V), with
-        ``du_min <= 0 <= du_max`` so that holding the input is always allowed.
-    y_min, y_max
-        Optional output (load) limits, soft, over :math:`m = 1 \\dots N_y`.
-    y_window
-        :math:`N_y` (default ``window``).
-    output_penalty
-        Exact-penalty weight :math:`\\rho` of the slack (> 0; default 1e4, well above
-        the multipliers of this plant's output rows, which are of order 1-100).
-    slack_weight
-        Quadratic weight :math:`w_s` of the slack (> 0, default 1; keeps ``P`` positive
-        definite for dual active-set solvers such as DAQP).
+    u_min, u_max, window, du_min, du_max, y_min, y_max, y_window, output_penalty, \
+slack_weight, skip_inactive, fallback
+        The fields of :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`
+        (documented there; defaults 0-24 V, window 10, no rate or output limit, skip the
+        solver when the unconstrained optimum is admissible, unconstrained fallback).
+        NaN/inf in the measurement or reference, or a component beyond
+        :data:`INPUT_LIMIT` (1e100) in magnitude, always holds the previous input.
     backend
-        ``"osqp"`` (default, persistent workspace), ``"qpsolvers:<solver>"`` or an
-        object following :class:`~pavedesign.dmpc.qp.QPBackend`.
+        ``"osqp"`` (default, :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`),
+        ``"daqp"`` (DAQP's own Python API), ``"qpsolvers:<solver>"`` or an object
+        following :class:`~pavedesign.dmpc.qp_problem.QPBackend` (:func:`make_backend`).
     settings
         :class:`~pavedesign.dmpc.qp.QPSettings` for OSQP (tolerances, the two-stage
         solve and its KKT certificate, preconditioning).
-    skip_inactive
-        When the unconstrained optimum :math:`\\eta^* = -\\Omega^{-1}\\Psi x(k)` satisfies
-        every constraint it is the QP's optimum; return it without calling the solver
-        (status ``SOLVED``, ``qp_skipped = 1``).  ``False`` always calls the solver.
-    fallback
-        What to apply when the solver fails (any status but ``SOLVED`` /
-        ``SOLVED_INACCURATE``): ``"unconstrained"`` (default) the unconstrained law with
-        the rate limits, clamped to the valve range; ``"hold"`` the previous input.
-        NaN/inf in the measurement or reference, or a component beyond
-        :data:`INPUT_LIMIT` (1e100) in magnitude, always holds the previous input.
     limits
         Plausible range of the measured output and reachable references
         (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
@@ -180,13 +139,14 @@ class ConstrainedDMPC:
     dt, name, feedback
         Sampling time (s), ``"dmpc_constrained"`` (``"dmpc_constrained_observer"`` with
         an observer), ``"state"`` (``"output"`` with an observer).
+    design, constraints, qp, backend
+        The design, its :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`,
+        the :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` built from both, and the
+        back end set up with it.
     measured
         The observer's signal names (``None`` without one).
-    P, A
-        Fixed QP matrices (dense): ``P = blockdiag(Omega, w_s)``, rows of ``A``: input
-        window, rate window, output rows, slack.
     status
-        :class:`~pavedesign.dmpc.qp.QPStatus` of the last step.
+        :class:`~pavedesign.dmpc.qp_problem.QPStatus` of the last step.
     last_qp
         :class:`QPRecord` of the last step.
     clamp_count, fallback_count, step_count
@@ -197,20 +157,18 @@ class ConstrainedDMPC:
     Guarantees: :meth:`step` never raises and returns a finite input inside
     ``[u_min, u_max]`` (a final clamp after the QP, counted in ``clamp_count``).  On a
     fallback or a non-finite input the warm start is discarded, and the next QP starts
-    cold (primal from the unconstrained optimum, zero duals, OSQP's ``rho`` reset), so
-    the first clean step after a fault equals the step of a fresh controller reset at
-    the same ``x_m(k-1)``, ``u(k-1)``.  A bad input (NaN, inf or beyond
-    :data:`INPUT_LIMIT`) keeps the last valid ``x_m(k-1)``.  Between active steps OSQP
-    keeps its own last iterate as the warm start (including across samples where the
-    solver was skipped).
+    cold (``solve(p1, cold=True)``: primal from the unconstrained optimum, zero duals,
+    OSQP's ``rho`` reset), so the first clean step after a fault equals the step of a
+    fresh controller reset at the same ``x_m(k-1)``, ``u(k-1)``.  A bad input (NaN, inf
+    or beyond :data:`INPUT_LIMIT`) keeps the last valid ``x_m(k-1)``.  Between active
+    steps the back end keeps its own last solution as the warm start (OSQP: its iterate,
+    also across samples where the solver was skipped).
 
-    Hot path with the built-in :class:`~pavedesign.dmpc.qp.OSQPBackend`: one product
-    with a precomputed stacked matrix gives ``q``, all constraint margins, ``l``, ``u``,
-    the unconstrained increment and optimum (the skip test); only on an active sample a
-    second product gives the back end's preconditioned ``q~, D l, D u`` (and the cold
-    start ``R [eta*; 0]``), which go straight into the OSQP workspace, and the input is
-    :math:`u(k-1) + L(0)^T R^{-1}\\tilde x`; ``last_qp`` maps the solution back on
-    demand.  Other back ends get ``q``, ``l``, ``u`` in the original coordinates.
+    Hot path: one product with ``[margin_map; du_free_map]`` of the
+    :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` gives every constraint margin of
+    the unconstrained optimum (the skip test) and the unconstrained increment; only on an
+    active sample is the back end called, with the parameter vector
+    :math:`p_1 = [x_e; u(k-1); r; 1]` alone.
     """
 
     name = "dmpc_constrained"
@@ -237,263 +195,161 @@ class ConstrainedDMPC:
         limits: SignalLimits | None = None,
         observer: object | None = None,
     ) -> None:
-        _check_design(design)
-        if observer is not None and getattr(observer, "design", None) is not design:
-            raise SettingsError(
-                f"observer = {observer!r} was not designed for this design; pass "
-                "design_kalman(plant, design) of the same DMPCDesign"
-            )
-        self.observer = observer
-        self.measured: tuple[str, ...] | None = None
-        self._obs = None
-        if observer is not None:
-            self.name = "dmpc_constrained_observer"
-            self.feedback = "output"
-            self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
-            self._obs = observer.runtime()  # type: ignore[attr-defined]
-            self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
-            self._i_guard = (
-                self.measured.index(design.output_name)
-                if design.output_name in self.measured
-                else None
-            )
-            self.step = self.step_output  # type: ignore[method-assign, assignment]
-        m, q, n, ne, Nt = design.n_u, design.n_y, design.n_x, design.n_e, design.N_total
-        self._set_limits(m, q, u_min, u_max, window, y_window, du_min, du_max, y_min, y_max)
-        for name, val in (("output_penalty", output_penalty), ("slack_weight", slack_weight)):
-            check_positive(name, val)
-        if fallback not in ("unconstrained", "hold"):
-            raise SettingsError(f"fallback = {fallback!r}; use 'unconstrained' or 'hold'")
-        self.fallback = fallback
-        self.skip_inactive = bool(skip_inactive)
+        check_design(design)
+        kw: dict[str, Any] = {
+            "u_min": u_min, "u_max": u_max, "window": window, "du_min": du_min,
+            "du_max": du_max, "y_min": y_min, "y_max": y_max, "y_window": y_window,
+            "output_penalty": output_penalty, "slack_weight": slack_weight,
+            "skip_inactive": skip_inactive, "fallback": fallback,
+        }  # fmt: skip
+        cs = ConstrainedSettings(**kw)  # converts and checks every field
         self.design = design
-        self.dt = float(design.dt)  # type: ignore[arg-type]  # checked by _check_design
+        self.constraints = cs
+        self.qp: ConstrainedQP = design_constrained(design, cs)
+        self.dt = float(design.dt)  # type: ignore[arg-type]  # checked by check_design
+        m, q = design.n_u, design.n_y
         if limits is not None and q != 1:
             raise SettingsError(
                 f"limits describe one measured output; this design has {q} outputs "
                 "(pass limits=None)"
             )
         self.guard = MeasurementGuard(limits, self.dt)
-        self.output_penalty = float(output_penalty)
-        self._m, self._q, self._n, self._ne, self._Nt = m, q, n, ne, Nt
-        has_y = y_min is not None or y_max is not None
-        self._soft = has_y
-        self._nz = Nt + (1 if has_y else 0)
-        rows = self._constraint_rows(
-            du_min is not None or du_max is not None, y_min is not None, y_max is not None
-        )
-        self._set_hessian(slack_weight)
-        maps = self._build_stacked_map(*rows)
-        self._setup_backend(backend, settings, *maps)
-        # index of du* (first input) in v, of the parameters in p
-        self._i_du = Nt + 4 * self._nc
-        self._ie, self._iu, self._ir = n, ne, ne + m
-        self._xshape = (n,)
-        self._du_lo0, self._du_hi0 = float(self.du_min[0]), float(self.du_max[0])
+        self._set_observer(observer)
+        lims = [
+            check_limit_vector(k, getattr(cs, k), m, dflt)
+            for k, dflt in (("u_min", 0), ("u_max", 0), ("du_min", -math.inf), ("du_max", math.inf))
+        ]
+        for arr in lims:
+            arr.setflags(write=False)
+        self._u_lo, self._u_hi, self._du_lo, self._du_hi = lims
+        self.backend: QPBackend = make_backend(backend, settings)
+        self.backend.setup(self.qp)
+        self._set_buffers()
         self.clamp_count = 0
         self.fallback_count = 0
         self.step_count = 0
         self.reset()
 
+    @classmethod
+    def from_settings(
+        cls, design: DMPCDesign, constraints: ConstrainedSettings, **runtime: object
+    ) -> ConstrainedDMPC:
+        """The controller of ``design`` with the fields of ``constraints``.
+
+        Parameters
+        ----------
+        design
+            A :class:`~pavedesign.dmpc.design.DMPCDesign` with ``dt``.
+        constraints
+            :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`.
+        **runtime
+            ``backend``, ``settings``, ``limits``, ``observer`` (see the class).
+        """
+        if not isinstance(constraints, ConstrainedSettings):
+            raise SettingsError(f"constraints = {constraints!r} must be a ConstrainedSettings")
+        fields = {f.name: getattr(constraints, f.name) for f in dataclasses.fields(constraints)}
+        return cls(design, **fields, **runtime)  # type: ignore[arg-type]
+
     # ------------------------------------------------------------------ construction
-    def _set_limits(
-        self,
-        m: int,
-        q: int,
-        u_min: float | np.ndarray,
-        u_max: float | np.ndarray,
-        window: int,
-        y_window: int | None,
-        du_min: float | np.ndarray | None,
-        du_max: float | np.ndarray | None,
-        y_min: float | np.ndarray | None,
-        y_max: float | np.ndarray | None,
-    ) -> None:
-        """Check and store the valve, rate and output limits and the two windows."""
-        lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
-        hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
-        for i in range(m):
-            check_valve_limits(lo[i], hi[i])
-        self.u_min, self.u_max = lo, hi
-        self._ulo, self._uhi = float(lo[0]), float(hi[0])
-        self.window = check_positive_int("window", window, what="samples")
-        self.y_window = self.window
-        if y_window is not None:
-            self.y_window = check_positive_int("y_window", y_window, what="samples")
-        du_lo = check_limit_vector("du_min", du_min, m, -math.inf)
-        du_hi = check_limit_vector("du_max", du_max, m, math.inf)
-        if np.any(du_lo > 0) or np.any(du_hi < 0):
+    def _set_observer(self, observer: object | None) -> None:
+        """Output feedback: keep the observer's run-time object, switch ``step``."""
+        self.observer = observer
+        self.measured: tuple[str, ...] | None = None
+        self._obs = None
+        if observer is None:
+            return
+        if getattr(observer, "design", None) is not self.design:
             raise SettingsError(
-                f"du_min = {du_min!r}, du_max = {du_max!r}: need du_min <= 0 <= du_max so "
-                "that holding the input is always admissible"
+                f"observer = {observer!r} was not designed for this design; pass "
+                "design_kalman(plant, design) of the same DMPCDesign"
             )
-        self.du_min, self.du_max = du_lo, du_hi
-        y_lo = check_limit_vector("y_min", y_min, q, -math.inf)
-        y_hi = check_limit_vector("y_max", y_max, q, math.inf)
-        if np.any(y_lo >= y_hi):
-            raise SettingsError(f"y_min = {y_min!r} must be < y_max = {y_max!r}")
-        self._y_lo, self._y_hi = y_lo, y_hi
+        self.name = "dmpc_constrained_observer"
+        self.feedback = "output"
+        self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
+        self._obs = observer.runtime()  # type: ignore[attr-defined]
+        self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
+        out = self.design.output_name
+        self._i_guard = self.measured.index(out) if out in self.measured else None
+        self.step = self.step_output  # type: ignore[method-assign, assignment]
 
-    def _constraint_rows(
-        self, has_du: bool, has_y_min: bool, has_y_max: bool
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Set ``A`` (input, rate, output and slack rows); return their parameter maps."""
-        design, m, q, ne, Nt, nz = self.design, self._m, self._q, self._ne, self._Nt, self._nz
-        has_y = self._soft
-        w = self.window
-        Lm = design.laguerre_matrices(max(w, 1))  # (w, m, Nt)
-        np_ = ne + m + q  # parameter vector p = [x_e; u_prev; r]
-        ix, iu, ir = slice(0, ne), slice(ne, ne + m), slice(ne + m, np_)
-        A_rows: list[np.ndarray] = []
-        Lp_rows: list[np.ndarray] = []
-        Up_rows: list[np.ndarray] = []
-        l0: list[np.ndarray] = []
-        u0: list[np.ndarray] = []
+    def _set_buffers(self) -> None:
+        """The step's work arrays: ``p1`` (with views) and ``v = [margins; du*]``."""
+        d, qp = self.design, self.qp
+        n, ne, m, nq, nc = d.n_x, d.n_e, d.n_u, d.n_y, qp.n_con
+        self._n, self._m, self._q = n, m, nq
+        self._siso = m == 1 and nq == 1
+        self._S = np.ascontiguousarray(np.vstack([qp.margin_map, qp.du_free_map]))
+        self._v = np.empty(self._S.shape[0])
+        self._vmg, self._vdu = self._v[: 2 * nc], self._v[2 * nc :]
+        self._i_du = 2 * nc
+        self._p = np.zeros(qp.n_param)
+        self._p[-1] = 1.0
+        self._p_dx, self._p_e = self._p[:n], self._p[n:ne]
+        self._p_u, self._p_r = self._p[ne : ne + m], self._p[ne + m : ne + m + nq]
+        self._ie, self._iu, self._ir = n, ne, ne + m
+        self._xshape = (n,)
+        self._nz = qp.n_var
+        self._Nt = qp.n_eta
+        self._dz = np.ascontiguousarray(qp.du_of_z)
+        self._dz0 = self._dz[0].copy()
+        self._ulo, self._uhi = float(self._u_lo[0]), float(self._u_hi[0])
+        self._du_lo0, self._du_hi0 = float(self._du_lo[0]), float(self._du_hi[0])
 
-        def block(Aeta, slack, l_const, u_const, Lp=None, Up=None):
-            r = Aeta.shape[0]
-            Ab = np.zeros((r, nz))
-            Ab[:, :Nt] = Aeta
-            if has_y:
-                Ab[:, Nt] = slack
-            A_rows.append(Ab)
-            l0.append(l_const)
-            u0.append(u_const)
-            Lp_rows.append(np.zeros((r, np_)) if Lp is None else Lp)
-            Up_rows.append(np.zeros((r, np_)) if Up is None else Up)
+    # ------------------------------------------------------------------ the design's view
+    @property
+    def P(self) -> np.ndarray:
+        """Fixed Hessian ``P = blockdiag(Omega, w_s)`` of the QP (:attr:`qp`)."""
+        return self.qp.P
 
-        # input window: u_min - u_prev <= cumsum(L^T) eta <= u_max - u_prev
-        Ccum = np.cumsum(Lm, axis=0).reshape(w * m, Nt)
-        P_u = np.zeros((w * m, np_))
-        P_u[:, iu] = -np.tile(np.eye(m), (w, 1))
-        block(Ccum, 0.0, np.tile(self.u_min, w), np.tile(self.u_max, w), P_u, P_u)
-        if has_du:
-            block(Lm.reshape(w * m, Nt), 0.0, np.tile(self.du_min, w), np.tile(self.du_max, w))
-        if has_y:
-            G, H = design.prediction_matrices(self.y_window)
-            Gf = G.reshape(-1, Nt)
-            Hf = H.reshape(-1, ne)
-            P_y = np.zeros((Gf.shape[0], np_))
-            P_y[:, ix] = -Hf
-            P_y[:, ir] = -np.tile(np.eye(q), (self.y_window, 1))
-            inf = np.full(Gf.shape[0], _INF)
-            if has_y_max:
-                block(Gf, -1.0, -inf, np.tile(self._y_hi, self.y_window), None, P_y)
-            if has_y_min:
-                block(Gf, 1.0, np.tile(self._y_lo, self.y_window), inf, P_y, None)
-            sl = np.zeros((1, Nt))
-            block(sl, 1.0, np.zeros(1), np.full(1, _INF))
-        self.A = np.vstack(A_rows)
-        self._nc = self.A.shape[0]
-        return np.vstack(Lp_rows), np.vstack(Up_rows), np.concatenate(l0), np.concatenate(u0)
+    @property
+    def A(self) -> np.ndarray:
+        """Fixed constraint matrix (rows: input window, rate window, output, slack)."""
+        return self.qp.A
 
-    def _set_hessian(self, slack_weight: float) -> None:
-        """Set ``P = blockdiag(Omega, w_s)`` (the slack entry only with output limits)."""
-        Nt, nz = self._Nt, self._nz
-        self.P = np.zeros((nz, nz))
-        self.P[:Nt, :Nt] = self.design.Omega
-        if self._soft:
-            self.P[Nt, Nt] = float(slack_weight)
+    @property
+    def u_min(self) -> np.ndarray:
+        """Valve lower limit per input (V)."""
+        return self._u_lo
 
-    def _build_stacked_map(
-        self, Lp: np.ndarray, Up: np.ndarray, l0v: np.ndarray, u0v: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-        """Build the step's one stacked affine map ``v = S p1`` and its views; return its parts."""
-        # One stacked map v = S p1 with p1 = [x_e; u_prev; r; 1]:
-        #   v = [q_eta; margins = [c* - l; u - c*]; l; u; du*; eta*]
-        # c* are the constraint values at the unconstrained optimum eta* = -K_eta x_e
-        # (slack 0): eta* is the QP's optimum iff min(margins) >= 0.
-        design, m, q, n, ne, Nt, nc = (
-            self.design,
-            self._m,
-            self._q,
-            self._n,
-            self._ne,
-            self._Nt,
-            self._nc,
-        )
-        np_ = ne + m + q
-        ix = slice(0, ne)
-        K_eta = np.asarray(design.K_eta)
-        np1 = np_ + 1
-        ione = np_
-        Cstar = np.zeros((nc, np1))
-        Cstar[:, ix] = -self.A[:, :Nt] @ K_eta
-        Lfull = np.zeros((nc, np1))
-        Lfull[:, :np_] = Lp
-        Lfull[:, ione] = np.clip(l0v, -_INF, _INF)
-        Ufull = np.zeros((nc, np1))
-        Ufull[:, :np_] = Up
-        Ufull[:, ione] = np.clip(u0v, -_INF, _INF)
-        Qp = np.zeros((Nt, np1))
-        Qp[:, ix] = design.Psi
-        Kp = np.zeros((m, np1))
-        Kp[:, ix] = -np.asarray(design.K)
-        Ep = np.zeros((Nt, np1))
-        Ep[:, ix] = -K_eta
-        self._S = np.ascontiguousarray(
-            np.vstack([Qp, Cstar - Lfull, Ufull - Cstar, Lfull, Ufull, Kp, Ep])
-        )
-        v = np.empty(self._S.shape[0])
-        self._v = v
-        o = 0
-        views = {}
-        for key, size in (("q", Nt), ("mg", 2 * nc), ("l", nc), ("u", nc), ("du", m), ("eta", Nt)):
-            views[key] = v[o : o + size]
-            o += size
-        self._vq, self._vmg, self._vl, self._vu = views["q"], views["mg"], views["l"], views["u"]
-        self._vdu, self._veta = views["du"], views["eta"]
-        self._p = np.zeros(np1)
-        self._p[ione] = 1.0
-        self._p_dx = self._p[:n]
-        self._p_e = self._p[n:ne]
-        self._p_u = self._p[ne : ne + m]
-        self._p_r = self._p[ne + m : np_]
-        self._qfull = np.zeros(self._nz)
-        if self._soft:
-            self._qfull[Nt] = self.output_penalty
-        self._L0T = np.ascontiguousarray(np.asarray(design.L0_matrix).T)  # (m, Nt)
-        self._siso = m == 1 and q == 1
-        return Qp, Lfull, Ufull, Ep, ione
+    @property
+    def u_max(self) -> np.ndarray:
+        """Valve upper limit per input (V)."""
+        return self._u_hi
 
-    def _setup_backend(
-        self,
-        backend: str | QPBackend,
-        settings: QPSettings | None,
-        Qp: np.ndarray,
-        Lfull: np.ndarray,
-        Ufull: np.ndarray,
-        Ep: np.ndarray,
-        ione: int,
-    ) -> None:
-        """Set up the back end's workspace and, for OSQP, the preconditioned fast-path map."""
-        Nt, nz, has_y = self._Nt, self._nz, self._soft
-        self.backend = make_backend(backend, settings)
-        np.dot(self._S, self._p, out=self._v)
-        self._qfull[:Nt] = self._vq
-        self.backend.setup(self.P, self.A, self._qfull, self._vl.copy(), self._vu.copy())
+    @property
+    def du_min(self) -> np.ndarray:
+        """Rate lower limit per input (V per sample; ``-inf``: none)."""
+        return self._du_lo
 
-        # OSQP fast path: a second stacked map gives the workspace's preconditioned data
-        #   vt = St p1 = [q~ = R^-T q; D l; D u; x0~ = R [eta*; 0]]   (OSQPBackend.scaled_map)
-        # and u(k) = u(k-1) + W x~ with W = L(0)^T R^-1: no QPResult, no back-mapping.
-        be = self.backend
-        self._osqp: OSQPBackend | None = None  # the back end of the fast path, if it has one
-        if isinstance(be, OSQPBackend) and getattr(be, "_ws", None) is not None:
-            self._osqp = be
-            np1 = Qp.shape[1]
-            Qfull = np.zeros((nz, np1))
-            Qfull[:Nt] = Qp
-            if has_y:
-                Qfull[Nt, ione] = self.output_penalty
-            X0 = np.zeros((nz, np1))
-            X0[:Nt] = Ep
-            self._St = be.scaled_map(Qfull, Lfull, Ufull, X0, ione)
-            self._vt = np.empty(self._St.shape[0])
-            self._vtq, self._vtl, self._vtu, self._vtx = be.split_scaled(self._vt)
-            R_inv = be.R_inv
-            self._W = np.ascontiguousarray(self._L0T @ R_inv[:Nt, :])  # (m, nz)
-            self._w0 = self._W[0].copy()
-            self._slack_row = R_inv[Nt].copy() if has_y else None
+    @property
+    def du_max(self) -> np.ndarray:
+        """Rate upper limit per input (V per sample; ``inf``: none)."""
+        return self._du_hi
+
+    @property
+    def window(self) -> int:
+        """Constraint window :math:`N_w` (samples)."""
+        return self.constraints.window
+
+    @property
+    def y_window(self) -> int:
+        """Output window :math:`N_y` (samples)."""
+        return self.constraints.output_window
+
+    @property
+    def output_penalty(self) -> float:
+        """Exact-penalty weight :math:`\\rho` of the slack."""
+        return self.constraints.output_penalty
+
+    @property
+    def skip_inactive(self) -> bool:
+        """Skip the solver when the unconstrained optimum is admissible."""
+        return self.constraints.skip_inactive
+
+    @property
+    def fallback(self) -> str:
+        """``"unconstrained"`` or ``"hold"`` (what a failed solve applies)."""
+        return self.constraints.fallback
 
     # ------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement | None = None, u0: float | np.ndarray = 0.0) -> None:
@@ -539,9 +395,8 @@ class ConstrainedDMPC:
             self._obs.reset(z0)
             self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
-        self._last_z: np.ndarray | None = None
         self.status = QPStatus.NOT_RUN
-        self._rec: tuple | None = None
+        self._rec: tuple | None = None  # (p1, solution or None, status, iters, skipped, cert)
         self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0, False)
 
     def _finish(
@@ -661,125 +516,81 @@ class ConstrainedDMPC:
         mg = self._vmg
         feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
         u_unc0 = self._u0 + float(v[self._i_du])
-        if feasible and self.skip_inactive:
-            self._rec = (v.copy(), None, None, QPStatus.SOLVED, 0, True, True)
+        if feasible and self.constraints.skip_inactive:
+            self._rec = (p.copy(), None, QPStatus.SOLVED, 0, True, True)
             u_unc = u_unc0 if siso else self._u_prev + self._vdu
             return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
-        if self._osqp is not None:
-            return self._step_osqp(self._osqp, u_unc0)
-        return self._step_backend(u_unc0)
+        return self._solve(u_unc0)
 
-    def _step_osqp(self, be: OSQPBackend, u_unc0: float) -> float | np.ndarray:
-        """The QP with the built-in OSQP back end ``be``, on the preconditioned data."""
-        self._St.dot(self._p, out=self._vt)
-        cold = self._cold
-        status, iters, certified = be.solve_scaled(
-            self._vtq, self._vtl, self._vtu, cold, self._vtx if cold else None
-        )
-        good = False
-        if status.usable:
-            try:
-                xt = be.solution_scaled()
-                if self._siso:
-                    du = float(self._w0.dot(xt))
-                    good = math.isfinite(du)
-                else:
-                    du = self._W.dot(xt)
-                    good = bool(np.isfinite(du).all())
-                if good and not certified:  # no KKT certificate: check the whole solution
-                    z, yd = be.solution()
-                    good = math.isfinite(float(z @ z) + float(yd @ yd))
-            except Exception:
-                good = False
-            if not good:
-                status = QPStatus.SOLVER_ERROR
+    def _solve(self, u_unc0: float) -> float | np.ndarray:
+        """The QP of this sample by the back end; the input, or the fallback."""
+        try:
+            sol = self.backend.solve(self._p, cold=self._cold)
+        except Exception:  # a foreign back end must not stop the loop
+            sol = None
+        if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
+            sol = None  # a foreign back end broke the protocol
+        status = sol.status if sol is not None else QPStatus.SOLVER_ERROR
+        if not isinstance(status, QPStatus):
+            sol, status = None, QPStatus.SOLVER_ERROR
+        iters, certified, good = 0, False, False
+        if sol is not None:
+            iters, certified = sol.iterations, sol.certified is True
+            if status.usable:
+                du, z, good = self._checked(sol, certified)
+                if not good:
+                    status = QPStatus.SOLVER_ERROR
+        try:
+            iters = int(iters)
+        except (TypeError, ValueError):
+            iters = 0
         certified = certified and good
-        self._rec = (self._v.copy(), _FROM_BACKEND, None, status, iters, False, certified)
+        self._rec = (self._p.copy(), sol if good else None, status, iters, False, certified)
         if good:
             self._cold = False
-            # the slack row exists exactly when the output limits are soft (self._soft)
-            slack = float(self._slack_row.dot(xt)) if self._slack_row is not None else 0.0
+            slack = float(z[self._Nt]) if self._nz > self._Nt else 0.0
             u_new = self._u0 + du if self._siso else self._u_prev + du
             return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
         self._cold = True
         return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
 
-    def _step_backend(self, u_unc0: float) -> float | np.ndarray:
-        """The QP with any :class:`~pavedesign.dmpc.qp.QPBackend` (original coordinates)."""
-        v = self._v
-        Nt = self._Nt
-        qv = self._qfull
-        qv[:Nt] = self._vq
-        cold = self._cold
-        x0: np.ndarray | None
-        y0: np.ndarray | None
-        if cold:
-            x0 = np.zeros(self._nz)
-            x0[:Nt] = self._veta
-            y0 = np.zeros(self._nc)
-        else:
-            x0, y0 = self._last_z, None
+    def _checked(self, sol: QPSolution, certified: bool) -> tuple[Any, np.ndarray, bool]:
+        """``(du, z, ok)`` of a solution said usable: the increment and whether it is sane.
+
+        A certified solution is checked through its increment (finite); any other through
+        the whole primal and dual solution."""
         try:
-            res = self.backend.solve(qv, self._vl, self._vu, x0, y0, cold)
-        except Exception:  # a foreign back end must not stop the loop
-            res = None
-        if isinstance(res, QPResult) and isinstance(res.status, QPStatus):
-            status, z, yd, iters = res.status, res.x, res.y, res.iterations
-            certified = res.certified is True
-        else:  # a foreign back end broke the protocol
-            status, z, yd, iters, certified = QPStatus.SOLVER_ERROR, None, None, 0, False
-        good = False
-        if status.usable:
-            try:
+            z = sol.x
+            if type(z) is not np.ndarray or z.shape != (self._nz,):
                 z = np.asarray(z, dtype=float).reshape(self._nz)
-                yd = np.asarray(yd, dtype=float).reshape(self._nc)
-                good = math.isfinite(float(z @ z) + float(yd @ yd))
-            except (TypeError, ValueError, AttributeError):
-                good = False
-            if not good:
-                status = QPStatus.SOLVER_ERROR
-        try:
-            iters = int(iters)
-        except (TypeError, ValueError):
-            iters = 0
-        if not good:
-            certified = False
-        self._rec = (v.copy(), z, yd, status, iters, False, certified)
-        if good and z is not None:  # good: z is the checked (nz,) solution
-            self._cold = False
-            self._last_z = z
-            slack = float(z[Nt]) if self._soft else 0.0
-            du = self._L0T @ z[:Nt]
-            u_new = self._u0 + float(du[0]) if self._siso else self._u_prev + du
-            return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
-        self._cold = True
-        self._last_z = None
-        return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
+            if self._siso:
+                du: Any = float(self._dz0.dot(z))
+                ok = math.isfinite(du)
+            else:
+                du = self._dz.dot(z)
+                ok = bool(np.isfinite(du).all())
+            if ok and not certified:
+                yd = sol.y
+                ss = float(z @ z) + (0.0 if yd is None else float(np.asarray(yd) @ yd))
+                ok = math.isfinite(ss)
+            return du, z, ok
+        except (TypeError, ValueError, AttributeError):
+            return 0.0, np.zeros(self._nz), False
 
     @property
     def last_qp(self) -> QPRecord | None:
         """The QP of the last step (``None`` before the first step or after a bad input)."""
         if self._rec is None:
             return None
-        vcopy, z, yd, status, iters, skipped, certified = self._rec
-        Nt, nc = self._Nt, self._nc
-        q = self._qfull.copy()
-        q[:Nt] = vcopy[:Nt]
-        o = Nt + 2 * nc
-        lo = vcopy[o : o + nc].copy()
-        hi = vcopy[o + nc : o + 2 * nc].copy()
+        p1, sol, status, iters, skipped, certified = self._rec
+        q, lo, hi = self.qp.data(p1)
+        z: np.ndarray | None = None
+        yd: np.ndarray | None = None
         if skipped:
-            eta = vcopy[o + 2 * nc + self._m : o + 2 * nc + self._m + Nt]
-            z = np.zeros(self._nz)
-            z[:Nt] = eta
-            yd = np.zeros(nc)
-        elif z is _FROM_BACKEND and self._osqp is not None:
-            # OSQP fast path (the only one that records _FROM_BACKEND): the workspace still
-            # holds this solution
-            try:
-                z, yd = self._osqp.solution()
-            except Exception:
-                z, yd = None, None
+            z, yd = self.qp.z_free_map @ p1, np.zeros(self.qp.n_con)
+        elif sol is not None:
+            z = np.array(sol.x, dtype=float).reshape(self._nz)
+            yd = None if sol.y is None else np.array(sol.y, dtype=float)
         return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)
 
     def step_output(self, y_meas: float | np.ndarray, r: float) -> float | np.ndarray:

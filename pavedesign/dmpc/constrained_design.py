@@ -23,8 +23,7 @@ from ..checks import (
 )
 from ..errors import SettingsError
 from .design import DMPCDesign
-from .qp import OSQP_INFTY
-from .qp_problem import ConstrainedQP
+from .qp_problem import OSQP_INFTY, ConstrainedQP
 
 __all__ = ["FALLBACKS", "ConstrainedSettings", "check_design", "design_constrained"]
 

@@ -20,15 +20,48 @@ are ``+-OSQP_INFTY`` (1e30, also DAQP's infinity).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from functools import cached_property
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import SettingsError
-from .qp import QPStatus
 
-__all__ = ["ConstrainedQP", "QPBackend", "QPSolution"]
+__all__ = ["OSQP_INFTY", "ConstrainedQP", "QPBackend", "QPSolution", "QPStatus"]
+
+
+#: Bounds at or beyond this magnitude are absent (OSQP's ``OSQP_INFTY``).
+OSQP_INFTY = 1e30
+
+
+class QPStatus(IntEnum):
+    """Outcome of one step's QP (the numeric code is recorded in telemetry).
+
+    ``NOT_RUN`` (0) before the first step; ``SOLVED`` (1); ``SOLVED_INACCURATE`` (2, the
+    solution is used); ``MAX_ITER`` (3); ``PRIMAL_INFEASIBLE`` (4); ``DUAL_INFEASIBLE``
+    (5); ``TIME_LIMIT`` (6); ``NON_FINITE_INPUT`` (7, NaN/inf in the measurement or the
+    reference, or a component beyond :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT`:
+    no QP is solved); ``SOLVER_ERROR`` (8, anything else, e.g. an exception
+    in the solver or a non-finite solution).  With OSQP and polishing (the default),
+    ``SOLVED`` means the KKT certificate of :class:`~pavedesign.dmpc.qp.QPSettings` passed and
+    ``SOLVED_INACCURATE`` that OSQP converged but the certificate did not pass.
+    """
+
+    NOT_RUN = 0
+    SOLVED = 1
+    SOLVED_INACCURATE = 2
+    MAX_ITER = 3
+    PRIMAL_INFEASIBLE = 4
+    DUAL_INFEASIBLE = 5
+    TIME_LIMIT = 6
+    NON_FINITE_INPUT = 7
+    SOLVER_ERROR = 8
+
+    @property
+    def usable(self) -> bool:
+        """Whether the solution is applied (solved, or solved inaccurately)."""
+        return self in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
 
 
 @dataclass(frozen=True)
@@ -141,7 +174,7 @@ class QPSolution:
     found
         A solution usable by the controller was returned (``status.usable``).
     status
-        Mapped status (:class:`~pavedesign.dmpc.qp.QPStatus`).
+        Mapped status (:class:`QPStatus`).
     x
         Primal solution ``z`` (``None`` when none was returned).
     y

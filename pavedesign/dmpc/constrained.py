@@ -396,7 +396,7 @@ slack_weight, skip_inactive, fallback
             self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self.status = QPStatus.NOT_RUN
-        self._rec: tuple | None = None  # (p1, solution or None, status, iters, skipped, cert)
+        self._rec: tuple | None = None  # (solution or None, status, iters, skipped, cert)
         self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0, False)
 
     def _finish(
@@ -517,35 +517,29 @@ slack_weight, skip_inactive, fallback
         feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
         u_unc0 = self._u0 + float(v[self._i_du])
         if feasible and self.constraints.skip_inactive:
-            self._rec = (p.copy(), None, QPStatus.SOLVED, 0, True, True)
+            self._rec = (None, QPStatus.SOLVED, 0, True, True)
             u_unc = u_unc0 if siso else self._u_prev + self._vdu
             return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
         return self._solve(u_unc0)
 
     def _solve(self, u_unc0: float) -> float | np.ndarray:
         """The QP of this sample by the back end; the input, or the fallback."""
-        try:
+        try:  # a foreign back end that raises or breaks the protocol must not stop the loop
             sol = self.backend.solve(self._p, cold=self._cold)
-        except Exception:  # a foreign back end must not stop the loop
-            sol = None
-        if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
-            sol = None  # a foreign back end broke the protocol
-        status = sol.status if sol is not None else QPStatus.SOLVER_ERROR
-        if not isinstance(status, QPStatus):
-            sol, status = None, QPStatus.SOLVER_ERROR
-        iters, certified, good = 0, False, False
-        if sol is not None:
-            iters, certified = sol.iterations, sol.certified is True
-            if status.usable:
-                du, z, good = self._checked(sol, certified)
-                if not good:
-                    status = QPStatus.SOLVER_ERROR
-        try:
-            iters = int(iters)
-        except (TypeError, ValueError):
-            iters = 0
+            if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
+                raise TypeError(f"{type(sol).__name__} is not a QPSolution")
+            status, iters, certified = sol.status, int(sol.iterations), sol.certified is True
+            if type(status) is not QPStatus and not isinstance(status, QPStatus):
+                raise TypeError(f"status {status!r} is not a QPStatus")
+        except Exception:
+            sol, status, iters, certified = None, QPStatus.SOLVER_ERROR, 0, False
+        good = False
+        if sol is not None and status.usable:
+            du, z, good = self._checked(sol, certified)
+            if not good:
+                status = QPStatus.SOLVER_ERROR
         certified = certified and good
-        self._rec = (self._p.copy(), sol if good else None, status, iters, False, certified)
+        self._rec = (sol if good else None, status, iters, False, certified)
         if good:
             self._cold = False
             slack = float(z[self._Nt]) if self._nz > self._Nt else 0.0
@@ -561,6 +555,8 @@ slack_weight, skip_inactive, fallback
         the whole primal and dual solution."""
         try:
             z = sol.x
+            if sol.found is not True:
+                raise ValueError("a usable status without a solution")
             if type(z) is not np.ndarray or z.shape != (self._nz,):
                 z = np.asarray(z, dtype=float).reshape(self._nz)
             if self._siso:
@@ -582,7 +578,10 @@ slack_weight, skip_inactive, fallback
         """The QP of the last step (``None`` before the first step or after a bad input)."""
         if self._rec is None:
             return None
-        p1, sol, status, iters, skipped, certified = self._rec
+        # _rec belongs to the last step, whose p1 is still in _p (a bad input, which
+        # returns before _p is written, sets _rec = None)
+        sol, status, iters, skipped, certified = self._rec
+        p1 = self._p.copy()
         q, lo, hi = self.qp.data(p1)
         z: np.ndarray | None = None
         yd: np.ndarray | None = None

@@ -376,6 +376,7 @@ class OSQPBackend:
         self._q_t, self._l_t = vt[:n], vt[n : n + m1]
         self._u_t, self._x0_t = vt[n + m1 : n + 2 * m1], vt[n + 2 * m1 :]
         self._y_zero = np.zeros(m1)
+        self._y_scale = np.append(self.row_scale, 0.0)  # y = D y~ (the equality row dropped)
 
     def _osqp_options(self) -> dict[str, Any]:
         """The keyword settings of ``osqp.OSQP.setup`` from :class:`QPSettings`."""
@@ -424,29 +425,20 @@ class OSQPBackend:
             self._mode = mode
 
     # ------------------------------------------------------------------ solve
-    def _certified(self, info: Any) -> bool:
-        """OSQP's residuals of its returned solution are within the KKT tolerance."""
-        pr, dr = info.prim_res, info.dual_res
+    def _certified(self, pr: float, dr: float) -> bool:
+        """OSQP's residuals ``pr``, ``dr`` of its solution are within the KKT tolerance."""
         tol = self.settings.exact_tol
         if pr <= tol and dr <= tol:
             return True
         tol *= 1.0 + float(np.max(np.abs(self._q_t)))
         return bool(pr <= tol and dr <= tol)
 
-    def _run(self, ws: _Workspace, cold: bool) -> tuple[QPStatus, int, bool, Any]:
-        """Stages 1 and 2 on the data in the workspace: ``(status, iters, certified, info)``."""
-        ws.update_data_vec(self._q_t, self._l_t, self._u_t)
-        if cold:  # forget the adapted rho and the previous iterate
-            ws.update_rho(self.settings.rho)
-            ws.warm_start(self._x0_t, self._y_zero)
-        polish = self.settings.polish
-        ws.solve()
-        info = ws.info
-        code, iters = info.status_val, info.iter
-        if code == 1 and self._certified(info):
-            return QPStatus.SOLVED, iters, True, info
-        if not polish or (code != 1 and code != 2):
-            return _OSQP_STATUS.get(code, QPStatus.SOLVER_ERROR), iters, False, info
+    def _refine(self, ws: _Workspace, code: int, iters: int) -> tuple[QPStatus, int, bool, Any]:
+        """After an uncertified stage 1 (OSQP status ``code``): stage 2, or the status.
+
+        Returns ``(status, iterations of both stages, certified, OSQP's info)``."""
+        if not self.settings.polish or (code != 1 and code != 2):
+            return _OSQP_STATUS.get(code, QPStatus.SOLVER_ERROR), iters, False, ws.info
         # stage 2: continue ADMM from the iterate to eps_refine, polish again
         self.refine_count += 1
         self._set_mode("tight")
@@ -457,7 +449,7 @@ class OSQPBackend:
         info = ws.info
         code = info.status_val
         iters += info.iter
-        if code == 1 and self._certified(info):
+        if code == 1 and self._certified(info.prim_res, info.dual_res):
             return QPStatus.SOLVED, iters, True, info
         self.uncertified_count += 1
         if code == 1 or code == 2:
@@ -472,17 +464,29 @@ class OSQPBackend:
         coordinates; the residuals are OSQP's, of the preconditioned QP.
         """
         try:
-            ws = self._workspace()
+            ws = self._ws
+            if ws is None:
+                return _FAILED  # no setup() yet
             self._St.dot(p1, out=self._vt)
-            status, iters, certified, info = self._run(ws, cold)
-            if not status.usable:
-                return QPSolution(False, status, None, iterations=iters)
+            ws.update_data_vec(self._q_t, self._l_t, self._u_t)
+            if cold:  # forget the adapted rho and the previous iterate
+                ws.update_rho(self.settings.rho)
+                ws.warm_start(self._x0_t, self._y_zero)
+            ws.solve()  # stage 1 (the mode is "fast", or "plain" without polishing)
+            info = ws.info
+            code, iters, pr, dr = info.status_val, info.iter, info.prim_res, info.dual_res
+            if code == 1 and self._certified(pr, dr):
+                status, certified = QPStatus.SOLVED, True
+            else:
+                status, iters, certified, info = self._refine(ws, code, iters)
+                pr, dr = info.prim_res, info.dual_res
+                if not status.usable:
+                    return QPSolution(False, status, None, iterations=iters)
             sol = ws.solution
-            x = self.R_inv @ sol.x
-            y = self.row_scale * sol.y[: self._m]
-            if not certified and not math.isfinite(float(x @ x) + float(y @ y)):
+            x = self.R_inv.dot(sol.x)
+            y = self._y_scale * sol.y
+            if not certified and not math.isfinite(x.dot(x) + y.dot(y)):
                 return QPSolution(False, QPStatus.SOLVER_ERROR, None, iterations=iters)
-            pr, dr = float(info.prim_res), float(info.dual_res)
-            return QPSolution(True, status, x, y, pr, dr, certified, int(iters))
+            return QPSolution(True, status, x, y[: self._m], pr, dr, certified, iters)
         except Exception:  # a solver failure must not stop the control loop
             return _FAILED

@@ -19,6 +19,7 @@ are ``+-OSQP_INFTY`` (1e30, also DAQP's infinity).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 from functools import cached_property
@@ -165,7 +166,7 @@ class ConstrainedQP:
         return self.q_map @ p1, self.l_map @ p1, self.u_map @ p1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class QPSolution:
     """Result of one QP solve (the fields of qpsolvers' ``Solution`` that a step needs).
 
@@ -195,6 +196,25 @@ class QPSolution:
     dual_residual: float = float("nan")
     certified: bool = False
     iterations: int = 0
+
+    def __init__(
+        self,
+        found: bool,
+        status: QPStatus,
+        x: np.ndarray | None,
+        y: np.ndarray | None = None,
+        primal_residual: float = math.nan,
+        dual_residual: float = math.nan,
+        certified: bool = False,
+        iterations: int = 0,
+    ) -> None:
+        # The dataclass's own frozen __init__ sets the eight fields one object.__setattr__
+        # at a time (1.5 us); one write of the instance dict is 0.6 us, on every active
+        # step of the controller.  Still frozen: assignment raises FrozenInstanceError.
+        self.__dict__.update(
+            found=found, status=status, x=x, y=y, primal_residual=primal_residual,
+            dual_residual=dual_residual, certified=certified, iterations=iterations,
+        )  # fmt: skip
 
 
 @runtime_checkable

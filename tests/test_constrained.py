@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from pavedesign.dmpc import (
     ConstrainedDMPC,
     ConstrainedQP,
+    ConstrainedSettings,
     DMPCController,
     OSQPBackend,
     QPSettings,
@@ -652,3 +653,30 @@ def test_backend_before_setup_and_unknown_names_fail_cleanly(designs):
 def test_bad_qp_settings_raise(kwargs, match):
     with pytest.raises(SettingsError, match=match):
         QPSettings(**kwargs)
+
+
+def test_from_settings_is_the_keyword_controller(plant, designs):
+    """ConstrainedDMPC.from_settings(design, ConstrainedSettings(...)) is the same controller
+    as the keywords: the same QP arrays, the same inputs bit for bit."""
+    d, sd = designs["fast"]
+    cs = ConstrainedSettings(window=7, du_min=-0.5, du_max=0.4, fallback="hold")
+    a = ConstrainedDMPC.from_settings(d, cs)
+    b = ConstrainedDMPC(d, window=7, du_min=-0.5, du_max=0.4, fallback="hold")
+    assert a.constraints == b.constraints == cs
+    for name in ("P", "A", "q_map", "l_map", "u_map", "z_free_map", "du_free_map", "du_of_z"):
+        assert np.array_equal(getattr(a.qp, name), getattr(b.qp, name)), name
+    assert (a.window, a.fallback, a.du_max[0], a.u_max[0]) == (7, "hold", 0.4, 24.0)
+    for (ua, ta, _), (ub, tb, _) in zip(
+        active_run(plant, sd, a, n=150), active_run(plant, sd, b, n=150), strict=True
+    ):
+        assert ua == ub and ta == tb
+    with pytest.raises(SettingsError, match="ConstrainedSettings"):
+        ConstrainedDMPC.from_settings(d, {"window": 7})
+
+
+def test_qp_solution_is_frozen():
+    sol = QPSolution(True, QPStatus.SOLVED, np.zeros(2), np.zeros(1), 0.0, 0.0, True, 3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sol.found = False
+    assert sol == QPSolution(True, QPStatus.SOLVED, sol.x, sol.y, 0.0, 0.0, True, 3)
+    assert math.isnan(QPSolution(False, QPStatus.MAX_ITER, None).primal_residual)

@@ -107,9 +107,11 @@ class ConstrainedDMPC:
     ----------
     design
         A :class:`~pavedesign.dmpc.design.DMPCDesign` with ``dt``.
-    u_min, u_max, window, du_min, du_max, y_min, y_max, y_window, output_penalty, \
-slack_weight, skip_inactive, fallback
-        The fields of :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`
+    u_min, u_max, window, du_min, du_max, y_min, y_max, y_window
+        Limits and windows: the fields of
+        :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`.
+    output_penalty, slack_weight, skip_inactive, fallback
+        The other fields of :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`
         (documented there; defaults 0-24 V, window 10, no rate or output limit, skip the
         solver when the unconstrained optimum is admissible, unconstrained fallback).
         NaN/inf in the measurement or reference, or a component beyond

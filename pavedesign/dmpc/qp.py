@@ -31,7 +31,14 @@ from .osqp_backend import OSQPBackend, QPSettings
 from .qp_problem import OSQP_INFTY, QPBackend, QPStatus
 from .qpsolvers_backend import QpsolversBackend
 
-__all__ = ["OSQP_INFTY", "QPSettings", "QPStatus", "make_backend"]
+__all__ = [
+    "OSQP_INFTY",
+    "OSQPBackend",
+    "QPSettings",
+    "QPStatus",
+    "QpsolversBackend",
+    "make_backend",
+]
 
 
 def make_backend(backend: str | QPBackend, settings: QPSettings | None = None) -> QPBackend:

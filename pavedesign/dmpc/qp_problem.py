@@ -1,6 +1,6 @@
 """The constrained DMPC's QP as data, and the one interface every QP back end implements.
 
-The design side (:func:`pavedesign.dmpc.constrained.design_constrained`, pure numpy, no
+The design side (:func:`pavedesign.dmpc.constrained_design.design_constrained`, numpy, no
 solver) produces a frozen :class:`ConstrainedQP`: the fixed Hessian ``P`` and constraint
 matrix ``A`` and the affine maps from the step's parameter vector
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import MeasurementGuard, SignalLimits, check_limit_vector
+from ..checks import MeasurementGuard, SignalLimits
 from ..errors import SettingsError
 from ..loop import Measurement
 from .constrained_design import ConstrainedSettings, check_design, design_constrained
@@ -217,13 +217,7 @@ class ConstrainedDMPC:
             )
         self.guard = MeasurementGuard(limits, self.dt)
         self._set_observer(observer)
-        lims = [
-            check_limit_vector(k, getattr(cs, k), m, dflt)
-            for k, dflt in (("u_min", 0), ("u_max", 0), ("du_min", -math.inf), ("du_max", math.inf))
-        ]
-        for arr in lims:
-            arr.setflags(write=False)
-        self._u_lo, self._u_hi, self._du_lo, self._du_hi = lims
+        self._u_lo, self._u_hi, self._du_lo, self._du_hi = cs.input_limits(m)
         self.backend: QPBackend = make_backend(backend, settings)
         self.backend.setup(self.qp)
         self._set_buffers()

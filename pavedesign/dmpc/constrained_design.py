@@ -150,6 +150,30 @@ class ConstrainedSettings:
         """Whether the soft output rows and the slack are part of the QP."""
         return self.y_min is not None or self.y_max is not None
 
+    def input_limits(self, n_u: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(u_min, u_max, du_min, du_max)`` with ``n_u`` entries each (read-only; absent
+        rate limits are -+inf).
+
+        Raises
+        ------
+        SettingsError
+            For a limit with another number of entries than ``n_u``.
+        """
+        out = []
+        defaults = {"u_min": math.nan, "u_max": math.nan, "du_min": -math.inf, "du_max": math.inf}
+        for name, default in defaults.items():  # u_min, u_max are never None
+            arr = check_limit_vector(name, getattr(self, name), n_u, default)
+            arr.setflags(write=False)
+            out.append(arr)
+        return out[0], out[1], out[2], out[3]
+
+    def output_limits(self, n_y: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(y_min, y_max)`` with ``n_y`` entries each (absent: -+inf)."""
+        return (
+            check_limit_vector("y_min", self.y_min, n_y, -math.inf),
+            check_limit_vector("y_max", self.y_max, n_y, math.inf),
+        )
+
     @property
     def output_window(self) -> int:
         """:math:`N_y`: ``y_window``, or ``window`` when it is ``None``."""
@@ -239,15 +263,12 @@ def design_constrained(design: DMPCDesign, settings: ConstrainedSettings) -> Con
     w, Ny = s.window, s.output_window
     rows = _Rows(nz, Nt, np_ + 1, soft)
     Lm = design.laguerre_matrices(w)  # (w, m, Nt)
-    u_lo = check_limit_vector("u_min", s.u_min, m, -math.inf)
-    u_hi = check_limit_vector("u_max", s.u_max, m, math.inf)
+    u_lo, u_hi, du_lo, du_hi = s.input_limits(m)
     P_u = np.zeros((w * m, np_))  # input window: bounds minus u(k-1)
     P_u[:, ne : ne + m] = -np.tile(np.eye(m), (w, 1))
     Ccum = np.cumsum(Lm, axis=0).reshape(w * m, Nt)
     rows.add(Ccum, 0.0, np.tile(u_lo, w), np.tile(u_hi, w), P_u, P_u)
     if s.has_rate_limits:
-        du_lo = check_limit_vector("du_min", s.du_min, m, -math.inf)
-        du_hi = check_limit_vector("du_max", s.du_max, m, math.inf)
         rows.add(Lm.reshape(w * m, Nt), 0.0, np.tile(du_lo, w), np.tile(du_hi, w))
     if soft:
         G, H = design.prediction_matrices(Ny)
@@ -256,11 +277,10 @@ def design_constrained(design: DMPCDesign, settings: ConstrainedSettings) -> Con
         P_y[:, :ne] = -Hf
         P_y[:, ne + m :] = -np.tile(np.eye(q), (Ny, 1))
         inf = np.full(Gf.shape[0], OSQP_INFTY)
+        y_lo, y_hi = s.output_limits(q)
         if s.y_max is not None:
-            y_hi = check_limit_vector("y_max", s.y_max, q, math.inf)
             rows.add(Gf, -1.0, -inf, np.tile(y_hi, Ny), None, P_y)
         if s.y_min is not None:
-            y_lo = check_limit_vector("y_min", s.y_min, q, -math.inf)
             rows.add(Gf, 1.0, np.tile(y_lo, Ny), inf, P_y, None)
         rows.add(np.zeros((1, Nt)), 1.0, np.zeros(1), np.full(1, OSQP_INFTY))
     return _assemble(design, s, rows, nz)

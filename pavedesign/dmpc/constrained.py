@@ -294,7 +294,8 @@ class ConstrainedDMPC:
     # ------------------------------------------------------------------ the design's view
     @property
     def P(self) -> np.ndarray:
-        """Fixed Hessian ``P = blockdiag(Omega, w_s)`` of the QP (:attr:`qp`)."""
+        """Fixed Hessian ``P = blockdiag(Omega, w_s)`` of the QP (:attr:`qp`; read-only:
+        ``np.array(ctrl.P)`` for a solver that needs a writable buffer, such as DAQP)."""
         return self.qp.P
 
     @property

@@ -187,8 +187,12 @@ def test_solver_failure_takes_the_fallback(plant, designs, outcome, fallback):
 
 
 @pytest.mark.parametrize(
-    "bad", ["x", "y", "r", "inf", "shape", "text", "huge_x", "huge_y", "huge_r", "above_limit"]
-)
+    "bad",
+    [
+        "x", "y", "r", "inf", "shape", "text", "huge_x", "huge_y", "huge_r", "above_limit",
+        "above_limit_x",
+    ],
+)  # fmt: skip
 def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, bad):
     """NaN, inf, garbage, and a huge finite component (beyond INPUT_LIMIT, issue 20: about
     1e265 broke the generated C) are a bad sample: hold, no QP, warm start dropped."""
@@ -221,6 +225,8 @@ def test_non_finite_input_holds_and_does_not_corrupt_warm_start(plant, designs, 
         args[2] = 1.7976931348623157e308
     elif bad == "above_limit":
         args[2] = float(np.nextafter(INPUT_LIMIT, np.inf))
+    elif bad == "above_limit_x":  # one state component just beyond the limit
+        args[0][3] = -float(np.nextafter(INPUT_LIMIT, np.inf))
     else:
         args[1] = "abc"
     u_prev = ctrl.u_prev[0]

@@ -63,6 +63,9 @@ active set then wrote out of bounds.  The generated C (``PAVE_CDMPC_INPUT_LIMIT`
 given this value by :mod:`pavedesign.codegen.cdmpc`: the one rule of both."""
 
 
+_LIM2 = INPUT_LIMIT * INPUT_LIMIT  # 1e200: x.x below it bounds every component
+
+
 @dataclass(frozen=True)
 class QPRecord:
     """The last step's QP data and solution (for audits and KKT checks).
@@ -467,19 +470,20 @@ class ConstrainedDMPC:
             x = np.asarray(x_m, dtype=float)
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
-            if siso and self._obs is not None:  # checked by step_output
-                rf = float(r)
-                ef = float(y) - rf
-                xl = x.tolist()
-                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
-                ok = ok and max(map(abs, xl)) <= lim
-            elif siso:  # the one plausibility check (issue 20), then the overflow guard
-                rf = self.guard.reference(float(r))
-                ef = self.guard.measurement(float(y)) - rf
-                xl = x.tolist()
-                # abs(v) <= lim is False for NaN; max(map(abs)) only after all finite
-                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
-                ok = ok and max(map(abs, xl)) <= lim
+            if siso:
+                if self._obs is not None:  # the guard was applied by step_output
+                    rf = float(r)
+                    ef = float(y) - rf
+                else:  # the one plausibility check (issue 20), then the overflow guard
+                    rf = self.guard.reference(float(r))
+                    ef = self.guard.measurement(float(y)) - rf
+                # abs(v) <= lim is False for NaN.  x.x <= lim^2 implies every |x_i| <= lim
+                # (and is False for NaN, inf and overflow); only otherwise is each
+                # component checked, so the rule stays "a component beyond INPUT_LIMIT"
+                ok = abs(ef) <= lim and abs(rf) <= lim
+                if ok and not float(x.dot(x)) <= _LIM2:
+                    xl = x.tolist()
+                    ok = all(map(isfinite, xl)) and max(map(abs, xl)) <= lim
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
                 ev = np.asarray(y, dtype=float).reshape(self._q) - rv

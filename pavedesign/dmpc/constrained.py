@@ -63,9 +63,6 @@ active set then wrote out of bounds.  The generated C (``PAVE_CDMPC_INPUT_LIMIT`
 given this value by :mod:`pavedesign.codegen.cdmpc`: the one rule of both."""
 
 
-_LIM2 = INPUT_LIMIT * INPUT_LIMIT  # 1e200: x.x below it bounds every component
-
-
 @dataclass(frozen=True)
 class QPRecord:
     """The last step's QP data and solution (for audits and KKT checks).
@@ -477,13 +474,11 @@ class ConstrainedDMPC:
                 else:  # the one plausibility check (issue 20), then the overflow guard
                     rf = self.guard.reference(float(r))
                     ef = self.guard.measurement(float(y)) - rf
-                # abs(v) <= lim is False for NaN.  x.x <= lim^2 implies every |x_i| <= lim
-                # (and is False for NaN, inf and overflow); only otherwise is each
-                # component checked, so the rule stays "a component beyond INPUT_LIMIT"
-                ok = abs(ef) <= lim and abs(rf) <= lim
-                if ok and not float(x.dot(x)) <= _LIM2:
-                    xl = x.tolist()
-                    ok = all(map(isfinite, xl)) and max(map(abs, xl)) <= lim
+                # abs(v) <= lim is False for NaN; max(map(abs)) only after all finite.
+                # (Not x.dot(x) <= lim^2, 0.25 us faster: it warns of overflow on a huge x.)
+                xl = x.tolist()
+                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
+                ok = ok and max(map(abs, xl)) <= lim
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
                 ev = np.asarray(y, dtype=float).reshape(self._q) - rv

@@ -376,7 +376,6 @@ class OSQPBackend:
         self._q_t, self._l_t = vt[:n], vt[n : n + m1]
         self._u_t, self._x0_t = vt[n + m1 : n + 2 * m1], vt[n + 2 * m1 :]
         self._y_zero = np.zeros(m1)
-        self._y_scale = np.append(self.row_scale, 0.0)  # y = D y~ (the equality row dropped)
 
     def _osqp_options(self) -> dict[str, Any]:
         """The keyword settings of ``osqp.OSQP.setup`` from :class:`QPSettings`."""
@@ -484,9 +483,9 @@ class OSQPBackend:
                     return QPSolution(False, status, None, iterations=iters)
             sol = ws.solution
             x = self.R_inv.dot(sol.x)
-            y = self._y_scale * sol.y
+            y = sol.y[: self._m] * self.row_scale  # y = D y~ (the equality row dropped)
             if not certified and not math.isfinite(x.dot(x) + y.dot(y)):
                 return QPSolution(False, QPStatus.SOLVER_ERROR, None, iterations=iters)
-            return QPSolution(True, status, x, y[: self._m], pr, dr, certified, iters)
+            return QPSolution(True, status, x, y, pr, dr, certified, iters)
         except Exception:  # a solver failure must not stop the control loop
             return _FAILED

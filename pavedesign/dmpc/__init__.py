@@ -4,8 +4,10 @@
   (gain ``K``, ``Omega``, ``Psi``, law and closed loop; its review is
   :mod:`pavedesign.review`);
 - :class:`DMPCController`: the unconstrained receding-horizon law (Eq. 39);
-- :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP or
-  qpsolvers back ends, :class:`QPStatus`), the valve range never left;
+- :func:`design_constrained` (:class:`ConstrainedSettings`) -> frozen
+  :class:`ConstrainedQP`, the constrained law's QP as data (no solver);
+- :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP, DAQP or
+  qpsolvers back ends of :class:`QPBackend`, :class:`QPStatus`), the valve range never left;
 - :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
 
 See ``docs/dmpc.md`` for the formulation and where it departs from the paper's print.
@@ -14,25 +16,33 @@ See ``docs/dmpc.md`` for the formulation and where it departs from the paper's p
 from .augmented import augmented_model
 from .classical import ClassicalDMPC, classical_dmpc
 from .constrained import ConstrainedDMPC, QPRecord
+from .constrained_design import ConstrainedSettings, design_constrained
 from .controller import DMPCController
 from .design import DEFAULT_R_W, DMPCDesign, design_dmpc, design_for_plant
-from .qp import OSQPBackend, QPBackend, QPResult, QPSettings, QpsolversBackend, QPStatus
+from .osqp_backend import OSQPBackend
+from .qp import QPSettings, make_backend
+from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
+from .qpsolvers_backend import QpsolversBackend
 
 __all__ = [
     "DEFAULT_R_W",
     "ClassicalDMPC",
     "ConstrainedDMPC",
+    "ConstrainedQP",
+    "ConstrainedSettings",
     "DMPCController",
     "DMPCDesign",
     "OSQPBackend",
     "QPBackend",
     "QPRecord",
-    "QPResult",
     "QPSettings",
+    "QPSolution",
     "QPStatus",
     "QpsolversBackend",
     "augmented_model",
     "classical_dmpc",
+    "design_constrained",
     "design_dmpc",
     "design_for_plant",
+    "make_backend",
 ]

@@ -81,3 +81,25 @@ def test_bad_inputs_named():
         sys.discretize(-1)
     with pytest.raises(DesignError, match="method = 'tustin'"):
         sys.discretize(0.1, "tustin")
+
+
+def test_compiled_rows_equal_apply_rows_bit_for_bit(plant):
+    """compile_rows evaluates the law of law_rows exactly as apply_rows (the hot path of
+    DMPCController.step; apply_rows is what the generated C mirrors)."""
+    from pavedesign.dmpc import design_for_plant
+    from pavedesign.lti import apply_rows, compile_rows, law_rows
+
+    u_rows, z_rows = law_rows(design_for_plant(plant, dt=0.01, r_w=1e-3).law())
+    # and a row without terms, a unit term between others, a subnormal coefficient
+    rows = (u_rows, z_rows, ((),), (((0, -2.5), (3, 1.0), (1, 5e-324)),))
+    rng = np.random.default_rng(0)
+    for rws in rows:
+        fn = compile_rows(rws)
+        width = 1 + max((j for row in rws for j, _ in row), default=0)
+        for scale in (1e-3, 1.0, 1e6, 1e300):
+            for _ in range(200):
+                v = (rng.standard_normal(width) * scale).tolist()
+                got, want = fn(v), apply_rows(rws, v)
+                assert [x.hex() for x in got] == [x.hex() for x in want]
+        v = [math.inf, math.nan] * width
+        assert np.array_equal(fn(v), apply_rows(rws, v), equal_nan=True)

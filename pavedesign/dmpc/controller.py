@@ -8,7 +8,8 @@ plant state :math:`x_m(k)` and the output :math:`y(k)` and applies
     \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)),
 
 evaluated from the matrices of :meth:`~pavedesign.dmpc.DMPCDesign.law` (the one
-definition of the law) by :func:`pavedesign.lti.apply_rows`, as the generated C does.
+definition of the law) term by term as :func:`pavedesign.lti.apply_rows` and the
+generated C do (:func:`pavedesign.lti.compile_rows`: the same sums, compiled once).
 
 The paper's law is unclamped; ``clamp=True`` clips ``u(k)`` to the valve range and
 stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
@@ -22,15 +23,24 @@ controller measures only the observer's signals, ``feedback = "output"``, and
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..checks import MeasurementGuard, SignalLimits, check_valve_limits, check_vector
 from ..errors import SettingsError
 from ..loop import Measurement
-from ..lti import apply_rows, law_rows
+from ..lti import compile_rows, law_rows
 from .design import DMPCDesign
 
 __all__ = ["DMPCController"]
+
+_F64 = np.dtype(float)
+
+
+def _first(value: object) -> float:
+    """The first entry of a scalar or array as a float (the one output of a SISO loop)."""
+    return float(np.ravel(np.asarray(value, dtype=float))[0])
 
 
 class DMPCController:
@@ -115,8 +125,10 @@ class DMPCController:
         hi = design.valve_range[1] if u_max is None else u_max
         self.u_min, self.u_max = check_valve_limits(lo, hi)
         # the law of DMPCDesign.law(), evaluated term by term as the generated C code does
-        self._u_rows, self._z_rows = law_rows(design.law())
+        u_rows, z_rows = law_rows(design.law())
+        self._u_law, self._z_law = compile_rows(u_rows), compile_rows(z_rows)
         self._n, self._m, self._q = design.n_x, design.n_u, design.n_y
+        self._xshape = (self._n,)
         if limits is not None and self._q != 1:
             raise SettingsError(
                 f"limits describe one measured output; this design has {self._q} outputs "
@@ -135,12 +147,18 @@ class DMPCController:
                 if design.output_name in self.measured
                 else None
             )
-            self._obs_rows = law_rows(observer.law())  # type: ignore[attr-defined]
-            self._obs_rows0 = law_rows(observer.law(correct=False))  # type: ignore[attr-defined]
+            self._obs_law = tuple(map(compile_rows, law_rows(observer.law())))  # type: ignore[attr-defined]
+            self._obs_law0 = tuple(
+                map(compile_rows, law_rows(observer.law(correct=False)))  # type: ignore[attr-defined]
+            )
             self._no = int(observer.n_o)  # type: ignore[attr-defined]
             self._L = np.asarray(observer.L)  # type: ignore[attr-defined]
             self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
             self.step = self.step_output  # type: ignore[method-assign, assignment]
+        elif self._m == 1 and self._q == 1:
+            self.step = self._step_siso  # type: ignore[method-assign, assignment]
+        # telemetry of the last step (reset() sets it)
+        self._tv: tuple[float | bool, ...] = ()
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -160,17 +178,19 @@ class DMPCController:
         SettingsError
             When ``u0`` or ``measurement.x`` has the wrong size or is not finite.
         """
-        self._u_prev = check_vector("u0", u0, self._m)
+        u = check_vector("u0", u0, self._m)
         if self.clamp:
-            self._u_prev = np.clip(self._u_prev, self.u_min, self.u_max)
+            u = np.clip(u, self.u_min, self.u_max)
+        # the run-time state as Python floats: u(k-1), x_m(k-1) (None: no previous state)
+        self._up: list[float] = u.tolist()
+        self._xp: list[float] | None = None
         if self.observer is not None:
             self._reset_observer(measurement)
             return
-        self._x_prev = (
-            None if measurement is None else check_vector("measurement.x", measurement.x, self._n)
-        )
-        self._tele = {"du": 0.0, "u_unclamped": float(self._u_prev[0]), "clamped": 0.0,
-                      "input_ok": 1.0, "y_error": 0.0}  # fmt: skip
+        if measurement is not None:
+            self._xp = check_vector("measurement.x", measurement.x, self._n).tolist()
+        # telemetry of the last step, (du, u_unclamped, clamped, input_ok, y_error)
+        self._tv = (0.0, self._up[0], False, True, 0.0)
         self.guard.reset(None)  # as the C init, which takes no y0
 
     def step(
@@ -194,60 +214,98 @@ class DMPCController:
         """
         try:
             if self._q == 1:  # the one plausibility check (issue 20)
-                r = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
-                y = self.guard.measurement(float(np.ravel(np.asarray(y, dtype=float))[0]))
+                r = self.guard.reference(_first(r))
+                y = self.guard.measurement(_first(y))
             x = np.asarray(x_m, dtype=float).reshape(self._n)
             yv = np.asarray(y, dtype=float).reshape(self._q)
             rv = np.asarray(r, dtype=float).reshape(self._q)
             e = yv - rv
             ok = bool(np.isfinite(x).all() and np.isfinite(e).all())
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, IndexError):
             ok = False
         if ok:
             # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r]; no previous state: dx = 0
-            xp = x if self._x_prev is None else self._x_prev
-            v = [*xp.tolist(), *self._u_prev.tolist(), *x.tolist(), *yv.tolist(), *rv.tolist()]
-            u_raw = np.array(apply_rows(self._u_rows, v))
-            du = u_raw - self._u_prev
+            xl = x.tolist()
+            v = [*(xl if self._xp is None else self._xp), *self._up, *xl, *yv.tolist(),
+                 *rv.tolist()]  # fmt: skip
+            u_raw = np.array(self._u_law(v))
+            du = u_raw - np.array(self._up)
             ok = bool(np.isfinite(u_raw).all())
         if not ok:
-            u = np.clip(self._u_prev, self.u_min, self.u_max) if self.clamp else self._u_prev
-            self._u_prev = u
-            # y_error is reported as 0.0 (not NaN) on a bad sample; input_ok = 0 flags it.
-            self._tele = {"du": 0.0, "u_unclamped": float(u[0]), "clamped": 0.0,
-                          "input_ok": 0.0, "y_error": 0.0}  # fmt: skip
-            return float(u[0]) if self._m == 1 else u.copy()
+            return self._hold()
         u = np.clip(u_raw, self.u_min, self.u_max) if self.clamp else u_raw
-        clamped = bool(np.any(u != u_raw))
-        self._tele = {
-            "du": float(du[0]),
-            "u_unclamped": float(u_raw[0]),
-            "clamped": float(clamped),
-            "input_ok": 1.0,
-            "y_error": float(e[0]),
-        }
-        z = np.array(apply_rows(self._z_rows, v + u.tolist()))  # [x_m(k); u(k)]
-        self._x_prev, self._u_prev = z[: self._n], z[self._n :]
+        self._tv = (float(du[0]), float(u_raw[0]), bool(np.any(u != u_raw)), True, float(e[0]))
+        z = self._z_law(v + u.tolist())  # [x_m(k); u(k)]
+        self._xp, self._up = z[: self._n], z[self._n :]
         return float(u[0]) if self._m == 1 else u.copy()
+
+    def _step_siso(self, x_m: np.ndarray, y: float, r: float) -> float:
+        """:meth:`step` for one input and one output, on Python floats; never raises.
+
+        The same checks, law and state update as :meth:`step` (bit for bit): the guard,
+        the finiteness of :math:`x_m(k)` and :math:`y - r`, the compiled rows of
+        :meth:`~pavedesign.dmpc.DMPCDesign.law`, the clamp.
+        """
+        isfinite = math.isfinite
+        try:
+            guard = self.guard
+            rf = guard.reference(r if isinstance(r, float) else _first(r))
+            yf = guard.measurement(y if isinstance(y, float) else _first(y))
+            if type(x_m) is np.ndarray and x_m.shape == self._xshape and x_m.dtype is _F64:
+                xl = x_m.tolist()
+            else:
+                xl = np.asarray(x_m, dtype=float).reshape(self._n).tolist()
+            e = yf - rf
+            ok = isfinite(e) and all(map(isfinite, xl))
+        except (TypeError, ValueError, IndexError):
+            ok = False
+        if not ok:
+            return self._hold()  # type: ignore[return-value]
+        # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r]; no previous state: dx = 0
+        xp, up = self._xp, self._up
+        v = (xl if xp is None else xp) + up + xl
+        v.append(yf)
+        v.append(rf)
+        u_raw = self._u_law(v)[0]
+        if not isfinite(u_raw):
+            return self._hold()  # type: ignore[return-value]
+        u = u_raw
+        if self.clamp:
+            lo, hi = self.u_min, self.u_max
+            u = lo if u_raw < lo else (hi if u_raw > hi else u_raw)
+        self._tv = (u_raw - up[0], u_raw, u != u_raw, True, e)
+        v.append(u)
+        z = self._z_law(v)  # [x_m(k); u(k)]
+        n = self._n
+        self._xp, self._up = z[:n], z[n:]
+        return u
+
+    def _hold(self) -> float | np.ndarray:
+        """A bad sample: hold ``u(k-1)`` (clipped with ``clamp``), keep ``x_m(k-1)``."""
+        u = self._up
+        if self.clamp:
+            u = [min(max(ui, self.u_min), self.u_max) for ui in u]
+        self._up = u
+        # y_error is reported as 0.0 (not NaN) on a bad sample; input_ok = 0 flags it.
+        self._tv = (0.0, u[0], False, False, 0.0)
+        return u[0] if self._m == 1 else np.array(u)
 
     # ------------------------------------------------------------------ output feedback
     def _reset_observer(self, measurement: object) -> None:
         """Observer reset: :math:`\\bar\\chi = [0; z_0]`, ``u(k-1) = u0``."""
         z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
         z0 = np.where(np.isfinite(z0), z0, 0.0)
-        self._zeta = [0.0] * (self._no - self._ns) + z0.tolist() + self._u_prev.tolist()
+        self._zeta = [0.0] * (self._no - self._ns) + z0.tolist() + self._up
         self._skipped = 0
-        self._x_prev = None
         self._chi_hat = np.array(self._zeta[: self._no])
-        self._tele = self._observer_tele(0.0, float(self._u_prev[0]), False, True, True, 0.0)
+        # (du, u_unclamped, clamped, input_ok, y_error, measurement_ok) of the last step
+        self._tv = (0.0, self._up[0], False, True, 0.0, True)
         self.guard.reset(None)
 
-    def _observer_tele(
-        self, du: float, u_raw: float, clamped: bool, ok: bool, meas_ok: bool, e: float
-    ) -> dict[str, float]:
+    def _observer_tele(self) -> dict[str, float]:
+        """The observer's part of :meth:`telemetry` (the estimate after the last step)."""
         n = self._no - self._ns
-        tele = {"du": du, "u_unclamped": u_raw, "clamped": float(clamped),
-                "input_ok": float(ok), "y_error": e, "measurement_ok": float(meas_ok),
+        tele = {"measurement_ok": float(self._tv[5]),
                 "skipped_corrections": float(self._skipped),
                 "y_hat": float(self._Mrow @ self._chi_hat[n:])}  # fmt: skip
         for i in range(n):
@@ -275,31 +333,33 @@ class DMPCController:
         """
         ns, no = self._ns, self._no
         try:
-            rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
+            rf = self.guard.reference(r if isinstance(r, float) else _first(r))
             z = np.array(y_meas, dtype=float).reshape(ns)
             if self._i_guard is not None:
                 z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
         except (TypeError, ValueError, IndexError):
             rf, z = float("nan"), np.full(ns, np.nan)
-        meas_ok = bool(np.isfinite(z).all())
-        ok = meas_ok and np.isfinite(rf)
-        u_prev = self._u_prev
+        zl = z.tolist()
+        meas_ok = all(map(math.isfinite, zl))
+        ok = meas_ok and math.isfinite(rf)
+        u_prev = self._up[0]
         zeta = self._zeta
-        if not np.isfinite(rf):
+        if not math.isfinite(rf):
             # hold u(k-1); the observer predicts with a zero increment (u_a = u_prev)
-            u = np.clip(u_prev, self.u_min, self.u_max) if self.clamp else u_prev
-            v = zeta + [0.0] * ns + [0.0] + u.tolist()
+            u = min(max(u_prev, self.u_min), self.u_max) if self.clamp else u_prev
+            v = zeta + [0.0] * ns + [0.0, u]
             self._skipped += 1
             self._chi_hat = np.array(zeta[:no])
-            self._zeta = apply_rows(self._obs_rows0[1], v)
-            self._u_prev = u
-            self._tele = self._observer_tele(0.0, float(u[0]), False, False, meas_ok, 0.0)
-            return float(u[0])
-        u_rows, z_rows = self._obs_rows if meas_ok else self._obs_rows0
-        v = zeta + (z.tolist() if meas_ok else [0.0] * ns) + [rf]
-        u_raw = float(apply_rows(u_rows, v)[0])
-        if not np.isfinite(u_raw):  # cannot happen with finite data; be safe
-            u_raw, ok = float(u_prev[0]), False
+            self._zeta = self._obs_law0[1](v)
+            self._up = [u]
+            self._tv = (0.0, u, False, False, 0.0, meas_ok)
+            return u
+        u_law, z_law = self._obs_law if meas_ok else self._obs_law0
+        v = zeta + (zl if meas_ok else [0.0] * ns)
+        v.append(rf)
+        u_raw = u_law(v)[0]
+        if not math.isfinite(u_raw):  # cannot happen with finite data; be safe
+            u_raw, ok = u_prev, False
         u = min(max(u_raw, self.u_min), self.u_max) if self.clamp else u_raw
         if meas_ok:
             zb = np.array(zeta[:no])
@@ -307,11 +367,11 @@ class DMPCController:
         else:
             self._skipped += 1
             self._chi_hat = np.array(zeta[:no])
-        self._zeta = apply_rows(z_rows, v + [u])
-        du = u - float(u_prev[0])
-        self._u_prev = np.array([u])
+        v.append(u)
+        self._zeta = z_law(v)
+        self._up = [u]
         e = float(self._Mrow @ self._chi_hat[no - ns :]) - rf
-        self._tele = self._observer_tele(du, u_raw, u != u_raw, ok, meas_ok, e)
+        self._tv = (u - u_prev, u_raw, u != u_raw, ok, e, meas_ok)
         return u
 
     @property
@@ -327,14 +387,19 @@ class DMPCController:
         (0/1), ``skipped_corrections`` (since the reset), the estimate ``y_hat``,
         ``dx_hat[i]`` and ``z_hat[<signal>]`` (:attr:`estimate`), and ``y_error`` is
         :math:`\\hat y - r`."""
-        return dict(self._tele, **self.guard.telemetry())
+        du, u_raw, clamped, ok, e = self._tv[:5]
+        tele = {"du": float(du), "u_unclamped": float(u_raw), "clamped": float(clamped),
+                "input_ok": float(ok), "y_error": float(e)}  # fmt: skip
+        if self.observer is not None:
+            tele.update(self._observer_tele())
+        return dict(tele, **self.guard.telemetry())
 
     @property
     def u_prev(self) -> np.ndarray:
         """The input applied at the last step, :math:`u(k-1)`."""
-        return self._u_prev.copy()
+        return np.array(self._up)
 
     @property
     def x_prev(self) -> np.ndarray | None:
         """The last valid measured state, :math:`x_m(k-1)` (``None`` before the first)."""
-        return None if self._x_prev is None else self._x_prev.copy()
+        return None if self._xp is None else np.array(self._xp)

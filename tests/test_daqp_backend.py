@@ -46,24 +46,30 @@ def designs(plant):
     }
 
 
-def closed_loop(plant, design, qp, backend, seconds=12.0):
-    """The loop with ``u(k) = u(k-1) + du_of_z z`` from ``backend``; its ``p1`` and solutions.
-
-    New reference every 0.5 s from 0.3-7.5 t (a fixed generator of numpy's own) and a
-    5 kN force switched every 7 s: samples where the valve limits bind, and settled ones
-    where nothing binds.
-    """
-    dt = float(design.dt)
-    sd = plant.linearize("load_t").discretize(dt, warn=False)
+def loop_inputs(dt, seconds):
+    """Reference (t) and external force (N) of each sample: a new reference every 0.5 s
+    from 0.3-7.5 t (a fixed generator of numpy's own) and 5 kN switched every 7 s."""
     T = int(round(seconds / dt))
     hold = int(round(0.5 / dt))
     r = np.repeat(np.random.default_rng(0).uniform(0.3, 7.5, T // hold + 1), hold)[:T]
+    force = np.where((np.arange(T) * dt // 7.0) % 2 == 1, 5e3, 0.0)
+    return r, force
+
+
+def closed_loop(plant, design, qp, backend, seconds=12.0):
+    """The loop with ``u(k) = u(k-1) + du_of_z z`` from ``backend``; its ``p1`` and solutions.
+
+    The inputs of :func:`loop_inputs`: samples where the valve limits bind, and settled
+    ones where nothing binds.
+    """
+    dt = float(design.dt)
+    sd = plant.linearize("load_t").discretize(dt, warn=False)
+    r, force = loop_inputs(dt, seconds)
     u = plant.voltage_for_load(0.5)
     x = plant.steady_state(u)
     x_prev = x.copy()
-    force = np.where((np.arange(T) * dt // 7.0) % 2 == 1, 5e3, 0.0)  # 5 kN, on and off
     out = []
-    for k in range(T):
+    for k in range(r.size):
         y = float(sd.C[0] @ x)
         p1 = np.r_[x - x_prev, y - r[k], u, r[k], 1.0]
         sol = backend.solve(p1)
@@ -209,3 +215,34 @@ def test_bad_settings_raise_naming_the_field(designs):
     qp = design_constrained(designs["paper"], SETTINGS["valve"])
     be = DaqpBackend()
     assert be.solve(np.ones(qp.n_param)).status is QPStatus.SOLVER_ERROR  # before setup
+
+
+@pytest.mark.parametrize("which", ["paper", "fast"])
+def test_closed_loop_with_backend_daqp_equals_the_osqp_default(plant, designs, which):
+    """``ConstrainedDMPC(design, backend="daqp")`` on the exact ZOH plant: the inputs of
+    the OSQP default (certified to 1e-9) within 1e-6 V at every sample, 0-24 V."""
+    from pavedesign.dmpc import ConstrainedDMPC
+    from pavedesign.loop import Measurement
+
+    design = designs[which]
+    dt = float(design.dt)
+    sd = plant.linearize("load_t").discretize(dt, warn=False)
+    ctrls = {name: ConstrainedDMPC(design, backend=name) for name in ("osqp", "daqp")}
+    assert isinstance(ctrls["daqp"].backend, DaqpBackend)
+    r, force = loop_inputs(dt, 60.0 if which == "paper" else 12.0)
+    u0 = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u0)
+    for c in ctrls.values():
+        c.reset(Measurement(0.0, x, 0.5), u0)
+    solved = 0
+    for k in range(r.size):
+        y = float(sd.C[0] @ x)
+        u = {name: c.step(x, y, r[k]) for name, c in ctrls.items()}
+        tele = ctrls["daqp"].telemetry()
+        assert tele["fallback_used"] == 0.0 and tele["qp_status"] == QPStatus.SOLVED
+        solved += tele["qp_skipped"] == 0.0
+        assert abs(u["daqp"] - u["osqp"]) <= TOL, k
+        assert 0.0 <= u["daqp"] <= 24.0
+        d = plant.nominal_disturbance + np.array([0.0, force[k]])
+        x = sd.A @ x + sd.B[:, 0] * u["osqp"] + sd.E @ d
+    assert solved >= 10  # the DAQP back end did solve QPs where a limit binds

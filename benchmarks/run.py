@@ -20,7 +20,10 @@ versions, goal) to ``--output`` and prints it.  Tasks:
    a table and a log-log plot;
 6. constrained DMPC closed-loop runs per second: the compiled C loop of
    ``pavedesign.codegen.cdmpc_loop`` vs the per-sample Python loop
-   (``bench_constrained_runs.py``, issue 16).
+   (``bench_constrained_runs.py``, issue 16);
+7. controller steps at the speed of the solvers: ``DMPCController.step`` and
+   ``ConstrainedDMPC.step`` (OSQP, ``backend="daqp"``) against a cold ``daqp.solve``
+   of the same QPs, with issue 14's targets (``bench_step_speed.py``).
 
 ``--quick`` uses reduced sizes (under a minute).  Peers are the optional ``bench``
 extra (``pip install 'pavedesign[bench]'``); a missing peer gives a row that says so.
@@ -222,6 +225,8 @@ def goals(rows: Sequence[Row]) -> list[str]:
         else:
             out.append(f"simulation >= 10x faster than a dlsim loop: "
                        f"{'met' if r.ratio >= 10 else 'MISSED'} ({r.ratio:,.3g}x)")  # fmt: skip
+    for r in find(lambda r: r.task.startswith("7") and r.goal):
+        out.append(f"{r.case} (issue 14): {r.goal} ({r.pavedesign})")
     for r in find(lambda r: r.task.startswith("6")):
         head = "constrained 600-step runs >= 2,000 per second per process (compiled loop): "
         if r.missing:
@@ -321,7 +326,7 @@ def run(quick: bool = False, *, scale: bool = True, log=print) -> tuple[list[Row
         tasks.append(task4)
     else:
         notes.append("task 4 (generated C step) is not available in this checkout")
-    tasks.append(suite.task6_constrained_runs)
+    tasks += [suite.task6_constrained_runs, suite.task7_step_speed]
     for task in tasks:
         t0 = time.perf_counter()
         rows += task(plant, cfg)

@@ -890,3 +890,51 @@ def task6_constrained_runs(plant, cfg: Config) -> list[Row]:
             agree=ok,
         )
     ]
+
+
+# --------------------------------------------------------------------------- task 7
+def task7_step_speed(plant, cfg: Config) -> list[Row]:
+    """Controller steps at the speed of the solvers (issue 14).
+
+    The figures of ``bench_step_speed.py`` (its :func:`measure`): ``DMPCController.step``
+    against one ``numpy.dot``, and ``ConstrainedDMPC.step`` (all samples; samples where a
+    limit binds, OSQP and ``backend="daqp"``) and ``DaqpBackend.solve`` against a cold
+    ``daqp.solve`` of the same QPs, each answer checked (against the law by
+    ``apply_rows``, or a cold DAQP solve to :data:`bench_step_speed.U_TOL`).
+    """
+    from bench_step_speed import LABELS, U_TOL, check_text, measure, verdict
+
+    rows: list[Row] = []
+    for design, res in measure(cfg.quick).items():
+        dt = "0.1 s, r_w = 1 (paper)" if design == "paper" else "0.01 s, r_w = 1e-3 (fast)"
+        size = f"5 vars, 10 input rows, Np = 120, dt = {dt}, 0-24 V"
+        for name in ("unconstrained", "all_osqp", "all_daqp", "binding_osqp", "binding_daqp",
+                     "backend_alone"):  # fmt: skip
+            case = f"{design}: {LABELS[name].strip()}"
+            base = "numpy_dot" if name == "unconstrained" else "daqp_solve"
+            if name not in res:
+                rows.append(Row("7 step speed", case, "n/a", "ConstrainedDMPC(backend='daqp') "
+                                "not in this checkout", None, "skipped", size, versions(),
+                                missing=True))  # fmt: skip
+                continue
+            t, b = res[name], res[base]
+            tol = 0.0 if name == "unconstrained" else U_TOL  # the same sums: bit for bit
+            ok = bool(np.isnan(t.max_du) or t.max_du <= tol)
+            peer = LABELS[base].strip().removeprefix("baseline: ")
+            rows.append(
+                Row(
+                    "7 step speed",
+                    case,
+                    f"{t.median_us:.3g} µs (p99 {t.p99_us:.3g} µs)",
+                    f"{peer}: {b.median_us:.3g} µs (p99 {b.p99_us:.3g} µs)",
+                    b.median_us / t.median_us if ok else None,
+                    (check_text(name, t) or "all samples (checked on the binding ones)")
+                    + ("" if ok else ": ANSWERS DIFFER"),
+                    size,
+                    versions("daqp", "osqp"),
+                    goal=verdict(name, t),
+                    agree=ok,
+                    data={"err": t.max_du} if not np.isnan(t.max_du) else {},
+                )
+            )
+    return rows

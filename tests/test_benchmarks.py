@@ -44,7 +44,7 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
         by_peer.setdefault((r.task[0], r.case[0] if r.task[0] == "2" else "", r.peer.split(":")[0]),
                            r)  # fmt: skip
     tasks = {r.task[0] for r in rows}
-    assert tasks == {"1", "2", "3", "4", "6"}
+    assert tasks == {"1", "2", "3", "4", "6", "7"}
     expected_2 = {
         ("A", "qpsolvers daqp (cold)"),
         ("A", "qpsolvers osqp (cold)"),
@@ -91,6 +91,13 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
     # the same first inputs as pavedesign: case B re-solved by DAQP matches to 1e-6 V
     daqp_b = by_peer[("2", "B", "qpsolvers daqp (cold)")]
     assert daqp_b.data["err"] <= 1e-6
+
+    # step speed (issue 14): both designs, every step, answers checked (ratios not asserted)
+    speed = [r for r in rows if r.task.startswith("7")]
+    assert {r.case.split(":")[0] for r in speed} == {"paper", "fast"} and len(speed) == 12
+    assert all(r.agree and not r.missing for r in speed)
+    assert all(r.data["err"] <= 1e-6 for r in speed if "err" in r.data)
+    assert sum("err" in r.data for r in speed) == 8  # DMPCController and three per design
 
     # simulation rows: dlsim and forced_response reproduce the batch runs
     sim = [r for r in rows if r.task.startswith("3")]

@@ -524,7 +524,8 @@ class MeasurementGuard:
         if not math.isfinite(r):
             self.r_limited = False
             return r
-        lim = min(max(r, self._r_lo), self._r_hi)
+        lo, hi = self._r_lo, self._r_hi  # min(max(r, lo), hi) for a finite r, faster
+        lim = lo if r < lo else (hi if r > hi else r)
         self.r_limited = lim != r
         return lim
 

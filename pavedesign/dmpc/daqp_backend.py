@@ -76,8 +76,9 @@ class DaqpBackend:
     certify
         Compute the KKT residuals of every solution and set ``certified`` (about 3 us
         per solve here, as much as DAQP's solve itself).  Default ``False``: residuals
-        are ``nan`` and ``certified`` is ``False`` (DAQP's own termination test, to its
-        ``primal_tol``, is then the only check; the solution is still checked finite).
+        are ``nan`` and ``certified`` is ``False``: DAQP's own termination test (to its
+        ``primal_tol``) is then the only check, and the data, checked finite before the
+        solve, make its optimum finite.
     exact_tol
         :math:`\\epsilon_{kkt}` of the certificate (default 1e-9, as
         :class:`~pavedesign.dmpc.qp.QPSettings`).
@@ -200,7 +201,13 @@ class DaqpBackend:
                 self._reset = True
                 return QPSolution(False, _status(flag), None)
             x, _, flag, info = model.solve()
-            self.last_flag = flag = int(flag)
+            self.last_flag = flag
+            if flag == 1 and not self.certify:  # the hot path: DAQP's optimum
+                # finite data (checked above) give a finite optimum: nothing to check
+                self._reset = False
+                return QPSolution(
+                    True, QPStatus.SOLVED, x, info["lam"], iterations=info["iterations"]
+                )
             status = _status(flag)
             iters = int(info["iterations"])
             if not status.usable:
@@ -215,11 +222,8 @@ class DaqpBackend:
     def _solution(
         self, x: np.ndarray, y: np.ndarray, p1: np.ndarray, status: QPStatus, iters: int
     ) -> QPSolution:
-        """The :class:`QPSolution` of a usable solve, with its KKT certificate."""
-        if not self.certify:
-            if not math.isfinite(float(x.dot(x))):
-                self._reset = True
-                return QPSolution(False, QPStatus.SOLVER_ERROR, None, iterations=iters)
+        """The :class:`QPSolution` of a usable solve (with its KKT certificate if asked)."""
+        if not self.certify:  # a soft optimum (DAQP's flag 2), never seen without soft rows
             self._reset = False
             return QPSolution(True, status, x, y, iterations=iters)
         nz, nc = self._nz, self._nc

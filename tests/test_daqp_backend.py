@@ -210,6 +210,8 @@ def test_iteration_limit_maps_to_max_iter(designs):
 def test_bad_settings_raise_naming_the_field(designs):
     with pytest.raises(SettingsError, match="iter_limt"):
         DaqpBackend(iter_limt=10)
+    with pytest.raises(SettingsError, match="iter_limit"):
+        DaqpBackend(iter_limit="many")
     with pytest.raises(SettingsError, match="exact_tol"):
         DaqpBackend(exact_tol=0.0)
     qp = design_constrained(designs["paper"], SETTINGS["valve"])

@@ -111,12 +111,17 @@ class DaqpBackend:
                 "backend = 'daqp' needs the daqp package; pip install daqp (or use backend='osqp')"
             ) from e
         self._daqp = daqp
-        known = set(daqp.Model().settings)
+        probe = daqp.Model()
+        known = set(probe.settings)
         unknown = sorted(set(settings) - known)
         if unknown:
             raise SettingsError(
                 f"DAQP setting {unknown[0]!r} is unknown; choose from {sorted(known)}"
             )
+        try:  # DAQP's own conversion of the values (numbers of its C settings struct)
+            probe.settings = settings
+        except (TypeError, ValueError, OverflowError) as e:
+            raise SettingsError(f"DAQP settings {settings!r} are not numbers: {e}") from e
         self.settings = dict(settings)
         self.certify = bool(certify)
         self.exact_tol = check_positive("exact_tol", exact_tol)

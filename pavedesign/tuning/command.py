@@ -10,6 +10,7 @@ machines, or started again after a kill, runs only what is missing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from typing import Any
 
@@ -19,7 +20,6 @@ from .config import (
     CONTROLLERS,
     DEFAULT_GRACE_S,
     DEFAULT_HEARTBEAT_S,
-    DEFAULT_OBJECTIVES,
     DEFAULT_STORAGE,
     OBJECTIVES,
     ROBUST,
@@ -32,181 +32,90 @@ from .config import (
 __all__ = ["add_tune_arguments", "tune_command"]
 
 
-#: The arguments of ``pavedesign tune`` after the controller: (flags, keywords), in order.
-_TUNE_OPTIONS: tuple[tuple[tuple[str, ...], dict[str, Any]], ...] = (
-    (
-        ("--trials",),
-        dict(
-            type=positive_int,
-            default=None,
-            help="the study's total target of complete trials, shared by every worker that "
-            "joins it (on any machine); a command that finds it reached runs nothing, and the "
-            "same command with a larger N extends the study to N (required, except for a grid "
-            "sweep, whose default is the grid size, and for --resume)",
-        ),
-    ),
-    (
-        ("--storage",),
-        dict(
-            default=DEFAULT_STORAGE,
-            help="SQLAlchemy URL of the study storage; to share it between machines, "
-            "postgresql+psycopg://user:pw@host/db (pip install 'pavedesign[postgres]')",
-        ),
-    ),
-    (("--study",), dict(default=None, help="study name (default: the controller's name)")),
-    (
-        ("--jobs",),
-        dict(
-            type=positive_int,
-            default=1,
-            help="worker processes on this machine, each running Optuna's optimize on the "
-            "storage until the study holds --trials complete trials",
-        ),
-    ),
-    (
-        ("--resume",),
-        dict(
-            action="store_true",
-            help="run with the settings stored with the study up to its stored target (the "
-            "largest --trials given so far); re-running the same command does the same with "
-            "its own settings. A killed worker's trial is retried either way",
-        ),
-    ),
-    (
-        ("--heartbeat-interval",),
-        dict(
-            type=positive_int,
-            default=DEFAULT_HEARTBEAT_S,
-            metavar="S",
-            help="seconds between two heartbeats of a running trial (Optuna's RDBStorage)",
-        ),
-    ),
-    (
-        ("--grace-period",),
-        dict(
-            type=positive_int,
-            default=DEFAULT_GRACE_S,
-            metavar="S",
-            help="seconds without heartbeat after which a trial counts as killed: any worker "
-            "fails it and retries its parameters",
-        ),
-    ),
-    (
-        ("--objectives",),
-        dict(
-            default=",".join(DEFAULT_OBJECTIVES),
-            help=f"comma-separated objectives to minimise, from {list(OBJECTIVES)}",
-        ),
-    ),
-    (
-        ("--sampler",),
-        dict(
-            choices=list(SAMPLERS),
-            default="tpe",
-            help="tpe and nsga2 handle the constraints; grid sweeps the space",
-        ),
-    ),
-    (
-        ("--grid-points",),
-        dict(type=positive_int, default=3, help="values per range of a grid sweep"),
-    ),
-    (
-        ("--space",),
-        dict(
-            action="append",
-            default=[],
-            metavar="NAME=SPEC",
-            help="change the search space: NAME=low:high[:log], NAME=low:high:step "
-            "(integers), NAME=v1,v2,... or NAME=value (fixed); repeatable",
-        ),
-    ),
-    (
-        ("--scenario",),
-        dict(
-            choices=list(SCENARIOS),
-            default="step",
-            help="evaluation scenario (step: the paper's 0.5 t -> 4 t step)",
-        ),
-    ),
-    (
-        ("--duration",),
-        dict(
-            type=nonnegative_float,
-            default=None,
-            help="run length in s (default: the scenario's own)",
-        ),
-    ),
-    (
-        ("--plants",),
-        dict(
-            type=positive_int,
-            default=1,
-            metavar="K",
-            help="evaluate every trial on K plants: the nominal one and K - 1 seeded Monte "
-            "Carlo plants with each Table I parameter perturbed by up to +-SPREAD (the same "
-            "plants for every trial); the objectives are aggregated over them as --robust "
-            "says, the constraints must hold on every plant",
-        ),
-    ),
-    (
-        ("--robust",),
-        dict(
-            choices=list(ROBUST),
-            default="mean",
-            help="objectives optimised over the --plants: their mean, or the worst plant's "
-            "(largest) value; either way a trial is feasible only if every plant meets the "
-            "constraints",
-        ),
-    ),
-    (
-        ("--spread",),
-        dict(
-            type=nonnegative_float,
-            default=0.1,
-            help="relative perturbation of Table I for the extra plants",
-        ),
-    ),
-    (
-        ("--plant-seed",),
-        dict(type=nonnegative_int, default=0, help="seed of the perturbed plants"),
-    ),
-    (
-        ("--observer",),
-        dict(
-            action="store_true",
-            help="dmpc, dmpc_constrained: tune the load-only output-feedback DMPC (a Kalman "
-            "filter on the load, issue 15): the search space gains process_noise, the "
-            "filter's process-noise variance q in V^2 (log-uniform by default), and every "
-            "run has the default transducer noise, seeded with --plant-seed (the same for "
-            "every trial); dmpc_constrained then runs the Python loop (the compiled loop is "
-            "full-state only). Stored with the study",
-        ),
-    ),
-    (("--seed",), dict(type=nonnegative_int, default=0, help="sampler seed")),
-    (
-        ("--out",),
-        dict(
-            default=None, help="directory of trials.csv and the figures (default: tuning_<study>)"
-        ),
-    ),
-    (
-        ("--map-points",),
-        dict(
-            type=nonnegative_int,
-            default=7,
-            help="mrac: grid points per axis of the stable-region map (0: none)",
-        ),
-    ),
-    (("--no-progress",), dict(action="store_true", help="no progress bar")),
-    (("--json",), dict(action="store_true", help="print the summary as JSON")),
-)
+#: The options of the run (not stored with the study), then those of its output.
+_RUN_OPTIONS: dict[str, dict[str, Any]] = {
+    "--trials": dict(type=positive_int, default=None, help="the study's total target of "
+        "complete trials, shared by every worker that joins it (on any machine): a command "
+        "that finds it reached runs nothing, a larger N extends the study to N (required, "
+        "except for a grid sweep, whose default is the grid size, and for --resume)"),
+    "--storage": dict(default=DEFAULT_STORAGE, help="SQLAlchemy URL of the study storage; to "
+        "share it between machines, postgresql+psycopg://user:pw@host/db (pip install "
+        "'pavedesign[postgres]')"),
+    "--study": dict(default=None, help="study name (default: the controller's name)"),
+    "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine, each "
+        "running Optuna's optimize on the storage until the study holds --trials complete trials"),
+    "--resume": dict(action="store_true", help="run with the settings stored with the study up "
+        "to its stored target (the largest --trials so far); re-running the same command does "
+        "the same with its own settings. A killed worker's trial is retried either way"),
+    "--heartbeat-interval": dict(type=positive_int, default=DEFAULT_HEARTBEAT_S, metavar="S",
+        help="seconds between two heartbeats of a running trial (Optuna's RDBStorage)"),
+    "--grace-period": dict(type=positive_int, default=DEFAULT_GRACE_S, metavar="S", help="seconds "
+        "without heartbeat after which a trial counts as killed: any worker fails it and "
+        "retries its parameters"),
+}  # fmt: skip
+_OUTPUT_OPTIONS: dict[str, dict[str, Any]] = {
+    "--out": dict(default=None, help="directory of trials.csv and the figures (default: "
+        "tuning_<study>)"),
+    "--map-points": dict(type=nonnegative_int, default=7, help="mrac: grid points per axis of "
+        "the stable-region map (0: none)"),
+    "--no-progress": dict(action="store_true", help="no progress bar"),
+    "--json": dict(action="store_true", help="print the summary as JSON"),
+}  # fmt: skip
+
+#: The options that set a :class:`StudyConfig` field (``dest``, documented there), whose
+#: default is the field's own; ``--space`` changes the search space.
+_CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
+    "--objectives": dict(dest="objectives", help="comma-separated objectives to minimise, from "
+        f"{list(OBJECTIVES)}"),
+    "--sampler": dict(dest="sampler", choices=list(SAMPLERS), help="tpe and nsga2 handle the "
+        "constraints; grid sweeps the space"),
+    "--grid-points": dict(dest="grid_points", type=positive_int, help="values per range of a "
+        "grid sweep"),
+    "--space": dict(action="append", default=[], metavar="NAME=SPEC", help="change the search "
+        "space: NAME=low:high[:log], NAME=low:high:step (integers), NAME=v1,v2,... or "
+        "NAME=value (fixed); repeatable"),
+    "--scenario": dict(dest="scenario", choices=list(SCENARIOS), help="evaluation scenario "
+        "(step: the paper's 0.5 t -> 4 t step)"),
+    "--duration": dict(dest="duration_s", type=nonnegative_float, metavar="S", help="run length "
+        "in s (default: the scenario's own)"),
+    "--plants": dict(dest="n_plants", type=positive_int, metavar="K", help="evaluate every "
+        "trial on K plants: the nominal one and K - 1 seeded Monte Carlo plants with each "
+        "Table I parameter perturbed by up to +-SPREAD (the same plants for every trial); the "
+        "objectives are aggregated over them as --robust says, the constraints must hold on "
+        "every plant"),
+    "--robust": dict(dest="robust", choices=list(ROBUST), help="objectives optimised over the "
+        "--plants: their mean, or the worst plant's (largest) value; either way a trial is "
+        "feasible only if every plant meets the constraints"),
+    "--spread": dict(dest="rel_spread", type=nonnegative_float, metavar="SPREAD",
+        help="relative perturbation of Table I for the extra plants"),
+    "--plant-seed": dict(dest="plant_seed", type=nonnegative_int, help="seed of the perturbed "
+        "plants"),
+    "--observer": dict(dest="observer", action="store_true", help="dmpc, dmpc_constrained: tune "
+        "the load-only output-feedback DMPC (a Kalman filter on the load, issue 15): the space "
+        "gains process_noise, the filter's process-noise variance q in V^2 (log-uniform by "
+        "default), and every run has the default transducer noise, seeded with --plant-seed "
+        "(the same for every trial); dmpc_constrained then runs the Python loop (the compiled "
+        "loop is full-state only)"),
+    "--seed": dict(dest="seed", type=nonnegative_int, help="sampler seed"),
+}  # fmt: skip
+_FIELDS = {f.name: f for f in dataclasses.fields(StudyConfig)}
 
 
 def add_tune_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the arguments of ``pavedesign tune`` to a (sub)parser."""
+    """Add the arguments of ``pavedesign tune`` to a (sub)parser; the study settings take
+    the defaults of their :class:`StudyConfig` fields."""
     p.add_argument("controller", choices=list(CONTROLLERS), help="controller to tune")
-    for flags, keywords in _TUNE_OPTIONS:
-        p.add_argument(*flags, **keywords)
+    for flag, keywords in _RUN_OPTIONS.items():
+        p.add_argument(flag, **keywords)
+    group = p.add_argument_group("study settings (stored with the study, StudyConfig's fields)")
+    for flag, keywords in _CONFIG_OPTIONS.items():
+        if "dest" in keywords and keywords.get("action") != "store_true":
+            default = _FIELDS[keywords["dest"]].default
+            text = ",".join(default) if isinstance(default, tuple) else default  # objectives
+            keywords = {"default": text, **keywords}
+        group.add_argument(flag, **keywords)
+    for flag, keywords in _OUTPUT_OPTIONS.items():
+        p.add_argument(flag, **keywords)
 
 
 def _overrides(items: list[str]) -> dict[str, str]:
@@ -231,22 +140,10 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
                 f"{args.controller!r}"
             )
         return config
+    fields = {k["dest"]: getattr(args, k["dest"]) for k in _CONFIG_OPTIONS.values() if "dest" in k}
+    fields["objectives"] = tuple(o.strip() for o in args.objectives.split(",") if o.strip())
     space = space_class(args.controller, args.observer)().with_overrides(_overrides(args.space))
-    return StudyConfig(
-        args.controller,
-        space,
-        observer=args.observer,
-        objectives=tuple(o.strip() for o in args.objectives.split(",") if o.strip()),
-        scenario=args.scenario,
-        duration_s=args.duration,
-        n_plants=args.plants,
-        rel_spread=args.spread,
-        plant_seed=args.plant_seed,
-        robust=args.robust,
-        sampler=args.sampler,
-        grid_points=args.grid_points,
-        seed=args.seed,
-    )
+    return StudyConfig(args.controller, space, **fields)
 
 
 class _NothingToRunError(Exception):

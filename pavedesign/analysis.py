@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import check_fraction
 from .dmpc import ConstrainedDMPC, DMPCController, DMPCDesign
 from .errors import SettingsError
 from .estimation import ObserverDesign
@@ -298,8 +299,7 @@ def stability_map(
     """
     g1 = _grid("gamma_1", gamma_1)
     g2 = _grid("gamma_2", gamma_2)
-    if not (isinstance(tol, int | float) and 0 < tol < 1):
-        raise SettingsError(f"tol = {tol!r} must be a fraction in (0, 1)")
+    check_fraction("tol", tol, what="e.g. 0.02")
     scenario = step_scenario() if scenario is None else scenario
     if not (isinstance(window_s, int | float) and 0 < window_s < scenario.duration_s):
         raise SettingsError(

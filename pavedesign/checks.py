@@ -30,10 +30,12 @@ __all__ = [
     "check_Np",
     "check_choice",
     "check_finite",
+    "check_fraction",
     "check_limit_vector",
     "check_covariance",
     "check_laguerre_parameters",
     "check_measured_signals",
+    "check_ms_max",
     "check_observer_poles",
     "check_pid_gains",
     "check_positive",
@@ -102,6 +104,33 @@ def check_positive_int(
             f"{name} = {value!r} must be an integer >= {minimum}" + (f" ({what})" if what else "")
         )
     return int(value)
+
+
+def check_fraction(
+    name: str,
+    value: object,
+    *,
+    allow_zero: bool = False,
+    error: type[PavedesignError] = SettingsError,
+    what: str = "",
+) -> float:
+    """``value`` as a float; raise unless a finite fraction in ``(0, 1)`` (``[0, 1)`` with
+    ``allow_zero``) -- a tolerance, a spread or a rate (``what``: its meaning or an example)."""
+    v = float(value) if _is_real(value) else math.nan  # type: ignore[arg-type]
+    if not (0 <= v < 1 if allow_zero else 0 < v < 1):
+        interval = "[0, 1)" if allow_zero else "(0, 1)"
+        raise error(
+            f"{name} = {value!r} must be a fraction in {interval}" + (f", {what}" if what else "")
+        )
+    return v
+
+
+def check_ms_max(value: object, *, error: type[PavedesignError] = DesignError) -> float:
+    """The bound on the maximum sensitivity :math:`M_s` (MIGO): a finite number ``> 1``."""
+    v = float(value) if _is_real(value) else math.nan  # type: ignore[arg-type]
+    if not (math.isfinite(v) and v > 1.0):
+        raise error(f"ms_max = {value!r} must be > 1 (1.4 is the MIGO choice)")
+    return v
 
 
 def check_choice(

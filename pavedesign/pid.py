@@ -36,6 +36,7 @@ import scipy.optimize
 from .checks import (
     MeasurementGuard,
     SignalLimits,
+    check_ms_max,
     check_pid_gains,
     check_positive,
     check_valve_limits,
@@ -402,8 +403,7 @@ def tune_pid(
     -------
     PIDTuning
     """
-    if not (math.isfinite(ms_max) and ms_max > 1.0):
-        raise DesignError(f"ms_max = {ms_max!r} must be > 1 (1.4 is the MIGO choice)")
+    check_ms_max(ms_max)
     if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
         raise DesignError(f"dt = {dt!r} must be a positive number of seconds")
     sd = plant.linearize(output).discretize(dt, warn=False)

@@ -30,7 +30,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .checks import check_finite, check_scenario_loads, check_scenario_times
+from .checks import check_finite, check_fraction, check_scenario_loads, check_scenario_times
 from .errors import SettingsError
 from .plant import Plant
 
@@ -393,8 +393,7 @@ def perturbed_plants(
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SettingsError(f"n = {n!r} must be an integer >= 1")
-    if not (math.isfinite(rel_spread) and 0 <= rel_spread < 1):
-        raise SettingsError(f"rel_spread = {rel_spread!r} must lie in [0, 1), e.g. 0.1 for 10 %")
+    check_fraction("rel_spread", rel_spread, allow_zero=True, what="e.g. 0.1 for 10 %")
     unknown = [p for p in names if p not in plant.spec.params]
     if unknown:
         raise SettingsError(f"unknown parameters {unknown}; choose from {list(plant.spec.params)}")

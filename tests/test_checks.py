@@ -11,7 +11,9 @@ import pytest
 
 import pavedesign
 from pavedesign.checks import (
+    check_fraction,
     check_laguerre_parameters,
+    check_ms_max,
     check_Np,
     check_pid_gains,
     check_positive,
@@ -49,6 +51,13 @@ def test_messages_name_field_value_and_fix():
         check_positive("dt", 0, what="s")
     with pytest.raises(SettingsError, match=r"gamma = -1 must be a finite number >= 0"):
         check_positive("gamma", -1, allow_zero=True)
+    with pytest.raises(SettingsError, match=r"tol = 1 must be a fraction in \(0, 1\), e\.g\. 0\.0"):
+        check_fraction("tol", 1, what="e.g. 0.02")
+    with pytest.raises(SettingsError, match=r"rel_spread = nan must be a fraction in \[0, 1\)"):
+        check_fraction("rel_spread", math.nan, allow_zero=True)
+    assert check_fraction("rel_spread", 0, allow_zero=True) == 0.0  # [0, 1): 0 admissible
+    with pytest.raises(DesignError, match=r"ms_max = 1\.0 must be > 1 \(1\.4 is the MIGO"):
+        check_ms_max(1.0)
     with pytest.raises(SettingsError, match=r"window = 2\.5 must be an integer >= 1 \(samples\)"):
         check_positive_int("window", 2.5, what="samples")
     with pytest.raises(DesignError, match=r"r_w = 0 must be > 0 .*e\.g\. r_w = 1\.0"):

@@ -10,15 +10,19 @@ that a later run on the same study cannot silently mix incomparable trials, and
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
-from ..checks import check_choice, check_positive, check_positive_int
+from ..checks import (
+    check_choice,
+    check_fraction,
+    check_ms_max,
+    check_positive,
+    check_positive_int,
+)
 from ..errors import SettingsError
 from ..scenarios import (
     Scenario,
@@ -43,12 +47,12 @@ __all__ = [
     "DEFAULT_HEARTBEAT_S",
     "DEFAULT_OBJECTIVES",
     "DEFAULT_STORAGE",
+    "FREE_FIELDS",
     "OBJECTIVES",
     "ROBUST",
     "SAMPLERS",
     "SCENARIOS",
     "StudyConfig",
-    "aggregation_text",
     "OBSERVER_SPACES",
     "default_space",
     "space_class",
@@ -107,49 +111,11 @@ SCENARIOS: Mapping[str, Callable[..., Scenario]] = {
     "wheel_pass": wheel_pass_scenario,
 }
 
-#: Fields of :class:`StudyConfig` that define what the objective values mean; a stored
-#: study accepts a new run only when they are unchanged.
-EVALUATION_FIELDS: tuple[str, ...] = (
-    "controller",
-    "observer",
-    "objectives",
-    "scenario",
-    "duration_s",
-    "n_plants",
-    "rel_spread",
-    "plant_seed",
-    "robust",
-    "tol",
-    "window_s",
-    "model",
-    "output",
-    "max_qp_failure_rate",
-    "ms_max",
-)
-
-#: Fields that define how a study searches: a stored study refuses a run that changes them
-#: too, since its trials would mix two searches (its Pareto front and importances would
-#: describe neither).  A new search is a new study (``--study NAME``).
-SEARCH_FIELDS: tuple[str, ...] = ("space", "sampler", "grid_points", "population_size")
-
-
-def aggregation_text(
-    n_plants: int, robust: str, rel_spread: float = 0.1, plant_seed: int = 0
-) -> str:
-    """What a study's objective and constraint values are over its plant set, in words
-    (the summary, the CSV's readers and the Pareto plot say it so).
-
-    ``aggregation_text(10, "worst")`` is ``"objectives: worst of 10 plants (nominal + 9
-    with Table I +-10 %, plant seed 0); constraints: every plant"``; with one plant it is
-    ``"objectives and constraints: nominal plant"``.
-    """
-    if n_plants <= 1:
-        return "objectives and constraints: nominal plant"
-    how = "worst" if robust == "worst" else "mean"
-    return (
-        f"objectives: {how} of {n_plants} plants (nominal + {n_plants - 1} with Table I "
-        f"+-{100 * rel_spread:.3g} %, plant seed {plant_seed}); constraints: every plant"
-    )
+#: The fields of :class:`StudyConfig` a new run on a stored study may change.  Every other
+#: field defines what the objective values mean or how the study searches: a run that
+#: changes one would mix incomparable trials (its Pareto front and importances would describe
+#: neither), so a stored study refuses it; a new search is a new study (``--study NAME``).
+FREE_FIELDS: tuple[str, ...] = ("seed", "extra")
 
 
 def space_class(controller: str, observer: bool = False) -> type[SearchSpace]:
@@ -188,29 +154,26 @@ class StudyConfig:
     """
 
     controller: str
-    """``"dmpc"`` (unconstrained Laguerre DMPC, vectorised evaluation),
-    ``"dmpc_constrained"`` (OSQP every sample), ``"mrac"`` or ``"pid"``."""
+    """A name of :data:`CONTROLLERS`: ``"dmpc"``, ``"dmpc_constrained"``, ``"mrac"``, ``"pid"``."""
     space: SearchSpace | None = None
     """Search space (default: :func:`default_space` of the controller and ``observer``)."""
     objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
     """Objectives to minimise, from :data:`OBJECTIVES` (one or more: multi-objective)."""
     scenario: str = "step"
-    """Evaluation scenario, a name of :data:`SCENARIOS` (default: the paper's
-    0.5 t -> 4 t step; with dt = 0.1 s a 60 s run has 600 steps)."""
+    """Evaluation scenario, a name of :data:`SCENARIOS` (default: the paper's 0.5 t -> 4 t)."""
     duration_s: float | None = None
     """Length of the evaluation run (s); ``None`` keeps the scenario's default."""
     n_plants: int = 1
-    """Plants each trial is evaluated on: the nominal one plus ``n_plants - 1`` with
-    Table I perturbed (:func:`pavedesign.scenarios.perturbed_plants`).  Objectives are
-    aggregated over them as ``robust`` says, constraints take the worst plant."""
+    """Plants of each trial: the nominal one and ``n_plants - 1`` of
+    :func:`pavedesign.scenarios.perturbed_plants` (objectives as ``robust`` says,
+    constraints on every plant)."""
     rel_spread: float = 0.1
     """Relative half-width of the parameter perturbation of the extra plants."""
     plant_seed: int = 0
     """Seed of the perturbed plants (the same plants for every trial)."""
     robust: str = "mean"
-    """Objectives optimised over the plant set, a name of :data:`ROBUST`: ``"mean"`` (the
-    average plant) or ``"worst"`` (the largest value of each objective over the plants,
-    a min-max design).  The constraints apply to every plant either way."""
+    """The objectives over the plant set, a name of :data:`ROBUST`: ``"mean"`` or
+    ``"worst"`` (the largest value of each objective: a min-max design)."""
     tol: float = 0.02
     """Tracking tolerance of the stability classification, as a fraction of the
     reference step (the criterion of :func:`pavedesign.analysis.stability_map`)."""
@@ -225,11 +188,10 @@ class StudyConfig:
     ms_max: float | None = 1.4
     """PID: robustness constraint on the maximum sensitivity (``None``: none)."""
     observer: bool = False
-    """DMPC and constrained DMPC: load-only output feedback (issue 15).  Each trial
-    designs a Kalman filter (:func:`pavedesign.estimation.design_kalman`) with the
-    space's ``process_noise`` (:data:`OBSERVER_SPACES`) and runs every plant with the
-    default transducer noise (:func:`pavedesign.estimation.default_sensor_noise`) seeded
-    with ``plant_seed``, the same noise for every trial."""
+    """DMPCs: load-only output feedback (issue 15): a Kalman filter
+    (:func:`pavedesign.estimation.design_kalman`) of the space's ``process_noise``
+    (:data:`OBSERVER_SPACES`), every run with the default transducer noise seeded with
+    ``plant_seed``."""
     sampler: str = "tpe"
     """One of :data:`SAMPLERS`."""
     grid_points: int = 3
@@ -265,30 +227,22 @@ class StudyConfig:
         if self.duration_s is not None:
             check_positive("duration_s", self.duration_s)
         check_positive_int("n_plants", self.n_plants)
-        if not (_finite(self.rel_spread) and 0 <= self.rel_spread < 1):
-            raise SettingsError(f"rel_spread = {self.rel_spread!r} must lie in [0, 1)")
-        if isinstance(self.plant_seed, bool) or not isinstance(self.plant_seed, numbers.Integral):
-            raise SettingsError(f"plant_seed = {self.plant_seed!r} must be an integer")
+        check_fraction("rel_spread", self.rel_spread, allow_zero=True, what="e.g. 0.1 for 10 %")
+        check_positive_int("plant_seed", self.plant_seed, minimum=0, what="seed of the plants")
         check_choice(
             "robust", self.robust, ROBUST, what="how the objectives are aggregated over the plants"
         )
-        if not (_finite(self.tol) and 0 < self.tol < 1):
-            raise SettingsError(f"tol = {self.tol!r} must be a fraction in (0, 1), e.g. 0.02")
+        check_fraction("tol", self.tol, what="e.g. 0.02")
         check_positive("window_s", self.window_s)
-        if not (_finite(self.max_qp_failure_rate) and 0 <= self.max_qp_failure_rate < 1):
-            raise SettingsError(
-                f"max_qp_failure_rate = {self.max_qp_failure_rate!r} must lie in [0, 1)"
-            )
-        if self.ms_max is not None and not (_finite(self.ms_max) and self.ms_max > 1):
-            raise SettingsError(f"ms_max = {self.ms_max!r} must be > 1 (e.g. 1.4) or None")
+        check_fraction("max_qp_failure_rate", self.max_qp_failure_rate, allow_zero=True)
+        if self.ms_max is not None:
+            check_ms_max(self.ms_max, error=SettingsError)
         check_choice("sampler", self.sampler, SAMPLERS)
         if self.sampler == "grid":
             space.grid(self.grid_points)  # raises for a bad grid
         check_positive_int("population_size", self.population_size, minimum=2)
-        if self.seed is not None and (
-            isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral)
-        ):
-            raise SettingsError(f"seed = {self.seed!r} must be an integer or None")
+        if self.seed is not None:
+            check_positive_int("seed", self.seed, minimum=0, what="the sampler's, or None")
         dur = self.make_scenario().duration_s
         if self.window_s >= dur:
             raise SettingsError(
@@ -314,6 +268,20 @@ class StudyConfig:
         if self.space is None:
             raise SettingsError("StudyConfig.space is None; build the configuration normally")
         return self.space
+
+    @property
+    def aggregation(self) -> str:
+        """The objective and constraint values over the plant set, in words (as the summary
+        and the Pareto plot say it): ``"objectives: worst of 10 plants (nominal + 9 with
+        Table I +-10 %, plant seed 0); constraints: every plant"``; with one plant
+        ``"objectives and constraints: nominal plant"``."""
+        if self.n_plants <= 1:
+            return "objectives and constraints: nominal plant"
+        return (
+            f"objectives: {self.robust} of {self.n_plants} plants (nominal + {self.n_plants - 1}"
+            f" with Table I +-{100 * self.rel_spread:.3g} %, plant seed {self.plant_seed}); "
+            "constraints: every plant"
+        )
 
     @property
     def directions(self) -> list[Literal["minimize"]]:
@@ -344,8 +312,8 @@ class StudyConfig:
         return cls(space=space, **data)
 
     def mismatch(self, stored: Mapping[str, Any]) -> list[str]:
-        """Fields of :data:`EVALUATION_FIELDS` and :data:`SEARCH_FIELDS` that differ from a
-        stored configuration, each as ``"name: stored X, now Y"``.
+        """Fields (but :data:`FREE_FIELDS`) that differ from a stored configuration, each as
+        ``"name: stored X, now Y"``.
 
         A field missing from the stored configuration (a study stored before the field
         existed, e.g. ``robust``) counts as its default, which is what that study ran.
@@ -354,14 +322,10 @@ class StudyConfig:
         fields = dataclasses.fields(self)
         defaults = {f.name: f.default for f in fields if f.default is not dataclasses.MISSING}
         out = []
-        for name in EVALUATION_FIELDS + SEARCH_FIELDS:
+        for name in (f.name for f in fields if f.name not in FREE_FIELDS):
             a, b = mine.get(name), stored.get(name, defaults.get(name))
             if isinstance(a, list | tuple) and isinstance(b, list | tuple):
                 a, b = list(a), list(b)
             if a != b:
                 out.append(f"{name}: stored {b!r}, now {a!r}")
         return out
-
-
-def _finite(v: object) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v))

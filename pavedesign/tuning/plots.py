@@ -18,12 +18,12 @@ from ..analysis import StabilityMap  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import (  # noqa: E402
-    aggregation,
     is_feasible,
     map_parameters,
     objective_names,
     pareto_front,
 )
+from .study import study_config  # noqa: E402
 
 #: The parameters other than the gains that define the map of an MRAC (a trial with other
 #: values ran another reference model, and is not drawn on the map).
@@ -40,8 +40,8 @@ __all__ = [
 def _label(name: str, study: optuna.Study | None = None) -> str:
     """The objective's label; with several plants, how it is aggregated over them."""
     label = OBJECTIVES.get(name, name)
-    if study is not None and (agg := aggregation(study))["n_plants"] > 1:
-        label = f"{label}, {agg['robust']} of {agg['n_plants']} plants"
+    if study is not None and (c := study_config(study)).n_plants > 1:
+        label = f"{label}, {c.robust} of {c.n_plants} plants"
     return label
 
 

@@ -19,11 +19,10 @@ from ..errors import SettingsError
 from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
-from .config import StudyConfig, aggregation_text
+from .config import StudyConfig
 from .study import retry_history, study_config
 
 __all__ = [
-    "aggregation",
     "best_trial",
     "constraint_names",
     "format_summary",
@@ -43,20 +42,6 @@ __all__ = [
 def objective_names(study: optuna.Study) -> list[str]:
     """Names of the objectives, in the order of ``trial.values``."""
     return list(study_config(study).objectives)
-
-
-def aggregation(study: optuna.Study) -> dict[str, Any]:
-    """How a study's objectives are aggregated over its plants, from its stored settings.
-
-    Returns
-    -------
-    dict
-        ``n_plants``, ``robust`` (``"mean"`` or ``"worst"``; a study stored before the
-        setting existed ran the default, ``"mean"``) and ``text`` (:func:`aggregation_text`).
-    """
-    c = study_config(study)
-    text = aggregation_text(c.n_plants, c.robust, c.rel_spread, c.plant_seed)
-    return {"n_plants": c.n_plants, "robust": c.robust, "text": text}
 
 
 def constraint_names(study: optuna.Study) -> list[str]:
@@ -101,14 +86,14 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
     objs = objective_names(study)
     cons = constraint_names(study)
     front = {t.number for t in pareto_front(study)}
-    agg = aggregation(study)
+    config = study_config(study)
     rows = []
     for t in study.get_trials(deepcopy=False):
         row: dict[str, Any] = {"number": t.number, "state": t.state.name}
         for i, name in enumerate(objs):
             row[name] = t.values[i] if t.values is not None else ""
-        row["n_plants"] = agg["n_plants"]
-        row["robust"] = agg["robust"]
+        row["n_plants"] = config.n_plants
+        row["robust"] = config.robust
         for k, v in t.params.items():
             row[f"param_{k}"] = v
         for name in cons:
@@ -314,7 +299,7 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
         f"study {study.study_name!r}: {len(trials)} trials, {n[TrialState.COMPLETE]} complete, "
         f"{sum(map(is_feasible, trials))} feasible, {n[TrialState.FAIL]} failed or "
         f"interrupted{surplus}",
-        aggregation(study)["text"],
+        study_config(study).aggregation,
     ]
     n_front = len(pareto_front(study))
     front = summary_rows(study, limit)

@@ -64,6 +64,7 @@ __all__ = [
     "qp_failures",
     "record_substeps",
     "recovery_time",
+    "reference_gap",
     "reference_period",
     "relief_valve_energy",
     "relief_valve_energy_batch",
@@ -741,6 +742,30 @@ def _step_scale(R: np.ndarray) -> np.ndarray:
     step = np.ptp(R, axis=1)
     level = np.max(np.abs(R), axis=1)
     return np.where(step > 0, step, np.where(level > 0, level, 1.0))
+
+
+def reference_gap(r: np.ndarray, y: np.ndarray) -> float:
+    r"""How close the output ever gets to its final reference, worst over the runs.
+
+    .. math:: \max_{runs} \min_t \frac{|y(t) - r(T)|}{|r(T) - r(0)|}
+
+    Parameters
+    ----------
+    r, y
+        Reference and output, ``(R, T)`` (or ``(T,)`` for one run).
+
+    Returns
+    -------
+    float
+        A run without a step counts 0; a run that is nowhere finite counts as never
+        reaching (``inf``, capped at :data:`ERROR_CAP_STEPS` steps).
+    """
+    r2, y2 = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (r, y))
+    step = np.abs(r2[:, -1] - r2[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gap = np.abs(y2 - r2[:, -1:]) / step[:, None]
+    closest = np.min(np.where(np.isfinite(gap), gap, np.inf), axis=1)
+    return float(np.max(np.where(step > 0, np.minimum(closest, ERROR_CAP_STEPS), 0.0)))
 
 
 def run_metrics(

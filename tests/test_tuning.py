@@ -586,8 +586,7 @@ def test_mrac_controller_of_a_trial_uses_the_reference_model():
 def test_an_mrac_trial_whose_load_never_reaches_the_set_point_is_infeasible():
     """Issue 17: an MRAC trial that tracks its slow reference model but never brings the
     load to the set-point within the run must not enter the Pareto front."""
-    from pavedesign.metrics import SETTLING_BAND
-    from pavedesign.tuning.evaluate import reference_gap
+    from pavedesign.metrics import SETTLING_BAND, reference_gap
 
     ev = make_evaluator(StudyConfig("mrac", duration_s=40.0))
     base = {"gamma_1": 0.05, "gamma_2": 0.01, "t_s": 20.0, "rho": 1.0, "gamma_0": 0.2, "dt": 0.1}
@@ -598,10 +597,10 @@ def test_an_mrac_trial_whose_load_never_reaches_the_set_point_is_infeasible():
     assert slow.constraints["reach"] > 0 and not ev_feasible(slow)
     assert "reach" in ev.constraint_names
     # the gap by hand: a run that stops halfway is 0.5 steps away
-    from types import SimpleNamespace
-
-    half = SimpleNamespace(r=np.array([0.5, 4.0, 4.0]), y=np.array([0.5, 1.5, 2.25]))
-    assert reference_gap([half]) == pytest.approx(0.5)  # (4 - 2.25) / 3.5, exact in binary
+    r, half = np.array([0.5, 4.0, 4.0]), np.array([0.5, 1.5, 2.25])
+    assert reference_gap(r, half) == pytest.approx(0.5)  # (4 - 2.25) / 3.5, exact in binary
+    # the worst of the runs; a run with no finite sample never reaches (capped at 10 steps)
+    assert reference_gap(np.stack([r, r]), np.stack([half, [np.nan] * 3])) == 10.0
 
 
 def test_pareto_plot_is_scaled_to_the_feasible_points_with_readable_labels():

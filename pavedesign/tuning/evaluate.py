@@ -1,70 +1,25 @@
 """Evaluation of a trial: design, closed-loop runs, objectives and constraints.
 
-This module knows nothing of Optuna.  An *evaluator* turns one parameter set of a
-search space into an :class:`Evaluation`: objective values (minimised) and
-constraint values in Optuna's convention (``c <= 0`` is feasible), all finite.
+This module knows nothing of Optuna.  An *evaluator* turns one parameter set of a search
+space into an :class:`Evaluation`: objective values (minimised; IAE, ISE, TV, the
+relief-valve energy of Eq. 5, all :func:`pavedesign.metrics.run_metrics`), aggregated over
+the plant set as ``config.robust`` says (the mean or the worst plant), and constraint
+values in Optuna's convention (``c <= 0`` feasible), always the worst plant of the set:
+``voltage`` (dmpc, run unclamped: Eq. 39), ``instability`` (the tracking criterion of
+:func:`pavedesign.analysis.stability_map`, with :math:`\\rho(\\Phi_{cl}) - 1` for the linear
+loops and the saturated share of the final window for the MRAC), ``reach`` (mrac,
+:func:`pavedesign.metrics.reference_gap`), ``qp_failures`` (dmpc_constrained) and
+``robustness`` (pid, :math:`M_s` against ``ms_max``).  Their formulas: the constraint table
+of ``docs/tuning.md``.  Every figure is finite: diverging runs are capped
+(:data:`~pavedesign.metrics.ERROR_CAP_STEPS`, :data:`~pavedesign.metrics.U_CAP`).
 
-Objectives (:data:`~pavedesign.tuning.config.OBJECTIVES`), over the run of the
-scenario, aggregated over the plant set :math:`P` as ``config.robust`` says
-(:data:`~pavedesign.tuning.config.ROBUST`): the mean :math:`\\frac{1}{|P|}\\sum_{p \\in P}
-f_p` or the worst plant :math:`\\max_{p \\in P} f_p`:
-
-.. math::
-    \\mathrm{IAE} = \\int |y - r|\\,dt,\\quad \\mathrm{ISE} = \\int (y - r)^2 dt,\\quad
-    \\mathrm{TV} = \\sum_k |u(k+1) - u(k)|,\\quad
-    E = \\int p\\,(k_q y + k_{c1} p)\\,dt \\ \\text{(Eq. 5)}
-
-(trapezoidal rule, as :func:`pavedesign.metrics.iae`).
-
-Constraints, dimensionless, worst plant of the set whatever ``robust`` says (a trial is
-feasible only if every plant meets them): :math:`c = \\max_{p \\in P} c_p`.
-
-``voltage``
-    Unconstrained DMPC, run **unclamped** (the paper's law, Eq. 39): how far the
-    command leaves the valve range, as a fraction of the range,
-    :math:`\\max(u_{peak} - u_{max},\\ u_{min} - u_{low}) / (u_{max} - u_{min})`.
-``instability``
-    The tracking criterion of :func:`pavedesign.analysis.stability_map`:
-    :math:`\\max_{t \\ge T - T_w} |y - y_{ref}| / |\\Delta r| - \\mathrm{tol}`, with
-    :math:`y_{ref} = r` (DMPC, PID) or the reference-model output :math:`y_m` (MRAC);
-    for the MRAC also the share of the final window with the valve saturated (as
-    there, a saturated final window is unstable); for the designs with a linear closed
-    loop (DMPC, PID) also :math:`\\rho(\\Phi_{cl}) - 1`.
-``reach``
-    MRAC: a trial whose load never comes within the settling band of its final
-    reference during the run is infeasible (its tracking of the reference model can be
-    good while the load never gets to the set-point):
-    :math:`\\max_{runs} \\min_t |y - r(T)| / |\\Delta r| - b` with the band
-    :math:`b` = :data:`~pavedesign.metrics.SETTLING_BAND`.
-``qp_failures``
-    Constrained DMPC: share of samples whose QP failed (status >= 3, the fallback law
-    was applied) minus ``max_qp_failure_rate``.
-``robustness``
-    PID: :math:`(M_s - M_{s,max}) / M_{s,max}` (the MIGO constraint of
-    :mod:`pavedesign.pid`).
-
-The per-run figures are :func:`pavedesign.metrics.run_metrics`, built
-on the batch metrics of :mod:`pavedesign.metrics`.  A diverging run (an unstable
-design) has non-finite signals; errors are capped at ten reference steps and voltages at
-:data:`~pavedesign.metrics.U_CAP` before integration, so that such a trial is a finite,
-clearly infeasible point and never a NaN.
-
-The linear loops go through the one vectorised linear simulator,
-:func:`pavedesign.batch.simulate_loops`: the unconstrained DMPC through
-:func:`pavedesign.batch.simulate_batch` (all plants of the set in one call, the
-discrete models cached per sampling time); :meth:`DMPCEvaluator.evaluate_gains`
-runs many candidate gains at once.  The PID runs the plant set through
-:func:`pavedesign.batch.simulate_pid_batch` when that linear loop is exact (no
-disturbance, the valve never saturated, a stable loop) and through
-:func:`pavedesign.simulate.simulate` otherwise; the MRAC (an adaptive law) always
-through :func:`~pavedesign.simulate.simulate`, one plant after the other; the
-constrained DMPC (a QP per sample) through the compiled closed loop of
-:func:`pavedesign.codegen.cdmpc_loop.simulate_plants` when a C compiler is present (the
-same runs, to about 1e-12 V), else through the same Python loop.  With
-``config.observer`` (load-only output feedback, issue 15) both DMPCs run one
-:func:`~pavedesign.simulate.simulate` per plant with the default transducer noise: the
-batch observer loop takes no sensor noise and the compiled constrained loop is full-state
-only.
+The linear loops run vectorised (:func:`pavedesign.batch.simulate_batch` for the DMPC, all
+plants in one call, models cached per sampling time; :func:`pavedesign.batch.simulate_pid_batch`
+for the PID when that loop is exact); the MRAC, the PID otherwise and every observer loop
+(noisy load, issue 15) through :func:`pavedesign.simulate.simulate`, one plant after the
+other; the constrained DMPC through the compiled loop of
+:func:`pavedesign.codegen.cdmpc_loop.simulate_plants` when a C compiler is present (the same
+runs, to about 1e-12 V).
 """
 
 from __future__ import annotations
@@ -82,14 +37,7 @@ from ..codegen.cdmpc_loop import simulate_plants
 from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_dmpc
 from ..errors import SettingsError
 from ..estimation import KalmanDesign, default_sensor_noise, design_kalman
-from ..metrics import (
-    ERROR_CAP_STEPS,
-    SETTLING_BAND,
-    U_CAP,
-    finite_capped,
-    qp_failures,
-    run_metrics,
-)
+from ..metrics import SETTLING_BAND, U_CAP, finite_capped, qp_failures, reference_gap, run_metrics
 from ..mrac import MRAC, reference_model
 from ..pid import PID, PIDGains, max_sensitivity, pid_loop
 from ..plant import Plant, load_model
@@ -105,7 +53,6 @@ __all__ = [
     "MRACEvaluator",
     "PIDEvaluator",
     "make_evaluator",
-    "reference_gap",
 ]
 
 
@@ -149,25 +96,10 @@ class Evaluator(Protocol):
 def _aggregate(
     per_run: Mapping[str, np.ndarray], objectives: Sequence[str], robust: str = "mean"
 ) -> tuple[dict[str, float], dict[str, float]]:
-    """Objectives over the plants, and the worst-case figures of the trial.
-
-    Parameters
-    ----------
-    per_run
-        :func:`run_metrics` of the runs, one per plant.
-    objectives
-        Names of the objectives.
-    robust
-        A name of :data:`~pavedesign.tuning.config.ROBUST`: the objectives are the
-        ``"mean"`` over the plants or their ``"worst"`` (largest) value.
-
-    Returns
-    -------
-    (objectives, info)
-        The aggregated objectives; info: peak and lowest voltage, tracking (worst plant),
-        diverged runs, and ``<objective>_mean`` and ``<objective>_worst`` of every
-        objective (and of ``iae`` and ``tv``), whichever aggregation is optimised.
-    """
+    """The objectives over the plants (:func:`run_metrics` rows) as ``robust`` says
+    (:data:`~pavedesign.tuning.config.ROBUST`), and the trial's figures: peak and lowest
+    voltage, tracking (worst plant), diverged runs, and ``<objective>_mean`` and
+    ``<objective>_worst`` of every objective and of ``iae`` and ``tv``."""
     reduce = ROBUST[robust]
     obj = {name: float(reduce(per_run[name])) for name in objectives}
     info = {
@@ -180,27 +112,6 @@ def _aggregate(
         info[f"{name}_mean"] = float(np.mean(per_run[name]))
         info[f"{name}_worst"] = float(np.max(per_run[name]))
     return obj, info
-
-
-def reference_gap(results: Sequence[SimResult]) -> float:
-    r"""How close the load ever gets to its final reference, worst over the runs.
-
-    .. math:: \max_{runs} \min_t \frac{|y(t) - r(T)|}{|r(T) - r(0)|}
-
-    A non-finite run counts as never reaching (``inf`` is capped at
-    :data:`~pavedesign.metrics.ERROR_CAP_STEPS`).
-    """
-    worst = 0.0
-    for res in results:
-        r = np.asarray(res.r, float)
-        y = np.asarray(res.y, float)
-        step = abs(float(r[-1] - r[0]))
-        if step == 0.0:
-            continue
-        gap = np.abs(y - r[-1]) / step
-        g = float(np.min(gap[np.isfinite(gap)])) if np.isfinite(gap).any() else math.inf
-        worst = max(worst, min(g, ERROR_CAP_STEPS))
-    return worst
 
 
 # --------------------------------------------------------------------------- evaluators
@@ -221,29 +132,19 @@ class _Base:
         self.scenario = config.make_scenario()
         if plants is None:
             nominal = load_model(config.model)
-            extra = (
-                perturbed_plants(
-                    nominal,
-                    config.n_plants - 1,
-                    rel_spread=config.rel_spread,
-                    seed=config.plant_seed,
-                )
-                if config.n_plants > 1
-                else []
-            )
+            n, spread, seed = config.n_plants - 1, config.rel_spread, config.plant_seed
+            extra = perturbed_plants(nominal, n, rel_spread=spread, seed=seed) if n else []
             plants = [nominal, *extra]
         self.plants = list(plants)
         if not self.plants:
             raise SettingsError("plants is empty; give at least the nominal plant")
-        lo_v, hi_v = self.plants[0].valve_range
-        self.valve_range = (float(lo_v), float(hi_v))
+        lo, hi = (float(v) for v in self.plants[0].valve_range)
+        self.valve_range = (lo, hi)
         self.k_q = np.array([p.params["k_q"] for p in self.plants])
         self.k_c1 = np.array([p.params["k_c1"] for p in self.plants])
         r0 = float(self.scenario.signals(np.zeros(1))[0][0])
-        lo, hi = self.valve_range
-        self.u0 = np.array(
-            [float(np.clip(p.voltage_for_load(r0, config.output), lo, hi)) for p in self.plants]
-        )
+        u0 = [np.clip(p.voltage_for_load(r0, config.output), lo, hi) for p in self.plants]
+        self.u0 = np.array(u0, dtype=float)
         self.x0 = np.stack([p.steady_state(u) for p, u in zip(self.plants, self.u0, strict=True)])
         self._cache: dict[float, dict[str, np.ndarray]] = {}
 
@@ -274,24 +175,19 @@ class _Base:
         :func:`pavedesign.dmpc.design_for_plant`, with the ZOH model cached)."""
         dt = float(params["dt"])
         m = self.models(dt)
+        y_offset = float(np.ravel(self.plants[0].static_load(0.0, self.config.output))[0])
         return design_dmpc(
-            m["Ad"][0],
-            m["Bd"][0][:, None],
-            m["Cd"][0][None, :],
-            a=float(params["a"]),
-            N=int(params["N"]),
-            Np=int(params["Np"]),
-            r_w=float(params["r_w"]),
-            dt=dt,
-            valve_range=self.valve_range,
-            y_offset=float(np.ravel(self.plants[0].static_load(0.0, self.config.output))[0]),
-            output_name=self.config.output,
-        )
+            m["Ad"][0], m["Bd"][0][:, None], m["Cd"][0][None, :], a=float(params["a"]),
+            N=int(params["N"]), Np=int(params["Np"]), r_w=float(params["r_w"]), dt=dt,
+            valve_range=self.valve_range, y_offset=y_offset, output_name=self.config.output,
+        )  # fmt: skip
 
-    def observer(self, design: DMPCDesign, params: Mapping[str, float]) -> KalmanDesign:
-        """The load-only Kalman filter of a trial (``config.observer``): on the nominal
-        plant, :func:`pavedesign.estimation.design_kalman` with the trial's
+    def observer(self, design: DMPCDesign, params: Mapping[str, float]) -> KalmanDesign | None:
+        """The load-only Kalman filter of a trial with ``config.observer`` (else ``None``):
+        on the nominal plant, :func:`pavedesign.estimation.design_kalman` with the trial's
         ``process_noise`` and the default transducer noise."""
+        if not self.config.observer:
+            return None
         return design_kalman(self.plants[0], design, process_noise=float(params["process_noise"]))
 
     def _simulate_all(self, make: Any, *, noisy: bool = False) -> list[SimResult]:
@@ -299,13 +195,17 @@ class _Base:
         ``noisy`` (an output-feedback controller): with each plant's default transducer
         noise (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
         ``config.plant_seed``, the same noise for every trial."""
-        noise = lambda p: (  # noqa: E731
-            {"sensor_noise": default_sensor_noise(p).tolist(), "seed": self.config.plant_seed}
-            if noisy
-            else {}
-        )
-        out = self.config.output
-        return [simulate(p, make(), self.scenario, output=out, **noise(p)) for p in self.plants]
+        seed, out = self.config.plant_seed, self.config.output
+        noise = lambda p: {"sensor_noise": default_sensor_noise(p).tolist(), "seed": seed}  # noqa: E731
+        return [simulate(p, make(), self.scenario, output=out, **(noise(p) if noisy else {}))
+                for p in self.plants]  # fmt: skip
+
+    def _metrics(self, t: np.ndarray, r: Any, y: Any, u: Any, sl: slice = slice(None),
+                 **more: Any) -> dict[str, np.ndarray]:  # fmt: skip
+        """:func:`run_metrics` of runs on the plants ``sl`` with the study's valve range,
+        window and Eq. 5 coefficients."""
+        return run_metrics(t, r, y, u, valve_range=self.valve_range, k_q=self.k_q[sl],
+                           window_s=self.config.window_s, k_c1=self.k_c1[sl], **more)  # fmt: skip
 
     def _sim_metrics(
         self,
@@ -314,21 +214,28 @@ class _Base:
         y_ref: str | None = None,
         saturated: str | None = None,
     ) -> dict[str, np.ndarray]:
-        t = results[0].t
+        """:meth:`_metrics` of :meth:`_simulate_all`'s runs (``y_ref``, ``saturated``: the
+        telemetry the output tracks and that flags a saturated valve)."""
         stack = lambda get: np.stack([get(res) for res in results])  # noqa: E731
-        return run_metrics(
-            t,
-            stack(lambda s: s.r),
-            stack(lambda s: s.y),
-            stack(lambda s: s.u),
-            valve_range=self.valve_range,
-            window_s=self.config.window_s,
-            y_ref=None if y_ref is None else stack(lambda s: s.telemetry[y_ref]),
-            x=stack(lambda s: s.x) if self.needs_states else None,
-            k_q=self.k_q,
-            k_c1=self.k_c1,
-            saturated=None if saturated is None else stack(lambda s: s.telemetry[saturated]),
-        )
+        tel = lambda key: stack(lambda s: s.telemetry[key]) if key else None  # noqa: E731
+        x = stack(lambda s: s.x) if self.needs_states else None
+        return self._metrics(results[0].t, stack(lambda s: s.r), stack(lambda s: s.y),
+                             stack(lambda s: s.u), y_ref=tel(y_ref), x=x,
+                             saturated=tel(saturated))  # fmt: skip
+
+    def _evaluation(
+        self, per_run: Mapping[str, np.ndarray], cons: dict[str, float], **info: float
+    ) -> Evaluation:
+        """The :class:`Evaluation` of the runs: objectives and figures of :func:`_aggregate`
+        with ``info``, and the constraints ``cons``."""
+        obj, figures = _aggregate(per_run, self.objectives, self.config.robust)
+        return Evaluation(obj, cons, {**figures, **info})
+
+    def _instability(self, per_run: Mapping[str, np.ndarray], rho: float | None = None) -> float:
+        """The worst plant's tracking over the final window minus ``tol``; with the
+        closed-loop spectral radius ``rho`` of a linear loop, at least ``rho - 1``."""
+        track = float(np.max(per_run["tracking"])) - self.config.tol
+        return track if rho is None else max(rho - 1.0, track)
 
 
 class DMPCEvaluator(_Base):
@@ -371,40 +278,16 @@ class DMPCEvaluator(_Base):
         """
         m = self.models(dt)
         K = np.atleast_2d(np.asarray(K, dtype=float))
-        if all_plants:
-            if K.shape[0] != 1:
-                raise SettingsError("all_plants=True takes one gain (n + 1,)")
-            sl = slice(None)
-        else:
-            sl = slice(0, 1)
+        if all_plants and K.shape[0] != 1:
+            raise SettingsError("all_plants=True takes one gain (n + 1,)")
+        sl = slice(None) if all_plants else slice(0, 1)
         Ad, Bd, Cd, Ed = m["Ad"][sl], m["Bd"][sl], m["Cd"][sl], m["Ed"][sl]
         x0, u0, d = self.x0[sl], self.u0[sl], m["d"][sl]
         if Ad.shape[0] == 1:  # shared plant: the fast path of simulate_batch
             Ad, Bd, Cd, Ed, x0, u0, d = Ad[0], Bd[0], Cd[0], Ed[0], x0[0], u0[0], d[0]
-        res = simulate_batch(
-            Ad,
-            Bd,
-            Cd,
-            K,
-            m["r"],
-            x0=x0,
-            u0=u0,
-            Ed=Ed,
-            d=d,
-            dt=dt,
-            record_states=self.needs_states,
-        )
-        return run_metrics(
-            m["t"],
-            res.r,
-            res.y,
-            res.u,
-            valve_range=self.valve_range,
-            window_s=self.config.window_s,
-            x=res.x,
-            k_q=self.k_q[sl],
-            k_c1=self.k_c1[sl],
-        )
+        res = simulate_batch(Ad, Bd, Cd, K, m["r"], x0=x0, u0=u0, Ed=Ed, d=d, dt=dt,
+                             record_states=self.needs_states)  # fmt: skip
+        return self._metrics(m["t"], res.r, res.y, res.u, sl, x=res.x)
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """Design on the nominal plant, run on the plant set (one vectorised call).
@@ -418,22 +301,16 @@ class DMPCEvaluator(_Base):
         is the larger of the controller's and the observer's (the separation principle).
         """
         design = self.design(params)
-        if self.config.observer:
-            kd = self.observer(design, params)
-            per_run = self._sim_metrics(
-                self._simulate_all(lambda: DMPCController(design, observer=kd), noisy=True)
-            )
-            rho = max(design.spectral_radius, kd.spectral_radius)
+        rho = design.spectral_radius
+        if (kd := self.observer(design, params)) is not None:
+            make = lambda: DMPCController(design, observer=kd)  # noqa: E731
+            per_run = self._sim_metrics(self._simulate_all(make, noisy=True))
+            rho = max(rho, kd.spectral_radius)
         else:
             per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
-            rho = design.spectral_radius
-        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
-        info["spectral_radius"] = rho
-        cons = {
-            "voltage": float(np.max(per_run["voltage"])),
-            "instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol),
-        }
-        return Evaluation(obj, cons, info)
+        cons = {"voltage": float(np.max(per_run["voltage"])),
+                "instability": self._instability(per_run, rho)}  # fmt: skip
+        return self._evaluation(per_run, cons, spectral_radius=rho)
 
 
 class ConstrainedDMPCEvaluator(_Base):
@@ -463,50 +340,35 @@ class ConstrainedDMPCEvaluator(_Base):
         (:meth:`_simulate_all`).
         """
         design = self.design(params)
+        kd = self.observer(design, params)
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
-        if self.config.observer:
-            kd = self.observer(design, params)
-            results = self._simulate_all(
-                lambda: ConstrainedDMPC(
-                    design, lo, hi, window=window, backend="qpsolvers:daqp", observer=kd
-                ),
-                noisy=True,
-            )
+        make = lambda: ConstrainedDMPC(design, lo, hi, window=window,  # noqa: E731
+                                       backend="qpsolvers:daqp", observer=kd)  # fmt: skip
+        if kd is None:
+            results = simulate_plants(self.plants, make, self.scenario, output=self.config.output)
         else:
-            results = simulate_plants(
-                self.plants,
-                lambda: ConstrainedDMPC(design, lo, hi, window=window, backend="qpsolvers:daqp"),
-                self.scenario,
-                output=self.config.output,
-            )
+            results = self._simulate_all(make, noisy=True)
         per_run = self._sim_metrics(results)
-        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)
         active = [np.mean(res.telemetry["qp_skipped"] == 0.0) for res in results]
         u_unc = np.concatenate([res.telemetry["u_unconstrained"] for res in results])
-        rho = design.spectral_radius
-        if self.config.observer:
-            rho = max(rho, kd.spectral_radius)
-        info.update(
-            spectral_radius=rho,
-            qp_failure_rate=float(fail_rate),
-            qp_active_share=float(np.max(active)),
+        cons = {"qp_failures": float(fail_rate) - self.config.max_qp_failure_rate,
+                "instability": self._instability(per_run)}  # fmt: skip
+        return self._evaluation(
+            per_run, cons, qp_failure_rate=float(fail_rate), qp_active_share=float(np.max(active)),
+            spectral_radius=max(design.spectral_radius, kd.spectral_radius if kd else 0.0),
             u_unconstrained_peak_V=float(np.max(finite_capped(u_unc, U_CAP))),
-        )
-        cons = {
-            "qp_failures": float(fail_rate) - self.config.max_qp_failure_rate,
-            "instability": float(np.max(per_run["tracking"])) - self.config.tol,
-        }
-        return Evaluation(obj, cons, info)
+        )  # fmt: skip
 
 
 class MRACEvaluator(_Base):
     """Lyapunov MRAC (:class:`~pavedesign.mrac.MRAC`) with the reference model of Eq. 22-23.
 
-    Constraint ``instability``: the classification of
-    :func:`pavedesign.analysis.stability_map` (tracking of ``y_m`` within ``tol``
-    over the final window and no saturation there).
+    Constraints ``instability`` (the classification of
+    :func:`pavedesign.analysis.stability_map`: tracking of ``y_m`` within ``tol`` over the
+    final window and no saturation there) and ``reach``
+    (:func:`pavedesign.metrics.reference_gap` against the settling band).
     """
 
     controller = "mrac"
@@ -527,15 +389,12 @@ class MRACEvaluator(_Base):
         self.make_controller(params)  # settings errors raise before any run
         results = self._simulate_all(lambda: self.make_controller(params))
         per_run = self._sim_metrics(results, y_ref="y_m", saturated="saturated")
-        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
         sat_late = float(np.max(per_run["saturated_late"]))
-        info["saturated_late"] = sat_late
-        track = float(np.max(per_run["tracking"])) - self.config.tol
-        cons = {"instability": max(track, sat_late) if sat_late > 0 else track}
-        gap = reference_gap(results)
-        info["reference_gap"] = gap
-        cons["reach"] = gap - SETTLING_BAND
-        return Evaluation(obj, cons, info)
+        track = self._instability(per_run)
+        gap = reference_gap(np.stack([s.r for s in results]), np.stack([s.y for s in results]))
+        cons = {"instability": max(track, sat_late) if sat_late > 0 else track,
+                "reach": gap - SETTLING_BAND}  # fmt: skip
+        return self._evaluation(per_run, cons, saturated_late=sat_late, reference_gap=gap)
 
 
 class PIDEvaluator(_Base):
@@ -567,48 +426,33 @@ class PIDEvaluator(_Base):
             return None
         lo, hi = self.valve_range
         y0 = np.einsum("rn,rn->r", m["Cd"], self.x0)
-        res = simulate_pid_batch(
-            m["Ad"], m["Bd"], m["Cd"], gains, m["r"], dt=dt, u0=self.u0, y0=y0,
-            u_min=lo, u_max=hi,
-        )  # fmt: skip
+        res = simulate_pid_batch(m["Ad"], m["Bd"], m["Cd"], gains, m["r"], dt=dt, u0=self.u0,
+                                 y0=y0, u_min=lo, u_max=hi)  # fmt: skip
         if np.any(res.n_clamped) or np.any(res.diverged):
             return None
-        return run_metrics(
-            m["t"], res.r, res.y, res.u, valve_range=self.valve_range,
-            window_s=self.config.window_s,
-        )  # fmt: skip
+        return self._metrics(m["t"], res.r, res.y, res.u)
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """Linear-loop checks, then the plant set in one vectorised call
         (:func:`pavedesign.batch.simulate_pid_batch`) when that is exact, else one
         :func:`~pavedesign.simulate.simulate` per plant."""
-        gains = PIDGains(
-            float(params["Kp"]), float(params["Ki"]), float(params["Kd"]), Tf=float(params["Tf"])
-        )
-        dt = float(params["dt"])
+        p = {k: float(params[k]) for k in ("Kp", "Ki", "Kd", "Tf", "dt")}
+        gains, dt = PIDGains(p["Kp"], p["Ki"], p["Kd"], Tf=p["Tf"]), p["dt"]
         PID(gains, dt)  # settings errors raise before any run
         m = self.models(dt)
-        rho = max(
-            float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, Ad, Bd, Cd, dt)))))
-            for Ad, Bd, Cd in zip(m["Ad"], m["Bd"], m["Cd"], strict=True)
-        )
+        loops = list(zip(m["Ad"], m["Bd"], m["Cd"], strict=True))  # every plant of the set
+        rho = max(float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, *abc, dt)))))
+                  for abc in loops)  # fmt: skip
         per_run = self._batch_metrics(gains, dt, m) if rho < 1.0 else None
-        vectorised = per_run is not None
+        info = {"spectral_radius": rho, "vectorised": float(per_run is not None)}
         if per_run is None:
             per_run = self._sim_metrics(self._simulate_all(lambda: PID(gains, dt)))
-        obj, info = _aggregate(per_run, self.objectives, self.config.robust)
-        info["spectral_radius"] = rho
-        info["vectorised"] = float(vectorised)
-        cons = {"instability": max(rho - 1.0, float(np.max(per_run["tracking"])) - self.config.tol)}
+        cons = {"instability": self._instability(per_run, rho)}
         if self.config.ms_max is not None:
-            ms = max(  # every plant of the set, as the other constraints
-                max_sensitivity(gains, Ad, Bd, Cd, dt)
-                for Ad, Bd, Cd in zip(m["Ad"], m["Bd"], m["Cd"], strict=True)
-            )
-            ms = ms if math.isfinite(ms) else 1e6
-            info["ms"] = ms
+            ms = max(max_sensitivity(gains, *abc, dt) for abc in loops)
+            info["ms"] = ms = ms if math.isfinite(ms) else 1e6
             cons["robustness"] = (ms - self.config.ms_max) / self.config.ms_max
-        return Evaluation(obj, cons, info)
+        return self._evaluation(per_run, cons, **info)
 
 
 _EVALUATORS: dict[str, type[_Base]] = {

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis import StabilityMap, stability_map
-from ..checks import check_positive_int
+from ..checks import check_fraction, check_positive_int
 from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
@@ -156,8 +156,7 @@ def param_importances(
     SettingsError
         With fewer than two complete trials or no parameter that varies.
     """
-    if not (isinstance(quantile, float | int) and 0 < quantile < 1):
-        raise SettingsError(f"quantile = {quantile!r} must lie in (0, 1), e.g. 0.25")
+    quantile = check_fraction("quantile", quantile, what="e.g. 0.25")
     trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if len(trials) < 2:
         raise SettingsError(
@@ -166,7 +165,7 @@ def param_importances(
         )
     if not any(len({str(t.params.get(k)) for t in trials}) > 1 for k in trials[0].params):
         raise SettingsError("no parameter varies across the complete trials; nothing to rank")
-    evaluator = optuna.importance.PedAnovaImportanceEvaluator(target_quantile=float(quantile))
+    evaluator = optuna.importance.PedAnovaImportanceEvaluator(target_quantile=quantile)
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(objective_names(study)):
 

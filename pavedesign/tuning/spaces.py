@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
@@ -115,21 +114,8 @@ def _text(value: object) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-class _Spec:
-    """What the three specifications share: a grid of their Optuna distribution."""
-
-    def distribution(self) -> BaseDistribution:  # pragma: no cover - each one overrides
-        """Optuna's distribution of this specification."""
-        raise NotImplementedError
-
-    def grid(self, points: int) -> list[Any]:
-        """Up to ``points`` values from ``low`` to ``high`` (geometric when ``log``); all
-        values of a choice."""
-        return _grid(self.distribution(), points)
-
-
 @dataclass(frozen=True)
-class FloatRange(_Spec):
+class FloatRange:
     """A continuous parameter on ``[low, high]`` (Optuna's ``FloatDistribution``)."""
 
     low: float
@@ -152,7 +138,7 @@ class FloatRange(_Spec):
 
 
 @dataclass(frozen=True)
-class IntRange(_Spec):
+class IntRange:
     """An integer parameter ``low, low + step, ..., <= high`` (Optuna's ``IntDistribution``)."""
 
     low: int
@@ -179,7 +165,7 @@ class IntRange(_Spec):
 
 
 @dataclass(frozen=True)
-class Choice(_Spec):
+class Choice:
     """One of a few values (Optuna's ``CategoricalDistribution``)."""
 
     options: tuple[float | int, ...]
@@ -228,7 +214,7 @@ def _one(check: Callable[..., object], field: str, **others: object) -> Callable
 
 
 def _is_fixed(spec: object) -> TypeIs[float | int]:
-    return not isinstance(spec, _Spec)
+    return not isinstance(spec, FloatRange | IntRange | Choice)
 
 
 def parse_spec(text: str, *, integer: bool, name: str = "parameter") -> ParamSpec:
@@ -351,9 +337,8 @@ class SearchSpace:
         SettingsError
             When ``points < 2`` or no field is searched.
         """
-        if isinstance(points, bool) or not isinstance(points, numbers.Integral) or points < 2:
-            raise SettingsError(f"grid points = {points!r} must be an integer >= 2")
-        grid = {k: _grid(d, int(points)) for k, d in self.distributions().items()}
+        points = check_positive_int("grid points", points, minimum=2)
+        grid = {k: _grid(d, points) for k, d in self.distributions().items()}
         if not grid:
             raise SettingsError("every parameter of the search space is fixed; nothing to sweep")
         return grid

@@ -16,6 +16,7 @@ story, with the user attributes each trial records: ``docs/tuning.md``.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import math
 import multiprocessing
@@ -24,7 +25,7 @@ import socket
 import time
 import warnings
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,16 +79,19 @@ def _worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def _ignore_experimental() -> None:
-    warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Optuna's mechanisms used here without their ``ExperimentalWarning``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        yield
 
 
 def retry_history(trial: FrozenTrial) -> list[int]:
     """:meth:`optuna.storages.RetryHeartbeatStaleTrialCallback.retry_history` (without its
     ``ExperimentalWarning``): the trials a retry re-runs, the first failed one first; empty
     for a trial that is not a retry."""
-    with warnings.catch_warnings():
-        _ignore_experimental()
+    with _quiet():
         return list(_Retry.retry_history(trial))
 
 
@@ -129,8 +133,7 @@ def make_storage(
     # several processes write one SQLite file: wait for the lock instead of failing
     engine = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}} if sqlite else {}
     try:
-        with warnings.catch_warnings():
-            _ignore_experimental()
+        with _quiet():
             beat: dict[str, Any] = {}
             if heartbeat_interval is not None and not memory:
                 beat = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period,
@@ -161,8 +164,7 @@ def make_sampler(config: StudyConfig, seed: int | None = None) -> optuna.sampler
     of :meth:`optuna.trial.Trial.set_constraint`.  ``random``; ``grid``:
     :class:`optuna.samplers.GridSampler` over ``config.search_space.grid(grid_points)``.
     """
-    with warnings.catch_warnings():
-        _ignore_experimental()
+    with _quiet():
         if config.sampler == "tpe":
             return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
         if config.sampler == "nsga2":
@@ -252,8 +254,7 @@ def count_done(study: optuna.Study) -> int:
 
 
 def _fail_stale_trials(study: optuna.Study) -> None:
-    with warnings.catch_warnings():
-        _ignore_experimental()
+    with _quiet():
         optuna.storages.fail_stale_trials(study)
 
 

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import check_fraction
 from .errors import SettingsError
 
 __all__ = [
@@ -188,8 +189,7 @@ def settling_time_batch(
         ``(R,)``: seconds from ``t[0]``, or ``inf`` for a run that did not settle.
     """
     t, Y = _runs(t, Y)
-    if not 0 < band < 1:
-        raise SettingsError(f"band = {band!r} must lie in (0, 1), e.g. 0.02 for 2 %")
+    check_fraction("band", band, what="e.g. 0.02 for 2 %")
     R, T = Y.shape
     yf = _per_run(y_final, Y[:, -1].copy(), "y_final")
     y0 = _per_run(y_initial, Y[:, 0].copy(), "y_initial")

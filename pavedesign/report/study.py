@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..checks import check_fraction
 from ..defaults import CONTROLLERS as DEFAULT_CONTROLLERS
 from ..errors import SettingsError
 from ..openloop import OpenLoopResponse, open_loop_step
@@ -97,10 +98,7 @@ class ReproduceSettings:
             raise SettingsError(f"monte_carlo_runs = {self.monte_carlo_runs!r} must be an int")
         if self.monte_carlo_runs < 0:
             raise SettingsError(f"monte_carlo_runs = {self.monte_carlo_runs} must be >= 0")
-        if not 0 <= self.monte_carlo_spread < 1:
-            raise SettingsError(
-                f"monte_carlo_spread = {self.monte_carlo_spread!r} must lie in [0, 1)"
-            )
+        check_fraction("monte_carlo_spread", self.monte_carlo_spread, allow_zero=True)
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
             raise SettingsError(f"noise_std = {self.noise_std!r} must be >= 0")
         cs = self.constraint_study

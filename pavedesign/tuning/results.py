@@ -20,11 +20,10 @@ from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
-from .study import retry_history, study_config
+from .study import constraint_names, retry_history, study_config
 
 __all__ = [
     "best_trial",
-    "constraint_names",
     "format_summary",
     "is_feasible",
     "map_at_trials",
@@ -42,11 +41,6 @@ __all__ = [
 def objective_names(study: optuna.Study) -> list[str]:
     """Names of the objectives, in the order of ``trial.values``."""
     return list(study_config(study).objectives)
-
-
-def constraint_names(study: optuna.Study) -> list[str]:
-    """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order."""
-    return list(study.user_attrs.get("constraint_names", []))
 
 
 def is_feasible(trial: FrozenTrial) -> bool:

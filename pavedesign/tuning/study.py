@@ -44,6 +44,7 @@ __all__ = [
     "SQLITE_TIMEOUT_S",
     "TrialObjective",
     "TuningResult",
+    "constraint_names",
     "count_done",
     "load_config",
     "make_sampler",
@@ -187,6 +188,12 @@ def study_config(study: optuna.Study) -> StudyConfig:
     if stored is None:
         raise SettingsError(f"study {study.study_name!r} was not created by pavedesign tune")
     return StudyConfig.from_dict(stored)
+
+
+def constraint_names(study: optuna.Study) -> list[str]:
+    """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order, as
+    :func:`open_study` stored them."""
+    return list(study.user_attrs.get(_CONSTRAINTS_KEY, []))
 
 
 def open_study(

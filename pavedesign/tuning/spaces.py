@@ -1,25 +1,18 @@
 """Search spaces of the tuning studies: frozen dataclasses over Optuna's distributions.
 
-A search space has one field per design parameter, holding a *parameter specification*:
-:class:`FloatRange` ``(low, high, log)``, :class:`IntRange` ``(low, high, step, log)``,
-:class:`Choice` ``(values)`` -- which are Optuna's ``FloatDistribution``,
-``IntDistribution`` and ``CategoricalDistribution`` (:meth:`SearchSpace.distributions`) --
-or a plain number: the parameter is **fixed** (not searched, but passed to the design).
-
-Change a space with :func:`dataclasses.replace` or, from text (the CLI's
-``--space NAME=SPEC``), with :meth:`SearchSpace.with_overrides`, where ``SPEC`` is
-``low:high`` or ``low:high:log`` (a range), ``low:high:step`` for integers,
-``v1,v2,...`` (a choice) or ``v`` (fixed)::
+A field holds a :class:`FloatRange`, :class:`IntRange` or :class:`Choice` -- Optuna's
+``FloatDistribution``, ``IntDistribution`` and ``CategoricalDistribution``
+(:meth:`SearchSpace.distributions`), drawn by ``suggest_*`` (:meth:`SearchSpace.suggest`)
+and swept by ``GridSampler`` (:meth:`SearchSpace.grid`) -- or a plain number (**fixed**).
+Change a space with :func:`dataclasses.replace` or from ``--space`` text
+(:meth:`SearchSpace.with_overrides`, :func:`parse_spec`)::
 
     space = DMPCSpace().with_overrides({"r_w": "0.01:10:log", "dt": "0.1"})
 
-Optuna checks a specification's form (``low <= high``, ``low > 0`` with ``log`` ...);
-the space checks every value it may propose with the design's own checks
-(:mod:`pavedesign.checks`: for instance ``0 <= a < 1`` for the Laguerre pole, Eq. 26), so
-a space that could propose an impossible design raises
-:class:`~pavedesign.errors.SettingsError` at once instead of failing trials later.
-Trials draw through Optuna's ``suggest_*`` (:meth:`SearchSpace.suggest`); grid sweeps
-take :meth:`SearchSpace.grid` (for Optuna's ``GridSampler``) from the same distributions.
+Optuna checks a specification's form; the space checks every value it may propose with
+the design's own checks (:mod:`pavedesign.checks`, e.g. ``0 <= a < 1``, Eq. 26), so a space
+that could propose an impossible design raises :class:`~pavedesign.errors.SettingsError`
+at once.  The default ranges and why: ``docs/tuning.md``.
 """
 
 from __future__ import annotations
@@ -387,12 +380,8 @@ _PROCESS_NOISE_RANGE = FloatRange(1e-6, 1e-2, log=True)
 
 @dataclass(frozen=True)
 class DMPCSpace(SearchSpace):
-    """Search space of the Laguerre DMPC (paper Eq. 28-39, Table II: a = 0.5, N = 5, Np = 120).
-
-    The defaults bracket the paper's design (and ``docs/dmpc.md``'s dt = 0.1 s,
-    r_w = 1) widely enough to contain designs that violate the valve's 0-24 V range
-    (fast sampling with a small weight) and designs that are sluggish.
-    """
+    """Search space of the Laguerre DMPC (paper Eq. 28-39, Table II: a = 0.5, N = 5, Np = 120),
+    wide enough to hold designs beyond the valve's 0-24 V range and sluggish ones."""
 
     checks: ClassVar[Mapping[str, Check]] = _DMPC_CHECKS
     integers: ClassVar[frozenset[str]] = frozenset({"N", "Np"})
@@ -467,12 +456,9 @@ def _gain(name: str) -> Check:
 
 @dataclass(frozen=True)
 class MRACSpace(SearchSpace):
-    """Search space of the Lyapunov MRAC (Eq. 9-23; Table II: t_s = 20 s, rho = 1).
-
-    The adaptation-rate ranges span the stable region of ``docs/mrac.md`` and well
-    beyond it (at dt = 0.1 s the loop loses stability near gamma_1 = 1), so that the
-    instability constraint is active in part of the space.
-    """
+    """Search space of the Lyapunov MRAC (Eq. 9-23; Table II: t_s = 20 s, rho = 1); the rates
+    span the stable region of ``docs/mrac.md`` and beyond (at dt = 0.1 s the loop loses
+    stability near gamma_1 = 1)."""
 
     checks: ClassVar[Mapping[str, Check]] = {
         "gamma_1": _rate("gamma_1", "adaptation rate of Eq. 18"),
@@ -499,13 +485,8 @@ class MRACSpace(SearchSpace):
 
 @dataclass(frozen=True)
 class PIDSpace(SearchSpace):
-    """Search space of the PID baseline (:class:`~pavedesign.pid.PID`).
-
-    Around the MIGO tuning ``K_p = 0, K_i = 0.63, K_d = 0.0044`` at dt = 0.01 s.  The
-    robustness constraint ``M_s <= 1.4`` holds only in a small corner (``K_p`` of a few
-    hundredths at most: a proportional gain excites the 19.7 rad/s resonance), so the
-    default ranges stay near it; widen them to see the constraint bite harder.
-    """
+    """Search space of the PID baseline (:class:`~pavedesign.pid.PID`) around the MIGO
+    tuning (``K_p = 0, K_i = 0.63, K_d = 0.0044`` at dt = 0.01 s), where ``M_s <= 1.4`` holds."""
 
     checks: ClassVar[Mapping[str, Check]] = {
         **{k: _gain(k) for k in ("Kp", "Ki", "Kd", "Tf")},

@@ -13,19 +13,17 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis import StabilityMap, stability_map
-from ..checks import check_positive_int
+from ..checks import check_fraction, check_positive_int
 from ..defaults import default_parameters
 from ..errors import SettingsError
 from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
-from .config import StudyConfig, aggregation_text
-from .study import retry_history, study_config
+from .config import StudyConfig
+from .study import constraint_names, retry_history, study_config
 
 __all__ = [
-    "aggregation",
     "best_trial",
-    "constraint_names",
     "format_summary",
     "is_feasible",
     "map_at_trials",
@@ -43,25 +41,6 @@ __all__ = [
 def objective_names(study: optuna.Study) -> list[str]:
     """Names of the objectives, in the order of ``trial.values``."""
     return list(study_config(study).objectives)
-
-
-def aggregation(study: optuna.Study) -> dict[str, Any]:
-    """How a study's objectives are aggregated over its plants, from its stored settings.
-
-    Returns
-    -------
-    dict
-        ``n_plants``, ``robust`` (``"mean"`` or ``"worst"``; a study stored before the
-        setting existed ran the default, ``"mean"``) and ``text`` (:func:`aggregation_text`).
-    """
-    c = study_config(study)
-    text = aggregation_text(c.n_plants, c.robust, c.rel_spread, c.plant_seed)
-    return {"n_plants": c.n_plants, "robust": c.robust, "text": text}
-
-
-def constraint_names(study: optuna.Study) -> list[str]:
-    """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order."""
-    return list(study.user_attrs.get("constraint_names", []))
 
 
 def is_feasible(trial: FrozenTrial) -> bool:
@@ -101,14 +80,14 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
     objs = objective_names(study)
     cons = constraint_names(study)
     front = {t.number for t in pareto_front(study)}
-    agg = aggregation(study)
+    config = study_config(study)
     rows = []
     for t in study.get_trials(deepcopy=False):
         row: dict[str, Any] = {"number": t.number, "state": t.state.name}
         for i, name in enumerate(objs):
             row[name] = t.values[i] if t.values is not None else ""
-        row["n_plants"] = agg["n_plants"]
-        row["robust"] = agg["robust"]
+        row["n_plants"] = config.n_plants
+        row["robust"] = config.robust
         for k, v in t.params.items():
             row[f"param_{k}"] = v
         for name in cons:
@@ -171,8 +150,7 @@ def param_importances(
     SettingsError
         With fewer than two complete trials or no parameter that varies.
     """
-    if not (isinstance(quantile, float | int) and 0 < quantile < 1):
-        raise SettingsError(f"quantile = {quantile!r} must lie in (0, 1), e.g. 0.25")
+    quantile = check_fraction("quantile", quantile, what="e.g. 0.25")
     trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if len(trials) < 2:
         raise SettingsError(
@@ -181,7 +159,7 @@ def param_importances(
         )
     if not any(len({str(t.params.get(k)) for t in trials}) > 1 for k in trials[0].params):
         raise SettingsError("no parameter varies across the complete trials; nothing to rank")
-    evaluator = optuna.importance.PedAnovaImportanceEvaluator(target_quantile=float(quantile))
+    evaluator = optuna.importance.PedAnovaImportanceEvaluator(target_quantile=quantile)
     out: dict[str, dict[str, float]] = {}
     for i, name in enumerate(objective_names(study)):
 
@@ -314,7 +292,7 @@ def format_summary(study: optuna.Study, limit: int = 10) -> str:
         f"study {study.study_name!r}: {len(trials)} trials, {n[TrialState.COMPLETE]} complete, "
         f"{sum(map(is_feasible, trials))} feasible, {n[TrialState.FAIL]} failed or "
         f"interrupted{surplus}",
-        aggregation(study)["text"],
+        study_config(study).aggregation,
     ]
     n_front = len(pareto_front(study))
     front = summary_rows(study, limit)

@@ -46,6 +46,9 @@ def test_the_tour_runs_and_keeps_the_valve_range(tmp_path):
     assert res.returncode == 0, res.stderr
     lines = res.stdout.strip().splitlines()
     assert "Laguerre DMPC design review" in lines[0]
+    # the constrained QP of the tour's design: N = 5 Laguerre coefficients, and the
+    # default window of 10 samples gives 10 rows of input limits
+    assert lines[-3] == "(5, 5) (10, 5)"
     u_min, u_max = (float(v) for v in lines[-2].split())
     assert 0.0 <= u_min <= u_max <= 24.0  # the constrained DMPC never leaves the valve range
     settling = float(lines[-1])  # a number or inf: never a NaN, never a lower bound

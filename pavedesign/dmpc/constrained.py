@@ -51,6 +51,9 @@ from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
+#: ``_rec`` of a skipped step: no solution, solved, 0 iterations, skipped, certified.
+_SKIPPED = (None, QPStatus.SOLVED, 0, True, True)
+
 INPUT_LIMIT = 1e100
 """Largest magnitude of a measured state component, of ``y - r`` and of ``r`` that
 :meth:`ConstrainedDMPC.step` accepts: a sample with NaN, inf or a component beyond
@@ -285,6 +288,9 @@ class ConstrainedDMPC:
         self._ie, self._iu, self._ir = n, ne, ne + m
         self._xshape = (n,)
         self._nz = qp.n_var
+        self._zshape = (qp.n_var,)
+        self._soft = qp.n_var > qp.n_eta
+        self._skip = self.constraints.skip_inactive
         self._Nt = qp.n_eta
         self._dz = np.ascontiguousarray(qp.du_of_z)
         self._dz0 = self._dz[0].copy()
@@ -401,7 +407,8 @@ class ConstrainedDMPC:
         u_unc: float, slack: float, certified: bool,
     ) -> float | np.ndarray:  # fmt: skip
         if self._m == 1:
-            u0 = float(u[0]) if isinstance(u, np.ndarray) else float(u)
+            # one input: u is a float (or a one-element array when there are more outputs)
+            u0 = u if type(u) is float else (float(u[0]) if isinstance(u, np.ndarray) else float(u))
             lo, hi = self._ulo, self._uhi
             uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
             if not math.isfinite(uc0):  # cannot happen with finite data; be safe
@@ -421,8 +428,10 @@ class ConstrainedDMPC:
             self._u_prev = uc
             self._u0 = float(uc[0])
             out = uc.copy()
-        self.clamp_count += clamp
-        self.fallback_count += fb
+        if clamp:
+            self.clamp_count += 1
+        if fb:
+            self.fallback_count += 1
         self.step_count += 1
         self.status = status
         self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
@@ -512,8 +521,8 @@ class ConstrainedDMPC:
         mg = self._vmg
         feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
         u_unc0 = self._u0 + float(v[self._i_du])
-        if feasible and self.constraints.skip_inactive:
-            self._rec = (None, QPStatus.SOLVED, 0, True, True)
+        if feasible and self._skip:
+            self._rec = _SKIPPED
             u_unc = u_unc0 if siso else self._u_prev + self._vdu
             return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
         return self._solve(u_unc0)
@@ -529,31 +538,32 @@ class ConstrainedDMPC:
                 raise TypeError(f"status {status!r} is not a QPStatus")
         except Exception:
             sol, status, iters, certified = None, QPStatus.SOLVER_ERROR, 0, False
-        good = False
+        z = None
         if sol is not None and status.usable:
-            du, z, good = self._checked(sol, certified)
-            if not good:
+            du, z = self._checked(sol, certified)
+            if z is None:
                 status = QPStatus.SOLVER_ERROR
-        certified = certified and good
-        self._rec = (sol if good else None, status, iters, False, certified)
-        if good:
+        if z is not None:
+            self._rec = (sol, status, iters, False, certified)
             self._cold = False
-            slack = float(z[self._Nt]) if self._nz > self._Nt else 0.0
+            slack = float(z[self._Nt]) if self._soft else 0.0
             u_new = self._u0 + du if self._siso else self._u_prev + du
             return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
+        self._rec = (None, status, iters, False, False)
         self._cold = True
         return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
 
-    def _checked(self, sol: QPSolution, certified: bool) -> tuple[Any, np.ndarray, bool]:
-        """``(du, z, ok)`` of a solution said usable: the increment and whether it is sane.
+    def _checked(self, sol: QPSolution, certified: bool) -> tuple[Any, np.ndarray | None]:
+        """``(du, z)`` of a solution said usable: the increment and the primal solution,
+        ``z = None`` when it is not sane.
 
         A certified solution is checked through its increment (finite); any other through
-        the whole primal and dual solution."""
+        the whole primal and dual solution (the sum of their squares finite)."""
         try:
             z = sol.x
             if sol.found is not True:
                 raise ValueError("a usable status without a solution")
-            if type(z) is not np.ndarray or z.shape != (self._nz,):
+            if type(z) is not np.ndarray or z.shape != self._zshape:
                 z = np.asarray(z, dtype=float).reshape(self._nz)
             if self._siso:
                 du: Any = float(self._dz0.dot(z))
@@ -563,11 +573,13 @@ class ConstrainedDMPC:
                 ok = bool(np.isfinite(du).all())
             if ok and not certified:
                 yd = sol.y
-                ss = float(z @ z) + (0.0 if yd is None else float(np.asarray(yd) @ yd))
+                if yd is not None and type(yd) is not np.ndarray:
+                    yd = np.asarray(yd, dtype=float)
+                ss = float(z.dot(z)) + (0.0 if yd is None else float(yd.dot(yd)))
                 ok = math.isfinite(ss)
-            return du, z, ok
+            return (du, z) if ok else (0.0, None)
         except (TypeError, ValueError, AttributeError):
-            return 0.0, np.zeros(self._nz), False
+            return 0.0, None
 
     @property
     def last_qp(self) -> QPRecord | None:

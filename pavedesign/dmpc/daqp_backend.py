@@ -63,6 +63,9 @@ DAQP_STATUS = {
 }
 
 
+_SOLVED = QPStatus.SOLVED
+
+
 def _status(flag: int) -> QPStatus:
     """:class:`QPStatus` of a DAQP exit flag (``SOLVER_ERROR`` for unknown ones)."""
     return DAQP_STATUS.get(int(flag), QPStatus.SOLVER_ERROR)
@@ -211,7 +214,7 @@ class DaqpBackend:
                 # finite data (checked above) give a finite optimum: nothing to check
                 self._reset = False
                 return QPSolution(
-                    True, QPStatus.SOLVED, x, info["lam"], iterations=info["iterations"]
+                    True, _SOLVED, x, info["lam"], math.nan, math.nan, False, info["iterations"]
                 )
             status = _status(flag)
             iters = int(info["iterations"])

@@ -355,6 +355,7 @@ class OSQPBackend:
             norms = np.linalg.norm(AR, axis=1)
             d[norms > 0] = 1.0 / norms[norms > 0]
         self.R, self.R_inv, self.row_scale = R, R_inv, d
+        self._tol = s.exact_tol
         self._n, self._m = n, m
         return P_t, np.vstack([AR * d[:, None], np.zeros((1, n))])  # + the equality row
 
@@ -474,7 +475,8 @@ class OSQPBackend:
             ws.solve()  # stage 1 (the mode is "fast", or "plain" without polishing)
             info = ws.info
             code, iters, pr, dr = info.status_val, info.iter, info.prim_res, info.dual_res
-            if code == 1 and self._certified(pr, dr):
+            tol = self._tol  # the first test of _certified, inline: the usual case
+            if code == 1 and ((pr <= tol and dr <= tol) or self._certified(pr, dr)):
                 status, certified = QPStatus.SOLVED, True
             else:
                 status, iters, certified, info = self._refine(ws, code, iters)

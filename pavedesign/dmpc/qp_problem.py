@@ -209,12 +209,18 @@ class QPSolution:
         iterations: int = 0,
     ) -> None:
         # The dataclass's own frozen __init__ sets the eight fields one object.__setattr__
-        # at a time (1.5 us); one write of the instance dict is 0.6 us, on every active
-        # step of the controller.  Still frozen: assignment raises FrozenInstanceError.
-        self.__dict__.update(
-            found=found, status=status, x=x, y=y, primal_residual=primal_residual,
-            dual_residual=dual_residual, certified=certified, iterations=iterations,
-        )  # fmt: skip
+        # at a time (1.5 us); eight stores into the instance dict take 0.3 us, on every
+        # active step of the controller.  Still frozen: assignment raises
+        # FrozenInstanceError.
+        d = self.__dict__
+        d["found"] = found
+        d["status"] = status
+        d["x"] = x
+        d["y"] = y
+        d["primal_residual"] = primal_residual
+        d["dual_residual"] = dual_residual
+        d["certified"] = certified
+        d["iterations"] = iterations
 
 
 @runtime_checkable

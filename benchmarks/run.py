@@ -3,10 +3,13 @@
 Usage::
 
     python benchmarks/run.py [--quick] [--output benchmarks/results.md]
-                             [--plot benchmarks/scale.png]
+                             [--plot benchmarks/scale.png] [--task N]
 
 Writes a markdown table (task, pavedesign, peer, ratio, answer check, problem size,
-versions, goal) to ``--output`` and prints it.  Tasks:
+versions, goal) to ``--output`` and prints it.  ``--task N`` reruns task N alone and
+replaces only that task's rows and goals in the existing ``--output`` (the other tasks'
+figures stay as they were measured; a line under the header says when task N was
+rerun).  Tasks:
 
 1. gain design: Laguerre DMPC (N = 5, Np = 120) vs classical DMPC (Nc = Np = 120);
 2. constrained step: ConstrainedDMPC vs the same QP solved cold by qpsolvers (DAQP,
@@ -35,6 +38,7 @@ import argparse
 import datetime as _dt
 import os
 import platform
+import re
 import sys
 import time
 import warnings
@@ -56,7 +60,7 @@ from suite import Config, Row, ScalePoint, fmt_time  # noqa: E402
 
 import pavedesign  # noqa: E402
 
-__all__ = ["main", "render", "run"]
+__all__ = ["main", "render", "rerun_task", "run", "splice_task"]
 
 COLUMNS = (
     "task",
@@ -314,6 +318,100 @@ def render(rows: Sequence[Row], points: Sequence[ScalePoint], *, quick: bool, du
     return "\n".join(head)
 
 
+#: The tasks that give table rows, by number (task 5 is the scale section, not rows).
+TASKS = {
+    1: "task1_design",
+    2: "task2_constrained",
+    3: "task3_simulation",
+    4: "task4_codegen",
+    6: "task6_constrained_runs",
+    7: "task7_step_speed",
+}
+#: How each task's lines in the Goals section begin or read (the texts of :func:`goals`).
+GOAL_PATTERNS = {
+    2: r"^- constrained step (?:>=|faster than)",
+    3: r"^- simulation >= 10x",
+    6: r"^- constrained 600-step runs",
+    7: r"^- .* \(issue 14\): ",
+}
+
+
+def _task_of_row(line: str) -> int | None:
+    """The task number of a line of the results table (``None`` for other lines)."""
+    m = re.match(r"\| (\d+) ", line)
+    return int(m[1]) if m else None
+
+
+def splice_task(text: str, task: int, rows: Sequence[Row], *, note: str) -> str:
+    """``text`` (a ``results.md``) with task ``task``'s table rows and goals replaced.
+
+    The new rows take the place of the old ones (or follow the last row of a lower
+    task); the goals of the task (:data:`GOAL_PATTERNS`) likewise in the Goals section;
+    ``note`` replaces the previous rerun note of this task under the header.
+
+    Raises
+    ------
+    ValueError
+        When ``text`` has no results table or no Goals section.
+    """
+    lines = text.split("\n")
+    head = next((i for i, ln in enumerate(lines) if ln.startswith("| task | case |")), None)
+    if head is None or "## Goals" not in lines:
+        raise ValueError("the file has no results table or Goals section; run all tasks first")
+    body = table(rows).split("\n")[2:]  # without the header and the rule
+    end = next(i for i in range(head + 2, len(lines)) if not lines[i].startswith("| "))
+    keep = [ln for ln in lines[head + 2 : end] if _task_of_row(ln) != task]
+    at = sum(1 for ln in keep if (_task_of_row(ln) or 0) < task)
+    lines[head + 2 : end] = keep[:at] + body + keep[at:]
+    g0 = lines.index("## Goals") + 2
+    g1 = next((i for i in range(g0, len(lines)) if not lines[i].startswith("- ")), len(lines))
+    pattern = GOAL_PATTERNS.get(task)
+    goal_lines = lines[g0:g1]
+    old = [j for j, ln in enumerate(goal_lines) if pattern and re.search(pattern, ln)]
+    at = old[0] if old else len(goal_lines)  # where the task's goals were: kept before it
+    kept = [ln for j, ln in enumerate(goal_lines) if j not in old]
+    lines[g0:g1] = kept[:at] + [f"- {g}" for g in goals(rows)] + kept[at:]
+    tag = f"**Task {task} rerun alone"
+    lines = [ln for ln in lines if not ln.startswith(tag)]
+    dur = next(i for i, ln in enumerate(lines) if ln.startswith("**Duration of this run"))
+    lines.insert(dur + 1, f"{tag} {note}.**")
+    return "\n".join(lines)
+
+
+def rerun_task(task: int, *, quick: bool, output: Path, log=print) -> str:
+    """Run task ``task`` alone and splice its rows into ``output`` (:func:`splice_task`).
+
+    Raises
+    ------
+    SystemExit
+        For a task without rows (5: the scale section), one this checkout lacks, or a
+        missing ``output``.
+    """
+    if task not in TASKS:
+        raise SystemExit(f"--task {task}: choose one of {sorted(TASKS)} (task 5 is the scale "
+                         "section; rerun all tasks for it)")  # fmt: skip
+    fn = getattr(suite, TASKS[task], None)
+    if fn is None:
+        raise SystemExit(f"--task {task}: {TASKS[task]} is not in this checkout")
+    if not output.exists():
+        raise SystemExit(f"--task {task}: {output} does not exist; run all tasks first")
+    t0 = time.perf_counter()
+    rows = fn(pavedesign.load_model(), Config(quick=quick))
+    log(f"{fn.__name__}: {time.perf_counter() - t0:.1f} s")
+    when = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    cmd = f"python benchmarks/run.py --task {task}{' --quick' if quick else ''}"
+    note = f"by `{cmd}` on {when} ({time.perf_counter() - t0:.1f} s; load average {_load()})"
+    return splice_task(output.read_text(encoding="utf-8"), task, rows, note=note)
+
+
+def _load() -> str:
+    """The 1-minute load average (``/proc/loadavg``), or ``n/a``."""
+    try:
+        return Path("/proc/loadavg").read_text().split()[0]
+    except (OSError, IndexError):
+        return "n/a"
+
+
 def run(quick: bool = False, *, scale: bool = True, log=print) -> tuple[list[Row], list, list]:
     """Run the tasks; returns (rows, scale points, notes)."""
     cfg = Config(quick=quick)
@@ -341,7 +439,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="reduced sizes, under a minute")
     ap.add_argument("--output", type=Path, default=HERE / "results.md")
     ap.add_argument("--plot", type=Path, default=HERE / "scale.png")
+    ap.add_argument("--task", type=int, help="rerun task N alone; replace its rows in --output")
     args = ap.parse_args(argv)
+    if args.task is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            text = rerun_task(args.task, quick=args.quick, output=args.output,
+                              log=lambda s: print(s, file=sys.stderr))  # fmt: skip
+        args.output.write_text(text, encoding="utf-8")
+        print(text)
+        return 0
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # peers' import-time notices; not results

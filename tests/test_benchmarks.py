@@ -151,3 +151,33 @@ def test_missing_peer_error_names_the_package(bench_modules, monkeypatch):
     monkeypatch.setitem(sys.modules, "cvxpy", None)
     with pytest.raises(PeerMissingError, match="'cvxpy' is not installed.*bench"):
         require("cvxpy")
+
+
+def test_task_rerun_replaces_only_that_tasks_rows(bench_modules):
+    """--task N: the rows and goals of task N are replaced, every other line is kept."""
+    run, suite = bench_modules
+
+    def row(task, case, goal=""):
+        return suite.Row(task, case, "1 µs", "peer: 2 µs", 2.0, "ok", "size", "v", goal=goal)
+
+    old = [row("1 gain design", "a"), row("3 simulation", "b"),
+           row("7 step speed", "old speed", goal="<= 5 us: MISSED")]  # fmt: skip
+    text = run.render(old, [], quick=False, duration=1.0, plot=None)
+    new = [row("7 step speed", "fast: step", goal="<= 5 us: met"),
+           row("7 step speed", "paper: step", goal="<= 5 us: met")]  # fmt: skip
+    out = run.splice_task(text, 7, new, note="by test")
+    again = run.splice_task(out, 7, new, note="by test")
+    assert again == out  # a second rerun replaces the first
+    table = [ln for ln in out.splitlines() if ln.startswith("| ") and "---" not in ln]
+    assert [ln.split(" | ")[1] for ln in table[1:]] == ["a", "b", "fast: step", "paper: step"]
+    assert "old speed" not in out and out.count("(issue 14): <= 5 us: met") == 2
+    assert out.count("**Task 7 rerun alone by test.**") == 1
+    # a task without rows in the file: its rows follow the last row of a lower task
+    two = run.splice_task(run.render(old[:1], [], quick=False, duration=1.0, plot=None), 3,
+                          [row("3 simulation", "c")], note="x")  # fmt: skip
+    cases = [
+        ln.split(" | ")[1] for ln in two.splitlines() if ln.startswith("| ") and "---" not in ln
+    ]
+    assert cases[1:] == ["a", "c"]
+    with pytest.raises(ValueError, match="no results table"):
+        run.splice_task("# empty", 7, new, note="x")

@@ -618,6 +618,16 @@ def test_osqp_backend_known_answer_and_psd_hessian():
     np.testing.assert_allclose(P @ res.x + q + A.T @ res.y, 0.0, atol=1e-10)
     np.testing.assert_allclose(res.y, [0.5, 0.5, 0.0], atol=1e-10)
     assert res.primal_residual <= 1e-9 and res.dual_residual <= 1e-9  # the certificate's
+    # the duals are formed when first read (issue 14), and stay the same frozen array
+    # (p1 = 2 doubles q and the bounds: x = (1, 4), y = (1, 1, 0))
+    first = be.solve(np.ones(1), cold=True)  # y not read before the next solve
+    second = be.solve(np.full(1, 2.0), cold=True)
+    np.testing.assert_allclose(first.y, [0.5, 0.5, 0.0], atol=1e-10)
+    np.testing.assert_allclose(second.y, [1.0, 1.0, 0.0], atol=1e-10)
+    assert isinstance(first, QPSolution) and first.y is first.y
+    for name in ("y", "x", "found"):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(res, name, None)
     # positive definite P: the workspace sees the identity Hessian
     be2 = OSQPBackend()
     P2 = np.array([[4.0, 1.0], [1.0, 3.0]])

@@ -143,6 +143,41 @@ _MODE_KEYS = ("eps_abs", "eps_rel", "polishing")
 _FAILED = QPSolution(False, QPStatus.SOLVER_ERROR, None)
 
 
+class _ScaledDuals(QPSolution):
+    """A usable :class:`QPSolution` of :class:`OSQPBackend` whose duals are formed when
+    first read: ``y = D y~`` from OSQP's ``y~`` (its own copy, taken at the solve).
+
+    The controller reads ``y`` only of uncertified solutions and for ``last_qp``; forming
+    it on every solve cost 0.5 us of the binding step.  Still frozen (assigning any field
+    raises ``FrozenInstanceError``); ``y`` always reads the same array.
+    """
+
+    def __init__(
+        self, status: QPStatus, x: np.ndarray, y_t: np.ndarray, d: np.ndarray,
+        pr: float, dr: float, certified: bool, iters: int,
+    ) -> None:  # fmt: skip
+        dct = self.__dict__
+        dct["found"] = True
+        dct["status"] = status
+        dct["x"] = x
+        dct["primal_residual"] = pr
+        dct["dual_residual"] = dr
+        dct["certified"] = certified
+        dct["iterations"] = iters
+        dct["_y_t"] = y_t
+        dct["_d"] = d
+
+    @property
+    def y(self) -> np.ndarray:
+        """Duals of the rows ``l <= A z <= u`` (original coordinates, OSQP's signs)."""
+        dct = self.__dict__
+        y = dct.get("_y")
+        if y is None:
+            d = dct["_d"]
+            y = dct["_y"] = dct["_y_t"][: d.size] * d  # the equality row dropped
+        return y
+
+
 class _Workspace(Protocol):
     """The calls :class:`OSQPBackend` makes of an OSQP workspace (compiled or public).
 
@@ -485,9 +520,9 @@ class OSQPBackend:
                     return QPSolution(False, status, None, iterations=iters)
             sol = ws.solution
             x = self.R_inv.dot(sol.x)
-            y = sol.y[: self._m] * self.row_scale  # y = D y~ (the equality row dropped)
-            if not certified and not math.isfinite(x.dot(x) + y.dot(y)):
+            out = _ScaledDuals(status, x, sol.y, self.row_scale, pr, dr, certified, iters)
+            if not certified and not math.isfinite(x.dot(x) + out.y.dot(out.y)):
                 return QPSolution(False, QPStatus.SOLVER_ERROR, None, iterations=iters)
-            return QPSolution(True, status, x, y, pr, dr, certified, iters)
+            return out
         except Exception:  # a solver failure must not stop the control loop
             return _FAILED

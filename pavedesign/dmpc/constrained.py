@@ -47,7 +47,7 @@ from ..loop import Measurement
 from .constrained_design import ConstrainedSettings, check_design, design_constrained
 from .design import DMPCDesign
 from .qp import QPSettings, make_backend
-from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
+from .qp_problem import USABLE, ConstrainedQP, QPBackend, QPSolution, QPStatus
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
@@ -539,7 +539,7 @@ class ConstrainedDMPC:
         except Exception:
             sol, status, iters, certified = None, QPStatus.SOLVER_ERROR, 0, False
         z = None
-        if sol is not None and status.usable:
+        if sol is not None and status in USABLE:
             du, z = self._checked(sol, certified)
             if z is None:
                 status = QPStatus.SOLVER_ERROR

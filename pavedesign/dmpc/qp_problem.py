@@ -61,8 +61,13 @@ class QPStatus(IntEnum):
 
     @property
     def usable(self) -> bool:
-        """Whether the solution is applied (solved, or solved inaccurately)."""
-        return self in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
+        """Whether the solution is applied (solved, or solved inaccurately: :data:`USABLE`)."""
+        return self in USABLE
+
+
+#: The statuses whose solution is applied (:attr:`QPStatus.usable`); ``status in USABLE``
+#: is the controller's hot-path form of the same test (a tuple: identity, no enum hash).
+USABLE = (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import SettingsError
 
-__all__ = ["OSQP_INFTY", "ConstrainedQP", "QPBackend", "QPSolution", "QPStatus"]
+__all__ = ["OSQP_INFTY", "USABLE", "ConstrainedQP", "QPBackend", "QPSolution", "QPStatus"]
 
 
 #: Bounds at or beyond this magnitude are absent (OSQP's ``OSQP_INFTY``).

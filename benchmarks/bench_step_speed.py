@@ -14,7 +14,8 @@ r_w = 1e-3), both a = 0.5, N = 5, Np = 120, 0-24 V, window 10, on the exact ZOH 
 median and p99 per step (garbage collector off, all repeats pooled), each against its
 target, and -- measured in the same run, on exactly the QPs of the binding samples --
 the baselines ``daqp.solve`` (DAQP's Python call, cold), ``qpsolvers.solve_qp(...,
-solver="daqp")`` (cold) and ``DaqpBackend.solve`` alone, with the ratios of the steps to
+solver="daqp")`` (cold), and ``DaqpBackend.solve`` and ``OSQPBackend.solve`` alone (the
+back ends' share of a binding step), with the ratios of the steps to
 the cold ``daqp.solve``.  Every constrained answer is checked against a cold DAQP solve
 of the same QP: the largest ``|u - u_daqp|`` is printed and must be at most 1e-6 V.
 
@@ -42,6 +43,7 @@ import pavedesign
 from pavedesign.dmpc import ConstrainedDMPC, DMPCController, design_for_plant
 from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
 from pavedesign.dmpc.daqp_backend import DaqpBackend
+from pavedesign.dmpc.osqp_backend import OSQPBackend
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement
 from pavedesign.lti import apply_rows, law_rows
@@ -177,29 +179,38 @@ def constrained_rows(plant, d, sd, repeats: int) -> dict[str, Timing]:
 
 
 def baselines(d, P, A, recs, p1s, repeats: int) -> dict[str, Timing]:
-    """Cold ``daqp.solve``, qpsolvers' DAQP and ``DaqpBackend.solve`` on recorded QPs."""
+    """Cold ``daqp.solve``, qpsolvers' DAQP, ``DaqpBackend.solve`` and ``OSQPBackend.solve``
+    (each warm from its last solve, as in the loop) on the recorded QPs."""
     L0 = np.asarray(d.L0, float).ravel()
     Nt = L0.size
     up, lo = np.abs(recs[0].ub) < 1e30, np.abs(recs[0].lb) < 1e30
     G = np.vstack([A[up], -A[lo]])
     hs = [np.r_[rec.ub[up], -rec.lb[lo]] for rec in recs]
-    be = DaqpBackend()
-    be.setup(design_constrained(d, ConstrainedSettings()))
-    err = max(
-        abs(float(L0 @ (be.solve(p1).x[:Nt] - cold_daqp(P, A, rec)[:Nt])))
-        for p1, rec in zip(p1s, recs, strict=True)
-    )
-    t_cold, t_qps, t_be = timed(
+    qp = design_constrained(d, ConstrainedSettings())
+    be, ob = DaqpBackend(), OSQPBackend()
+    be.setup(qp)
+    ob.setup(qp)
+
+    def err(backend) -> float:  # the back end alone, in the order of the closed loop
+        return max(
+            abs(float(L0 @ (backend.solve(p1).x[:Nt] - cold_daqp(P, A, rec)[:Nt])))
+            for p1, rec in zip(p1s, recs, strict=True)
+        )
+
+    errs = (err(be), err(ob))
+    t_cold, t_qps, t_be, t_ob = timed(
         [
             lambda i: cold_daqp(P, A, recs[i]),
             lambda i: qpsolvers.solve_qp(P, recs[i].q, G, hs[i], solver="daqp"),
             lambda i: be.solve(p1s[i]),
+            lambda i: ob.solve(p1s[i]),
         ],
         len(recs),
         repeats,
     )
     out = {"daqp_solve": Timing(t_cold), "qpsolvers_daqp": Timing(t_qps)}
-    out["backend_alone"] = Timing(t_be, err)
+    out["backend_alone"] = Timing(t_be, errs[0])
+    out["osqp_alone"] = Timing(t_ob, errs[1])
     return out
 
 
@@ -258,6 +269,7 @@ LABELS = {
     "binding_osqp": "ConstrainedDMPC.step, a limit binds (OSQP)",
     "binding_daqp": "ConstrainedDMPC.step, a limit binds (backend='daqp')",
     "backend_alone": "  DaqpBackend.solve alone, same QPs",
+    "osqp_alone": "  OSQPBackend.solve alone, same QPs",
     "daqp_solve": "  baseline: daqp.solve cold, same QPs",
     "qpsolvers_daqp": "  baseline: qpsolvers.solve_qp(solver='daqp'), same QPs",
     "numpy_dot": "  baseline: one numpy.dot of the 13 law terms",

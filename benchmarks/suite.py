@@ -909,7 +909,7 @@ def task7_step_speed(plant, cfg: Config) -> list[Row]:
         dt = "0.1 s, r_w = 1 (paper)" if design == "paper" else "0.01 s, r_w = 1e-3 (fast)"
         size = f"5 vars, 10 input rows, Np = 120, dt = {dt}, 0-24 V"
         for name in ("unconstrained", "all_osqp", "all_daqp", "binding_osqp", "binding_daqp",
-                     "backend_alone"):  # fmt: skip
+                     "backend_alone", "osqp_alone"):  # fmt: skip
             case = f"{design}: {LABELS[name].strip()}"
             base = "numpy_dot" if name == "unconstrained" else "daqp_solve"
             if name not in res:

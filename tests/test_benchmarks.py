@@ -94,10 +94,10 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
 
     # step speed (issue 14): both designs, every step, answers checked (ratios not asserted)
     speed = [r for r in rows if r.task.startswith("7")]
-    assert {r.case.split(":")[0] for r in speed} == {"paper", "fast"} and len(speed) == 12
+    assert {r.case.split(":")[0] for r in speed} == {"paper", "fast"} and len(speed) == 14
     assert all(r.agree and not r.missing for r in speed)
     assert all(r.data["err"] <= 1e-6 for r in speed if "err" in r.data)
-    assert sum("err" in r.data for r in speed) == 8  # DMPCController and three per design
+    assert sum("err" in r.data for r in speed) == 10  # DMPCController and four per design
 
     # simulation rows: dlsim and forced_response reproduce the batch runs
     sim = [r for r in rows if r.task.startswith("3")]

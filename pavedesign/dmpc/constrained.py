@@ -572,11 +572,14 @@ class ConstrainedDMPC:
                 du = self._dz.dot(z)
                 ok = bool(np.isfinite(du).all())
             if ok and not certified:
-                yd = sol.y
-                if yd is not None and type(yd) is not np.ndarray:
-                    yd = np.asarray(yd, dtype=float)
-                ss = float(z.dot(z)) + (0.0 if yd is None else float(yd.dot(yd)))
-                ok = math.isfinite(ss)
+                yd = sol.y  # a vector: dot (faster than @, the same sum); anything else: @
+                if yd is None:
+                    sy = 0.0
+                elif type(yd) is np.ndarray and yd.ndim == 1:
+                    sy = float(yd.dot(yd))
+                else:
+                    sy = float(np.asarray(yd) @ yd)
+                ok = math.isfinite(float(z.dot(z)) + sy)
             return (du, z) if ok else (0.0, None)
         except (TypeError, ValueError, AttributeError):
             return 0.0, None

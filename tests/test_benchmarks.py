@@ -181,3 +181,25 @@ def test_task_rerun_replaces_only_that_tasks_rows(bench_modules):
     assert cases[1:] == ["a", "c"]
     with pytest.raises(ValueError, match="no results table"):
         run.splice_task("# empty", 7, new, note="x")
+
+
+def test_task_option_reruns_one_task_into_the_file(bench_modules, tmp_path, monkeypatch, capsys):
+    """``run.py --task 7``: the task alone (here a stub), spliced into --output."""
+    run, suite = bench_modules
+
+    def row(task, case):
+        return suite.Row(task, case, "1 µs", "peer: 2 µs", 2.0, "ok", "size", "v")
+
+    out = tmp_path / "results.md"
+    out.write_text(run.render([row("1 gain design", "a"), row("7 step speed", "old")], [],
+                              quick=False, duration=1.0, plot=None))  # fmt: skip
+    monkeypatch.setattr(suite, "task7_step_speed", lambda plant, cfg: [row("7 step speed", "new")])
+    assert run.main(["--task", "7", "--output", str(out)]) == 0
+    text = out.read_text()
+    assert "| 7 step speed | new |" in text and "| old |" not in text
+    assert "| 1 gain design | a |" in text and "**Task 7 rerun alone by `python" in text
+    capsys.readouterr()
+    with pytest.raises(SystemExit, match="task 5 is the scale section"):
+        run.main(["--task", "5", "--output", str(out)])
+    with pytest.raises(SystemExit, match="does not exist"):
+        run.main(["--task", "7", "--output", str(tmp_path / "none.md")])

@@ -94,10 +94,10 @@ def test_quick_run_table_agreement_and_missing_peer(bench_modules, tmp_path, mon
 
     # step speed (issue 14): both designs, every step, answers checked (ratios not asserted)
     speed = [r for r in rows if r.task.startswith("7")]
-    assert {r.case.split(":")[0] for r in speed} == {"paper", "fast"} and len(speed) == 12
+    assert {r.case.split(":")[0] for r in speed} == {"paper", "fast"} and len(speed) == 14
     assert all(r.agree and not r.missing for r in speed)
     assert all(r.data["err"] <= 1e-6 for r in speed if "err" in r.data)
-    assert sum("err" in r.data for r in speed) == 8  # DMPCController and three per design
+    assert sum("err" in r.data for r in speed) == 10  # DMPCController and four per design
 
     # simulation rows: dlsim and forced_response reproduce the batch runs
     sim = [r for r in rows if r.task.startswith("3")]
@@ -151,3 +151,55 @@ def test_missing_peer_error_names_the_package(bench_modules, monkeypatch):
     monkeypatch.setitem(sys.modules, "cvxpy", None)
     with pytest.raises(PeerMissingError, match="'cvxpy' is not installed.*bench"):
         require("cvxpy")
+
+
+def test_task_rerun_replaces_only_that_tasks_rows(bench_modules):
+    """--task N: the rows and goals of task N are replaced, every other line is kept."""
+    run, suite = bench_modules
+
+    def row(task, case, goal=""):
+        return suite.Row(task, case, "1 µs", "peer: 2 µs", 2.0, "ok", "size", "v", goal=goal)
+
+    old = [row("1 gain design", "a"), row("3 simulation", "b"),
+           row("7 step speed", "old speed", goal="<= 5 us: MISSED")]  # fmt: skip
+    text = run.render(old, [], quick=False, duration=1.0, plot=None)
+    new = [row("7 step speed", "fast: step", goal="<= 5 us: met"),
+           row("7 step speed", "paper: step", goal="<= 5 us: met")]  # fmt: skip
+    out = run.splice_task(text, 7, new, note="by test")
+    again = run.splice_task(out, 7, new, note="by test")
+    assert again == out  # a second rerun replaces the first
+    table = [ln for ln in out.splitlines() if ln.startswith("| ") and "---" not in ln]
+    assert [ln.split(" | ")[1] for ln in table[1:]] == ["a", "b", "fast: step", "paper: step"]
+    assert "old speed" not in out and out.count("(issue 14): <= 5 us: met") == 2
+    assert out.count("**Task 7 rerun alone by test.**") == 1
+    # a task without rows in the file: its rows follow the last row of a lower task
+    two = run.splice_task(run.render(old[:1], [], quick=False, duration=1.0, plot=None), 3,
+                          [row("3 simulation", "c")], note="x")  # fmt: skip
+    cases = [
+        ln.split(" | ")[1] for ln in two.splitlines() if ln.startswith("| ") and "---" not in ln
+    ]
+    assert cases[1:] == ["a", "c"]
+    with pytest.raises(ValueError, match="no results table"):
+        run.splice_task("# empty", 7, new, note="x")
+
+
+def test_task_option_reruns_one_task_into_the_file(bench_modules, tmp_path, monkeypatch, capsys):
+    """``run.py --task 7``: the task alone (here a stub), spliced into --output."""
+    run, suite = bench_modules
+
+    def row(task, case):
+        return suite.Row(task, case, "1 µs", "peer: 2 µs", 2.0, "ok", "size", "v")
+
+    out = tmp_path / "results.md"
+    out.write_text(run.render([row("1 gain design", "a"), row("7 step speed", "old")], [],
+                              quick=False, duration=1.0, plot=None))  # fmt: skip
+    monkeypatch.setattr(suite, "task7_step_speed", lambda plant, cfg: [row("7 step speed", "new")])
+    assert run.main(["--task", "7", "--output", str(out)]) == 0
+    text = out.read_text()
+    assert "| 7 step speed | new |" in text and "| old |" not in text
+    assert "| 1 gain design | a |" in text and "**Task 7 rerun alone by `python" in text
+    capsys.readouterr()
+    with pytest.raises(SystemExit, match="task 5 is the scale section"):
+        run.main(["--task", "5", "--output", str(out)])
+    with pytest.raises(SystemExit, match="does not exist"):
+        run.main(["--task", "7", "--output", str(tmp_path / "none.md")])

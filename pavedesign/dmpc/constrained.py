@@ -169,11 +169,13 @@ class ConstrainedDMPC:
     steps the back end keeps its own last solution as the warm start (OSQP: its iterate,
     also across samples where the solver was skipped).
 
-    Hot path: one product with ``[margin_map; du_free_map]`` of the
-    :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` gives every constraint margin of
-    the unconstrained optimum (the skip test) and the unconstrained increment; only on an
-    active sample is the back end called, with the parameter vector
-    :math:`p_1 = [x_e; u(k-1); r; 1]` alone.
+    Hot path: one product with ``[margin_map; data_map; du_free_map]`` gives every
+    constraint margin of the unconstrained optimum (the skip test,
+    :attr:`~pavedesign.dmpc.qp_problem.ConstrainedQP.margin_map`), the back end's data
+    (``data_map`` of :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`; absent for other
+    back ends) and the unconstrained increment; only on an active sample is the back end
+    called: ``solve_data`` (its data already computed) or, for a back end without a data
+    map, ``solve`` with the parameter vector :math:`p_1 = [x_e; u(k-1); r; 1]` alone.
     """
 
     name = "dmpc_constrained"
@@ -277,10 +279,16 @@ class ConstrainedDMPC:
         n, ne, m, nq, nc = d.n_x, d.n_e, d.n_u, d.n_y, qp.n_con
         self._n, self._m, self._q = n, m, nq
         self._siso = m == 1 and nq == 1
-        self._S = np.ascontiguousarray(np.vstack([qp.margin_map, qp.du_free_map]))
+        data = self._shared_data_map()
+        nd = 0 if data is None else data.shape[0]
+        rows = [qp.margin_map] + ([] if data is None else [data]) + [qp.du_free_map]
+        self._S = np.ascontiguousarray(np.vstack(rows))
         self._v = np.empty(self._S.shape[0])
-        self._vmg, self._vdu = self._v[: 2 * nc], self._v[2 * nc :]
-        self._i_du = 2 * nc
+        self._vmg, self._vdu = self._v[: 2 * nc], self._v[2 * nc + nd :]
+        self._i_du = 2 * nc + nd
+        self._shared = data is not None
+        if data is not None:
+            self.backend.use_data_buffer(self._v[2 * nc : 2 * nc + nd])  # type: ignore[attr-defined]
         self._p = np.zeros(qp.n_param)
         self._p[-1] = 1.0
         self._p_dx, self._p_e = self._p[:n], self._p[n:ne]
@@ -296,6 +304,24 @@ class ConstrainedDMPC:
         self._dz0 = self._dz[0].copy()
         self._ulo, self._uhi = float(self._u_lo[0]), float(self._u_hi[0])
         self._du_lo0, self._du_hi0 = float(self._du_lo[0]), float(self._du_hi[0])
+
+    def _shared_data_map(self) -> np.ndarray | None:
+        """The back end's ``data_map`` when it takes its data from the controller's product.
+
+        A back end with ``data_map`` (``data_map @ p1``: all the data of its solve),
+        ``use_data_buffer(buf)`` and ``solve_data(cold=...)``, such as
+        :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`, gets its rows stacked into the
+        controller's one product (between the margins and the unconstrained increment),
+        which saves the back end's own product on every active sample; any other back end
+        is called with ``solve(p1)``.
+        """
+        be = self.backend
+        if not all(callable(getattr(be, k, None)) for k in ("use_data_buffer", "solve_data")):
+            return None
+        data = np.asarray(getattr(be, "data_map", None), dtype=float)
+        if data.ndim != 2 or data.shape[1] != self.qp.n_param:
+            return None
+        return data
 
     # ------------------------------------------------------------------ the design's view
     @property
@@ -530,7 +556,10 @@ class ConstrainedDMPC:
     def _solve(self, u_unc0: float) -> float | np.ndarray:
         """The QP of this sample by the back end; the input, or the fallback."""
         try:  # a foreign back end that raises or breaks the protocol must not stop the loop
-            sol = self.backend.solve(self._p, cold=self._cold)
+            if self._shared:  # the data is in the controller's product already
+                sol = self.backend.solve_data(cold=self._cold)  # type: ignore[attr-defined]
+            else:
+                sol = self.backend.solve(self._p, cold=self._cold)
             if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
                 raise TypeError(f"{type(sol).__name__} is not a QPSolution")
             status, iters, certified = sol.status, int(sol.iterations), sol.certified is True

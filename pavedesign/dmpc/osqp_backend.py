@@ -183,7 +183,9 @@ class _Workspace(Protocol):
 
     osqp ships no type information, so ``info`` (``status_val``, ``iter``, ``prim_res``,
     ``dual_res``) and ``solution`` (``x``, ``y``) are OSQP's own result objects, typed
-    ``Any`` here.
+    ``Any`` here.  Both are the same objects across solves, their fields updated by each
+    ``solve()`` (OSQP's compiled workspace returns references to its own structs), so
+    :class:`OSQPBackend` reads them once at setup.
     """
 
     @property
@@ -213,8 +215,8 @@ class _PublicWorkspace:
 
     def __init__(self, solver: Any) -> None:  # an osqp.OSQP (osqp ships no types)
         self._s = solver
-        self.info: Any = None
-        self.solution: Any = None
+        self.info: Any = _Fields()
+        self.solution: Any = _Fields()
 
     def update_data_vec(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:  # noqa: E741
         self._s.update(q=q, l=l, u=u)
@@ -230,8 +232,16 @@ class _PublicWorkspace:
 
     def solve(self) -> None:
         res = self._s.solve(raise_error=False)
-        self.info = res.info
-        self.solution = res
+        i = res.info
+        self.info.__dict__.update(
+            status_val=i.status_val, iter=i.iter, prim_res=i.prim_res, dual_res=i.dual_res
+        )
+        self.solution.__dict__.update(x=res.x, y=res.y)
+
+
+class _Fields:
+    """The fields of OSQP's result that :class:`_PublicWorkspace` copies after each solve
+    (one object for all solves, like the compiled workspace's ``info`` and ``solution``)."""
 
 
 def _extension_workspace(
@@ -407,11 +417,46 @@ class OSQPBackend:
             Mt[:-1][absent, one] = sign * OSQP_INFTY
         T_q = np.ascontiguousarray(self.R_inv.T)
         self._St = np.ascontiguousarray(np.vstack([T_q @ qp.q_map, Lt, Ut, self.R @ qp.z_free_map]))
-        self._vt = vt = np.empty(self._St.shape[0])
+        self._St.flags.writeable = False
+        self._y_zero = np.zeros(self._m + 1)
+        self.use_data_buffer(np.empty(self._St.shape[0]))
+
+    @property
+    def data_map(self) -> np.ndarray:
+        """The matrix ``St`` of :class:`OSQPBackend` (read-only), with
+        ``St @ p1 = [q~; D l; D u; R z0]``: all the data of one solve (after :meth:`setup`).
+
+        For a caller that computes ``St @ p1`` inside a product of its own (the
+        controller stacks it under its constraint margins): see :meth:`use_data_buffer`.
+        """
+        if self._ws is None:
+            raise SettingsError("OSQPBackend has no data map yet; call setup() first")
+        return self._St
+
+    def use_data_buffer(self, buf: np.ndarray) -> None:
+        """Keep ``St @ p1`` in ``buf`` from now on (for :meth:`solve_data`).
+
+        ``buf`` is a writable, C-contiguous float64 vector of ``data_map.shape[0]``
+        entries, typically a slice of the caller's own product buffer: the caller writes
+        ``data_map @ p1`` into it and calls :meth:`solve_data`, which saves the product
+        of :meth:`solve`.  :meth:`solve` writes its product into ``buf`` too.
+
+        Raises
+        ------
+        SettingsError
+            For a buffer of another shape, type or layout.
+        """
+        nd = self._St.shape[0]
+        ok = isinstance(buf, np.ndarray) and buf.shape == (nd,) and buf.dtype == np.float64
+        if not (ok and buf.flags.c_contiguous and buf.flags.writeable):
+            raise SettingsError(
+                f"data buffer {buf!r} must be a writable contiguous float64 vector of {nd} "
+                "entries (a slice of the caller's product buffer)"
+            )
+        self._vt = buf
         n, m1 = self._n, self._m + 1
-        self._q_t, self._l_t = vt[:n], vt[n : n + m1]
-        self._u_t, self._x0_t = vt[n + m1 : n + 2 * m1], vt[n + 2 * m1 :]
-        self._y_zero = np.zeros(m1)
+        self._q_t, self._l_t = buf[:n], buf[n : n + m1]
+        self._u_t, self._x0_t = buf[n + m1 : n + 2 * m1], buf[n + 2 * m1 :]
 
     def _osqp_options(self) -> dict[str, Any]:
         """The keyword settings of ``osqp.OSQP.setup`` from :class:`QPSettings`."""
@@ -447,6 +492,7 @@ class OSQPBackend:
         else:
             self._ws = _PublicWorkspace(solver)
             self._modes = {k: dict(zip(_MODE_KEYS, v, strict=True)) for k, v in modes.items()}
+        self._info, self._sol = self._ws.info, self._ws.solution  # the same on every solve
 
     def _workspace(self) -> _Workspace:
         """The workspace of :meth:`setup` (:class:`SettingsError` before it)."""
@@ -473,7 +519,7 @@ class OSQPBackend:
 
         Returns ``(status, iterations of both stages, certified, OSQP's info)``."""
         if not self.settings.polish or (code != 1 and code != 2):
-            return _OSQP_STATUS.get(code, QPStatus.SOLVER_ERROR), iters, False, ws.info
+            return _OSQP_STATUS.get(code, QPStatus.SOLVER_ERROR), iters, False, self._info
         # stage 2: continue ADMM from the iterate to eps_refine, polish again
         self.refine_count += 1
         self._set_mode("tight")
@@ -481,7 +527,7 @@ class OSQPBackend:
             ws.solve()
         finally:
             self._set_mode("fast")
-        info = ws.info
+        info = self._info
         code = info.status_val
         iters += info.iter
         if code == 1 and self._certified(info.prim_res, info.dual_res):
@@ -499,16 +545,24 @@ class OSQPBackend:
         coordinates; the residuals are OSQP's, of the preconditioned QP.
         """
         try:
+            self._St.dot(p1, out=self._vt)
+        except Exception:  # no setup() yet, or a p1 of another size
+            return _FAILED
+        return self.solve_data(cold=cold)
+
+    def solve_data(self, *, cold: bool = False) -> QPSolution:
+        """:meth:`solve` with ``data_map @ p1`` already in the buffer of
+        :meth:`use_data_buffer` (the same solution bit for bit); never raises."""
+        try:
             ws = self._ws
             if ws is None:
                 return _FAILED  # no setup() yet
-            self._St.dot(p1, out=self._vt)
             ws.update_data_vec(self._q_t, self._l_t, self._u_t)
             if cold:  # forget the adapted rho and the previous iterate
                 ws.update_rho(self.settings.rho)
                 ws.warm_start(self._x0_t, self._y_zero)
             ws.solve()  # stage 1 (the mode is "fast", or "plain" without polishing)
-            info = ws.info
+            info = self._info
             code, iters, pr, dr = info.status_val, info.iter, info.prim_res, info.dual_res
             tol = self._tol  # the first test of _certified, inline: the usual case
             if code == 1 and ((pr <= tol and dr <= tol) or self._certified(pr, dr)):
@@ -518,7 +572,7 @@ class OSQPBackend:
                 pr, dr = info.prim_res, info.dual_res
                 if not status.usable:
                     return QPSolution(False, status, None, iterations=iters)
-            sol = ws.solution
+            sol = self._sol
             x = self.R_inv.dot(sol.x)
             out = _ScaledDuals(status, x, sol.y, self.row_scale, pr, dr, certified, iters)
             if not certified and not math.isfinite(x.dot(x) + out.y.dot(out.y)):

@@ -90,6 +90,15 @@ class QPSettings:
         Let OSQP adapt ``rho`` (the adapted value carries over to the next solve).  A fixed
         rho is a little faster on the median but has a long tail (rho = 1: p99 of 1300
         ADMM iterations instead of 144).
+    adaptive_rho_interval
+        ADMM iterations between OSQP's rho updates (default 30; OSQP's own default is 50).
+        Measured on the 672 binding QPs of the dt = 0.01 s design's active loop
+        (``OSQPBackend.solve`` alone, warm, 3 interleaved passes): 50: 15.3 us median,
+        stage 2 on 28 QPs; 30: 14.1 us, stage 2 on 23; every solution certified with both
+        and every input the same bit for bit (a certified solution is OSQP's polished
+        solution of the same active set); 10, 15, 20, 25, 35 and 40: one or two QPs left
+        uncertified (applied ``SOLVED_INACCURATE``).  The paper's design: 13.6 us either
+        way, the same inputs.
     polish
         Polishing and the certificate (default on).
     time_limit
@@ -115,6 +124,7 @@ class QPSettings:
     max_iter: int = 4000
     rho: float = 0.1
     adaptive_rho: bool = True
+    adaptive_rho_interval: int = 30
     polish: bool = True
     time_limit: float = 0.0
     check_termination: int = 5
@@ -127,7 +137,7 @@ class QPSettings:
             ok = isinstance(v, int | float) and not isinstance(v, bool)
             if not (ok and math.isfinite(v) and v > 0):
                 raise SettingsError(f"QPSettings.{name} = {v!r} must be a positive finite number")
-        for name in ("max_iter", "check_termination"):
+        for name in ("max_iter", "check_termination", "adaptive_rho_interval"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise SettingsError(f"QPSettings.{name} = {v!r} must be an integer >= 1")
@@ -469,6 +479,7 @@ class OSQPBackend:
             "max_iter": s.max_iter,
             "rho": s.rho,
             "adaptive_rho": s.adaptive_rho,
+            "adaptive_rho_interval": s.adaptive_rho_interval,
             "polishing": s.polish,
             "warm_starting": True,
             "check_termination": s.check_termination,

@@ -556,6 +556,7 @@ def test_osqp_paths_agree(plant, designs, variant):
         assert not other.backend.extension
     else:
         other = ConstrainedDMPC(d, backend=Delegating())
+        assert fast._shared and not other._shared  # solve_data on the stacked product / solve(p1)
     n_active = 0
     for (ua, ta, ra), (ub, tb, rb) in zip(
         active_run(plant, sd, fast, n=250), active_run(plant, sd, other, n=250), strict=True
@@ -567,6 +568,42 @@ def test_osqp_paths_agree(plant, designs, variant):
             n_active += 1
             assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
     assert n_active >= 10
+
+
+def test_osqp_data_buffer_gives_the_solve_of_p1(plant, designs):
+    """OSQPBackend.solve_data on ``data_map @ p1`` written by the caller into the buffer of
+    use_data_buffer is solve(p1) bit for bit (two back ends, the same closed-loop QPs);
+    a wrong buffer, or data_map before setup, raises naming the fix."""
+    d, sd = designs["fast"]
+    ctrl = ConstrainedDMPC(d)
+    p1s = []
+    for _u, tele, _rec in active_run(plant, sd, ctrl, n=250):
+        if tele["qp_skipped"] == 0.0:
+            p1s.append(ctrl._p.copy())  # the step's p1, still in the controller's buffer
+    assert len(p1s) >= 10
+    with pytest.raises(SettingsError, match="call setup"):
+        OSQPBackend().data_map  # noqa: B018
+    a, b = OSQPBackend(), OSQPBackend()
+    a.setup(ctrl.qp)
+    b.setup(ctrl.qp)
+    St = b.data_map
+    assert not St.flags.writeable and St.shape[1] == ctrl.qp.n_param
+    for bad in (
+        np.empty(St.shape[0] + 1),
+        np.empty(2 * St.shape[0])[::2],
+        np.empty(St.shape[0], int),
+    ):
+        with pytest.raises(SettingsError, match="writable contiguous float64 vector"):
+            b.use_data_buffer(bad)
+    outer = np.zeros(St.shape[0] + 3)  # a slice of a larger buffer, as the controller's
+    b.use_data_buffer(outer[2 : 2 + St.shape[0]])
+    for i, p1 in enumerate(p1s):
+        ra = a.solve(p1, cold=i == 0)
+        np.dot(St, p1, out=outer[2 : 2 + St.shape[0]])
+        rb = b.solve_data(cold=i == 0)
+        assert ra.status == rb.status and ra.certified == rb.certified
+        assert np.array_equal(ra.x, rb.x) and np.array_equal(ra.y, rb.y)
+    assert outer[0] == outer[1] == outer[-1] == 0.0  # nothing written outside the slice
 
 
 def test_preconditioning_off_gives_the_same_optimum(plant, designs):
@@ -662,6 +699,7 @@ def test_backend_before_setup_and_unknown_names_fail_cleanly(designs):
         ({"eps_abs": math.nan}, "eps_abs"),
         ({"max_iter": 0}, "max_iter"),
         ({"check_termination": True}, "check_termination"),
+        ({"adaptive_rho_interval": 0}, "adaptive_rho_interval"),
         ({"scaling": -1}, "scaling"),
         ({"scaling": 2.5}, "scaling"),
     ],

@@ -92,7 +92,7 @@ def test_compiled_runs_equal_python_on_every_sample(case, plant, c_compiler):
     sc = scenario()
     assert cdmpc_loop.compiled_loop(make()) is not None  # the compiled path is taken
     (res_c,) = cdmpc_loop.simulate_plants([plant], make, sc)
-    exact = _controller(plant, design_kw, {**ctrl_kw, "backend": "qpsolvers:daqp"})
+    exact = _controller(plant, design_kw, {**ctrl_kw, "backend": "daqp"})
     res_d = simulate(plant, exact(), sc)  # the Python loop, exact QP solver
     res_o = simulate(plant, make(), sc)  # the Python loop, default back end (OSQP)
     assert res_c.t.size == res_d.t.size == res_o.t.size >= 600

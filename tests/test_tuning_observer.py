@@ -45,7 +45,7 @@ def _independent_run(controller_of, seed: int = 0, noisy: bool = True):
         (
             "dmpc_constrained",
             lambda design, kd: ConstrainedDMPC(
-                design, 0.0, 24.0, window=10, backend="qpsolvers:daqp", observer=kd
+                design, 0.0, 24.0, window=10, backend="daqp", observer=kd
             ),
         ),
     ],

@@ -330,8 +330,8 @@ class ConstrainedDMPCEvaluator(_Base):
         shape), or :func:`~pavedesign.simulate.simulate` without a C compiler.
 
         Both solve each QP exactly -- the generated C step's dense active set, or DAQP
-        (``backend="qpsolvers:daqp"``, an exact active-set solver, whose set-up is also far
-        cheaper than OSQP's workspace) in the Python loop -- so the two paths give the same
+        (``backend="daqp"``, DAQP's own workspace: an exact active-set solver, whose set-up
+        is also far cheaper than OSQP's) in the Python loop -- so the two paths give the same
         runs to about 1e-12 V (OSQP would differ by its tolerance, up to 1e-8 V).
 
         With ``config.observer``: ``ConstrainedDMPC(design, lo, hi, observer=kd, ...)`` with
@@ -344,7 +344,7 @@ class ConstrainedDMPCEvaluator(_Base):
         lo, hi = self.valve_range
         window = int(params.get("window", 10))
         make = lambda: ConstrainedDMPC(design, lo, hi, window=window,  # noqa: E731
-                                       backend="qpsolvers:daqp", observer=kd)  # fmt: skip
+                                       backend="daqp", observer=kd)  # fmt: skip
         if kd is None:
             results = simulate_plants(self.plants, make, self.scenario, output=self.config.output)
         else:

@@ -51,8 +51,16 @@ from .qp_problem import USABLE, ConstrainedQP, QPBackend, QPSolution, QPStatus
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
+_subtract = np.subtract
+
+#: The statuses of the hot path as module constants (reading an attribute of the enum
+#: class, ``QPStatus.SOLVED``, costs 70 ns; a module global 7 ns).
+_SOLVED = QPStatus.SOLVED
+_NON_FINITE_INPUT = QPStatus.NON_FINITE_INPUT
+_SOLVER_ERROR = QPStatus.SOLVER_ERROR
+_F64 = np.dtype(float)
 #: ``_rec`` of a skipped step: no solution, solved, 0 iterations, skipped, certified.
-_SKIPPED = (None, QPStatus.SOLVED, 0, True, True)
+_SKIPPED = (None, _SOLVED, 0, True, True)
 
 INPUT_LIMIT = 1e100
 """Largest magnitude of a measured state component, of ``y - r`` and of ``r`` that
@@ -432,28 +440,36 @@ class ConstrainedDMPC:
         self, u: float | np.ndarray, status: QPStatus, iters: int, skipped: bool, fb: bool,
         u_unc: float, slack: float, certified: bool,
     ) -> float | np.ndarray:  # fmt: skip
+        """The final clamp, the counters and the telemetry of a step; the applied input."""
         if self._m == 1:
             # one input: u is a float (or a one-element array when there are more outputs)
             u0 = u if type(u) is float else (float(u[0]) if isinstance(u, np.ndarray) else float(u))
-            lo, hi = self._ulo, self._uhi
-            uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
-            if not math.isfinite(uc0):  # cannot happen with finite data; be safe
-                uc0, fb = self._u0, True
-            clamp = uc0 != u0
-            du = uc0 - self._u0
-            self._u0 = uc0
-            if not self._siso:
-                self._u_prev = np.array([uc0])
-            out: float | np.ndarray = uc0
-        else:
-            uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
-            if not np.all(np.isfinite(uc)):
-                uc, fb = self._u_prev.copy(), True
-            clamp = bool(np.any(uc != u))
-            du = float(uc[0] - self._u_prev[0])
-            self._u_prev = uc
-            self._u0 = float(uc[0])
-            out = uc.copy()
+            return self._finish1(u0, status, iters, skipped, fb, u_unc, slack, certified)
+        uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        if not np.all(np.isfinite(uc)):
+            uc, fb = self._u_prev.copy(), True
+        clamp = bool(np.any(uc != u))
+        du = float(uc[0] - self._u_prev[0])
+        self._u_prev = uc
+        self._u0 = float(uc[0])
+        self._count(clamp, fb, status)
+        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
+        return uc.copy()
+
+    def _finish1(
+        self, u0: float, status: QPStatus, iters: int, skipped: bool, fb: bool,
+        u_unc: float, slack: float, certified: bool,
+    ) -> float:  # fmt: skip
+        """:meth:`_finish` of one input given as a float (the SISO hot path calls it)."""
+        lo, hi = self._ulo, self._uhi
+        uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
+        if not math.isfinite(uc0):  # cannot happen with finite data; be safe
+            uc0, fb = self._u0, True
+        clamp = uc0 != u0
+        du = uc0 - self._u0
+        self._u0 = uc0
+        if not self._siso:
+            self._u_prev = np.array([uc0])
         if clamp:
             self.clamp_count += 1
         if fb:
@@ -461,7 +477,16 @@ class ConstrainedDMPC:
         self.step_count += 1
         self.status = status
         self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
-        return out
+        return uc0
+
+    def _count(self, clamp: bool, fb: bool, status: QPStatus) -> None:
+        """Count the step (its clamp and fallback) and keep its status."""
+        if clamp:
+            self.clamp_count += 1
+        if fb:
+            self.fallback_count += 1
+        self.step_count += 1
+        self.status = status
 
     def _fallback_u(self) -> float | np.ndarray:
         """The fallback input (before the final clamp): hold, or the rate-limited law."""
@@ -499,7 +524,8 @@ class ConstrainedDMPC:
         lim = INPUT_LIMIT
         siso = self._siso
         try:
-            x = np.asarray(x_m, dtype=float)
+            # a float64 ndarray is its own np.asarray(x_m, dtype=float)
+            x = x_m if type(x_m) is np.ndarray and x_m.dtype is _F64 else np.asarray(x_m, float)
             if x.shape != self._xshape:
                 x = x.reshape(self._n)
             if siso:
@@ -507,13 +533,16 @@ class ConstrainedDMPC:
                     rf = float(r)
                     ef = float(y) - rf
                 else:  # the one plausibility check (issue 20), then the overflow guard
-                    rf = self.guard.reference(float(r))
-                    ef = self.guard.measurement(float(y)) - rf
-                # abs(v) <= lim is False for NaN; max(map(abs)) only after all finite.
+                    guard = self.guard
+                    rf = guard.reference(float(r))
+                    ef = guard.measurement(float(y)) - rf
+                # abs(v) <= lim is False for NaN.  The state: a finite sum means every
+                # component is finite (a NaN or inf makes it NaN or inf, and finite
+                # components overflow it only beyond lim), then max and min bound them.
                 # (Not x.dot(x) <= lim^2, 0.25 us faster: it warns of overflow on a huge x.)
                 xl = x.tolist()
-                ok = abs(ef) <= lim and abs(rf) <= lim and all(map(isfinite, xl))
-                ok = ok and max(map(abs, xl)) <= lim
+                ok = abs(ef) <= lim and abs(rf) <= lim and isfinite(sum(xl))
+                ok = ok and max(xl) <= lim and min(xl) >= -lim
             else:
                 rv = np.asarray(r, dtype=float).reshape(self._q)
                 ev = np.asarray(y, dtype=float).reshape(self._q) - rv
@@ -526,57 +555,63 @@ class ConstrainedDMPC:
             self._cold = True
             self._rec = None
             u_hold = self._u0 if siso else self._u_prev.copy()
-            return self._finish(
-                u_hold, QPStatus.NON_FINITE_INPUT, 0, False, True, self._u0, 0.0, False
-            )
-        p, v = self._p, self._v
+            return self._finish(u_hold, _NON_FINITE_INPUT, 0, False, True, self._u0, 0.0, False)
+        p, v, u0 = self._p, self._v, self._u0
         if siso:
             p[self._ie] = ef
             p[self._ir] = rf
-            p[self._iu] = self._u0
+            p[self._iu] = u0
         else:
             self._p_e[:] = ev
             self._p_r[:] = rv
             self._p_u[:] = self._u_prev
-        if self._x_prev is None:
+        x_prev = self._x_prev
+        if x_prev is None:
             self._p_dx[:] = 0.0
         else:
-            np.subtract(x, self._x_prev, out=self._p_dx)
-        self._S.dot(p, out=v)
+            _subtract(x, x_prev, self._p_dx)  # positional out: 50 ns less than out=
+        self._S.dot(p, v)
         self._x_prev = x.copy()
         mg = self._vmg
         feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
-        u_unc0 = self._u0 + float(v[self._i_du])
+        u_unc0 = u0 + v.item(self._i_du)  # the float of float(v[i]), one call
         if feasible and self._skip:
             self._rec = _SKIPPED
-            u_unc = u_unc0 if siso else self._u_prev + self._vdu
-            return self._finish(u_unc, QPStatus.SOLVED, 0, True, False, u_unc0, 0.0, True)
+            if siso:
+                return self._finish1(u_unc0, _SOLVED, 0, True, False, u_unc0, 0.0, True)
+            u_unc = self._u_prev + self._vdu
+            return self._finish(u_unc, _SOLVED, 0, True, False, u_unc0, 0.0, True)
         return self._solve(u_unc0)
 
     def _solve(self, u_unc0: float) -> float | np.ndarray:
         """The QP of this sample by the back end; the input, or the fallback."""
         try:  # a foreign back end that raises or breaks the protocol must not stop the loop
+            be = self.backend
             if self._shared:  # the data is in the controller's product already
-                sol = self.backend.solve_data(cold=self._cold)  # type: ignore[attr-defined]
+                sol = be.solve_data(cold=self._cold)  # type: ignore[attr-defined]
             else:
-                sol = self.backend.solve(self._p, cold=self._cold)
+                sol = be.solve(self._p, cold=self._cold)
             if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
                 raise TypeError(f"{type(sol).__name__} is not a QPSolution")
             status, iters, certified = sol.status, int(sol.iterations), sol.certified is True
             if type(status) is not QPStatus and not isinstance(status, QPStatus):
                 raise TypeError(f"status {status!r} is not a QPStatus")
         except Exception:
-            sol, status, iters, certified = None, QPStatus.SOLVER_ERROR, 0, False
+            sol, status, iters, certified = None, _SOLVER_ERROR, 0, False
         z = None
         if sol is not None and status in USABLE:
             du, z = self._checked(sol, certified)
             if z is None:
-                status = QPStatus.SOLVER_ERROR
+                status = _SOLVER_ERROR
         if z is not None:
             self._rec = (sol, status, iters, False, certified)
             self._cold = False
             slack = float(z[self._Nt]) if self._soft else 0.0
-            u_new = self._u0 + du if self._siso else self._u_prev + du
+            if self._siso:
+                return self._finish1(
+                    self._u0 + du, status, iters, False, False, u_unc0, slack, certified
+                )
+            u_new = self._u_prev + du
             return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
         self._rec = (None, status, iters, False, False)
         self._cold = True

@@ -151,6 +151,9 @@ class QPSettings:
 _MODE_KEYS = ("eps_abs", "eps_rel", "polishing")
 
 _FAILED = QPSolution(False, QPStatus.SOLVER_ERROR, None)
+#: ``QPStatus.SOLVED`` as a module global: the hot path's read (an attribute of the enum
+#: class costs 70 ns, a global 7 ns).
+_SOLVED = QPStatus.SOLVED
 
 
 class _ScaledDuals(QPSolution):
@@ -577,7 +580,7 @@ class OSQPBackend:
             code, iters, pr, dr = info.status_val, info.iter, info.prim_res, info.dual_res
             tol = self._tol  # the first test of _certified, inline: the usual case
             if code == 1 and ((pr <= tol and dr <= tol) or self._certified(pr, dr)):
-                status, certified = QPStatus.SOLVED, True
+                status, certified = _SOLVED, True
             else:
                 status, iters, certified, info = self._refine(ws, code, iters)
                 pr, dr = info.prim_res, info.dual_res

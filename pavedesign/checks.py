@@ -464,6 +464,10 @@ class SignalLimits:
         check_positive_int("fault_after", self.fault_after, what="consecutive bad samples")
 
 
+_isfinite = math.isfinite
+_INF = math.inf
+
+
 class MeasurementGuard:
     """The one measurement plausibility check every controller runs (issue 20).
 
@@ -535,9 +539,9 @@ class MeasurementGuard:
 
     def measurement(self, y: float) -> float:
         """``y`` when plausible, NaN otherwise (and the bad sample counted)."""
-        y = float(y)
-        ok = math.isfinite(y) and self._y_lo <= y <= self._y_hi
-        if ok and self._y_last is not None and self._rate != math.inf:
+        y = float(y)  # (_isfinite, _INF: module globals, read faster than math.<name>)
+        ok = _isfinite(y) and self._y_lo <= y <= self._y_hi
+        if ok and self._rate != _INF and self._y_last is not None:
             ok = abs(y - self._y_last) <= self._rate * self.dt * (self.bad_run + 1)
         if not ok:
             self.bad_samples += 1
@@ -550,7 +554,7 @@ class MeasurementGuard:
     def reference(self, r: float) -> float:
         """``r`` clipped to the reachable range (``r_limited`` set when it was clipped)."""
         r = float(r)
-        if not math.isfinite(r):
+        if not _isfinite(r):
             self.r_limited = False
             return r
         lo, hi = self._r_lo, self._r_hi  # min(max(r, lo), hi) for a finite r, faster

@@ -52,6 +52,7 @@ from .qp_problem import USABLE, ConstrainedQP, QPBackend, QPSolution, QPStatus
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
 _subtract = np.subtract
+_isfinite = math.isfinite
 
 #: The statuses of the hot path as module constants (reading an attribute of the enum
 #: class, ``QPStatus.SOLVED``, costs 70 ns; a module global 7 ns).
@@ -631,7 +632,7 @@ class ConstrainedDMPC:
                 z = np.asarray(z, dtype=float).reshape(self._nz)
             if self._siso:
                 du: Any = float(self._dz0.dot(z))
-                ok = math.isfinite(du)
+                ok = _isfinite(du)
             else:
                 du = self._dz.dot(z)
                 ok = bool(np.isfinite(du).all())
@@ -640,10 +641,10 @@ class ConstrainedDMPC:
                 if yd is None:
                     sy = 0.0
                 elif type(yd) is np.ndarray and yd.ndim == 1:
-                    sy = float(yd.dot(yd))
+                    sy = yd.dot(yd)  # a float64 scalar: the same sum as its float
                 else:
                     sy = float(np.asarray(yd) @ yd)
-                ok = math.isfinite(float(z.dot(z)) + sy)
+                ok = _isfinite(z.dot(z) + sy)
             return (du, z) if ok else (0.0, None)
         except (TypeError, ValueError, AttributeError):
             return 0.0, None

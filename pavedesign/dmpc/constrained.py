@@ -601,7 +601,17 @@ class ConstrainedDMPC:
             sol, status, iters, certified = None, _SOLVER_ERROR, 0, False
         z = None
         if sol is not None and status in USABLE:
-            du, z = self._checked(sol, certified)
+            try:  # a certified SISO float64 solution: _checked's test inline, 0.2 us less
+                x = sol.x
+                fast = certified and self._siso and type(x) is np.ndarray and x.dtype is _F64
+                fast = fast and x.shape == self._zshape and sol.found is True
+            except Exception:
+                fast = False
+            if fast:
+                du = float(self._dz0.dot(x))  # its increment, finite
+                z = x if _isfinite(du) else None
+            else:
+                du, z = self._checked(sol, certified)
             if z is None:
                 status = _SOLVER_ERROR
         if z is not None:

@@ -557,16 +557,26 @@ def test_osqp_paths_agree(plant, designs, variant):
     else:
         other = ConstrainedDMPC(d, backend=Delegating())
         assert fast._shared and not other._shared  # solve_data on the stacked product / solve(p1)
+    # public_api: the same stacked product feeds both workspaces, so the data and hence
+    # the iterates are the same bit for bit.  foreign_backend: solve(p1) forms data_map @ p1
+    # on its own, and BLAS may round a row of that product differently from the same row
+    # inside the controller's taller stacked product (its blocking differs): the certified
+    # optimum then agrees to rounding, 1e-9 V (the KKT certificate's tolerance).
+    exact = variant == "public_api"
     n_active = 0
     for (ua, ta, ra), (ub, tb, rb) in zip(
         active_run(plant, sd, fast, n=250), active_run(plant, sd, other, n=250), strict=True
     ):
-        assert ua == ub  # exact: the same data bit for bit gives the same iterates
+        assert ua == ub if exact else abs(ua - ub) <= 1e-9
         assert ta["qp_status"] == tb["qp_status"] and ta["qp_certified"] == tb["qp_certified"]
-        assert ta["qp_iterations"] == tb["qp_iterations"]
+        if exact:
+            assert ta["qp_iterations"] == tb["qp_iterations"]
         if not ra.skipped:
             n_active += 1
-            assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
+            if exact:
+                assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
+            else:
+                np.testing.assert_allclose(ra.z, rb.z, rtol=0, atol=1e-9)
     assert n_active >= 10
 
 

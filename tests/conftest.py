@@ -120,6 +120,16 @@ def plant() -> pavedesign.Plant:
 
 
 @pytest.fixture(scope="session")
+def dmpc_designs(plant) -> dict:
+    """The paper's Laguerre design (dt = 0.1 s, r_w = 1) and the fast one (dt = 0.01 s,
+    r_w = 1e-3) of the constrained-DMPC tests."""
+    return {
+        "paper": pavedesign.design_for_plant(plant, dt=0.1, r_w=1.0),
+        "fast": pavedesign.design_for_plant(plant, dt=0.01, r_w=1e-3),
+    }
+
+
+@pytest.fixture(scope="session")
 def plant_printed() -> pavedesign.Plant:
     """The plant with the values and units exactly as printed."""
     return pavedesign.load_model(as_printed=True)

@@ -12,7 +12,6 @@ import sys
 import numpy as np
 import pytest
 
-from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
 from pavedesign.errors import SettingsError
 
@@ -20,14 +19,6 @@ from pavedesign.errors import SettingsError
 # 5-20 terms of size <= 1e7 * gains); 1e-9 relative is far above rounding, far below any
 # wrong row (a missing term changes a row by its own size).
 REL = 1e-9
-
-
-@pytest.fixture(scope="module")
-def designs(plant):
-    return {
-        "paper": design_for_plant(plant, dt=0.1, r_w=1.0),
-        "fast": design_for_plant(plant, dt=0.01, r_w=1e-3),
-    }
 
 
 def sample(d, rng):
@@ -42,8 +33,8 @@ def close(a, b):
 
 
 @pytest.mark.parametrize("key", ["paper", "fast"])
-def test_rows_against_the_laguerre_recursion_and_the_augmented_model(designs, key):
-    d = designs[key]
+def test_rows_against_the_laguerre_recursion_and_the_augmented_model(dmpc_designs, key):
+    d = dmpc_designs[key]
     w, Ny, y_max, y_min = 7, 4, 4.05, 0.2
     s = ConstrainedSettings(
         window=w, du_min=-0.5, du_max=0.3, y_min=y_min, y_max=y_max, y_window=Ny
@@ -89,9 +80,9 @@ def test_rows_against_the_laguerre_recursion_and_the_augmented_model(designs, ke
 
 
 @pytest.mark.parametrize("key", ["paper", "fast"])
-def test_free_optimum_margins_and_increment(designs, key):
+def test_free_optimum_margins_and_increment(dmpc_designs, key):
     """z_free is stationary for the QP without rows; margins >= 0 iff it is admissible."""
-    d = designs[key]
+    d = dmpc_designs[key]
     qp = design_constrained(d, ConstrainedSettings(du_min=-1.0, du_max=1.0))
     rng = np.random.default_rng(1)
     n_in = n_out = 0
@@ -114,8 +105,8 @@ def test_free_optimum_margins_and_increment(designs, key):
     assert n_in >= 1 and n_out >= 1  # both branches of the skip rule were seen
 
 
-def test_without_output_limits_there_is_no_slack(designs):
-    d = designs["paper"]
+def test_without_output_limits_there_is_no_slack(dmpc_designs):
+    d = dmpc_designs["paper"]
     qp = design_constrained(d, ConstrainedSettings(window=3))
     assert (qp.n_var, qp.n_con, qp.soft, qp.n_param) == (d.N_total, 3, False, d.n_e + 3)
     with pytest.raises(ValueError, match="read-only"):
@@ -157,8 +148,8 @@ def test_bad_settings_raise(kwargs, match):
         ConstrainedSettings(**kwargs)
 
 
-def test_limits_per_input_must_match_the_design(designs):
+def test_limits_per_input_must_match_the_design(dmpc_designs):
     with pytest.raises(SettingsError, match="u_min has 2 entries"):
-        design_constrained(designs["paper"], ConstrainedSettings(u_min=(0.0, 1.0), u_max=24.0))
+        design_constrained(dmpc_designs["paper"], ConstrainedSettings(u_min=(0.0, 1.0), u_max=24.0))
     with pytest.raises(SettingsError, match="ConstrainedSettings"):
-        design_constrained(designs["paper"], {"u_min": 0.0})  # type: ignore[arg-type]
+        design_constrained(dmpc_designs["paper"], {"u_min": 0.0})  # type: ignore[arg-type]

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
 from pavedesign.dmpc.daqp_backend import DAQP_STATUS, DaqpBackend
 from pavedesign.dmpc.qp import OSQP_INFTY, QPStatus
@@ -36,14 +35,6 @@ SETTINGS = {
     "valve": ConstrainedSettings(),
     "rate_and_load": ConstrainedSettings(du_min=-2.0, du_max=2.0, y_max=6.0),
 }
-
-
-@pytest.fixture(scope="module")
-def designs(plant):
-    return {
-        "paper": design_for_plant(plant, dt=0.1, r_w=1.0),
-        "fast": design_for_plant(plant, dt=0.01, r_w=1e-3),
-    }
 
 
 def loop_inputs(dt, seconds):
@@ -111,10 +102,10 @@ def binds(qp, p1):
 
 @pytest.mark.parametrize("which", ["paper", "fast"])
 @pytest.mark.parametrize("limits", sorted(SETTINGS))
-def test_solutions_are_the_optimum_and_equal_cold_daqp(plant, designs, which, limits):
+def test_solutions_are_the_optimum_and_equal_cold_daqp(plant, dmpc_designs, which, limits):
     """Warm-started solves along a closed loop meet the KKT conditions and equal a cold
     DAQP solve, where a limit binds and where none does."""
-    design = designs[which]
+    design = dmpc_designs[which]
     qp = design_constrained(design, SETTINGS[limits])
     be = DaqpBackend(certify=True)
     be.setup(qp)
@@ -134,9 +125,9 @@ def test_solutions_are_the_optimum_and_equal_cold_daqp(plant, designs, which, li
             assert np.max(np.abs(sol.x - z_free)) <= TOL * (1 + np.max(np.abs(z_free)))
 
 
-def test_cold_solve_depends_on_p1_only_and_warm_agrees(plant, designs):
+def test_cold_solve_depends_on_p1_only_and_warm_agrees(plant, dmpc_designs):
     """``cold=True`` gives the bits of a fresh back end; warm starts the same optimum."""
-    design = designs["fast"]
+    design = dmpc_designs["fast"]
     qp = design_constrained(design, SETTINGS["rate_and_load"])
     be = DaqpBackend()
     be.setup(qp)
@@ -177,9 +168,9 @@ def test_infeasible_data_give_primal_infeasible_without_raising():
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_non_finite_parameters_are_not_usable_and_do_not_raise(designs, bad):
+def test_non_finite_parameters_are_not_usable_and_do_not_raise(dmpc_designs, bad):
     """NaN or inf in p1 gives NON_FINITE_INPUT without a solve; the back end recovers."""
-    qp = design_constrained(designs["paper"], SETTINGS["rate_and_load"])
+    qp = design_constrained(dmpc_designs["paper"], SETTINGS["rate_and_load"])
     be = DaqpBackend(certify=True)
     be.setup(qp)
     p1 = np.r_[np.zeros(qp.n_param - 3), 23.9, 7.0, 1.0]  # r = 7 t > y_max: the load row
@@ -194,12 +185,12 @@ def test_non_finite_parameters_are_not_usable_and_do_not_raise(designs, bad):
     assert again.status is QPStatus.SOLVED and np.array_equal(again.x, good.x)
 
 
-def test_iteration_limit_maps_to_max_iter(designs):
+def test_iteration_limit_maps_to_max_iter(dmpc_designs):
     """DAQP's iteration limit is MAX_ITER, not a usable solution."""
-    qp = design_constrained(designs["fast"], SETTINGS["valve"])
+    qp = design_constrained(dmpc_designs["fast"], SETTINGS["valve"])
     be = DaqpBackend(iter_limit=1)
     be.setup(qp)
-    n = designs["fast"].n_x  # the paper's step 0.5 -> 4 t from rest at 0.5 V
+    n = dmpc_designs["fast"].n_x  # the paper's step 0.5 -> 4 t from rest at 0.5 V
     p1 = np.r_[np.zeros(n), 0.5 - 4.0, 0.5, 4.0, 1.0]
     assert binds(qp, p1)
     sol = be.solve(p1)
@@ -207,26 +198,26 @@ def test_iteration_limit_maps_to_max_iter(designs):
     assert DAQP_STATUS[-4] is QPStatus.MAX_ITER
 
 
-def test_bad_settings_raise_naming_the_field(designs):
+def test_bad_settings_raise_naming_the_field(dmpc_designs):
     with pytest.raises(SettingsError, match="iter_limt"):
         DaqpBackend(iter_limt=10)
     with pytest.raises(SettingsError, match="iter_limit"):
         DaqpBackend(iter_limit="many")
     with pytest.raises(SettingsError, match="exact_tol"):
         DaqpBackend(exact_tol=0.0)
-    qp = design_constrained(designs["paper"], SETTINGS["valve"])
+    qp = design_constrained(dmpc_designs["paper"], SETTINGS["valve"])
     be = DaqpBackend()
     assert be.solve(np.ones(qp.n_param)).status is QPStatus.SOLVER_ERROR  # before setup
 
 
 @pytest.mark.parametrize("which", ["paper", "fast"])
-def test_closed_loop_with_backend_daqp_equals_the_osqp_default(plant, designs, which):
+def test_closed_loop_with_backend_daqp_equals_the_osqp_default(plant, dmpc_designs, which):
     """``ConstrainedDMPC(design, backend="daqp")`` on the exact ZOH plant: the inputs of
     the OSQP default (certified to 1e-9) within 1e-6 V at every sample, 0-24 V."""
     from pavedesign.dmpc import ConstrainedDMPC
     from pavedesign.loop import Measurement
 
-    design = designs[which]
+    design = dmpc_designs[which]
     dt = float(design.dt)
     sd = plant.linearize("load_t").discretize(dt, warn=False)
     ctrls = {name: ConstrainedDMPC(design, backend=name) for name in ("osqp", "daqp")}

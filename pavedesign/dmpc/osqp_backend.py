@@ -169,14 +169,8 @@ class _ScaledDuals(QPSolution):
         self, status: QPStatus, x: np.ndarray, y_t: np.ndarray, d: np.ndarray,
         pr: float, dr: float, certified: bool, iters: int,
     ) -> None:  # fmt: skip
-        dct = self.__dict__
-        dct["found"] = True
-        dct["status"] = status
-        dct["x"] = x
-        dct["primal_residual"] = pr
-        dct["dual_residual"] = dr
-        dct["certified"] = certified
-        dct["iterations"] = iters
+        QPSolution.__init__(self, True, status, x, None, pr, dr, certified, iters)
+        dct = self.__dict__  # y is the property below (a data descriptor wins over the dict)
         dct["_y_t"] = y_t
         dct["_d"] = d
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import importlib.metadata
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -325,8 +326,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="one repeat")
     args = ap.parse_args()
     print("Controller steps from Python against the solvers (2-core shared machine)")
-    print(f"pavedesign {pavedesign.__version__}, daqp {getattr(daqp, '__version__', '')}, "
-          f"qpsolvers {qpsolvers.__version__}, numpy {np.__version__}")  # fmt: skip
+    versions = {k: importlib.metadata.version(k) for k in ("daqp", "osqp", "qpsolvers", "numpy")}
+    shown = ", ".join(f"{k} {v}" for k, v in versions.items())
+    print(f"pavedesign {pavedesign.__version__}, {shown}")
     res = measure(args.quick)
     print(table(res))
     errs = [t.max_du for rows in res.values() for t in rows.values() if not np.isnan(t.max_du)]

@@ -72,11 +72,17 @@ class QPSettings:
     Attributes
     ----------
     eps_abs, eps_rel
-        Stage-1 ADMM tolerances (default 1e-3) on the preconditioned problem.  Measured on
-        the dt = 0.01 s, r_w = 1e-3 design (672 QPs with an active limit, per-QP minimum
-        of 5 replays): 1e-3: 25 ADMM iterations median, 31 us, stage 2 on 4 % of the QPs,
-        every solution certified; 1e-4: 35 iterations, 35 us; 1e-2: 15 iterations, 24 us
-        median but stage 2 on 12 % (p90 57 us instead of 37 us).
+        Stage-1 ADMM tolerances (default 1e-3 and 3e-3) on the preconditioned problem.
+        Measured on the dt = 0.01 s, r_w = 1e-3 design (672 QPs with an active limit, per-QP
+        minimum of 5 replays): 1e-3 for both: 25 ADMM iterations median, 31 us, stage 2 on
+        4 % of the QPs, every solution certified; 1e-4: 35 iterations, 35 us; 1e-2:
+        15 iterations, 24 us median but stage 2 on 12 % (p90 57 us instead of 37 us).
+        ``eps_rel`` 3e-3 (the relative part scales with the size of ``q~``, large on
+        this plant): 20 iterations median instead of 25, ``OSQPBackend.solve`` 13.0 us
+        instead of 14.0 us median on those QPs (3 warm passes), stage 2 on 32 QPs
+        instead of 23, every solution still certified and every input the same as a
+        cold DAQP solve to 3.3e-12 V; 5e-3 left two QPs uncertified.  The paper's design:
+        12.05 us instead of 12.44 us, the same inputs.
     eps_refine
         Tolerance of stage 2 and of every solve without polishing (default 1e-7).
     exact_tol
@@ -118,7 +124,7 @@ class QPSettings:
     """
 
     eps_abs: float = 1e-3
-    eps_rel: float = 1e-3
+    eps_rel: float = 3e-3
     eps_refine: float = 1e-7
     exact_tol: float = 1e-9
     max_iter: int = 4000

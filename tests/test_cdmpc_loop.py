@@ -20,10 +20,13 @@ from pavedesign.tuning import StudyConfig, make_evaluator
 # does the Python loop with the DAQP back end (an exact active-set solver): measured
 # 3.4e-12 V apart at most, so 1e-9 V, the issue's bound, has two orders of margin.
 TOL_V = 1e-9
-# The Python loop's default back end, OSQP (eps 1e-7, polished, certified to its
-# tolerances), is itself that far from the exact optimum on some active samples: 1.1e-8 V
-# against both DAQP and the C on the up-and-down case, 1e-12 V on the paper and fast steps.
-TOL_OSQP_V = 1e-7
+# The Python loop's default back end, OSQP, is exact to rounding on certified samples, but
+# on the up-and-down case two degenerate QPs stay uncertified (SOLVED_INACCURATE: ADMM to
+# eps_refine = 1e-7) and the closed loop carries their difference into the next samples:
+# measured 1.6e-8 V at stage-1 eps_rel = 1e-3 and 1.1e-7 V at 3e-3 (the default since
+# issue 14) against both DAQP and the C; 1e-12 V on the paper and fast steps.  1e-6 V is
+# issue 14's bound on an answer against an exact solve.
+TOL_OSQP_V = 1e-6
 
 
 def up_and_down(duration_s: float = 6.0) -> Scenario:

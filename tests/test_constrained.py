@@ -21,6 +21,7 @@ from pavedesign.dmpc import (
 )
 from pavedesign.dmpc.constrained import INPUT_LIMIT
 from pavedesign.dmpc.qp import OSQP_INFTY
+from pavedesign.dmpc.qp_problem import SharedDataBackend
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement, as_loop_controller
 
@@ -556,7 +557,10 @@ def test_osqp_paths_agree(plant, designs, variant):
         assert not other.backend.extension
     else:
         other = ConstrainedDMPC(d, backend=Delegating())
-        assert fast._shared and not other._shared  # solve_data on the stacked product / solve(p1)
+        # solve_data on the stacked product / solve(p1)
+        assert fast._solve_data is not None and other._solve_data is None
+        assert isinstance(fast.backend, SharedDataBackend)
+        assert not isinstance(other.backend, SharedDataBackend)
     # public_api: the same stacked product feeds both workspaces, so the data and hence
     # the iterates are the same bit for bit.  foreign_backend: solve(p1) forms data_map @ p1
     # on its own, and BLAS may round a row of that product differently from the same row

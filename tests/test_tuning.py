@@ -726,3 +726,37 @@ def test_a_trial_failed_by_the_heartbeat_keeps_its_place_until_its_retry_is_enqu
     retry = study.ask()  # the waiting retry
     assert Retry.retried_trial_number(study.trials[retry.number]) == killed.number
     assert TrialObjective(cfg, None, target=1, poll_s=0.05).admit(retry)
+
+
+def test_a_legacy_trial_is_judged_by_its_stored_constraints():
+    """A trial of a study run by an earlier pavedesign on Optuna < 5.1 has no
+    FrozenTrial.constraints, only the user attribute "constraints" (a list): it is judged
+    by that list, not taken as feasible for want of constraints; a trial with
+    set_constraint's values is judged by those."""
+    from pavedesign.tuning.results import is_feasible, trial_constraints
+
+    dist = {"a": optuna.distributions.FloatDistribution(0.0, 0.9)}
+
+    def trial(**user_attrs):
+        return optuna.trial.create_trial(
+            params={"a": 0.5}, distributions=dist, values=[1.0], user_attrs=user_attrs
+        )
+
+    infeasible = trial(constraints=[0.25, -1.0])  # voltage violated by 0.25 V
+    feasible = trial(constraints=[-0.5, -1.0])
+    names = ("voltage", "instability")
+    assert trial_constraints(infeasible, names) == {"voltage": 0.25, "instability": -1.0}
+    assert trial_constraints(infeasible) == {"c0": 0.25, "c1": -1.0}
+    assert not is_feasible(infeasible) and is_feasible(feasible)
+    assert trial_constraints(trial()) == {} and is_feasible(trial())  # none stored at all
+    study = optuna.create_study()
+    study.enqueue_trial({"a": 0.5})
+
+    def objective(t):
+        t.suggest_float("a", 0.0, 0.9)
+        t.set_constraint("voltage", 0.1)
+        return 1.0
+
+    study.optimize(objective, n_trials=1)
+    (current,) = study.trials
+    assert trial_constraints(current) == {"voltage": 0.1} and not is_feasible(current)

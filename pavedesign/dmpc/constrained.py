@@ -37,7 +37,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -47,7 +47,17 @@ from ..loop import Measurement
 from .constrained_design import ConstrainedSettings, check_design, design_constrained
 from .design import DMPCDesign
 from .qp import QPSettings, make_backend
-from .qp_problem import USABLE, ConstrainedQP, QPBackend, QPSolution, QPStatus
+from .qp_problem import (
+    USABLE,
+    ConstrainedQP,
+    QPBackend,
+    QPSolution,
+    QPStatus,
+    SharedDataBackend,
+)
+
+if TYPE_CHECKING:  # estimation imports dmpc.design: for the annotations only
+    from ..estimation import ObserverDesign, ObserverState
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
 
@@ -209,7 +219,7 @@ class ConstrainedDMPC:
         skip_inactive: bool = True,
         fallback: str = "unconstrained",
         limits: SignalLimits | None = None,
-        observer: object | None = None,
+        observer: ObserverDesign | None = None,
     ) -> None:
         check_design(design)
         kw: dict[str, Any] = {
@@ -261,11 +271,11 @@ class ConstrainedDMPC:
         return cls(design, **fields, **runtime)  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ construction
-    def _set_observer(self, observer: object | None) -> None:
+    def _set_observer(self, observer: ObserverDesign | None) -> None:
         """Output feedback: keep the observer's run-time object, switch ``step``."""
         self.observer = observer
         self.measured: tuple[str, ...] | None = None
-        self._obs = None
+        self._obs: ObserverState | None = None
         if observer is None:
             return
         if getattr(observer, "design", None) is not self.design:
@@ -275,9 +285,9 @@ class ConstrainedDMPC:
             )
         self.name = "dmpc_constrained_observer"
         self.feedback = "output"
-        self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
-        self._obs = observer.runtime()  # type: ignore[attr-defined]
-        self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
+        self.measured = tuple(observer.measured)
+        self._obs = observer.runtime()
+        self._Mrow = np.asarray(observer.M)[0]
         out = self.design.output_name
         self._i_guard = self.measured.index(out) if out in self.measured else None
         self.step = self.step_output  # type: ignore[method-assign, assignment]
@@ -288,16 +298,18 @@ class ConstrainedDMPC:
         n, ne, m, nq, nc = d.n_x, d.n_e, d.n_u, d.n_y, qp.n_con
         self._n, self._m, self._q = n, m, nq
         self._siso = m == 1 and nq == 1
-        data = self._shared_data_map()
+        shared = self._shared_backend()
+        data = None if shared is None else np.asarray(shared.data_map, dtype=float)
         nd = 0 if data is None else data.shape[0]
         rows = [qp.margin_map] + ([] if data is None else [data]) + [qp.du_free_map]
         self._S = np.ascontiguousarray(np.vstack(rows))
         self._v = np.empty(self._S.shape[0])
         self._vmg, self._vdu = self._v[: 2 * nc], self._v[2 * nc + nd :]
         self._i_du = 2 * nc + nd
-        self._shared = data is not None
-        if data is not None:
-            self.backend.use_data_buffer(self._v[2 * nc : 2 * nc + nd])  # type: ignore[attr-defined]
+        #: the back end's solve_data when its data comes from the product above, else None
+        self._solve_data = None if shared is None else shared.solve_data
+        if shared is not None:
+            shared.use_data_buffer(self._v[2 * nc : 2 * nc + nd])
         self._p = np.zeros(qp.n_param)
         self._p[-1] = 1.0
         self._p_dx, self._p_e = self._p[:n], self._p[n:ne]
@@ -314,23 +326,22 @@ class ConstrainedDMPC:
         self._ulo, self._uhi = float(self._u_lo[0]), float(self._u_hi[0])
         self._du_lo0, self._du_hi0 = float(self._du_lo[0]), float(self._du_hi[0])
 
-    def _shared_data_map(self) -> np.ndarray | None:
-        """The back end's ``data_map`` when it takes its data from the controller's product.
+    def _shared_backend(self) -> SharedDataBackend | None:
+        """The back end when it takes its data from the controller's product, else ``None``.
 
-        A back end with ``data_map`` (``data_map @ p1``: all the data of its solve),
-        ``use_data_buffer(buf)`` and ``solve_data(cold=...)``, such as
-        :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`, gets its rows stacked into the
-        controller's one product (between the margins and the unconstrained increment),
-        which saves the back end's own product on every active sample; any other back end
-        is called with ``solve(p1)``.
+        A :class:`~pavedesign.dmpc.qp_problem.SharedDataBackend` (``data_map``,
+        ``use_data_buffer``, ``solve_data``), such as
+        :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`, whose ``data_map`` has a
+        column per parameter gets its rows stacked into the controller's one product
+        (between the margins and the unconstrained increment), which saves the back end's
+        own product on every active sample; any other back end is called with
+        ``solve(p1)``.
         """
         be = self.backend
-        if not all(callable(getattr(be, k, None)) for k in ("use_data_buffer", "solve_data")):
+        if not isinstance(be, SharedDataBackend):
             return None
-        data = np.asarray(getattr(be, "data_map", None), dtype=float)
-        if data.ndim != 2 or data.shape[1] != self.qp.n_param:
-            return None
-        return data
+        data = np.asarray(be.data_map, dtype=float)
+        return be if data.ndim == 2 and data.shape[1] == self.qp.n_param else None
 
     # ------------------------------------------------------------------ the design's view
     @property
@@ -428,9 +439,8 @@ class ConstrainedDMPC:
                 )
             self._x_prev = x
         self.guard.reset(None)  # as the C init, which takes no y0
-        if self._obs is not None:
-            z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
-            self._obs.reset(z0)
+        if self._obs is not None and self.observer is not None:
+            self._obs.reset(self.observer.initial_signals(measurement))
             self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self.status = QPStatus.NOT_RUN
@@ -587,11 +597,11 @@ class ConstrainedDMPC:
     def _solve(self, u_unc0: float) -> float | np.ndarray:
         """The QP of this sample by the back end; the input, or the fallback."""
         try:  # a foreign back end that raises or breaks the protocol must not stop the loop
-            be = self.backend
-            if self._shared:  # the data is in the controller's product already
-                sol = be.solve_data(cold=self._cold)  # type: ignore[attr-defined]
+            solve_data = self._solve_data
+            if solve_data is not None:  # the data is in the controller's product already
+                sol = solve_data(cold=self._cold)
             else:
-                sol = be.solve(self._p, cold=self._cold)
+                sol = self.backend.solve(self._p, cold=self._cold)
             if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
                 raise TypeError(f"{type(sol).__name__} is not a QPSolution")
             status, iters, certified = sol.status, int(sol.iterations), sol.certified is True
@@ -603,8 +613,14 @@ class ConstrainedDMPC:
         if sol is not None and status in USABLE:
             try:  # a certified SISO float64 solution: _checked's test inline, 0.2 us less
                 x = sol.x
-                fast = certified and self._siso and type(x) is np.ndarray and x.dtype is _F64
-                fast = fast and x.shape == self._zshape and sol.found is True
+                fast = (
+                    certified
+                    and self._siso
+                    and isinstance(x, np.ndarray)
+                    and x.dtype is _F64
+                    and x.shape == self._zshape
+                    and sol.found is True
+                )
             except Exception:
                 fast = False
             if fast:
@@ -694,7 +710,7 @@ class ConstrainedDMPC:
         float
             :math:`u(k)` inside ``[u_min, u_max]``.
         """
-        obs = self._obs
+        obs = cast("ObserverState", self._obs)  # set by _set_observer, which binds this step
         ns = len(self.measured or ())
         z: float | np.ndarray
         try:
@@ -708,13 +724,13 @@ class ConstrainedDMPC:
                     z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
         except (TypeError, ValueError, IndexError):
             rf, z = math.nan, np.full(ns, np.nan)
-        self._meas_ok = obs.correct(z)  # type: ignore[union-attr]
-        chi = obs.chi_hat  # type: ignore[union-attr]
+        self._meas_ok = obs.correct(z)
+        chi = obs.chi_hat
         n = self._n
         u_before = self._u0
         self._x_prev = np.zeros(n)  # the QP's state increment is the estimate's
         u = ConstrainedDMPC.step(self, chi[:n], float(self._Mrow @ chi[n:]), rf)
-        obs.predict(self._u0 - u_before)  # type: ignore[union-attr]
+        obs.predict(self._u0 - u_before)
         return u
 
     def telemetry(self) -> dict[str, float]:

@@ -24,6 +24,7 @@ controller measures only the observer's signals, ``feedback = "output"``, and
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from ..errors import SettingsError
 from ..loop import Measurement
 from ..lti import compile_rows, law_rows
 from .design import DMPCDesign
+
+if TYPE_CHECKING:  # estimation imports dmpc.design: for the annotations only
+    from ..estimation import ObserverDesign
 
 __all__ = ["DMPCController"]
 
@@ -103,7 +107,7 @@ class DMPCController:
         u_min: float | None = None,
         u_max: float | None = None,
         limits: SignalLimits | None = None,
-        observer: object | None = None,
+        observer: ObserverDesign | None = None,
     ) -> None:
         if not isinstance(design, DMPCDesign):
             raise SettingsError(f"design must be a DMPCDesign from design_dmpc(), got {design!r}")
@@ -139,7 +143,7 @@ class DMPCController:
         if observer is not None:
             self.name = "dmpc_observer"
             self.feedback = "output"
-            self.measured = tuple(observer.measured)  # type: ignore[attr-defined]
+            self.measured = tuple(observer.measured)
             self._ns = len(self.measured)
             # the guard checks the controlled output when it is measured
             self._i_guard = (
@@ -147,13 +151,11 @@ class DMPCController:
                 if design.output_name in self.measured
                 else None
             )
-            self._obs_law = tuple(map(compile_rows, law_rows(observer.law())))  # type: ignore[attr-defined]
-            self._obs_law0 = tuple(
-                map(compile_rows, law_rows(observer.law(correct=False)))  # type: ignore[attr-defined]
-            )
-            self._no = int(observer.n_o)  # type: ignore[attr-defined]
-            self._L = np.asarray(observer.L)  # type: ignore[attr-defined]
-            self._Mrow = np.asarray(observer.M)[0]  # type: ignore[attr-defined]
+            self._obs_law = tuple(map(compile_rows, law_rows(observer.law())))
+            self._obs_law0 = tuple(map(compile_rows, law_rows(observer.law(correct=False))))
+            self._no = int(observer.n_o)
+            self._L = np.asarray(observer.L)
+            self._Mrow = np.asarray(observer.M)[0]
             self.step = self.step_output  # type: ignore[method-assign, assignment]
         elif self._m == 1 and self._q == 1:
             self.step = self._step_siso  # type: ignore[method-assign, assignment]
@@ -293,7 +295,8 @@ class DMPCController:
     # ------------------------------------------------------------------ output feedback
     def _reset_observer(self, measurement: object) -> None:
         """Observer reset: :math:`\\bar\\chi = [0; z_0]`, ``u(k-1) = u0``."""
-        z0 = self.observer.initial_signals(measurement)  # type: ignore[union-attr]
+        assert self.observer is not None  # called only with an observer
+        z0 = self.observer.initial_signals(measurement)
         z0 = np.where(np.isfinite(z0), z0, 0.0)
         self._zeta = [0.0] * (self._no - self._ns) + z0.tolist() + self._up
         self._skipped = 0

@@ -29,7 +29,15 @@ import numpy as np
 
 from ..errors import SettingsError
 
-__all__ = ["OSQP_INFTY", "USABLE", "ConstrainedQP", "QPBackend", "QPSolution", "QPStatus"]
+__all__ = [
+    "OSQP_INFTY",
+    "USABLE",
+    "ConstrainedQP",
+    "QPBackend",
+    "QPSolution",
+    "QPStatus",
+    "SharedDataBackend",
+]
 
 
 #: Bounds at or beyond this magnitude are absent (OSQP's ``OSQP_INFTY``).
@@ -243,3 +251,26 @@ class QPBackend(Protocol):
         ``cold = True``: forget the previous solution and any internal adaptation, so that
         the result depends only on ``p1``.  ``cold = False``: warm start from the previous
         solution when the solver can."""
+
+
+@runtime_checkable
+class SharedDataBackend(QPBackend, Protocol):
+    """A :class:`QPBackend` whose data the controller computes inside its own product.
+
+    The controller stacks ``data_map`` (``data_map @ p1``: all the data of one solve) into
+    its one product of the sample, hands the back end the slice where that product lands
+    (``use_data_buffer``) and calls ``solve_data`` instead of ``solve(p1)``, which saves
+    the back end's own product on every active sample
+    (:class:`~pavedesign.dmpc.osqp_backend.OSQPBackend` is one).
+    """
+
+    @property
+    def data_map(self) -> np.ndarray:
+        """The matrix whose product with ``p1`` is the data of :meth:`solve_data`."""
+
+    def use_data_buffer(self, buf: np.ndarray) -> None:
+        """Read ``data_map @ p1`` from ``buf`` from now on."""
+
+    def solve_data(self, *, cold: bool = False) -> QPSolution:
+        """:meth:`QPBackend.solve` with ``data_map @ p1`` already in the buffer; never
+        raises."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import math
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,7 @@ __all__ = [
     "pareto_front",
     "stability_region",
     "summary_rows",
+    "trial_constraints",
     "trial_rows",
     "write_trials_csv",
 ]
@@ -43,9 +45,30 @@ def objective_names(study: optuna.Study) -> list[str]:
     return list(study_config(study).objectives)
 
 
+def trial_constraints(trial: FrozenTrial, names: Sequence[str] = ()) -> dict[str, float]:
+    """A trial's constraint values (``c <= 0`` feasible) by name.
+
+    :attr:`FrozenTrial.constraints`, set by :meth:`optuna.trial.Trial.set_constraint`.  A
+    trial of a study that an earlier pavedesign ran on Optuna < 5.1 has none there, only
+    its user attribute ``"constraints"`` (a list in the order of ``names``, the study's
+    :func:`~pavedesign.tuning.study.constraint_names`): those are read instead, so that
+    such a trial is not taken as feasible for want of constraints (unnamed ones are
+    ``c0``, ``c1``, ...).
+    """
+    if trial.constraints:
+        return {k: float(v) for k, v in trial.constraints.items()}
+    legacy = trial.user_attrs.get("constraints")
+    if not isinstance(legacy, list):
+        return {}
+    keys = list(names) + [f"c{i}" for i in range(len(names), len(legacy))]
+    return {k: float(v) for k, v in zip(keys, legacy, strict=False)}
+
+
 def is_feasible(trial: FrozenTrial) -> bool:
-    """A complete trial whose constraints (:attr:`FrozenTrial.constraints`) are all ``<= 0``."""
-    return trial.state == TrialState.COMPLETE and all(v <= 0.0 for v in trial.constraints.values())
+    """A complete trial whose constraints (:func:`trial_constraints`) are all ``<= 0``."""
+    if trial.state != TrialState.COMPLETE:
+        return False
+    return all(v <= 0.0 for v in trial_constraints(trial).values())
 
 
 def pareto_front(study: optuna.Study) -> list[FrozenTrial]:
@@ -90,8 +113,9 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         row["robust"] = config.robust
         for k, v in t.params.items():
             row[f"param_{k}"] = v
+        c = trial_constraints(t, cons)
         for name in cons:
-            row[f"c_{name}"] = t.constraints.get(name, "")
+            row[f"c_{name}"] = c.get(name, "")
         row["feasible"] = int(is_feasible(t))
         row["pareto"] = int(t.number in front)
         for k, v in (t.user_attrs.get("info") or {}).items():

@@ -68,34 +68,64 @@ def references(kind: str, T: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return r, fd
 
 
-def closed_loop(plant, sd, ctrl, r, fd, repeats=1, record=False):
-    """Run the loop ``repeats`` times; times (repeats, T), solver-ran mask, iterations."""
-    T = r.size
-    times = np.empty((repeats, T))
-    ran = np.zeros(T, bool)
-    iters = np.zeros(T)
-    recs, xes = [], []
+def one_pass(plant, sd, ctrl, r, fd, times=None, after=None) -> None:
+    """One pass of the closed loop from the 0.5 t steady state (``ctrl`` reset).
+
+    ``times`` (T,): the seconds of each ``step`` are written there (garbage collector off;
+    nothing but the plant's update between two steps); ``after(k)``: called after step
+    ``k`` (an untimed pass)."""
+    u = plant.voltage_for_load(0.5)
+    x = plant.steady_state(u)
+    ctrl.reset(Measurement(0.0, x, 0.5), u)
     d_nom = plant.nominal_disturbance
-    for k_rep in range(repeats):
-        u = plant.voltage_for_load(0.5)
-        x = plant.steady_state(u)
-        ctrl.reset(Measurement(0.0, x, 0.5), u)
-        gc.disable()
-        for k in range(T):
+    gc.collect()
+    gc.disable()
+    try:
+        for k in range(r.size):
             y = float(sd.C[0] @ x)
             t0 = time.perf_counter()
             u = ctrl.step(x, y, r[k])
-            times[k_rep, k] = time.perf_counter() - t0
-            if k_rep == 0:
-                tele = ctrl.telemetry()
-                ran[k] = tele["qp_skipped"] == 0.0
-                iters[k] = tele["qp_iterations"]
-                if record:
-                    recs.append(ctrl.last_qp)
-                    xes.append(ctrl._p[: ctrl.design.n_e].copy())
+            if times is not None:
+                times[k] = time.perf_counter() - t0
+            if after is not None:
+                after(k)
             x = sd.A @ x + sd.B[:, 0] * u + sd.E @ (d_nom + np.array([0.0, fd[k]]))
+    finally:
         gc.enable()
-    return times, ran, iters, recs, xes
+
+
+def closed_loop(plant, sd, ctrl, r, fd, repeats=1, record=False):
+    """The loop ``repeats`` times, timed: times (repeats, T), the solver-ran mask, the
+    iterations, and with ``record`` the QP record and parameter vector of every step.
+
+    For a constrained controller an untimed pass first finds the samples where the solver
+    ran (telemetry ``qp_skipped``), their iterations and, with ``record``, the
+    controller's ``last_qp`` and parameters ``p1 = [x_e; u(k-1); r; 1]`` of each step;
+    the timed passes then do nothing between two steps but the plant's update (the
+    recording work inside a timed pass made its active steps 2-3 us slower).  The loop is
+    deterministic (each pass starts from ``reset``, its first QP cold), so every pass
+    solves at the same samples.
+    """
+    T = r.size
+    ran = np.zeros(T, bool)
+    iters = np.zeros(T)
+    recs: list = []
+    p1s: list = []
+
+    def probe(k: int) -> None:
+        tele = ctrl.telemetry()
+        ran[k] = tele["qp_skipped"] == 0.0
+        iters[k] = tele["qp_iterations"]
+        if record:
+            recs.append(ctrl.last_qp)
+            p1s.append(ctrl._p.copy())  # the step's p1, still in the controller's buffer
+
+    if isinstance(ctrl, ConstrainedDMPC):
+        one_pass(plant, sd, ctrl, r, fd, after=probe)
+    times = np.empty((repeats, T))
+    for k_rep in range(repeats):
+        one_pass(plant, sd, ctrl, r, fd, times=times[k_rep])
+    return times, ran, iters, recs, p1s
 
 
 def stats(t):
@@ -179,12 +209,12 @@ def active_loop(plant, d, sd, key, repeats, ablation, med_plain_all):
         f"  {'  same, per-sample minimum over the repeats':<64s} median {med_min:7.1f} us"
         f"  p99 {p99_min:7.1f} us"
     )
-    be = c.backend
+    be, passes = c.backend, repeats + 1  # closed_loop's untimed pass, then the timed ones
     print(
         f"  OSQP iterations on active steps: median {np.median(iters[ran]):.0f}, "
         f"p99 {np.quantile(iters[ran], 0.99):.0f}, max {iters[ran].max():.0f}; "
-        f"stage 2 on {be.refine_count / repeats:.0f}/{n_act}, uncertified "
-        f"{be.uncertified_count / repeats:.0f}, fallbacks {c.fallback_count}"
+        f"stage 2 on {be.refine_count / passes:.0f}/{n_act}, uncertified "
+        f"{be.uncertified_count / passes:.0f}, fallbacks {c.fallback_count / passes:.0f}"
     )
     # the QPs of the active steps (same deterministic loop, recorded)
     cr = ConstrainedDMPC(d)
@@ -241,7 +271,7 @@ def active_loop(plant, d, sd, key, repeats, ablation, med_plain_all):
             print(
                 f"    {name:<74s} {m:7.1f} / {p:7.1f} us, iterations median "
                 f"{np.median(it_v[ran_v]):4.0f} p99 {np.quantile(it_v[ran_v], 0.99):5.0f}, "
-                f"uncertified {cv.backend.uncertified_count}"
+                f"uncertified {cv.backend.uncertified_count / 2:.0f}"  # per pass of two
             )
     return med, med_plain
 
@@ -261,7 +291,7 @@ def standard_loop(plant, d, sd, key, repeats):
         f"  share of samples where the unconstrained optimum was admissible: {1 - ran.mean():.3f}"
     )
     cq = ConstrainedDMPC(d, skip_inactive=False)
-    t_qp, _, it_qp, recs, xes = closed_loop(plant, sd, cq, r, fd, 1, record=True)
+    t_qp, _, it_qp, recs, p1s = closed_loop(plant, sd, cq, r, fd, 1, record=True)
     row(
         "step(), skip_inactive=False (OSQP every step)",
         t_qp.ravel(),
@@ -283,7 +313,7 @@ def standard_loop(plant, d, sd, key, repeats):
     w = cq.window
     Acl = sp.csc_matrix(np.tril(np.ones((w, 120))))
     PhiTF = cl.Phi.T @ cl.F
-    qs = [PhiTF @ xe for xe in xes]
+    qs = [PhiTF @ p1[: d.n_e] for p1 in p1s]
     ls = [rec.lb[:w] for rec in recs]
     us_ = [rec.ub[:w] for rec in recs]
     sc = osqp.OSQP()

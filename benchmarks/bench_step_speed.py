@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 import qpsolvers
-from bench_constrained_step import references
+from bench_constrained_step import closed_loop, references
 
 import pavedesign
 from pavedesign.dmpc import ConstrainedDMPC, DMPCController, design_for_plant
@@ -81,39 +81,12 @@ class Timing:
 
 
 def run_loop(plant, sd, ctrl, r, fd, repeats, record=False):
-    """The closed loop ``repeats`` times; step times (repeats, T), solver-ran mask, QPs.
-
-    With ``record`` (first repeat) also the controller's QP of every sample where the
-    solver ran (``last_qp``) and its parameters ``p1 = [x_e; u(k-1); r; 1]``.
-    """
-    T = r.size
-    times = np.empty((repeats, T))
-    ran = np.zeros(T, bool)
-    recs: list = []
-    p1s: list = []
-    d_nom = plant.nominal_disturbance
-    constrained = isinstance(ctrl, ConstrainedDMPC)
-    for k_rep in range(repeats):
-        u = plant.voltage_for_load(0.5)
-        x = plant.steady_state(u)
-        x_prev = x
-        ctrl.reset(Measurement(0.0, x, 0.5), u)
-        gc.collect()
-        gc.disable()
-        for k in range(T):
-            y = float(sd.C[0] @ x)
-            t0 = time.perf_counter()
-            u_new = ctrl.step(x, y, r[k])
-            times[k_rep, k] = time.perf_counter() - t0
-            if k_rep == 0 and constrained:
-                ran[k] = ctrl.telemetry()["qp_skipped"] == 0.0
-                if record and ran[k]:
-                    recs.append(ctrl.last_qp)
-                    p1s.append(np.r_[x - x_prev, y - r[k], u, r[k], 1.0])
-            u, x_prev = u_new, x
-            x = sd.A @ x + sd.B[:, 0] * u + sd.E @ (d_nom + np.array([0.0, fd[k]]))
-        gc.enable()
-    return times, ran, recs, p1s
+    """:func:`bench_constrained_step.closed_loop` (the timed passes do nothing between
+    two steps but the plant's update): step times (repeats, T), solver-ran mask, and with
+    ``record`` the QPs and parameters ``p1 = [x_e; u(k-1); r; 1]`` of those samples."""
+    times, ran, _, recs, p1s = closed_loop(plant, sd, ctrl, r, fd, repeats, record=record)
+    keep = np.flatnonzero(ran) if record else []
+    return times, ran, [recs[k] for k in keep], [p1s[k] for k in keep]
 
 
 def timed(fns: Sequence[Callable[[int], object]], n: int, repeats: int) -> list[np.ndarray]:

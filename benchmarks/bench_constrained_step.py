@@ -27,7 +27,7 @@ DAQP.  An ablation re-runs the active loop with one lever of the OSQP path undon
 time.  On the standard loop it prints, as before, the all-steps figures and the
 classical DMPC QP (Nc = Np = 120 decision variables, same limits) against the Laguerre QP.
 
-Run: ``/work/venv/bin/python benchmarks/bench_constrained_step.py``
+Run: ``python benchmarks/bench_constrained_step.py``
 (``--quick``: one repeat, no ablation).
 """
 

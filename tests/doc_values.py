@@ -228,7 +228,16 @@ def _dmpc_constrained() -> dict[str, float]:
     from pavedesign.dmpc import ConstrainedDMPC
 
     window = inspect.signature(ConstrainedDMPC).parameters["window"].default
-    return {"window": float(window), "window_s_at_0.1": 0.1 * window}
+    import daqp
+
+    from pavedesign.dmpc.daqp_backend import DaqpBackend
+
+    return {
+        "window": float(window),
+        "window_s_at_0.1": 0.1 * window,
+        "daqp_primal_tol": float(DaqpBackend().settings["primal_tol"]),
+        "daqp_own_primal_tol": float(daqp.Model().settings["primal_tol"]),
+    }
 
 
 @group("metrics")

@@ -26,8 +26,9 @@ from pavedesign.dmpc.qp_problem import ConstrainedQP, QPBackend
 from pavedesign.errors import SettingsError
 
 # Agreement with the references: both solvers stop at the exact optimum up to their
-# tolerances (DAQP: primal 1e-6 on unit rows, its working set exact), and the QP is well
-# posed (Omega's condition number <= 2.3e4), so 1e-6 in z
+# tolerances (the back end: DAQP at primal 1e-12; the cold reference through qpsolvers:
+# DAQP's own 1e-6 on unit rows; both working sets exact), and at the default window the QP
+# is well posed (Omega's condition number <= 2.3e4), so 1e-6 in z
 # (relative to 1 + |z|) and in u = u(k-1) + L(0)^T eta (V) is what the issue asks for.
 TOL = 1e-6
 
@@ -239,3 +240,26 @@ def test_closed_loop_with_backend_daqp_equals_the_osqp_default(plant, dmpc_desig
         d = plant.nominal_disturbance + np.array([0.0, force[k]])
         x = sd.A @ x + sd.B[:, 0] * u["osqp"] + sd.E @ d
     assert solved >= 10  # the DAQP back end did solve QPs where a limit binds
+
+
+@pytest.mark.parametrize("window", [20, 40])
+def test_long_windows_give_the_optimum_at_the_default_tolerance(plant, dmpc_designs, window):
+    """Beyond the default ten samples the window's rows are nearly parallel, and a solution
+    within DAQP's own primal tolerance (1e-6) can sit millivolts from the optimum
+    (benchmarks/bench_window.py).  The back end's default primal_tol = 1e-12 gives the
+    optimum: the KKT conditions hold to 1e-9 (feasibility in absolute terms) on every
+    sample of the fast design's closed loop, binding ones included.  (The 14 s hold the
+    first such QP of the loop, at 13.49 s: primal_tol = 1e-6 violates a row of it by
+    4.5e-7 at window 20, and of later ones by up to 9e-7.)"""
+    design = dmpc_designs["fast"]
+    qp = design_constrained(design, ConstrainedSettings(window=window))
+    be = DaqpBackend()
+    be.setup(qp)
+    assert be.settings["primal_tol"] == 1e-12
+    run = closed_loop(plant, design, qp, be, seconds=14.0)
+    checked = 0
+    for p1, sol in run:
+        assert sol.status is QPStatus.SOLVED
+        assert_kkt(qp, p1, sol.x, sol.y, 1e-9)
+        checked += binds(qp, p1)
+    assert checked >= 10  # samples where a limit binds are among those checked

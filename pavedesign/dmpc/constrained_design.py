@@ -77,7 +77,10 @@ class ConstrainedSettings:
         input (and rate) limits hold on :math:`u(k), \\dots, u(k+N_w-1)`.  The first row
         is the applied input itself; the later rows keep the predicted trajectory
         admissible while the Laguerre increments decay (a = 0.5: below 1 % after about
-        10 samples).
+        10 samples).  Longer windows add rows that are nearly parallel (the Laguerre
+        input at neighbouring samples): ``backend="daqp"`` still solves them to the
+        optimum, the OSQP default becomes slow and only approximate
+        (``benchmarks/bench_window.py``, ``docs/dmpc.md``).
     du_min, du_max
         Limits on :math:`\\Delta u` per sample (V), ``du_min <= 0 <= du_max`` so that
         holding the input is always admissible; ``None``: no rate limit.

@@ -29,6 +29,16 @@ optimal (1) ``SOLVED``, soft-optimal (2) ``SOLVED_INACCURATE``, infeasible (-1)
 failed update) ``SOLVER_ERROR``; a non-finite ``p_1`` (or data that overflow) is
 ``NON_FINITE_INPUT`` without a solve.  Nothing raises.
 
+**Primal tolerance.**  DAQP accepts a working set whose constraints are violated by up to
+its ``primal_tol`` (DAQP's default 1e-6).  The rows of a constraint window beyond the
+default ten samples are the Laguerre input at neighbouring samples, nearly parallel, and
+a violation that small moves the solution along them: on the fast design's active loop
+(``benchmarks/bench_window.py``) windows of 20 to 60 samples gave first inputs up to
+2.7e-3 V from the exact optimum (a solve at 1e-12 whose KKT conditions are checked on
+their own).  With ``primal_tol = 1e-12`` every window gives the optimum to about
+1e-12 V, at the same cost per solve (interleaved on the recorded QPs: 4.5-6.6 us median
+either way), so that is this back end's default.
+
 **Certificate.**  With ``certify=True`` each solution's KKT residuals are
 computed, :math:`r_d = \\|P z + q + A^T y\\|_\\infty` and :math:`r_p = \\max(0,
 \\max(Az - u), \\max(l - Az))`, and ``certified`` is set when both are at most
@@ -50,7 +60,7 @@ from ..errors import SettingsError
 from .qp import OSQP_INFTY, QPStatus
 from .qp_problem import ConstrainedQP, QPSolution
 
-__all__ = ["DaqpBackend"]
+__all__ = ["DEFAULT_SETTINGS", "DaqpBackend"]
 
 #: DAQP's exit flags (``include/constants.h`` of DAQP) as :class:`QPStatus`.
 DAQP_STATUS = {
@@ -62,6 +72,9 @@ DAQP_STATUS = {
     -7: QPStatus.TIME_LIMIT,  # DAQP_EXIT_TIMELIMIT
 }
 
+
+#: Settings of the workspace unless given (see the module notes: the primal tolerance).
+DEFAULT_SETTINGS: dict[str, float] = {"primal_tol": 1e-12}
 
 _SOLVED = QPStatus.SOLVED
 
@@ -87,7 +100,9 @@ class DaqpBackend:
         :class:`~pavedesign.dmpc.qp.QPSettings`).
     **settings
         DAQP settings (``primal_tol``, ``dual_tol``, ``iter_limit``, ``time_limit`` ...;
-        see ``daqp.Model.settings``), set on the workspace at :meth:`setup`.
+        see ``daqp.Model.settings``), set on the workspace at :meth:`setup`.  The
+        default here is ``primal_tol = 1e-12`` (:data:`DEFAULT_SETTINGS`; DAQP's own is
+        1e-6), which costs nothing measurable: see the module notes.
 
     Attributes
     ----------
@@ -116,6 +131,7 @@ class DaqpBackend:
         self._daqp = daqp
         probe = daqp.Model()
         known = set(probe.settings)
+        settings = {**DEFAULT_SETTINGS, **settings}
         unknown = sorted(set(settings) - known)
         if unknown:
             raise SettingsError(

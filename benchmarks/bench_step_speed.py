@@ -70,6 +70,7 @@ class Timing:
 
     times: np.ndarray
     max_du: float = float("nan")  # max |u - u_ref| (V): cold DAQP, or the law
+    pass_medians: tuple[float, ...] = ()  # closed-loop rows: the median of each timed pass (s)
 
     @property
     def median_us(self) -> float:
@@ -87,6 +88,24 @@ def run_loop(plant, sd, ctrl, r, fd, repeats, record=False):
     times, ran, _, recs, p1s = closed_loop(plant, sd, ctrl, r, fd, repeats, record=record)
     keep = np.flatnonzero(ran) if record else []
     return times, ran, [recs[k] for k in keep], [p1s[k] for k in keep]
+
+
+def per_pass(times: np.ndarray) -> tuple[float, ...]:
+    """The median of each timed pass (rows of ``times``)."""
+    return tuple(float(v) for v in np.median(times, axis=1))
+
+
+def passes_text(res: dict[str, dict[str, Timing]]) -> str:
+    """One line per closed-loop row: the lowest, middle and highest of its passes'
+    medians -- a pass that other processes disturbed shows as a high one."""
+    lines = ["per-pass medians of the closed-loop rows (lowest / middle / highest, us):"]
+    for design, rows in res.items():
+        for name, t in rows.items():
+            if t.pass_medians:
+                v = np.array(t.pass_medians) * 1e6
+                lines.append(f"  {design}: {LABELS[name]}: {v.min():.2f} / {np.median(v):.2f} / "
+                             f"{v.max():.2f} ({v.size} passes)")  # fmt: skip
+    return "\n".join(lines)
 
 
 def timed(fns: Sequence[Callable[[int], object]], n: int, repeats: int) -> list[np.ndarray]:
@@ -143,10 +162,11 @@ def constrained_rows(plant, d, sd, repeats: int) -> dict[str, Timing]:
         if c is None:
             continue
         t_all, _, _, _ = run_loop(plant, sd, c, r_std, fd_std, repeats)
-        out[f"all_{key}"] = Timing(t_all.ravel())
+        out[f"all_{key}"] = Timing(t_all.ravel(), pass_medians=per_pass(t_all))
         t_act, ran, recs, p1s = run_loop(plant, sd, c, r_act, fd_act, repeats, record=True)
         P, A = np.array(c.P), np.array(c.A)
-        out[f"binding_{key}"] = Timing(t_act[:, ran].ravel(), u_error(L0, P, A, recs))
+        out[f"binding_{key}"] = Timing(t_act[:, ran].ravel(), u_error(L0, P, A, recs),
+                                       per_pass(t_act[:, ran]))  # fmt: skip
         if key == "osqp":  # on the QPs of the binding samples of the OSQP run, in order
             out |= baselines(d, P, A, recs, p1s, repeats)
     return out
@@ -197,7 +217,7 @@ def unconstrained_rows(plant, d, sd, repeats: int) -> dict[str, Timing]:
     v = np.random.default_rng(1).standard_normal(13)
     (floor,) = timed([lambda _: float(row @ v)], T, repeats)
     return {
-        "unconstrained": Timing(t.ravel(), law_error(plant, d, sd, r, fd)),
+        "unconstrained": Timing(t.ravel(), law_error(plant, d, sd, r, fd), per_pass(t)),
         "numpy_dot": Timing(floor),
     }
 
@@ -304,6 +324,8 @@ def main() -> None:
     print(f"pavedesign {pavedesign.__version__}, {shown}")
     res = measure(args.quick)
     print(table(res))
+    print()
+    print(passes_text(res))
     errs = [t.max_du for rows in res.values() for t in rows.values() if not np.isnan(t.max_du)]
     worst = max(errs)
     print(

@@ -211,6 +211,38 @@ def test_constrained_with_observer_equals_unconstrained_when_inactive(plant, des
     np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)  # V; the same law, two paths
 
 
+def test_a_bad_reference_holds_the_input_and_still_corrects_in_both_controllers(design, kd):
+    """One rule for both observer-based controllers: a NaN reference holds u(k-1) and the
+    observer still corrects with the valid measurement (no skipped correction), so the
+    unconstrained and the constrained controller (its QP inactive on this design) keep
+    the same estimate and input; a NaN measurement instead skips the correction."""
+    a = DMPCController(design, observer=kd)
+    b = ConstrainedDMPC(design, observer=kd, u_min=0.0, u_max=24.0)
+    runs = {}
+    for ctrl in (a, b):
+        ctrl.reset(0.5, u0=1.55)
+        us, est = [], []
+        for y, r in ((0.5, 4.0), (0.62, 4.0), (0.70, math.nan), (0.75, 4.0)):
+            us.append(float(ctrl.step(y, r)))
+            tele = ctrl.telemetry()
+            est.append([tele[f"dx_hat[{i}]"] for i in range(5)] + [tele["z_hat[load_t]"]])
+        assert tele["skipped_corrections"] == 0.0 and tele["measurement_ok"] == 1.0
+        runs[ctrl.name] = (np.array(us), np.array(est))
+    (ua, ea), (ub, eb) = runs["dmpc_observer"], runs["dmpc_constrained_observer"]
+    assert ua[2] == ua[1] and ub[2] == ub[1]  # the bad reference holds the input
+    np.testing.assert_allclose(ua, ub, rtol=0, atol=1e-9)  # V; the same law, two paths
+    np.testing.assert_allclose(ea, eb, rtol=1e-9, atol=1e-12)  # the states span m to Pa
+    # the estimate of the NaN-reference sample is the corrected one: it moved towards
+    # the measured 0.70 t, unlike a prediction-only step on a missing measurement
+    a.reset(0.5, u0=1.55)
+    a.step(0.5, 4.0)
+    a.step(0.62, 4.0)
+    a.step(math.nan, 4.0)
+    z_pred = a.telemetry()["z_hat[load_t]"]
+    assert a.telemetry()["skipped_corrections"] == 1.0
+    assert abs(ea[2, -1] - 0.70) < abs(z_pred - 0.70)
+
+
 def test_constrained_observer_respects_the_valve_with_nan_bursts(plant):
     fast = default_design(plant, fast=True)  # asks for 52 V unconstrained
     kf = design_kalman(plant, fast)

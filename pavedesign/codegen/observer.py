@@ -115,8 +115,9 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
 
     with :math:`F = I - L C_o`; a non-finite :math:`z` takes the rows of ``L = 0``
     (prediction only); a non-finite :math:`r` holds :math:`\\mathrm{clip}(u(k-1))` and
-    predicts with a zero increment.  ``corrected`` is 0 when the correction was skipped
-    (either case).  The branches are selected, never blended.
+    predicts with a zero increment, after the correction when :math:`z` is valid.
+    ``corrected`` is 0 when the correction was skipped (a non-finite :math:`z`).  The
+    branches are selected, never blended.
     """
     obs = _check(controller)
     if not isinstance(controller, DMPCController):
@@ -152,10 +153,14 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
     u_run = clamp(u_raw)
     next1 = apply_rows(z_rows, [*v1, u_run])[:no]
     next0 = apply_rows(z_rows0, [*v0, u_run])[:no]
-    # a non-finite reference: hold clip(u_prev), predict with u_a = that voltage
+    # a non-finite reference: hold clip(u_prev), correct with a valid z, predict with
+    # u_a = that voltage (as the Python step and the constrained controller)
     u_hold = clamp(up)
-    vh = zeta + [ca.SX(0.0)] * ns + [ca.SX(0.0), u_hold]
-    nexth = apply_rows(z_rows0, vh)[:no]
+    vh1 = zeta + [z[j] for j in range(ns)] + [ca.SX(0.0), u_hold]
+    vh0 = zeta + [ca.SX(0.0)] * ns + [ca.SX(0.0), u_hold]
+    nexth1 = apply_rows(z_rows, vh1)[:no]
+    nexth0 = apply_rows(z_rows0, vh0)[:no]
+    nexth = [ca.if_else(meas_ok, nexth1[i], nexth0[i]) for i in range(no)]
     u = ca.if_else(r_ok, u_run, u_hold)
     chi_next = [
         ca.if_else(r_ok, ca.if_else(meas_ok, next1[i], next0[i]), nexth[i]) for i in range(no)
@@ -167,7 +172,7 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
         for j in range(1, ns):
             acc = acc + float(L[i, j]) * (z[j] - chi[n + j])
         corr.append(chi[i] + acc)
-    corrected = ca.logic_and(meas_ok, r_ok)
+    corrected = meas_ok
     chi_hat = [ca.if_else(corrected, corr[i], chi[i]) for i in range(no)]
     return ca.Function(
         STEP_FUNCTION,

@@ -93,7 +93,9 @@ class DMPCController:
 
     With an observer: a NaN (or implausible load) measurement skips the correction and
     the law runs on the prediction (counted in ``skipped_corrections``); a non-finite
-    reference holds ``u(k-1)`` and the observer predicts with a zero increment.
+    reference holds ``u(k-1)``, and the observer still corrects with a valid measurement
+    (as :class:`~pavedesign.dmpc.ConstrainedDMPC`'s does) and predicts with a zero
+    increment.
     """
 
     name = "dmpc"
@@ -348,12 +350,12 @@ class DMPCController:
         u_prev = self._up[0]
         zeta = self._zeta
         if not math.isfinite(rf):
-            # hold u(k-1); the observer predicts with a zero increment (u_a = u_prev)
+            # hold u(k-1); the observer corrects with a valid measurement, as
+            # ConstrainedDMPC's does, and predicts with a zero increment (u_a = u_prev)
             u = min(max(u_prev, self.u_min), self.u_max) if self.clamp else u_prev
-            v = zeta + [0.0] * ns + [0.0, u]
-            self._skipped += 1
-            self._chi_hat = np.array(zeta[:no])
-            self._zeta = self._obs_law0[1](v)
+            self._correct(z, meas_ok)
+            z_law = self._obs_law[1] if meas_ok else self._obs_law0[1]
+            self._zeta = z_law(zeta + (zl if meas_ok else [0.0] * ns) + [0.0, u])
             self._up = [u]
             self._tv = (0.0, u, False, False, 0.0, meas_ok)
             return u
@@ -364,18 +366,25 @@ class DMPCController:
         if not math.isfinite(u_raw):  # cannot happen with finite data; be safe
             u_raw, ok = u_prev, False
         u = min(max(u_raw, self.u_min), self.u_max) if self.clamp else u_raw
-        if meas_ok:
-            zb = np.array(zeta[:no])
-            self._chi_hat = zb + self._L @ (z - zb[no - ns :])
-        else:
-            self._skipped += 1
-            self._chi_hat = np.array(zeta[:no])
+        self._correct(z, meas_ok)
         v.append(u)
         self._zeta = z_law(v)
         self._up = [u]
         e = float(self._Mrow @ self._chi_hat[no - ns :]) - rf
         self._tv = (u - u_prev, u_raw, u != u_raw, ok, e, meas_ok)
         return u
+
+    def _correct(self, z: np.ndarray, meas_ok: bool) -> None:
+        """The estimate :math:`\\hat\\chi(k|k)`: the prediction corrected with ``z`` when
+        every measured signal is valid, else the prediction (the correction counted as
+        skipped)."""
+        no, ns = self._no, self._ns
+        zb = np.array(self._zeta[:no])
+        if meas_ok:
+            self._chi_hat = zb + self._L @ (z - zb[no - ns :])
+        else:
+            self._skipped += 1
+            self._chi_hat = zb
 
     @property
     def estimate(self) -> np.ndarray | None:

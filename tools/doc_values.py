@@ -1,16 +1,18 @@
-"""The named results the docs quote (``<!-- value: NAME -->x`` in ``docs/*.md``, README.md).
+"""The named results the docs quote (placeholders ``{{ NAME:SPEC }}`` of ``docs/src/*.md``).
 
 Each group is a function of no arguments returning ``{key: value}``; the named result is
 ``group.key``.  Everything goes through the public API (one exception: the MRAC's bias
-radius, which has no public name), computed once per test session (:func:`named_value`
-caches the groups), and costs about 15 s in all: the DMPC designs and their reviews, the
-plant's poles, the paper's and the code's constants, a few tuning evaluations and the
-MRAC's second-order fit (about 3 s).
-``tests/test_docs_numbers.py`` checks every quote against these values and that every name
-group here is quoted somewhere (no dead groups).
+radius, which has no public name), computed once per process (:func:`named_value` caches
+the groups), and costs about 15 s in all: the DMPC designs and their reviews, the plant's
+poles, the paper's and the code's constants, a few tuning evaluations and the MRAC's
+second-order fit (about 3 s).
+``tools/render_docs.py`` fills the placeholders from here; ``tests/test_docs_numbers.py``
+checks that every placeholder names a value here and that every group is quoted
+somewhere (no dead groups).
 
-To quote a new number: add it to a group (or a new group), write the marker before the
-number in the doc, and run ``python -m pytest tests/test_docs_numbers.py``.
+To quote a new number: add it to a group (or a new group), write ``{{ group.key:.2f }}``
+(any Python format spec) in the source under ``docs/src/``, and run
+``python -m tools.render_docs`` from the repository root.
 """
 
 from __future__ import annotations

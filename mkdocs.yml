@@ -41,6 +41,9 @@ plugins:
         python:
           paths: ["."]
           options:
+            # the docstrings' reST roles and math as Markdown (inline $..$, $$ blocks)
+            extensions:
+              - tools/griffe_rst.py:RstToMarkdown
             docstring_style: numpy
             show_source: false
             show_root_heading: false
@@ -52,6 +55,9 @@ plugins:
             merge_init_into_class: true
             show_submodules: false
             heading_level: 2
+# MathJax draws the math (pymdownx.arithmatex) in the browser.
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 validation:
   omitted_files: warn
   absolute_links: warn

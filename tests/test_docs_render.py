@@ -26,8 +26,8 @@ def test_committed_doc_equals_its_rendered_source(source):
 
     out = target(source)
     assert out.read_text(encoding="utf-8") == render_file(source, named_value), (
-        f"{_rel(out)} differs from the rendering of {_rel(source)}: edit the source and run "
-        f"`{COMMAND}` from the repository root"
+        f"{_rel(out)} differs from the rendering of {_rel(source)}: edit the source (move any "
+        f"edit made to {_rel(out)} itself into it) and run `{COMMAND}` from the repository root"
     )
 
 

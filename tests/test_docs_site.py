@@ -39,3 +39,18 @@ def test_mkdocs_runs_the_generator_and_builds_strictly():
     docs = re.search(r"\ndocs = \[\n(.*?)\n\]", extra, re.S)[1]
     for package in ("mkdocs", "mkdocstrings[python]", "mkdocs-jupyter", "mkdocs-gen-files"):
         assert f'"{package}>=' in docs
+
+
+def test_the_docstrings_rest_markup_becomes_markdown():
+    from tools.griffe_rst import rst_to_markdown
+
+    text = (
+        "Zero-order hold:\n\n    .. math::\n        A_d = e^{A t}\n\n        + 0\n\n"
+        "    with :math:`G` the plant, :func:`~pavedesign.lti.feedback`, :class:`StateSpace`"
+        " and :meth:`the step <Controller.step>`.\n\nParameters\n----------\n"
+    )
+    assert rst_to_markdown(text) == (
+        "Zero-order hold:\n\n    $$\n    A_d = e^{A t}\n    + 0\n    $$\n\n"
+        "    with $G$ the plant, `feedback`, `StateSpace` and `the step`.\n\n"
+        "Parameters\n----------\n"
+    )

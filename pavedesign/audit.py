@@ -42,6 +42,7 @@ __all__ = [
     "leakage_sensitivity",
     "literal_eq45_pressure_term",
     "model_checks",
+    "mrac_rate_units",
     "TermAudit",
     "audit_equations",
     "audit_json",
@@ -365,3 +366,30 @@ def literal_eq45_pressure_term(plant: Plant) -> ModelCheck:
 def model_checks(plant: Plant) -> tuple[ModelCheck, ...]:
     """Every named model check (:func:`literal_eq45_pressure_term`)."""
     return (literal_eq45_pressure_term(plant),)
+
+
+def mrac_rate_units() -> dict[str, str]:
+    """Units of the MRAC's adaptation rates, derived with :data:`pavedesign.units.ureg`.
+
+    From the laws :math:`\\dot\\theta_i = \\mp\\gamma_i \\varphi_i e` (Eq. 18-19 and the
+    bias): ``[gamma_i] = [theta_i] / (s [phi_i] [e])`` with ``theta_1, theta_2`` in V/t,
+    ``theta_0`` in V, the regressors ``r - y_0, y - y_0`` and the error ``e`` in t
+    (tonne-force) and ``1`` for the bias.
+
+    Returns
+    -------
+    dict
+        ``gamma_1``, ``gamma_2``, ``gamma_0`` -> the unit as text, e.g. ``"V/(t^3 s)"``.
+    """
+    V, t, s = ureg.volt, ureg.force_metric_ton, ureg.second
+    laws = {"gamma_1": (V / t, t), "gamma_2": (V / t, t), "gamma_0": (V, 1)}
+    symbols = {"volt": "V", "force_metric_ton": "t", "second": "s"}
+    out = {}
+    for name, (theta, phi) in laws.items():
+        unit = (1 * theta / (s * phi * t)).to_reduced_units().units
+        order = list(symbols)  # V, then t, then s
+        items = sorted(dict(unit._units).items(), key=lambda kv: order.index(kv[0]))
+        part = [f"{symbols[k]}^{-p:g}" if -p != 1 else symbols[k] for k, p in items if p < 0]
+        top = " ".join(symbols[k] if p == 1 else f"{symbols[k]}^{p:g}" for k, p in items if p > 0)
+        out[name] = f"{top or '1'}/({' '.join(part)})" if len(part) > 1 else f"{top}/{part[0]}"
+    return out

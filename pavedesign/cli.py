@@ -58,6 +58,7 @@ HEADLINE_COLUMNS = ("settling_time_s", "overshoot_pct", "iae", "u_max_V")
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .outdir import output_dir
     from .report import ReproduceSettings, reproduce
+    from .report.claims import tally_text
 
     settings = ReproduceSettings(
         model=args.model,
@@ -90,7 +91,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return 0
     print(f"wrote {len(summary.files)} files to {summary.out} in {summary.runtime_s:.1f} s")
     print(f"  report: {summary.out / 'report.md'}, metrics: {summary.out / 'metrics.csv'}")
-    print(f"claims of the paper that hold on the model: {held} of {len(summary.claims)}")
+    print(tally_text(summary.claims))
     for c in summary.claims:
         print(f"  [{c.verdict}] {c.claim}")
     print("0.5 t -> 4 t step (settling s, overshoot %, IAE t*s, peak V):")

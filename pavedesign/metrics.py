@@ -224,6 +224,7 @@ def settling_time(
     band: float = SETTLING_BAND,
     y_final: float | None = None,
     y_initial: float | None = None,
+    t_step: float | None = None,
 ) -> float:
     """Settling time: first time after which ``y`` stays inside the band to the end.
 
@@ -240,12 +241,15 @@ def settling_time(
     band
         Relative band (0.02 is the 2 % settling time).
     y_final, y_initial
-        Final and initial value; default the last and first sample.
+        Final and initial value; default the last sample and the first one read.
+    t_step
+        Time of the reference step (s): only the record from it on is read and the
+        time is measured from it.  Default ``t[0]``.
 
     Returns
     -------
     float
-        Settling time measured from ``t[0]`` (the last exit from the band interpolated
+        Settling time measured from ``t_step`` (the last exit from the band interpolated
         linearly between samples); ``math.inf`` if the response is outside the band at
         the end or not seen inside it long enough (never a lower bound); 0 for a zero
         step.
@@ -258,7 +262,19 @@ def settling_time(
         0.1 (t_{end} - t_0)), \\text{ else } \\infty
     """
     t, y = _signals(t, y)
-    return float(settling_time_batch(t, y, band=band, y_final=y_final, y_initial=y_initial)[0])
+    if t_step is not None:
+        keep = t >= t_step
+        if not keep.any():
+            raise SettingsError(
+                f"t_step = {t_step!r} s lies after the record's end {t[-1]:g} s; give the "
+                "time of a step inside the record"
+            )
+        lead = float(t[keep][0]) - float(t_step)
+        t, y = t[keep], y[keep]
+    else:
+        lead = 0.0
+    ts = settling_time_batch(t, y, band=band, y_final=y_final, y_initial=y_initial)[0]
+    return float(ts) + lead
 
 
 # --------------------------------------------------------------------------- step metrics

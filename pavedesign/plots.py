@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -19,6 +20,11 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "CONTROLLER_STYLE",
+    "ENVELOPE_S",
+    "FIGURE_METADATA_KEY",
+    "figure_texts",
+    "minmax_bins",
+    "save_figure",
     "plot_constraint_study",
     "plot_controls",
     "plot_envelope",
@@ -31,6 +37,11 @@ __all__ = [
     "plot_sensitivities",
     "plot_tracking",
 ]
+
+
+#: Bin width (s) of the min/max decimation of ringing records: more than one period
+#: (0.32 s) of the 19.7 rad/s cylinder mode, so that each bin holds its envelope.
+ENVELOPE_S = 0.5
 
 
 def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) -> Figure:
@@ -48,7 +59,11 @@ def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) ->
     matplotlib.figure.Figure
     """
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
-    ax.plot(resp.t, resp.y, label=f"model, step {resp.v0:g} -> {resp.v1:g} V")
+    tm, lo, hi, mean = minmax_bins(resp.t, resp.y, ENVELOPE_S)
+    ax.fill_between(tm, lo, hi, color="C0", alpha=0.3, lw=0,
+                    label=f"model, step {resp.v0:g} -> {resp.v1:g} V: ringing, min-max "
+                    f"over each {ENVELOPE_S:g} s")  # fmt: skip
+    ax.plot(tm, mean, color="C0", lw=1.2, label=f"model: mean over each {ENVELOPE_S:g} s")
     band = 0.02 * abs(resp.final_value - resp.y[0])
     ax.axhspan(resp.final_value - band, resp.final_value + band, color="0.85", label="2 % band")
     if resp.settling_time_s < resp.t[-1]:
@@ -75,10 +90,13 @@ def plot_open_loop(resp: OpenLoopResponse, *, paper_settling_s: float = 12.0) ->
 #: unconstrained DMPC is drawn wide and pale, the constrained one dashed on top, so that
 #: both can be seen where they coincide.
 CONTROLLER_STYLE: dict[str, dict[str, Any]] = {
-    "pid": {"color": "C0", "label": "PID (baseline)"},
+    "pid": {"color": "C0", "label": "PID (assumed baseline, MIGO tuning)"},
     "mrac": {"color": "C2", "label": "MRAC"},
     "dmpc": {"color": "C1", "label": "DMPC (unconstrained)", "lw": 3.5, "alpha": 0.45},
-    "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)", "ls": "--"},
+    "dmpc_constrained": {"color": "C3", "label": "DMPC (constrained, OSQP)", "ls": "--",
+                         "marker": "o", "markevery": (0.0, 0.08)},
+    "dmpc_observer": {"color": "C9", "label": "DMPC measuring the load only (Kalman filter)",
+                      "ls": ":", "lw": 1.8, "marker": "s", "markevery": (0.04, 0.08)},
     "dmpc_fast": {"color": "C1", "label": "(a) fast DMPC, unconstrained law"},
     "dmpc_fast_clamped": {"color": "C4", "label": "(b) fast DMPC, law clamped to the range"},
     "dmpc_fast_constrained": {
@@ -86,20 +104,47 @@ CONTROLLER_STYLE: dict[str, dict[str, Any]] = {
         "label": "(c) fast DMPC, constrained (QP)",
         "ls": "--",
     },
-}
+}  # fmt: skip
 
 
 def _style(name: str, i: int, labels: Mapping[str, str] | None = None) -> dict[str, Any]:
-    st: dict[str, Any] = {"ls": "-", "lw": 1.4, "alpha": 1.0}
-    st.update(CONTROLLER_STYLE.get(name, {"color": f"C{4 + i % 6}", "label": name}))
+    st: dict[str, Any] = {"ls": "-", "lw": 1.4, "alpha": 1.0, "marker": None, "markevery": None}
+    base = name.split(" (")[0]  # a run named "mrac (Table II rates)" keeps the MRAC's colour
+    default = {"color": f"C{4 + i % 6}", "label": name}
+    st.update(CONTROLLER_STYLE.get(name, CONTROLLER_STYLE.get(base, default)))
+    if name not in CONTROLLER_STYLE and base in CONTROLLER_STYLE:
+        st["label"] = name
     if labels and name in labels:
         st["label"] = labels[name]
     return st
 
 
 def _line(st: dict[str, Any], **kw: Any) -> dict[str, Any]:
-    """Matplotlib line keywords of a style."""
-    return {"color": st["color"], "ls": st["ls"], "lw": st["lw"], "alpha": st["alpha"], **kw}
+    """Matplotlib line keywords of a style (markers at offset places, so that coinciding
+    curves stay apart)."""
+    out = {"color": st["color"], "ls": st["ls"], "lw": st["lw"], "alpha": st["alpha"]}
+    if st.get("marker"):
+        out.update(marker=st["marker"], markevery=st["markevery"], ms=4, mfc="none")
+    return out | kw
+
+
+def minmax_bins(t: np.ndarray, y: np.ndarray, width_s: float) -> tuple[np.ndarray, ...]:
+    """Min/max decimation: ``(t_mid, y_min, y_max, y_mean)`` over bins of ``width_s``.
+
+    A lightly damped ringing faster than a figure's pixels draws as a filled band; its
+    envelope (the min and max of each bin) and mean draw what the eye can read.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    edges = np.arange(t[0], t[-1] + width_s, width_s)
+    k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, edges.size - 1)
+    used = np.unique(k)
+    lo = np.full(edges.size, np.inf)
+    hi = np.full(edges.size, -np.inf)
+    np.minimum.at(lo, k, y)
+    np.maximum.at(hi, k, y)
+    mean = np.bincount(k, y, edges.size) / np.maximum(np.bincount(k, None, edges.size), 1)
+    mid = np.minimum(edges + width_s / 2, t[-1])
+    return mid[used], lo[used], hi[used], mean[used]
 
 
 def _output_label(result) -> str:
@@ -110,7 +155,12 @@ def _output_label(result) -> str:
 
 
 def plot_responses(
-    results, *, title: str, show_model: bool = False, labels: Mapping[str, str] | None = None
+    results,
+    *,
+    title: str,
+    show_model: bool = False,
+    labels: Mapping[str, str] | None = None,
+    envelope_s: float | None = None,
 ) -> Figure:
     """Output of several closed-loop runs of one scenario with its set-point (Fig. 5, 6, 9).
 
@@ -125,6 +175,10 @@ def plot_responses(
     labels
         Legend labels by controller name instead of :data:`CONTROLLER_STYLE`'s (to say
         what ran, e.g. a QP that was never solved).
+    envelope_s
+        Draw each run by min/max decimation over bins of this width (s), the min-max
+        band pale and the bin mean as the line (:func:`minmax_bins`), instead of every
+        sample: for records whose ringing would draw as a filled band.
 
     Returns
     -------
@@ -136,9 +190,15 @@ def plot_responses(
     ax.plot(ref.t, ref.r, color="k", ls="--", lw=1.2, label="set-point r")
     for i, res in enumerate(results):
         st = _style(res.controller, i, labels)
-        ax.plot(res.t, res.y, **_line(st, label=st["label"]))
+        if envelope_s:
+            tm, lo, hi, mean = minmax_bins(res.t, res.y, envelope_s)
+            ax.fill_between(tm, lo, hi, color=st["color"], alpha=0.18, lw=0)
+            ax.plot(tm, mean, **_line(st, label=f"{st['label']} (mean; band: min-max)"))
+        else:
+            ax.plot(res.t, res.y, **_line(st, label=st["label"]))
         if show_model and res.y_model is not None:
-            ax.plot(res.t, res.y_model, color=st["color"], ls=":", label=f"{st['label']}: y_m")
+            ax.plot(res.t, res.y_model, color=st["color"], ls="-.", lw=1.0,
+                    label=f"{st['label']}: its reference model y_m")  # fmt: skip
     ax.set_xlabel("time (s)")
     ax.set_ylabel(_output_label(ref))
     ax.set_title(title)
@@ -252,8 +312,11 @@ def plot_envelope(
         Outputs, ``(R, T)``; runs that diverged (non-finite) are left out.
     r
         Set-point, ``(T,)``.
-    title, ylabel, label
+    title, ylabel
         Texts of the figure.
+    label
+        The controller's name (its colour and words of :data:`CONTROLLER_STYLE`), or
+        any words.
 
     Returns
     -------
@@ -261,12 +324,14 @@ def plot_envelope(
     """
     Y = np.asarray(Y, dtype=float)
     ok = np.all(np.isfinite(Y), axis=1)
+    st = _style(label, 0)  # a controller's name: its colour and words of CONTROLLER_STYLE
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     ax.plot(t, r, color="k", ls="--", lw=1.2, label="set-point r")
     if ok.any():
         Yo = Y[ok]
-        ax.fill_between(t, Yo.min(0), Yo.max(0), color="C1", alpha=0.25, label=f"{label} min-max")
-        ax.plot(t, np.median(Yo, 0), color="C1", lw=1.5, label=f"{label} median")
+        ax.fill_between(t, Yo.min(0), Yo.max(0), color=st["color"], alpha=0.25,
+                        label=f"{st['label']}: min-max over the runs")  # fmt: skip
+        ax.plot(t, np.median(Yo, 0), color=st["color"], lw=1.5, label=f"{st['label']}: median")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(f"{title} ({int(ok.sum())} of {Y.shape[0]} runs finite)")
@@ -316,14 +381,16 @@ def plot_envelopes(
             ax.fill_between(m.t, Y[ok].min(0), Y[ok].max(0), color=st["color"], alpha=0.3,
                             label="min-max")  # fmt: skip
             ax.plot(m.t, np.median(Y[ok], 0), color=st["color"], lw=1.4, label="median")
-        ax.set_title(f"{st['label']} ({int(ok.sum())}/{Y.shape[0]} finite)", fontsize=9)
-        ax.set_xlabel("time (s)")
-        if windows and name in windows:
-            ax.set_xlim(*windows[name])
+        a, b = windows[name] if windows and name in windows else (m.t[0], m.t[-1])
+        ax.set_xlim(a, b)
+        words = st["label"].replace(" (", "\n(", 1)  # the name, then its note
+        ax.set_title(f"{words}\n{int(ok.sum())}/{Y.shape[0]} finite; "
+                     f"time {a:.3g} to {b:.3g} s: a {b - a:.3g} s window", fontsize=8)  # fmt: skip
+        ax.set_xlabel("time (s), this panel's own range")
+        ax.set_ylabel("total load (t)")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].set_ylabel("total load (t)")
     axes[0, 0].legend(loc="lower right", fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle(f"{title}\nEACH PANEL HAS ITS OWN TIME RANGE (in its title)")
     return fig
 
 
@@ -367,14 +434,20 @@ def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -
             st = _style(res.controller, i)
             tag = st["label"].split(")")[0] + ")" if st["label"].startswith("(") else st["label"]
             kw = {"color": st["color"], "ls": st["ls"], "alpha": 0.6 if left_range[i] else 1.0}
-            ax_y.plot(res.t, res.y, lw=1.3, label=st["label"], **kw)
             applied = res.u if res.u_applied is None else res.u_applied
+            lab = (
+                f"{tag} commanded ({np.nanmin(res.u):.4g} to {np.nanmax(res.u):.4g} V; "
+                "the valve clips it)"
+            )
+            if col == 1 and left_range[i]:  # a wound-up run: its min-max envelope per bin
+                for ax, sig, alpha in ((ax_y, res.y, 0.45), (ax_u, applied, 0.45),
+                                       (ax_u, res.u, 0.2)):  # fmt: skip
+                    tm, a_lo, a_hi, _ = minmax_bins(res.t, sig, ENVELOPE_S)
+                    ax.fill_between(tm, a_lo, a_hi, color=st["color"], alpha=alpha, lw=0)
+                continue
+            ax_y.plot(res.t, res.y, lw=1.3, label=st["label"], **kw)
             ax_u.step(res.t, applied, where="post", lw=1.3, **kw)
             if left_range[i]:
-                lab = (
-                    f"{tag} commanded ({np.nanmin(res.u):.4g} to {np.nanmax(res.u):.4g} V; "
-                    "the valve clips it)"
-                )
                 ax_u.step(res.t, res.u, where="post", color=st["color"], ls=":", lw=1.0, label=lab)
         ax_y.set_xlim(a, b)
         ax_u.set_xlabel("time (s)")
@@ -391,15 +464,53 @@ def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -
     axes[1, 0].set_ylim(lo - 1.25 * span, hi + 1.5 * span)
     axes[1, 1].set_yscale("symlog", linthresh=max(abs(lo), abs(hi), 1.0))
     axes[0, 0].set_title(f"{t0:g}-{t1:g} s (traces beyond the axes are cut)")
-    axes[0, 1].set_title("whole run")
+    axes[0, 1].set_title(f"whole run (a wound-up run: min-max over each {ENVELOPE_S:g} s)")
     axes[1, 0].set_title("voltage reaching the plant (as the load), commanded (dotted)")
-    axes[1, 1].set_title("the same, symmetric-log scale")
+    axes[1, 1].set_title("the same, symmetric-log scale (pale: commanded, min-max)")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     more = axes[1, 0].get_legend_handles_labels()
     fig.legend(handles + more[0], labels + more[1], loc="outside lower center", ncol=3,
                fontsize="small")  # fmt: skip
     fig.suptitle(title)
     return fig
+
+
+#: Key of the PNG text chunk in which :func:`save_figure` stores what a figure shows.
+FIGURE_METADATA_KEY = "pavedesign-figure"
+
+
+def figure_texts(fig: Figure) -> dict[str, Any]:
+    """What a figure says in words: per axes with data its title, x and y labels (those
+    of a sharing axes where it has none) and legend labels, and the labels of the
+    figure's own legends."""
+
+    def legend(leg: Any) -> list[str]:
+        return [tx.get_text() for tx in leg.get_texts()] if leg is not None else []
+
+    def label(ax: Any, which: str) -> str:
+        """The axis label, or that of an axes sharing the axis (drawn once per column)."""
+        shared = getattr(ax, f"get_shared_{which}_axes")().get_siblings(ax)
+        own = getattr(ax, f"get_{which}label")()
+        return own or next((t for a in shared if (t := getattr(a, f"get_{which}label")())), "")
+
+    axes = [
+        {"title": ax.get_title(), "xlabel": label(ax, "x"), "ylabel": label(ax, "y"),
+         "legend": legend(ax.get_legend())}
+        for ax in fig.axes
+        if ax.has_data()
+    ]  # fmt: skip
+    return {"suptitle": fig._suptitle.get_text() if fig._suptitle else "", "axes": axes,
+            "legends": [t for leg in fig.legends for t in legend(leg)]}  # fmt: skip
+
+
+def save_figure(fig: Figure, path: Any, *, dpi: int = 110) -> Any:
+    """Save ``fig`` as a PNG with :func:`figure_texts` (JSON) in its text chunk
+    :data:`FIGURE_METADATA_KEY`, so that a test can read the labels back; close it."""
+    import json
+
+    fig.savefig(path, dpi=dpi, metadata={FIGURE_METADATA_KEY: json.dumps(figure_texts(fig))})
+    plt.close(fig)
+    return path
 
 
 def _loops(loops: LoopAnalysis | Sequence[LoopAnalysis]) -> list[LoopAnalysis]:
@@ -434,26 +545,35 @@ def plot_loop_bode(
     -------
     matplotlib.figure.Figure
     """
-    fig, (am, ap) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, layout="constrained")
+    fig, (am, ap) = plt.subplots(2, 1, figsize=(8, 7), sharex=True, layout="constrained")
+    phases = []
+    w_low = math.inf
     for i, a in enumerate(_loops(loops)):
         w = a.frequency_grid()
+        w_low = min(w_low, float(w[0]))
         Lw = a.frequency_response(w)
         m = a.margins
-        (line,) = am.semilogx(w, 20 * np.log10(np.abs(Lw)), lw=1.2, label=_label(a))
-        c = line.get_color()
-        ap.semilogx(w, np.degrees(np.unwrap(np.angle(Lw))), lw=1.2, color=c)
+        c = _style(a.controller, i)["color"]
+        ph_all = np.degrees(np.unwrap(np.angle(Lw)))
+        phases.append(ph_all)
+        gm = (f"GM {m.gain_margin_db:.1f} dB @ " + (f"{m.w_gain_margin:.3g} rad/s"
+              if m.w_gain_margin > 0 else f"0 rad/s (drawn at {w[0]:.0e})")
+              if np.isfinite(m.gain_margin_db) else "GM inf")  # fmt: skip
+        pm = (f"PM {m.phase_margin_deg:.1f} deg @ {m.w_phase_margin:.3g} rad/s"
+              if np.isfinite(m.w_phase_margin) else "PM inf")  # fmt: skip
+        am.semilogx(w, 20 * np.log10(np.abs(Lw)), lw=1.2, color=c,
+                    label=f"{_label(a)}: {gm}; {pm}")  # fmt: skip
+        ap.semilogx(w, ph_all, lw=1.2, color=c)
         if np.isfinite(m.w_phase_margin):
             pw = m.w_phase_margin
             am.plot([pw], [0.0], "o", color=c, ms=5)
-            ph = np.degrees(np.unwrap(np.angle(Lw)))[int(np.argmin(np.abs(w - pw)))]
-            ap.plot([pw], [ph], "o", color=c, ms=5)
-            ap.annotate(f"PM {m.phase_margin_deg:.0f} deg", (pw, ph), fontsize=7, color=c,
-                        xytext=(4, 4 + 9 * i), textcoords="offset points")  # fmt: skip
+            ap.plot([pw], [ph_all[int(np.argmin(np.abs(w - pw)))]], "o", color=c, ms=5)
         if np.isfinite(m.w_gain_margin) and np.isfinite(m.gain_margin_db):
             gw = max(m.w_gain_margin, w[0])
             am.plot([gw, gw], [0.0, -m.gain_margin_db], color=c, lw=2.0, alpha=0.7)
-            am.annotate(f"GM {m.gain_margin_db:.1f} dB", (gw, -m.gain_margin_db), fontsize=7,
-                        color=c, xytext=(4, -10 - 9 * i), textcoords="offset points")  # fmt: skip
+    am.plot([], [], "o", color="0.3", ms=5, label="phase margin: where |L| = 0 dB")
+    am.plot([], [], color="0.3", lw=2.0, alpha=0.7,
+            label="gain margin: stem from |L| up to 0 dB where arg L = -180 deg")  # fmt: skip
     for ax in (am, ap):
         for f, _text in marks:
             ax.axvline(f, color="0.6", lw=0.8, ls=":")
@@ -462,14 +582,16 @@ def plot_loop_bode(
         am.annotate(text, (f, 0.02), xycoords=("data", "axes fraction"), fontsize=7,
                     rotation=90, va="bottom", ha="right", color="0.4")  # fmt: skip
     am.axhline(0.0, color="k", lw=0.8)
-    for k in range(-3, 2):
-        ap.axhline(-180.0 + 360.0 * k, color="k", lw=0.6, ls="--")
-    lo, hi = ap.get_ylim()
-    ap.set_ylim(max(lo, -900.0), min(hi, 400.0))
+    ph = np.concatenate(phases) if phases else np.array([-180.0])
+    lo, hi = float(np.min(ph)) - 30.0, float(np.max(ph)) + 30.0
+    for k in range(int(np.floor((lo + 180.0) / 360.0)), int(np.ceil((hi + 180.0) / 360.0)) + 1):
+        if lo <= -180.0 + 360.0 * k <= hi:
+            ap.axhline(-180.0 + 360.0 * k, color="k", lw=0.6, ls="--")
+    ap.set_ylim(lo, hi)
     am.set_ylabel("|L| (dB)")
     ap.set_ylabel("arg L (deg)")
-    ap.set_xlabel("frequency (rad/s)")
-    am.legend(fontsize=8)
+    ap.set_xlabel(f"frequency (rad/s); a margin at 0 rad/s is drawn at {w_low:.0e} rad/s")
+    fig.legend(*am.get_legend_handles_labels(), loc="outside lower center", fontsize=7, ncol=1)
     am.set_title(title)
     return fig
 
@@ -501,11 +623,11 @@ def plot_loop_nyquist(
     th = np.linspace(0.0, 2 * np.pi, 400)
     ax.plot(np.cos(th), np.sin(th), color="0.5", lw=0.8, ls="--", label="unit circle")
     ax.plot([-1.0], [0.0], "k+", ms=10)
-    for a in _loops(loops):
+    for i, a in enumerate(_loops(loops)):
         w = a.frequency_grid()
         Lw = a.frequency_response(w)
-        (line,) = ax.plot(Lw.real, Lw.imag, lw=1.2, label=_label(a))
-        c = line.get_color()
+        c = _style(a.controller, i)["color"]
+        ax.plot(Lw.real, Lw.imag, lw=1.2, label=_label(a), color=c)
         ax.plot(Lw.real, -Lw.imag, lw=0.8, ls=":", color=c)
         r = 1.0 / a.margins.Ms
         ax.plot(-1.0 + r * np.cos(th), r * np.sin(th), color=c, lw=0.8,
@@ -532,12 +654,12 @@ def plot_sensitivities(
     matplotlib.figure.Figure
     """
     fig, (a_s, a_t) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
-    for a in _loops(loops):
+    for i, a in enumerate(_loops(loops)):
         w = a.frequency_grid()
         m = a.margins
-        (line,) = a_s.semilogx(w, 20 * np.log10(np.abs(a.sensitivity(w))), lw=1.2,
-                               label=f"{_label(a)}: Ms = {m.Ms:.2f}")  # fmt: skip
-        c = line.get_color()
+        c = _style(a.controller, i)["color"]
+        a_s.semilogx(w, 20 * np.log10(np.abs(a.sensitivity(w))), lw=1.2, color=c,
+                     label=f"{_label(a)}: Ms = {m.Ms:.2f}")  # fmt: skip
         a_t.semilogx(w, 20 * np.log10(np.abs(a.complementary_sensitivity(w))), lw=1.2, color=c,
                      label=f"{_label(a)}: Mt = {m.Mt:.2f}")  # fmt: skip
         a_s.plot([max(m.w_ms, w[0])], [20 * np.log10(m.Ms)], "o", color=c, ms=5)

@@ -102,6 +102,21 @@ def test_settling_time_of_a_first_order_step_in_the_old_api():
     )
 
 
+def test_settling_time_counts_from_the_step():
+    """A step at 1 s: t_step measures from it (the report's metrics), t[0] from 0 s."""
+    t = np.linspace(0, 40, 40001)
+    y = np.where(t < 1.0, 0.0, 1 - np.exp(-(t - 1.0) / TAU))
+    from_step = settling_time(t, y, y_final=1.0, y_initial=0.0, t_step=1.0)
+    # 1e-5 s: the last exit from the band is interpolated linearly on a 1 ms grid
+    assert from_step == pytest.approx(TAU * math.log(50), abs=1e-5)
+    assert settling_time(t, y, y_final=1.0, y_initial=0.0) == pytest.approx(from_step + 1.0)
+    # a step between two samples: measured from the step, not from the next sample
+    off = settling_time(t, y, y_final=1.0, y_initial=0.0, t_step=0.9995)
+    assert off == pytest.approx(from_step + 0.0005, abs=1e-9)
+    with pytest.raises(SettingsError, match="t_step"):
+        settling_time(t, y, t_step=41.0)
+
+
 def test_rise_time_never_reached_is_inf():
     t = np.linspace(0, 1, 11)
     assert rise_time(t, 0.5 * t, y_final=1.0, y_initial=0.0) == math.inf

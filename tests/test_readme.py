@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parent.parent / "README.md"
 
 
@@ -53,3 +55,7 @@ def test_the_tour_runs_and_keeps_the_valve_range(tmp_path):
     assert 0.0 <= u_min <= u_max <= 24.0  # the constrained DMPC never leaves the valve range
     settling = float(lines[-1])  # a number or inf: never a NaN, never a lower bound
     assert settling == settling
+    # the tour's MRAC settling, from the step, is the one the README's text quotes
+    quoted = re.search(r"<!-- value: study.mrac_settling_s -->([\d.]+) s", README.read_text())
+    assert quoted is not None
+    assert settling == pytest.approx(float(quoted.group(1)), abs=0.05)  # the text: 0.1 s

@@ -1,6 +1,7 @@
 import csv
 import math
 import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -122,7 +123,7 @@ def test_report_holds_the_claims_table_and_the_figures(reproduced):
     text = (reproduced / "report.md").read_text()
     header = "| section | paper's claim | what is measured | measured here | test | verdict |"
     assert header in text
-    for key in ("settles in about 12 s", "18 s", "24 V", "disturbance", "smoothly", "power"):
+    for key in ("settles in about 12 s", "18 s", "24 V", "disturbance", "smooth tracking", "power"):
         assert key in text, key
     for name in FIGURES:
         assert f"]({name})" in text, name
@@ -142,18 +143,19 @@ def _csv_rows(path):
         return {(r["controller"], r["scenario"]): r for r in csv.DictReader(fh)}
 
 
-def test_claim_10_is_not_exercised_when_the_qp_never_ran(reproduced):
-    """The paper's design never calls OSQP (the unconstrained optimum is admissible), so
-    "solves its QP every sample" is not exercised; the row shows where the QP runs."""
+def test_the_qp_row_reads_what_the_constraint_study_exercised(reproduced):
+    """The paper's design never calls OSQP (the unconstrained optimum is admissible); the
+    constraint study does, so the verdict reads its QP calls and failures."""
     text = (reproduced / "report.md").read_text()
-    row = _claim_row(text, "solves its QP every sample")
+    row = _claim_row(text, "solves its QP on every sample where it runs")
     assert "OSQP ran on 0 of" in row  # the paper's design: the QP skipped on every sample
-    assert row.endswith("**not exercised** |") and "holds |" not in row
     fast = _csv_rows(reproduced / "metrics_constraints.csv")[("dmpc_fast_constrained", "step")]
-    calls = int(float(fast["qp_solver_calls"]))
+    calls, failures = int(float(fast["qp_solver_calls"])), int(float(fast["qp_failures"]))
     assert calls > 0  # where the QP does run: the dt = 0.01 s constraint study
-    assert f"OSQP ran on {calls} of {int(float(fast['samples']))} samples" in row
-    assert f"solved it on\n  {calls} of" in text or f"solved it on {calls} of" in text
+    samples = int(float(fast["samples"]))
+    assert f"OSQP ran on {calls} of {samples} samples, {failures} failures" in row
+    assert row.endswith("| holds |" if failures == 0 else "| **does not hold** |")
+    assert row.startswith("| beyond the paper |")  # and so not counted among the paper's claims
 
 
 def test_report_names_the_mrac_gains_and_runs_table_ii(reproduced):
@@ -229,7 +231,27 @@ def test_report_has_a_row_for_every_claim_of_section_iii_and_the_conclusion(repr
     from pavedesign.defaults import default_parameters
 
     d = default_parameters("dmpc")
-    assert f"{d['Np'] / d['N']:.0f} times fewer" in _claim_row(text, "computational cost")
+    why = next(ln for ln in text.splitlines() if ln.startswith("- **The Laguerre functions"))
+    assert f"{d['Np'] / d['N']:.0f} times fewer" in why
+
+
+def test_laguerre_cost_is_compared_at_the_same_number_of_decision_variables(reproduced, plant):
+    """The classical DMPC with Nc = N (the same 5 x 5 Hessian), designed here by hand."""
+    from pavedesign.defaults import default_design
+
+    d = default_design(plant)
+    N, Np = d.Omega.shape[0], d.Np
+    row = _claim_row((reproduced / "report.md").read_text(), "computational cost")
+    Phi = np.zeros((Np, N))  # Wang (2009) Eq. 1.8: Markov parameters C A^j B, Toeplitz
+    h = [(d.Ce @ np.linalg.matrix_power(d.Ae, j) @ d.Be).item() for j in range(Np)]
+    for j in range(N):
+        Phi[j:, j] = h[: Np - j]
+    F = np.vstack([d.Ce @ np.linalg.matrix_power(d.Ae, m) for m in range(1, Np + 1)])
+    K = np.linalg.solve(Phi.T @ Phi + d.r_w_i[0] * np.eye(N), Phi.T @ F)[:1]
+    rho = max(abs(np.linalg.eigvals(d.Ae - d.Be @ K)))
+    assert f"classical, Nc = {N}: {rho:.4f}" in row
+    assert f"Laguerre, N = {N}: spectral radius {d.spectral_radius:.4f}" in row
+    assert row.endswith("| holds |" if rho > d.spectral_radius else "| **does not hold** |")
 
 
 def test_report_lists_the_paper_defects_by_check_name(reproduced):
@@ -249,10 +271,15 @@ def test_report_says_why_the_pid_has_no_proportional_gain(reproduced):
 
 def test_no_number_is_written_into_the_report_templates():
     """Every number of report.md comes from a placeholder: the templates carry none."""
+    import tomllib
+
     from pavedesign.report.text import claim_texts, literal_numbers, read_template
 
     for name in ("report.md", "constraints.md"):
         assert literal_numbers(read_template(name)) == [], name
+    for cid, fields in tomllib.loads(read_template("defects.toml")).items():
+        for key, text in fields.items():
+            assert literal_numbers(text) == [], (cid, key)
     for cid, fields in claim_texts().items():
         for key, text in fields.items():
             assert literal_numbers(text) == [], (cid, key)
@@ -409,7 +436,7 @@ def test_closed_loop_plots_are_labelled_and_show_the_valve_band(plant):
     # the legend sits outside the axes: it covers neither valve limit (Fig. 7)
     assert ax.get_legend() is None and len(fig.legends) == 1
     labels = _legend_texts(fig)
-    assert "valve range 0-24 V" in labels and "PID (baseline)" in labels
+    assert "valve range 0-24 V" in labels and "PID (assumed baseline, MIGO tuning)" in labels
     lo, hi = ax.get_ylim()
     assert lo < 0 and hi > 24  # the whole band is visible
     plt.close(fig)
@@ -525,3 +552,152 @@ def test_report_holds_the_loop_margins_of_the_run(reproduced, plant):
     dmpc = loop(plant, default_controller("dmpc", plant))
     line = next(x for x in text.splitlines() if x.startswith("- `dmpc` (dt = 0.1 s)"))
     assert "folded to 21.5 rad/s" in line and f"Ms = {dmpc.margins.Ms:.2f}" in line
+
+
+def _why(text, words):
+    return next(ln for ln in text.splitlines() if ln.startswith("- **") and words in ln)
+
+
+def test_the_mrac_fall_is_explained_from_its_run(reproduced, plant):
+    """Issue 27: after the block's fall the load sits above y_m (50-80 s), theta_1 is frozen
+    (its regressor r - y_0 is zero at 0.5 t) and the bias theta_0 winds up; the report's
+    text carries the numbers of the run, not written ones."""
+    from pavedesign.defaults import default_controller
+    from pavedesign.report.claims import mrac_fall
+    from pavedesign.report.runs import run_scenario
+
+    res = run_scenario(plant, default_controller("mrac", plant), paper_scenarios()["block"], 0.0)
+    v = mrac_fall(res)
+    ym = res.telemetry["y_m"]
+    for t_at in (50.0, 60.0, 80.0):
+        k = int(np.searchsorted(res.t, t_at))
+        assert res.y[k] > ym[k], t_at  # the load above its model, not "from below"
+    assert v["side_end"] == "above" and float(v["e_end"]) == pytest.approx(
+        res.y[-1] - ym[-1], abs=5e-4)  # fmt: skip  # printed to 3 decimals
+    k0 = int(np.flatnonzero(np.diff(res.r) < 0)[0]) + 1
+    th1 = res.telemetry["theta_1"][k0:]
+    assert np.ptp(th1) == 0.0 and float(v["dtheta1"]) == 0.0  # regressor zero: frozen
+    assert float(v["regressor"]) == 0.0 and float(v["y0"]) == res.r[k0]
+    th0 = res.telemetry["theta_0"][k0:]
+    assert float(v["theta0_peak"]) == pytest.approx(th0.max(), abs=5e-3)
+    assert th0.max() > th0[0] + 1.0  # the bias winds up by more than a volt
+    mrac = _csv_rows(reproduced / "metrics.csv")[("mrac", "block")]
+    assert v["sse"] == f"{float(mrac['steady_state_error']):+.3f}"  # metrics.csv's -0.343 t
+    why = _why((reproduced / "report.md").read_text(), "Same response")
+    assert "tracks the slow y_m from below" not in why
+    assert f"the load is above y_m from {v['side_from_s']} s after the edge" in why
+    assert f"the final error r - y is {v['sse']} t" in why
+    assert f"winds up from {v['theta0_fall']} V at the edge to {v['theta0_peak']} V" in why
+
+
+def test_the_count_of_claims_names_its_denominator(reproduced, capsys):
+    """Only the paper's testable claims are counted: not the beyond-the-paper row, not
+    the rows that cannot be tested here."""
+    from pavedesign.report.claims import BEYOND_THE_PAPER, tally
+    from pavedesign.report.text import claim_texts
+
+    text = (reproduced / "report.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.count(" | ") >= 5]
+    rows = [r for r in rows if r.split(" | ")[-1].strip(" |*") in
+            ("holds", "does not hold", "not exercised", "not testable here")]  # fmt: skip
+    assert len(rows) == len(claim_texts())
+    paper = [r for r in rows if not r.startswith(f"| {BEYOND_THE_PAPER} |")]
+    testable = [r for r in paper if not r.endswith("**not testable here** |")]
+    held = sum(r.endswith("| holds |") for r in testable)
+    failed = sum(r.endswith("**does not hold** |") for r in testable)
+    d = len(testable)
+    assert f"Of the {d} claims of the paper testable here, {held} of {d} hold, {failed} of {d} " \
+           "do not hold" in text  # fmt: skip
+    assert d < len(rows)  # the denominator is not the number of rows
+    fake = [SimpleNamespace(section="III", verdict=v) for v in ("holds", "not testable here")]
+    fake.append(SimpleNamespace(section=BEYOND_THE_PAPER, verdict="holds"))
+    n = tally(fake)
+    assert (n["testable"], n["holds"], n["untestable"], n["beyond"]) == (1, 1, 1, 1)
+
+
+def test_every_pid_verdict_says_the_pid_is_assumed(reproduced):
+    """The PID is MIGO-tuned here (Kp = 0); the paper's gains are unknown."""
+    text = (reproduced / "report.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.count(" | ") >= 5
+            and "pid" in ln.split(" | ")[3]]  # fmt: skip
+    assert len(rows) >= 10
+    for row in rows:
+        paper = row.split(" | ")[1]
+        assert "The PID is an assumed one (MIGO tuning" in _why(text, f"**{paper}**"), paper
+
+
+def test_rows_of_section_iii_and_the_conclusion_that_issue_27_found_missing(reproduced):
+    text = (reproduced / "report.md").read_text()
+    for words, verdict in (
+        ("control signal of a reference-model controller", None),
+        ("volume of the oil", "**not exercised**"),
+        ("more extensive mathematical development", "**not testable here**"),
+        ("open-loop behaviour of the system", "**not testable here**"),
+        ("handles low error signals", None),
+        ("feasibility", None),
+    ):
+        row = _claim_row(text, words)
+        if verdict:
+            assert row.endswith(f"| {verdict} |"), words
+    assert "R^2 = 0.50" in _claim_row(text, "open-loop behaviour of the system")
+    # "for the three cases": the PID passes the closed-loop test, and the row says so
+    row = _claim_row(text, "For the three cases")
+    assert "passes: pid" in row and row.endswith("**does not hold** |")
+    # the MPC's overshoot: the margin and the grid are in the row's explanation
+    why = _why(text, "transient shows no peaks")
+    assert "The verdict rests on 0.07 points" in why and "0.1 s samples" in why
+
+
+def test_the_defects_section_gathers_every_defect(reproduced, plant):
+    text = (reproduced / "report.md").read_text()
+    sec = text[text.index("## Defects of the paper") : text.index("## The leakage constant")]
+    for name in plant.spec.corrections:  # K_l, k_c1, K_Q, the spool sign
+        assert f"`corrections.{name}` (model file): printed `" in sec, name
+    for name in ("k_c1", "K_Q", "spool_input_sign"):
+        assert name in plant.spec.corrections
+    assert "`notes.pump_flow_sign` (model file)" in sec  # the Q_B sign of Eq. 6
+    m = re.search(r"`eq29_a2_beta`.*identity ([\d.e-]+), against ([\d.e-]+) with Wang's", sec)
+    assert m and float(m.group(1)) > 0.01 > float(m.group(2))  # printed: not orthonormal
+    assert "`eq34_r_l`" in sec and "R_L = r_w I_N" in sec
+
+
+def test_the_frozen_mrac_loop_is_named_positive_feedback_at_dc(reproduced):
+    text = (reproduced / "report.md").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("- `mrac`: L at 0 rad/s"))
+    l0 = float(re.search(r"L at 0 rad/s is (-[\d.]+)", line).group(1))
+    assert l0 < 0 and "a positive feedback at DC" in line and "theta_2 = -0.2" in line
+    row = _claim_row(text, "| mrac | 0.1 |")
+    gm = float(re.search(r"\| ([\d.]+) @ 0 \|", row).group(1))
+    assert gm == pytest.approx(-20 * math.log10(-l0), abs=0.05)  # GM @ 0 rad/s is 1/|L(0)|
+    assert not any(ln.startswith("- `pid`: L at 0") for ln in text.splitlines())
+
+
+def test_the_constraint_verdict_says_the_clamp_settles_too(reproduced):
+    text = (reproduced / "report.md").read_text()
+    rows = _csv_rows(reproduced / "metrics_constraints.csv")
+    b, c = rows[("dmpc_fast_clamped", "step")], rows[("dmpc_fast_constrained", "step")]
+    verdict = next(ln for ln in text.splitlines() if ln.startswith("**Verdict:**"))
+    assert float(b["settled"]) == 1 and "A plain clamp of the law settles too" in verdict
+    assert f"({float(b['iae']):.3f} against {float(c['iae']):.3f} t s)" in verdict
+    ratio = float(c["overshoot_pct"]) / float(b["overshoot_pct"])
+    assert f"({ratio:.2f} times the clamp's)" in verdict and ratio < 0.6  # the QP halves it
+
+
+def test_the_mrac_rate_units_come_from_the_registry():
+    """gamma_1, gamma_2 in V/(t^3 s) (theta in V/t, regressor and error in t); the docs,
+    the MRAC's docstring and the stability map say the same."""
+    from pathlib import Path
+
+    from pavedesign.audit import mrac_rate_units
+    from pavedesign.mrac import MRAC
+    from pavedesign.units import ureg
+
+    units = mrac_rate_units()
+    assert units == {"gamma_1": "V/(t^3 s)", "gamma_2": "V/(t^3 s)", "gamma_0": "V/(t s)"}
+    g1 = 1 * ureg.volt / (ureg.force_metric_ton**3 * ureg.second)
+    dtheta = g1 * ureg.force_metric_ton * ureg.force_metric_ton  # gamma (r - y0) e
+    assert dtheta.to(ureg.volt / ureg.force_metric_ton / ureg.second).magnitude == 1.0
+    root = Path(__file__).resolve().parent.parent
+    mrac_md = (root / "docs" / "mrac.md").read_text()
+    assert f"`gamma_2 = 0.01` ({units['gamma_2']})" in mrac_md and "t^2 s" not in mrac_md
+    assert f"in {units['gamma_1']}." in (MRAC.__doc__ or "")

@@ -89,7 +89,7 @@ class MRAC(SampledMRAC):
     dt
         Sampling time (s).
     gamma_1, gamma_2
-        Adaptation rates of Eq. 18-19 (``gamma_i/b`` of Eq. 20-21), in V/(t^2 s).
+        Adaptation rates of Eq. 18-19 (``gamma_i/b`` of Eq. 20-21), in V/(t^3 s).
     gamma_0
         Rate of the adaptive bias (V/(t s)); 0 disables it.
     theta_init

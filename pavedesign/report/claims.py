@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..lti import discretization_diagnostics
-from ..metrics import SETTLING_BAND
+from ..metrics import RECORD_DT, SETTLING_BAND, overshoot_pct, steady_state_error
+from ..simulate import SimResult
 from .study import CONTROLLERS, FAST_SAMPLING_DT, MRAC_TABLE_II, SCENARIOS, Study
 from .text import claim_texts, render_text
 
@@ -28,11 +29,15 @@ __all__ = [
     "PAPER_CLOSED_LOOP_SETTLING_S",
     "PAPER_OPEN_LOOP_SETTLING_S",
     "PAPER_VALVE_MAX_V",
+    "BEYOND_THE_PAPER",
     "UNTESTABLE",
     "VERDICTS",
     "evaluate_claim",
     "evaluate_claims",
     "model_modes",
+    "mrac_fall",
+    "tally",
+    "tally_text",
 ]
 
 
@@ -180,7 +185,8 @@ def _closed_loop(study: Study, common: Values) -> tuple[str, Values]:
         c: os_[c] <= band and abs(ts[c] - PAPER_CLOSED_LOOP_SETTLING_S) <= CLOSED_LOOP_TOLERANCE_S
         for c in have
     }
-    ok = all(crit[c] for c in _model_based(study))
+    three = [c for c in ("pid", "mrac", "dmpc") if c in crit]
+    ok = bool(three) and all(crit[c] for c in three)
     from ..defaults import default_parameters
 
     ref = reference_model()
@@ -189,8 +195,9 @@ def _closed_loop(study: Study, common: Values) -> tuple[str, Values]:
     d = default_parameters("dmpc")
     return (HOLDS if ok else FAILS), {
         "per_controller": "; ".join(
-            f"{c}: {_f(ts[c], '{:.1f} s')}, overshoot {os_[c]:.1f} %" for c in have
+            f"{c}: {_f(ts[c], '{:.1f} s')}, overshoot {os_[c]:.2g} %" for c in have
         ),
+        "passing": ", ".join(c for c in have if crit[c]) or "none",
         "tol_closed_loop_s": _f(CLOSED_LOOP_TOLERANCE_S, "{:g}"),
         "ref_ts": _f(ref.t_s, "{:g}"),
         "ref_rho": _f(ref.rho, "{:g}"),
@@ -217,23 +224,58 @@ def _symmetric(study: Study, common: Values) -> tuple[str, Values]:
             sym.append(f"{c}: not settled")
             ok = False
     vals = {"per_controller": "; ".join(sym), "tol_sym_pct": _f(SYMMETRY_TOLERANCE * 100, "{:g}")}
-    vals.update(_mrac_undershoot(study))
+    vals.update(mrac_fall(study.results.get(("mrac", "block"))))
     return (HOLDS if ok else FAILS), vals
 
 
-def _mrac_undershoot(study: Study) -> Values:
-    """Where and why the MRAC undershoots on the block's falling edge."""
-    res = study.results.get(("mrac", "block"))
-    keys = ("mrac_min_t", "r_low", "mrac_under_t", "mrac_min_after_s", "theta1_fall",
-            "u_before", "u_after", "ym_after", "u_min_after")  # fmt: skip
+#: The values of :func:`mrac_fall`.
+_FALL_KEYS = ("mrac_min_t", "r_low", "mrac_under_t", "mrac_min_after_s", "theta1_fall",
+              "u_before", "u_after", "ym_after", "u_min_after", "side_end", "side_from_s",
+              "side_pct", "e_end", "sse", "regressor", "y0", "dtheta1", "theta0_fall",
+              "theta0_peak", "theta0_peak_after_s", "theta0_end", "theta2_fall",
+              "theta2_end")  # fmt: skip
+
+
+def mrac_fall(res: SimResult | None) -> Values:
+    """What the MRAC does after the block's falling edge, computed from its run.
+
+    The undershoot (where, how deep, the voltage step), the side of y_m the load ends
+    on and since when, the final error, and how far each adapted parameter moved
+    (``theta_1`` is frozen when its regressor ``r - y_0`` is zero).  Every value is
+    ``"n/a"`` for a run without a falling edge or without the MRAC's telemetry.
+    """
     fall = np.flatnonzero(np.diff(res.r) < 0) if res is not None else np.array([])
-    if res is None or not fall.size or "theta_1" not in res.telemetry:
-        return dict.fromkeys(keys, "n/a")
+    if res is None or not fall.size or "theta_1" not in res.telemetry or res.y_model is None:
+        return dict.fromkeys(_FALL_KEYS, "n/a")
     k0 = int(fall[0]) + 1
     i = k0 + int(np.argmin(res.y[k0:]))
     r_low = float(res.r[k0])
     ym = res.y_model
-    return {
+    tel = {k: np.asarray(res.telemetry[k], float) for k in ("theta_0", "theta_1", "theta_2")}
+    d = (res.y - ym)[k0:]
+    above = bool(d[-1] > 0)
+    other = np.flatnonzero((d > 0) != above)  # samples on the other side of y_m
+    j = int(other[-1]) + 1 if other.size else 0
+    th0 = tel["theta_0"][k0:]
+    ipk = int(np.argmax(np.abs(th0 - th0[0])))
+    y0 = float(res.y[0])
+    out = {
+        "side_end": "above" if above else "below",
+        "side_from_s": f"{float(res.t[k0 + j] - res.t[k0]):.1f}",
+        "side_pct": f"{100.0 * float(np.mean((d > 0) == above)):.0f}",
+        "e_end": f"{float(d[-1]):+.3f}",
+        "sse": f"{steady_state_error(res.t, res.r - res.y):+.3f}",
+        "regressor": f"{r_low - y0:.2f}",
+        "y0": f"{y0:g}",
+        "dtheta1": f"{float(np.max(np.abs(tel['theta_1'][k0:] - tel['theta_1'][k0]))):.2g}",
+        "theta0_fall": f"{float(th0[0]):.2f}",
+        "theta0_peak": f"{float(th0[ipk]):.2f}",
+        "theta0_peak_after_s": f"{float(res.t[k0 + ipk] - res.t[k0]):.1f}",
+        "theta0_end": f"{float(th0[-1]):.2f}",
+        "theta2_fall": f"{float(tel['theta_2'][k0]):.4f}",
+        "theta2_end": f"{float(tel['theta_2'][-1]):.4f}",
+    }
+    return out | {
         "mrac_min_t": f"{float(res.y[i]):.3f}",
         "r_low": f"{r_low:g}",
         "mrac_under_t": f"{r_low - float(res.y[i]):.3f}",
@@ -241,7 +283,7 @@ def _mrac_undershoot(study: Study) -> Values:
         "theta1_fall": f"{float(res.telemetry['theta_1'][k0]):.3f}",
         "u_before": f"{float(res.u[k0 - 1]):.2f}",
         "u_after": f"{float(res.u[k0]):.2f}",
-        "ym_after": f"{float(ym[k0]):.2f}" if ym is not None else "n/a",
+        "ym_after": f"{float(ym[k0]):.2f}",
         "u_min_after": f"{float(np.min(res.u[k0:])):.2f}",
     }
 
@@ -277,20 +319,63 @@ def _valve_opening(study: Study, common: Values) -> tuple[str, Values]:
     return (HOLDS if ok else FAILS), {"per_controller": "; ".join(per)}
 
 
+def _overshoot_events(res: SimResult, stride: int = 1) -> float:
+    """Largest overshoot (%) over the set-point steps of a run, read every ``stride``-th
+    recorded sample (``stride = record_substeps(dt)``: the controller's own samples)."""
+    from ..metrics import detect_events
+
+    t, y = res.t[::stride], res.y[::stride]
+    over = [
+        overshoot_pct(y[(t >= ev.t0) & (t <= ev.t1)], y_final=ev.r_after, y_initial=ev.r_before)
+        for ev in detect_events(res.t, res.r, res.d)
+        if ev.kind == "reference"
+    ]
+    return max(over) if over else math.nan
+
+
 def _mpc_no_peaks(study: Study, common: Values) -> tuple[str, Values]:
+    from ..metrics import record_substeps
+
     M = study.metrics
     band = SETTLING_BAND * 100
-    rows = {
-        (c, s): M[(c, s)]["overshoot_pct"]
-        for c in _have(study)
-        if c.startswith("dmpc")
-        for s in ("step", "block")
-        if (c, s) in M
+    keys = [(c, s) for c in _have(study) if c.startswith("dmpc") for s in ("step", "block")
+            if (c, s) in M]  # fmt: skip
+    rows = {k: M[k]["overshoot_pct"] for k in keys}
+    on_dt = {
+        k: _overshoot_events(study.results[k], record_substeps(float(study.results[k].dt)))
+        for k in keys
     }
     ok = bool(rows) and all(v <= band for v in rows.values())
+    worst, worst_dt = max(rows.values(), default=math.nan), max(on_dt.values(), default=math.nan)
     return (HOLDS if ok else FAILS), {
-        "per_controller": ", ".join(f"{c} {s} {v:.2f} %" for (c, s), v in rows.items())
+        "per_controller": ", ".join(f"{c} {s} {v:.2f} %" for (c, s), v in rows.items()),
+        "per_controller_dt": ", ".join(f"{c} {s} {v:.2f} %" for (c, s), v in on_dt.items()),
+        "margin_pts": f"{abs(worst - band):.2f}",
+        "os_max": f"{worst:.2f}",
+        "os_max_dt": f"{worst_dt:.2f}",
+        "dt_verdict": "inside" if worst_dt <= band else "outside",
     }
+
+
+def _control_difference(study: Study, common: Values) -> tuple[str, Values]:
+    R = study.results
+    lo_v, hi_v = (study.plant.voltage_for_load(x) for x in (0.5, _step_target()))
+    tol = SETTLING_BAND * abs(hi_v - lo_v)
+    per, ok = [], True
+    for s in ("step", "block"):
+        if ("mrac", s) not in R or ("pid", s) not in R:
+            return NOT_RUN, {"per_scenario": "not run"}
+        a, b = R[("mrac", s)], R[("pid", s)]
+        du = np.abs(np.asarray(a.u, float) - np.asarray(b.u, float))
+        k = int(np.argmax(du))
+        M = study.metrics
+        per.append(
+            f"{s}: largest |u_mrac - u_pid| {du[k]:.2f} V at {a.t[k]:.1f} s, "
+            f"TV(u) mrac {M[('mrac', s)]['u_total_variation_V']:.2f} V, pid "
+            f"{M[('pid', s)]['u_total_variation_V']:.2f} V"
+        )
+        ok &= bool(du[k] > tol)
+    return (HOLDS if ok else FAILS), {"per_scenario": "; ".join(per)}
 
 
 def _disturbance(study: Study, common: Values) -> tuple[str, Values]:
@@ -299,6 +384,19 @@ def _disturbance(study: Study, common: Values) -> tuple[str, Values]:
     best = min(dist, key=dist.__getitem__)
     return (HOLDS if best.startswith("dmpc") else FAILS), {
         "per_controller": _join({c: f"{v:.3f}" for c, v in dist.items()})
+    }
+
+
+def _oil_volume(study: Study, common: Values) -> tuple[str, Values]:
+    from ..scenarios import paper_scenarios
+
+    mag = paper_scenarios()["disturbance"].magnitudes
+    return NOT_EXERCISED, {
+        "dq_lps": f"{mag['dQ_B_m3_s'] * 1e3:g}",
+        "t_pump_s": f"{mag['t_pump_s']:g}",
+        "force_n": f"{mag['F_d_N']:g}",
+        "t_force_s": f"{mag['t_force_s']:g}",
+        "spread_pct": f"{study.settings.monte_carlo_spread * 100:g}",
     }
 
 
@@ -316,11 +414,13 @@ def _mrac_smooth(study: Study, common: Values) -> tuple[str, Values]:
     have = _have(study)
     tv = {c: M[(c, "step")]["u_total_variation_V"] + M[(c, "block")]["u_total_variation_V"]
           for c in have}  # fmt: skip
-    em = {c: M[(c, "step")]["iae_model"] for c in have}
-    ok = min(tv, key=tv.__getitem__) == "mrac" and min(em, key=em.__getitem__) == "mrac"
+    ok = min(tv, key=tv.__getitem__) == "mrac"
+    em = {s: M[("mrac", s)]["iae_model"] if ("mrac", s) in M else math.nan
+          for s in ("step", "block")}  # fmt: skip
     return (HOLDS if ok else FAILS), {
         "tv": _join({c: f"{v:.2f}" for c, v in tv.items()}),
-        "em": _join({c: f"{v:.3f}" for c, v in em.items()}),
+        "em_step": f"{em['step']:.3f}",
+        "em_block": f"{em['block']:.3f}",
     }
 
 
@@ -383,10 +483,13 @@ def _power(study: Study, common: Values) -> tuple[str, Values]:
     have = _have(study)
     tot = {c: sum(M[(c, s)]["energy_kJ"] for s in SCENARIOS) for c in have}
     en = {c: sum(M[(c, s)]["energy_excess_kJ"] for s in SCENARIOS) for c in have}
-    ok = all(tot[c] < tot["pid"] for c in _model_based(study))
+    dist = {c: M[(c, "disturbance")]["energy_excess_kJ"] for c in have}
+    ok = all(dist[c] < dist["pid"] for c in _model_based(study))
     vals = {
         "tot": _join({c: f"{tot[c] / 1e3:.2f}" for c in have}),
         "excess": _join({c: f"{en[c]:+.1f}" for c in have}),
+        "excess_dist": _join({c: f"{dist[c]:+.1f}" for c in have}),
+        "pid_excess": f"{en['pid']:+.0f}",
     }
     vals.update(_flows(study))
     step = M.get(("dmpc", "step"))
@@ -440,6 +543,7 @@ def _full_state(study: Study, common: Values) -> tuple[str, Values]:
         "sse_obs_pct": "n/a",
         "u_range": "n/a",
         "mc_text": "no Monte Carlo run",
+        "sse_margin": "n/a",
     }
     obs, full = study.metrics.get(("dmpc_observer", "step")), study.metrics.get(("dmpc", "step"))
     if obs is None or full is None:
@@ -452,6 +556,7 @@ def _full_state(study: Study, common: Values) -> tuple[str, Values]:
         u_range=f"{float(obs['u_min_V']):.2f}-{float(obs['u_max_V']):.2f} V",
     )
     ok = sse <= OFFSET_FREE_TOLERANCE and lo <= obs["u_min_V"] and obs["u_max_V"] <= hi
+    worst = sse * r
     mc_o, mc_f = study.monte_carlo.get("dmpc_observer"), study.monte_carlo.get("dmpc")
     if mc_o is not None and mc_f is not None:
         runs = int(mc_o["runs"])
@@ -463,6 +568,7 @@ def _full_state(study: Study, common: Values) -> tuple[str, Values]:
             and mc_o["u_max_V"] <= hi
         )
         ok = ok and mc_ok
+        worst = max(worst, float(mc_o["steady_state_error_max_t"]))
         values["mc_text"] = (
             f"on the {runs} perturbed plants it settles on {int(mc_o['settled_runs'])}, "
             f"steady-state error at most {mc_o['steady_state_error_max_t']:.2g} t, t_s p95 "
@@ -470,19 +576,122 @@ def _full_state(study: Study, common: Values) -> tuple[str, Values]:
             f"{mc_o['overshoot_max_pct']:.1f} % against {mc_f['settling_p95_s']:.2f} s and "
             f"{mc_f['overshoot_max_pct']:.1f} % with the full state"
         )
+    values["sse_margin"] = (
+        f"{worst:.2g} t against the {OFFSET_FREE_TOLERANCE * r:.2g} t allowed, "
+        f"{OFFSET_FREE_TOLERANCE * r / worst:.0f} times inside"
+        if worst > 0
+        else f"0 t against the {OFFSET_FREE_TOLERANCE * r:.2g} t allowed"
+    )
     return (FAILS if ok else HOLDS), values
 
 
-def _laguerre_cost(study: Study, common: Values) -> tuple[str, Values]:
-    from ..defaults import default_parameters
+def _math_development(study: Study, common: Values) -> tuple[str, Values]:
+    from ..defaults import default_design
+    from ..mrac import DEFAULT_GAMMA
 
-    d = default_parameters("dmpc")
-    N, Np = int(d["N"]), int(d["Np"])
-    return (HOLDS if N < Np else FAILS), {
+    d = default_design(study.plant)
+    return UNTESTABLE, {
+        "n_lag": str(d.A_l.shape[0]),
+        "N": str(d.Omega.shape[0]),
+        "n_aug": str(d.Ae.shape[0]),
+        "Np": str(int(d.Np)),
+        "n_theta": str(len(DEFAULT_GAMMA)),
+    }
+
+
+def _mrac_open_loop(study: Study, common: Values) -> tuple[str, Values]:
+    from ..mrac import fit_second_order, reference_model
+
+    fit = fit_second_order(study.plant)
+    ref = reference_model()
+    m = study.metrics.get(("mrac", "step"))
+    return UNTESTABLE, {
+        "r2": f"{fit.r_squared:.2f}",
+        "w_n": f"{fit.w_n:.1f}",
+        "zeta": f"{fit.zeta:.2g}",
+        "ref_ts": f"{ref.t_s:g}",
+        "ref_rho": f"{ref.rho:g}",
+        "mrac_ts": _f(m["settling_time_s"], "{:.1f} s") if m else "n/a",
+    }
+
+
+def _mrac_low_error(study: Study, common: Values) -> tuple[str, Values]:
+    from ..metrics import rms_error
+
+    R = study.results
+    vals: Values = {}
+    ok = True
+    for s in ("step", "block"):
+        rms = {}
+        for c in _have(study):
+            if (c, s) not in R:
+                continue
+            res = R[(c, s)]
+            ref = res.y_model if c == "mrac" and res.y_model is not None else res.r
+            rms[c] = rms_error(res.t, res.y - ref)
+        ok &= bool(rms) and min(rms, key=rms.__getitem__) == "mrac"
+        vals[f"rms_{s}"] = _join({c: f"{v:.3f}" for c, v in rms.items()})
+    blk = R.get(("mrac", "block"))
+    if blk is not None and blk.y_model is not None:
+        k0 = int(np.flatnonzero(np.diff(blk.r) < 0)[0]) + 1
+        e = np.abs(blk.y - blk.y_model)[k0:]
+        level = 0.05 * abs(float(blk.r[0]) - float(np.max(blk.r)))
+        vals["e_hold"] = f"{level:.2g}"
+        vals["hold_s"] = f"{float(np.sum(e > level)) * float(blk.t[1] - blk.t[0]):.0f}"
+    else:
+        vals.update(e_hold="n/a", hold_s="n/a")
+    return (HOLDS if ok else FAILS), vals
+
+
+def _feasibility(study: Study, common: Values) -> tuple[str, Values]:
+    M, MC = study.metrics, study.monte_carlo
+    lo, hi = study.plant.valve_range
+    per, ok = [], True
+    for c in ("dmpc", "mrac"):
+        rows = [M[(c, s)] for s in SCENARIOS if (c, s) in M]
+        unsettled = [s for s in SCENARIOS if (c, s) in M and not M[(c, s)]["settled"]]
+        inside = all(lo <= m["u_min_V"] and m["u_max_V"] <= hi for m in rows)
+        mc = MC.get(c)
+        mc_txt = (f", settled on {mc['settled_runs']:.0f} of {mc['runs']:.0f} plants"
+                  if mc else "")  # fmt: skip
+        mc_ok = mc is None or mc["settled_runs"] == mc["runs"]
+        per.append(
+            f"{c}: "
+            + (
+                f"not settled in {', '.join(unsettled)}"
+                if unsettled
+                else "settled in every scenario"
+            )  # fmt: skip
+            + f", u {'inside' if inside else 'outside'} {lo:g}-{hi:g} V"
+            + mc_txt
+        )
+        ok &= not unsettled and inside and mc_ok
+    return (HOLDS if ok else FAILS), {"per_controller": "; ".join(per)}
+
+
+def _laguerre_cost(study: Study, common: Values) -> tuple[str, Values]:
+    from ..defaults import default_design
+    from ..dmpc import classical_dmpc
+
+    d = default_design(study.plant)
+    N, Np, r_w = int(d.Omega.shape[0]), int(d.Np), float(d.r_w_i[0])
+
+    def rho(Nc: int) -> float:
+        K = classical_dmpc(d.Ae, d.Be, d.Ce, Nc=Nc, Np=Np, r_w=r_w).K
+        return float(np.max(np.abs(np.linalg.eigvals(d.Ae - d.Be @ K))))
+
+    rho_lag, rho_cls, rho_full = d.spectral_radius, rho(N), rho(Np)
+    reach = next((nc for nc in range(N, Np + 1) if rho(nc) <= rho_lag), None)
+    return (HOLDS if rho_cls > rho_lag else FAILS), {
         "N": str(N),
         "Np": str(Np),
         "ratio": f"{Np / N:.0f}",
         "hratio": f"{(Np / N) ** 2:.0f}",
+        "rho_lag": f"{rho_lag:.4f}",
+        "rho_cls": f"{rho_cls:.4f}",
+        "rho_full": f"{rho_full:.4f}",
+        "reach": f"from Nc = {reach}" if reach is not None else f"at no Nc up to {Np}",
+        "cls_word": "slower" if rho_cls > rho_lag else "at least as fast",
     }
 
 
@@ -538,7 +747,7 @@ def _qp_every_sample(study: Study, common: Values) -> tuple[str, Values]:
     else:
         vals.update(dt_fast="n/a", fast_calls="n/a", fast_samples="n/a", fast_failures="n/a")
         fast_failures = 0
-    if calls == 0:  # the claim's subject, the paper's design, never solved a QP
+    if calls + fast_calls == 0:  # no QP ran anywhere: nothing to judge
         return NOT_EXERCISED, vals
     return (HOLDS if failures + fast_failures == 0 else FAILS), vals
 
@@ -549,14 +758,20 @@ _EVALUATORS: dict[str, Callable[[Study, Values], tuple[str, Values]]] = {
     "symmetric": _symmetric,
     "control_signal": _control_signal,
     "valve_opening": _valve_opening,
+    "control_difference": _control_difference,
     "mpc_no_peaks": _mpc_no_peaks,
     "disturbance": _disturbance,
+    "oil_volume": _oil_volume,
     "efficiency": _efficiency,
     "mrac_smooth": _mrac_smooth,
     "error_peak": _error_peak,
     "mrac_table_ii": _mrac_table_ii,
     "power": _power,
     "full_state": _full_state,
+    "math_development": _math_development,
+    "mrac_open_loop": _mrac_open_loop,
+    "mrac_low_error": _mrac_low_error,
+    "feasibility": _feasibility,
     "laguerre_cost": _laguerre_cost,
     "mrac_heavy_vehicle": _mrac_heavy_vehicle,
     "mrac_plc": _mrac_plc,
@@ -596,6 +811,11 @@ def common_values(study: Study) -> Values:
         "r_step": f"{r:g}",
         "v_step": f"{study.plant.voltage_for_load(r):.2f}",
         "pid_kp": f"{float(pid['Kp']):g}",
+        "pid_assumed": (
+            f"The PID is an assumed one (MIGO tuning, Kp = {float(pid['Kp']):g} V/t): the "
+            "paper's gains are unknown, so every comparison with it is with this PID."
+        ),
+        "record_dt": f"{RECORD_DT:g}",
         "dt_dmpc": f"{float(default_parameters('dmpc')['dt']):g}",
     }
 
@@ -639,3 +859,47 @@ def evaluate_claims(study: Study) -> list[Claim]:
     """The claims of ``claims.toml`` in order (:func:`evaluate_claim`)."""
     common = common_values(study)
     return [evaluate_claim(study, cid, common) for cid in claim_texts()]
+
+
+#: The section of a row that is no claim of the paper (not counted by :func:`tally`).
+BEYOND_THE_PAPER = "beyond the paper"
+
+
+def tally(claims: list[Claim] | tuple[Claim, ...]) -> dict[str, int]:
+    """Count the verdicts over the paper's testable claims.
+
+    Returns
+    -------
+    dict
+        ``testable`` (the denominator: claims of the paper with a verdict other than
+        ``not testable here`` or ``not run``), one count per verdict among them,
+        ``untestable`` and ``not_run`` (claims of the paper left out of the
+        denominator) and ``beyond`` (rows that are no claim of the paper).
+    """
+    paper = [c for c in claims if c.section != BEYOND_THE_PAPER]
+    testable = [c for c in paper if c.verdict not in (UNTESTABLE, NOT_RUN)]
+    out = {v: sum(c.verdict == v for c in testable) for v in (HOLDS, FAILS, NOT_EXERCISED)}
+    return out | {
+        "testable": len(testable),
+        "untestable": sum(c.verdict == UNTESTABLE for c in paper),
+        "not_run": sum(c.verdict == NOT_RUN for c in paper),
+        "beyond": len(claims) - len(paper),
+    }
+
+
+def tally_text(claims: list[Claim] | tuple[Claim, ...]) -> str:
+    """:func:`tally` in words, each count with its denominator."""
+    n = tally(claims)
+    d = n["testable"]
+    text = (
+        f"Of the {d} claims of the paper testable here, {n[HOLDS]} of {d} hold, "
+        f"{n[FAILS]} of {d} do not hold and {n[NOT_EXERCISED]} of {d} not exercised"
+    )
+    left = []
+    if n["untestable"]:
+        left.append(f"{n['untestable']} more claims of the paper are not testable here")
+    if n["not_run"]:
+        left.append(f"{n['not_run']} were not run")
+    if n["beyond"]:
+        left.append(f"{n['beyond']} row goes beyond the paper")
+    return text + (f"; {', '.join(left)} (none of them counted)." if left else ".")

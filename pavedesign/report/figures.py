@@ -76,7 +76,7 @@ def monte_carlo_window(study: Study, controller: str) -> tuple[float, float]:
     t0 = float(t[k])
     p95 = study.monte_carlo[controller]["settling_p95_s"]
     span = p95 if math.isfinite(p95) and p95 > 0 else float(t[-1] - t0)
-    return t0 - 0.1 * span, min(float(t[-1]), t0 + 1.5 * span)
+    return max(float(t[0]), t0 - 0.1 * span), min(float(t[-1]), t0 + 1.5 * span)
 
 
 def write_figures(study: Study, out: Path) -> list[Path]:
@@ -87,14 +87,14 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     list of Path
         The PNG files written.
     """
-    import matplotlib.pyplot as plt
-
     from ..plots import (
+        ENVELOPE_S,
         plot_controls,
         plot_errors,
         plot_open_loop,
         plot_responses,
         plot_tracking,
+        save_figure,
     )
 
     R = study.results
@@ -110,7 +110,10 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             runs("step"), title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)", labels=labels
         ),
         "fig06_block.png": plot_responses(
-            runs("block"), title="Block 0.5 t -> 4 t -> 0.5 t (paper Fig. 6)", labels=labels
+            runs("block"),
+            title="Block 0.5 t -> 4 t -> 0.5 t (paper Fig. 6)",
+            labels=labels,
+            show_model=True,
         ),
         "fig07_step_control.png": plot_controls(
             runs("step"), title="Valve voltage, step (paper Fig. 7)", labels=labels
@@ -122,6 +125,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             runs("disturbance"),
             title="4 t held; pump flow -50 % at 5 s, 2500 N reaction force at 30 s (Fig. 9)",
             labels=labels,
+            envelope_s=ENVELOPE_S,
         ),
         "fig10_mrac_error.png": plot_errors(
             runs("step", ["mrac"]),
@@ -129,7 +133,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             against="model",
         ),
         "fig11_mpc_error.png": plot_errors(
-            runs("step", ["dmpc", "dmpc_constrained", "pid"]),
+            runs("step", ["dmpc", "dmpc_constrained", "dmpc_observer", "pid"]),
             title="Error against the set-point, step (paper Fig. 11)",
             labels=labels,
         ),
@@ -145,10 +149,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
 
         paths.append(write_loops_figure(study.loops, study.plant, out))
     for name, fig in figs.items():
-        path = out / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, out / name))
     return paths
 
 

@@ -58,9 +58,7 @@ def write_loops_figure(loops: dict[tuple[str, float | None], LoopAnalysis], plan
                        out: Path) -> Path:  # fmt: skip
     """Write :data:`LOOPS_FIGURE`: the Bode plot of the default loops with the plant's
     lightly damped modes marked."""
-    import matplotlib.pyplot as plt
-
-    from ..plots import plot_loop_bode
+    from ..plots import plot_loop_bode, save_figure
 
     marks = [(wn, f"mode {wn:.1f} rad/s, zeta {z:.2g}") for wn, z in plant_modes(plant)]
     fig = plot_loop_bode(
@@ -68,10 +66,7 @@ def write_loops_figure(loops: dict[tuple[str, float | None], LoopAnalysis], plan
         title="Default loops broken at the plant input (margins marked)",
         marks=marks,
     )
-    path = out / LOOPS_FIGURE
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / LOOPS_FIGURE)
 
 
 def _fmt(v: float, spec: str, unit: str = "") -> str:
@@ -108,6 +103,26 @@ def _mode_effects(a: LoopAnalysis, modes: list[tuple[float, float]]) -> str:
         else f"its sensitivity peak Ms = {m.Ms:.2f} is at {m.w_ms:.3g} rad/s, away from the modes"
     )
     return "; ".join(parts) + f"; {peak}"
+
+
+def _positive_dc(loops: dict[tuple[str, float | None], LoopAnalysis]) -> str:
+    """A sentence per loop that is positive feedback at DC (``L(1)`` real and negative)."""
+    out = []
+    for (_n, dt), a in loops.items():
+        l0 = complex(a.frequency_response(np.array([1e-9]))[0])
+        if not (l0.real < 0 and abs(l0.imag) <= 1e-3 * abs(l0.real)):  # no DC gain below 0
+            continue
+        m = a.margins
+        out.append(
+            f"- `{a.controller}`{'' if dt is None else ' (non-default dt)'}: L at 0 rad/s is "
+            f"{l0.real:.3g}, a positive feedback at DC"
+            + (f" ({a.frozen}: the frozen law raises u as the load rises)" if a.frozen else "")
+            + f".  Its gain margin @ 0 rad/s, {m.gain_margin_db:.1f} dB, is the factor "
+            "1/|L(0)| by which that positive DC feedback could grow before the loop runs "
+            "away; fig16 draws it at the left end of its frequency axis.  These are the "
+            "margins of the loop frozen at the end of the step, not of the adaptive loop."
+        )
+    return "\n".join(out)
 
 
 def loops_section(loops: dict[tuple[str, float | None], LoopAnalysis], plant: Plant) -> str:
@@ -154,6 +169,8 @@ DMPC is the `dmpc` loop while no constraint is active.
 
 {header}
 {chr(10).join(rows)}
+
+{_positive_dc(loops)}
 
 The plant's lightly damped modes are {modes_txt}.  What they do to each default loop:
 

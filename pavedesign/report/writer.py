@@ -13,11 +13,11 @@ import numpy as np
 from ..dmpc import QPStatus
 from ..metrics import RECORD_DT
 from ..scenarios import paper_scenarios, wheel_pass_scenario
-from .claims import Claim
+from .claims import Claim, tally_text
 from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design_difference
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .study import CONTROLLERS, SCENARIOS, Study
-from .text import render
+from .text import render, render_text
 
 __all__ = [
     "CONSTRAINT_COLUMNS",
@@ -328,7 +328,7 @@ def _fast_design_texts(
     )
     needed = a_left and not a["settled"] and c_in and bool(c["settled"])
     verdict = (
-        "**Verdict:** the constraint handling is what makes a fast design usable on the "
+        "**Verdict:** handling the valve limit is what makes a fast design usable on the "
         "0-24 V valve: the paper's unconstrained law, harmless with the paper's settings, "
         "fails once the design asks for more than the valve gives, while the constrained "
         "DMPC stays inside the range and settles."
@@ -336,12 +336,16 @@ def _fast_design_texts(
         else "**Verdict:** on this design the unconstrained law does not fail on the valve; "
         "the constrained DMPC is not needed here."
     )
+    tc, tb = (float(rows[n]["settling_time_s"]) for n in ("dmpc_fast_constrained",
+                                                          "dmpc_fast_clamped"))  # fmt: skip
     verdict += (
-        f"  Against a plain clamp of the law the QP plans the limit over its window: "
-        f"overshoot {c['overshoot_pct']:.1f} % instead of {b['overshoot_pct']:.1f} %, IAE "
-        f"{c['iae'] / b['iae']:.2f} times the clamp's, t_s "
-        f"{rows['dmpc_fast_constrained']['settling_time_s']:.3f} s instead of "
-        f"{rows['dmpc_fast_clamped']['settling_time_s']:.3f} s."
+        f"  A plain clamp of the law {'settles too' if b['settled'] else 'does not settle'}"
+        f" (t_s {tb:.3f} s against the QP's {tc:.3f} s) with "
+        f"{'a smaller' if b['iae'] < c['iae'] else 'a larger'} IAE ({b['iae']:.3f} against "
+        f"{c['iae']:.3f} t s): what the QP adds over the clamp is the overshoot, "
+        f"{c['overshoot_pct']:.1f} % instead of {b['overshoot_pct']:.1f} % "
+        f"({c['overshoot_pct'] / b['overshoot_pct']:.2f} times the clamp's), because it plans "
+        "the limit over its window."
     )
     return {"a_text": a_text, "b_text": b_text, "c_text": c_text, "verdict": verdict}
 
@@ -361,22 +365,66 @@ def claims_section(study: Study, claims: list[Claim]) -> dict[str, str]:
         ],
     )  # fmt: skip
     why = "\n".join(f"- **{c.paper}** ({c.verdict}) — {c.why}" for c in claims if c.why)
-    return {"claims_table": table, "claims_why": why}
+    return {"claims_table": table, "claims_why": why, "claims_count": tally_text(claims)}
+
+
+def _gram_deviation(A_l: np.ndarray, L0: np.ndarray, samples: int = 3000) -> float:
+    """Largest deviation from the identity of the Gram matrix of a Laguerre network."""
+    L, G = L0.copy(), np.zeros_like(A_l)
+    for _ in range(samples):
+        G += np.outer(L, L)
+        L = A_l @ L
+    return float(np.max(np.abs(G - np.eye(A_l.shape[0]))))
+
+
+def _eq29_values() -> dict[str, str]:
+    """``eq29_dev`` and ``eq29_dev_wang``: the Gram deviation of the network of Eq. 29 as
+    printed (``a^2`` on its fourth diagonal) and as corrected, at the default ``a`` and
+    ``N``."""
+    from ..defaults import default_parameters
+    from ..laguerre import laguerre_network
+
+    d = default_parameters("dmpc")
+    a, N = float(d["a"]), int(d["N"])
+    A_l, L0 = laguerre_network(a, N)
+    printed = A_l.copy()
+    for j in range(N - 3):
+        printed[3 + j, j] = a**2
+    return {
+        "eq29_dev": f"{_gram_deviation(printed, L0):.2g}",
+        "eq29_dev_wang": f"{_gram_deviation(A_l, L0):.1g}",
+    }
 
 
 def defects_section(study: Study, claims: list[Claim]) -> dict[str, str]:
-    """``defects``: the named checks of ``pavedesign audit`` (the model) and
-    ``pavedesign verify`` (the MRAC derivation) that show a defect of the paper."""
+    """``defects``: every defect of the paper the project found.  The named checks of
+    ``pavedesign audit`` (the model) and ``pavedesign verify`` (the MRAC derivation),
+    the corrections and notes of the model file (units, the spool sign, the Q_B sign of
+    Eq. 6) and the Laguerre DMPC's (``templates/defects.toml``)."""
+    import tomllib
+
     from ..audit import model_checks
     from ..symbolic import PAPER_DEFECTS, run_audit
+    from .text import read_template
 
-    lines = [f"- `{c.name}` (audit): {c.detail}." for c in model_checks(study.plant) if c.defect]
+    spec = study.plant.spec
+    lines = [f"- `corrections.{name}` (model file): printed `{c.printed}`, used `{c.used}`. "
+             f"{' '.join(c.reason.split())}" for name, c in spec.corrections.items()]  # fmt: skip
+    lines += [f"- `notes.{name}` (model file): {' '.join(str(text).split())}"
+              for name, text in spec.notes.items() if "sign" in name]  # fmt: skip
+    lines += [f"- `{c.name}` (audit): {c.detail}." for c in model_checks(study.plant) if c.defect]
     results = {r.name: r for r in run_audit()}
     for name, text in PAPER_DEFECTS.items():
         r = results[name]
         lines.append(
             f"- `{name}` (verify): {text}  Residual dV/dt - claim: `{r.residual}` "
             f"({'closes' if r.holds else 'does not close'})."
+        )
+    values = _eq29_values()
+    for name, d in tomllib.loads(read_template("defects.toml")).items():
+        used = render_text(d["used"], values, f"defects.toml [{name}].used")
+        lines.append(
+            f"- `{name}` ({d['where']}): printed {d['printed']}; used {used} ({d['shown_by']})."
         )
     return {"defects": "\n".join(lines)}
 

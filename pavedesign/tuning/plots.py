@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from ..analysis import StabilityMap  # noqa: E402
+from ..audit import mrac_rate_units  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import (  # noqa: E402
@@ -265,8 +266,9 @@ def plot_stability_region(
             sel = [(x, y) for x, y, f in pts if f == flag]
             if sel:
                 ax.plot(*zip(*sel, strict=True), ls="", **style)
-    ax.set_xlabel("gamma_2 (V/(t^2 s)), Eq. 19")
-    ax.set_ylabel("gamma_1 (V/(t^2 s)), Eq. 18")
+    units = mrac_rate_units()
+    ax.set_xlabel(f"gamma_2 ({units['gamma_2']}), Eq. 19")
+    ax.set_ylabel(f"gamma_1 ({units['gamma_1']}), Eq. 18")
     title = (
         f"MRAC stable region: tracks y_m within {100 * smap.tol:g} % over the last "
         f"{smap.window_s:g} s ({smap.scenario})"

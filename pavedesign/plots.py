@@ -128,6 +128,16 @@ def _line(st: dict[str, Any], **kw: Any) -> dict[str, Any]:
     return out | kw
 
 
+def _inset_marks(st: dict[str, Any], t: np.ndarray, window: tuple[float, float]) -> Any:
+    """Marker positions of a style inside a zoom window: offset as in the main axes."""
+    if not st.get("marker"):
+        return None
+    idx = np.flatnonzero((t >= window[0]) & (t <= window[1]))
+    start, step = st["markevery"]
+    n = max(int(step * idx.size), 1)
+    return list(idx[int(start * idx.size) :: n]) if idx.size else None
+
+
 def minmax_bins(t: np.ndarray, y: np.ndarray, width_s: float) -> tuple[np.ndarray, ...]:
     """Min/max decimation: ``(t_mid, y_min, y_max, y_mean)`` over bins of ``width_s``.
 
@@ -161,6 +171,7 @@ def plot_responses(
     show_model: bool = False,
     labels: Mapping[str, str] | None = None,
     envelope_s: float | None = None,
+    inset: tuple[float, float] | None = None,
 ) -> Figure:
     """Output of several closed-loop runs of one scenario with its set-point (Fig. 5, 6, 9).
 
@@ -179,6 +190,8 @@ def plot_responses(
         Draw each run by min/max decimation over bins of this width (s), the min-max
         band pale and the bin mean as the line (:func:`minmax_bins`), instead of every
         sample: for records whose ringing would draw as a filled band.
+    inset
+        ``(t0, t1)``: also draw the runs, zoomed on that window, in an inset.
 
     Returns
     -------
@@ -188,6 +201,18 @@ def plot_responses(
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     ref = results[0]
     ax.plot(ref.t, ref.r, color="k", ls="--", lw=1.2, label="set-point r")
+    if inset is not None:
+        ins = ax.inset_axes((0.17, 0.1, 0.3, 0.5))  # left of the legend, lower right
+        ins.plot(ref.t, ref.r, color="k", ls="--", lw=1.0)
+        for i, res in enumerate(results):
+            st = _style(res.controller, i, labels)
+            ins.plot(res.t, res.y, **_line(st, markevery=_inset_marks(st, res.t, inset)))
+        ins.set_xlim(*inset)
+        ins.set_xlabel("time (s)", fontsize=7)
+        ins.set_ylabel(_output_label(ref), fontsize=7)
+        ins.tick_params(labelsize=7)
+        ins.set_title(f"zoom on {inset[0]:g}-{inset[1]:g} s", fontsize=7)
+        ins.grid(True, alpha=0.3)
     for i, res in enumerate(results):
         st = _style(res.controller, i, labels)
         if envelope_s:
@@ -203,7 +228,7 @@ def plot_responses(
     ax.set_ylabel(_output_label(ref))
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
+    ax.legend(loc="best" if inset is None else "lower right")
     return fig
 
 
@@ -499,7 +524,7 @@ def figure_texts(fig: Figure) -> dict[str, Any]:
         for ax in fig.axes
         if ax.has_data()
     ]  # fmt: skip
-    return {"suptitle": fig._suptitle.get_text() if fig._suptitle else "", "axes": axes,
+    return {"suptitle": fig.get_suptitle(), "axes": axes,
             "legends": [t for leg in fig.legends for t in legend(leg)]}  # fmt: skip
 
 

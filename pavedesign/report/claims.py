@@ -602,7 +602,7 @@ def _math_development(study: Study, common: Values) -> tuple[str, Values]:
 def _mrac_open_loop(study: Study, common: Values) -> tuple[str, Values]:
     from ..mrac import fit_second_order, reference_model
 
-    fit = fit_second_order(study.plant)
+    fit = fit_second_order(study.plant, dt=RECORD_DT)  # on the record grid of every metric
     ref = reference_model()
     m = study.metrics.get(("mrac", "step"))
     return UNTESTABLE, {
@@ -635,7 +635,7 @@ def _mrac_low_error(study: Study, common: Values) -> tuple[str, Values]:
     if blk is not None and blk.y_model is not None:
         k0 = int(np.flatnonzero(np.diff(blk.r) < 0)[0]) + 1
         e = np.abs(blk.y - blk.y_model)[k0:]
-        level = 0.05 * abs(float(blk.r[0]) - float(np.max(blk.r)))
+        level = SETTLING_BAND * abs(float(blk.r[0]) - float(np.max(blk.r)))
         vals["e_hold"] = f"{level:.2g}"
         vals["hold_s"] = f"{float(np.sum(e > level)) * float(blk.t[1] - blk.t[0]):.0f}"
     else:
@@ -655,16 +655,8 @@ def _feasibility(study: Study, common: Values) -> tuple[str, Values]:
         mc_txt = (f", settled on {mc['settled_runs']:.0f} of {mc['runs']:.0f} plants"
                   if mc else "")  # fmt: skip
         mc_ok = mc is None or mc["settled_runs"] == mc["runs"]
-        per.append(
-            f"{c}: "
-            + (
-                f"not settled in {', '.join(unsettled)}"
-                if unsettled
-                else "settled in every scenario"
-            )  # fmt: skip
-            + f", u {'inside' if inside else 'outside'} {lo:g}-{hi:g} V"
-            + mc_txt
-        )
+        state = f"not settled in {', '.join(unsettled)}" if unsettled else "settled everywhere"
+        per.append(f"{c}: {state}, u {'inside' if inside else 'outside'} {lo:g}-{hi:g} V{mc_txt}")
         ok &= not unsettled and inside and mc_ok
     return (HOLDS if ok else FAILS), {"per_controller": "; ".join(per)}
 

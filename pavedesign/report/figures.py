@@ -48,6 +48,8 @@ BEYOND_FIGURES: tuple[str, ...] = (
     CONSTRAINT_FIGURE,
     "fig16_loops.png",
 )
+#: Time window (s) of the zoom on the DMPC's transient in Fig. 5 (the step is at 1 s).
+STEP_ZOOM_S = (0.5, 4.0)
 #: Time window (s) of the transient panels of the constraint figure (the step is at 1 s).
 CONSTRAINT_WINDOW_S = (0.9, 2.0)
 
@@ -107,7 +109,10 @@ def write_figures(study: Study, out: Path) -> list[Path]:
     figs = {
         "fig03_open_loop.png": plot_open_loop(study.open_loop),
         "fig05_step.png": plot_responses(
-            runs("step"), title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)", labels=labels
+            runs("step"),
+            title="Step 0.5 t -> 4 t at 1 s (paper Fig. 5)",
+            labels=labels,
+            inset=STEP_ZOOM_S,
         ),
         "fig06_block.png": plot_responses(
             runs("block"),

@@ -631,7 +631,7 @@ def _monte_carlo_parts(study: Study) -> list[str]:
                 "max OS (%)",
                 "max |e_ss| (t)",
                 "u range (V)",
-            ],
+            ],  # fmt: skip
             [
                 [
                     c,

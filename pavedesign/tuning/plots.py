@@ -238,7 +238,7 @@ def plot_stability_region(
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.5, 5), layout="constrained")
     # the map is known at its nodes only: squares there, no cells (a cell would claim
     # a verdict for the trials between nodes, which may lie across the boundary)
     g2, g1 = np.meshgrid(smap.gamma_2, smap.gamma_1)
@@ -274,5 +274,5 @@ def plot_stability_region(
         f"{smap.window_s:g} s ({smap.scenario})"
     )
     ax.set_title(title if note is None else f"{title}\n{note}", fontsize=10)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)  # hides no point
     return fig

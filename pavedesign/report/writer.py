@@ -648,6 +648,16 @@ def _monte_carlo_parts(study: Study) -> list[str]:
             ],
         ),  # fmt: skip
     ]
+    grids = {c: float(m.t[1] - m.t[0]) for c, m in study.monte_carlo_runs.items()}
+    off = {c: g for c, g in grids.items() if abs(g - RECORD_DT) > 1e-12}
+    if off:
+        parts.append(
+            "\nThe Monte Carlo records each run at its controller's sampling time ("
+            + ", ".join(f"{c} {g:g} s" for c, g in off.items())
+            + f"), not on the {RECORD_DT:g} s record of metrics.csv: its t_s and overshoot "
+            "read those samples only, so on the nominal plant they differ from "
+            "metrics.csv's row (the ringing between samples is not seen).\n"
+        )
     if study.monte_carlo_runs:
         parts.append("\n![Monte Carlo](fig14_monte_carlo.png)\n")
     return parts

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from ..analysis import StabilityMap  # noqa: E402
+from ..audit import mrac_rate_units  # noqa: E402
 from ._optuna import TrialState, optuna  # noqa: E402
 from .config import OBJECTIVES  # noqa: E402
 from .results import (  # noqa: E402
@@ -237,7 +238,7 @@ def plot_stability_region(
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.5, 5), layout="constrained")
     # the map is known at its nodes only: squares there, no cells (a cell would claim
     # a verdict for the trials between nodes, which may lie across the boundary)
     g2, g1 = np.meshgrid(smap.gamma_2, smap.gamma_1)
@@ -265,12 +266,13 @@ def plot_stability_region(
             sel = [(x, y) for x, y, f in pts if f == flag]
             if sel:
                 ax.plot(*zip(*sel, strict=True), ls="", **style)
-    ax.set_xlabel("gamma_2 (V/(t^2 s)), Eq. 19")
-    ax.set_ylabel("gamma_1 (V/(t^2 s)), Eq. 18")
+    units = mrac_rate_units()
+    ax.set_xlabel(f"gamma_2 ({units['gamma_2']}), Eq. 19")
+    ax.set_ylabel(f"gamma_1 ({units['gamma_1']}), Eq. 18")
     title = (
         f"MRAC stable region: tracks y_m within {100 * smap.tol:g} % over the last "
         f"{smap.window_s:g} s ({smap.scenario})"
     )
     ax.set_title(title if note is None else f"{title}\n{note}", fontsize=10)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)  # hides no point
     return fig

@@ -56,6 +56,6 @@ def test_the_tour_runs_and_keeps_the_valve_range(tmp_path):
     settling = float(lines[-1])  # a number or inf: never a NaN, never a lower bound
     assert settling == settling
     # the tour's MRAC settling, from the step, is the one the README's text quotes
-    quoted = re.search(r"<!-- value: study.mrac_settling_s -->([\d.]+) s", README.read_text())
+    quoted = re.search(r"reference model and settles in ([\d.]+) s", README.read_text())
     assert quoted is not None
     assert settling == pytest.approx(float(quoted.group(1)), abs=0.05)  # the text: 0.1 s

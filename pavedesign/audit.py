@@ -25,16 +25,26 @@ import numpy as np
 
 from .equations import (
     DISTURBANCE_UNITS,
-    EQUATIONS,
     INPUT_UNITS,
+    RANGE_OF_STATE,
+    STATE_NAMES,
     STATE_UNITS,
+    STRUCTURES,
 )
-from .modelfile import Correction, ModelSpec
+from .modelfile import RANGE_RULES, Correction, ModelSpec
 from .openloop import static_load_map
 from .plant import Plant, load_model
+from .scenarios import paper_scenarios
 from .units import ureg
 
 __all__ = [
+    "AUDIT_LOADS_T",
+    "OperatingPoint",
+    "OperatingPointAudit",
+    "RangeCheck",
+    "format_operating_points",
+    "operating_points",
+    "operating_points_markdown",
     "LEAKAGE_VALUES",
     "AuditReport",
     "LeakageRow",
@@ -103,7 +113,7 @@ def audit_equations(spec: ModelSpec) -> list[TermAudit]:
     """
     ns = _unit_namespace(spec)
     out = []
-    for eq in EQUATIONS:
+    for eq in STRUCTURES[spec.structure].equations:
         expected = (ureg.Quantity(1.0, STATE_UNITS[eq.state]) / ureg.second).dimensionality
         for term in eq.terms:
             found = term.expr(ns)
@@ -148,6 +158,7 @@ class AuditReport:
     corrections: tuple[Correction, ...]
     checks: tuple[ModelCheck, ...] = ()
     leakage: tuple[LeakageRow, ...] = ()
+    operating: OperatingPointAudit | None = None
 
     @property
     def printed_inconsistent(self) -> list[str]:
@@ -176,6 +187,7 @@ def run_audit(name_or_path: str | Path = "apt_load_system") -> AuditReport:
     corrected = load_model(name_or_path)
     v, load_c = static_load_map(corrected)
     _, load_p = static_load_map(printed, v)
+    paper = corrected.spec.structure == "table_i"  # the named checks are of Eq. 4-6
     return AuditReport(
         corrected.spec.name,
         tuple(audit_equations(printed.spec)),
@@ -184,8 +196,9 @@ def run_audit(name_or_path: str | Path = "apt_load_system") -> AuditReport:
         load_p,
         load_c,
         tuple(corrected.spec.corrections.values()),
-        model_checks(corrected),
-        leakage_sensitivity(corrected),
+        model_checks(corrected) if paper else (),
+        leakage_sensitivity(corrected) if paper else (),
+        operating_points(corrected),
     )
 
 
@@ -225,10 +238,19 @@ def format_audit(report: AuditReport) -> str:
         for chk in report.checks:
             lines.append(f"  [{'DEFECT' if chk.defect else 'ok'}] {chk.name}: {chk.detail}")
         lines.append("")
+    if report.operating is not None:
+        lines.append(format_operating_points(report.operating))
+        lines.append("")
     bad = ", ".join(report.printed_inconsistent) or "none"
     lines.append(f"As printed, inconsistent terms: {bad}.")
     verdict = "every term consistent" if report.corrected_consistent else "INCONSISTENT TERMS"
     lines.append(f"Corrected: {verdict}.")
+    if report.operating is not None:
+        n = len(report.operating.findings)
+        lines.append(
+            "Operating points: every value within its physical range." if not n else
+            f"Operating points: {n} values outside their physical ranges (findings above)."
+        )  # fmt: skip
     return "\n".join(lines)
 
 
@@ -246,9 +268,15 @@ def audit_json(report: AuditReport) -> str:
                 "printed_t": report.load_printed_t.tolist(),
                 "corrected_t": report.load_corrected_t.tolist(),
             },
+            "operating_points": None if report.operating is None else [
+                {**{k: v for k, v in asdict(pt).items() if k != "checks"},
+                 "checks": [asdict(c) for c in pt.checks]}
+                for pt in report.operating.points
+            ],
+            "findings": [] if report.operating is None else list(report.operating.findings),
         },
         indent=2,
-    )
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- named checks
@@ -365,3 +393,219 @@ def literal_eq45_pressure_term(plant: Plant) -> ModelCheck:
 def model_checks(plant: Plant) -> tuple[ModelCheck, ...]:
     """Every named model check (:func:`literal_eq45_pressure_term`)."""
     return (literal_eq45_pressure_term(plant),)
+
+
+# --------------------------------------------------------------------------- operating points
+#: Loads (t) the operating-point audit checks besides the scenarios' set-points: the
+#: machine's working range (Section II.A: 0.5 to 8 t).
+AUDIT_LOADS_T: tuple[float, ...] = (1.0, 2.0, 3.0, 5.0, 6.0, 7.0)
+
+#: Relative slack of a range check: a bound met to rounding is met.
+RANGE_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class RangeCheck:
+    """One steady-state value against its physical range (``[ranges]`` of the model file).
+
+    Attributes
+    ----------
+    quantity
+        A key of :data:`pavedesign.modelfile.RANGE_RULES` (``"pressure"``, ``"relief_flow"``).
+    value, lo, hi
+        The value and its range in SI (``lo``/``hi`` NaN when the file gives no range).
+    unit
+        SI unit of the three.
+    verdict
+        ``"ok"``, ``"above"``, ``"below"`` or ``"no range"``.
+    """
+
+    quantity: str
+    value: float
+    lo: float
+    hi: float
+    unit: str
+    verdict: str
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """The steady state at one operating point and every value's check.
+
+    Attributes
+    ----------
+    label
+        ``"0.5 t"``, ``"0 V"`` ...
+    voltage, load_t
+        The valve voltage (V) and the total load (t) of the steady state.
+    state
+        The steady state, in the order of :data:`pavedesign.equations.STATE_NAMES`.
+    checks
+        One :class:`RangeCheck` per state and per flow term of Eq. 4-5.
+    """
+
+    label: str
+    voltage: float
+    load_t: float
+    state: tuple[float, ...]
+    checks: tuple[RangeCheck, ...]
+
+
+@dataclass(frozen=True)
+class OperatingPointAudit:
+    """Result of :func:`operating_points`: the steady states of a model against the
+    machine's physical ranges.
+
+    Attributes
+    ----------
+    model
+        Model name.
+    pump_flow
+        The nominal pump flow Q_B (m^3/s), the reference of the valve's flows.
+    points
+        One :class:`OperatingPoint` per set-point and valve limit, by rising voltage.
+    """
+
+    model: str
+    pump_flow: float
+    points: tuple[OperatingPoint, ...]
+
+    @property
+    def findings(self) -> tuple[str, ...]:
+        """One sentence per value outside its range: where, what, and by how much."""
+        out = []
+        for pt in self.points:
+            for c in pt.checks:
+                if c.verdict in ("above", "below"):
+                    bound = c.hi if c.verdict == "above" else c.lo
+                    out.append(
+                        f"{c.quantity} = {_fmt(c, c.value, self.pump_flow)} at {pt.label}"
+                        f"{'' if pt.label.endswith(' V') else f' ({pt.voltage:.3g} V)'} is "
+                        f"{c.verdict} its range "
+                        f"({c.verdict[0] == 'a' and 'max' or 'min'} "
+                        f"{_fmt(c, bound, self.pump_flow)})"
+                    )
+        return tuple(out)
+
+    @property
+    def passed(self) -> bool:
+        """``True`` when every value with a range is inside it."""
+        return not self.findings
+
+
+def _fmt(c: RangeCheck, value: float, q_b: float) -> str:
+    """A value in its unit; a flow also as a multiple of the pump's flow."""
+    text = f"{value:.3g} {c.unit}"
+    return f"{text} ({value / q_b:.3g} x Q_B)" if c.unit == "m^3/s" and q_b > 0 else text
+
+
+def _check(quantity: str, value: float, ranges: dict) -> RangeCheck:
+    unit = RANGE_RULES[quantity].si_unit
+    if quantity not in ranges:
+        return RangeCheck(quantity, value, float("nan"), float("nan"), unit, "no range")
+    lo, hi = ranges[quantity]
+    tol = RANGE_TOLERANCE * max(abs(lo), abs(hi))
+    verdict = "above" if value > hi + tol else "below" if value < lo - tol else "ok"
+    return RangeCheck(quantity, float(value), float(lo), float(hi), unit, verdict)
+
+
+def _set_points() -> list[float]:
+    """The distinct set-points (t) of the paper's scenarios."""
+    t = np.linspace(0.0, 200.0, 20001)
+    refs = [np.unique(s.reference(t)) for s in paper_scenarios().values()]
+    return sorted({round(float(r), 9) for rr in refs for r in rr})
+
+
+def operating_points(
+    plant: Plant, loads_t: tuple[float, ...] | list[float] = AUDIT_LOADS_T
+) -> OperatingPointAudit:
+    """Steady states of the plant at the scenarios' set-points, ``loads_t`` and the valve's
+    limits, every state and flow term of Eq. 4-5 checked against ``[ranges]``.
+
+    Parameters
+    ----------
+    plant
+        Any plant (:func:`pavedesign.plant.load_model`); its steady states solve its own
+        equations (:meth:`~pavedesign.plant.Plant.steady_state`,
+        :meth:`~pavedesign.plant.Plant.voltage_for_load`).
+    loads_t
+        Total loads (t) checked besides the set-points of
+        :func:`pavedesign.scenarios.paper_scenarios` (0.5 and 4 t).
+
+    Returns
+    -------
+    OperatingPointAudit
+        Its ``findings`` name every value outside its range.
+
+    Notes
+    -----
+    At each point :math:`f(x^*, v, d_0) = 0` with the nominal pump flow; the flow terms
+    are the structure's (:attr:`pavedesign.equations.Structure.flows`): pump,
+    relief valve, leakage and the cylinders' term.
+    """
+    lo, hi = plant.valve_range
+    loads = sorted(set(_set_points()) | {float(x) for x in loads_t})
+    voltages = [(f"{x:g} t", plant.voltage_for_load(x)) for x in loads]
+    voltages += [(f"{v:g} V", float(v)) for v in (lo, hi)]
+    ranges = dict(plant.spec.ranges)
+    points = []
+    for label, v in sorted(voltages, key=lambda lv: lv[1]):
+        x = plant.steady_state(v)
+        checks = [_check(RANGE_OF_STATE[n], float(xi), ranges) for n, xi in zip(
+            STATE_NAMES, x, strict=True)]  # fmt: skip
+        checks += [_check(k, q, ranges) for k, q in plant.flow_terms(x, v).items()]
+        points.append(OperatingPoint(label, float(v), float(plant.output("load_t", x)),
+                                     tuple(float(xi) for xi in x), tuple(checks)))  # fmt: skip
+    return OperatingPointAudit(plant.spec.name, float(plant.params["Q_B"]), tuple(points))
+
+
+_COLUMNS: tuple[tuple[str, str, float], ...] = (
+    ("piston_stroke", "x m", 1.0),
+    ("spool_travel", "y mm", 1e3),
+    ("pressure", "p MPa", 1e-6),
+    ("pump_flow", "Q_B L/s", 1e3),
+    ("relief_flow", "Q_S L/s", 1e3),
+    ("leakage_flow", "K_l p L/s", 1e3),
+    ("piston_flow", "piston L/s", 1e3),
+)
+
+
+def _rows(audit: OperatingPointAudit) -> list[list[str]]:
+    """The table's cells: point, voltage, load, then each value (``!`` marks a finding)."""
+    rows = []
+    for pt in audit.points:
+        by = {c.quantity: c for c in pt.checks}
+        cells = [pt.label, f"{pt.voltage:.3f}", f"{pt.load_t:.3f}"]
+        for q, _, k in _COLUMNS:
+            c = by[q]
+            cells.append(f"{c.value * k:.4g}" + ("" if c.verdict in ("ok", "no range") else " !"))
+        bad = [c for c in pt.checks if c.verdict in ("above", "below")]
+        cells.append("ok" if not bad else f"{len(bad)} out of range")
+        rows.append(cells)
+    return rows
+
+
+def format_operating_points(audit: OperatingPointAudit) -> str:
+    """The operating-point audit as a plain-text table with its findings."""
+    head = ["point", "v V", "load t"] + [h for _, h, _ in _COLUMNS] + ["verdict"]
+    rows = [head] + _rows(audit)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = [f"Operating points of '{audit.model}' against the machine's physical ranges "
+             "(steady states of the model's own equations; ! = outside its range):"]  # fmt: skip
+    lines += ["  " + "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines += ["Findings:"] + [f"  - {f}" for f in audit.findings] if audit.findings else [
+        "Findings: none; every state and flow term is within its range."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def operating_points_markdown(audit: OperatingPointAudit) -> str:
+    """The operating-point audit as a Markdown table and a list of findings (the report)."""
+    head = ["point", "v (V)", "load (t)"] + [h for _, h, _ in _COLUMNS] + ["verdict"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in _rows(audit)]
+    lines.append("")
+    if audit.findings:
+        lines += [f"- {f}" for f in audit.findings]
+    else:
+        lines.append("Every state and flow term is within its physical range.")
+    return "\n".join(lines)

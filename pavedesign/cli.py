@@ -16,11 +16,15 @@ __all__ = ["build_parser", "main"]
 
 
 def _cmd_audit(args: argparse.Namespace) -> int:
+    """Exit 0 when the model is consistent: every term's units and every operating point
+    within the machine's physical ranges; 1 when either check fails (the paper's Table I
+    model fails the second); 2 for a bad model file."""
     from .audit import audit_json, format_audit, run_audit
 
     report = run_audit(args.model)
     print(audit_json(report) if args.json else format_audit(report))
-    return 0 if report.corrected_consistent else 1
+    physical = report.operating is None or report.operating.passed
+    return 0 if report.corrected_consistent and physical else 1
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -173,7 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     model_help = "model name (see models/) or path of a TOML model file"
 
-    p = command("audit", "dimensional audit of Eq. 6 and the static load map")
+    p = command(
+        "audit",
+        "dimensional audit of the state equations, the static load map, and the steady "
+        "states against the machine's physical ranges (exit 1 when a check fails)",
+    )
     p.add_argument("--model", default="apt_load_system", help=model_help)
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_audit)

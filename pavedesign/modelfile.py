@@ -2,8 +2,11 @@
 
 A model file holds every physical parameter of the plant with the value used, its
 unit, a description and the value and unit exactly as the paper prints them, plus
-the valve's input range, the load range and a ``[corrections]`` section that gives
-the reason for every deviation from the print.  See ``models/apt_load_system.toml``.
+the valve's input range, the load range, the machine's physical ranges (``[ranges]``,
+checked by :func:`pavedesign.audit.operating_points`) and a ``[corrections]`` section that
+gives the reason for every deviation from the print.  ``[meta] structure`` names the
+plant's equations (:data:`pavedesign.equations.STRUCTURES`): ``"table_i"`` (the default,
+``models/apt_load_system.toml``) or ``"physical"`` (``models/apt_physical.toml``).
 
 Validation raises :class:`~pavedesign.errors.ModelFileError` (or its subclass
 :class:`~pavedesign.errors.UnitDimensionError`) naming the file, the field, the value
@@ -32,6 +35,9 @@ __all__ = [
     "LIMIT_RULES",
     "ModelSpec",
     "PARAMETER_RULES",
+    "PHYSICAL_PARAMETER_RULES",
+    "RANGE_RULES",
+    "STRUCTURE_RULES",
     "ParameterRule",
     "SensorSpec",
     "available_models",
@@ -72,15 +78,68 @@ PARAMETER_RULES: dict[str, ParameterRule] = {
     "n_cylinders": ParameterRule("dimensionless", "count", integer=True),
 }
 
+#: Parameters of the physical nonlinear plant (:data:`pavedesign.equations.PHYSICAL_EQUATIONS`).
+PHYSICAL_PARAMETER_RULES: dict[str, ParameterRule] = {
+    **{k: PARAMETER_RULES[k] for k in ("M", "m", "V_b", "beta_e", "A_2", "B_c", "A", "B_s")},
+    **{k: PARAMETER_RULES[k] for k in ("k_s", "k_v", "Q_B", "n_cylinders", "K_l")},
+    "C_d": ParameterRule("dimensionless", "discharge coefficient"),
+    "w": ParameterRule("m", "orifice width"),
+    "rho": ParameterRule("kg/m^3", "density"),
+    "p_cr": ParameterRule("Pa", "laminar transition pressure"),
+    "y_max": ParameterRule("m", "spool travel"),
+    "x_max": ParameterRule("m", "stroke"),
+    "x_c": ParameterRule("m", "contact position"),
+    "k_c": ParameterRule("N/m", "stiffness"),
+    "c_c": ParameterRule("N*s/m", "damping coefficient", positive=False),
+    "k_stop_x": ParameterRule("N/m", "stiffness"),
+    "c_stop_x": ParameterRule("N*s/m", "damping coefficient", positive=False),
+    "k_stop_y": ParameterRule("N/m", "stiffness"),
+    "c_stop_y": ParameterRule("N*s/m", "damping coefficient", positive=False),
+    "eps_x": ParameterRule("m", "regularisation width"),
+    "eps_y": ParameterRule("m", "regularisation width"),
+    "eps_f": ParameterRule("N", "regularisation width"),
+}
+
+#: Parameter rules of each plant structure (the keys of ``pavedesign.equations.STRUCTURES``).
+STRUCTURE_RULES: dict[str, dict[str, ParameterRule]] = {
+    "table_i": PARAMETER_RULES,
+    "physical": PHYSICAL_PARAMETER_RULES,
+}
+
 #: The limits a model file declares, with the SI unit of each.
 LIMIT_RULES: dict[str, str] = {"valve_voltage": "V", "load": "N"}
 
-_TOP_KEYS = ("meta", "parameters", "limits", "sensors", "corrections", "notes")
+
+@dataclass(frozen=True)
+class RangeRule:
+    """A physical range a model file may declare: the quantity's SI unit and whether it
+    may be negative (a pump, relief or leakage flow may not)."""
+
+    si_unit: str
+    description: str
+    signed: bool = False
+
+
+#: The quantities of ``[ranges]``: every state, and every flow term of Eq. 4-5.
+RANGE_RULES: dict[str, RangeRule] = {
+    "piston_stroke": RangeRule("m", "piston displacement x", signed=True),
+    "piston_velocity": RangeRule("m/s", "piston velocity v_x", signed=True),
+    "spool_travel": RangeRule("m", "spool displacement y", signed=True),
+    "spool_velocity": RangeRule("m/s", "spool velocity v_y", signed=True),
+    "pressure": RangeRule("Pa", "system pressure p", signed=True),
+    "pump_flow": RangeRule("m^3/s", "pump flow Q_B"),
+    "relief_flow": RangeRule("m^3/s", "relief valve flow Q_S"),
+    "leakage_flow": RangeRule("m^3/s", "leakage flow K_l p"),
+    "piston_flow": RangeRule("m^3/s", "the cylinder's flow term", signed=True),
+}
+
+_TOP_KEYS = ("meta", "parameters", "limits", "ranges", "sensors", "corrections", "notes")
+_RANGE_KEYS = ("description", "min", "max", "unit", "per")
 _SENSOR_KEYS = ("description", "margin", "min", "max", "unit", "rate_max", "rate_unit")
-_PARAM_KEYS = ("description", "value", "unit", "printed_value", "printed_unit")
+_PARAM_KEYS = ("description", "value", "unit", "printed_value", "printed_unit", "source")
 _LIMIT_KEYS = ("description", "min", "max", "unit", "printed")
 _CORRECTION_KEYS = ("printed", "used", "reason")
-_META_KEYS = ("name", "title", "source")
+_META_KEYS = ("name", "title", "source", "structure")
 
 
 @dataclass(frozen=True)
@@ -138,6 +197,10 @@ class ModelSpec:
         ``(F_min, F_max)`` of the total load in newton.
     corrections
         Name -> :class:`Correction`.
+    structure
+        The plant's equations, a key of :data:`pavedesign.equations.STRUCTURES`.
+    ranges
+        Quantity of :data:`RANGE_RULES` -> ``(min, max)`` in SI, from ``[ranges]``.
     sensor_load
         The load sensor's plausible range, :class:`SensorSpec` (default: the reachable
         range widened by :data:`~pavedesign.checks.DEFAULT_SENSOR_MARGIN`).
@@ -157,6 +220,8 @@ class ModelSpec:
     corrections: MappingProxyType
     notes: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     sensor_load: SensorSpec = field(default_factory=SensorSpec)
+    structure: str = "table_i"
+    ranges: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
 
 
 def model_directories() -> list[Path]:
@@ -226,8 +291,10 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
     data = _read_toml(path)
     _check_keys(path, "", data, _TOP_KEYS, required=("parameters", "limits"))
     meta = _read_meta(path, data)
-    params, units, printed, descriptions = _read_parameters(path, data, as_printed)
+    structure = str(meta.get("structure", "table_i"))
+    params, units, printed, descriptions = _read_parameters(path, data, as_printed, structure)
     ranges = _read_limits(path, data)
+    physical = _read_ranges(path, data.get("ranges", {}), params)
     corrections = _read_corrections(path, data)
     notes = _read_notes(path, data)
     sensor_load = _sensor_load(path, data.get("sensors", {}))
@@ -244,6 +311,8 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         corrections=MappingProxyType(corrections),
         notes=MappingProxyType(dict(notes)),
         sensor_load=sensor_load,
+        structure=structure,
+        ranges=MappingProxyType(physical),
     )
 
 
@@ -265,25 +334,39 @@ def _read_meta(path: Path, data: dict[str, Any]) -> dict[str, Any]:
     meta = data.get("meta", {})
     _check_table(path, "meta", meta)
     _check_keys(path, "meta", meta, _META_KEYS)
+    structure = meta.get("structure", "table_i")
+    if structure not in STRUCTURE_RULES:
+        raise ModelFileError(
+            path, "meta.structure", f"unknown structure {structure!r}; use one of "
+            f"{list(STRUCTURE_RULES)}"
+        )  # fmt: skip
     return meta
 
 
 def _read_parameters(
-    path: Path, data: dict[str, Any], as_printed: bool
+    path: Path, data: dict[str, Any], as_printed: bool, structure: str = "table_i"
 ) -> tuple[dict[str, float], dict[str, str], dict[str, tuple[float, str]], dict[str, str]]:
-    """The ``[parameters]`` table: SI values, units, printed values and descriptions."""
+    """The ``[parameters]`` table: SI values, units, printed values and descriptions.
+
+    The paper's model (``"table_i"``) needs the printed value and unit of every
+    parameter; another structure may omit them (its printed pair is then the one used).
+    """
+    rules = STRUCTURE_RULES[structure]
+    required = _PARAM_KEYS[:5] if structure == "table_i" else _PARAM_KEYS[:3]
     params_tbl = data["parameters"]
     _check_table(path, "parameters", params_tbl)
-    _check_keys(path, "parameters", params_tbl, tuple(PARAMETER_RULES), required=PARAMETER_RULES)
+    _check_keys(path, "parameters", params_tbl, tuple(rules), required=rules)
     params, units, printed, descriptions = {}, {}, {}, {}
-    for name, rule in PARAMETER_RULES.items():
+    for name, rule in rules.items():
         entry = params_tbl[name]
         where = f"parameters.{name}"
         _check_table(path, where, entry)
-        _check_keys(path, where, entry, _PARAM_KEYS, required=_PARAM_KEYS)
+        _check_keys(path, where, entry, _PARAM_KEYS, required=required)
         descriptions[name] = _string(path, f"{where}.description", entry["description"])
-        p_value = _number(path, f"{where}.printed_value", entry["printed_value"])
-        p_unit = _string(path, f"{where}.printed_unit", entry["printed_unit"])
+        p_value = _number(
+            path, f"{where}.printed_value", entry.get("printed_value", entry["value"])
+        )
+        p_unit = _string(path, f"{where}.printed_unit", entry.get("printed_unit", entry["unit"]))
         p_quantity = _quantity(path, f"{where}.printed_unit", p_value, p_unit)
         printed[name] = (p_value, p_unit)
         if as_printed:
@@ -326,6 +409,57 @@ def _read_limits(path: Path, data: dict[str, Any]) -> dict[str, tuple[float, flo
             )
         ranges[name] = (lo_si, hi_si)
     return ranges
+
+
+def _read_ranges(
+    path: Path, table: Any, params: dict[str, float]
+) -> dict[str, tuple[float, float]]:
+    """The optional ``[ranges]`` table: each quantity's physical range in SI.
+
+    ``per`` names a parameter (``"Q_B"``) the bounds are multiples of; the unit is then
+    that of the multiple (``"dimensionless"``).
+    """
+    _check_table(path, "ranges", table)
+    _check_keys(path, "ranges", table, tuple(RANGE_RULES))
+    out = {}
+    for name, entry in table.items():
+        rule, where = RANGE_RULES[name], f"ranges.{name}"
+        _check_table(path, where, entry)
+        _check_keys(path, where, entry, _RANGE_KEYS, required=("min", "max", "unit"))
+        lo, hi = (_number(path, f"{where}.{k}", entry[k]) for k in ("min", "max"))
+        unit = _string(path, f"{where}.unit", entry["unit"])
+        scale, target = 1.0, rule.si_unit
+        if "per" in entry:
+            ref = _string(path, f"{where}.per", entry["per"])
+            if ref not in params:
+                raise ModelFileError(
+                    path, f"{where}.per", f"per = {ref!r} is not a parameter of this model; "
+                    f"name one of {sorted(params)} (e.g. 'Q_B')"
+                )  # fmt: skip
+            scale = params[ref]
+            target = str((ureg.Quantity(1.0, rule.si_unit) / _si_unit_of(ref)).units)
+        kind = ParameterRule(target, rule.description, positive=False)
+        lo_si, hi_si = (
+            scale * _to_si(path, f"{where}.unit", _quantity(path, f"{where}.unit", b, unit), kind)
+            for b in (lo, hi)
+        )
+        if not lo_si <= hi_si:
+            raise ModelFileError(
+                path, where, f"min = {lo!r} is above max = {hi!r} {unit}; give min <= max"
+            )
+        if not rule.signed and lo_si < 0:
+            raise ModelFileError(
+                path, f"{where}.min", f"min = {lo!r} {unit}: a {rule.description} cannot be "
+                "negative (it flows one way only); give min >= 0"
+            )  # fmt: skip
+        out[name] = (lo_si, hi_si)
+    return out
+
+
+def _si_unit_of(name: str) -> pint.Unit:
+    """The SI unit of a parameter of any structure."""
+    rule = next(r[name] for r in STRUCTURE_RULES.values() if name in r)
+    return ureg.Unit(rule.si_unit)
 
 
 def _read_corrections(path: Path, data: dict[str, Any]) -> dict[str, Correction]:

@@ -1,11 +1,14 @@
 """The symbolic CasADi plant of the load-application system (paper Eq. 1-6).
 
 :func:`load_model` reads a model file and returns a :class:`Plant`.  The plant's
-right-hand side is built in CasADi from :data:`pavedesign.equations.EQUATIONS`,
-with the parameters as CasADi symbols too, so Jacobians with respect to states,
-input, disturbances and parameters are all available.  :meth:`Plant.linearize`
-returns a numpy :class:`~pavedesign.lti.StateSpace` from the CasADi Jacobians, and
-:meth:`Plant.integrator` a stiff CasADi integrator ``F(x, u, d) -> x_next``.
+right-hand side is built in CasADi from the term tables of its structure
+(:data:`pavedesign.equations.STRUCTURES`: the paper's linear Eq. 6, or the physical
+nonlinear plant), with the parameters as CasADi symbols too, so Jacobians with respect
+to states, input, disturbances and parameters are all available.  :meth:`Plant.linearize`
+returns a numpy :class:`~pavedesign.lti.StateSpace` from the CasADi Jacobians (about a
+steady state for a nonlinear plant), and :meth:`Plant.integrator` a stiff CasADi
+integrator ``F(x, u, d) -> x_next``.  Steady states solve the plant's own equations:
+a linear solve for an affine plant, CasADi's Newton ``rootfinder`` otherwise.
 """
 
 from __future__ import annotations
@@ -22,11 +25,12 @@ import numpy as np
 from .checks import SignalLimits
 from .equations import (
     DISTURBANCE_NAMES,
-    EQUATIONS,
     INPUT_NAMES,
     OUTPUTS,
+    RANGE_OF_STATE,
     STANDARD_GRAVITY,
     STATE_NAMES,
+    STRUCTURES,
 )
 from .errors import DesignError, SettingsError
 from .lti import StateSpace
@@ -41,6 +45,10 @@ __all__ = [
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(PARAMETER_RULES)
 
+#: Time the plant is integrated from rest before Newton's method polishes a steady
+#: state of a nonlinear plant (s): several times its slowest mode's time constant.
+SETTLING_TIME = 10.0
+
 
 class Plant:
     """The hydraulic plant: symbolic model, numeric parameters and derived models.
@@ -49,6 +57,10 @@ class Plant:
     ----------
     spec
         Validated model file content (:func:`pavedesign.modelfile.read_model_file`).
+    operating_load_t
+        Default operating point of :meth:`linearize` for a nonlinear plant: the steady
+        state that gives this total load (t); ``None`` for the steady state at ``u0``
+        (:meth:`at_load` sets it).
 
     Attributes
     ----------
@@ -56,21 +68,29 @@ class Plant:
         The model file content.
     x, u, d, theta
         CasADi ``SX`` symbols of the states (5), input (1), disturbances
-        (``Q_B``, ``F_d``) and parameters (:data:`PARAMETER_NAMES`).
+        (``Q_B``, ``F_d``) and parameters (:attr:`parameter_names`).
     f_param
-        CasADi Function ``f(x, u, d, theta) -> dx/dt`` (Eq. 6).
+        CasADi Function ``f(x, u, d, theta) -> dx/dt`` (Eq. 6, or the physical plant's).
     f
         CasADi Function ``f(x, u, d) -> dx/dt`` with the model's parameter values.
+    affine
+        ``True`` when ``f`` is affine in ``(x, u, d)`` (the paper's Eq. 6): its
+        Jacobians are then constant.
     """
 
-    def __init__(self, spec: ModelSpec) -> None:
+    def __init__(self, spec: ModelSpec, operating_load_t: float | None = None) -> None:
         self.spec = spec
+        self.operating_load_t = operating_load_t
+        self.structure = STRUCTURES[spec.structure]
+        self.parameter_names: tuple[str, ...] = tuple(spec.params)
         self.x = ca.SX.sym("x", len(STATE_NAMES))
         self.u = ca.SX.sym("u", len(INPUT_NAMES))
         self.d = ca.SX.sym("d", len(DISTURBANCE_NAMES))
-        self.theta = ca.SX.sym("theta", len(PARAMETER_NAMES))
+        self.theta = ca.SX.sym("theta", len(self.parameter_names))
         ns = self._namespace(self.x, self.u, self.d, self.theta)
-        rhs = ca.vertcat(*[sum(t.expr(ns) for t in eq.terms) for eq in EQUATIONS])
+        rhs = ca.vertcat(*[sum(t.expr(ns) for t in eq.terms) for eq in self.structure.equations])
+        xud = ca.vertcat(self.x, self.u, self.d)
+        self.affine = not ca.depends_on(ca.jacobian(rhs, xud), xud)
         self.f_param = ca.Function(
             "f_param",
             [self.x, self.u, self.d, self.theta],
@@ -97,11 +117,14 @@ class Plant:
             )
             for name, o in OUTPUTS.items()
         }
+        flows = ca.vertcat(*[o.expr(ns) for o in self.structure.flows.values()])
+        self._flows = ca.Function("flows", [self.x, self.u, self.d, self.theta], [flows])
+        self._solvers: dict[str, ca.Function] = {}
+        self._steady_states: dict[tuple[float, ...], np.ndarray] = {}
 
     # ----------------------------------------------------------------- basics
-    @staticmethod
-    def _namespace(x, u, d, theta) -> SimpleNamespace:
-        ns = {name: theta[i] for i, name in enumerate(PARAMETER_NAMES)}
+    def _namespace(self, x, u, d, theta) -> SimpleNamespace:
+        ns = {name: theta[i] for i, name in enumerate(self.parameter_names)}
         ns.update({name: x[i] for i, name in enumerate(STATE_NAMES)})
         ns.update({name: u[i] for i, name in enumerate(INPUT_NAMES)})
         # The pump flow enters Eq. 6 as a disturbance input; its nominal value is a parameter.
@@ -115,8 +138,8 @@ class Plant:
 
     @property
     def parameter_vector(self) -> np.ndarray:
-        """Parameter values in the order of :data:`PARAMETER_NAMES`."""
-        return np.array([self.spec.params[n] for n in PARAMETER_NAMES], dtype=float)
+        """Parameter values in the order of :attr:`parameter_names`."""
+        return np.array([self.spec.params[n] for n in self.parameter_names], dtype=float)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -145,12 +168,38 @@ class Plant:
         """Evaluate an output (``"pressure"``, ``"force"``, ``"load_kN"``, ``"load_t"``).
 
         ``x`` may be one state vector (5,), giving a float, or a batch (T, 5), giving
-        an array (T,).
+        an array (T,).  Every output is linear in the states.
         """
         self._check_output(output)
         x = np.asarray(x, dtype=float)
-        C = self.linearize(output).C
+        C = self._output_matrix((output,))
         return x @ C[0] if x.ndim == 2 else float(C[0] @ x)
+
+    def _output_matrix(self, names: tuple[str, ...]) -> np.ndarray:
+        """``C = dy/dx`` of the named outputs (constant: the outputs are linear)."""
+        x0, theta0 = np.zeros(len(STATE_NAMES)), self.parameter_vector
+        return np.vstack([np.array(self._output_jacobians[o](x0, theta0)) for o in names])
+
+    def flow_terms(
+        self, x: np.ndarray, u: float = 0.0, d: np.ndarray | None = None
+    ) -> dict[str, float]:
+        """The flow terms of the pressure equation at a state (m^3/s), by name.
+
+        The structure's flows (:attr:`pavedesign.equations.Structure.flows`): pump,
+        relief valve, leakage and the cylinders' term (Eq. 4-5).
+        """
+        d = self.nominal_disturbance if d is None else np.asarray(d, float)
+        vals = np.array(self._flows(x, u, d, self.parameter_vector)).ravel()
+        return dict(zip(self.structure.flows, (float(v) for v in vals), strict=True))
+
+    def at_load(self, load_t: float) -> Plant:
+        """This plant with :meth:`linearize`'s default operating point at ``load_t``.
+
+        Every design that takes a plant (:func:`pavedesign.dmpc.design_for_plant`,
+        :func:`pavedesign.estimation.design_kalman` ...) then works on the linearisation
+        about the steady state that gives this total load (t).
+        """
+        return Plant(self.spec, operating_load_t=float(load_t))
 
     # ----------------------------------------------------------------- derived models
     def linearize(
@@ -159,8 +208,10 @@ class Plant:
         x0: np.ndarray | None = None,
         u0: np.ndarray | None = None,
         d0: np.ndarray | None = None,
+        *,
+        at_load_t: float | None = None,
     ) -> StateSpace:
-        """Linear state space from the CasADi Jacobians of Eq. 6.
+        """Linear state space from the CasADi Jacobians of the plant's equations.
 
         Parameters
         ----------
@@ -171,30 +222,53 @@ class Plant:
             (one row each, in that order: the measured signals of an observer,
             :mod:`pavedesign.estimation`).
         x0, u0, d0
-            Operating point (defaults: zero state, zero input, nominal disturbance).
-            Eq. 6 is affine, so the matrices do not depend on it.
+            Operating point (defaults: zero input, nominal disturbance, and the zero
+            state for an affine plant, the steady state at ``u0`` otherwise).  Eq. 6 is
+            affine, so its matrices do not depend on it.
+        at_load_t
+            Linearise about the steady state that gives this total load (t)
+            (:meth:`voltage_for_load`, :meth:`steady_state`) instead of ``x0, u0``.
+            Default: the plant's ``operating_load_t`` (:meth:`at_load`) when neither
+            ``x0`` nor ``u0`` is given.
 
         Returns
         -------
         StateSpace
-            ``A = df/dx``, ``B = df/du``, ``E = df/dd``, ``C = dy/dx``, ``D = 0``.
+            ``A = df/dx``, ``B = df/du``, ``E = df/dd``, ``C = dy/dx``, ``D = 0``, in
+            deviations from the operating point for a nonlinear plant.
+
+        Raises
+        ------
+        DesignError
+            For an unknown output, or ``at_load_t`` given together with ``x0`` or ``u0``.
         """
         names = (output,) if isinstance(output, str) else tuple(output)
         if not names:
             raise DesignError(f"output = {output!r}: give at least one output name")
         for name in names:
             self._check_output(name)
-        x0 = np.zeros(len(STATE_NAMES)) if x0 is None else np.asarray(x0, float)
-        u0 = np.zeros(len(INPUT_NAMES)) if u0 is None else np.asarray(u0, float)
         d0 = self.nominal_disturbance if d0 is None else np.asarray(d0, float)
+        if at_load_t is None and x0 is None and u0 is None:
+            at_load_t = self.operating_load_t
+        if at_load_t is not None:
+            if x0 is not None or u0 is not None:
+                raise DesignError(
+                    f"at_load_t = {at_load_t!r} sets the operating point: give it or x0/u0, "
+                    "not both"
+                )
+            u0 = np.array([self.voltage_for_load(float(at_load_t), d=d0)])
+            x0 = self.steady_state(u0[0], d0)
+        u0 = np.zeros(len(INPUT_NAMES)) if u0 is None else np.atleast_1d(np.asarray(u0, float))
+        if x0 is None:
+            x0 = np.zeros(len(STATE_NAMES)) if self.affine else self.steady_state(u0[0], d0)
+        x0 = np.asarray(x0, float)
         theta0 = self.parameter_vector
         A, B, E, _ = (np.array(m) for m in self._jacobians(x0, u0, d0, theta0))
-        C = np.vstack([np.array(self._output_jacobians[o](x0, theta0)) for o in names])
         return StateSpace(
             A,
             B,
             E,
-            C,
+            self._output_matrix(names),
             np.zeros((len(names), 1)),
             None,
             STATE_NAMES,
@@ -249,15 +323,80 @@ class Plant:
         return ca.Function("F", [x, u, d], [res["xf"] * scale], ["x", "u", "d"], ["x_next"])
 
     def state_scale(self) -> np.ndarray:
-        """Typical magnitude of each state at full valve voltage (for scaling)."""
+        """Typical magnitude of each state (for scaling): at full valve voltage for an
+        affine plant, the bounds of the model file's ``[ranges]`` for a nonlinear one."""
+        if not self.affine:
+            return self._range_scale()
         xs = np.abs(self.steady_state(self.valve_range[1]))
         return np.where(xs > 0, xs, 1.0) + 0.0 * xs
 
     def steady_state(self, v: float, d: np.ndarray | None = None) -> np.ndarray:
-        """Equilibrium state for a constant valve voltage ``v`` (V) and disturbance ``d``."""
-        sys = self.linearize("pressure")
+        """Equilibrium state for a constant valve voltage ``v`` (V) and disturbance ``d``.
+
+        Solves ``f(x, v, d) = 0``, the plant's own equations: one linear solve for an
+        affine plant (Eq. 6); for a nonlinear one the plant is integrated from rest for
+        :data:`SETTLING_TIME` and CasADi's Newton ``rootfinder`` polishes the result
+        (states scaled by the model file's ``[ranges]``).
+
+        Raises
+        ------
+        DesignError
+            When Newton's method does not converge.
+        """
         d = self.nominal_disturbance if d is None else np.asarray(d, float)
-        return -np.linalg.solve(sys.A, sys.B[:, 0] * v + sys.E @ d)
+        if self.affine:
+            sys = self.linearize("pressure")
+            return -np.linalg.solve(sys.A, sys.B[:, 0] * v + sys.E @ d)
+        pu = np.concatenate([[float(v)], d])
+        key = tuple(pu.tolist())
+        if key not in self._steady_states:
+            z0 = self._newton("settle", np.zeros(len(STATE_NAMES)), pu, f"steady_state({v!r})")
+            z = self._newton("steady", z0, pu, f"steady_state(v = {v!r})")
+            self._steady_states[key] = z * self._range_scale()
+        return self._steady_states[key].copy()
+
+    def _range_scale(self) -> np.ndarray:
+        """Scale of each state for the solvers: the largest bound of its ``[ranges]``."""
+        bounds = [self.spec.ranges.get(RANGE_OF_STATE[n], (0.0, 1.0)) for n in STATE_NAMES]
+        return np.array([max(abs(lo), abs(hi)) or 1.0 for lo, hi in bounds])
+
+    def _solver(self, name: str) -> ca.Function:
+        """The cached CasADi solvers of a nonlinear plant's steady states (scaled states
+        ``z = x / scale``): ``"settle"`` integrates from rest, ``"steady"`` solves
+        ``f = 0`` for ``z``, ``"load"`` solves ``f = 0, y(x) = load`` for ``(z, v)``."""
+        if name not in self._solvers:
+            scale, n = self._range_scale(), len(STATE_NAMES)
+            z, v = ca.SX.sym("z", n), ca.SX.sym("v")
+            d, y_ref = ca.SX.sym("d", len(DISTURBANCE_NAMES)), ca.SX.sym("y_ref", 2)
+            g = self.f(z * scale, v, d) / scale
+            opts = {"abstol": 1e-12, "max_iter": 60, "error_on_fail": True}
+            if name == "settle":
+                ode = {"x": z, "p": ca.vertcat(v, d), "ode": g}
+                iopts = {"reltol": 1e-6, "abstol": 1e-8, "max_num_steps": 100000}
+                fn = ca.integrator("settle", "cvodes", ode, 0.0, SETTLING_TIME, iopts)
+            elif name == "steady":
+                fn = ca.rootfinder("steady", "newton", ca.Function(
+                    "g", [z, ca.vertcat(v, d)], [g]), opts)  # fmt: skip
+            else:  # y_ref = (load, its scale); c: the output's row of C
+                c = ca.SX.sym("c", n)
+                w = ca.vertcat(z, v)
+                res = ca.vertcat(g, (ca.dot(c, z * scale) - y_ref[0]) / y_ref[1])
+                fn = ca.rootfinder("load", "newton", ca.Function(
+                    "g", [w, ca.vertcat(d, y_ref, c)], [res]), opts)  # fmt: skip
+            self._solvers[name] = fn
+        return self._solvers[name]
+
+    def _newton(self, name: str, guess: object, p: np.ndarray, what: str) -> np.ndarray:
+        """Call a solver of :meth:`_solver`; a failure is a :class:`DesignError`."""
+        solver = self._solver(name)
+        try:
+            out = solver(x0=guess, p=p)["xf"] if name == "settle" else solver(guess, p)
+            return np.array(out).ravel()
+        except RuntimeError as e:
+            raise DesignError(
+                f"{what}: no steady state found by {name!r} on the plant's equations ({e}); "
+                "is the plant stable at this input? check the model file's parameters"
+            ) from e
 
     @overload
     def static_load(self, v: float, output: str = "load_t") -> float: ...
@@ -309,11 +448,31 @@ class Plant:
         rate = math.inf if sensor.rate_max is None else sensor.rate_max / t_n
         return SignalLimits(y_lo, y_hi, lo, hi, rate_max=rate)
 
-    def voltage_for_load(self, load: float, output: str = "load_t") -> float:
-        """Valve voltage whose static load equals ``load`` (inverse of :meth:`static_load`)."""
-        y0 = self.static_load(0.0, output)
-        y1 = self.static_load(1.0, output)
-        return (load - y0) / (y1 - y0)
+    def voltage_for_load(
+        self, load: float, output: str = "load_t", *, d: np.ndarray | None = None
+    ) -> float:
+        """Valve voltage whose static output equals ``load`` (inverse of :meth:`static_load`).
+
+        Exact for an affine plant; for a nonlinear one Newton's method solves
+        ``f(x, v, d) = 0, y(x) = load`` for ``(x, v)`` from the steady state at the
+        voltage interpolated between the valve's limits.
+        """
+        self._check_output(output)
+        if self.affine and d is None:
+            y0, y1 = self.static_load(0.0, output), self.static_load(1.0, output)
+            return (load - y0) / (y1 - y0)
+        d = self.nominal_disturbance if d is None else np.asarray(d, float)
+        if self.affine:
+            y0, y1 = (float(self.output(output, self.steady_state(v, d))) for v in (0.0, 1.0))
+            return (load - y0) / (y1 - y0)
+        lo, hi = self.valve_range
+        y_lo, y_hi = (float(self.output(output, self.steady_state(v, d))) for v in (lo, hi))
+        v_guess = lo + (load - y_lo) / (y_hi - y_lo) * (hi - lo)
+        scale = self._range_scale()
+        guess = np.concatenate([self.steady_state(v_guess, d) / scale, [v_guess]])
+        c = self._output_matrix((output,))[0]
+        p = np.concatenate([d, [load, max(abs(load), 1e-12)], c])
+        return float(self._newton("load", guess, p, f"voltage_for_load({load!r})")[-1])
 
 
 def load_model(name_or_path: str | Path = "apt_load_system", *, as_printed: bool = False) -> Plant:

@@ -11,17 +11,27 @@ from pavedesign.cli import main
 
 
 def test_audit_command_tables(capsys):
-    assert main(["audit"]) == 0
+    # exit 1: the units are consistent, but Table I's steady states leave the machine's
+    # physical ranges (the operating-point audit)
+    assert main(["audit"]) == 1
     out = capsys.readouterr().out
     assert out.count("INCONSISTENT") == 3
     assert "Corrected: every term consistent." in out
+    assert "spool_travel = 0.383 m at 4 t (12.2 V) is above its range (max 0.003 m)" in out
     # the load map's last row, 24 V, printed to 4 decimals (7.8687 t)
     assert f"{STATIC_LOAD_24V_T.value:12.4f}" in out
 
 
+def test_audit_of_the_physical_model_passes(capsys):
+    assert main(["audit", "--model", "apt_physical"]) == 0
+    out = capsys.readouterr().out
+    assert "Operating points: every value within its physical range." in out
+
+
 def test_audit_json(capsys):
-    assert main(["audit", "--json"]) == 0
+    assert main(["audit", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
+    assert any("355 x Q_B) at 4 t" in f for f in data["findings"])
     assert sum(not t["consistent"] for t in data["printed"]) == 3
     assert all(t["consistent"] for t in data["corrected"])
     assert data["load_map"]["corrected_t"][-1] == STATIC_LOAD_24V_T.approx()  # at 24 V
@@ -51,7 +61,7 @@ def test_audit_from_an_empty_directory(tmp_path):
         capture_output=True,
         text=True,
     )
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 1, res.stderr  # Table I fails the operating-point audit
     assert "every term consistent" in res.stdout
 
 

@@ -154,7 +154,7 @@ class Correction:
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """The load sensor's plausible range (``[sensors.load]`` of a model file, issue 20).
+    """The load sensor's plausible range (``[sensors.load]`` of a model file).
 
     Attributes
     ----------

@@ -386,7 +386,7 @@ class Plant:
             self._solvers[name] = fn
         return self._solvers[name]
 
-    def _newton(self, name: str, guess: object, p: np.ndarray, what: str) -> np.ndarray:
+    def _newton(self, name: str, guess: np.ndarray, p: np.ndarray, what: str) -> np.ndarray:
         """Call a solver of :meth:`_solver`; a failure is a :class:`DesignError`."""
         solver = self._solver(name)
         try:
@@ -421,7 +421,7 @@ class Plant:
         return (min(a, b), max(a, b))
 
     def signal_limits(self, output: str = "load_t") -> SignalLimits:
-        """Plausible load range and reachable references of a loop on this plant (issue 20).
+        """Plausible load range and reachable references of a loop on this plant.
 
         The sensor range is ``[sensors.load]`` of the model file: an explicit range, or
         :meth:`reachable_range` widened by ``margin`` times its span on each side; the

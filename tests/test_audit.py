@@ -71,3 +71,73 @@ def test_leakage_sensitivity_does_not_pin_K_l(plant, static_output_by_hand, eq6_
         assert row.pressure_pole == pytest.approx(ev[np.abs(ev.imag) < 1e-9].real.min(), rel=1e-9)
     # K_l = 0 and 100 x the value used give loads within 1.1 %: the load does not pin K_l
     assert abs(rows[2].load_max_t - rows[0].load_max_t) / rows[0].load_max_t < 0.011
+
+
+# --------------------------------------------------------------------------- operating points
+def test_table_i_fails_the_operating_point_audit_where_the_issue_says(plant):
+    from pavedesign.audit import operating_points
+
+    audit = operating_points(plant, loads_t=())
+    by = {pt.label: {c.quantity: c for c in pt.checks} for pt in audit.points}
+    assert [pt.label for pt in audit.points] == ["0 V", "0.5 t", "4 t", "24 V"]
+    at4 = by["4 t"]
+    # the corrected Table I model at 4 t (12.2 V): a 20 m stroke, a 0.38 m spool travel
+    # and a relief flow of 355 times the pump's 0.36 L/s (Eq. 5: k_q y + k_c1 p)
+    assert at4["piston_stroke"].value == pytest.approx(20.14, abs=0.01)
+    assert at4["spool_travel"].value == pytest.approx(0.383, abs=0.001)
+    assert at4["relief_flow"].value / plant.params["Q_B"] == pytest.approx(355, abs=0.5)
+    assert at4["pressure"].value == pytest.approx(12.57e6, rel=1e-3)  # 4 t on 2 x A_2
+    assert {at4[q].verdict for q in ("piston_stroke", "spool_travel", "relief_flow")} == {"above"}
+    assert at4["pressure"].verdict == "ok"
+    assert by["0 V"]["pressure"].verdict == "below"  # Eq. 6's -beta_e Q_B/V_b: p < 0
+    assert by["24 V"]["piston_stroke"].value == pytest.approx(39.6, abs=0.05)
+    assert not audit.passed
+    assert any(f.startswith("relief_flow = 0.128 m^3/s (355 x Q_B) at 4 t") for f in audit.findings)
+
+
+def test_physical_model_passes_the_operating_point_audit_from_half_a_tonne_to_seven():
+    import pavedesign
+    from pavedesign.audit import AUDIT_LOADS_T, operating_points
+
+    plant = pavedesign.load_model("apt_physical")
+    audit = operating_points(plant)
+    assert audit.passed and audit.findings == ()
+    loads = sorted(pt.load_t for pt in audit.points)
+    assert {round(x, 6) for x in loads} >= {0.5, 4.0, *AUDIT_LOADS_T}
+    for pt in audit.points:
+        by = {c.quantity: c for c in pt.checks}
+        assert all(c.verdict == "ok" for c in pt.checks)
+        # pump = relief + leakage in every steady state (Newton's residual, 1e-9)
+        q = {k: by[k].value for k in ("pump_flow", "relief_flow", "leakage_flow")}
+        assert q["pump_flow"] == pytest.approx(q["relief_flow"] + q["leakage_flow"], rel=1e-9)
+        assert 0 < by["spool_travel"].value <= plant.params["y_max"]
+
+
+def test_operating_point_tables_print_and_render_markdown(plant):
+    from pavedesign.audit import (
+        format_operating_points,
+        operating_points,
+        operating_points_markdown,
+    )
+
+    audit = operating_points(plant, loads_t=())
+    text = format_operating_points(audit)
+    assert "20.14 !" in text and "Findings:" in text
+    md = operating_points_markdown(audit)
+    assert md.startswith("| point | v (V) | load (t) |") and "- piston_stroke = 20.1 m at 4 t" in md
+
+
+def test_the_report_opens_with_the_model_validity_of_the_model_it_ran(plant):
+    from pavedesign.report import ReproduceSettings
+    from pavedesign.report.study import Study
+    from pavedesign.report.text import read_template
+    from pavedesign.report.writer import REPORT_SECTIONS, validity_section
+
+    template = read_template("report.md")
+    assert template.index("## Model validity") < template.index("## Claims of the paper")
+    assert validity_section in REPORT_SECTIONS
+    study = Study(plant, ReproduceSettings(), None, {}, {})
+    text = validity_section(study, [])["model_validity"]
+    assert "Every verdict below is on this model." in text
+    assert "outside the machine's physical ranges" in text
+    assert "- relief_flow = 0.128 m^3/s (355 x Q_B) at 4 t (12.2 V)" in text

@@ -147,3 +147,47 @@ def test_missing_file(tmp_path):
 def test_model_errors_are_value_errors():
     assert issubclass(ModelFileError, ValueError)
     assert math.isfinite(read_model_file("apt_load_system").params["k_v"])
+
+
+# --------------------------------------------------------------------------- [ranges]
+def test_ranges_read_in_si_with_the_pump_flow_as_reference():
+    spec = read_model_file("apt_load_system")
+    assert spec.ranges["spool_travel"] == pytest.approx((0.0, 3e-3))
+    assert spec.ranges["pressure"] == pytest.approx((0.0, 35e6))
+    assert spec.ranges["relief_flow"] == pytest.approx((0.0, 3.6e-4))  # 1 x Q_B
+    assert read_model_file("apt_physical").ranges == spec.ranges  # the same machine
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (r'(\[ranges\.pressure\].*?)unit = "MPa"\n', r"\1", r"ranges\.pressure\.unit.*missing"),
+        (r"(\[ranges\.pressure\].*?)min = 0\.0", r"\1min = 40.0",
+         r"ranges\.pressure.*min = 40\.0 is above max = 35\.0 MPa; give min <= max"),
+        (r"(\[ranges\.relief_flow\].*?)min = 0\.0", r"\1min = -0.5",
+         r"ranges\.relief_flow\.min.*min = -0\.5.*cannot be negative"),
+        (r"\[ranges\.pump_flow\]", "[ranges.pump_flux]",
+         r"ranges\.pump_flux.*unknown key 'pump_flux'.*did you mean 'pump_flow'"),
+        (r'(\[ranges\.leakage_flow\].*?)per = "Q_B"', r'\1per = "Q_X"',
+         r"ranges\.leakage_flow\.per.*'Q_X' is not a parameter"),
+        (r'(\[ranges\.pressure\].*?)unit = "MPa"', r'\1unit = "m"',
+         r"ranges\.pressure\.unit.*dimension"),
+    ],
+)  # fmt: skip
+def test_bad_ranges_table_gets_a_named_error(model_file, old, new, match):
+    path = model_file((old, new))
+    with pytest.raises(ModelFileError, match=match):
+        read_model_file(path)
+
+
+def test_unknown_structure_named(model_file):
+    path = model_file((r"(\[meta\]\n)", r'\1structure = "quadratic"\n'))
+    with pytest.raises(ModelFileError, match=r"meta\.structure.*'quadratic'.*physical"):
+        read_model_file(path)
+
+
+def test_structures_of_the_equations_and_the_model_files_agree():
+    from pavedesign.equations import STRUCTURES
+    from pavedesign.modelfile import STRUCTURE_RULES
+
+    assert set(STRUCTURES) == set(STRUCTURE_RULES)

@@ -496,10 +496,34 @@ def general_section(study: Study, claims: list[Claim]) -> dict[str, str]:
     }
 
 
+def validity_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``model_validity``: the model's steady states against the machine's physical
+    ranges (:func:`pavedesign.audit.operating_points`), with the findings."""
+    from ..audit import operating_points, operating_points_markdown
+
+    audit = operating_points(study.plant)
+    verdict = (
+        "Every steady state lies within the machine's physical ranges."
+        if audit.passed
+        else f"{len(audit.findings)} steady-state values lie outside the machine's physical "
+        "ranges (below): this model is not the machine there."
+    )
+    return {
+        "model_validity": (
+            f"The steady states of `{study.settings.model}` at the scenarios' set-points, "
+            "across the machine's load range and at the valve's limits, each state and "
+            "flow term of Eq. 4-5 against the physical ranges of the model file "
+            f"(`pavedesign audit`). {verdict} Every verdict below is on this model.\n\n"
+            + operating_points_markdown(audit)
+        )
+    }
+
+
 #: The sections of report.md: each returns the values of its placeholders in
 #: ``templates/report.md``.  A new section is a function here and its placeholder there.
 REPORT_SECTIONS: list[Section] = [
     general_section,
+    validity_section,
     claims_section,
     defects_section,
     leakage_section,

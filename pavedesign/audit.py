@@ -510,10 +510,10 @@ def _check(quantity: str, value: float, ranges: dict) -> RangeCheck:
 
 
 def _set_points() -> list[float]:
-    """The distinct set-points (t) of the paper's scenarios."""
-    t = np.linspace(0.0, 200.0, 20001)
-    refs = [np.unique(s.reference(t)) for s in paper_scenarios().values()]
-    return sorted({round(float(r), 9) for rr in refs for r in rr})
+    """The distinct set-points (t) of the paper's scenarios: the values each reference
+    takes over its run (sampled every 10 ms)."""
+    refs = [s.reference(np.arange(0.0, s.duration_s, 0.01)) for s in paper_scenarios().values()]
+    return sorted({round(float(r), 9) for rr in refs for r in np.unique(rr)})
 
 
 def operating_points(

@@ -87,11 +87,15 @@ def test_voltage_for_load_inverts_the_nonlinear_static_map(phys):
 
 
 def test_every_steady_state_is_stable_and_tables_spool_damping_is_not(phys):
-    """The model file's reason for B_s = 200 N s/m: with Table I's 0.38 the regulating
-    valve's linearisation is unstable (+64 to +96 1/s), with 200 every steady state from
-    0 to 24 V is stable."""
-    worst = [np.linalg.eigvals(phys.linearize(u0=[v]).A).real.max() for v in (0, 1, 5, 12, 24)]
-    assert max(worst) < 0
+    """The model file's reason for B_s = 350 N s/m: with Table I's 0.38 the regulating
+    valve's linearisation is unstable (+70 to +103 1/s), with 350 every steady state from
+    0 to 24 V is stable (its slowest mode decays at 6 1/s or faster), with 150 not."""
+    volts = (0.0, 0.5, 1.0, 2.0, 5.0, 12.0, 24.0)
+    worst = [np.linalg.eigvals(phys.linearize(u0=[v]).A).real.max() for v in volts]
+    assert max(worst) < -5.5
+    soft = _with_params(phys, B_s=150.0)
+    assert max(np.linalg.eigvals(soft.linearize(x0=phys.steady_state(v), u0=[v]).A).real.max()
+               for v in volts) > 0  # fmt: skip
     chatter = _with_params(phys, B_s=0.38)  # B_s does not move a steady state (v_y = 0)
     lam = [np.linalg.eigvals(chatter.linearize(x0=phys.steady_state(v), u0=[v]).A).real.max()
            for v in (1.0, 24.0)]  # fmt: skip
@@ -101,7 +105,7 @@ def test_every_steady_state_is_stable_and_tables_spool_damping_is_not(phys):
 def _profile():
     """Open-loop voltage profile: 0 V (spool on its end stop), a step to 12 V (the spool
     slams onto its seat), 24 V, back to 0 V; held over samples of 10 ms."""
-    v = np.concatenate([np.zeros(5), np.full(30, 12.0), np.full(30, 24.0), np.zeros(35)])
+    v = np.concatenate([np.zeros(3), np.full(12, 12.0), np.full(10, 24.0), np.zeros(15)])
     return 0.01, v
 
 
@@ -127,7 +131,7 @@ def test_integrator_agrees_with_scipy_radau_through_the_stops(phys):
     for v in volts:
         sol = scipy.integrate.solve_ivp(
             lambda t, z, v=v: np.array(phys.f(z, v, d)).ravel(), (0.0, dt), x,
-            method="Radau", rtol=1e-11, atol=1e-13 * scale,
+            method="Radau", rtol=1e-10, atol=1e-12 * scale,
             jac=lambda t, z, v=v: np.array(jac(z, v)),
         )  # fmt: skip
         x = sol.y[:, -1]
@@ -135,10 +139,12 @@ def test_integrator_agrees_with_scipy_radau_through_the_stops(phys):
     ref = np.array(ref)
     peak = np.abs(ref).max(axis=0)
     err = (np.abs(X - ref) / peak).max(axis=0)
-    assert err.max() < 1e-6, err  # each state relative to its peak over the run
-    # the run went through both stops of the spool: its seat (12 V) and end stop (0 V)
+    # each state relative to its peak over the run (measured: 2e-9, the spool's velocity)
+    assert err.max() < 1e-6, err
+    # the run went through both stops of the spool: onto its seat after the step to 12 V
+    # (it crosses it by its static penetration, < 10.5 um), back to its end stop at 0 V
     P = phys.params
-    assert ref[:, 2].min() < 1e-6 and ref[:, 2].max() > 0.99 * P["y_max"]
+    assert ref[3:15, 2].min() < 0 and ref[-5:, 2].min() > 0.99 * P["y_max"]
 
 
 @pytest.mark.parametrize("volts", [np.zeros(100), np.full(100, 24.0), _profile()[1]])

@@ -350,8 +350,8 @@ class Plant:
         pu = np.concatenate([[float(v)], d])
         key = tuple(pu.tolist())
         if key not in self._steady_states:
-            z0 = self._newton("settle", np.zeros(len(STATE_NAMES)), pu, f"steady_state({v!r})")
-            z = self._newton("steady", z0, pu, f"steady_state(v = {v!r})")
+            z0 = self._solve("settle", np.zeros(len(STATE_NAMES)), pu, f"steady_state({v!r})")
+            z = self._solve("steady", z0, pu, f"steady_state(v = {v!r})")
             self._steady_states[key] = z * self._range_scale()
         return self._steady_states[key].copy()
 
@@ -386,7 +386,7 @@ class Plant:
             self._solvers[name] = fn
         return self._solvers[name]
 
-    def _newton(self, name: str, guess: np.ndarray, p: np.ndarray, what: str) -> np.ndarray:
+    def _solve(self, name: str, guess: np.ndarray, p: np.ndarray, what: str) -> np.ndarray:
         """Call a solver of :meth:`_solver`; a failure is a :class:`DesignError`."""
         solver = self._solver(name)
         try:
@@ -472,7 +472,7 @@ class Plant:
         guess = np.concatenate([self.steady_state(v_guess, d) / scale, [v_guess]])
         c = self._output_matrix((output,))[0]
         p = np.concatenate([d, [load, max(abs(load), 1e-12)], c])
-        return float(self._newton("load", guess, p, f"voltage_for_load({load!r})")[-1])
+        return float(self._solve("load", guess, p, f"voltage_for_load({load!r})")[-1])
 
 
 def load_model(name_or_path: str | Path = "apt_load_system", *, as_printed: bool = False) -> Plant:

@@ -1,4 +1,4 @@
-"""Closed-loop runs per second of the vectorised batch path (pavedesign.batch).
+"""Closed-loop runs per second of the vectorised batch path (pavedesign.sim.batch).
 
 600-step runs (dt = 0.1 s, 60 s step 0.5 t -> 4 t) of the unconstrained Laguerre DMPC
 (paper's Table II design) on the 5-state plant, each run with its own gain (the gains
@@ -17,11 +17,11 @@ import time
 import numpy as np
 
 import pavedesign
-from pavedesign.batch import simulate_batch_scenario
 from pavedesign.defaults import default_design
 from pavedesign.dmpc import DMPCController
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
+from pavedesign.sim.batch import simulate_batch_scenario
 
 
 def main(R: int = 10_000) -> None:

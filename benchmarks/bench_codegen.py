@@ -45,7 +45,7 @@ from pavedesign.dmpc import DMPCController
 from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def saturating_scenario(dt: float, n: int = 10_000) -> Scenario:

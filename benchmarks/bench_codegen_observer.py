@@ -27,7 +27,7 @@ import pavedesign
 from pavedesign.codegen.generate import default_controller, generate_code
 from pavedesign.estimation import default_sensor_noise
 from pavedesign.loop import Measurement
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def main() -> int:

@@ -5,10 +5,10 @@
 otherwise: the unconstrained law asks for 52 V, so the QP is solved where a limit is
 active), on the nominal plant, measured in the same run:
 
-1. compiled: :func:`pavedesign.codegen.cdmpc_loop.simulate_constrained` (the generated C
-   step and the plant's ZOH step looping in C, one call per run, a full
-   :class:`~pavedesign.simulate.SimResult` back);
-2. Python: :func:`pavedesign.simulate.simulate` with the same controller (OSQP), the
+1. compiled: ``pavedesign.sim.run(ctrl, sc, plants=plant, engine="compiled")`` (the
+   generated C step and the plant's ZOH step looping in C, one call per run, a full
+   :class:`~pavedesign.sim.SimResult` back);
+2. Python: :func:`pavedesign.sim.simulate` with the same controller (OSQP), the
    per-sample loop that tuning used before;
 3. the tuning evaluation itself: :meth:`ConstrainedDMPCEvaluator.evaluate` of trials
    with a new design each (a, r_w, Np drawn; N = 5 and the window fixed: one shape, one
@@ -34,11 +34,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from pavedesign.codegen import cdmpc_loop  # noqa: E402
 from pavedesign.dmpc import ConstrainedDMPC, design_for_plant  # noqa: E402
 from pavedesign.plant import load_model  # noqa: E402
 from pavedesign.scenarios import step_scenario  # noqa: E402
-from pavedesign.simulate import simulate  # noqa: E402
+from pavedesign.sim import compiled, run, simulate  # noqa: E402
 from pavedesign.tuning import StudyConfig, make_evaluator  # noqa: E402
 
 
@@ -62,18 +61,18 @@ def measure(seconds: float, *, trials: bool = True) -> dict[str, float]:
     design = design_for_plant(plant, dt=0.01, r_w=1e-3)
     ctrl = ConstrainedDMPC(design, 0.0, 24.0)
     t0 = time.perf_counter()
-    builds = cdmpc_loop.build_count()
-    loop = cdmpc_loop.compiled_loop(ctrl)
+    builds = compiled.build_count()
+    loop = compiled.compiled_loop(ctrl)
     out: dict[str, float] = {"build_s": time.perf_counter() - t0}
     if loop is None:
         return {}
-    out["built"] = float(cdmpc_loop.build_count() > builds)
-    res_c = cdmpc_loop.simulate_constrained(plant, ctrl, sc)
+    out["built"] = float(compiled.build_count() > builds)
+    res_c = run(ctrl, sc, plants=plant, engine="compiled")
     res_p = simulate(plant, ConstrainedDMPC(design, 0.0, 24.0), sc)
     out["max_du_V"] = float(np.max(np.abs(res_c.u - res_p.u)))
     out["active"] = float(np.sum(res_c.telemetry["qp_skipped"] == 0.0))
     out["samples"] = float(res_c.t.size)
-    c = rate(lambda: cdmpc_loop.simulate_constrained(plant, ctrl, sc), seconds)
+    c = rate(lambda: run(ctrl, sc, plants=plant, engine="compiled"), seconds)
     py_ctrl = ConstrainedDMPC(design, 0.0, 24.0)
     p = rate(lambda: simulate(plant, py_ctrl, sc), seconds)
     out.update(compiled_wall=c[0], compiled_cpu=c[1], compiled_n=c[2],
@@ -118,7 +117,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     print("| path | runs/s (wall) | runs/s (CPU time) | runs timed |")
     print("|---|---|---|---|")
     rows = [
-        ("compiled: simulate_constrained (C loop, one call per run)", "compiled"),
+        ("compiled: sim.run(engine='compiled') (C loop, one call per run)", "compiled"),
         ("Python: simulate() with ConstrainedDMPC (OSQP)", "python"),
         ("tuning evaluate(), a new design per trial, compiled", "eval"),
         ("tuning evaluate(), a new design per trial, Python loop (DAQP)", "eval_py"),

@@ -27,7 +27,7 @@ from pavedesign.codegen.source import c_array, c_double, render
 from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 VARIANTS = ("dmpc", "cdmpc", "cdmpc_rate_hold", "mrac", "pid")
 RATE_HOLD = {"du_min": -3.0, "du_max": 2.0, "fallback": "hold"}

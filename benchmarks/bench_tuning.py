@@ -101,7 +101,7 @@ def best_of(repeat: int, fn):
 def bench_unconstrained(R: int, single: int, repeat: int = 3) -> dict[str, float]:
     from pavedesign.dmpc import DMPCController
     from pavedesign.metrics import iae, total_variation
-    from pavedesign.simulate import simulate
+    from pavedesign.sim import simulate
 
     ev = _dmpc_evaluator()
     K = _designs(ev, R)

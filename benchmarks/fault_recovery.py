@@ -23,7 +23,7 @@ from pavedesign.loop import with_faults
 from pavedesign.metrics import recovery_time
 from pavedesign.plant import load_model
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 T_FAULT = 100.0
 DURATION_S = 1300.0

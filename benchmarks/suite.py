@@ -28,7 +28,6 @@ from peers.constrained import (
 from peers.simulation import dlsim_runs, forced_response_runs
 
 import pavedesign
-from pavedesign.batch import simulate_batch
 from pavedesign.defaults import CODEGEN_CLAMP, FAST_DMPC, default_controller, default_design
 from pavedesign.dmpc import (
     DEFAULT_R_W,
@@ -40,7 +39,8 @@ from pavedesign.dmpc import (
 )
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
+from pavedesign.sim.batch import simulate_batch
 
 __all__ = [
     "Config",
@@ -859,7 +859,7 @@ def task6_constrained_runs(plant, cfg: Config) -> list[Row]:
 
     The figures of ``bench_constrained_runs.py`` (its :func:`measure`, without the
     tuning trials): 600-step runs of the fast design through the compiled C loop
-    (:mod:`pavedesign.codegen.cdmpc_loop`) and through :func:`pavedesign.simulate.simulate`
+    (:mod:`pavedesign.sim.compiled`) and through :func:`pavedesign.sim.simulate`
     in the same run; the target is 2,000 runs/s per process.
     """
     from bench_constrained_runs import measure
@@ -877,7 +877,7 @@ def task6_constrained_runs(plant, cfg: Config) -> list[Row]:
         Row(
             "6 constrained runs",
             case,
-            f"compiled C loop (cdmpc_loop): {m['compiled_wall']:,.0f} runs/s "
+            f"compiled C loop (sim.compiled): {m['compiled_wall']:,.0f} runs/s "
             f"({m['compiled_cpu']:,.0f} per CPU-second)",
             f"pavedesign.simulate (per-sample Python loop, OSQP): {m['python_wall']:,.1f} "
             f"runs/s ({m['python_cpu']:,.1f} per CPU-second)",

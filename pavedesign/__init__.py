@@ -53,7 +53,8 @@ from .scenarios import (
     step_scenario,
     wheel_pass_scenario,
 )
-from .simulate import SimResult, simulate
+from .sim import SimResult, simulate
+from .version import __version__ as __version__
 
 if TYPE_CHECKING:  # pragma: no cover - the lazy names, for type checkers
     from .defaults import default_controller
@@ -61,7 +62,6 @@ if TYPE_CHECKING:  # pragma: no cover - the lazy names, for type checkers
     from .mrac import MRAC, StateSpaceMRAC
     from .pid import PID
 
-__version__ = "0.1.0"
 
 #: Names imported on first access: ``name -> module``.
 _LAZY: dict[str, str] = {

@@ -11,7 +11,7 @@ margins (:class:`Margins`) on the Nyquist band; the plots are in
 :func:`~pavedesign.plots.plot_loop_nyquist`, :func:`~pavedesign.plots.plot_sensitivities`).
 
 :func:`stability_map` (formerly ``pavedesign.mrac.stability``) runs
-:func:`pavedesign.simulate.simulate` on the full plant (Eq. 6, with the lightly damped
+:func:`pavedesign.sim.simulate` on the full plant (Eq. 6, with the lightly damped
 modes the second-order model Eq. 8 ignores) for each pair ``(gamma_1, gamma_2)`` and
 classifies the run.  A run counts as *stable* when, over the final ``window_s``
 seconds, the plant tracks its reference model to within ``tol`` of the reference step
@@ -48,7 +48,7 @@ from .mrac import MRAC
 from .pid import PID
 from .plant import Plant
 from .scenarios import Scenario, step_scenario
-from .simulate import simulate
+from .sim import simulate
 
 __all__ = [
     "LoopAnalysis",

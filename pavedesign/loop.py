@@ -16,7 +16,7 @@ DMPC); the simulator records whatever it returns after each step.
 
 :func:`as_loop_controller` turns any of them into the one loop protocol
 ``reset(measurement, u0)`` / ``step(measurement, r) -> u`` used by
-:mod:`pavedesign.simulate`.  ``reset`` receives the measurement at the start of a run
+:mod:`pavedesign.sim`.  ``reset`` receives the measurement at the start of a run
 and the valve voltage the plant was held at, so that a controller starts bumpless
 (the DMPC takes ``x_m(k-1)`` and ``u(k-1)`` from them, the MRAC its reference-model
 state, the PID its integrator).

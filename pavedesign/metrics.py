@@ -616,7 +616,7 @@ def summarize(
     Parameters
     ----------
     result
-        A :class:`pavedesign.simulate.SimResult` (``t, r, y, u, x, d, telemetry``),
+        A :class:`pavedesign.sim.SimResult` (``t, r, y, u, x, d, telemetry``),
         recorded on the fine grid (:data:`RECORD_DT`).
     k_q, k_c1
         Valve coefficients of Eq. 5 (for the energy).

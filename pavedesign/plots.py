@@ -117,7 +117,7 @@ def plot_responses(
     Parameters
     ----------
     results
-        :class:`pavedesign.simulate.SimResult` of the same scenario.
+        :class:`pavedesign.sim.SimResult` of the same scenario.
     title
         Figure title.
     show_model
@@ -340,7 +340,7 @@ def plot_constraint_study(results, *, title: str, window: tuple[float, float]) -
     Parameters
     ----------
     results
-        :class:`pavedesign.simulate.SimResult` of the same scenario.
+        :class:`pavedesign.sim.SimResult` of the same scenario.
     title
         Figure title.
     window

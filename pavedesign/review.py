@@ -5,7 +5,7 @@ positive definite, closed-loop stability (Eq. 40), offset-free tracking, the vol
 the unconstrained law on the paper's step, and the step's settling time and overshoot.
 :func:`design_review` does the same and prints it only when given a ``file``.  They
 live here, in the analysis layer, not on :class:`~pavedesign.dmpc.DMPCDesign`, because
-they simulate (through the one linear simulator, :func:`pavedesign.batch.simulate_loops`):
+they simulate (through the one linear simulator, :func:`pavedesign.sim.batch.simulate_loops`):
 the design stage never imports the simulation layer (``tests/test_layers.py``).
 
 The step comes from :func:`step_response` (the unconstrained law on the
@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-from .batch import simulate_loops
 from .errors import DesignError
 from .lti import Margins, feedback, loop_transfer, margins
 from .metrics import overshoot_pct_batch, record_substeps, settling_time_batch
+from .sim.batch import simulate_loops
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Sequence
@@ -197,7 +197,7 @@ def step_response(
     -------
     StepResponse
         On the controller's samples; run through the one linear simulator,
-        :func:`pavedesign.batch.simulate_loops`.
+        :func:`pavedesign.sim.batch.simulate_loops`.
     """
     T = max(10 * design.Np, 200) if n_samples is None else int(n_samples)
     if T < 2:
@@ -382,7 +382,7 @@ class ObserverMonteCarlo:
 
     Every loop is designed on the nominal plant and run on each perturbed plant
     (:func:`pavedesign.scenarios.perturbed_plants`) on the same scenario, by the
-    vectorised linear simulator (:func:`pavedesign.batch.simulate_loops`, the valve
+    vectorised linear simulator (:func:`pavedesign.sim.batch.simulate_loops`, the valve
     clamp included): the observer-based law of
     :meth:`pavedesign.estimation.ObserverDesign.law` reading the measured signals
     exactly, and the full-state law of :meth:`pavedesign.dmpc.DMPCDesign.law`.
@@ -468,9 +468,9 @@ def observer_monte_carlo(
     -------
     ObserverMonteCarlo
     """
-    from .batch import simulate_batch_scenario, simulate_observer_batch_scenario
     from .metrics import iae_batch, steady_state_error_batch
     from .scenarios import step_scenario
+    from .sim.batch import simulate_batch_scenario, simulate_observer_batch_scenario
 
     design = observer.design
     if design.dt is None:

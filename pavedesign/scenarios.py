@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -35,6 +36,7 @@ from .errors import SettingsError
 from .plant import Plant
 
 __all__ = [
+    "LoopStart",
     "N_DISTURBANCES",
     "Scenario",
     "TABLE_I_PARAMETERS",
@@ -122,6 +124,95 @@ class Scenario:
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(d))):
             raise SettingsError(f"scenario {self.name!r}: reference or disturbance not finite")
         return r, d
+
+
+@dataclass(frozen=True)
+class LoopStart:
+    """The start of one closed-loop run: sample grid, signals and initial point.
+
+    Every engine of :mod:`pavedesign.sim`, codegen's example tables and the tuning and
+    report runs take their start from here.  Arrays are read-only.
+
+    Attributes
+    ----------
+    t
+        Sampling instants ``k dt``, ``(T,)``, ``T = round(duration / dt) + 1``.
+    r
+        Reference on ``t``, ``(T,)``.
+    d
+        Total disturbance ``(Q_B, F_d)`` of Eq. 6 on ``t``: the plant's nominal value plus
+        the scenario's deviation, ``(T, 2)``, held over each sample.
+    u0
+        Initial valve voltage (V): the voltage whose static load is ``r(0)``, clipped to
+        the valve range, unless given.
+    x0
+        Initial state: the equilibrium at ``u0`` and ``d(0)``, unless given, ``(n,)``.
+    dt
+        Controller sampling time (s).
+    valve_range
+        The plant's valve range (V).
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    d: np.ndarray
+    u0: float
+    x0: np.ndarray
+    dt: float
+    valve_range: tuple[float, float]
+
+    @classmethod
+    def of(
+        cls,
+        plant: Plant,
+        scenario: Scenario,
+        dt: float,
+        *,
+        output: str = "load_t",
+        u0: float | None = None,
+        x0: np.ndarray | None = None,
+    ) -> LoopStart:
+        """The start of ``scenario`` on ``plant`` sampled at ``dt`` (s).
+
+        Raises
+        ------
+        SettingsError
+            For a ``dt`` that is not a positive number, a scenario shorter than ``dt``,
+            a ``u0`` outside the valve range or an ``x0`` of the wrong size.
+        """
+        if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
+            raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
+        dt = float(dt)
+        n = int(round(scenario.duration_s / dt))
+        if n < 1:
+            raise SettingsError(
+                f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than "
+                f"dt = {dt} s"
+            )
+        t = np.arange(n + 1) * dt
+        r, d_dev = scenario.signals(t)
+        d = plant.nominal_disturbance + d_dev
+        lo, hi = (float(v) for v in plant.valve_range)
+        if u0 is None:
+            u0 = float(np.clip(plant.voltage_for_load(float(r[0]), output), lo, hi))
+        elif not (math.isfinite(u0) and lo <= u0 <= hi):
+            raise SettingsError(f"u0 = {u0!r} V must lie in the valve range [{lo}, {hi}] V")
+        x_eq = plant.steady_state(u0, d[0])
+        x = x_eq if x0 is None else np.array(x0, dtype=float).reshape(-1)
+        if x.shape != x_eq.shape or not np.all(np.isfinite(x)):
+            raise SettingsError(f"x0 must be a finite vector of {x_eq.size} states, got {x0!r}")
+        return cls(_frozen(t), _frozen(r), _frozen(d), float(u0), _frozen(x), float(dt), (lo, hi))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of plant steps ``T - 1``."""
+        return int(self.t.size - 1)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
 
 
 def step_scenario(

@@ -326,7 +326,7 @@ def _study() -> dict[str, float]:
 def simulate_recorded(plant, controller, scenario):
     """A run as ``pavedesign reproduce`` records it (every RECORD_DT)."""
     from pavedesign.metrics import record_substeps
-    from pavedesign.simulate import simulate
+    from pavedesign.sim import simulate
 
     return simulate(plant, controller, scenario, substeps=record_substeps(float(controller.dt)))
 

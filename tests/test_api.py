@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import pkgutil
 import subprocess
@@ -22,8 +23,8 @@ PIPELINE = {
     "StateSpaceMRAC": "pavedesign.mrac",
     "PID": "pavedesign.pid",
     "default_controller": "pavedesign.defaults",
-    "simulate": "pavedesign.simulate",
-    "SimResult": "pavedesign.simulate",
+    "simulate": "pavedesign.sim",
+    "SimResult": "pavedesign.sim",
     "step_scenario": "pavedesign.scenarios",
     "block_scenario": "pavedesign.scenarios",
     "disturbance_scenario": "pavedesign.scenarios",
@@ -60,8 +61,11 @@ def test_top_level_offers_the_pipeline():
         assert name in pavedesign.__all__
         assert getattr(pavedesign, name) is getattr(importlib.import_module(module), name), name
     assert pavedesign.metrics is importlib.import_module("pavedesign.metrics")
-    # the function, not the submodule, although pavedesign.simulate is both a module name
+    # the function; its one home is pavedesign.sim (no pavedesign.simulate module)
     assert callable(pavedesign.simulate) and pavedesign.simulate.__name__ == "simulate"
+    assert importlib.util.find_spec("pavedesign.simulate") is None
+    assert importlib.util.find_spec("pavedesign.batch") is None
+    assert importlib.util.find_spec("pavedesign.codegen.cdmpc_loop") is None
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         pavedesign.nothing  # noqa: B018
 

@@ -3,11 +3,11 @@ import warnings
 import numpy as np
 import pytest
 
-from pavedesign.batch import discrete_models, simulate_batch, simulate_batch_scenario
 from pavedesign.errors import SettingsError
 from pavedesign.review import step_response
 from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
+from pavedesign.sim.batch import discrete_models, simulate_batch, simulate_batch_scenario
 
 
 def test_one_run_equals_the_simulator(plant, incremental_controller):
@@ -104,8 +104,8 @@ def test_shape_errors(plant, incremental_lqr_gain):
 
 
 def test_pid_batch_equals_the_pid_on_perturbed_plants(plant):
-    from pavedesign.batch import simulate_pid_batch
     from pavedesign.pid import DEFAULT_GAINS, PID, PIDGains
+    from pavedesign.sim.batch import simulate_pid_batch
 
     plants = perturbed_plants(plant, 3, rel_spread=0.1, seed=2)
     sc = step_scenario(duration_s=8.0)
@@ -129,9 +129,9 @@ def test_linear_simulator_equals_simulate_where_both_apply(plant):
     V): both evaluate the same law on the same matrices, only in another order (the law's
     C z + D w against the controller's increments, deviation variables for the PID), so the
     difference is rounding, about 1e-14 here."""
-    from pavedesign.batch import simulate_pid_batch
     from pavedesign.dmpc import DMPCController, design_for_plant
     from pavedesign.pid import PID
+    from pavedesign.sim.batch import simulate_pid_batch
 
     design = design_for_plant(plant)
     for sc in (step_scenario(), disturbance_scenario()):

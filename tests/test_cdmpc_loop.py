@@ -1,5 +1,5 @@
-"""Compiled closed-loop runs of the constrained DMPC (pavedesign.codegen.cdmpc_loop, issue 16)
-against the Python loop (pavedesign.simulate.simulate with ConstrainedDMPC, OSQP)."""
+"""Compiled closed-loop runs of the constrained DMPC (pavedesign.sim.compiled) against the
+Python loop (pavedesign.sim.simulate with ConstrainedDMPC)."""
 
 from __future__ import annotations
 
@@ -8,24 +8,23 @@ import logging
 import numpy as np
 import pytest
 
-from pavedesign.codegen import cdmpc_loop
 from pavedesign.dmpc import ConstrainedDMPC, design_for_plant
 from pavedesign.errors import CodegenError
 from pavedesign.metrics import qp_failures
 from pavedesign.scenarios import Scenario, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import compiled, run, simulate
 from pavedesign.tuning import StudyConfig, make_evaluator
 
 # The C step solves each QP exactly (a dense dual active set with a KKT certificate), as
 # does the Python loop with the DAQP back end (an exact active-set solver): measured
-# 3.4e-12 V apart at most, so 1e-9 V, the issue's bound, has two orders of margin.
+# 3.4e-12 V apart at most, so 1e-9 V has two orders of margin.
 TOL_V = 1e-9
 # The Python loop's default back end, OSQP, is exact to rounding on certified samples, but
 # on the up-and-down case two degenerate QPs stay uncertified (SOLVED_INACCURATE: ADMM to
 # eps_refine = 1e-7) and the closed loop carries their difference into the next samples:
-# measured 1.6e-8 V at stage-1 eps_rel = 1e-3 and 1.1e-7 V at 3e-3 (the default since
-# issue 14) against both DAQP and the C; 1e-12 V on the paper and fast steps.  1e-6 V is
-# issue 14's bound on an answer against an exact solve.
+# measured 1.6e-8 V at stage-1 eps_rel = 1e-3 and 1.1e-7 V at 3e-3 (the default) against
+# both DAQP and the C; 1e-12 V on the paper and fast steps.  1e-6 V is the bound on an
+# answer against an exact solve (docs/dmpc.md).
 TOL_OSQP_V = 1e-6
 
 
@@ -93,8 +92,9 @@ def test_compiled_runs_equal_python_on_every_sample(case, plant, c_compiler):
     design_kw, ctrl_kw, scenario = CASES[case]
     make = _controller(plant, design_kw, ctrl_kw)
     sc = scenario()
-    assert cdmpc_loop.compiled_loop(make()) is not None  # the compiled path is taken
-    (res_c,) = cdmpc_loop.simulate_plants([plant], make, sc)
+    assert compiled.compiled_loop(make()) is not None  # the compiled path is taken
+    res_c = run(make, sc, plants=plant)
+    assert res_c.engine == "compiled"
     exact = _controller(plant, design_kw, {**ctrl_kw, "backend": "daqp"})
     res_d = simulate(plant, exact(), sc)  # the Python loop, exact QP solver
     res_o = simulate(plant, make(), sc)  # the Python loop, default back end (OSQP)
@@ -141,11 +141,9 @@ def fresh(tmp_path, monkeypatch):
     """An empty build cache and a process that has loaded no build yet."""
     monkeypatch.setenv("PAVEDESIGN_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("PAVEDESIGN_NO_COMPILE", raising=False)
-    for name in ("_LOOPS", "_BY_CTRL", "_COMPILER"):
-        monkeypatch.setattr(cdmpc_loop, name, type(getattr(cdmpc_loop, name))())
-    monkeypatch.setattr(cdmpc_loop, "_WARNED", False)
-    assert cdmpc_loop.cache_dir() == tmp_path / "cache" / "cdmpc_loop"
-    return cdmpc_loop.cache_dir()
+    monkeypatch.setattr(compiled, "CACHE", compiled._Cache())
+    assert compiled.cache_dir() == tmp_path / "cache" / "cdmpc_loop"
+    return compiled.cache_dir()
 
 
 def _fallback_records(caplog) -> list[logging.LogRecord]:
@@ -166,26 +164,27 @@ def test_without_compiler_the_python_loop_runs_and_says_so_once(
         raise CodegenError("compilation failed (exit 1)")
 
     if broken == "compiler":
-        monkeypatch.setattr(cdmpc_loop, "find_compiler", no_compiler)
+        monkeypatch.setattr(compiled, "find_compiler", no_compiler)
     else:
-        monkeypatch.setattr(cdmpc_loop, "compile_shared", failed_build)
-    builds = cdmpc_loop.build_count()
+        monkeypatch.setattr(compiled, "compile_shared", failed_build)
+    builds = compiled.build_count()
     sc = step_scenario(duration_s=3.0)
-    caplog.set_level(logging.WARNING, logger="pavedesign.codegen.cdmpc_loop")
+    caplog.set_level(logging.WARNING, logger="pavedesign.sim.compiled")
     for r_w in (1e-3, 1e-2):  # two designs, two calls: one message
         make = _controller(plant, {"dt": 0.01, "r_w": r_w}, {})
-        assert cdmpc_loop.compiled_loop(make()) is None
-        res = cdmpc_loop.simulate_plants([plant, plant], make, sc)
+        assert compiled.compiled_loop(make()) is None
+        res = run(make, sc, plants=[plant, plant], engine="compiled")
+        assert res.engines == ("python", "python")
         ref = simulate(plant, make(), sc)
-        for r in res:
-            np.testing.assert_array_equal(r.u, ref.u)
-            np.testing.assert_array_equal(r.y, ref.y)
-            np.testing.assert_array_equal(r.telemetry["qp_status"], ref.telemetry["qp_status"])
+        for i in range(2):
+            np.testing.assert_array_equal(res.u[i], ref.u)
+            np.testing.assert_array_equal(res.y[i], ref.y)
+            np.testing.assert_array_equal(res.telemetry["qp_status"][i], ref.telemetry["qp_status"])
     records = _fallback_records(caplog)
     assert len(records) == 1 and records[0].levelno == logging.WARNING
     reason = "no C compiler" if broken == "compiler" else "the build failed"
     assert reason in records[0].getMessage()
-    assert cdmpc_loop.build_count() == builds
+    assert compiled.build_count() == builds
     assert not list(fresh.glob("*/libpave_cdmpc_run.so"))
 
 
@@ -198,22 +197,22 @@ def test_one_build_serves_every_trial_of_one_shape(plant, fresh, monkeypatch, c_
         {"a": 0.5, "N": 5, "Np": 120, "r_w": 1e-3, "dt": 0.01, "window": 10},
         {"a": 0.3, "N": 5, "Np": 60, "r_w": 3e-3, "dt": 0.01, "window": 10},
     ]
-    builds = cdmpc_loop.build_count()
-    compiled = [ev.evaluate(p) for p in trials]
-    assert cdmpc_loop.build_count() - builds == 1
+    builds = compiled.build_count()
+    evals = [ev.evaluate(p) for p in trials]
+    assert compiled.build_count() - builds == 1
     assert len(list(fresh.glob("*/libpave_cdmpc_run.so"))) == 1
-    assert compiled[0].objectives != compiled[1].objectives  # two different designs ran
+    assert evals[0].objectives != evals[1].objectives  # two different designs ran
     ev.evaluate({**trials[0], "N": 3})
-    assert cdmpc_loop.build_count() - builds == 2
+    assert compiled.build_count() - builds == 2
 
-    monkeypatch.setattr(cdmpc_loop, "_LOOPS", {})  # as a new process: load from the cache
-    monkeypatch.setattr(cdmpc_loop, "_BY_CTRL", {})
+    compiled.CACHE.loops.clear()  # as a new process: load from the cache
+    compiled.CACHE.memo.clear()
     again = ev.evaluate(trials[1])
-    assert cdmpc_loop.build_count() - builds == 2
-    assert dict(again.objectives) == dict(compiled[1].objectives)
+    assert compiled.build_count() - builds == 2
+    assert dict(again.objectives) == dict(evals[1].objectives)
 
     monkeypatch.setenv("PAVEDESIGN_NO_COMPILE", "1")  # the Python loop
-    for p, c in zip(trials, compiled, strict=True):
+    for p, c in zip(trials, evals, strict=True):
         py = ev.evaluate(p)
         for name, value in c.objectives.items():
             # the Python loop solves with DAQP (exact): runs equal to about 3e-12 V (test
@@ -221,4 +220,4 @@ def test_one_build_serves_every_trial_of_one_shape(plant, fresh, monkeypatch, c_
             assert value == pytest.approx(py.objectives[name], rel=1e-9, abs=1e-12)
         assert c.constraints == pytest.approx(dict(py.constraints), rel=1e-9, abs=1e-12)
         assert c.info["qp_active_share"] == py.info["qp_active_share"] > 0
-    assert cdmpc_loop.build_count() - builds == 2
+    assert compiled.build_count() - builds == 2

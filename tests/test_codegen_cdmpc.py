@@ -18,7 +18,7 @@ from pavedesign.dmpc.qp_problem import QPSolution, QPStatus
 from pavedesign.errors import CodegenError
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 SOLVED, NON_FINITE, SOLVER_ERROR = 1, 7, 8
 

@@ -17,7 +17,7 @@ from pavedesign.dmpc import DMPCController, design_for_plant
 from pavedesign.errors import CodegenError
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:

@@ -16,7 +16,7 @@ from pavedesign.errors import CodegenError
 from pavedesign.loop import Measurement
 from pavedesign.mrac import MRAC, StateSpaceMRAC
 from pavedesign.scenarios import Scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def saturating_scenario(duration_s: float = 1000.0) -> Scenario:

@@ -20,7 +20,7 @@ from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.errors import CodegenError
 from pavedesign.estimation import default_sensor_noise, design_kalman
 from pavedesign.scenarios import Scenario, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 TWO = ("load_t", "piston_stroke")
 

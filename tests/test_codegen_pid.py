@@ -14,7 +14,7 @@ from pavedesign.codegen.generate import generate_code
 from pavedesign.loop import Measurement
 from pavedesign.pid import PID, PIDGains
 from pavedesign.scenarios import Scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def saturating_scenario(duration_s: float = 100.0) -> Scenario:

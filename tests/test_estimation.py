@@ -25,7 +25,7 @@ from pavedesign.estimation import (
 from pavedesign.loop import Measurement
 from pavedesign.review import observer_monte_carlo
 from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from pavedesign.metrics import recovery_time
 from pavedesign.modelfile import read_model_file
 from pavedesign.mrac import StateSpaceMRAC
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 LIMITS = SignalLimits(-2.0, 10.0, 0.0, 8.0, rate_max=50.0, fault_after=3)
 

@@ -11,7 +11,7 @@ from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement
 from pavedesign.mrac import DEFAULT_GAMMA, MRAC, StateSpaceMRAC, reference_model
 from pavedesign.scenarios import disturbance_scenario, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 STEP = 3.5  # 0.5 t -> 4 t
 

@@ -16,7 +16,7 @@ from pavedesign.pid import (
     tune_pid,
 )
 from pavedesign.scenarios import paper_scenarios, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 def m(y):

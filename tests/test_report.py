@@ -20,7 +20,7 @@ from pavedesign.report import (
     static_power_function,
 )
 from pavedesign.scenarios import paper_scenarios
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 @pytest.fixture(scope="module")

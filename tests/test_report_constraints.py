@@ -21,7 +21,7 @@ from pavedesign.report import (
 from pavedesign.report.constraints import paper_design_difference
 from pavedesign.report.writer import constraints_table
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 @pytest.fixture(scope="module")

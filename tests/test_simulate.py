@@ -6,7 +6,7 @@ import scipy.linalg
 
 from pavedesign.errors import SettingsError
 from pavedesign.scenarios import Scenario, disturbance_scenario, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 
 
 class Scripted:

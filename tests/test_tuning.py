@@ -31,7 +31,7 @@ from pavedesign.errors import PavedesignError, SettingsError, TuningError
 from pavedesign.lti import DiscretizationWarning
 from pavedesign.metrics import iae, run_metrics, total_variation
 from pavedesign.mrac import MRAC, reference_model
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 from pavedesign.tuning import (
     Choice,
     DMPCSpace,

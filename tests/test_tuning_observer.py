@@ -16,7 +16,7 @@ from pavedesign.estimation import default_sensor_noise, design_kalman
 from pavedesign.metrics import iae
 from pavedesign.plant import load_model
 from pavedesign.scenarios import step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 from pavedesign.tuning import DMPCSpace, FloatRange, StudyConfig, make_evaluator
 from pavedesign.tuning.spaces import ConstrainedDMPCObserverSpace, DMPCObserverSpace
 from pavedesign.tuning.study import load_config, make_storage

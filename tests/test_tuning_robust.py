@@ -23,7 +23,7 @@ from pavedesign.metrics import iae, total_variation
 from pavedesign.pid import PIDGains, max_sensitivity
 from pavedesign.plant import load_model
 from pavedesign.scenarios import perturbed_plants, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 from pavedesign.tuning import StudyConfig, make_evaluator
 
 # Batch loop (pavedesign.batch) against the per-sample loop of simulate(): the same

@@ -355,7 +355,7 @@ def cdmpc_functions(
         Read the design's matrices (:func:`runtime_layout`) from a last input ``d`` of
         every Function instead of baking them in: one build then serves every design of
         the same shape (state size, ``N``, window, rate limits, fallback, valve range;
-        :mod:`pavedesign.codegen.cdmpc_loop`).
+        :mod:`pavedesign.sim.compiled`).
 
     Returns
     -------
@@ -656,7 +656,7 @@ def generate_cdmpc(
         state also records ``u_unc`` (the unconstrained law's input, telemetry).  Only
         the shape (``N``, window, rate limits, fallback, valve range, guard) is baked
         in; the caller checks each design's :func:`qp_data_bound`
-        (:mod:`pavedesign.codegen.cdmpc_loop`).
+        (:mod:`pavedesign.sim.compiled`).
 
     Returns
     -------

@@ -3,7 +3,7 @@
 :func:`generate_code` is the function behind the CLI: it writes the generated
 controller module (``pave_dmpc``, ``pave_mrac`` or ``pave_pid``), the generated plant
 (``pave_plant``), ``example_main.c`` (a closed loop of the two that prints
-``t,r,y,u`` as CSV, the same loop as :func:`pavedesign.simulate.simulate`) and a
+``t,r,y,u`` as CSV, the same loop as :func:`pavedesign.sim.simulate`) and a
 ``README.md`` with the one-line build command.
 """
 
@@ -14,12 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .. import __version__
 from ..errors import CodegenError
 from ..plant import Plant, load_model
-from ..scenarios import Scenario, step_scenario
+from ..scenarios import LoopStart, Scenario, step_scenario
+from ..version import __version__
 from .binding import ControllerBinding
 from .build import CFLAGS, LIBS, compile_executable, format_command
 from .plant import GeneratedModule, generate_plant
@@ -187,22 +185,6 @@ def generate_controller(
     )
 
 
-def _scenario_tables(
-    plant: Plant, scenario: Scenario, dt: float
-) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-    """Reference, disturbance, u0 and x0 exactly as :func:`pavedesign.simulate.simulate`."""
-    n = int(round(scenario.duration_s / dt))
-    if n < 1:
-        raise CodegenError(f"scenario {scenario.name!r} is shorter than dt = {dt} s")
-    t = np.arange(n + 1) * dt
-    r, d_dev = scenario.signals(t)
-    d = plant.nominal_disturbance + d_dev
-    lo, hi = plant.valve_range
-    u0 = float(np.clip(plant.voltage_for_load(float(r[0])), lo, hi))
-    x0 = plant.steady_state(u0, d[0])
-    return np.asarray(r, float), np.asarray(d, float), u0, x0
-
-
 def generate_code(
     controller: str | Any = "dmpc",
     out_dir: str | Path = "pave_codegen",
@@ -294,7 +276,8 @@ def _write_example(
     real: str,
 ) -> tuple[Path, int]:
     """Write ``example_main.c``, the closed loop of ``scenario``; its path and samples."""
-    r, d, u0, x0 = _scenario_tables(plant, scenario, dt)
+    start = LoopStart.of(plant, scenario, dt)
+    r, d, u0, x0 = start.r, start.d, start.u0, start.x0
     lo, hi = plant.valve_range
 
     example = out / "example_main.c"

@@ -14,10 +14,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import __version__
 from ..checks import MeasurementGuard
 from ..errors import DesignError
 from ..lti import StateSpace
+from ..version import __version__
 from .source import (
     CasadiSource,
     c_array,

@@ -31,7 +31,7 @@ from ..errors import DesignError, SettingsError
 from ..plant import Plant
 from ..review import StepResponse, step_response
 from ..scenarios import step_scenario
-from ..simulate import SimResult
+from ..sim import SimResult
 from .runs import named, run_scenario, scenario_metrics
 
 __all__ = [

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..simulate import SimResult
+from ..sim import SimResult
 from .study import CONTROLLERS, Study
 
 if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn

@@ -1,12 +1,10 @@
 """Monte Carlo of ``pavedesign reproduce``: the step on perturbed Table I plants.
 
 Every controller is designed on the nominal plant and run on each perturbed plant
-(:func:`pavedesign.scenarios.perturbed_plants`).  The linear loops go through the
-vectorised linear simulator of :mod:`pavedesign.batch` (:func:`simulate_loops`, with
-the law of :meth:`pavedesign.dmpc.DMPCDesign.law` or :meth:`pavedesign.pid.PID.law`)
-for all plants at once; they are exact
-while the voltage stays inside the valve range, and the runs that leave it (and every
-MRAC run) are simulated with the controller itself.
+(:func:`pavedesign.scenarios.perturbed_plants`) by :func:`pavedesign.sim.run`: the
+linear loops on the vectorised batch for all plants at once, exact while the voltage
+stays inside the valve range; the runs that leave it (and every MRAC run) are simulated
+with the controller itself.
 """
 
 from __future__ import annotations
@@ -18,13 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from ..batch import (
-    discrete_models,
-    simulate_batch_scenario,
-    simulate_observer_batch_scenario,
-    simulate_pid_batch,
-)
-from ..codegen.cdmpc_loop import simulate_plants
 from ..errors import SettingsError
 from ..metrics import (
     detect_events,
@@ -33,36 +24,13 @@ from ..metrics import (
     steady_state_error_batch,
 )
 from ..plant import Plant
-from ..scenarios import Scenario, step_scenario
+from ..scenarios import step_scenario
+from ..sim import BatchResult, run
 
 __all__ = [
     "monte_carlo_step",
     "step_distribution",
 ]
-
-
-def _simulate_runs(
-    plants: Sequence[Plant],
-    which: Sequence[int] | np.ndarray,
-    factory: Callable[[], Any],
-    sc: Scenario,
-    Ys: list[np.ndarray],
-    Us: list[np.ndarray],
-) -> int:
-    """Replace the batch runs ``which`` by full simulations; return how many.
-
-    The constrained DMPC runs through the compiled closed loop when a C compiler is
-    present (:func:`pavedesign.codegen.cdmpc_loop.simulate_plants`), every other
-    controller (and the constrained DMPC without a compiler) through
-    :func:`pavedesign.simulate.simulate`.
-    """
-    which = [int(i) for i in which]
-    if not which:
-        return 0
-    results = simulate_plants([plants[i] for i in which], factory, sc)
-    for i, res in zip(which, results, strict=True):
-        Ys[i], Us[i] = res.y, res.u
-    return len(which)
 
 
 def step_distribution(
@@ -184,30 +152,8 @@ def monte_carlo_step(
     Elsewhere the controller itself is simulated.
     """
     sc = step_scenario()
-    ctrl = factory()
-    if name in ("dmpc", "dmpc_constrained"):
-        b = simulate_batch_scenario(plants, ctrl.design.K[0], sc, ctrl.dt, clamp=False)
-        t, Ys, Us = b.t, list(b.y), list(b.u)
-        lo, hi = nominal.valve_range
-        outside = np.nonzero(np.any((b.u < lo) | (b.u > hi), axis=1) | b.diverged)[0]
-        full = _simulate_runs(plants, outside, factory, sc, Ys, Us)
-    elif getattr(ctrl, "observer", None) is not None:
-        # the observer-based DMPC clamps itself: the batch loop is exact, clamp included
-        b, Y = simulate_observer_batch_scenario(
-            plants, ctrl.observer.law(), sc, measured=ctrl.observer.measured
-        )
-        t, Ys, Us = b.t, list(Y), list(b.u)
-        full = _simulate_runs(plants, np.nonzero(b.diverged)[0], factory, sc, Ys, Us)
-    elif name == "pid":
-        Ad, Bd, Cd, _ = discrete_models(plants, ctrl.dt)
-        t = np.arange(int(round(sc.duration_s / ctrl.dt)) + 1) * ctrl.dt
-        r = sc.signals(t)[0]
-        u0 = np.array([p.voltage_for_load(float(r[0])) for p in plants])
-        b = simulate_pid_batch(Ad, Bd, Cd, ctrl.gains, r, dt=ctrl.dt, u0=u0, y0=float(r[0]))
-        Ys, Us = list(b.y), list(b.u)
-        full = _simulate_runs(plants, np.nonzero(b.n_clamped)[0], factory, sc, Ys, Us)
-    else:
-        t = np.arange(int(round(sc.duration_s / ctrl.dt)) + 1) * ctrl.dt
-        Ys, Us = [np.empty(0)] * len(plants), [np.empty(0)] * len(plants)
-        full = _simulate_runs(plants, range(len(plants)), factory, sc, Ys, Us)
-    return step_distribution(t, Ys, Us, full=full), _runs(t, Ys, sc)
+    res = run(factory, sc, plants=plants)
+    assert isinstance(res, BatchResult)
+    full = sum(e != "batch" for e in res.engines)
+    Ys, Us = list(res.y), list(res.u)
+    return step_distribution(res.t, Ys, Us, full=full), _runs(res.t, Ys, sc)

@@ -1,6 +1,6 @@
 """One run of ``pavedesign reproduce`` and its metrics row.
 
-Every run is simulated by :func:`pavedesign.simulate.simulate` and recorded every
+Every run is simulated by :func:`pavedesign.sim.simulate` and recorded every
 :data:`~pavedesign.metrics.RECORD_DT` (the plant between the controller's samples by
 exact ZOH), so the figures and metrics see the lightly damped modes that a 0.1 s
 sampling would alias.  That is the one grid of every metric (:mod:`pavedesign.metrics`),
@@ -17,7 +17,7 @@ import numpy as np
 from ..metrics import detect_events, iae, ise, record_substeps, settling_time, summarize
 from ..plant import Plant
 from ..scenarios import Scenario
-from ..simulate import SimResult, simulate
+from ..sim import SimResult, simulate
 
 __all__ = [
     "event_settling",

@@ -20,7 +20,7 @@ from ..errors import SettingsError
 from ..openloop import OpenLoopResponse, open_loop_step
 from ..plant import Plant, load_model
 from ..scenarios import paper_scenarios, perturbed_plants, wheel_pass_scenario
-from ..simulate import SimResult
+from ..sim import SimResult
 from .constraints import (
     CONSTRAINT_VARIANTS,
     ConstraintStudy,

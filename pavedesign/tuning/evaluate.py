@@ -13,13 +13,9 @@ loops and the saturated share of the final window for the MRAC), ``reach`` (mrac
 of ``docs/tuning.md``.  Every figure is finite: diverging runs are capped
 (:data:`~pavedesign.metrics.ERROR_CAP_STEPS`, :data:`~pavedesign.metrics.U_CAP`).
 
-The linear loops run vectorised (:func:`pavedesign.batch.simulate_batch` for the DMPC, all
-plants in one call, models cached per sampling time; :func:`pavedesign.batch.simulate_pid_batch`
-for the PID when that loop is exact); the MRAC, the PID otherwise and every observer loop
-(noisy load, issue 15) through :func:`pavedesign.simulate.simulate`, one plant after the
-other; the constrained DMPC through the compiled loop of
-:func:`pavedesign.codegen.cdmpc_loop.simulate_plants` when a C compiler is present (the same
-runs, to about 1e-12 V).
+Every run goes through :func:`pavedesign.sim.run`: the unconstrained DMPC and the PID
+(where it is exact) on the vectorised linear batch, the constrained DMPC on the compiled
+loop, the MRAC and every observer loop (noisy load) on the Python loop.
 """
 
 from __future__ import annotations
@@ -31,10 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..batch import discrete_models, simulate_batch, simulate_pid_batch
-from ..checks import check_positive
-from ..codegen.cdmpc_loop import simulate_plants
-from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_dmpc
+from ..dmpc import ConstrainedDMPC, DMPCController, DMPCDesign, design_for_plant
 from ..errors import SettingsError
 from ..estimation import KalmanDesign, default_sensor_noise, design_kalman
 from ..metrics import SETTLING_BAND, U_CAP, finite_capped, qp_failures, reference_gap, run_metrics
@@ -42,7 +35,8 @@ from ..mrac import MRAC, reference_model
 from ..pid import PID, PIDGains, max_sensitivity, pid_loop
 from ..plant import Plant, load_model
 from ..scenarios import perturbed_plants
-from ..simulate import SimResult, simulate
+from ..sim import BatchResult, discrete_models, run, simulate_batch_scenario
+from ..sim.result import stack_runs
 from .config import ROBUST, StudyConfig
 
 __all__ = [
@@ -142,44 +136,17 @@ class _Base:
         self.valve_range = (lo, hi)
         self.k_q = np.array([p.params["k_q"] for p in self.plants])
         self.k_c1 = np.array([p.params["k_c1"] for p in self.plants])
-        r0 = float(self.scenario.signals(np.zeros(1))[0][0])
-        u0 = [np.clip(p.voltage_for_load(r0, config.output), lo, hi) for p in self.plants]
-        self.u0 = np.array(u0, dtype=float)
-        self.x0 = np.stack([p.steady_state(u) for p, u in zip(self.plants, self.u0, strict=True)])
-        self._cache: dict[float, dict[str, np.ndarray]] = {}
 
     @property
     def needs_states(self) -> bool:
         """Whether an objective needs the plant states (the energy)."""
         return "energy" in self.objectives
 
-    def models(self, dt: float) -> dict[str, np.ndarray]:
-        """Stacked exact ZOH models ``Ad, Bd, Cd, Ed`` of the plant set at ``dt``, the time
-        grid ``t``, the reference ``r`` and the total disturbance ``d`` ``(R, T, 2)``."""
-        dt = check_positive("dt", dt, what="s")
-        if dt in self._cache:
-            return self._cache[dt]
-        t = np.arange(int(round(self.scenario.duration_s / dt)) + 1) * dt
-        r, d_dev = self.scenario.signals(t)
-        nominal = np.stack([p.nominal_disturbance for p in self.plants])
-        Ad, Bd, Cd, Ed = discrete_models(self.plants, dt, self.config.output)
-        entry = {"Ad": Ad, "Bd": Bd, "Cd": Cd, "Ed": Ed, "t": t, "r": r,
-                 "d": nominal[:, None, :] + d_dev[None]}  # fmt: skip
-        if len(self._cache) > 16:
-            self._cache.clear()
-        self._cache[dt] = entry
-        return entry
-
     def design(self, params: Mapping[str, float]) -> DMPCDesign:
-        """Laguerre DMPC design on the nominal plant (same as
-        :func:`pavedesign.dmpc.design_for_plant`, with the ZOH model cached)."""
-        dt = float(params["dt"])
-        m = self.models(dt)
-        y_offset = float(np.ravel(self.plants[0].static_load(0.0, self.config.output))[0])
-        return design_dmpc(
-            m["Ad"][0], m["Bd"][0][:, None], m["Cd"][0][None, :], a=float(params["a"]),
-            N=int(params["N"]), Np=int(params["Np"]), r_w=float(params["r_w"]), dt=dt,
-            valve_range=self.valve_range, y_offset=y_offset, output_name=self.config.output,
+        """Laguerre DMPC design on the nominal plant (:func:`pavedesign.dmpc.design_for_plant`)."""
+        return design_for_plant(
+            self.plants[0], dt=float(params["dt"]), a=float(params["a"]), N=int(params["N"]),
+            Np=int(params["Np"]), r_w=float(params["r_w"]), output=self.config.output,
         )  # fmt: skip
 
     def observer(self, design: DMPCDesign, params: Mapping[str, float]) -> KalmanDesign | None:
@@ -190,15 +157,20 @@ class _Base:
             return None
         return design_kalman(self.plants[0], design, process_noise=float(params["process_noise"]))
 
-    def _simulate_all(self, make: Any, *, noisy: bool = False) -> list[SimResult]:
-        """One :func:`~pavedesign.simulate.simulate` per plant of the controller ``make()``;
-        ``noisy`` (an output-feedback controller): with each plant's default transducer
-        noise (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
+    def _runs(self, make: Any, *, noisy: bool = False, engine: str = "auto") -> BatchResult:
+        """The controller ``make()`` on every plant (:func:`pavedesign.sim.run`); ``noisy``
+        (an output-feedback controller): with each plant's default transducer noise
+        (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
         ``config.plant_seed``, the same noise for every trial."""
-        seed, out = self.config.plant_seed, self.config.output
-        noise = lambda p: {"sensor_noise": default_sensor_noise(p).tolist(), "seed": seed}  # noqa: E731
-        return [simulate(p, make(), self.scenario, output=out, **(noise(p) if noisy else {}))
-                for p in self.plants]  # fmt: skip
+        sc, out = self.scenario, self.config.output
+        if not noisy:
+            res = run(make, sc, plants=self.plants, output=out, engine=engine)
+            assert isinstance(res, BatchResult)
+            return res
+        seed = self.config.plant_seed
+        return stack_runs([run(make, sc, plants=p, output=out, seed=seed,  # type: ignore[misc]
+                               sensor_noise=default_sensor_noise(p).tolist())
+                           for p in self.plants])  # fmt: skip
 
     def _metrics(self, t: np.ndarray, r: Any, y: Any, u: Any, sl: slice = slice(None),
                  **more: Any) -> dict[str, np.ndarray]:  # fmt: skip
@@ -208,19 +180,13 @@ class _Base:
                            window_s=self.config.window_s, k_c1=self.k_c1[sl], **more)  # fmt: skip
 
     def _sim_metrics(
-        self,
-        results: Sequence[SimResult],
-        *,
-        y_ref: str | None = None,
-        saturated: str | None = None,
+        self, res: BatchResult, *, y_ref: str | None = None, saturated: str | None = None
     ) -> dict[str, np.ndarray]:
-        """:meth:`_metrics` of :meth:`_simulate_all`'s runs (``y_ref``, ``saturated``: the
-        telemetry the output tracks and that flags a saturated valve)."""
-        stack = lambda get: np.stack([get(res) for res in results])  # noqa: E731
-        tel = lambda key: stack(lambda s: s.telemetry[key]) if key else None  # noqa: E731
-        x = stack(lambda s: s.x) if self.needs_states else None
-        return self._metrics(results[0].t, stack(lambda s: s.r), stack(lambda s: s.y),
-                             stack(lambda s: s.u), y_ref=tel(y_ref), x=x,
+        """:meth:`_metrics` of runs on every plant (``y_ref``, ``saturated``: the telemetry
+        the output tracks and that flags a saturated valve)."""
+        tel = lambda key: res.telemetry[key] if key else None  # noqa: E731
+        return self._metrics(res.t, res.r, res.y, res.u, y_ref=tel(y_ref),
+                             x=res.x if self.needs_states else None,
                              saturated=tel(saturated))  # fmt: skip
 
     def _evaluation(
@@ -276,26 +242,22 @@ class DMPCEvaluator(_Base):
         dict
             :func:`run_metrics` of the ``R`` runs.
         """
-        m = self.models(dt)
         K = np.atleast_2d(np.asarray(K, dtype=float))
         if all_plants and K.shape[0] != 1:
             raise SettingsError("all_plants=True takes one gain (n + 1,)")
         sl = slice(None) if all_plants else slice(0, 1)
-        Ad, Bd, Cd, Ed = m["Ad"][sl], m["Bd"][sl], m["Cd"][sl], m["Ed"][sl]
-        x0, u0, d = self.x0[sl], self.u0[sl], m["d"][sl]
-        if Ad.shape[0] == 1:  # shared plant: the fast path of simulate_batch
-            Ad, Bd, Cd, Ed, x0, u0, d = Ad[0], Bd[0], Cd[0], Ed[0], x0[0], u0[0], d[0]
-        res = simulate_batch(Ad, Bd, Cd, K, m["r"], x0=x0, u0=u0, Ed=Ed, d=d, dt=dt,
-                             record_states=self.needs_states)  # fmt: skip
-        return self._metrics(m["t"], res.r, res.y, res.u, sl, x=res.x)
+        res = simulate_batch_scenario(self.plants[sl], K, self.scenario, dt, clamp=False,
+                                      output=self.config.output,
+                                      record_states=self.needs_states)  # fmt: skip
+        return self._metrics(res.t, res.r, res.y, res.u, sl, x=res.x)
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """Design on the nominal plant, run on the plant set (one vectorised call).
 
         With ``config.observer``: the load-only output-feedback DMPC,
         ``DMPCController(design, observer=design_kalman(...))`` (:meth:`observer`), one
-        noisy :func:`~pavedesign.simulate.simulate` per plant (:meth:`_simulate_all`;
-        the batch observer loop has no sensor noise).  That controller clamps (its
+        noisy Python loop per plant (:meth:`_runs`; the batch observer loop has no sensor
+        noise).  That controller clamps (its
         observer predicts with the applied voltage), so ``voltage`` is met by
         construction and a saturated design shows in the tracking; the spectral radius
         is the larger of the controller's and the observer's (the separation principle).
@@ -304,10 +266,10 @@ class DMPCEvaluator(_Base):
         rho = design.spectral_radius
         if (kd := self.observer(design, params)) is not None:
             make = lambda: DMPCController(design, observer=kd)  # noqa: E731
-            per_run = self._sim_metrics(self._simulate_all(make, noisy=True))
+            per_run = self._sim_metrics(self._runs(make, noisy=True))
             rho = max(rho, kd.spectral_radius)
-        else:
-            per_run = self.evaluate_gains(design.K[0], float(params["dt"]), all_plants=True)
+        else:  # the unclamped law of Eq. 39 on the linear batch
+            per_run = self._sim_metrics(self._runs(lambda: DMPCController(design), engine="batch"))
         cons = {"voltage": float(np.max(per_run["voltage"])),
                 "instability": self._instability(per_run, rho)}  # fmt: skip
         return self._evaluation(per_run, cons, spectral_radius=rho)
@@ -325,19 +287,12 @@ class ConstrainedDMPCEvaluator(_Base):
     constraint_names = ("qp_failures", "instability")
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """Design on the nominal plant, one closed-loop run per plant: compiled
-        (:func:`pavedesign.codegen.cdmpc_loop.simulate_plants`, one C build per problem
-        shape), or :func:`~pavedesign.simulate.simulate` without a C compiler.
-
-        Both solve each QP exactly -- the generated C step's dense active set, or DAQP
-        (``backend="daqp"``, DAQP's own workspace: an exact active-set solver, whose set-up
-        is also far cheaper than OSQP's) in the Python loop -- so the two paths give the same
-        runs to about 1e-12 V (OSQP would differ by its tolerance, up to 1e-8 V).
+        """Design on the nominal plant, one closed-loop run per plant on the compiled loop
+        (the Python loop with DAQP without a C compiler; both solve each QP exactly).
 
         With ``config.observer``: ``ConstrainedDMPC(design, lo, hi, observer=kd, ...)`` with
-        the trial's Kalman filter (:meth:`observer`), always through the Python loop (the
-        compiled loop is full-state only), one noisy run per plant
-        (:meth:`_simulate_all`).
+        the trial's Kalman filter (:meth:`observer`), one noisy Python loop per plant
+        (:meth:`_runs`).
         """
         design = self.design(params)
         kd = self.observer(design, params)
@@ -345,14 +300,12 @@ class ConstrainedDMPCEvaluator(_Base):
         window = int(params.get("window", 10))
         make = lambda: ConstrainedDMPC(design, lo, hi, window=window,  # noqa: E731
                                        backend="daqp", observer=kd)  # fmt: skip
-        if kd is None:
-            results = simulate_plants(self.plants, make, self.scenario, output=self.config.output)
-        else:
-            results = self._simulate_all(make, noisy=True)
-        per_run = self._sim_metrics(results)
-        fail_rate = max(qp_failures(res.telemetry) / res.t.size for res in results)
-        active = [np.mean(res.telemetry["qp_skipped"] == 0.0) for res in results]
-        u_unc = np.concatenate([res.telemetry["u_unconstrained"] for res in results])
+        res = self._runs(make, noisy=kd is not None, engine="compiled" if kd is None else "auto")
+        per_run = self._sim_metrics(res)
+        status = res.telemetry["qp_status"]
+        fail_rate = max(qp_failures({"qp_status": s}) for s in status) / res.t.size
+        active = np.mean(res.telemetry["qp_skipped"] == 0.0, axis=1)
+        u_unc = res.telemetry["u_unconstrained"].ravel()
         cons = {"qp_failures": float(fail_rate) - self.config.max_qp_failure_rate,
                 "instability": self._instability(per_run)}  # fmt: skip
         return self._evaluation(
@@ -385,13 +338,13 @@ class MRACEvaluator(_Base):
         )
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """One :func:`~pavedesign.simulate.simulate` per plant."""
+        """One Python loop per plant."""
         self.make_controller(params)  # settings errors raise before any run
-        results = self._simulate_all(lambda: self.make_controller(params))
-        per_run = self._sim_metrics(results, y_ref="y_m", saturated="saturated")
+        res = self._runs(lambda: self.make_controller(params), engine="python")
+        per_run = self._sim_metrics(res, y_ref="y_m", saturated="saturated")
         sat_late = float(np.max(per_run["saturated_late"]))
         track = self._instability(per_run)
-        gap = reference_gap(np.stack([s.r for s in results]), np.stack([s.y for s in results]))
+        gap = reference_gap(res.r, res.y)
         cons = {"instability": max(track, sat_late) if sat_late > 0 else track,
                 "reach": gap - SETTLING_BAND}  # fmt: skip
         return self._evaluation(per_run, cons, saturated_late=sat_late, reference_gap=gap)
@@ -412,41 +365,25 @@ class PIDEvaluator(_Base):
         """``("instability", "robustness")``, or without robustness when ``ms_max`` is None."""
         return ("instability",) if self.config.ms_max is None else ("instability", "robustness")
 
-    def _batch_metrics(
-        self, gains: PIDGains, dt: float, m: Mapping[str, np.ndarray]
-    ) -> dict[str, np.ndarray] | None:
-        """The plant set in one call of :func:`pavedesign.batch.simulate_pid_batch`.
-
-        That linear loop is exactly :class:`~pavedesign.pid.PID` while the valve is not
-        saturated and without disturbances; ``None`` (simulate instead) otherwise, or
-        when an objective needs the plant states.
-        """
-        nominal = np.stack([p.nominal_disturbance for p in self.plants])[:, None, :]
-        if self.needs_states or np.any(m["d"] != nominal):
-            return None
-        lo, hi = self.valve_range
-        y0 = np.einsum("rn,rn->r", m["Cd"], self.x0)
-        res = simulate_pid_batch(m["Ad"], m["Bd"], m["Cd"], gains, m["r"], dt=dt, u0=self.u0,
-                                 y0=y0, u_min=lo, u_max=hi)  # fmt: skip
-        if np.any(res.n_clamped) or np.any(res.diverged):
-            return None
-        return self._metrics(m["t"], res.r, res.y, res.u)
-
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
-        """Linear-loop checks, then the plant set in one vectorised call
-        (:func:`pavedesign.batch.simulate_pid_batch`) when that is exact, else one
-        :func:`~pavedesign.simulate.simulate` per plant."""
+        """Linear-loop checks, then the plant set on the linear batch where that is exactly
+        :class:`~pavedesign.pid.PID` (no saturation, no disturbance, ``BatchResult.exact``)
+        and no objective needs the plant states, else one Python loop per plant."""
         p = {k: float(params[k]) for k in ("Kp", "Ki", "Kd", "Tf", "dt")}
         gains, dt = PIDGains(p["Kp"], p["Ki"], p["Kd"], Tf=p["Tf"]), p["dt"]
         PID(gains, dt)  # settings errors raise before any run
-        m = self.models(dt)
-        loops = list(zip(m["Ad"], m["Bd"], m["Cd"], strict=True))  # every plant of the set
+        Ad, Bd, Cd, _ = discrete_models(self.plants, dt, self.config.output)
+        loops = list(zip(Ad, Bd, Cd, strict=True))  # every plant of the set
         rho = max(float(np.max(np.abs(np.linalg.eigvals(pid_loop(gains, *abc, dt)))))
                   for abc in loops)  # fmt: skip
-        per_run = self._batch_metrics(gains, dt, m) if rho < 1.0 else None
-        info = {"spectral_radius": rho, "vectorised": float(per_run is not None)}
-        if per_run is None:
-            per_run = self._sim_metrics(self._simulate_all(lambda: PID(gains, dt)))
+        res = None
+        if rho < 1.0 and not self.needs_states:
+            res = self._runs(lambda: PID(gains, dt), engine="batch")
+            res = res if bool(np.all(res.exact)) else None
+        info = {"spectral_radius": rho, "vectorised": float(res is not None)}
+        if res is None:
+            res = self._runs(lambda: PID(gains, dt), engine="python")
+        per_run = self._sim_metrics(res)
         cons = {"instability": self._instability(per_run, rho)}
         if self.config.ms_max is not None:
             ms = max(max_sensitivity(gains, *abc, dt) for abc in loops)

@@ -6,7 +6,7 @@ law in measurement form (:meth:`pavedesign.dmpc.DMPCDesign.law`,
 :meth:`pavedesign.pid.PID.law`; their closed loop is :func:`pavedesign.lti.feedback`),
 ``R`` runs side by side in numpy, each with its own law and, if wanted, its own plant
 (a Monte Carlo over perturbed parameters).  The only nonlinearity it knows is the
-valve clamp; :func:`pavedesign.simulate.simulate` is the per-sample loop for the rest
+valve clamp; :func:`pavedesign.sim.simulate` is the per-sample loop for the rest
 (constraints, adaptation, noise, faults).  It serves
 :func:`~pavedesign.review.step_response` (and so the design review), the
 report's Monte Carlo and the tuning evaluators, through
@@ -19,7 +19,7 @@ report's Monte Carlo and the tuning evaluators, through
       - K_y (y(k) - r(k))\\right),
 
   ``u(k-1)`` the voltage applied (after the optional clamp), the loops starting
-  bumpless from ``x(-1) = x0``, ``u(-1) = u0`` as :func:`pavedesign.simulate.simulate`
+  bumpless from ``x(-1) = x0``, ``u(-1) = u0`` as :func:`pavedesign.sim.simulate`
   resets a controller;
 - :func:`simulate_pid_batch`: the linear PID loop on many plants.
 
@@ -34,61 +34,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SettingsError
-from .lti import StateSpace
-from .pid import PIDGains
-from .plant import Plant
-from .scenarios import Scenario
+from ..errors import SettingsError
+from ..lti import StateSpace
+from ..pid import PIDGains
+from ..plant import Plant
+from ..scenarios import LoopStart, Scenario
+from .result import BatchResult
 
 __all__ = [
-    "BatchResult",
     "discrete_models",
+    "simulate_loops",
     "simulate_batch",
     "simulate_batch_scenario",
     "simulate_observer_batch_scenario",
     "simulate_pid_batch",
+    "stacked_starts",
 ]
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    """Records of ``R`` closed-loop runs of ``T`` samples.
-
-    Attributes
-    ----------
-    t
-        Sampling instants (s), ``(T,)`` (``k * dt``; ``dt = 1`` if none was given).
-    y
-        Plant output, ``(R, T)``.
-    u
-        Applied input (after the clamp), ``(R, T)``.
-    r
-        Reference, ``(R, T)`` (broadcast view when it was shared).
-    x
-        States ``(R, T, n)`` if requested, else ``None``.
-    n_clamped
-        Samples per run at which the clamp changed ``u``, ``(R,)``.
-    diverged
-        Runs whose output became non-finite, ``(R,)``.
-    """
-
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    r: np.ndarray
-    x: np.ndarray | None
-    n_clamped: np.ndarray
-    diverged: np.ndarray
-
-    @property
-    def n_runs(self) -> int:
-        """Number of runs ``R``."""
-        return int(self.y.shape[0])
-
-    @property
-    def error(self) -> np.ndarray:
-        """``y - r``, ``(R, T)``."""
-        return self.y - self.r
 
 
 def _as_batched(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
@@ -216,7 +177,7 @@ def simulate_loops(
     it is the closed loop of :func:`~pavedesign.lti.feedback` sample by sample; the
     clamp is the only nonlinearity it knows (the controller's own clamp, read back
     through :math:`u_a`).  Everything else (constraints, adaptation, noise, faults)
-    is :func:`pavedesign.simulate.simulate`.
+    is :func:`pavedesign.sim.simulate`.
 
     Parameters
     ----------
@@ -490,7 +451,7 @@ def simulate_batch(
     SettingsError
         On inconsistent shapes, non-finite inputs or ``u_min >= u_max``.
     """
-    from .dmpc.design import dmpc_law
+    from ..dmpc.design import dmpc_law
 
     Ad_b = np.asarray(Ad, dtype=float)
     if Ad_b.ndim not in (2, 3) or Ad_b.shape[-1] != Ad_b.shape[-2]:
@@ -562,7 +523,7 @@ def simulate_batch_scenario(
     """Run a scenario for many gains and/or many plants with :func:`simulate_batch`.
 
     Each plant starts in its own equilibrium at the voltage whose static load is
-    ``r(0)`` (clipped to its valve range), like :func:`pavedesign.simulate.simulate`.
+    ``r(0)`` (clipped to its valve range), like :func:`pavedesign.sim.simulate`.
 
     Parameters
     ----------
@@ -581,36 +542,29 @@ def simulate_batch_scenario(
     record_states
         Also keep the states.
     """
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
     seq = [plants] if isinstance(plants, Plant) else list(plants)
+    r, u0, x0, d = stacked_starts(seq, scenario, dt, output)
     Ad, Bd, Cd, Ed = discrete_models(seq, dt, output)
-    n_steps = int(round(scenario.duration_s / dt))
-    t = np.arange(n_steps + 1) * dt
-    r, d_dev = scenario.signals(t)
+    if len(seq) == 1:  # a shared plant: the fast path of simulate_loops
+        Ad, Bd, Cd, Ed, x0, u0, d = Ad[0], Bd[0], Cd[0], Ed[0], x0[0], u0[0], d[0]
     lo, hi = seq[0].valve_range
-    u0 = np.array([float(np.clip(p.voltage_for_load(float(r[0]), output), lo, hi)) for p in seq])
-    nominal = np.stack([p.nominal_disturbance for p in seq])  # each plant's own Q_B
-    d_tot = nominal[:, None, :] + d_dev[None]  # (R, T, nd)
-    x0 = np.stack([p.steady_state(u, dk[0]) for p, u, dk in zip(seq, u0, d_tot, strict=True)])
-    if len(seq) == 1:
-        Ad, Bd, Cd, Ed = Ad[0], Bd[0], Cd[0], Ed[0]
-        x0, u0, d_tot = x0[0], u0[0], d_tot[0]
     return simulate_batch(
-        Ad,
-        Bd,
-        Cd,
-        K,
-        r,
-        x0=x0,
-        u0=u0,
-        Ed=Ed,
-        d=d_tot,
-        u_min=lo if clamp else None,
-        u_max=hi if clamp else None,
-        dt=dt,
-        record_states=record_states,
-    )
+        Ad, Bd, Cd, K, r, x0=x0, u0=u0, Ed=Ed, d=d, u_min=lo if clamp else None,
+        u_max=hi if clamp else None, dt=dt, record_states=record_states,
+    )  # fmt: skip
+
+
+def stacked_starts(
+    plants: Sequence[Plant], scenario: Scenario, dt: float, output: str = "load_t"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The :class:`~pavedesign.scenarios.LoopStart` of each plant, stacked: the shared
+    reference ``(T,)``, ``u0`` ``(R,)``, ``x0`` ``(R, n)`` and the disturbance ``(R, T, nd)``
+    (each plant's own nominal ``Q_B``)."""
+    if not plants:
+        raise SettingsError("plants is empty; give at least one Plant")
+    starts = [LoopStart.of(p, scenario, dt, output=output) for p in plants]
+    u0 = np.array([s.u0 for s in starts])
+    return starts[0].r, u0, np.stack([s.x0 for s in starts]), np.stack([s.d for s in starts])
 
 
 def simulate_observer_batch_scenario(
@@ -668,13 +622,8 @@ def simulate_observer_batch_scenario(
     Cs = np.stack([m.C[:ns] for m in models])
     Cy = np.stack([m.C[ns] for m in models])
     Ed = np.stack([m.E for m in models])
-    n_steps = int(round(scenario.duration_s / dt))
-    t = np.arange(n_steps + 1) * dt
-    r, d_dev = scenario.signals(t)
+    r, u0, x0, d_tot = stacked_starts(seq, scenario, dt, output)
     lo, hi = seq[0].valve_range
-    u0 = np.array([float(np.clip(p.voltage_for_load(float(r[0]), output), lo, hi)) for p in seq])
-    d_tot = np.stack([p.nominal_disturbance for p in seq])[:, None, :] + d_dev[None]
-    x0 = np.stack([p.steady_state(u, dk[0]) for p, u, dk in zip(seq, u0, d_tot, strict=True)])
     n, nz = Ad.shape[-1], law.n_states
     z0 = np.zeros((len(seq), nz))
     z0[:, n : n + ns] = np.einsum("rsn,rn->rs", Cs, x0)
@@ -735,7 +684,7 @@ def simulate_pid_batch(
     BatchResult
         ``x`` is ``None``.
     """
-    from .pid import pid_law
+    from ..pid import pid_law
 
     if not isinstance(gains, PIDGains):
         raise SettingsError(f"gains = {gains!r} must be a PIDGains")

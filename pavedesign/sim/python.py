@@ -26,99 +26,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .checks import check_positive_int
-from .errors import SettingsError
-from .loop import Measurement, as_loop_controller
-from .lti import StateSpace
-from .plant import Plant
-from .scenarios import Scenario
+from ..checks import check_positive_int
+from ..errors import SettingsError
+from ..loop import Measurement, as_loop_controller
+from ..lti import StateSpace
+from ..plant import Plant
+from ..scenarios import LoopStart, Scenario
+from .result import SimResult, frozen
 
-__all__ = [
-    "SimResult",
-    "ZOHLoop",
-    "simulate",
-    "zoh_loop",
-]
-
-
-def _frozen(a: Any) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """The record of one closed-loop run.  Arrays are read-only.
-
-    Attributes
-    ----------
-    t
-        Time (s), shape ``(T,)``: the sampling instants, or the finer grid of
-        ``dt/substeps`` when the run was recorded between samples.
-    r
-        Reference (output unit), ``(T,)``.
-    y
-        True plant output (total load in tonne-force by default), ``(T,)``.
-    u
-        Valve voltage commanded by the controller (V), ``(T,)``, held over the sample.
-    x
-        Plant state ``(x, v_x, y, v_y, p)`` in SI, ``(T, 5)``.
-    d
-        Disturbance input applied, ``(Q_B [m^3/s], F_d [N])``, nominal plus the
-        scenario's deviation, ``(T, 2)``.
-    telemetry
-        Controller telemetry by name, each ``(T,)`` (NaN where a step did not report it).
-    controller, scenario
-        Names of the controller and of the scenario.
-    dt
-        Controller sampling time (s).
-    output
-        Name of the controlled output.
-    u_applied
-        Voltage that reached the plant (V): ``u`` clipped to the valve range, a
-        non-finite command replaced by the previous voltage.
-    y_measured
-        Output as the controller measured it (with noise), ``(T,)``.
-    substeps
-        Plant records per controller sample.
-    """
-
-    t: np.ndarray
-    r: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    x: np.ndarray
-    d: np.ndarray
-    telemetry: dict[str, np.ndarray]
-    controller: str
-    scenario: str
-    dt: float
-    output: str = "load_t"
-    u_applied: np.ndarray | None = None
-    y_measured: np.ndarray | None = None
-    substeps: int = 1
-    valve_range: tuple[float, float] = field(default=(0.0, 24.0))
-
-    @property
-    def y_model(self) -> np.ndarray | None:
-        """The reference-model output ``y_m`` (telemetry ``"y_m"``), or ``None``."""
-        return self.telemetry.get("y_m")
-
-    @property
-    def error(self) -> np.ndarray:
-        """Tracking error against the set-point, ``y - r``."""
-        return self.y - self.r
-
-    @property
-    def n_samples(self) -> int:
-        """Number of recorded points ``T``."""
-        return int(self.t.size)
+__all__ = ["simulate"]
 
 
 def _as_float(value: Any) -> float:
@@ -194,50 +114,36 @@ def simulate(
     ``t_k`` and the voltage computed from it and held on ``[t_k, t_{k+1})``.
     """
     loop = as_loop_controller(controller)
-    dt, n, substeps = _check_options(loop, scenario, noise_std, method, substeps)
-    h = dt / substeps
+    dt, substeps = _check_options(loop, noise_std, method, substeps)
+    start = LoopStart.of(plant, scenario, dt, output=output, u0=u0, x0=x0)
+    n, h = start.n_steps, dt / substeps
     sd = plant.linearize(output).discretize(h, warn=False)
-    lo, hi = plant.valve_range
-    t_ctrl = np.arange(n + 1) * dt
-    r_ctrl, d_dev = scenario.signals(t_ctrl)
-    d_all = plant.nominal_disturbance + d_dev
-    u0, x = _initial_state(plant, sd, output, float(r_ctrl[0]), d_all[0], u0, x0)
-    step_plant = _plant_stepper(plant, sd, method, h, d_all)
+    if method == "zoh":
+        step_plant = _zoh_stepper(sd, start.d)
+    else:
+        step_plant = _integrator_stepper(plant, h, start.d)
     rng = np.random.default_rng(seed)
     noise = rng.normal(0.0, noise_std, n + 1) if noise_std > 0 else np.zeros(n + 1)
     signals = _signal_model(plant, loop, sensor_noise, rng, n, output)
     xs, us, ua, ym, tele = _run(
-        loop, sd, step_plant, x, u0, (lo, hi), t_ctrl, r_ctrl, noise, noise_std > 0, substeps,
-        signals,
-    )  # fmt: skip
+        loop, sd, step_plant, start, noise, noise_std > 0, substeps, signals
+    )
     T = n * substeps + 1
     t = np.arange(T) * h
-    r = scenario.signals(t)[0] if substeps > 1 else r_ctrl
+    r = scenario.signals(t)[0] if substeps > 1 else start.r
     # sample k's values are held over its substeps; the last sample has one record
     hold = np.minimum(np.arange(T) // substeps, n)
     return SimResult(
-        t=_frozen(t),
-        r=_frozen(r),
-        y=_frozen(xs @ sd.C[0]),
-        u=_frozen(us[hold]),
-        x=_frozen(xs),
-        d=_frozen(d_all[hold]),
-        telemetry=_telemetry(tele, hold),
+        t=frozen(t), r=frozen(r), y=frozen(xs @ sd.C[0]), u=frozen(us[hold]), x=frozen(xs),
+        d=frozen(start.d[hold]), telemetry=_telemetry(tele, hold),
         controller=str(getattr(controller, "name", type(controller).__name__)),
-        scenario=scenario.name,
-        dt=dt,
-        output=output,
-        u_applied=_frozen(ua[hold]),
-        y_measured=_frozen(ym[hold]),
-        substeps=substeps,
-        valve_range=(float(lo), float(hi)),
-    )
+        scenario=scenario.name, dt=dt, output=output, u_applied=frozen(ua[hold]),
+        y_measured=frozen(ym[hold]), substeps=substeps, valve_range=start.valve_range,
+    )  # fmt: skip
 
 
-def _check_options(
-    loop: Any, scenario: Scenario, noise_std: float, method: str, substeps: int
-) -> tuple[float, int, int]:
-    """Check the options of :func:`simulate`; the sampling time, samples and substeps."""
+def _check_options(loop: Any, noise_std: float, method: str, substeps: int) -> tuple[float, int]:
+    """Check the options of :func:`simulate`; the sampling time and substeps."""
     dt = float(loop.dt)
     if not (math.isfinite(dt) and dt > 0):
         raise SettingsError(f"controller dt = {loop.dt!r} must be a positive number of seconds")
@@ -245,13 +151,7 @@ def _check_options(
         raise SettingsError(f"noise_std = {noise_std!r} must be a finite number >= 0")
     if method not in ("zoh", "integrator"):
         raise SettingsError(f"method = {method!r}; choose 'zoh' (exact, linear) or 'integrator'")
-    substeps = check_positive_int("substeps", substeps)
-    n = int(round(scenario.duration_s / dt))
-    if n < 1:
-        raise SettingsError(
-            f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
-        )
-    return dt, n, substeps
+    return dt, check_positive_int("substeps", substeps)
 
 
 def _signal_model(
@@ -296,139 +196,46 @@ def _signal_model(
     return Cs, noise, measured.index(output) if output in measured else None
 
 
-def _initial_state(
-    plant: Plant,
-    sd: StateSpace,
-    output: str,
-    r0: float,
-    d0: np.ndarray,
-    u0: float | None,
-    x0: np.ndarray | None,
-) -> tuple[float, np.ndarray]:
-    """The initial voltage and state: given and checked, or the equilibrium at ``r(0)``."""
-    lo, hi = plant.valve_range
-    if u0 is None:
-        u0 = float(np.clip(plant.voltage_for_load(r0, output), lo, hi))
-    elif not (math.isfinite(u0) and lo <= u0 <= hi):
-        raise SettingsError(f"u0 = {u0!r} V must lie in the valve range [{lo}, {hi}] V")
-    if x0 is None:
-        return u0, plant.steady_state(u0, d0)
-    x = np.array(x0, dtype=float).reshape(-1)
-    if x.shape != (sd.n_states,) or not np.all(np.isfinite(x)):
-        raise SettingsError(f"x0 must be a finite vector of {sd.n_states} states, got {x0!r}")
-    return u0, x
+def _zoh_stepper(sd: StateSpace, d: np.ndarray) -> Callable[[np.ndarray, float, int], np.ndarray]:
+    """``x(k+1) = A_d x(k) + B_d u + E_d d(k)`` over one step of ``sd`` (Eq. 6, exact ZOH)."""
+    W = d @ sd.E.T
+    Ad, Bd = sd.A, sd.B[:, 0]
+
+    def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
+        xn = Ad @ xk
+        xn += Bd * uk
+        xn += W[k]
+        return xn
+
+    return step_plant
 
 
-def _disturbance_term(sd: StateSpace, d_all: np.ndarray) -> np.ndarray:
-    """``W[k] = E_d d(k)``, the disturbance term of Eq. 6 held over sample ``k``."""
-    return d_all @ sd.E.T
-
-
-@dataclass(frozen=True)
-class ZOHLoop:
-    """What :func:`simulate` feeds its per-sample loop with ``method="zoh"``, no noise and
-    ``substeps=1``: for a compiled loop that repeats it (:mod:`pavedesign.codegen.cdmpc_loop`).
-
-    Attributes
-    ----------
-    sd
-        Exact ZOH model of the linearised plant at ``dt`` (Eq. 6).
-    t, r, d
-        Sampling instants ``(T,)``, reference ``(T,)``, disturbance ``(T, 2)`` (nominal
-        plus the scenario's deviation).
-    W
-        ``E_d d(k)``, ``(T, n)``: :math:`x(k+1) = A_d x(k) + B_d u(k) + W(k)`.
-    u0, x0
-        Initial voltage and state (the equilibrium at ``r(0)``, as :func:`simulate`).
-    valve_range
-        The plant's valve range (V).
-    """
-
-    sd: StateSpace
-    t: np.ndarray
-    r: np.ndarray
-    d: np.ndarray
-    W: np.ndarray
-    u0: float
-    x0: np.ndarray
-    valve_range: tuple[float, float]
-
-
-def zoh_loop(plant: Plant, dt: float, scenario: Scenario, *, output: str = "load_t") -> ZOHLoop:
-    """The inputs of :func:`simulate`'s loop (Eq. 6 at ``dt``, default ``u0`` and ``x0``).
-
-    Parameters
-    ----------
-    plant, scenario, output
-        As :func:`simulate`.
-    dt
-        The controller's sampling time (s).
-
-    Raises
-    ------
-    SettingsError
-        For a ``dt`` that is not positive or a scenario shorter than ``dt``.
-    """
-    if not (math.isfinite(dt) and dt > 0):
-        raise SettingsError(f"dt = {dt!r} must be a positive number of seconds")
-    n = int(round(scenario.duration_s / dt))
-    if n < 1:
-        raise SettingsError(
-            f"scenario {scenario.name!r} lasts {scenario.duration_s} s, shorter than dt = {dt} s"
-        )
-    sd = plant.linearize(output).discretize(dt, warn=False)
-    t = np.arange(n + 1) * dt
-    r, d_dev = scenario.signals(t)
-    d_all = plant.nominal_disturbance + d_dev
-    u0, x0 = _initial_state(plant, sd, output, float(r[0]), d_all[0], None, None)
-    lo, hi = plant.valve_range
-    W = _disturbance_term(sd, d_all)
-    return ZOHLoop(
-        sd, _frozen(t), _frozen(r), _frozen(d_all), _frozen(W), u0, _frozen(x0),
-        (float(lo), float(hi)),
-    )  # fmt: skip
-
-
-def _plant_stepper(
-    plant: Plant, sd: StateSpace, method: str, h: float, d_all: np.ndarray
+def _integrator_stepper(
+    plant: Plant, h: float, d: np.ndarray
 ) -> Callable[[np.ndarray, float, int], np.ndarray]:
-    """``x(k+1) = step_plant(x(k), u, k)`` over ``h``: exact ZOH (Eq. 6) or the integrator."""
-    if method == "zoh":
-        W = _disturbance_term(sd, d_all)
-        Ad, Bd = sd.A, sd.B[:, 0]
-
-        def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
-            xn = Ad @ xk
-            xn += Bd * uk
-            xn += W[k]
-            return xn
-
-        return step_plant
+    """``x(k+1)`` from the CasADi integrator of :meth:`pavedesign.plant.Plant.integrator`
+    over ``h``, ``u`` and ``d(k)`` held."""
     F = plant.integrator(h)
 
-    def step_integrator(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
-        return np.array(F(xk, uk, d_all[k])).reshape(-1)
+    def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
+        return np.array(F(xk, uk, d[k])).reshape(-1)
 
-    return step_integrator
+    return step_plant
 
 
 def _run(
     loop: Any,
     sd: StateSpace,
     step_plant: Callable[[np.ndarray, float, int], np.ndarray],
-    x: np.ndarray,
-    u0: float,
-    valve: tuple[float, float],
-    t_ctrl: np.ndarray,
-    r_ctrl: np.ndarray,
+    start: LoopStart,
     noise: np.ndarray,
     noisy: bool,
     substeps: int,
     signals: tuple[np.ndarray, np.ndarray, int | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, float]]]:
     """The per-sample loop (steps 1-5 of the module docstring); states, inputs, telemetry."""
-    lo, hi = valve
-    n = t_ctrl.size - 1
+    lo, hi = start.valve_range
+    n, x, u0 = start.n_steps, np.array(start.x0), start.u0
     c = sd.C[0]
     c_pinv = np.linalg.pinv(sd.C)[:, 0]
     T = n * substeps + 1
@@ -445,8 +252,8 @@ def _run(
     u_prev = u0
     ctrl_step = loop.step
     ctrl_tele = loop.telemetry
-    r_list = r_ctrl.tolist()
-    t_list = t_ctrl.tolist()
+    r_list = start.r.tolist()
+    t_list = start.t.tolist()
     for k in range(n + 1):
         i = k * substeps
         xs[i] = x
@@ -476,5 +283,5 @@ def _telemetry(tele: list[dict[str, float]], hold: np.ndarray) -> dict[str, np.n
     telemetry = {}
     for key in keys:
         vals = np.array([_as_float(entry.get(key, math.nan)) for entry in tele])
-        telemetry[key] = _frozen(vals[hold])
+        telemetry[key] = frozen(vals[hold])
     return telemetry

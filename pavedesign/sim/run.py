@@ -1,0 +1,236 @@
+"""The one entry point of closed-loop simulation: :func:`run` chooses the engine."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import SettingsError
+from ..plant import Plant, load_model
+from ..scenarios import Scenario
+from .batch import (
+    discrete_models,
+    simulate_batch_scenario,
+    simulate_observer_batch_scenario,
+    simulate_pid_batch,
+    stacked_starts,
+)
+from .python import simulate
+from .result import BatchResult, SimResult, stack_runs
+
+__all__ = ["ENGINES", "run"]
+
+#: The names ``run`` takes for ``engine``.
+ENGINES = ("auto", "python", "batch", "compiled")
+
+
+def run(
+    controller_or_factory: Any,
+    scenario: Scenario,
+    *,
+    plants: Plant | Sequence[Plant] | None = None,
+    engine: str = "auto",
+    output: str = "load_t",
+    **options: Any,
+) -> SimResult | BatchResult:
+    """Run ``scenario`` in closed loop (paper Fig. 4) on one plant or many.
+
+    The engines:
+
+    - ``"python"``: :func:`pavedesign.sim.simulate`, the per-sample loop, any controller
+      and every option (noise, substeps, the integrator ...);
+    - ``"compiled"``: the constrained DMPC's loop in C (:mod:`pavedesign.sim.compiled`)
+      for a :class:`~pavedesign.dmpc.ConstrainedDMPC`; where the C does not cover the
+      controller or no compiler is present, the Python loop (the result says so);
+    - ``"batch"``: the vectorised linear simulator (:mod:`pavedesign.sim.batch`) on all
+      plants at once, with the controller's linear law: the gain law of Eq. 39 of a
+      :class:`~pavedesign.dmpc.DMPCController` (its clamp as the controller's) or of a
+      :class:`~pavedesign.dmpc.ConstrainedDMPC` (unclamped: its QP is inactive while
+      ``u`` stays in the valve range), the observer-based DMPC's law with its clamp, the
+      linear :class:`~pavedesign.pid.PID` loop (unclamped, no disturbance).
+      ``BatchResult.exact`` marks the runs equal to the controller's own loop.
+
+    ``engine="auto"`` chooses:
+
+    1. with ``options``: ``"python"``;
+    2. one plant: ``"compiled"`` for a ConstrainedDMPC that the C covers, else ``"python"``;
+    3. many plants and a controller with a linear law: ``"batch"``, and the runs that are
+       not exact again on the one-plant engine of rule 2;
+    4. else ``"python"`` on each plant.
+
+    Parameters
+    ----------
+    controller_or_factory
+        A controller (``dt``, ``reset``, ``step``: :mod:`pavedesign.loop`; reset at the
+        start of each run) or a ``() -> controller`` called for each run.
+    scenario
+        Reference and disturbances (:mod:`pavedesign.scenarios`).
+    plants
+        One plant (default :func:`pavedesign.plant.load_model`) or a sequence of plants.
+    engine
+        One of :data:`ENGINES`.
+    output
+        Controlled output.
+    **options
+        Options of :func:`pavedesign.sim.simulate` (``noise_std``, ``seed``, ``method``,
+        ``substeps``, ``u0``, ``x0``, ``sensor_noise``): the Python loop only.
+
+    Returns
+    -------
+    SimResult or BatchResult
+        A :class:`SimResult` for one plant (a one-run :class:`BatchResult` with
+        ``engine="batch"``), a :class:`BatchResult` for a sequence; ``engine`` says which
+        engine ran (``BatchResult.engines``: per run).
+
+    Raises
+    ------
+    SettingsError
+        For an unknown ``engine``, or one that does not apply to the controller or the
+        options (the message names the field).
+    """
+    factory = _factory(controller_or_factory)
+    one = plants is None or isinstance(plants, Plant)
+    seq = [load_model() if plants is None else plants] if one else list(plants)  # type: ignore[list-item]
+    if not seq:
+        raise SettingsError("plants is empty; give at least one Plant")
+    ctrl = factory()
+    chosen = _choose(ctrl, engine, one, options)
+    if chosen == "batch":
+        res = _batch(ctrl, seq, scenario, output)
+        if engine == "auto":
+            res = _rerun_inexact(res, factory, scenario, seq, output)
+        return res
+    given = [ctrl]
+    make = lambda: given.pop() if given else factory()  # noqa: E731  # the first run: ctrl
+    if chosen == "compiled":
+        from .compiled import run_compiled
+
+        results = run_compiled(seq, make, scenario, output=output)
+    else:
+        results = [simulate(p, make(), scenario, output=output, **options) for p in seq]
+    return results[0] if one else stack_runs(results)
+
+
+def _factory(obj: Any) -> Callable[[], Any]:
+    if hasattr(obj, "step") and hasattr(obj, "dt"):
+        return lambda: obj
+    if callable(obj):
+        return obj  # type: ignore[no-any-return]
+    raise SettingsError(
+        f"controller_or_factory = {obj!r} is neither a controller (dt, reset, step) nor a "
+        "() -> controller factory"
+    )
+
+
+def _choose(ctrl: Any, engine: str, one: bool, options: dict) -> str:
+    """The engine of a run by the rules of :func:`run`."""
+    from ..dmpc import ConstrainedDMPC
+    from .compiled import supported
+
+    if engine not in ENGINES:
+        raise SettingsError(f"engine = {engine!r}; choose one of {list(ENGINES)}")
+    if engine in ("batch", "compiled") and options:
+        raise SettingsError(
+            f"engine = {engine!r} takes no options of simulate ({sorted(options)}); use "
+            "engine='python'"
+        )
+    if engine == "compiled" and not isinstance(ctrl, ConstrainedDMPC):
+        raise SettingsError(
+            f"engine = 'compiled' runs a ConstrainedDMPC, not a {type(ctrl).__name__}; use "
+            "engine='python' or 'auto'"
+        )
+    if engine == "batch" and _law_kind(ctrl) is None:
+        raise SettingsError(
+            f"engine = 'batch' needs a controller with a linear law (DMPCController, "
+            f"ConstrainedDMPC without observer, PID), not a {type(ctrl).__name__}; use "
+            "engine='python' or 'auto'"
+        )
+    if engine != "auto":
+        return engine
+    if options:
+        return "python"
+    if not one and _law_kind(ctrl) is not None:
+        return "batch"
+    return "compiled" if supported(ctrl) else "python"
+
+
+def _law_kind(ctrl: Any) -> str | None:
+    """Which linear law the batch runs for ``ctrl`` (``None``: none)."""
+    from ..dmpc import ConstrainedDMPC, DMPCController
+    from ..pid import PID
+
+    observer = getattr(ctrl, "observer", None) is not None
+    if isinstance(ctrl, DMPCController):
+        return "observer" if observer else "dmpc"
+    if isinstance(ctrl, ConstrainedDMPC) and not observer:
+        return "constrained"
+    return "pid" if isinstance(ctrl, PID) else None
+
+
+def _batch(ctrl: Any, plants: list[Plant], scenario: Scenario, output: str) -> BatchResult:
+    """The linear batch of the controller's law on every plant, with ``exact`` and
+    ``engines`` set."""
+    kind = _law_kind(ctrl)
+    dt = float(ctrl.dt)
+    if kind == "pid":
+        r, u0, x0, d = stacked_starts(plants, scenario, dt, output)
+        Ad, Bd, Cd, _ = discrete_models(plants, dt, output)
+        lo, hi = plants[0].valve_range
+        res = simulate_pid_batch(Ad, Bd, Cd, ctrl.gains, r, dt=dt, u0=u0,
+                                 y0=np.einsum("rn,rn->r", Cd, x0), b=ctrl.b, u_min=lo,
+                                 u_max=hi)  # fmt: skip
+        nominal = np.stack([p.nominal_disturbance for p in plants])[:, None, :]
+        exact = ~res.diverged & (res.n_clamped == 0) & bool(np.all(d == nominal))
+    elif kind == "observer":
+        law = ctrl.observer.law()
+        b, Y = simulate_observer_batch_scenario(
+            plants, law, scenario, measured=ctrl.observer.measured, output=output,
+            clamp=ctrl.clamp,
+        )  # fmt: skip
+        diverged = b.diverged | ~np.all(np.isfinite(Y), axis=1)
+        res = BatchResult(b.t, Y, b.u, b.r, b.x, b.n_clamped, diverged)
+        exact = ~diverged & ((b.n_clamped == 0) | ctrl.clamp)
+    else:
+        clamp = kind == "dmpc" and bool(ctrl.clamp)
+        res = simulate_batch_scenario(plants, ctrl.design.K[0], scenario, dt, output=output,
+                                      clamp=clamp, record_states=True)  # fmt: skip
+        lo, hi = (ctrl.u_min[0], ctrl.u_max[0]) if kind == "constrained" else plants[0].valve_range
+        exact = ~res.diverged & np.all((res.u >= lo) & (res.u <= hi), axis=1)
+        if kind == "constrained":
+            limits = ctrl.constraints
+            linear = (np.all(np.isinf(ctrl.du_min)) and np.all(np.isinf(ctrl.du_max))
+                      and getattr(limits, "y_min", None) is None
+                      and getattr(limits, "y_max", None) is None)  # fmt: skip
+            exact = exact & bool(linear)
+    return BatchResult(
+        res.t, res.y, res.u, res.r, res.x, res.n_clamped, res.diverged,
+        engines=("batch",) * res.n_runs, exact=np.asarray(exact, dtype=bool),
+    )  # fmt: skip
+
+
+def _rerun_inexact(
+    res: BatchResult,
+    factory: Callable[[], Any],
+    scenario: Scenario,
+    plants: list[Plant],
+    output: str,
+) -> BatchResult:
+    """``res`` with its runs that are not exact replaced by the one-plant engine's."""
+    which = [int(i) for i in np.nonzero(~res.exact)[0]]  # type: ignore[operator]
+    if not which:
+        return res
+    again = stack_runs([run(factory, scenario, plants=plants[i], output=output)  # type: ignore[misc]
+                        for i in which])  # fmt: skip
+    y, u = np.array(res.y), np.array(res.u)
+    x = None if res.x is None or again.x is None else np.array(res.x)
+    engines = list(res.engines)
+    for j, i in enumerate(which):
+        y[i], u[i], engines[i] = again.y[j], again.u[j], again.engines[j]
+        if x is not None:
+            x[i] = again.x[j]  # type: ignore[index]
+    n_clamped, diverged = np.array(res.n_clamped), np.array(res.diverged)
+    n_clamped[which], diverged[which] = again.n_clamped, again.diverged
+    return BatchResult(res.t, y, u, res.r, x, n_clamped, diverged, engines=tuple(engines),
+                       exact=np.ones(res.n_runs, dtype=bool))  # fmt: skip

@@ -1,0 +1,3 @@
+"""The package version, a leaf module (the generated C records it)."""
+
+__version__ = "0.1.0"

@@ -3,6 +3,7 @@ import pytest
 
 from pavedesign.errors import SettingsError
 from pavedesign.scenarios import (
+    LoopStart,
     Scenario,
     block_scenario,
     disturbance_scenario,
@@ -74,3 +75,38 @@ def test_bad_signal_shapes_raise():
         s.signals(np.zeros(4))
     with pytest.raises(SettingsError, match="duration_s"):
         Scenario("x", -1.0, lambda t: t)
+
+
+def test_loop_start_is_the_equilibrium_at_the_first_reference(plant):
+    sc = disturbance_scenario(t_pump=2.0, t_force=5.0, duration_s=8.0)
+    start = LoopStart.of(plant, sc, 0.1)
+    assert start.t.size == 81 and start.n_steps == 80 and start.dt == 0.1
+    np.testing.assert_allclose(start.t, np.arange(81) * 0.1, rtol=0, atol=0)
+    r, d_dev = sc.signals(start.t)
+    np.testing.assert_array_equal(start.r, r)
+    np.testing.assert_array_equal(start.d, plant.nominal_disturbance + d_dev)
+    # the static load of u0 is r(0) (to rounding of the affine map), x0 its equilibrium
+    assert plant.static_load(start.u0) == pytest.approx(float(r[0]), rel=1e-12)
+    np.testing.assert_array_equal(start.x0, plant.steady_state(start.u0, start.d[0]))
+    assert start.valve_range == (0.0, 24.0)
+    with pytest.raises(ValueError, match="read-only"):
+        start.x0[0] = 1.0
+
+
+def test_loop_start_clips_u0_and_checks_what_it_is_given(plant):
+    beyond = step_scenario(50.0, 60.0, duration_s=2.0)  # 50 t needs far more than 24 V
+    assert LoopStart.of(plant, beyond, 0.1).u0 == 24.0
+    given = LoopStart.of(plant, step_scenario(duration_s=2.0), 0.1, u0=3.0, x0=np.ones(5))
+    assert given.u0 == 3.0 and given.x0.tolist() == [1.0] * 5
+    sc = step_scenario(duration_s=2.0)
+    for kwargs, match in (
+        ({"u0": 25.0}, "u0 = 25.0 V must lie in the valve range"),
+        ({"x0": np.ones(4)}, "x0 must be a finite vector of 5 states"),
+        ({"x0": np.full(5, np.nan)}, "x0 must be a finite vector"),
+    ):
+        with pytest.raises(SettingsError, match=match):
+            LoopStart.of(plant, sc, 0.1, **kwargs)
+    with pytest.raises(SettingsError, match="dt = 0"):
+        LoopStart.of(plant, sc, 0)
+    with pytest.raises(SettingsError, match="shorter than dt = 5.0 s"):
+        LoopStart.of(plant, sc, 5.0)

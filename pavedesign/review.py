@@ -468,9 +468,10 @@ def observer_monte_carlo(
     -------
     ObserverMonteCarlo
     """
+    from .dmpc import DMPCController
     from .metrics import iae_batch, steady_state_error_batch
     from .scenarios import step_scenario
-    from .sim.batch import simulate_batch_scenario, simulate_observer_batch_scenario
+    from .sim import run
 
     design = observer.design
     if design.dt is None:
@@ -481,12 +482,12 @@ def observer_monte_carlo(
     if not seq:
         raise DesignError("plants is empty; give at least one Plant")
     out = design.output_name
-    res_o, Y = simulate_observer_batch_scenario(
-        seq, observer.law(), sc, measured=observer.measured, output=out
-    )
-    res_f = simulate_batch_scenario(seq, design.K[0], sc, dt, output=out)
+    obs = lambda: DMPCController(design, observer=observer, clamp=True)  # noqa: E731
+    res_o = run(obs, sc, plants=seq, engine="batch", output=out)
+    res_f = run(lambda: DMPCController(design, clamp=True), sc, plants=seq, engine="batch",
+                output=out)  # fmt: skip
     t, r = res_o.t, sc.signals(res_o.t)[0]
-    E_o = Y - r[None, :]
+    E_o = res_o.y - r[None, :]
     E_f = res_f.y - r[None, :]
     rho = np.array([observer.review([p])["worst_spectral_radius"] for p in seq])
     rho_f = np.array(

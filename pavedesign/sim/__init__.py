@@ -15,7 +15,6 @@ from .batch import (
     simulate_batch,
     simulate_batch_scenario,
     simulate_loops,
-    simulate_observer_batch_scenario,
     simulate_pid_batch,
 )
 from .python import simulate
@@ -32,6 +31,5 @@ __all__ = [
     "simulate_batch",
     "simulate_batch_scenario",
     "simulate_loops",
-    "simulate_observer_batch_scenario",
     "simulate_pid_batch",
 ]

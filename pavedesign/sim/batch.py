@@ -1,29 +1,14 @@
-"""The vectorised linear simulator: many runs of a sampled linear loop at once.
+"""The vectorised linear simulator: ``R`` runs of a sampled linear loop at once.
 
-:func:`simulate_loops` is the one simulator of every linear loop of the package: a
-discrete plant ``x(k+1) = A_d x(k) + B_d u(k) + E_d d(k)``, ``y = C_d x`` and a linear
-law in measurement form (:meth:`pavedesign.dmpc.DMPCDesign.law`,
-:meth:`pavedesign.pid.PID.law`; their closed loop is :func:`pavedesign.lti.feedback`),
-``R`` runs side by side in numpy, each with its own law and, if wanted, its own plant
-(a Monte Carlo over perturbed parameters).  The only nonlinearity it knows is the
-valve clamp; :func:`pavedesign.sim.simulate` is the per-sample loop for the rest
-(constraints, adaptation, noise, faults).  It serves
-:func:`~pavedesign.review.step_response` (and so the design review), the
-report's Monte Carlo and the tuning evaluators, through
-
-- :func:`simulate_batch` / :func:`simulate_batch_scenario`: the unconstrained Laguerre
-  DMPC (Eq. 36-40), one gain per run,
-
-  .. math::
-      u(k) = \\mathrm{sat}_{[u_{min}, u_{max}]}\\left(u(k-1) - K_x (x(k) - x(k-1))
-      - K_y (y(k) - r(k))\\right),
-
-  ``u(k-1)`` the voltage applied (after the optional clamp), the loops starting
-  bumpless from ``x(-1) = x0``, ``u(-1) = u0`` as :func:`pavedesign.sim.simulate`
-  resets a controller;
-- :func:`simulate_pid_batch`: the linear PID loop on many plants.
-
-They take plain arrays, so that simulation does not depend on the controller classes.
+:func:`simulate_loops` runs a discrete plant ``x(k+1) = A_d x(k) + B_d u(k) + E_d d(k)``,
+``y = C_d x`` with a linear law in measurement form (:meth:`pavedesign.dmpc.DMPCDesign.law`,
+:meth:`pavedesign.pid.PID.law`, :meth:`pavedesign.estimation.ObserverDesign.law`), each
+run with its own law and, if wanted, its own plant; the valve clamp is the only
+nonlinearity it knows.  :func:`simulate_batch` (the unconstrained DMPC of Eq. 39, one
+gain per run), :func:`simulate_batch_scenario` (the same from plants and a scenario) and
+:func:`simulate_pid_batch` (the linear PID loop) build on it.  They take plain arrays,
+so that simulation does not depend on the controller classes; :func:`pavedesign.sim.run`
+maps a controller to its law.
 """
 
 from __future__ import annotations
@@ -46,7 +31,6 @@ __all__ = [
     "simulate_loops",
     "simulate_batch",
     "simulate_batch_scenario",
-    "simulate_observer_batch_scenario",
     "simulate_pid_batch",
     "stacked_starts",
 ]
@@ -174,10 +158,7 @@ def simulate_loops(
         z(k+1) = A_c z(k) + B_c w(k), \\quad x(k+1) = A x(k) + B u_a(k) + E d(k),
 
     with :math:`w = [x; y; r; u_a]` (state feedback) or :math:`[y; r; u_a]`.  Unclamped
-    it is the closed loop of :func:`~pavedesign.lti.feedback` sample by sample; the
-    clamp is the only nonlinearity it knows (the controller's own clamp, read back
-    through :math:`u_a`).  Everything else (constraints, adaptation, noise, faults)
-    is :func:`pavedesign.sim.simulate`.
+    it is the closed loop of :func:`~pavedesign.lti.feedback` sample by sample.
 
     Parameters
     ----------
@@ -565,75 +546,6 @@ def stacked_starts(
     starts = [LoopStart.of(p, scenario, dt, output=output) for p in plants]
     u0 = np.array([s.u0 for s in starts])
     return starts[0].r, u0, np.stack([s.x0 for s in starts]), np.stack([s.d for s in starts])
-
-
-def simulate_observer_batch_scenario(
-    plants: Plant | Sequence[Plant],
-    law: StateSpace,
-    scenario: Scenario,
-    *,
-    measured: Sequence[str] = ("load_t",),
-    output: str = "load_t",
-    clamp: bool = True,
-) -> tuple[BatchResult, np.ndarray]:
-    """Run a scenario for an observer-based law on many plants with :func:`simulate_loops`.
-
-    The law is :meth:`pavedesign.estimation.ObserverDesign.law` (measurement form, state
-    :math:`[\bar\\chi;\\ u(k-1)]` with :math:`\bar\\chi = [\\Delta x_m; z]`, input
-    :math:`[z; r; u_a]`); each plant's outputs are the measured signals ``measured``
-    (exact, no noise).  Each plant starts in its equilibrium at the voltage whose
-    static load is ``r(0)`` (clipped to its valve range), where the law starts at rest:
-    :math:`\bar\\chi = [0; C_s x_0]`, :math:`u(k-1) = u_0`, as the controller's reset
-    with that measurement.
-
-    Parameters
-    ----------
-    plants
-        One plant or one per run.
-    law
-        The observer-based law (``dt`` set).
-    scenario
-        Reference and disturbance deviation.
-    measured
-        The observer's signals (the law's first inputs), in its order.
-    output
-        The controlled output, returned for each run.
-    clamp
-        Clamp ``u`` to the valve range of the first plant (the controller's own clamp:
-        the law reads the applied voltage back).
-
-    Returns
-    -------
-    (BatchResult, Y)
-        The batch (its ``y`` are the measured signals) and the controlled output
-        ``(R, T)``.
-    """
-    seq = [plants] if isinstance(plants, Plant) else list(plants)
-    if not seq:
-        raise SettingsError("plants is empty; give at least one Plant")
-    if law.dt is None:
-        raise SettingsError("the law has no dt; build it with ObserverDesign.law()")
-    dt = float(law.dt)
-    measured = tuple(measured)
-    models = [p.linearize(measured + (output,)).discretize(dt, warn=False) for p in seq]
-    ns = len(measured)
-    Ad = np.stack([m.A for m in models])
-    Bd = np.stack([m.B for m in models])
-    Cs = np.stack([m.C[:ns] for m in models])
-    Cy = np.stack([m.C[ns] for m in models])
-    Ed = np.stack([m.E for m in models])
-    r, u0, x0, d_tot = stacked_starts(seq, scenario, dt, output)
-    lo, hi = seq[0].valve_range
-    n, nz = Ad.shape[-1], law.n_states
-    z0 = np.zeros((len(seq), nz))
-    z0[:, n : n + ns] = np.einsum("rsn,rn->rs", Cs, x0)
-    z0[:, -1] = u0
-    res = simulate_loops(
-        (Ad, Bd, Cs, Ed), law, r, x0=x0, z0=z0, d=d_tot,
-        u_min=lo if clamp else None, u_max=hi if clamp else None, dt=dt, record_states=True,
-    )  # fmt: skip
-    Y = np.einsum("rtn,rn->rt", res.x, Cy)  # type: ignore[arg-type]
-    return res, Y
 
 
 def simulate_pid_batch(

@@ -13,7 +13,7 @@ from ..scenarios import Scenario
 from .batch import (
     discrete_models,
     simulate_batch_scenario,
-    simulate_observer_batch_scenario,
+    simulate_loops,
     simulate_pid_batch,
     stacked_starts,
 )
@@ -170,44 +170,63 @@ def _law_kind(ctrl: Any) -> str | None:
 
 
 def _batch(ctrl: Any, plants: list[Plant], scenario: Scenario, output: str) -> BatchResult:
-    """The linear batch of the controller's law on every plant, with ``exact`` and
-    ``engines`` set."""
-    kind = _law_kind(ctrl)
-    dt = float(ctrl.dt)
+    """The linear batch of the controller's law on every plant, ``exact`` and ``engines``
+    set (:func:`run`)."""
+    kind, dt = _law_kind(ctrl), float(ctrl.dt)
+    r, u0, x0, d = stacked_starts(plants, scenario, dt, output)
+    lo, hi = plants[0].valve_range
     if kind == "pid":
-        r, u0, x0, d = stacked_starts(plants, scenario, dt, output)
         Ad, Bd, Cd, _ = discrete_models(plants, dt, output)
-        lo, hi = plants[0].valve_range
-        res = simulate_pid_batch(Ad, Bd, Cd, ctrl.gains, r, dt=dt, u0=u0,
-                                 y0=np.einsum("rn,rn->r", Cd, x0), b=ctrl.b, u_min=lo,
-                                 u_max=hi)  # fmt: skip
+        y0 = np.einsum("rn,rn->r", Cd, x0)
+        res = simulate_pid_batch(Ad, Bd, Cd, ctrl.gains, r, dt=dt, u0=u0, y0=y0, b=ctrl.b,
+                                 u_min=lo, u_max=hi)  # fmt: skip
         nominal = np.stack([p.nominal_disturbance for p in plants])[:, None, :]
-        exact = ~res.diverged & (res.n_clamped == 0) & bool(np.all(d == nominal))
+        exact = (res.n_clamped == 0) & bool(np.all(d == nominal))
     elif kind == "observer":
-        law = ctrl.observer.law()
-        b, Y = simulate_observer_batch_scenario(
-            plants, law, scenario, measured=ctrl.observer.measured, output=output,
-            clamp=ctrl.clamp,
-        )  # fmt: skip
-        diverged = b.diverged | ~np.all(np.isfinite(Y), axis=1)
-        res = BatchResult(b.t, Y, b.u, b.r, b.x, b.n_clamped, diverged)
-        exact = ~diverged & ((b.n_clamped == 0) | ctrl.clamp)
+        res = _observer_batch(ctrl, plants, r, u0, x0, d, output)
+        exact = (res.n_clamped == 0) | bool(ctrl.clamp)
     else:
         clamp = kind == "dmpc" and bool(ctrl.clamp)
         res = simulate_batch_scenario(plants, ctrl.design.K[0], scenario, dt, output=output,
                                       clamp=clamp, record_states=True)  # fmt: skip
-        lo, hi = (ctrl.u_min[0], ctrl.u_max[0]) if kind == "constrained" else plants[0].valve_range
-        exact = ~res.diverged & np.all((res.u >= lo) & (res.u <= hi), axis=1)
-        if kind == "constrained":
+        if kind == "constrained":  # its QP is inactive while u stays inside its limits
+            lo, hi = ctrl.u_min[0], ctrl.u_max[0]
             limits = ctrl.constraints
-            linear = (np.all(np.isinf(ctrl.du_min)) and np.all(np.isinf(ctrl.du_max))
-                      and getattr(limits, "y_min", None) is None
-                      and getattr(limits, "y_max", None) is None)  # fmt: skip
-            exact = exact & bool(linear)
+            if not (np.all(np.isinf(ctrl.du_min)) and np.all(np.isinf(ctrl.du_max))
+                    and getattr(limits, "y_min", None) is None
+                    and getattr(limits, "y_max", None) is None):  # fmt: skip
+                lo, hi = np.inf, -np.inf  # rate or output limits: never the linear law
+        exact = np.all((res.u >= lo) & (res.u <= hi), axis=1)
     return BatchResult(
         res.t, res.y, res.u, res.r, res.x, res.n_clamped, res.diverged,
-        engines=("batch",) * res.n_runs, exact=np.asarray(exact, dtype=bool),
+        engines=("batch",) * res.n_runs, exact=np.asarray(exact & ~res.diverged, dtype=bool),
     )  # fmt: skip
+
+
+def _observer_batch(
+    ctrl: Any, plants: list[Plant], r: np.ndarray, u0: np.ndarray, x0: np.ndarray,
+    d: np.ndarray, output: str,
+) -> BatchResult:  # fmt: skip
+    """The observer-based DMPC's law (:meth:`~pavedesign.estimation.ObserverDesign.law`,
+    state :math:`[\\bar\\chi; u(k-1)]`, input :math:`[z; r; u_a]`) on each plant's
+    measured signals ``z = C_s x`` (exact), starting at rest as the controller's reset:
+    :math:`\\bar\\chi = [0; C_s x_0]`, :math:`u(k-1) = u_0`; ``y`` is the controlled output."""
+    law, measured = ctrl.observer.law(), tuple(ctrl.observer.measured)
+    ns, dt = len(measured), float(law.dt)
+    models = [p.linearize(measured + (output,)).discretize(dt, warn=False) for p in plants]
+    Ad, Bd, C, Ed = (np.stack([getattr(m, k) for m in models]) for k in "ABCE")
+    n = Ad.shape[-1]
+    z0 = np.zeros((len(plants), law.n_states))
+    z0[:, n : n + ns] = np.einsum("rsn,rn->rs", C[:, :ns], x0)
+    z0[:, -1] = u0
+    lo, hi = plants[0].valve_range
+    res = simulate_loops(
+        (Ad, Bd, C[:, :ns], Ed), law, r, x0=x0, z0=z0, d=d, u_min=lo, u_max=hi,
+        clamp=bool(ctrl.clamp), dt=dt, record_states=True,
+    )  # fmt: skip
+    y = np.einsum("rtn,rn->rt", res.x, C[:, ns])
+    diverged = res.diverged | ~np.all(np.isfinite(y), axis=1)
+    return BatchResult(res.t, y, res.u, res.r, res.x, res.n_clamped, diverged)
 
 
 def _rerun_inexact(

@@ -110,7 +110,7 @@ def _aggregate(
 
 # --------------------------------------------------------------------------- evaluators
 class _Base:
-    """Plant set, scenario and cached discrete models shared by the evaluators."""
+    """Plant set and scenario shared by the evaluators."""
 
     controller = ""
     constraint_names: tuple[str, ...] = ()
@@ -162,32 +162,25 @@ class _Base:
         (an output-feedback controller): with each plant's default transducer noise
         (:func:`pavedesign.estimation.default_sensor_noise`) seeded with
         ``config.plant_seed``, the same noise for every trial."""
-        sc, out = self.scenario, self.config.output
+        sc, out, seed = self.scenario, self.config.output, self.config.plant_seed
         if not noisy:
-            res = run(make, sc, plants=self.plants, output=out, engine=engine)
-            assert isinstance(res, BatchResult)
-            return res
-        seed = self.config.plant_seed
+            return run(make, sc, plants=self.plants, output=out, engine=engine)  # type: ignore[return-value]
         return stack_runs([run(make, sc, plants=p, output=out, seed=seed,  # type: ignore[misc]
                                sensor_noise=default_sensor_noise(p).tolist())
                            for p in self.plants])  # fmt: skip
 
-    def _metrics(self, t: np.ndarray, r: Any, y: Any, u: Any, sl: slice = slice(None),
-                 **more: Any) -> dict[str, np.ndarray]:  # fmt: skip
+    def _metrics(
+        self, res: BatchResult, sl: slice = slice(None), *, y_ref: str | None = None,
+        saturated: str | None = None,
+    ) -> dict[str, np.ndarray]:  # fmt: skip
         """:func:`run_metrics` of runs on the plants ``sl`` with the study's valve range,
-        window and Eq. 5 coefficients."""
-        return run_metrics(t, r, y, u, valve_range=self.valve_range, k_q=self.k_q[sl],
-                           window_s=self.config.window_s, k_c1=self.k_c1[sl], **more)  # fmt: skip
-
-    def _sim_metrics(
-        self, res: BatchResult, *, y_ref: str | None = None, saturated: str | None = None
-    ) -> dict[str, np.ndarray]:
-        """:meth:`_metrics` of runs on every plant (``y_ref``, ``saturated``: the telemetry
-        the output tracks and that flags a saturated valve)."""
+        window and Eq. 5 coefficients (``y_ref``, ``saturated``: the telemetry the output
+        tracks and that flags a saturated valve)."""
         tel = lambda key: res.telemetry[key] if key else None  # noqa: E731
-        return self._metrics(res.t, res.r, res.y, res.u, y_ref=tel(y_ref),
-                             x=res.x if self.needs_states else None,
-                             saturated=tel(saturated))  # fmt: skip
+        return run_metrics(res.t, res.r, res.y, res.u, valve_range=self.valve_range,
+                           window_s=self.config.window_s, k_q=self.k_q[sl], k_c1=self.k_c1[sl],
+                           x=res.x if self.needs_states else None, y_ref=tel(y_ref),
+                           saturated=tel(saturated))  # fmt: skip
 
     def _evaluation(
         self, per_run: Mapping[str, np.ndarray], cons: dict[str, float], **info: float
@@ -205,17 +198,8 @@ class _Base:
 
 
 class DMPCEvaluator(_Base):
-    """Unconstrained Laguerre DMPC (Eq. 39), evaluated unclamped on the vectorised loop.
+    """Unconstrained Laguerre DMPC (Eq. 39), evaluated unclamped on the linear batch.
 
-    Parameters
-    ----------
-    config
-        A :class:`~pavedesign.tuning.config.StudyConfig` with ``controller = "dmpc"``.
-    plants
-        The plant set (default: built from the configuration).
-
-    Notes
-    -----
     Constraints ``voltage`` and ``instability`` (module docstring); info
     ``spectral_radius``, ``u_peak_V``, ``u_low_V``, ``tracking``.
     """
@@ -226,22 +210,9 @@ class DMPCEvaluator(_Base):
     def evaluate_gains(
         self, K: np.ndarray, dt: float, *, all_plants: bool = False
     ) -> dict[str, np.ndarray]:
-        """Run many gains at once on the nominal plant (or every gain on every plant).
-
-        Parameters
-        ----------
-        K
-            Gains ``[K_x, K_y]`` of the incremental law, ``(R, n + 1)`` or ``(n + 1,)``.
-        dt
-            Sampling time of the gains (s).
-        all_plants
-            With one gain: run it on every plant of the set (``R`` = number of plants).
-
-        Returns
-        -------
-        dict
-            :func:`run_metrics` of the ``R`` runs.
-        """
+        """:func:`run_metrics` of many gains ``[K_x, K_y]`` (``(R, n + 1)`` or ``(n + 1,)``,
+        at ``dt`` s) at once, unclamped, on the nominal plant (``all_plants``: one gain on
+        every plant of the set)."""
         K = np.atleast_2d(np.asarray(K, dtype=float))
         if all_plants and K.shape[0] != 1:
             raise SettingsError("all_plants=True takes one gain (n + 1,)")
@@ -249,27 +220,25 @@ class DMPCEvaluator(_Base):
         res = simulate_batch_scenario(self.plants[sl], K, self.scenario, dt, clamp=False,
                                       output=self.config.output,
                                       record_states=self.needs_states)  # fmt: skip
-        return self._metrics(res.t, res.r, res.y, res.u, sl, x=res.x)
+        return self._metrics(res, sl)
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """Design on the nominal plant, run on the plant set (one vectorised call).
 
-        With ``config.observer``: the load-only output-feedback DMPC,
-        ``DMPCController(design, observer=design_kalman(...))`` (:meth:`observer`), one
-        noisy Python loop per plant (:meth:`_runs`; the batch observer loop has no sensor
-        noise).  That controller clamps (its
-        observer predicts with the applied voltage), so ``voltage`` is met by
-        construction and a saturated design shows in the tracking; the spectral radius
-        is the larger of the controller's and the observer's (the separation principle).
+        With ``config.observer``: ``DMPCController(design, observer=...)`` (:meth:`observer`),
+        one noisy Python loop per plant (:meth:`_runs`).  That controller clamps, so
+        ``voltage`` is met by construction and a saturated design shows in the tracking;
+        the spectral radius is the larger of the controller's and the observer's (the
+        separation principle).
         """
         design = self.design(params)
         rho = design.spectral_radius
         if (kd := self.observer(design, params)) is not None:
             make = lambda: DMPCController(design, observer=kd)  # noqa: E731
-            per_run = self._sim_metrics(self._runs(make, noisy=True))
+            per_run = self._metrics(self._runs(make, noisy=True))
             rho = max(rho, kd.spectral_radius)
         else:  # the unclamped law of Eq. 39 on the linear batch
-            per_run = self._sim_metrics(self._runs(lambda: DMPCController(design), engine="batch"))
+            per_run = self._metrics(self._runs(lambda: DMPCController(design), engine="batch"))
         cons = {"voltage": float(np.max(per_run["voltage"])),
                 "instability": self._instability(per_run, rho)}  # fmt: skip
         return self._evaluation(per_run, cons, spectral_radius=rho)
@@ -301,7 +270,7 @@ class ConstrainedDMPCEvaluator(_Base):
         make = lambda: ConstrainedDMPC(design, lo, hi, window=window,  # noqa: E731
                                        backend="daqp", observer=kd)  # fmt: skip
         res = self._runs(make, noisy=kd is not None, engine="compiled" if kd is None else "auto")
-        per_run = self._sim_metrics(res)
+        per_run = self._metrics(res)
         status = res.telemetry["qp_status"]
         fail_rate = max(qp_failures({"qp_status": s}) for s in status) / res.t.size
         active = np.mean(res.telemetry["qp_skipped"] == 0.0, axis=1)
@@ -329,19 +298,15 @@ class MRACEvaluator(_Base):
 
     def make_controller(self, params: Mapping[str, float]) -> MRAC:
         """The MRAC of a parameter set."""
-        return MRAC(
-            reference_model(float(params["t_s"]), float(params["rho"])),
-            dt=float(params["dt"]),
-            gamma_1=float(params["gamma_1"]),
-            gamma_2=float(params["gamma_2"]),
-            gamma_0=float(params["gamma_0"]),
-        )
+        p = {k: float(params[k]) for k in ("t_s", "rho", "dt", "gamma_1", "gamma_2", "gamma_0")}
+        return MRAC(reference_model(p["t_s"], p["rho"]), dt=p["dt"], gamma_1=p["gamma_1"],
+                    gamma_2=p["gamma_2"], gamma_0=p["gamma_0"])  # fmt: skip
 
     def evaluate(self, params: Mapping[str, float]) -> Evaluation:
         """One Python loop per plant."""
         self.make_controller(params)  # settings errors raise before any run
         res = self._runs(lambda: self.make_controller(params), engine="python")
-        per_run = self._sim_metrics(res, y_ref="y_m", saturated="saturated")
+        per_run = self._metrics(res, y_ref="y_m", saturated="saturated")
         sat_late = float(np.max(per_run["saturated_late"]))
         track = self._instability(per_run)
         gap = reference_gap(res.r, res.y)
@@ -383,7 +348,7 @@ class PIDEvaluator(_Base):
         info = {"spectral_radius": rho, "vectorised": float(res is not None)}
         if res is None:
             res = self._runs(lambda: PID(gains, dt), engine="python")
-        per_run = self._sim_metrics(res)
+        per_run = self._metrics(res)
         cons = {"instability": self._instability(per_run, rho)}
         if self.config.ms_max is not None:
             ms = max(max_sensitivity(gains, *abc, dt) for abc in loops)
@@ -393,10 +358,7 @@ class PIDEvaluator(_Base):
 
 
 _EVALUATORS: dict[str, type[_Base]] = {
-    "dmpc": DMPCEvaluator,
-    "dmpc_constrained": ConstrainedDMPCEvaluator,
-    "mrac": MRACEvaluator,
-    "pid": PIDEvaluator,
+    c.controller: c for c in (DMPCEvaluator, ConstrainedDMPCEvaluator, MRACEvaluator, PIDEvaluator)
 }
 
 

@@ -1,42 +1,29 @@
 """Closed-loop runs of the constrained DMPC in compiled C.
 
-The generated C step of :mod:`pavedesign.codegen.cdmpc` (the same templates and CasADi
-Functions as ``pavedesign codegen --controller dmpc --constrained``), built with
-``runtime=True``: the design's matrices (:func:`~pavedesign.codegen.cdmpc.runtime_data`)
-are run-time data instead of literals, so one build serves every design of the same
-shape -- the state size, ``N`` (the QP's variables), the constraint window and the rate
-limits (its rows), the fallback, the valve range and the measurement guard.  A whole run
--- the plant's exact ZOH step, the controller's step, the record -- loops in C
-(``templates/pave_cdmpc_run.c.tmpl``): Python calls the library once per run.
+The generated C step of :mod:`pavedesign.codegen.cdmpc`, built with ``runtime=True``: the
+design's matrices (:func:`~pavedesign.codegen.cdmpc.runtime_data`) are run-time data, so
+one build serves every design of the same shape (state size, ``N``, constraint window,
+rate limits, fallback, valve range, measurement guard).  A whole run -- the plant's exact
+ZOH step, the controller's step, the record -- loops in C (``pave_cdmpc_run.c.tmpl``).
+:func:`run_compiled` gives the :class:`~pavedesign.sim.SimResult` of
+:func:`pavedesign.sim.simulate` (``method="zoh"``, no noise; telemetry ``qp_status``,
+``qp_skipped``, ``qp_stage``, ``fallback_used``, ``u_unconstrained``), equal on every
+sample to the Python loop with an exact QP solver (``backend="daqp"``) to 1e-9 V.
 
-:func:`run_compiled` is :func:`pavedesign.sim.simulate` for a
-:class:`~pavedesign.dmpc.ConstrainedDMPC` (``method="zoh"``, no noise, one record per
-sample): the same :class:`~pavedesign.sim.SimResult` (the telemetry holds ``qp_status``,
-``qp_skipped``, ``qp_stage``, ``fallback_used`` and ``u_unconstrained``), equal on every
-sample to the Python loop with an exact QP solver (``backend="daqp"``) to 1e-9 V
-(``tests/test_cdmpc_loop.py``).
+Builds are keyed by the SHA-256 of everything their source depends on (the shape, the
+templates and generator modules, the pavedesign and CasADi versions, the compiler and
+:data:`~pavedesign.codegen.build.CFLAGS`) and cached under :func:`cache_dir`
+(``$PAVEDESIGN_CACHE_DIR``, else ``$XDG_CACHE_HOME/pavedesign``, else
+``~/.cache/pavedesign``); a process builds a shape at most once, and concurrent builds
+of one key each build in a temporary directory and the first rename wins.
 
-**Where the builds live.**  A build is keyed by the SHA-256 of everything its source
-depends on (the shape above, the templates and the generator's modules, the pavedesign
-and CasADi versions, the compiler and :data:`~pavedesign.codegen.build.CFLAGS`) and
-cached on disk in ``$PAVEDESIGN_CACHE_DIR``, else ``$XDG_CACHE_HOME/pavedesign``, else
-``~/.cache/pavedesign``, under ``cdmpc_loop/<key>/``; a process builds a shape at most
-once, and later processes load the cached library.  Several processes may build the same
-key at once: each builds in its own temporary directory and the first to rename it into
-place wins.
-
-**Fallback.**  Without a C compiler, when the build fails or when
-``PAVEDESIGN_NO_COMPILE=1`` is set, every run goes through the Python loop
-(:func:`pavedesign.sim.simulate`), with the same results; the reason is logged once per
-process (logger ``pavedesign.sim.compiled``, level WARNING).  A controller that the
-generated C does not cover (soft output limits, ``skip_inactive=False``, several inputs,
-an observer, QP data beyond the C step's limits) runs in Python silently.  The result's
-``engine`` says which loop ran.
-
-Inside a run nothing raises: a bad sample holds the input, a failed QP takes the
-controller's documented fallback, the actuator stays in the valve range and the status
-of each sample is recorded (``qp_status``, the codes of
-:class:`~pavedesign.dmpc.qp.QPStatus`, as the Python loop reports them).
+Without a C compiler, when the build fails or with ``PAVEDESIGN_NO_COMPILE=1``, the runs
+go through the Python loop with the same results, logged once per process (logger
+``pavedesign.sim.compiled``, WARNING); a controller the C does not cover (soft output
+limits, ``skip_inactive=False``, several inputs, an observer, QP data beyond the C step's
+limits) runs in Python silently.  The result's ``engine`` says which loop ran.  Inside a
+run nothing raises: a bad sample holds the input, a failed QP takes the documented
+fallback, and each sample's status is recorded as the Python loop records it.
 """
 
 from __future__ import annotations
@@ -368,9 +355,9 @@ def run_compiled(
                 for i, p in enumerate(plants)]  # fmt: skip
     data = CACHE.get("data", (ctrl,), lambda: runtime_data(ctrl))
     results = []
+    dt = float(ctrl.dt)
     for p in plants:
-        start, arrays = CACHE.get("plant", (p, scenario),
-                                  lambda p=p: _plant_args(p, scenario, float(ctrl.dt), output),
-                                  extra=(float(ctrl.dt), output))  # fmt: skip
+        args = lambda p=p: _plant_args(p, scenario, dt, output)  # noqa: E731
+        start, arrays = CACHE.get("plant", (p, scenario), args, extra=(dt, output))
         results.append(_result(loop_c.run(data, start, arrays), start, ctrl, scenario, output))
     return results

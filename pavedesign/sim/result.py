@@ -163,6 +163,6 @@ def stack_runs(results: Sequence[SimResult]) -> BatchResult:
     return BatchResult(
         t=results[0].t, y=y, u=u, r=stack(lambda s: s.r), x=stack(lambda s: s.x),
         n_clamped=np.count_nonzero(ua != u, axis=1), diverged=~np.all(np.isfinite(y), axis=1),
-        telemetry={k: stack(lambda s, k=k: s.telemetry.get(k, nan)) for k in keys},  # type: ignore[misc]
+        telemetry={k: stack(lambda s, k=k: s.telemetry.get(k, nan)) for k in keys},
         engines=tuple(res.engine for res in results), exact=np.ones(len(results), dtype=bool),
     )  # fmt: skip

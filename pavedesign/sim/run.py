@@ -92,7 +92,10 @@ def run(
     """
     factory = _factory(controller_or_factory)
     one = plants is None or isinstance(plants, Plant)
-    seq = [load_model() if plants is None else plants] if one else list(plants)  # type: ignore[list-item]
+    if plants is None or isinstance(plants, Plant):
+        seq = [load_model() if plants is None else plants]
+    else:
+        seq = list(plants)
     if not seq:
         raise SettingsError("plants is empty; give at least one Plant")
     ctrl = factory()
@@ -117,7 +120,7 @@ def _factory(obj: Any) -> Callable[[], Any]:
     if hasattr(obj, "step") and hasattr(obj, "dt"):
         return lambda: obj
     if callable(obj):
-        return obj  # type: ignore[no-any-return]
+        return obj
     raise SettingsError(
         f"controller_or_factory = {obj!r} is neither a controller (dt, reset, step) nor a "
         "() -> controller factory"
@@ -224,6 +227,7 @@ def _observer_batch(
         (Ad, Bd, C[:, :ns], Ed), law, r, x0=x0, z0=z0, d=d, u_min=lo, u_max=hi,
         clamp=bool(ctrl.clamp), dt=dt, record_states=True,
     )  # fmt: skip
+    assert res.x is not None  # record_states
     y = np.einsum("rtn,rn->rt", res.x, C[:, ns])
     diverged = res.diverged | ~np.all(np.isfinite(y), axis=1)
     return BatchResult(res.t, y, res.u, res.r, res.x, res.n_clamped, diverged)

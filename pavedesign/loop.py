@@ -166,9 +166,9 @@ def with_faults(
 ) -> Any:
     """``controller`` with the measured output or the reference replaced at some samples.
 
-    The fault injection of ``docs/simulation.md`` (a 20 t spike, ``y = 1e308``, ``r = 1e308`` for one
-    sample): sample ``k`` is the ``k``-th call of ``step`` after ``reset`` (0 at
-    ``t = 0``).  Only the value the controller sees changes; the plant is untouched.
+    The fault injection of ``docs/simulation.md`` (a 20 t spike, ``y = 1e308``,
+    ``r = 1e308`` for one sample): sample ``k`` is the ``k``-th call of ``step`` after
+    ``reset`` (0 at ``t = 0``).  Only the value the controller sees changes; the plant is untouched.
 
     Parameters
     ----------

@@ -25,7 +25,7 @@ from ..metrics import (
 )
 from ..plant import Plant
 from ..scenarios import step_scenario
-from ..sim import BatchResult, run
+from ..sim import run
 
 __all__ = [
     "monte_carlo_step",
@@ -153,7 +153,6 @@ def monte_carlo_step(
     """
     sc = step_scenario()
     res = run(factory, sc, plants=plants)
-    assert isinstance(res, BatchResult)
     full = sum(e != "batch" for e in res.engines)
     Ys, Us = list(res.y), list(res.u)
     return step_distribution(res.t, Ys, Us, full=full), _runs(res.t, Ys, sc)

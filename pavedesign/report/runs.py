@@ -1,6 +1,6 @@
 """One run of ``pavedesign reproduce`` and its metrics row.
 
-Every run is simulated by :func:`pavedesign.sim.simulate` and recorded every
+Every run is simulated by :func:`pavedesign.sim.run` (the Python loop) and recorded every
 :data:`~pavedesign.metrics.RECORD_DT` (the plant between the controller's samples by
 exact ZOH), so the figures and metrics see the lightly damped modes that a 0.1 s
 sampling would alias.  That is the one grid of every metric (:mod:`pavedesign.metrics`),
@@ -17,7 +17,7 @@ import numpy as np
 from ..metrics import detect_events, iae, ise, record_substeps, settling_time, summarize
 from ..plant import Plant
 from ..scenarios import Scenario
-from ..sim import SimResult, simulate
+from ..sim import SimResult, run
 
 __all__ = [
     "event_settling",
@@ -83,7 +83,7 @@ def run_scenario(plant: Plant, controller: Any, scenario: Scenario, noise_std: f
     """Simulate one run, recorded every :data:`~pavedesign.metrics.RECORD_DT` (plant between
     samples by ZOH, :func:`~pavedesign.metrics.record_substeps`)."""
     substeps = record_substeps(float(controller.dt))
-    return simulate(plant, controller, scenario, substeps=substeps, noise_std=noise_std)
+    return run(controller, scenario, plants=plant, substeps=substeps, noise_std=noise_std)
 
 
 def scenario_metrics(plant: Plant, res: SimResult) -> dict[str, float]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -24,6 +24,42 @@ __all__ = ["ENGINES", "run"]
 
 #: The names ``run`` takes for ``engine``.
 ENGINES = ("auto", "python", "batch", "compiled")
+
+
+@overload
+def run(
+    controller_or_factory: Any,
+    scenario: Scenario,
+    *,
+    plants: Plant | None = None,
+    engine: Literal["auto", "python", "compiled"] = "auto",
+    output: str = "load_t",
+    **options: Any,
+) -> SimResult: ...
+
+
+@overload
+def run(
+    controller_or_factory: Any,
+    scenario: Scenario,
+    *,
+    plants: Sequence[Plant],
+    engine: str = "auto",
+    output: str = "load_t",
+    **options: Any,
+) -> BatchResult: ...
+
+
+@overload
+def run(
+    controller_or_factory: Any,
+    scenario: Scenario,
+    *,
+    plants: Plant | Sequence[Plant] | None = None,
+    engine: str = "auto",
+    output: str = "load_t",
+    **options: Any,
+) -> SimResult | BatchResult: ...
 
 
 def run(
@@ -244,7 +280,7 @@ def _rerun_inexact(
     which = [int(i) for i in np.nonzero(~res.exact)[0]]  # type: ignore[operator]
     if not which:
         return res
-    again = stack_runs([run(factory, scenario, plants=plants[i], output=output)  # type: ignore[misc]
+    again = stack_runs([run(factory, scenario, plants=plants[i], output=output)
                         for i in which])  # fmt: skip
     y, u = np.array(res.y), np.array(res.u)
     x = None if res.x is None or again.x is None else np.array(res.x)

@@ -164,8 +164,8 @@ class _Base:
         ``config.plant_seed``, the same noise for every trial."""
         sc, out, seed = self.scenario, self.config.output, self.config.plant_seed
         if not noisy:
-            return run(make, sc, plants=self.plants, output=out, engine=engine)  # type: ignore[return-value]
-        return stack_runs([run(make, sc, plants=p, output=out, seed=seed,  # type: ignore[misc]
+            return run(make, sc, plants=self.plants, output=out, engine=engine)
+        return stack_runs([run(make, sc, plants=p, output=out, seed=seed,
                                sensor_noise=default_sensor_noise(p).tolist())
                            for p in self.plants])  # fmt: skip
 

@@ -277,19 +277,19 @@ def _rerun_inexact(
     output: str,
 ) -> BatchResult:
     """``res`` with its runs that are not exact replaced by the one-plant engine's."""
-    which = [int(i) for i in np.nonzero(~res.exact)[0]]  # type: ignore[operator]
-    if not which:
+    idx = np.nonzero(~np.asarray(res.exact))[0]
+    if not idx.size:
         return res
-    again = stack_runs([run(factory, scenario, plants=plants[i], output=output)
-                        for i in which])  # fmt: skip
-    y, u = np.array(res.y), np.array(res.u)
-    x = None if res.x is None or again.x is None else np.array(res.x)
-    engines = list(res.engines)
-    for j, i in enumerate(which):
-        y[i], u[i], engines[i] = again.y[j], again.u[j], again.engines[j]
-        if x is not None:
-            x[i] = again.x[j]  # type: ignore[index]
-    n_clamped, diverged = np.array(res.n_clamped), np.array(res.diverged)
-    n_clamped[which], diverged[which] = again.n_clamped, again.diverged
-    return BatchResult(res.t, y, u, res.r, x, n_clamped, diverged, engines=tuple(engines),
-                       exact=np.ones(res.n_runs, dtype=bool))  # fmt: skip
+    again = stack_runs([run(factory, scenario, plants=plants[i], output=output) for i in idx])
+
+    def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        out = np.array(a)
+        out[idx] = b
+        return out
+
+    engines = np.array(res.engines, dtype=object)
+    engines[idx] = again.engines
+    x = None if res.x is None else put(res.x, again.x)  # type: ignore[arg-type]
+    return BatchResult(res.t, put(res.y, again.y), put(res.u, again.u), res.r, x,
+                       put(res.n_clamped, again.n_clamped), put(res.diverged, again.diverged),
+                       engines=tuple(engines), exact=np.ones(res.n_runs, dtype=bool))  # fmt: skip

@@ -5,7 +5,7 @@ Unconstrained Laguerre DMPC, 600-step runs (dt = 0.1 s, the paper's 60 s step
 the nominal plant, unclamped (the study's voltage constraint needs the unclamped law):
 
 1. the vectorised tuning path, :meth:`pavedesign.tuning.DMPCEvaluator.evaluate_gains`
-   (pavedesign.batch.simulate_batch plus the metrics: IAE, TV, peak voltage, tracking),
+   (pavedesign.sim.batch.simulate_batch plus the metrics: IAE, TV, peak voltage, tracking),
    in one process and on 2 cores (two processes, half the runs each);
 2. a plain numpy batch loop of the same law (states as (n, R) arrays, no checks, no
    metrics) -- the "about 3.6e4 runs/s" reference of the issue;
@@ -101,7 +101,7 @@ def best_of(repeat: int, fn):
 def bench_unconstrained(R: int, single: int, repeat: int = 3) -> dict[str, float]:
     from pavedesign.dmpc import DMPCController
     from pavedesign.metrics import iae, total_variation
-    from pavedesign.simulate import simulate
+    from pavedesign.sim import simulate
 
     ev = _dmpc_evaluator()
     K = _designs(ev, R)

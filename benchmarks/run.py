@@ -22,7 +22,7 @@ rerun).  Tasks:
 5. scale: the figures of 1 and 2 against Np (60, 120, 240, 480) and N (3, 5, 10, 20),
    a table and a log-log plot;
 6. constrained DMPC closed-loop runs per second: the compiled C loop of
-   ``pavedesign.codegen.cdmpc_loop`` vs the per-sample Python loop
+   ``pavedesign.sim.compiled`` vs the per-sample Python loop
    (``bench_constrained_runs.py``, issue 16);
 7. controller steps at the speed of the solvers: ``DMPCController.step`` and
    ``ConstrainedDMPC.step`` (OSQP, ``backend="daqp"``) against a cold ``daqp.solve``

@@ -16,7 +16,7 @@ DMPC); the simulator records whatever it returns after each step.
 
 :func:`as_loop_controller` turns any of them into the one loop protocol
 ``reset(measurement, u0)`` / ``step(measurement, r) -> u`` used by
-:mod:`pavedesign.simulate`.  ``reset`` receives the measurement at the start of a run
+:mod:`pavedesign.sim`.  ``reset`` receives the measurement at the start of a run
 and the valve voltage the plant was held at, so that a controller starts bumpless
 (the DMPC takes ``x_m(k-1)`` and ``u(k-1)`` from them, the MRAC its reference-model
 state, the PID its integrator).
@@ -166,9 +166,9 @@ def with_faults(
 ) -> Any:
     """``controller`` with the measured output or the reference replaced at some samples.
 
-    The fault injection of issue 20 (a 20 t spike, ``y = 1e308``, ``r = 1e308`` for one
-    sample): sample ``k`` is the ``k``-th call of ``step`` after ``reset`` (0 at
-    ``t = 0``).  Only the value the controller sees changes; the plant is untouched.
+    The fault injection of ``docs/simulation.md`` (a 20 t spike, ``y = 1e308``,
+    ``r = 1e308`` for one sample): sample ``k`` is the ``k``-th call of ``step`` after
+    ``reset`` (0 at ``t = 0``).  Only the value the controller sees changes; the plant is untouched.
 
     Parameters
     ----------

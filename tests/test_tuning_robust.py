@@ -23,10 +23,10 @@ from pavedesign.metrics import iae, total_variation
 from pavedesign.pid import PIDGains, max_sensitivity
 from pavedesign.plant import load_model
 from pavedesign.scenarios import perturbed_plants, step_scenario
-from pavedesign.simulate import simulate
+from pavedesign.sim import simulate
 from pavedesign.tuning import StudyConfig, make_evaluator
 
-# Batch loop (pavedesign.batch) against the per-sample loop of simulate(): the same
+# Batch loop (pavedesign.sim.batch) against the per-sample loop of simulate(): the same
 # arithmetic in another order, so the objectives agree to rounding; 1e-9 relative is the
 # bound tests/test_tuning.py uses for the same comparison on the nominal plant.
 REL = 1e-9

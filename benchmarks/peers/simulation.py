@@ -1,6 +1,6 @@
 """Closed-loop simulation (issue 9, task 3) with scipy and python-control.
 
-The unconstrained incremental DMPC law of :func:`pavedesign.batch.simulate_batch`,
+The unconstrained incremental DMPC law of :func:`pavedesign.sim.batch.simulate_batch`,
 
 .. math::
     u(k) = u(k-1) - K_x (x(k) - x(k-1)) - K_y (C x(k) - r(k)),\\qquad

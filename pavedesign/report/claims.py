@@ -18,7 +18,7 @@ import numpy as np
 
 from ..lti import discretization_diagnostics
 from ..metrics import RECORD_DT, SETTLING_BAND, overshoot_pct, steady_state_error
-from ..simulate import SimResult
+from ..sim import SimResult
 from .study import CONTROLLERS, FAST_SAMPLING_DT, MRAC_TABLE_II, SCENARIOS, Study
 from .text import claim_texts, render_text
 

@@ -638,7 +638,7 @@ def _monte_carlo_parts(study: Study) -> list[str]:
         f"every Table I value multiplied by an independent factor from "
         f"U(1 - {s.monte_carlo_spread:g}, 1 + {s.monte_carlo_spread:g}) (seed "
         f"{s.monte_carlo_seed}); each controller designed on the nominal plant; the "
-        "step of the paper's step scenario.  Vectorised paths (pavedesign.batch): the DMPC "
+        "step of the paper's step scenario.  Vectorised paths (pavedesign.sim.batch): the DMPC "
         "gain law and the "
         "linear PID loop run for all plants at once; they are exact while u stays "
         "inside 0-24 V (then the valve does not clip, the PID's anti-windup and the "

@@ -516,9 +516,34 @@ class OperatingPointAudit:
         return tuple(out)
 
     @property
+    def summary(self) -> tuple[str, ...]:
+        """One sentence per quantity that leaves its range: at how many points, and the
+        value farthest outside it (the report's list; :attr:`findings` has every one)."""
+        out = []
+        for q in dict.fromkeys(c.quantity for pt in self.points for c in pt.checks):
+            bad = [(pt, c) for pt in self.points for c in pt.checks
+                   if c.quantity == q and c.verdict in ("above", "below")]  # fmt: skip
+            if not bad:
+                continue
+            pt, c = max(bad, key=lambda b: _excess(b[1]))
+            bound = c.hi if c.verdict == "above" else c.lo
+            out.append(
+                f"{q} leaves its range at {len(bad)} of {len(self.points)} points; farthest: "
+                f"{_fmt(c, c.value, self.pump_flow)} at {pt.label}, {c.verdict} "
+                f"{'max' if c.verdict == 'above' else 'min'} {_fmt(c, bound, self.pump_flow)}"
+            )
+        return tuple(out)
+
+    @property
     def passed(self) -> bool:
         """``True`` when every value with a range is inside it."""
         return not self.findings
+
+
+def _excess(c: RangeCheck) -> float:
+    """How far a value lies outside its range, in units of the range's width."""
+    width = max(c.hi - c.lo, abs(c.hi), abs(c.lo), 1e-300)
+    return (c.value - c.hi if c.verdict == "above" else c.lo - c.value) / width
 
 
 def _fmt(c: RangeCheck, value: float, q_b: float) -> str:
@@ -633,7 +658,7 @@ def operating_points_markdown(audit: OperatingPointAudit) -> str:
     lines += ["| " + " | ".join(r) + " |" for r in _rows(audit)]
     lines.append("")
     if audit.findings:
-        lines += [f"- {f}" for f in audit.findings]
+        lines += [f"- {f}" for f in audit.summary]
     else:
         lines.append("Every state and flow term is within its physical range.")
     return "\n".join(lines)

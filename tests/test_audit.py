@@ -93,6 +93,17 @@ def test_table_i_fails_the_operating_point_audit_where_the_issue_says(plant):
     assert by["24 V"]["piston_stroke"].value == pytest.approx(39.6, abs=0.05)
     assert not audit.passed
     assert any(f.startswith("relief_flow = 0.128 m^3/s (355 x Q_B) at 4 t") for f in audit.findings)
+    # the report's list: one sentence per quantity, with the point farthest outside
+    # (4 points here: 0 V, 0.5 t, 4 t, 24 V; the stroke is out at all four, p at 0 V only)
+    summary = {s.split()[0]: s for s in audit.summary}
+    assert set(summary) == {c.quantity for pt in audit.points for c in pt.checks
+                            if c.verdict != "ok"} - {"no range"}  # fmt: skip
+    assert summary["piston_stroke"].startswith("piston_stroke leaves its range at 4 of 4 points")
+    assert "39.6 m at 24 V, above max 0.3 m" in summary["piston_stroke"]
+    assert (
+        "at 1 of 4 points" in summary["pressure"]
+        and "at 0 V, below min 0 Pa" in summary["pressure"]
+    )
 
 
 def test_physical_model_passes_the_operating_point_audit_from_half_a_tonne_to_seven():
@@ -124,7 +135,10 @@ def test_operating_point_tables_print_and_render_markdown(plant):
     text = format_operating_points(audit)
     assert "20.14 !" in text and "Findings:" in text
     md = operating_points_markdown(audit)
-    assert md.startswith("| point | v (V) | load (t) |") and "- piston_stroke = 20.1 m at 4 t" in md
+    assert (
+        md.startswith("| point | v (V) | load (t) |")
+        and "- piston_stroke leaves its range at 4 of 4" in md
+    )
 
 
 def test_the_report_opens_with_the_model_validity_of_the_model_it_ran(plant):
@@ -140,4 +154,8 @@ def test_the_report_opens_with_the_model_validity_of_the_model_it_ran(plant):
     text = validity_section(study, [])["model_validity"]
     assert "Every verdict below is on this model." in text
     assert "outside the machine's physical ranges" in text
-    assert "- relief_flow = 0.128 m^3/s (355 x Q_B) at 4 t (12.2 V)" in text
+    # one line per quantity, its farthest point: the relief flow 698 x Q_B at 24 V
+    assert (
+        "- relief_flow leaves its range at 10 of 10 points; farthest: 0.251 m^3/s (698 x Q_B) at 24 V"
+        in text
+    )

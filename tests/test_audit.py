@@ -156,6 +156,6 @@ def test_the_report_opens_with_the_model_validity_of_the_model_it_ran(plant):
     assert "outside the machine's physical ranges" in text
     # one line per quantity, its farthest point: the relief flow 698 x Q_B at 24 V
     assert (
-        "- relief_flow leaves its range at 10 of 10 points; farthest: 0.251 m^3/s (698 x Q_B) at 24 V"
-        in text
+        "- relief_flow leaves its range at 10 of 10 points; "
+        "farthest: 0.251 m^3/s (698 x Q_B) at 24 V" in text
     )

@@ -1,4 +1,4 @@
-"""Benchmark and agreement figures of the generated C controllers (issue 7).
+"""Benchmark and agreement figures of the generated C controllers.
 
 Run:  /work/venv/bin/python benchmarks/bench_codegen.py [--quick]
 
@@ -39,13 +39,17 @@ import pavedesign
 from pavedesign.codegen.build import compile_executable, compile_shared
 from pavedesign.codegen.ctypes_api import CDmpc, CMrac, CPid
 from pavedesign.codegen.generate import generate_code
-from pavedesign.codegen.source import c_array, render
+from pavedesign.codegen.source import c_array
 from pavedesign.defaults import CODEGEN_CLAMP, default_controller, default_design
 from pavedesign.dmpc import DMPCController
 from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.loop import Measurement
 from pavedesign.scenarios import Scenario
 from pavedesign.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # the checkout's tools/ (not in the wheel), for its C mains
+    sys.path.insert(0, str(ROOT))
 
 
 def saturating_scenario(dt: float, n: int = 10_000) -> Scenario:
@@ -125,7 +129,9 @@ def bench_harness(out: Path, binding, rows, refs, init_x, init_u, reset, n_steps
     nx_init = len(init_x[0])
     fb_state = binding.feedback == "state"
     n_meas = len(rows[0])
-    text = render(
+    from tools.cmain import render_main
+
+    text = render_main(
         "bench_reset_main.c.tmpl",
         STEP_NAME=f"{binding.module.name}_step ({label})",
         VERSION=pavedesign.__version__,
@@ -166,7 +172,9 @@ def step_times(out: Path, binding, rows, refs, x0, u0, reps: int):
     harness (``exe 1`` under ``valgrind --tool=callgrind`` counts the instructions of
     the QP steps, function ``bench_qp_step``, and of the others, ``bench_other_step``).
     """
-    text = render(
+    from tools.cmain import render_main
+
+    text = render_main(
         "bench_steps_main.c.tmpl",
         VERSION=pavedesign.__version__,
         N_INPUTS=len(rows),

@@ -1,11 +1,11 @@
-"""Microcontroller figures of every generated variant, in double and float (issue 20).
+"""Microcontroller figures of every generated variant, in double and float.
 
 Run:  python benchmarks/bench_mcu.py [--quick]
 
 Prints the table of ``docs/codegen.md``: per variant and C type, the text size of the
 controller's object and the worst-case stack of its step on x86-64 (host gcc) and on a
-Cortex-M4F (``arm-none-eabi-gcc`` with ``pavedesign.codegen.mcu.CORTEX_M4_FLAGS``), both
-with the strict ``CFLAGS`` (``pavedesign.codegen.mcu.object_report``), the software-double
+Cortex-M4F (``arm-none-eabi-gcc`` with ``tools.mcu.CORTEX_M4_FLAGS``), both
+with the strict ``CFLAGS`` (``tools.mcu.object_report``), the software-double
 calls left in the M4 object, and the time per step on x86 (the generated timing harness
 ``bench_main.c`` cycling 1024 measurements of a closed loop; best of 3, clock()).
 The float/double time ratio is measured in the same run.
@@ -18,16 +18,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from bench_codegen import harness_ns  # the sibling script (benchmarks/ is on sys.path)
+from bench_codegen import harness_ns  # the sibling script; it puts tools/ on sys.path
 
 import pavedesign
 from pavedesign.codegen.generate import default_controller, generate_code
-from pavedesign.codegen.mcu import CORTEX_M4_FLAGS, find_arm_compiler, object_report
-from pavedesign.codegen.source import c_array, c_double, render
+from pavedesign.codegen.source import c_array, c_double
 from pavedesign.dmpc import design_for_plant
 from pavedesign.dmpc.constrained import ConstrainedDMPC
 from pavedesign.scenarios import step_scenario
 from pavedesign.simulate import simulate
+from tools.cmain import render_main
+from tools.mcu import CORTEX_M4_FLAGS, find_arm_compiler, object_report
 
 VARIANTS = ("dmpc", "cdmpc", "cdmpc_rate_hold", "mrac", "pid")
 RATE_HOLD = {"du_min": -3.0, "du_max": 2.0, "fallback": "hold"}
@@ -53,7 +54,7 @@ def ns_per_step(res, py, plant, real: str, out: Path, n_steps: int) -> float:
     state = binding.feedback == "state"
     meas = np.column_stack([sim.x[idx], y]) if state else y[:, None]
     ny = meas.shape[1] - 1
-    text = render(
+    text = render_main(
         "bench_main.c.tmpl",
         VERSION=pavedesign.__version__,
         REAL=real,

@@ -51,8 +51,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
+for _dir in (HERE, HERE.parent):  # the sibling scripts, and the checkout's tools/
+    if str(_dir) not in sys.path:
+        sys.path.insert(0, str(_dir))
 
 import numpy as np  # noqa: E402
 import suite  # noqa: E402

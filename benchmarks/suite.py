@@ -714,9 +714,9 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
     and the C module of :func:`pavedesign.codegen.dmpc.generate_dmpc` built with the
     project's flags, fed the same 600 measurements of a closed-loop step.  The C step
     is timed twice: called from Python through ctypes
-    (:class:`pavedesign.codegen.ctypes_api.CDmpc`) and in a C loop (the package's bench
-    harness template ``bench_main.c``; its checksum over one pass must equal the sum of
-    the Python inputs).
+    (:class:`pavedesign.codegen.ctypes_api.CDmpc`) and in a C loop (the bench harness
+    ``tools/templates/bench_main.c.tmpl``; its checksum over one pass must equal the sum
+    of the Python inputs).
     """
     import subprocess
     import tempfile
@@ -726,8 +726,9 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
         from pavedesign.codegen.build import compile_executable, compile_shared
         from pavedesign.codegen.ctypes_api import CDmpc
         from pavedesign.codegen.dmpc import dmpc_binding, generate_dmpc
-        from pavedesign.codegen.source import c_array, c_double, render
+        from pavedesign.codegen.source import c_array, c_double
         from pavedesign.errors import CodegenError
+        from tools.cmain import render_main
     except ImportError as e:  # an older checkout without the codegen DMPC
         return [Row("4 C step", "generated C DMPC step vs Python step", "n/a",
                     f"not available: {e}", None, "skipped", "", versions(),
@@ -801,7 +802,7 @@ def task4_codegen(plant, cfg: Config) -> list[Row]:
         meas = np.column_stack([X, Y])
         bench = out / "bench_main.c"
         bench.write_text(
-            render(
+            render_main(
                 "bench_main.c.tmpl",
                 VERSION=pavedesign.__version__,
                 REAL="double",

@@ -316,14 +316,14 @@ def cdmpc_variant_kw() -> dict[str, dict]:
 @pytest.fixture(scope="session")
 def sanitized_harness(tmp_path_factory, plant, c_compiler):
     """Factory: ``make(variant) -> (CodegenResult, exe)`` for a name of
-    :data:`FUZZ_VARIANTS`: the variant generated for ``plant`` and the shipped fuzz
-    harness (``pavedesign/codegen/templates/fuzz_main.c``) built against it with
-    :data:`~pavedesign.codegen.build.SANITIZE_FLAGS`; each variant once per session
+    :data:`FUZZ_VARIANTS`: the variant generated for ``plant`` and the fuzz
+    harness (``tools/templates/fuzz_main.c``) built against it with
+    :data:`tools.fuzz.SANITIZE_FLAGS`; each variant once per session
     (the constrained step takes most of a minute to compile with the sanitizers)."""
-    from pavedesign.codegen.fuzz import build_fuzz_harness
     from pavedesign.codegen.generate import generate_code
     from pavedesign.dmpc import design_for_plant
     from pavedesign.dmpc.constrained import ConstrainedDMPC
+    from tools.fuzz import build_fuzz_harness
 
     built: dict[str, tuple] = {}
 

@@ -295,7 +295,7 @@ def test_huge_finite_input_is_a_bad_sample_under_sanitizers(
     name, kw, _, _ = case
     variant = {"plain": "cdmpc", "rate_hold": "cdmpc_rate_hold"}[name]
     assert {**cdmpc_variant_kw[variant], "limits": plant.signal_limits()} == kw
-    _, exe = sanitized_harness(variant)  # the shipped fuzz harness, replay mode
+    _, exe = sanitized_harness(variant)  # the fuzz harness of tools/, replay mode
     py = ConstrainedDMPC(design, 0.0, 24.0, backend="qpsolvers:daqp", **kw)
     x_0, x_24 = plant.steady_state(0.0), plant.steady_state(24.0)
     c = plant.linearize("load_t").C[0]

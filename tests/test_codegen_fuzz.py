@@ -1,7 +1,7 @@
-"""Memory safety of the generated C (issue 20): the shipped fuzz harness under ASan/UBSan.
+"""Memory safety of the generated C: the fuzz harness of tools/ under ASan/UBSan.
 
 Every generated variant is built with the sanitizers (the first report aborts) and the
-harness ``pavedesign/codegen/templates/fuzz_main.c`` (shipped, not generated; its header
+harness ``tools/templates/fuzz_main.c`` (not generated, not shipped; its header
 lists the input classes: extreme magnitudes 1e-324 .. 1.8e308, NaN, +-inf, denormals,
 NULL measurements, reference jumps, random re-inits, two interleaved instances).
 """
@@ -14,7 +14,7 @@ from dataclasses import replace
 import pytest
 from conftest import FUZZ_VARIANTS  # tests/ is on sys.path under pytest
 
-from pavedesign.codegen.fuzz import build_fuzz_harness, run_fuzz
+from tools.fuzz import build_fuzz_harness, run_fuzz
 
 STEPS_PER_INSTANCE = 34_000  # A and B interleaved, then A replayed: 102 000 steps
 SEED = 20

@@ -1,4 +1,4 @@
-"""Every generated variant cross-compiled for a Cortex-M4F (issue 20).
+"""Every generated variant cross-compiled for a Cortex-M4F (tools/mcu.py).
 
 ``arm-none-eabi-gcc`` with the strict flags and :data:`CORTEX_M4_FLAGS`; each object's
 text size and the step's worst-case stack are recorded (``-rP`` prints them), the stack
@@ -18,13 +18,13 @@ import pytest
 from conftest import FUZZ_VARIANTS  # tests/ is on sys.path under pytest
 from test_codegen_stack import STACK_BUDGET
 
-from pavedesign.codegen.mcu import (
+from pavedesign.errors import CodegenError
+from tools.mcu import (
     CORTEX_M4_FLAGS,
     find_arm_compiler,
     object_report,
     soft_double_calls,
 )
-from pavedesign.errors import CodegenError
 
 
 @pytest.fixture(scope="module")

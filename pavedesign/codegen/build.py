@@ -1,6 +1,6 @@
 """Find a C compiler and build generated code with the project's strict flags.
 
-Every generated file must compile with :data:`CFLAGS` (issue 7):
+Every generated file must compile with :data:`CFLAGS`:
 ``-std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off -O2``.
 ``-ffp-contract=off`` forbids fused multiply-adds, so the C code rounds exactly as
 the Python controller does; ``-Werror`` makes every warning a failure.
@@ -38,15 +38,6 @@ CFLAGS: tuple[str, ...] = (
     "-O2",
 )
 """The compiler flags every generated file is built and tested with."""
-
-SANITIZE_FLAGS: tuple[str, ...] = (
-    "-fsanitize=address,undefined",
-    "-fno-sanitize-recover=all",
-    "-fno-omit-frame-pointer",
-    "-g",
-)
-"""Flags added to :data:`CFLAGS` for the memory-safety tests (issue 20): AddressSanitizer
-and UndefinedBehaviorSanitizer, the first report stops the program with a nonzero exit."""
 
 LIBS: tuple[str, ...] = ("-lm",)
 """Libraries to link (``fmin``/``fmax``/``isfinite`` come from libm)."""

@@ -1,6 +1,6 @@
 """Writing C sources: CasADi's code generator and the hand-written wrapper templates.
 
-The hand-written C (headers, wrappers, ``example_main.c``, the bench harness) lives
+The hand-written C (headers, wrappers, ``example_main.c``) lives
 in ``pavedesign/codegen/templates/`` as package data, read with
 :mod:`importlib.resources` and filled with :class:`string.Template` (``${name}``
 placeholders; C itself never uses ``$``).  A missing value raises, so no template

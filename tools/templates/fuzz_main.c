@@ -1,7 +1,7 @@
-/* fuzz_main.c -- memory-safety fuzz harness of the generated controllers (issue 20).
+/* fuzz_main.c -- memory-safety fuzz harness of the generated controllers.
  *
- * Shipped with pavedesign (pavedesign/codegen/templates/fuzz_main.c), not generated: the
- * same file drives every generated controller.  Build it in a directory written by
+ * A tool of the checkout (tools/templates/fuzz_main.c), not generated and not shipped:
+ * the same file drives every generated controller.  Build it in a directory written by
  * `pavedesign codegen` with the project's flags, the sanitizers and one of
  * -DPAVE_FUZZ_DMPC, -DPAVE_FUZZ_CDMPC, -DPAVE_FUZZ_DMPC_OBS, -DPAVE_FUZZ_DMPC_OBS_CONSTRAINED,
  * -DPAVE_FUZZ_MRAC, -DPAVE_FUZZ_PID:
@@ -14,7 +14,7 @@
  *
  * XLO and XHI are the plant's equilibrium states at the valve limits U_MIN and U_MAX
  * (pavedesign: plant.steady_state(u)); the equilibria in between are affine in u.
- * (pavedesign.codegen.fuzz.build_fuzz_harness and run_fuzz do both.)
+ * (tools.fuzz.build_fuzz_harness and run_fuzz do both.)
  *
  * What it does: two controller instances A and B, each in a closed loop with its own
  * copy of the generated plant and its own random stream, are stepped interleaved in a

@@ -1,12 +1,12 @@
-"""Memory-safety fuzzing of the generated C (issue 20).
+"""Memory-safety fuzzing of the generated C.
 
-The harness ``templates/fuzz_main.c`` ships with the package and drives any generated
-controller (it is not generated per controller): two interleaved instances in closed
+The harness ``tools/templates/fuzz_main.c`` drives any generated controller (it is not
+generated per controller): two interleaved instances in closed
 loop with the generated plant, hostile inputs (extreme magnitudes 1e-324 .. 1.8e308,
 NaN, +-inf, denormals, a NULL measurement), reference jumps and random re-inits, then a
 replay of the first instance alone (its header describes the classes and the checks).
 :func:`build_fuzz_harness` compiles it with :data:`~pavedesign.codegen.build.CFLAGS` and
-:data:`~pavedesign.codegen.build.SANITIZE_FLAGS`; :func:`run_fuzz` runs it.
+:data:`SANITIZE_FLAGS`; :func:`run_fuzz` runs it.
 """
 
 from __future__ import annotations
@@ -14,18 +14,29 @@ from __future__ import annotations
 import re
 import subprocess
 from dataclasses import dataclass
-from importlib.resources import as_file, files
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import CodegenError
-from ..plant import Plant
-from .build import SANITIZE_FLAGS, compile_executable
-from .generate import CodegenResult
+from pavedesign.codegen.build import compile_executable
+from pavedesign.codegen.generate import CodegenResult
+from pavedesign.errors import CodegenError
+from pavedesign.plant import Plant
 
-HARNESS = "fuzz_main.c"
-"""File name of the shipped harness in ``pavedesign/codegen/templates``."""
+from .cmain import TEMPLATES
+
+HARNESS = TEMPLATES / "fuzz_main.c"
+"""The harness source."""
+
+SANITIZE_FLAGS: tuple[str, ...] = (
+    "-fsanitize=address,undefined",
+    "-fno-sanitize-recover=all",
+    "-fno-omit-frame-pointer",
+    "-g",
+)
+"""Flags added to :data:`~pavedesign.codegen.build.CFLAGS` for the memory-safety tests:
+AddressSanitizer and UndefinedBehaviorSanitizer, the first report stops the program with a
+nonzero exit."""
 
 _LINE = re.compile(
     r"fuzz (\w+) steps=(\d+) bad_u=(\d+) mismatches=(\d+) faults=(\d+) reinits=(\d+) "
@@ -73,7 +84,7 @@ def build_fuzz_harness(
     sanitize: bool = True,
     cc: str | None = None,
 ) -> Path:
-    """Compile the shipped harness against the controller and plant of ``result``.
+    """Compile the harness against the controller and plant of ``result``.
 
     Parameters
     ----------
@@ -82,7 +93,7 @@ def build_fuzz_harness(
     output
         Executable to write (default ``<out_dir>/fuzz``).
     sanitize
-        Add :data:`~pavedesign.codegen.build.SANITIZE_FLAGS` (ASan and UBSan, the first
+        Add :data:`SANITIZE_FLAGS` (ASan and UBSan, the first
         report aborts) to the project's flags.
     cc
         Compiler (default: :func:`~pavedesign.codegen.build.find_compiler`).
@@ -95,14 +106,13 @@ def build_fuzz_harness(
     kind = result.controller.kind
     exe = Path(output) if output is not None else result.out_dir / "fuzz"
     flags = [f"-DPAVE_FUZZ_{kind.upper()}", *(SANITIZE_FLAGS if sanitize else ())]
-    with as_file(files("pavedesign.codegen") / "templates" / HARNESS) as src:
-        return compile_executable(
-            [src, result.controller.module.source, result.plant.source],
-            exe,
-            include_dirs=[result.out_dir],
-            cc=cc,
-            extra_flags=flags,
-        )
+    return compile_executable(
+        [HARNESS, result.controller.module.source, result.plant.source],
+        exe,
+        include_dirs=[result.out_dir],
+        cc=cc,
+        extra_flags=flags,
+    )
 
 
 def run_fuzz(
@@ -154,4 +164,4 @@ def run_fuzz(
     )  # fmt: skip
 
 
-__all__ = ["HARNESS", "FuzzReport", "build_fuzz_harness", "run_fuzz"]
+__all__ = ["HARNESS", "SANITIZE_FLAGS", "FuzzReport", "build_fuzz_harness", "run_fuzz"]

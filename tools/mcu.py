@@ -3,7 +3,7 @@
 :func:`object_report` compiles one generated wrapper to an object file with the
 project's strict :data:`~pavedesign.codegen.build.CFLAGS` and a target's flags
 (:data:`CORTEX_M4_FLAGS` with ``arm-none-eabi-gcc``; none for the host), and reads
-back what an embedded integrator checks (issue 20): the text size
+back what an embedded integrator checks: the text size
 (``arm-none-eabi-size``), the worst-case stack of the step
 (:func:`~pavedesign.codegen.stack.measure_stack`) and the software floating-point
 calls left in the object (``arm-none-eabi-nm -u``: ``__aeabi_d*`` and the conversions
@@ -18,9 +18,9 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import CodegenError
-from .build import find_compiler
-from .stack import StackUsage, measure_stack
+from pavedesign.codegen.build import find_compiler
+from pavedesign.codegen.stack import StackUsage, measure_stack
+from pavedesign.errors import CodegenError
 
 __all__ = [
     "ARM_CC",

@@ -22,6 +22,7 @@ from workers import (
     SLOW_EVALUATOR,
     DieInEvaluation,
     assert_killed_trial_retried_once,
+    assert_surplus_reported,
     kill_inside_a_trial,
 )
 
@@ -44,7 +45,7 @@ from pavedesign.tuning import (
     run_study,
     write_trials_csv,
 )
-from pavedesign.tuning.results import param_importances, trial_rows
+from pavedesign.tuning.results import count_text, param_importances, trial_rows
 from pavedesign.tuning.spaces import parse_spec
 from pavedesign.tuning.study import count_done, make_storage
 
@@ -335,19 +336,51 @@ def test_grid_sweep_covers_the_grid_and_stops(tmp_path):
 
 
 def test_two_worker_processes_share_one_study(tmp_path):
-    """--jobs 2: two processes run optimize on one storage up to one shared target."""
+    """--jobs 2: two processes run optimize on one storage up to one shared target; each
+    stops through MaxTrialsCallback after the trial with which it sees the target, so the
+    study ends with 6 or 7 complete trials (7: the other worker's trial running when the
+    sixth completed), and the count line and the CSV say which trial is beyond it."""
     url = f"sqlite:///{tmp_path / 'jobs.db'}"
     res = run_study(fast_config(), 6, storage=url, jobs=2, progress=False)
-    assert res.exit_codes == (0, 0) and res.n_done == res.target == 6
+    assert res.exit_codes == (0, 0) and res.target == 6
     complete = res.study.get_trials(states=(TrialState.COMPLETE,))
-    assert len(complete) == 6  # the target exactly, not 6 per worker
-    # the other trials can only be surplus ones, stopped before sampling (at most one per
-    # worker: the trial each had started when the other completed the sixth)
-    others = [t for t in res.study.trials if t.state != TrialState.COMPLETE]
-    assert len(others) <= 1 and all(t.state == TrialState.PRUNED and not t.params
-                                    and "surplus" in t.user_attrs for t in others)  # fmt: skip
+    assert 6 <= len(complete) <= 7 and res.n_done == len(complete)  # not 6 per worker
+    assert len(res.study.trials) == len(complete)  # nothing pruned, failed or running
+    assert res.ran == len(complete)  # both workers are this run's
+    assert_surplus_reported(res.study, 6)
     workers = {t.user_attrs["worker"] for t in complete}
     assert 1 <= len(workers) <= 2 and all(not w.endswith(f":{os.getpid()}") for w in workers)
+    print(f"\njobs 2, target 6: {count_text(res.study)}")  # the figure of the report (-s)
+
+
+def test_count_line_names_the_trials_beyond_the_target():
+    """beyond_target orders the done trials by completion: 5 complete, target 3, trials 3
+    and 4 completed after trial 1 (the third to complete), so they are the surplus."""
+    import datetime as dt
+
+    from optuna.trial import FrozenTrial
+
+    from pavedesign.tuning.results import beyond_target
+
+    study = optuna.create_study()
+    dist = {"a": optuna.distributions.FloatDistribution(0.0, 0.9)}
+    t0 = dt.datetime(2026, 1, 1)
+    ends = {0: 1, 1: 3, 2: 2, 3: 5, 4: 4}  # trial number -> second it completed
+    for number, end in ends.items():
+        study.add_trial(FrozenTrial(
+            number=number, state=TrialState.COMPLETE, value=1.0, values=None,
+            datetime_start=t0, datetime_complete=t0 + dt.timedelta(seconds=end),
+            params={"a": 0.1 * number}, distributions=dist, user_attrs={}, system_attrs={},
+            intermediate_values={}, trial_id=number))  # fmt: skip
+    last, beyond = beyond_target(study, 3)
+    assert last.number == 1 and [t.number for t in beyond] == [4, 3]
+    assert count_text(study, 3) == (
+        "5 complete: the target of 3, and 2 (trials 4, 3) that other workers were running "
+        "when trial 1 reached it"
+    )
+    assert count_text(study, 5) == "5 complete: the target of 5"
+    assert count_text(study, 6) == "5 complete, below the target of 6"
+    assert beyond_target(study, 6) == (None, [])
 
 
 KILL_SCRIPT = (
@@ -383,41 +416,21 @@ def test_killed_worker_resumes_without_losing_a_trial(tmp_path):
     n_complete = len(study.get_trials(states=(TrialState.COMPLETE,)))
     assert count_done(study) == n_complete < 8
 
-    # the same study again, to the stored target (--resume): the killed trial's heartbeat
-    # goes stale after 2 s, Optuna fails it and its retry takes its place
+    # the same study again, to the stored target (--resume), once the killed trial's
+    # heartbeat is older than the grace period (2 s; its last beat was before the kill):
+    # Optuna fails it and enqueues its retry, which the next trial runs first
+    time.sleep(2.5)
     res = run_study(fast_config(), storage=url, study_name="kill", resume=True, progress=False,
                     heartbeat_interval=1, grace_period=2)  # fmt: skip
     assert res.n_before == n_complete and res.n_done == res.target == 8
+    assert res.ran == 8 - n_complete  # this run's worker, the retry included
     assert [pair[0] for pair in res.retried] == [running.number]
-    assert_killed_trial_retried_once(res.study, running.number, 8)
+    assert_killed_trial_retried_once(res.study, running.number, 8, workers=1)
     print(  # the figures of the report (pytest -s)
         f"\nsqlite kill test: {len(res.study.trials)} trials, {res.n_done} complete, killed "
         f"{running.number} after {n_complete} complete, retried by {res.retried}, states "
         f"{''.join(t.state.name[0] for t in res.study.trials)}"
     )
-
-
-def test_a_trial_beyond_the_target_is_pruned_unsampled_and_a_retry_is_admitted():
-    """TrialObjective.admit: the trials ahead of a trial decide whether it has a place."""
-    from pavedesign.tuning.study import TrialObjective
-
-    cfg = fast_config()
-    study = optuna.create_study(directions=cfg.directions)
-    dist = {"a": optuna.distributions.FloatDistribution(0.0, 0.9)}
-    for a in (0.2, 0.4):
-        study.add_trial(optuna.trial.create_trial(params={"a": a}, distributions=dist,
-                                                  values=[1.0, 1.0]))  # fmt: skip
-    full = TrialObjective(cfg, evaluator=None, target=2)
-    trial = study.ask()
-    assert not full.admit(trial) and "reached its target of 2" in trial.user_attrs["surplus"]
-    with pytest.raises(optuna.TrialPruned):
-        full(trial)  # pruned before any parameter is suggested (the evaluator is not called)
-    assert trial.params == {}
-    study.tell(trial, state=TrialState.PRUNED)
-    study.enqueue_trial({"a": 0.3})  # a retry waiting to run: the next trial takes it
-    retry = study.ask()
-    assert TrialObjective(cfg, None, target=3).admit(retry)  # 2 complete + itself = 3
-    assert retry.suggest_float("a", 0.0, 0.9) == 0.3  # the enqueued parameters
 
 
 def test_a_worker_process_that_dies_is_a_tuning_error(tmp_path):
@@ -433,8 +446,9 @@ def test_a_worker_process_that_dies_is_a_tuning_error(tmp_path):
         states=(TrialState.RUNNING,)
     )
     assert 1 <= len(left) <= 2  # the trials the dead processes were evaluating
+    time.sleep(1.5)  # their heartbeats are then older than the grace period (1 s)
     res = run_study(cfg, 3, storage=url, progress=False, heartbeat_interval=1, grace_period=1)
-    assert res.n_done == 3 and {pair[0] for pair in res.retried} <= {t.number for t in left}
+    assert res.n_done == 3 and {pair[0] for pair in res.retried} == {t.number for t in left}
     assert not res.study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
 
 
@@ -687,45 +701,6 @@ def test_map_agrees_with_the_trials_of_notebook_06(tmp_path):
     # the grid of the notebook's figure uses the same settings as the trials
     node = stability_region(res.study, points=2)
     assert node.window_s == cfg.window_s and node.tol == cfg.tol and node.scenario == "step"
-
-
-def test_a_trial_failed_by_the_heartbeat_keeps_its_place_until_its_retry_is_enqueued(tmp_path):
-    """Between the two steps of optuna.storages.fail_stale_trials (trial set FAIL, then its
-    retry enqueued) a new trial must not take the failed trial's place: it waits, and once
-    the retry is there it is the surplus one (the retry then runs and completes)."""
-    import threading
-
-    from optuna.storages import RetryHeartbeatStaleTrialCallback as Retry
-
-    from pavedesign.tuning.study import MAX_RETRY, TrialObjective
-
-    cfg = fast_config()
-    storage = make_storage(f"sqlite:///{tmp_path / 'w.db'}", heartbeat_interval=1,
-                           grace_period=1)  # fmt: skip
-    study = optuna.create_study(storage=storage, directions=cfg.directions)
-    killed = study.ask()
-    killed.set_user_attr("admitted", True)
-    killed.suggest_float("a", 0.0, 0.9)
-    # the first step of fail_stale_trials, alone: FAIL, no retry yet
-    study.tell(killed, state=TrialState.FAIL)
-    frozen = study.trials[killed.number]
-
-    def enqueue_retry() -> None:  # the second step, 0.3 s later
-        time.sleep(0.3)
-        Retry(max_retry=MAX_RETRY)(study, frozen)
-
-    newcomer = study.ask()
-    objective = TrialObjective(cfg, evaluator=None, target=1, poll_s=0.05)
-    thread = threading.Thread(target=enqueue_retry)
-    thread.start()
-    admitted = objective.admit(newcomer)
-    thread.join()
-    # it waited until the retry was enqueued (the reason names it) and left the place to it
-    assert not admitted and "waiting (retried)" in newcomer.user_attrs["surplus"]
-    study.tell(newcomer, state=TrialState.PRUNED)
-    retry = study.ask()  # the waiting retry
-    assert Retry.retried_trial_number(study.trials[retry.number]) == killed.number
-    assert TrialObjective(cfg, None, target=1, poll_s=0.05).admit(retry)
 
 
 def test_a_legacy_trial_is_judged_by_its_stored_constraints():

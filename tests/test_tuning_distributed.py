@@ -16,13 +16,20 @@ import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import optuna
 from optuna.trial import TrialState
 from pg import PG_BIN
-from workers import SLOW_EVALUATOR, assert_killed_trial_retried_once, kill_inside_a_trial
+from workers import (
+    SLOW_EVALUATOR,
+    assert_killed_trial_retried_once,
+    assert_surplus_reported,
+    kill_inside_a_trial,
+)
 
+from pavedesign.tuning.results import count_text
 from pavedesign.tuning.study import make_storage
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "tuning.md"
@@ -87,7 +94,10 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
         assert running is not None, ("the slow worker never ran a trial", finish(k))
         killed = optuna.load_study(study_name=study_name, storage=storage).trials[running.number]
         assert killed.state == TrialState.RUNNING  # left running by the kill
-        # a fourth worker joins afterwards with the same command
+        # a fourth worker joins with the same command once the killed trial's heartbeat is
+        # older than the grace period (3 s; its last beat was before the kill): the first
+        # trial started from then on, by any worker, fails it and runs its retry
+        time.sleep(3.5)
         d = subprocess.Popen(tune(*command), cwd=machine(tmp_path, "d"), **popen)
         procs.append(d)
         results = {name: finish(p) for name, p in zip("abd", (a, b, d), strict=True)}
@@ -96,37 +106,51 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.wait()
+    ran = {}
     for name, (code, out, err) in results.items():
         assert code == 0, (name, out, err)
         assert "Traceback" not in err
         # each worker either ran trials or found the target reached and said so at once
-        assert f"{n} of {n} done" in out or out.strip() == (
-            f"study {study_name!r} already has {n} complete trials (target {n}): nothing to "
-            "run; give a larger --trials to extend it"
-        ), (name, out)
+        m = re.search(rf"ran (\d+) trials in .* \((\d+) of {n} done\)", out)
+        already = re.fullmatch(rf"study {study_name!r} already has (\d+) complete trials "
+                               rf"\(target {n}\): nothing to run; give a larger --trials to "
+                               r"extend it", out.strip())  # fmt: skip
+        assert m or already, (name, out)
+        ran[name] = int(m.group(1)) if m else 0
+        assert n <= int((m or already).group(2 if m else 1)) <= n + 3  # 4 workers: n + 3
     study = optuna.load_study(study_name=study_name, storage=storage)
-    assert_killed_trial_retried_once(study, running.number, n)
-    workers = {t.user_attrs["worker"] for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    # the study's complete trials: n to n + 3 (four workers), each counted once, by the
+    # worker that ran it ("ran N trials" is the worker's own count, the killed one's too)
+    assert n <= len(complete) <= n + 3
+    by_k = sum(t.user_attrs["worker"].endswith(f":{k.pid}") for t in complete)
+    assert sum(ran.values()) + by_k == len(complete), (ran, by_k)
+    assert_surplus_reported(study, n)
+    workers = {t.user_attrs["worker"] for t in complete}
     assert len(workers) >= 2  # several processes shared the study
+    first_count = count_text(study, n)
     retries = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
     print(  # the figures of the report (pytest -s)
         f"\npostgres kill test: {len(study.trials)} trials, "
-        f"{len(study.get_trials(states=(TrialState.COMPLETE,)))} complete, killed trial "
+        f"{len(complete)} complete ({first_count}), killed trial "
         f"{running.number}, retried by {[t.number for t in retries]}, "
         f"states {''.join(t.state.name[0] for t in study.trials)}, "
         f"workers {len(workers)}, trial seconds "
         f"{[round(t.duration.total_seconds(), 1) for t in study.trials if t.duration]}"
     )
 
-    # the same command with a larger --trials extends the same study to the new total
+    # the same command with a larger --trials extends the same study to the new total; the
+    # killed trial's retry, if no worker ran it above, runs first (its heartbeat is stale)
+    total = len(complete) + 3
     more = command.copy()
-    more[more.index("--trials") + 1] = str(n + 3)
+    more[more.index("--trials") + 1] = str(total)
     code, out, err = finish(subprocess.Popen(tune(*more), cwd=tmp_path / "a", **popen))
     assert code == 0, (out, err)
-    assert "ran 3 trials" in out and f"({n + 3} of {n + 3} done)" in out
+    assert "ran 3 trials" in out and f"({total} of {total} done)" in out
     study = optuna.load_study(study_name=study_name, storage=storage)
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == n + 3
-    assert study.user_attrs["target_trials"] == n + 3
+    assert study.user_attrs["target_trials"] == total
+    assert_killed_trial_retried_once(study, running.number, total, workers=1)
+    assert count_text(study) in out  # the summary's count line
 
 
 def _recipe() -> str:

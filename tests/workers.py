@@ -77,11 +77,13 @@ def kill_inside_a_trial(proc, script, storage, study_name, *, min_complete=0, ti
     return None
 
 
-def assert_killed_trial_retried_once(study, killed_number, target):
-    """Exactly ``target`` complete trials; the killed one FAIL and re-run once, with the
-    same parameters, by a complete trial; no parameters run twice by way of a retry."""
+def assert_killed_trial_retried_once(study, killed_number, target, workers):
+    """Between ``target`` and ``target + workers - 1`` complete trials; the killed one FAIL
+    and re-run once, with the same parameters, by a complete trial; no parameters run twice
+    by way of a retry; nothing pruned, running or waiting; the trials beyond the target
+    reported (:func:`assert_surplus_reported`)."""
     complete = study.get_trials(states=(TrialState.COMPLETE,))
-    assert len(complete) == target
+    assert target <= len(complete) <= target + workers - 1, (len(complete), target, workers)
     killed = study.trials[killed_number]
     assert killed.state == TrialState.FAIL
     retries = [t for t in study.trials if t.system_attrs.get("failed_trial") == killed_number]
@@ -91,11 +93,26 @@ def assert_killed_trial_retried_once(study, killed_number, target):
     # interrupted trial is re-run by two complete ones
     origins = [t.system_attrs["failed_trial"] for t in complete if "failed_trial" in t.system_attrs]
     assert len(origins) == len(set(origins)) and killed_number not in {t.number for t in complete}
-    # what is neither complete nor the killed trial is a surplus trial, stopped unsampled
-    for t in study.trials:
-        if t.state not in (TrialState.COMPLETE,) and t.number != killed_number:
-            assert t.state == TrialState.PRUNED and not t.params and "surplus" in t.user_attrs
-    assert not study.get_trials(states=(TrialState.RUNNING, TrialState.WAITING))
+    # every trial but the killed one completed: none lost, none pruned or left running
+    assert {t.number for t in study.trials} == {t.number for t in complete} | {killed_number}
+    assert_surplus_reported(study, target)
+
+
+def assert_surplus_reported(study, target):
+    """The complete trials beyond ``target`` are named by the count line of the summary and
+    marked in the CSV's ``surplus`` column; no other trial is."""
+    from pavedesign.tuning.results import beyond_target, count_text, trial_rows
+
+    n_complete = len(study.get_trials(states=(TrialState.COMPLETE,)))
+    last, beyond = beyond_target(study, target)
+    assert last is not None and len(beyond) == n_complete - target
+    text = count_text(study, target)
+    assert text.startswith(f"{n_complete} complete: the target of {target}"), text
+    if beyond:
+        numbers = ", ".join(str(t.number) for t in beyond)
+        assert f"{numbers}) that other workers were running when trial {last.number}" in text
+    marked = {r["number"] for r in trial_rows(study) if r["surplus"]}
+    assert marked == {t.number for t in beyond}
 
 
 class DieInEvaluation:

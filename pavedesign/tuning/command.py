@@ -159,7 +159,7 @@ def _json_summary(result: Any, **more: Any) -> str:
     import json
 
     fields = {"study": result.study.study_name, "storage": result.storage,
-              "trials_run": result.n_run, "trials_done": result.n_done, "target": result.target,
+              "trials_run": result.ran, "trials_done": result.n_done, "target": result.target,
               "reached_before": result.reached_before, **more}  # fmt: skip
     return json.dumps(fields, indent=2, default=str)
 
@@ -173,7 +173,7 @@ def tune_command(args: argparse.Namespace) -> int:
     """
     from ..outdir import output_dir
     from .outputs import write_outputs
-    from .results import format_summary, summary_rows
+    from .results import count_text, format_summary, summary_rows
     from .study import run_study
 
     config = config_from_args(args)
@@ -217,6 +217,7 @@ def tune_command(args: argparse.Namespace) -> int:
                 n_plants=config.n_plants,
                 robust=config.robust,
                 retried=[list(p) for p in result.retried],
+                count=count_text(result.study, result.target),
                 elapsed_s=round(result.elapsed_s, 3),
                 out=str(out),
                 files={k: str(v) for k, v in files.items()},
@@ -227,8 +228,9 @@ def tune_command(args: argparse.Namespace) -> int:
     for interrupted, retry in result.retried:
         print(f"trial {interrupted} was interrupted (its worker died); trial {retry} re-ran it")
     print(
-        f"ran {result.n_run} trials in {result.elapsed_s:.1f} s ({result.n_done} of "
-        f"{result.target} done{'' if result.complete else '; the grid is exhausted'})"
+        f"ran {result.ran} trials in {result.elapsed_s:.1f} s "
+        f"({result.n_done} of {result.target} done"
+        f"{'' if result.complete else '; the grid is exhausted'})"
     )
     print(format_summary(result.study))
     print(f"wrote {', '.join(str(p) for p in files.values())}")

@@ -21,10 +21,12 @@ from ..mrac import reference_model
 from ..plant import load_model
 from ._optuna import FrozenTrial, TrialState, optuna
 from .config import StudyConfig
-from .study import constraint_names, retry_history, study_config
+from .study import DONE_STATES, constraint_names, retry_history, stored_target, study_config
 
 __all__ = [
+    "beyond_target",
     "best_trial",
+    "count_text",
     "format_summary",
     "is_feasible",
     "map_at_trials",
@@ -90,6 +92,58 @@ def best_trial(study: optuna.Study, objective: int | str = 0) -> FrozenTrial | N
     return min(feas, key=lambda t: (t.values[i], t.number)) if feas else None
 
 
+def beyond_target(
+    study: optuna.Study, target: int | None = None
+) -> tuple[FrozenTrial | None, list[FrozenTrial]]:
+    """``(last, beyond)``: the trial that brought the study to its target and the trials
+    done after it (other workers were running them then).
+
+    The trials counted are those of :data:`~pavedesign.tuning.study.DONE_STATES`, in the
+    order they ended; ``target`` defaults to the stored one.  ``(None, [])`` while the study
+    is below its target.
+    """
+    target = stored_target(study) if target is None else int(target)
+    trials = study.get_trials(deepcopy=False, states=DONE_STATES)
+    done = sorted(trials, key=lambda t: (t.datetime_complete, t.number))
+    if target is None or len(done) < target:
+        return None, []
+    return done[target - 1], done[target:]
+
+
+def count_text(study: optuna.Study, target: int | None = None) -> str:
+    """How many trials are complete, and why: ``"32 complete: the target of 30, and 2
+    (trials 31, 33) that other workers were running when trial 29 reached it"``.
+
+    ``target`` defaults to the stored one; trials still running or waiting for their
+    retry are named too.
+    """
+    target = stored_target(study) if target is None else int(target)
+    n = {s: len(study.get_trials(deepcopy=False, states=(s,))) for s in TrialState}
+    text = f"{n[TrialState.COMPLETE]} complete"
+    if n[TrialState.PRUNED]:
+        text += f" and {n[TrialState.PRUNED]} pruned (they count towards the target)"
+    last, beyond = beyond_target(study, target)
+    if target is None:
+        pass
+    elif last is None:
+        text += f", below the target of {target}"
+    elif not beyond:
+        text += f": the target of {target}"
+    else:
+        numbers = ", ".join(str(t.number) for t in beyond)
+        text += (f": the target of {target}, and {len(beyond)} (trial{'s' * (len(beyond) > 1)} "
+                 f"{numbers}) that other workers were running when trial {last.number} "
+                 "reached it")  # fmt: skip
+    if n[TrialState.RUNNING]:
+        text += (
+            f"; {n[TrialState.RUNNING]} running (in other workers, or left by a killed "
+            "worker: retried by the first trial started once its heartbeat is stale)"
+        )
+    if n[TrialState.WAITING]:
+        text += f"; {n[TrialState.WAITING]} waiting (retries: the next trial of any worker)"
+    return text
+
+
 def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
     """One dict per trial: number, state, objectives, parameters, constraints, figures.
 
@@ -98,12 +152,23 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
     the worst plant), ``param_<name>``, ``c_<constraint>``, ``feasible``, ``pareto``,
     ``info_<name>`` (with ``info_<objective>_mean`` and ``_worst``), ``duration_s``,
     ``worker``, ``retry_of`` (the interrupted trial it re-runs), ``error``, ``surplus`` (why a
-    ``PRUNED`` trial was not run: the study's target was covered).
+    trial is beyond the study's target: :func:`beyond_target`; for a legacy ``PRUNED`` trial,
+    why it was not run).
     """
     objs = objective_names(study)
     cons = constraint_names(study)
     front = {t.number for t in pareto_front(study)}
     config = study_config(study)
+    last, beyond = beyond_target(study)
+    why = (
+        ""
+        if last is None
+        else (
+            f"beyond the target of {stored_target(study)}: running when trial {last.number} "
+            "reached it"
+        )
+    )
+    surplus = {t.number: why for t in beyond}
     rows = []
     for t in study.get_trials(deepcopy=False):
         row: dict[str, Any] = {"number": t.number, "state": t.state.name}
@@ -126,7 +191,7 @@ def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
         history = retry_history(t)
         row["retry_of"] = history[0] if history else ""
         row["error"] = t.user_attrs.get("error", "")
-        row["surplus"] = t.user_attrs.get("surplus", "")
+        row["surplus"] = surplus.get(t.number) or t.user_attrs.get("surplus", "")
         rows.append(row)
     return rows
 
@@ -308,14 +373,13 @@ def summary_rows(study: optuna.Study, limit: int = 10) -> list[dict[str, Any]]:
 
 
 def format_summary(study: optuna.Study, limit: int = 10) -> str:
-    """A short text report: counts and the feasible Pareto front."""
+    """A short text report: counts (:func:`count_text`) and the feasible Pareto front."""
     trials = study.get_trials(deepcopy=False)
-    n = {s: sum(t.state == s for t in trials) for s in TrialState}
-    surplus = f", {n[TrialState.PRUNED]} surplus (pruned unrun)" if n[TrialState.PRUNED] else ""
+    n_fail = sum(t.state == TrialState.FAIL for t in trials)
     lines = [
-        f"study {study.study_name!r}: {len(trials)} trials, {n[TrialState.COMPLETE]} complete, "
-        f"{sum(map(is_feasible, trials))} feasible, {n[TrialState.FAIL]} failed or "
-        f"interrupted{surplus}",
+        f"study {study.study_name!r}: {len(trials)} trials, {sum(map(is_feasible, trials))} "
+        f"feasible, {n_fail} failed or interrupted",
+        count_text(study),
         study_config(study).aggregation,
     ]
     n_front = len(pareto_front(study))

@@ -4,11 +4,11 @@ Every worker -- a ``jobs`` process of :func:`run_study`, or ``pavedesign tune`` 
 machine against the same storage URL -- runs :meth:`optuna.study.Study.optimize` on one
 study (``load_if_exists``).  The objective sets the constraints with
 :meth:`optuna.trial.Trial.set_constraint` (``c <= 0`` feasible), which the samplers and
-``study.best_trials`` read.  ``n_trials`` is the study's total of ``COMPLETE`` trials:
-:class:`optuna.study.MaxTrialsCallback` stops each worker, and so that workers running at
-once do not overshoot, a trial first takes a place below the target
-(:meth:`TrialObjective.admit`) or ends ``PRUNED`` unsampled.  Killed workers: Optuna's
-heartbeat, :func:`optuna.storages.fail_stale_trials` and
+``study.best_trials`` read.  ``n_trials`` is the study's target of complete trials:
+:class:`optuna.study.MaxTrialsCallback` stops each worker after the trial with which it
+sees the target reached, so the trials other workers were running then complete too (at
+most ``workers - 1`` beyond the target; :func:`~pavedesign.tuning.results.count_text` says
+which).  Killed workers: Optuna's heartbeat, :func:`optuna.storages.fail_stale_trials` and
 :class:`optuna.storages.RetryHeartbeatStaleTrialCallback` re-run their trials; a worker
 *process* that ends abnormally is a :class:`~pavedesign.errors.TuningError`.  The whole
 story, with the user attributes each trial records: ``docs/tuning.md``.
@@ -17,7 +17,6 @@ story, with the user attributes each trial records: ``docs/tuning.md``.
 from __future__ import annotations
 
 import contextlib
-import datetime
 import math
 import multiprocessing
 import os
@@ -39,8 +38,8 @@ from .evaluate import make_evaluator
 
 __all__ = [
     "DEFAULT_STORAGE",
+    "DONE_STATES",
     "MAX_RETRY",
-    "RETRY_ENQUEUE_WINDOW_S",
     "SQLITE_TIMEOUT_S",
     "TrialObjective",
     "TuningResult",
@@ -53,6 +52,7 @@ __all__ = [
     "retry_history",
     "run_study",
     "run_worker",
+    "stored_target",
     "study_config",
 ]
 
@@ -62,11 +62,9 @@ MAX_RETRY = 3
 #: Seconds a SQLite storage waits for the write lock when several processes share it.
 SQLITE_TIMEOUT_S = 120
 
-#: Seconds a trial failed by the heartbeat keeps its place while its retry is not yet
-#: enqueued: :func:`optuna.storages.fail_stale_trials` sets the trial ``FAIL`` and only
-#: then enqueues its retry; in between, a new trial would take the place and leave the
-#: retry to be pruned (the PostgreSQL kill test caught it in CI).
-RETRY_ENQUEUE_WINDOW_S = 30.0
+#: The trial states that count towards a study's target (:class:`optuna.study.MaxTrialsCallback`):
+#: the objective never prunes, so only a legacy study holds ``PRUNED`` trials.
+DONE_STATES: tuple[TrialState, ...] = (TrialState.COMPLETE, TrialState.PRUNED)
 
 _CONFIG_KEY = "pavedesign_config"
 _TARGET_KEY = "target_trials"
@@ -190,6 +188,13 @@ def study_config(study: optuna.Study) -> StudyConfig:
     return StudyConfig.from_dict(stored)
 
 
+def stored_target(study: optuna.Study) -> int | None:
+    """The study's target of complete trials, as :func:`run_study` stored it (the largest
+    given so far; ``None`` before the first run)."""
+    stored = study.user_attrs.get(_TARGET_KEY)
+    return None if stored is None else int(stored)
+
+
 def constraint_names(study: optuna.Study) -> list[str]:
     """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order, as
     :func:`open_study` stored them."""
@@ -254,10 +259,10 @@ def load_config(storage: optuna.storages.BaseStorage, study_name: str) -> StudyC
 
 
 def count_done(study: optuna.Study) -> int:
-    """Trials that count towards the target: the ``COMPLETE`` ones (what
-    :class:`optuna.study.MaxTrialsCallback` counts); interrupted trials (their retry counts
-    instead), design errors (``FAIL``) and surplus trials (``PRUNED``) do not."""
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    """Trials that count towards the target: those in :data:`DONE_STATES`, as
+    :class:`optuna.study.MaxTrialsCallback` counts them; interrupted trials (their retry
+    counts instead) and design errors (``FAIL``) do not."""
+    return len(study.get_trials(deepcopy=False, states=DONE_STATES))
 
 
 def _fail_stale_trials(study: optuna.Study) -> None:
@@ -267,7 +272,7 @@ def _fail_stale_trials(study: optuna.Study) -> None:
 
 # --------------------------------------------------------------------------- objective
 class TrialObjective:
-    """The Optuna objective: admit, suggest, evaluate, set the constraints and figures.
+    """The Optuna objective: suggest, evaluate, set the constraints and figures.
 
     Parameters
     ----------
@@ -275,68 +280,15 @@ class TrialObjective:
         Study configuration (its search space suggests the parameters).
     evaluator
         An :class:`~pavedesign.tuning.evaluate.Evaluator`.
-    target
-        The study's target of complete trials; ``None``: every trial is evaluated.
-    poll_s
-        Seconds between two looks at the study while a trial waits for running ones;
-        ``None`` when the storage has no heartbeat (a killed worker's trial would never
-        end, so a trial does not wait but ends as surplus).
     """
 
-    def __init__(
-        self,
-        config: StudyConfig,
-        evaluator: Any,
-        target: int | None = None,
-        poll_s: float | None = 1.0,
-    ) -> None:
+    def __init__(self, config: StudyConfig, evaluator: Any) -> None:
         self.config = config
         self.evaluator = evaluator
-        self.target = None if target is None else int(target)
-        self.poll_s = None if poll_s is None else float(poll_s)
         self.worker = _worker_id()
-
-    def admit(self, trial: optuna.Trial) -> bool:
-        """Whether this trial has a place below the target.
-
-        Ahead of it: the complete trials, the waiting (retried) ones, a trial the heartbeat
-        failed whose retry is not enqueued yet (:data:`RETRY_ENQUEUE_WINDOW_S`) and the
-        running ones that are admitted or came first (retries before new trials, then by
-        number: a retry never waits for a new trial, so no deadlock).  While only running
-        trials stand in the way it waits, failing stale ones; otherwise it records the
-        reason in the user attribute ``"surplus"`` and returns ``False``.
-        """
-        if self.target is None:
-            return True
-        study = trial.study
-        while True:
-            trials = study.get_trials(deepcopy=False)
-            retry = any(t.number == trial.number and retry_history(t) for t in trials)
-            complete = sum(t.state == TrialState.COMPLETE for t in trials)
-            waiting = sum(t.state == TrialState.WAITING for t in trials)
-            running = sum(_ahead(t, trial.number, retry) for t in trials)
-            running += _awaiting_retry(trials)
-            if complete >= self.target:
-                reason = f"the study reached its target of {self.target} complete trials"
-            elif complete + waiting + running < self.target:
-                trial.set_user_attr("admitted", True)
-                return True
-            elif waiting:
-                reason = f"{waiting} waiting (retried) trial(s) take the last places"
-            elif self.poll_s is not None:
-                time.sleep(self.poll_s)
-                _fail_stale_trials(study)
-                continue
-            else:
-                reason = "running trials of other workers take the last places (no heartbeat)"
-                study.stop()
-            trial.set_user_attr("surplus", reason)
-            return False
 
     def __call__(self, trial: optuna.Trial) -> tuple[float, ...]:
         trial.set_user_attr("worker", self.worker)
-        if not self.admit(trial):
-            raise optuna.TrialPruned(trial.user_attrs["surplus"])
         params = self.config.search_space.suggest(trial)
         try:
             ev = self.evaluator.evaluate(params)
@@ -357,36 +309,6 @@ class TrialObjective:
         info = {k: float(v) for k, v in ev.info.items()}
         trial.set_user_attr("info", {k: v for k, v in info.items() if math.isfinite(v)})
         return values
-
-
-def _ahead(t: FrozenTrial, number: int, retry: bool) -> bool:
-    """Whether the running trial ``t`` stands ahead of trial ``number`` (a ``retry`` or
-    not): it is evaluating (admitted), or it came first (see :meth:`TrialObjective.admit`)."""
-    if t.state != TrialState.RUNNING or t.number == number:
-        return False
-    if t.user_attrs.get("admitted"):
-        return True
-    t_retry = bool(retry_history(t))
-    return t_retry and t.number < number if retry else t_retry or t.number < number
-
-
-def _awaiting_retry(trials: Sequence[FrozenTrial]) -> int:
-    """Admitted trials failed by the heartbeat (``FAIL`` without ``"error"`` or
-    ``"aborted"``) whose retry is not enqueued yet: none lists them in its
-    ``retry_history``, they have fewer than :data:`MAX_RETRY` retries before them, and
-    they failed less than :data:`RETRY_ENQUEUE_WINDOW_S` ago."""
-    retried = {n for t in trials for n in retry_history(t)}
-    now = datetime.datetime.now()  # Optuna's datetime_complete: naive local time
-    return sum(
-        t.state == TrialState.FAIL
-        and bool(t.user_attrs.get("admitted"))
-        and not {"error", "aborted"} & set(t.user_attrs)
-        and t.number not in retried
-        and len(retry_history(t)) < MAX_RETRY
-        and t.datetime_complete is not None
-        and (now - t.datetime_complete).total_seconds() < RETRY_ENQUEUE_WINDOW_S
-        for t in trials
-    )
 
 
 class _DesignErrorLimit:
@@ -421,7 +343,10 @@ def run_worker(
     """One worker of a study in this process, until it holds ``n_trials`` complete trials.
 
     :meth:`optuna.study.Study.optimize` with :class:`optuna.study.MaxTrialsCallback`
-    (``states=(COMPLETE,)``) and :class:`TrialObjective`; other workers, in other processes
+    (``states=DONE_STATES``) and :class:`TrialObjective`: the worker stops after the trial
+    with which it sees the target reached, so a study with ``W`` workers ends with
+    ``n_trials`` to ``n_trials + W - 1`` complete trials (the trials other workers were
+    running when the target was reached complete too).  Other workers, in other processes
     or on other machines, may run on the same study at the same time.  The arguments are
     those of :func:`run_study`, with ``storage`` also an open storage, the sampler ``seed``
     of this worker and Optuna ``callbacks`` after each trial.
@@ -442,14 +367,12 @@ def run_worker(
                        constraint_names=tuple(evaluator.constraint_names))  # fmt: skip
     if count_done(study) >= n_trials:
         return
-    # a waiting trial looks at the study twice a second, if a heartbeat fails killed trials
-    poll_s = None if getattr(storage, "get_heartbeat_interval", lambda: None)() is None else 0.5
     limit = _DesignErrorLimit(max(n_trials, 10))
     study.optimize(
-        TrialObjective(config, evaluator, target=n_trials, poll_s=poll_s),
+        TrialObjective(config, evaluator),
         catch=(PavedesignError,),
-        callbacks=[optuna.study.MaxTrialsCallback(n_trials, states=(TrialState.COMPLETE,)),
-                   limit, *callbacks],
+        callbacks=[optuna.study.MaxTrialsCallback(n_trials, states=DONE_STATES), limit,
+                   *callbacks],
     )  # fmt: skip
     if limit.last is not None:
         raise SettingsError(
@@ -485,6 +408,8 @@ class TuningResult:
         Wall-clock time of the run (s).
     exit_codes
         Exit code of each worker process (empty when run in this process).
+    ran
+        Trials this run's own workers completed (:attr:`n_run` counts every worker's).
     """
 
     study: optuna.Study
@@ -496,6 +421,7 @@ class TuningResult:
     retried: tuple[tuple[int, int], ...] = ()
     elapsed_s: float = 0.0
     exit_codes: tuple[int, ...] = ()
+    ran: int = 0
 
     @property
     def n_run(self) -> int:
@@ -544,7 +470,7 @@ def _check_run_arguments(
 def _study_target(study: optuna.Study, n_trials: int | None) -> int:
     """The study's target of complete trials: ``n_trials``, or the stored one to resume;
     a larger target than the stored one is stored."""
-    stored: int | None = study.user_attrs.get(_TARGET_KEY)
+    stored = stored_target(study)
     if n_trials is None:
         if stored is None:
             raise SettingsError(
@@ -553,19 +479,22 @@ def _study_target(study: optuna.Study, n_trials: int | None) -> int:
             )
         n_trials = stored
     target = int(n_trials)
-    if stored is None or target > int(stored):
+    if stored is None or target > stored:
         study.set_user_attr(_TARGET_KEY, target)
     return target
 
 
-def _run_processes(worker_args: list[tuple], poll: Callable[[], None]) -> list[int]:
+def _run_processes(
+    worker_args: list[tuple], poll: Callable[[], None], workers: list[str]
+) -> list[int]:
     """Run :func:`_worker_main` once per argument tuple in spawned processes, calling
     ``poll`` every 0.5 s until all have ended (all are terminated if this is
-    interrupted); their exit codes."""
+    interrupted); their exit codes.  Their worker ids are appended to ``workers``."""
     ctx = multiprocessing.get_context("spawn")
     procs = [ctx.Process(target=_worker_main, args=args) for args in worker_args]
     for p in procs:
         p.start()
+        workers.append(f"{socket.gethostname()}:{p.pid}")
     try:
         while any(p.is_alive() for p in procs):
             time.sleep(0.5)
@@ -643,13 +572,16 @@ def run_study(
         target = _study_target(study, n_trials)
         done = count_done(study)
         exit_codes: list[int] = []
+        workers: list[str] = []
         if done < target:
             _fail_stale_trials(study)
             kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
             exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
-                                      progress=progress, kw=kw)  # fmt: skip
+                                      progress=progress, kw=kw, workers=workers)  # fmt: skip
             study = optuna.load_study(study_name=name, storage=store)
         n_done = count_done(study)
+        complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        ran = sum(t.user_attrs.get("worker") in workers for t in complete)
     finally:
         optuna.logging.set_verbosity(verbosity)
     if any(exit_codes):
@@ -660,7 +592,7 @@ def run_study(
             f"heartbeat is {grace_period} s old"
         )
     return TuningResult(study, config, storage, done, n_done, target, _retried(study),
-                        time.perf_counter() - t0, tuple(exit_codes))  # fmt: skip
+                        time.perf_counter() - t0, tuple(exit_codes), ran)  # fmt: skip
 
 
 def _run_workers(
@@ -674,10 +606,11 @@ def _run_workers(
     jobs: int,
     progress: bool,
     kw: dict[str, Any],
+    workers: list[str],
 ) -> list[int]:
     """The workers of :func:`run_study`: this process (``jobs == 1``) or ``jobs`` spawned
     ones on the storage ``url``, with one progress bar of the complete trials; the
-    processes' exit codes."""
+    processes' exit codes.  The workers' ids are appended to ``workers``."""
     from tqdm import tqdm
 
     done = count_done(study)
@@ -691,6 +624,7 @@ def _run_workers(
     exit_codes: list[int] = []
     with bar:
         if jobs == 1:
+            workers.append(_worker_id())
             seed = _seed(config.seed, 0, done, url is not None)
             run_worker(config, target, store, study.study_name, seed=seed, evaluator=evaluator,
                        callbacks=[show])  # fmt: skip
@@ -698,6 +632,6 @@ def _run_workers(
             name = study.study_name
             args = [(config, target, url, name, {**kw, "seed": _seed(config.seed, i, done, False)})
                     for i in range(jobs)]  # fmt: skip
-            exit_codes = _run_processes(args, show)
+            exit_codes = _run_processes(args, show, workers)
         show()
     return exit_codes

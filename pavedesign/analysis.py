@@ -10,7 +10,7 @@ margins (:class:`Margins`) on the Nyquist band; the plots are in
 :mod:`pavedesign.plots` (:func:`~pavedesign.plots.plot_loop_bode`,
 :func:`~pavedesign.plots.plot_loop_nyquist`, :func:`~pavedesign.plots.plot_sensitivities`).
 
-:func:`stability_map` (formerly ``pavedesign.mrac.stability``) runs
+:func:`stability_map` runs
 :func:`pavedesign.simulate.simulate` on the full plant (Eq. 6, with the lightly damped
 modes the second-order model Eq. 8 ignores) for each pair ``(gamma_1, gamma_2)`` and
 classifies the run.  A run counts as *stable* when, over the final ``window_s``
@@ -142,7 +142,7 @@ def loop(
         :class:`~pavedesign.mrac.MRAC` frozen at ``theta``; a DMPC controller with an
         observer, or the observer (:class:`~pavedesign.estimation.ObserverDesign`)
         itself: the loop of :meth:`~pavedesign.estimation.ObserverDesign.law`, which
-        reads the measured signals only (issue 15).
+        reads the measured signals only.
     theta
         MRAC only: ``(theta_1, theta_2)`` (V/t) to freeze; default the *final*
         parameters of the paper's step run (:func:`mrac_final_theta`), the loop the
@@ -169,7 +169,7 @@ def loop(
     if isinstance(controller, ObserverDesign):
         observer, controller = controller, controller.design
     if isinstance(observer, ObserverDesign):
-        # the observer-based DMPC (issue 15): it reads the measured signals only
+        # the observer-based DMPC: it reads the measured signals only
         law = observer.law()
         dt = float(law.dt)  # type: ignore[arg-type]
         plant_d = plant.linearize(observer.measured).discretize(dt, warn=False)

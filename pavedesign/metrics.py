@@ -871,7 +871,7 @@ def run_metrics(
 def recovery_time(
     t: np.ndarray, y: np.ndarray, y_ref: np.ndarray, *, t_fault: float, band: float
 ) -> float:
-    """Time after a fault until ``y`` stays within ``band`` of ``y_ref`` (issue 20).
+    """Time after a fault until ``y`` stays within ``band`` of ``y_ref``.
 
     .. math:: T_{rec} = \\sup\\{t \\ge t_f : |y(t) - y_{ref}(t)| > \\text{band}\\} - t_f
 

@@ -378,7 +378,7 @@ def design_review(
 
 @dataclass(frozen=True)
 class ObserverMonteCarlo:
-    """Output feedback against full-state feedback over Monte Carlo plants (issue 15).
+    """Output feedback against full-state feedback over Monte Carlo plants.
 
     Every loop is designed on the nominal plant and run on each perturbed plant
     (:func:`pavedesign.scenarios.perturbed_plants`) on the same scenario, by the
@@ -449,7 +449,7 @@ def observer_monte_carlo(
     scenario: Scenario | None = None,
     window_s: float = 5.0,
 ) -> ObserverMonteCarlo:
-    """Run the observer-based and the full-state DMPC on many plants (issue 15).
+    """Run the observer-based and the full-state DMPC on many plants.
 
     Parameters
     ----------

@@ -204,7 +204,10 @@ def test_docs_recipe_for_several_machines_runs_as_written(postgres, tmp_path):
     res = subprocess.run(["bash", "-c", as_here(watch)], env=env, capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert res.stdout.count("COMPLETE") == 3, res.stdout  # one table row per complete trial
     study_name = re.search(r"--study (\S+)", tune_line).group(1)
     study = optuna.load_study(study_name=study_name, storage=env[name])
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 3
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    assert 3 <= len(complete) <= 4  # two machines: the target, or one beyond it
+    assert len(study.trials) == len(complete)  # nothing lost or left running
+    assert res.stdout.count("COMPLETE") == len(complete), res.stdout  # a row per trial
+    assert_surplus_reported(study, 3)

@@ -1,52 +1,26 @@
 """C code for the constrained Laguerre DMPC: ``pave_cdmpc.h`` / ``pave_cdmpc.c``.
 
-Primary QP solver: a **dense dual active-set method** written in the C wrapper
-(``pave_cdmpc_dense_qp`` in ``templates/pave_cdmpc.c.tmpl``: Goldfarb-Idnani in the
-form of DAQP, on the baked-in Gram matrix of the unit rows, warm-started from the
-previous step's active set, its answer accepted only with a KKT certificate; values
-from :func:`dense_qp_values`).  Why hand-written: CasADi's qrqp (below) spends about
-2 us per sparse QR factorisation and 3-4 per solve, so a QP step took 7.7 us median
-and 228 us p99 in the benchmark's closed loop; the dense method needs about 4000
-instructions (0.5 us) and solves every QP step of the benchmark and of the tests'
-random inputs but one in 10^4 (``docs/codegen.md``).  When it fails (iteration
-limit, dependent rows, certificate), the step goes on to qrqp as before.
+The step solves the QP of :class:`~pavedesign.dmpc.ConstrainedDMPC` in stages:
 
-Recovery QP solver: CasADi's own active-set solver **qrqp** (``casadi.conic(..., "qrqp")``),
-generated as C by CasADi together with the rest of the step.  Why qrqp and not
-OSQP's code generation (both were tried with osqp 1.1.3 and casadi 3.8.2):
+1. a dense dual active-set method written in the C wrapper (``pave_cdmpc_dense_qp`` in
+   ``templates/pave_cdmpc.c.tmpl``: Goldfarb-Idnani in the form of DAQP, on the baked-in
+   Gram matrix of the unit rows, warm-started from the previous active set, accepted only
+   with a KKT certificate; values from :func:`dense_qp_values`);
+2. CasADi's active-set solver qrqp (``casadi.conic(..., "qrqp")``), generated as C with
+   the rest of the step: plain C99, reentrant and allocation-free, exact at its optimum;
+3. Hildreth's dual coordinate ascent (Wang 2009, Section 2.4; :func:`hildreth_function`)
+   for the multipliers, and qrqp started from them, for the QPs on which qrqp cycles;
+4. the Python controller's documented solver-failure fallback (the unconstrained law,
+   rate-limited, clamped), with status ``PAVE_CDMPC_SOLVER_ERROR``.
 
-- qrqp's generated code is plain C99 that compiles with the project's
-  ``-Wall -Wextra -Werror -pedantic`` (only CasADi's unused arguments are silenced),
-  keeps all its work in caller-provided arrays (reentrant, allocation-free) and,
-  being an active-set method, returns the QP's exact optimum: it agrees with a
-  machine-precision active-set solver (DAQP) to about 1e-13 V;
-- OSQP's generated solver (``OSQP.codegen``, offline) keeps its workspace in static
-  globals (one controller per program, not reentrant), its sources fail
-  ``-Werror`` on several warnings (parentheses, unused functions, empty bodies), and
-  the embedded ADMM has no solution polishing, so it would agree with the Python
-  controller (OSQP with polishing) only to its tolerance.
-
-qrqp alone is not enough: it cycles (and stops at its iteration limit) on about
-0.2 % of random QPs with an active constraint -- near-parallel rows of the
-constraint window -- and in a closed loop too (``docs/codegen.md``).  CasADi's
-interior-point ipqp would find the active set but cannot be code-generated, so the C
-step recovers with Hildreth's dual coordinate ascent (Wang 2009, Section 2.4; a
-CasADi Function, :func:`hildreth_function`) for the multipliers, and qrqp started
-from them returns the exact optimum.  Measured on 24655 random active QPs: cold
-qrqp failed 43 times, the recovery never.  When both fail, the C step takes the
-Python controller's documented solver-failure fallback (the unconstrained law,
-rate-limited, clamped) and reports ``PAVE_CDMPC_SOLVER_ERROR``.  The QP is given to
-the solvers in the equivalent form with ``H = I`` (``z = R eta``,
-``Omega = R^T R``) and unit-norm rows, which has the fewest qrqp failures of the
-forms tried.
-
-The step is four CasADi Functions: ``pre`` (measurement checks, the QP data
-``q, l, u`` of :class:`~pavedesign.dmpc.ConstrainedDMPC` built from its public
-``design``, ``A``, ``P``, limits and window,
-the skip test and the unconstrained and fallback candidates), ``qp`` (qrqp and
-``u = u(k-1) + L(0)^T eta``), ``ip`` (Hildreth) and ``polish`` (qrqp from its
-multipliers); the hand-written wrapper runs the dense active set and chooses between
-them as the Python step does.
+The QP is given to the solvers in the equivalent form with ``H = I`` (``z = R eta``,
+``Omega = R^T R``) and unit-norm rows.  The step is four CasADi Functions: ``pre``
+(measurement checks, the QP data ``q, l, u`` built from the controller's public ``design``,
+``A``, ``P``, limits and window, the skip test and the unconstrained and fallback
+candidates), ``qp`` (qrqp and ``u = u(k-1) + L(0)^T eta``), ``ip`` (Hildreth) and
+``polish`` (qrqp from its multipliers); the hand-written wrapper runs the dense active set
+and chooses between them as the Python step does.  Why these solvers, and what they were
+measured against: ``docs/codegen.md``.
 """
 
 from __future__ import annotations
@@ -86,13 +60,12 @@ QRQP_OPTIONS: dict[str, Any] = {  # CasADi option values: bool, int, float, str
     "max_iter": 50,
 }
 """qrqp options: silent, and an iteration limit that bounds the worst-case step time
-(a successful solve takes 2-8 iterations on this problem; a cycling one never ends,
-and every iteration costs about 1 us)."""
+(a successful solve takes 2-8 iterations on this problem; a cycling one never ends)."""
 
 RECOVERY_SWEEPS = 300
-"""Sweeps of Hildreth's dual coordinate ascent in the recovery stage (measured: with
-300 sweeps qrqp started from its multipliers solved all 43 QPs on which cold qrqp
-failed among 24655 random active QPs; 100 sweeps left 3 unsolved)."""
+"""Sweeps of Hildreth's dual coordinate ascent in the recovery stage (enough for qrqp
+started from its multipliers to solve the QPs on which cold qrqp fails:
+``docs/codegen.md``)."""
 
 POLISH_OPTIONS: dict[str, Any] = {**QRQP_OPTIONS, "min_lam": 1e-6}
 """qrqp started from Hildreth's multipliers: those below 1e-6 count as inactive."""
@@ -117,10 +90,8 @@ def _check(ctrl: ConstrainedDMPC) -> None:
     w = int(ctrl.window)
     if nz > design.N_total:  # the slack variable of the soft output limits
         raise CodegenError(
-            "soft output limits (y_min/y_max) are not generated: with an active soft limit "
-            "(a reference beyond y_max) the generated QP path failed on 15 % of the steps of "
-            "a closed loop (and OSQP in the Python controller on 44 %); generate the "
-            "controller without y_min/y_max (input window and rate limits are supported)"
+            "soft output limits (y_min/y_max) are not generated; generate the controller "
+            "without y_min/y_max (input window and rate limits are supported)"
         )
     has_du = bool(np.isfinite(ctrl.du_min[0]) or np.isfinite(ctrl.du_max[0]))
     if nz != design.N_total or nc != (2 * w if has_du else w):
@@ -581,8 +552,8 @@ def qp_data_bound(ctrl: ConstrainedDMPC, input_limit: float = INPUT_LIMIT) -> fl
 
 
 DENSE_MAX_ITER = 40
-"""Iteration limit of the dense dual active set (each iteration adds or drops one row
-and costs well under 0.1 us; a step that reaches the limit goes on to qrqp)."""
+"""Iteration limit of the dense dual active set (each iteration adds or drops one row; a
+step that reaches the limit goes on to qrqp)."""
 
 DENSE_TOL = 1e-10
 """Primal tolerance of the dense dual active set and of its KKT certificate (rows of
@@ -675,9 +646,9 @@ def generate_cdmpc(
     out = Path(out_dir)
     # avoid_stack: the SX scalars of the generated functions (Hildreth's sweep over 2 NC
     # multipliers above all: 7.7 kB of x86 stack with rate limits) go to the work array w,
-    # which is in the caller's state: the step's stack stays below 8 kB (issue 20).  The
-    # run-time build is for simulation on a desktop: its scalars stay C locals, which the
-    # compiler keeps in registers (the step is then about twice as fast).
+    # which is in the caller's state: the step's stack stays below 8 kB.  The run-time
+    # build is for simulation on a desktop: its scalars stay C locals, which the compiler
+    # keeps in registers.
     cas = generate_casadi(
         functions, out, "pave_cdmpc_casadi", options={"avoid_stack": not runtime}, real=real
     )

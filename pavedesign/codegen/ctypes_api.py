@@ -88,7 +88,7 @@ class CPlant:
 
 
 class Guard(ctypes.Structure):
-    """The ``<prefix>_guard`` member of every generated state (issue 20)."""
+    """The ``<prefix>_guard`` member of every generated state."""
 
     _fields_ = [
         ("y_last", ctypes.c_double),
@@ -106,6 +106,13 @@ def _guard_telemetry(g: Guard) -> dict[str, float]:
         "sensor_fault": float(g.fault),
         "r_limited": float(g.r_limited),
     }
+
+
+def _bind(lib: ctypes.CDLL, name: str, args: list[Any], restype: Any) -> Any:
+    """The library function ``name`` with its argument and result types set."""
+    fn = getattr(lib, name)
+    fn.argtypes, fn.restype = args, restype
+    return fn
 
 
 def _nan_vector_or(v: object | None, n: int, name: str) -> np.ndarray | None:
@@ -156,9 +163,8 @@ class CDmpc:
 
         if prefix == "pave_cdmpc":
             # The solvers' work arrays (pave_cdmpc_work, scratch): opaque, of its size.
-            work_size = self.lib.pave_cdmpc_work_size
-            work_size.restype = ctypes.c_int
-            fields.append(("work", ctypes.c_longlong * (work_size() // 8)))
+            work_size = _bind(self.lib, "pave_cdmpc_work_size", [], ctypes.c_int)()
+            fields.append(("work", ctypes.c_longlong * (work_size // 8)))
 
         class State(ctypes.Structure):
             _fields_ = fields
@@ -166,19 +172,14 @@ class CDmpc:
         self.State = State
         self.state = State()
         if prefix == "pave_cdmpc":
-            size = self.lib.pave_cdmpc_state_size
-            size.restype = ctypes.c_int
-            if size() != ctypes.sizeof(State):
+            size = _bind(self.lib, "pave_cdmpc_state_size", [], ctypes.c_int)()
+            if size != ctypes.sizeof(State):
                 raise CodegenError(
-                    f"pave_cdmpc_state has {size()} bytes in the library but {ctypes.sizeof(State)}"
+                    f"pave_cdmpc_state has {size} bytes in the library but {ctypes.sizeof(State)}"
                     f" with nc = {nc}; pass nc = PAVE_CDMPC_NC of the generated header"
                 )
-        self._init = getattr(self.lib, f"{prefix}_init")
-        self._init.argtypes = [ctypes.POINTER(State), _PD, _D]
-        self._init.restype = None
-        self._step = getattr(self.lib, f"{prefix}_step")
-        self._step.argtypes = [ctypes.POINTER(State), _PD, _D, _D]
-        self._step.restype = _D
+        self._init = _bind(self.lib, f"{prefix}_init", [ctypes.POINTER(State), _PD, _D], None)
+        self._step = _bind(self.lib, f"{prefix}_step", [ctypes.POINTER(State), _PD, _D, _D], _D)
 
     def init(self, xm0: np.ndarray | None, u0: float) -> None:
         """``pave_dmpc_init(&s, xm0, u0)`` (``None`` passes ``NULL``)."""
@@ -221,12 +222,8 @@ class _OutputFeedback:
 
         self.State = State
         self.state = State()
-        self._init = getattr(self.lib, f"{self.prefix}_init")
-        self._init.argtypes = [ctypes.POINTER(State), _D, _D]
-        self._init.restype = None
-        self._step = getattr(self.lib, f"{self.prefix}_step")
-        self._step.argtypes = [ctypes.POINTER(State), _D, _D]
-        self._step.restype = _D
+        self._init = _bind(self.lib, f"{self.prefix}_init", [ctypes.POINTER(State), _D, _D], None)
+        self._step = _bind(self.lib, f"{self.prefix}_step", [ctypes.POINTER(State), _D, _D], _D)
 
     def init(self, y0: float, u0: float) -> None:
         """``<prefix>_init(&s, y0, u0)`` (NaN ``y0``: no measurement)."""
@@ -303,9 +300,7 @@ class CDmpcObs:
         class Head(ctypes.Structure):
             _fields_ = fields
 
-        size_fn = self.lib.pave_dmpc_obs_state_size
-        size_fn.restype = ctypes.c_int
-        size = int(size_fn())
+        size = int(_bind(self.lib, "pave_dmpc_obs_state_size", [], ctypes.c_int)())
         rest = size - ctypes.sizeof(Head)
         if rest < 0 or rest % 8:
             raise CodegenError(
@@ -320,12 +315,8 @@ class CDmpcObs:
 
         self.State = State
         self.state = State()
-        self._init = self.lib.pave_dmpc_obs_init
-        self._init.argtypes = [ctypes.POINTER(State), _PD, _D]
-        self._init.restype = None
-        self._step = self.lib.pave_dmpc_obs_step
-        self._step.argtypes = [ctypes.POINTER(State), _PD, _D]
-        self._step.restype = _D
+        self._init = _bind(self.lib, "pave_dmpc_obs_init", [ctypes.POINTER(State), _PD, _D], None)
+        self._step = _bind(self.lib, "pave_dmpc_obs_step", [ctypes.POINTER(State), _PD, _D], _D)
 
     def init(self, y0: object | None, u0: float) -> None:
         """``pave_dmpc_obs_init(&s, y0, u0)`` (``None`` passes ``NULL``)."""

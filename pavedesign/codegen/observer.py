@@ -1,4 +1,4 @@
-"""C code for the output-feedback DMPC (issue 15): ``pave_dmpc_obs.h`` / ``pave_dmpc_obs.c``.
+"""C code for the output-feedback DMPC: ``pave_dmpc_obs.h`` / ``pave_dmpc_obs.c``.
 
 The controller measures only the observer's signals (the load, by default) and runs the
 DMPC on the estimate of a steady-state observer, with the conventions of

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import re
-import string
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -174,77 +173,11 @@ def _c_limit(value: float, real: str = "double") -> str:
     return c_double(v, real)
 
 
-_GUARD_H = """/* Measurement plausibility and reachable references (issue 20), the rule of
- * pavedesign.checks.MeasurementGuard: a measured load outside [Y_MIN, Y_MAX], not
- * finite, or moving from the last plausible sample by more than RATE_DT per sample
- * since it, is a bad sample: the step holds its last voltage and integrates or adapts
- * nothing.  FAULT_AFTER consecutive bad samples set guard.fault (cleared by the next
- * plausible sample).  The reference is clipped to [R_MIN, R_MAX] (guard.r_limited). */
-#define ${P}_Y_MIN ${Y_MIN}  /* plausible load, t */
-#define ${P}_Y_MAX ${Y_MAX}
-#define ${P}_R_MIN ${R_MIN}  /* reachable load at the valve limits, t */
-#define ${P}_R_MAX ${R_MAX}
-#define ${P}_RATE_DT ${RATE_DT}  /* plausible |y(k) - y_last| per sample, t */
-#define ${P}_FAULT_AFTER ${FAULT_AFTER}  /* consecutive bad samples -> fault */
-
-typedef struct {
-  ${REAL} y_last;    /* last plausible load, t */
-  int has_y_last;   /* y_last is set */
-  int bad_run;      /* consecutive bad samples */
-  int bad_samples;  /* bad samples since init (stops at INT_MAX) */
-  int fault;        /* 1 while bad_run >= ${P}_FAULT_AFTER */
-  int r_limited;    /* 1 when the last reference was clipped */
-} ${p}_guard;"""
-
-_GUARD_C = """static int ${p}_plausible(${REAL} y) {
-  return isfinite(y) && y >= ${P}_Y_MIN && y <= ${P}_Y_MAX;
-}
-
-static void ${p}_guard_reset(${p}_guard *g, ${REAL} y0) {
-  g->has_y_last = ${p}_plausible(y0);
-  g->y_last = g->has_y_last ? y0 : 0.0;
-  g->bad_run = 0;
-  g->bad_samples = 0;
-  g->fault = 0;
-  g->r_limited = 0;
-}
-
-/* y when plausible, NAN otherwise (the bad sample counted). */
-static ${REAL} ${p}_guard_measurement(${p}_guard *g, ${REAL} y) {
-  int ok = ${p}_plausible(y);
-  if (ok && g->has_y_last && ${P}_RATE_DT < ${HUGE})
-    ok = fabs(y - g->y_last) <= ${P}_RATE_DT * (${REAL})(g->bad_run + 1);
-  if (!ok) {
-    if (g->bad_samples < INT_MAX) ++g->bad_samples;
-    if (g->bad_run < INT_MAX) ++g->bad_run;
-    g->fault = g->bad_run >= ${P}_FAULT_AFTER;
-    return NAN;
-  }
-  g->bad_run = 0;
-  g->fault = 0;
-  g->y_last = y;
-  g->has_y_last = 1;
-  return y;
-}
-
-/* r clipped to the reachable range (a non-finite r passes: the step's fallback). */
-static ${REAL} ${p}_guard_reference(${p}_guard *g, ${REAL} r) {
-  ${REAL} lim;
-  if (!isfinite(r)) {
-    g->r_limited = 0;
-    return r;
-  }
-  lim = fmin(fmax(r, ${P}_R_MIN), ${P}_R_MAX);
-  g->r_limited = lim != r;
-  return lim;
-}"""
-
-
 def guard_values(prefix: str, guard: Any, real: str = "double") -> dict[str, str]:
-    """Template values ``GUARD_H`` (macros and the ``<prefix>_guard`` struct) and
-    ``GUARD_C`` (its static functions) of a controller's
-    :class:`~pavedesign.checks.MeasurementGuard`: the same range, rate and ``K``
-    baked in as exact C doubles.
+    """Template values ``GUARD_H`` (macros and the ``<prefix>_guard`` struct:
+    ``templates/guard.h.tmpl``) and ``GUARD_C`` (its static functions: ``guard.c.tmpl``) of
+    a controller's :class:`~pavedesign.checks.MeasurementGuard`: the same range, rate and
+    ``K`` baked in as exact C literals.
 
     Parameters
     ----------
@@ -272,10 +205,7 @@ def guard_values(prefix: str, guard: Any, real: str = "double") -> dict[str, str
         "RATE_DT": _c_limit(rate * guard.dt, real),
         "FAULT_AFTER": str(int(k)),
     }
-    return {
-        "GUARD_H": string.Template(_GUARD_H).substitute(vals),
-        "GUARD_C": string.Template(_GUARD_C).substitute(vals),
-    }
+    return {"GUARD_H": render("guard.h.tmpl", **vals), "GUARD_C": render("guard.c.tmpl", **vals)}
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Worst-case stack of generated C, measured by the compiler (issue 20).
+"""Worst-case stack of generated C, measured by the compiler.
 
 GCC (10 or newer) writes, with ``-fstack-usage -fcallgraph-info=su``, one ``.ci`` file
 per object: the call graph of the translation unit in VCG form, each function a node

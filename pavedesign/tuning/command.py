@@ -91,7 +91,7 @@ _CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "--plant-seed": dict(dest="plant_seed", type=nonnegative_int, help="seed of the perturbed "
         "plants"),
     "--observer": dict(dest="observer", action="store_true", help="dmpc, dmpc_constrained: tune "
-        "the load-only output-feedback DMPC (a Kalman filter on the load, issue 15): the space "
+        "the load-only output-feedback DMPC (a Kalman filter on the load): the space "
         "gains process_noise, the filter's process-noise variance q in V^2 (log-uniform by "
         "default), and every run has the default transducer noise, seeded with --plant-seed "
         "(the same for every trial); dmpc_constrained then runs the Python loop (the compiled "

@@ -188,7 +188,7 @@ class StudyConfig:
     ms_max: float | None = 1.4
     """PID: robustness constraint on the maximum sensitivity (``None``: none)."""
     observer: bool = False
-    """DMPCs: load-only output feedback (issue 15): a Kalman filter
+    """DMPCs: load-only output feedback: a Kalman filter
     (:func:`pavedesign.estimation.design_kalman`) of the space's ``process_noise``
     (:data:`OBSERVER_SPACES`), every run with the default transducer noise seeded with
     ``plant_seed``."""

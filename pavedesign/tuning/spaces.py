@@ -419,8 +419,8 @@ class DMPCObserverSpace(DMPCSpace):
     (:func:`pavedesign.estimation.design_kalman`, :math:`W = q B_o B_o^T`).
 
     With the measurement noise fixed at the default transducer's, ``q`` is the filter's
-    noise ratio: a larger ``q`` gives a faster, more noise-sensitive estimate (issue 15:
-    ``q = 1e-2`` left some +-10 % plants unstable at dt = 0.1 s, ``1e-4`` none).
+    noise ratio: a larger ``q`` gives a faster, more noise-sensitive estimate
+    (``docs/tuning.md``, "Output feedback").
     """
 
     checks: ClassVar[Mapping[str, Check]] = {**_DMPC_CHECKS, "process_noise": _PROCESS_NOISE}

@@ -11,6 +11,7 @@ SQLite: tests/test_tuning.py::test_killed_worker_resumes_without_losing_a_trial.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -211,3 +212,33 @@ def test_docs_recipe_for_several_machines_runs_as_written(postgres, tmp_path):
     assert len(study.trials) == len(complete)  # nothing lost or left running
     assert res.stdout.count("COMPLETE") == len(complete), res.stdout  # a row per trial
     assert_surplus_reported(study, 3)
+
+
+SECRET = "Pw-S3cret-42"  # the trust authentication of the test server accepts any password
+
+
+def test_the_storage_password_is_never_printed(postgres, tmp_path):
+    """A URL with a password: the --json summary, the study-mismatch message, the "no such
+    study" message and a connection failure show it masked (``***``), never in clear."""
+    url = postgres.createdb("pavedesign_secret")
+    url = url.replace(f"://{postgres.user}@", f"://{postgres.user}:{SECRET}@")
+    fast = ("--duration", "12", "--space", "dt=0.1", "--no-progress", "--map-points", "0")
+    refused = f"postgresql+psycopg://tuner:{SECRET}@127.0.0.1:1/db"
+    runs = {
+        "json": tune("dmpc", "--storage", url, "--study", "s", "--trials", "1", "--json", *fast),
+        "mismatch": tune("dmpc", "--storage", url, "--study", "s", "--trials", "2", "--sampler",
+                         "random", *fast),
+        "no such study": tune("dmpc", "--storage", url, "--study", "nosuch", "--resume", *fast),
+        "refused": tune("dmpc", "--storage", refused, "--trials", "1", *fast),
+    }  # fmt: skip
+    out = {}
+    for name, cmd in runs.items():
+        res = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        out[name] = res
+        assert SECRET not in res.stdout + res.stderr, (name, res.stdout, res.stderr)
+        assert "Traceback" not in res.stderr, (name, res.stderr)
+    assert out["json"].returncode == 0, out["json"].stderr
+    assert json.loads(out["json"].stdout)["storage"] == url.replace(SECRET, "***")
+    for name in ("mismatch", "no such study", "refused"):
+        assert out[name].returncode == 2 and "***@" in out[name].stderr, (name, out[name].stderr)
+    assert "Check the host, port, user and password" in out["refused"].stderr

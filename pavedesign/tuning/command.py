@@ -158,7 +158,9 @@ def _json_summary(result: Any, **more: Any) -> str:
     """The run as one JSON object (``--json``); non-finite floats as ``null``."""
     import json
 
-    fields = {"study": result.study.study_name, "storage": result.storage,
+    from .study import masked_url
+
+    fields = {"study": result.study.study_name, "storage": masked_url(result.storage),
               "trials_run": result.ran, "trials_done": result.n_done, "target": result.target,
               "reached_before": result.reached_before, **more}  # fmt: skip
     return json.dumps(fields, indent=2, default=str)

@@ -20,8 +20,10 @@ import contextlib
 import math
 import multiprocessing
 import os
+import re
 import socket
 import time
+import urllib.parse
 import warnings
 import zlib
 from collections.abc import Callable, Iterator, Sequence
@@ -48,6 +50,7 @@ __all__ = [
     "load_config",
     "make_sampler",
     "make_storage",
+    "masked_url",
     "open_study",
     "retry_history",
     "run_study",
@@ -95,6 +98,24 @@ def retry_history(trial: FrozenTrial) -> list[int]:
 
 
 # --------------------------------------------------------------------------- storage
+_PASSWORD = re.compile(r"^([\w+.-]+://[^:/@]*:)(.*)@")
+
+
+def masked_url(url: str | None) -> str | None:
+    """``url`` with its password, if any, replaced by ``***``: how a storage URL is shown
+    in every message, in ``--json`` and in the summary."""
+    return None if url is None else _PASSWORD.sub(r"\1***@", url, count=1)
+
+
+def _hide_password(text: str, url: str) -> str:
+    """``text`` (a driver's message about ``url``) with the URL's password masked."""
+    m = _PASSWORD.match(url)
+    for secret in {m.group(2), urllib.parse.unquote(m.group(2))} if m else ():
+        if secret:
+            text = text.replace(secret, "***")
+    return text
+
+
 def make_storage(
     url: str | None = DEFAULT_STORAGE,
     *,
@@ -124,6 +145,7 @@ def make_storage(
             f"storage = {url!r} is not an SQLAlchemy URL; use e.g. {DEFAULT_STORAGE!r} or "
             "'postgresql://user:password@host/db'"
         )
+    shown = masked_url(url)
     for name, v in (("heartbeat_interval", heartbeat_interval), ("grace_period", grace_period)):
         if v is not None:
             check_positive_int(name, v, what="seconds, or None")
@@ -148,11 +170,15 @@ def make_storage(
                     time.sleep(0.5 * (attempt + 1))
             raise AssertionError("unreachable: the last attempt returns or raises")
     except Exception as e:  # SQLAlchemy ArgumentError, OperationalError, missing driver ...
-        raise SettingsError(
-            f"cannot open storage {url!r}: {type(e).__name__}: {e}. Use an SQLAlchemy URL such "
-            f"as {DEFAULT_STORAGE!r} (file in the working directory) or "
-            "'postgresql://user:password@host/db' with its driver installed"
-        ) from e
+        why = _hide_password(f"{type(e).__name__}: {e}", url)
+        fix = (
+            "Check the host, port, user and password, and that the server accepts this machine"
+            if isinstance(e, sqlalchemy.exc.OperationalError)
+            else f"Use an SQLAlchemy URL such as {DEFAULT_STORAGE!r} (file in the working "
+            "directory) or 'postgresql://user:password@host/db' with its driver installed"
+        )
+        # from None: the driver's exception may hold the password in its text or arguments
+        raise SettingsError(f"cannot open storage {shown!r}: {why}. {fix}") from None
 
 
 def make_sampler(config: StudyConfig, seed: int | None = None) -> optuna.samplers.BaseSampler:
@@ -226,8 +252,9 @@ def open_study(
         study.set_user_attr(_CONFIG_KEY, config.to_dict())
         study.set_user_attr(_CONSTRAINTS_KEY, list(constraint_names))
     elif diff := config.mismatch(stored):
+        where = masked_url(getattr(storage, "url", None)) or "memory"
         raise SettingsError(
-            f"study {name!r} in {getattr(storage, 'url', 'memory')} was run with other "
+            f"study {name!r} in {where} was run with other "
             f"settings ({'; '.join(diff)}); its trials would not be comparable. Use the "
             "same settings, --resume to continue with the stored ones, or start a new "
             "study with --study NAME"
@@ -253,7 +280,8 @@ def load_config(storage: optuna.storages.BaseStorage, study_name: str) -> StudyC
     except KeyError as e:
         names = optuna.get_all_study_names(storage)
         raise SettingsError(
-            f"no study {study_name!r} in {getattr(storage, 'url', None)}; studies there: {names}"
+            f"no study {study_name!r} in {masked_url(getattr(storage, 'url', None))}; studies "
+            f"there: {names}"
         ) from e
     return study_config(study)
 

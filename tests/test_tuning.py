@@ -13,6 +13,7 @@ import sys
 import textwrap
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import optuna
@@ -735,3 +736,100 @@ def test_a_legacy_trial_is_judged_by_its_stored_constraints():
     study.optimize(objective, n_trials=1)
     (current,) = study.trials
     assert trial_constraints(current) == {"voltage": 0.1} and not is_feasible(current)
+
+
+def test_jobs_beyond_the_cpu_count_are_refused(tmp_path):
+    from pavedesign.cli import main
+    from pavedesign.tuning.study import cpu_count
+
+    n = cpu_count()
+    with pytest.raises(SettingsError, match=f"jobs = {n + 1} is more than the {n} CPUs"):
+        run_study(fast_config(), 2, storage=f"sqlite:///{tmp_path / 'j.db'}", jobs=n + 1,
+                  progress=False)  # fmt: skip
+    assert not (tmp_path / "j.db").exists()  # refused before the storage is opened
+    assert main(["tune", "dmpc", "--trials", "2", "--jobs", str(n + 1), "--storage",
+                 f"sqlite:///{tmp_path / 'j.db'}"]) == 2  # fmt: skip
+
+
+def _children(pid: int) -> set[int]:
+    """The live (not zombie) processes whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pids: set[int]) -> set[int]:
+    """The processes of ``pids`` that still run (a zombie does not)."""
+    left = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            left.add(pid)
+    return left
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGKILL"])
+def test_a_stopped_parent_leaves_no_worker_and_no_running_trial(tmp_path, sig):
+    """--jobs 2, the signal to the parent alone, in the middle of the study: SIGINT and
+    SIGTERM stop the workers, mark their running trials FAIL, print the summary so far and
+    exit 130 / 143 with one line; after SIGKILL the workers see their parent gone and stop
+    too. No worker process is left, no trial RUNNING."""
+    import signal
+
+    url = f"sqlite:///{tmp_path / 'sig.db'}"
+    cmd = [sys.executable, "-m", "pavedesign.cli", "tune", "dmpc", "--trials", "1000",
+           "--jobs", "2", "--storage", url, "--duration", "15", "--space", "dt=0.1",
+           "--no-progress", "--map-points", "0"]  # fmt: skip
+    # output to files, not pipes: a full pipe would block a writer that must stop
+    out_f, err_f = (open(tmp_path / n, "w+", encoding="utf-8") for n in ("out", "err"))  # noqa: SIM115
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=out_f, stderr=err_f, text=True)
+    storage = make_storage(url, heartbeat_interval=None)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:  # two complete trials
+            try:
+                study = optuna.load_study(study_name="dmpc", storage=storage)
+                if len(study.get_trials(states=(TrialState.COMPLETE,))) >= 2:
+                    break
+            except KeyError:
+                pass
+            time.sleep(0.2)
+        workers = _children(proc.pid) - {proc.pid}
+        assert len(workers) >= 2, workers  # the two spawned workers (and a resource tracker)
+        proc.send_signal(getattr(signal, sig))
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        out_f.close()
+        err_f.close()
+    out, err = ((tmp_path / n).read_text(encoding="utf-8") for n in ("out", "err"))
+    deadline = time.monotonic() + 30  # after SIGKILL each worker notices within a second
+    while _alive(workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(workers), (sig, _alive(workers), err)
+    study = optuna.load_study(study_name="dmpc", storage=storage)
+    assert not study.get_trials(states=(TrialState.RUNNING,)), sig
+    if sig == "SIGKILL":
+        assert proc.returncode == -signal.SIGKILL
+        return
+    assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143}[sig], (out, err)
+    assert "Traceback" not in err, err
+    done = len(study.get_trials(states=(TrialState.COMPLETE,)))
+    assert err.strip().endswith(
+        f"pavedesign tune: interrupted by {sig}: {done} of 1000 trials done; the running "
+        "trials were marked FAIL; run the same command again to continue"
+    ), err
+    assert f"study 'dmpc': {len(study.trials)} trials" in out  # the summary so far
+    assert not (tmp_path / "tuning_dmpc").exists()  # no empty output directory left

@@ -10,12 +10,13 @@ machines, or started again after a kill, runs only what is missing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 from typing import Any
 
 from ..argtypes import nonnegative_float, nonnegative_int, positive_int
-from ..errors import SettingsError
+from ..errors import PavedesignError, SettingsError
 from .config import (
     CONTROLLERS,
     DEFAULT_GRACE_S,
@@ -42,8 +43,9 @@ _RUN_OPTIONS: dict[str, dict[str, Any]] = {
         "share it between machines, postgresql+psycopg://user:pw@host/db (pip install "
         "'pavedesign[postgres]')"),
     "--study": dict(default=None, help="study name (default: the controller's name)"),
-    "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine, each "
-        "running Optuna's optimize on the storage until the study holds --trials complete trials"),
+    "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine (at most "
+        "its CPU count), each running Optuna's optimize on the storage until the study holds "
+        "--trials complete trials; they stop with the command (Ctrl-C, SIGTERM, a killed parent)"),
     "--resume": dict(action="store_true", help="run with the settings stored with the study up "
         "to its stored target (the largest --trials so far); re-running the same command does "
         "the same with its own settings. A killed worker's trial is retried either way"),
@@ -166,6 +168,22 @@ def _json_summary(result: Any, **more: Any) -> str:
     return json.dumps(fields, indent=2, default=str)
 
 
+def _interrupted(e: Any) -> int:
+    """Report a study stopped by SIGINT or SIGTERM: its summary so far and one line."""
+    from .results import format_summary
+    from .study import count_done, stored_target
+
+    if e.study is not None:
+        with contextlib.suppress(PavedesignError):  # a study without pavedesign's settings
+            print(format_summary(e.study))
+        done = f"{count_done(e.study)} of {stored_target(e.study)} trials done; "
+    else:
+        done = ""
+    print(f"pavedesign tune: interrupted by {e.signal}: {done}the running trials were marked "
+          "FAIL; run the same command again to continue", file=sys.stderr)  # fmt: skip
+    return int(e.exit_code)
+
+
 def tune_command(args: argparse.Namespace) -> int:
     """Run ``pavedesign tune``; print the summary and the files written.
 
@@ -176,7 +194,7 @@ def tune_command(args: argparse.Namespace) -> int:
     from ..outdir import output_dir
     from .outputs import write_outputs
     from .results import count_text, format_summary, summary_rows
-    from .study import run_study
+    from .study import StudyInterrupted, run_study
 
     config = config_from_args(args)
     n_trials = args.trials
@@ -197,6 +215,8 @@ def tune_command(args: argparse.Namespace) -> int:
             if result.reached_before:  # leave no new, empty directory behind
                 raise _NothingToRunError(result)
             files, skipped = write_outputs(result.study, out, map_points=args.map_points)
+    except StudyInterrupted as e:
+        return _interrupted(e)
     except _NothingToRunError as e:
         done = e.result
         print(

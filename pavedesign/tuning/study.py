@@ -21,7 +21,10 @@ import math
 import multiprocessing
 import os
 import re
+import signal
 import socket
+import sys
+import threading
 import time
 import urllib.parse
 import warnings
@@ -43,6 +46,7 @@ __all__ = [
     "DONE_STATES",
     "MAX_RETRY",
     "SQLITE_TIMEOUT_S",
+    "StudyInterrupted",
     "TrialObjective",
     "TuningResult",
     "constraint_names",
@@ -298,6 +302,87 @@ def _fail_stale_trials(study: optuna.Study) -> None:
         optuna.storages.fail_stale_trials(study)
 
 
+# --------------------------------------------------------------------------- signals
+class StudyInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM during :func:`run_study`: its workers are stopped and their running
+    trials marked ``FAIL``.
+
+    Attributes
+    ----------
+    signal
+        ``"SIGINT"`` or ``"SIGTERM"``.
+    exit_code
+        ``128 +`` the signal number: 130 or 143.
+    study
+        The study as the workers left it (``None`` if it was not open yet).
+    """
+
+    def __init__(self, signum: int, study: optuna.Study | None = None) -> None:
+        self.signal = signal.Signals(signum).name
+        self.exit_code = 128 + int(signum)
+        self.study = study
+        super().__init__(self.signal)
+
+
+class _SignalGate:
+    """Where SIGINT and SIGTERM raise :class:`StudyInterrupted`: only inside
+    :meth:`opened` (an evaluation, the parent's wait for its workers).
+
+    Elsewhere -- in a storage call of Optuna or of this module -- a signal waits for the
+    next :meth:`opened` (or the end of :func:`_signals_interrupt`), so that it never breaks
+    a database transaction half way.
+    """
+
+    def __init__(self) -> None:
+        self.closed = False
+        self.pending: int | None = None
+
+    def handler(self, signum: int, _frame: object) -> None:
+        # the process is stopping: no warning with a traceback for the trial it fails
+        optuna.logging.set_verbosity(optuna.logging.ERROR)
+        if not self.closed:
+            self.closed = True
+            raise StudyInterrupted(signum)
+        self.pending = self.pending or signum
+
+    def raise_pending(self) -> None:
+        """Raise the signal that came while the gate was closed, if one did."""
+        if self.pending is not None:
+            signum, self.pending = self.pending, None
+            raise StudyInterrupted(signum)
+
+    @contextlib.contextmanager
+    def opened(self) -> Iterator[None]:
+        """Let signals raise in this block (a waiting one at once)."""
+        self.raise_pending()
+        self.closed = False
+        try:
+            yield
+        finally:
+            self.closed = True
+
+
+_GATE = _SignalGate()
+
+
+@contextlib.contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`StudyInterrupted` inside :meth:`_SignalGate.opened`
+    blocks, or at the end (installed in the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _GATE.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    _GATE.closed, _GATE.pending = True, None
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        _GATE.closed = False
+        _GATE.raise_pending()
+
+
 # --------------------------------------------------------------------------- objective
 class TrialObjective:
     """The Optuna objective: suggest, evaluate, set the constraints and figures.
@@ -319,7 +404,8 @@ class TrialObjective:
         trial.set_user_attr("worker", self.worker)
         params = self.config.search_space.suggest(trial)
         try:
-            ev = self.evaluator.evaluate(params)
+            with _GATE.opened():  # SIGINT and SIGTERM stop a trial here (Optuna fails it)
+                ev = self.evaluator.evaluate(params)
             values = tuple(float(ev.objectives[o]) for o in self.config.objectives)
             cons = {c: float(ev.constraints[c]) for c in self.evaluator.constraint_names}
             bad = [k for k, v in [*zip(self.config.objectives, values, strict=True),
@@ -409,10 +495,35 @@ def run_worker(
         )
 
 
-def _worker_main(config: StudyConfig, n_trials: int, url: str, study_name: str, kw: dict) -> None:
+def _watch_parent(parent: int) -> None:
+    """SIGTERM to this process once its parent ``parent`` is gone (a killed parent)."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _worker_main(
+    config: StudyConfig, n_trials: int, url: str, study_name: str, kw: dict, parent: int
+) -> None:
+    """A worker process: :func:`run_worker`; SIGINT, SIGTERM or the parent's death fail its
+    running trial and end it with exit code 130 or 143, without a traceback."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run_worker(config, n_trials, url, study_name, **kw)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    try:
+        with _signals_interrupt():
+            run_worker(config, n_trials, url, study_name, **kw)
+    except StudyInterrupted as e:
+        sys.exit(e.exit_code)
+
+
+def _fail_running(store: optuna.storages.BaseStorage, name: str, workers: list[str]) -> Any:
+    """Mark the trials the ``workers`` left ``RUNNING`` as ``FAIL``; the study."""
+    study = optuna.load_study(study_name=name, storage=store)
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if t.user_attrs.get("worker") in workers:
+            study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
+    return study
 
 
 @dataclass(frozen=True)
@@ -482,11 +593,23 @@ def _seed(base: int | None, worker: int, done: int, shared: bool) -> int | None:
     return (int(base) + 7919 * worker + done + salt) % 2**32
 
 
+def cpu_count() -> int:
+    """The CPUs this process may run on: the upper bound of ``jobs``."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def _check_run_arguments(
     n_trials: int | None, *, jobs: int, resume: bool, storage: str | None
 ) -> None:
     """Raise :class:`SettingsError` for the arguments :func:`run_study` cannot run."""
     check_positive_int("jobs", jobs, what="worker processes")
+    if jobs > cpu_count():
+        raise SettingsError(
+            f"jobs = {jobs} is more than the {cpu_count()} CPUs this process may use; give "
+            f"--jobs {cpu_count()} or fewer (more machines: the same command on each)"
+        )
     if n_trials is not None:
         check_positive_int("n_trials", n_trials, what="total target")
     elif not resume:
@@ -519,13 +642,15 @@ def _run_processes(
     ``poll`` every 0.5 s until all have ended (all are terminated if this is
     interrupted); their exit codes.  Their worker ids are appended to ``workers``."""
     ctx = multiprocessing.get_context("spawn")
-    procs = [ctx.Process(target=_worker_main, args=args) for args in worker_args]
-    for p in procs:
-        p.start()
-        workers.append(f"{socket.gethostname()}:{p.pid}")
+    parent = os.getpid()
+    procs = [ctx.Process(target=_worker_main, args=(*args, parent)) for args in worker_args]
     try:
+        for p in procs:
+            p.start()
+            workers.append(f"{socket.gethostname()}:{p.pid}")
         while any(p.is_alive() for p in procs):
-            time.sleep(0.5)
+            with _GATE.opened():  # SIGINT and SIGTERM stop the workers while this waits
+                time.sleep(0.5)
             poll()
     except BaseException:
         for p in procs:
@@ -533,7 +658,8 @@ def _run_processes(
         raise
     finally:
         for p in procs:
-            p.join()
+            if p.pid is not None:
+                p.join()
     return [int(p.exitcode or 0) for p in procs]
 
 
@@ -567,8 +693,9 @@ def run_study(
         SQLAlchemy URL (default ``sqlite:///tuning.db``) or ``None`` (memory, one job);
         default name: the controller's.
     jobs, progress
-        Worker processes (``1``: this process), each a :func:`run_worker`; a progress bar
-        of the complete trials (tqdm, on stderr).
+        Worker processes (``1``: this process; at most :func:`cpu_count`), each a
+        :func:`run_worker` that ends when this process does; a progress bar of the
+        complete trials (tqdm, on stderr).
     evaluator
         Custom evaluator (default from ``config``); with ``jobs > 1`` it must pickle.
     heartbeat_interval, grace_period
@@ -586,6 +713,9 @@ def run_study(
     TuningError
         When a worker process ended abnormally (its trial is retried by the next worker:
         run the same command again).
+    StudyInterrupted
+        On SIGINT or SIGTERM (a :class:`KeyboardInterrupt`): the worker processes are
+        stopped and the trials they left running marked ``FAIL``.
     """
     _check_run_arguments(n_trials, jobs=jobs, resume=resume, storage=storage)
     t0 = time.perf_counter()
@@ -593,25 +723,31 @@ def run_study(
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     beat = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period}
+    store: optuna.storages.BaseStorage | None = None
+    workers: list[str] = []
     try:
-        store = make_storage(storage, **beat)
-        ev = make_evaluator(config) if evaluator is None else evaluator
-        study = open_study(config, store, name, constraint_names=tuple(ev.constraint_names))
-        target = _study_target(study, n_trials)
-        done = count_done(study)
-        exit_codes: list[int] = []
-        workers: list[str] = []
-        if done < target:
-            _fail_stale_trials(study)
-            kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
-            exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
-                                      progress=progress, kw=kw, workers=workers)  # fmt: skip
-            study = optuna.load_study(study_name=name, storage=store)
-        n_done = count_done(study)
-        complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        ran = sum(t.user_attrs.get("worker") in workers for t in complete)
+        with _signals_interrupt():
+            store = make_storage(storage, **beat)
+            ev = make_evaluator(config) if evaluator is None else evaluator
+            study = open_study(config, store, name, constraint_names=tuple(ev.constraint_names))
+            target = _study_target(study, n_trials)
+            done = count_done(study)
+            exit_codes: list[int] = []
+            if done < target:
+                _fail_stale_trials(study)
+                kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
+                exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
+                                          progress=progress, kw=kw, workers=workers)  # fmt: skip
+                study = optuna.load_study(study_name=name, storage=store)
+    except KeyboardInterrupt as e:  # Ctrl-C outside the handler (another thread), or ours
+        signum = signal.SIGTERM if getattr(e, "exit_code", 130) == 143 else signal.SIGINT
+        left = None if store is None else _fail_running(store, name, workers)
+        raise StudyInterrupted(signum, left) from None
     finally:
         optuna.logging.set_verbosity(verbosity)
+    n_done = count_done(study)
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    ran = sum(t.user_attrs.get("worker") in workers for t in complete)
     if any(exit_codes):
         raise TuningError(
             f"worker processes of study {name!r} ended with exit codes {exit_codes} (see "

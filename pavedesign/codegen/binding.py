@@ -6,9 +6,7 @@ from dataclasses import dataclass
 
 from .plant import GeneratedModule
 
-__all__ = [
-    "ControllerBinding",
-]
+__all__ = ["ControllerBinding"]
 
 
 @dataclass(frozen=True)

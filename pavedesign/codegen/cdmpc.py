@@ -43,6 +43,7 @@ from .source import (
     check_real,
     generate_casadi,
     guard_values,
+    sx_finite,
     valve_values,
 )
 from .stack import measure_stack
@@ -404,9 +405,6 @@ def _pre_function(
     y = ca.SX.sym("y")
     r = ca.SX.sym("r")
 
-    def finite(v: ca.SX) -> ca.SX:
-        return ca.fabs(v) < ca.inf
-
     def plausible(v: ca.SX) -> ca.SX:  # the rule of ConstrainedDMPC.step (False for NaN)
         return ca.fabs(v) <= input_limit
 
@@ -414,9 +412,9 @@ def _pre_function(
     ok = ca.logic_and(ok, plausible(r))
     for i in range(n):
         ok = ca.logic_and(ok, plausible(x[i]))
-    known = finite(xp[0])
+    known = sx_finite(xp[0])
     for i in range(1, n):
-        known = ca.logic_and(known, finite(xp[i]))
+        known = ca.logic_and(known, sx_finite(xp[i]))
     dx = ca.if_else(known, x - xp, ca.SX.zeros(n))
     x_e = ca.vertcat(dx, y - r)
     # The QP data of ConstrainedDMPC (input window, then the optional rate window):

@@ -16,15 +16,7 @@ import numpy as np
 
 from ..errors import CodegenError
 
-__all__ = [
-    "CDmpc",
-    "CDmpcObs",
-    "CMrac",
-    "CPid",
-    "CPlant",
-    "Guard",
-    "load_library",
-]
+__all__ = ["CDmpc", "CDmpcObs", "CMrac", "CPid", "CPlant", "Guard", "load_library"]
 
 
 _D = ctypes.c_double

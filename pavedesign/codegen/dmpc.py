@@ -20,14 +20,9 @@ from ..errors import CodegenError
 from ..lti import apply_rows, law_rows
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_controller_module
-from .source import c_double, generate_casadi, valve_values
+from .source import c_double, generate_casadi, sx_finite, valve_values
 
 STEP_FUNCTION = "pave_dmpc_casadi_step"
-
-
-def _finite(v: ca.SX) -> ca.SX:
-    """``1`` where ``v`` is finite, ``0`` for NaN and +-inf (``|v| < inf`` is false for both)."""
-    return ca.fabs(v) < ca.inf
 
 
 def _all(flags: ca.SX) -> ca.SX:
@@ -107,14 +102,14 @@ def dmpc_step_function(controller: DMPCController | DMPCDesign) -> ca.Function:
     u_rows, z_rows = law_rows(design.law())
 
     e = y - r
-    ok_meas = ca.logic_and(_all(_finite(x)), _finite(e))
-    known = _all(_finite(xp))
+    ok_meas = ca.logic_and(_all(sx_finite(x)), sx_finite(e))
+    known = _all(sx_finite(xp))
     # v = [z; w] = [x_m(k-1); u(k-1); x_m(k); y; r], x_m(k-1) := x_m(k) when unknown; the
     # law of DMPCDesign.law() term by term, as DMPCController.step (same rounding)
     v = [ca.if_else(known, xp[i], x[i]) for i in range(n)] + [up]
     v += [x[i] for i in range(n)] + [y, r]
     u_raw = apply_rows(u_rows, v)[0]
-    ok = ca.logic_and(ok_meas, _finite(u_raw))
+    ok = ca.logic_and(ok_meas, sx_finite(u_raw))
 
     def clamp(v: ca.SX) -> ca.SX:
         return ca.fmin(ca.fmax(v, lo), hi)

@@ -23,7 +23,7 @@ from ..mrac import MRAC
 from ..plant import Plant
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_controller_module
-from .source import c_array, c_double, generate_casadi, valve_values
+from .source import c_array, c_double, generate_casadi, sx_finite, valve_values
 
 STEP_FUNCTION = "pave_mrac_casadi_step"
 
@@ -94,7 +94,7 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     flags = ca.SX.sym("flags", 3)
     has_y0, has_gp, has_rp = flags[0], flags[1], flags[2]
 
-    yf, rf = _finite(y), _finite(r)
+    yf, rf = sx_finite(y), sx_finite(r)
     # A bad r is replaced by r_prev (or y when there is none) and forces the fallback.
     r1 = ca.if_else(rf, r, ca.if_else(has_rp, r_prev, y))
     # The first finite y becomes the operating point.
@@ -111,13 +111,13 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
     # 5. the law with theta_k, clipped.
     u_raw = u0 + _dot3(th_new, phi)
     lo, hi = float(mrac.u_min), float(mrac.u_max)
-    u_new = ca.fmin(ca.fmax(ca.if_else(_finite(u_raw), u_raw, u_prev), lo), hi)
+    u_new = ca.fmin(ca.fmax(ca.if_else(sx_finite(u_raw), u_raw, u_prev), lo), hi)
 
     def pick(a: ca.SX | float, b: ca.SX | float) -> ca.SX:
         return ca.if_else(normal, a, b)
 
     # Fallback: r_prev := r1 when finite; g_prev := None; theta, u kept.
-    r1f = _finite(r1)
+    r1f = sx_finite(r1)
     rp_fb = ca.if_else(r1f, r1, r_prev)
     has_rp_fb = ca.logic_or(has_rp, r1f)
     u_out = pick(u_new, u_prev)
@@ -139,11 +139,6 @@ def mrac_step_function(mrac: MRAC) -> ca.Function:
         ["u_out", "y0_next", "x_m_next", "theta_next", "g_prev_next", "r_prev_next",
          "u_next", "flags_next"],
     )  # fmt: skip
-
-
-def _finite(v: ca.SX) -> ca.SX:
-    """1 where ``v`` is finite (``math.isfinite``), else 0."""
-    return ca.fabs(v) < ca.inf
 
 
 def _reference_model_sx(
@@ -214,7 +209,7 @@ def _adapted_theta_sx(
     #    valve limit (or the gradient is not finite); the leakage acts always.
     lo, hi = float(mrac.u_min), float(mrac.u_max)
     u_before = u0 + _dot3([theta[0], theta[1], theta[2]], phi)
-    g_ok = ca.logic_and(ca.logic_and(_finite(grad[0]), _finite(grad[1])), _finite(grad[2]))
+    g_ok = ca.logic_and(ca.logic_and(sx_finite(grad[0]), sx_finite(grad[1])), sx_finite(grad[2]))
     frozen = ca.logic_or(ca.logic_or(u_before > hi, u_before < lo), ca.logic_not(g_ok))
     # 4. projection.
     bound = [float(v) for v in mrac.bound]

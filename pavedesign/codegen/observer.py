@@ -40,7 +40,14 @@ from ..errors import CodegenError
 from ..lti import apply_rows, law_rows
 from .binding import ControllerBinding
 from .plant import GeneratedModule, write_module
-from .source import c_array, c_double, generate_casadi, guard_values, valve_values
+from .source import (
+    c_array,
+    c_double,
+    generate_casadi,
+    guard_values,
+    sx_finite,
+    valve_values,
+)
 
 __all__ = [
     "STEP_FUNCTION",
@@ -80,11 +87,6 @@ def _check(controller: Any) -> Any:
             "build it with DMPCController(design, observer=..., clamp=True)"
         )
     return controller.observer
-
-
-def _finite(v: ca.SX) -> ca.SX:
-    """``1`` where ``v`` is finite (``|v| < inf`` is false for NaN and +-inf)."""
-    return ca.fabs(v) < ca.inf
 
 
 def obs_step_function(controller: DMPCController) -> ca.Function:
@@ -133,10 +135,10 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
     up = ca.SX.sym("u_prev")
     z = ca.SX.sym("z", ns)
     r = ca.SX.sym("r")
-    meas_ok = _finite(z[0])
+    meas_ok = sx_finite(z[0])
     for j in range(1, ns):
-        meas_ok = ca.logic_and(meas_ok, _finite(z[j]))
-    r_ok = _finite(r)
+        meas_ok = ca.logic_and(meas_ok, sx_finite(z[j]))
+    r_ok = sx_finite(r)
 
     def clamp(v: ca.SX) -> ca.SX:
         return ca.fmin(ca.fmax(v, lo), hi)
@@ -149,7 +151,7 @@ def obs_step_function(controller: DMPCController) -> ca.Function:
     v0 = zeta + [ca.SX(0.0)] * ns + [r]
     u0_raw = apply_rows(u_rows0, v0)[0]
     u_raw = ca.if_else(meas_ok, u1_raw, u0_raw)
-    u_raw = ca.if_else(_finite(u_raw), u_raw, up)  # cannot happen with finite data
+    u_raw = ca.if_else(sx_finite(u_raw), u_raw, up)  # cannot happen with finite data
     u_run = clamp(u_raw)
     next1 = apply_rows(z_rows, [*v1, u_run])[:no]
     next0 = apply_rows(z_rows0, [*v0, u_run])[:no]

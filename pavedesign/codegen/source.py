@@ -42,6 +42,7 @@ __all__ = [
     "read_template",
     "real_values",
     "render",
+    "sx_finite",
     "valve_values",
 ]
 
@@ -105,6 +106,12 @@ def float_literals(code: str) -> str:
     generated code is a tolerance or a small integer, exact or near enough in float.
     """
     return _C_TOKENS.sub(lambda m: m.group(1) or m.group(2) + "f", code)
+
+
+def sx_finite(v: ca.SX) -> ca.SX:
+    """``1`` where ``v`` is finite, ``0`` for NaN and +-inf (``|v| < inf`` is false for
+    both): ``math.isfinite`` in a CasADi expression."""
+    return ca.fabs(v) < ca.inf
 
 
 def read_template(name: str) -> str:

@@ -1,15 +1,11 @@
 """Worst-case stack of generated C, measured by the compiler.
 
-GCC (10 or newer) writes, with ``-fstack-usage -fcallgraph-info=su``, one ``.ci`` file
-per object: the call graph of the translation unit in VCG form, each function a node
-labelled with its own frame (``N bytes (static)``), each call an edge.
-:func:`measure_stack` compiles a wrapper with those flags and the project's strict
-:data:`~pavedesign.codegen.build.CFLAGS`, and :func:`worst_path` sums the frames along
-the deepest path of that graph from an entry point.  Callees outside the translation
-unit (``sqrt``, ``fmin`` of libm; the compiler inlines most of them) have no frame in
-the graph: they are counted as 0 bytes and listed in :attr:`StackUsage.external`.  A
-frame of dynamic size or a recursive call makes the worst case unbounded, which is an
-error.
+GCC >= 10 writes, with ``-fstack-usage -fcallgraph-info=su``, the call graph of a
+translation unit (``.ci``, VCG), each function labelled with its own frame.
+:func:`measure_stack` compiles a wrapper with those flags and the strict
+:data:`~pavedesign.codegen.build.CFLAGS`; :func:`worst_path` sums the frames along the
+deepest path from an entry point.  Callees outside the unit (libm) count 0 bytes and are
+listed in :attr:`StackUsage.external`; a dynamic frame or a recursion is an error.
 """
 
 from __future__ import annotations
@@ -25,12 +21,7 @@ from pathlib import Path
 from ..errors import CodegenError
 from .build import CFLAGS, find_compiler, format_command
 
-__all__ = [
-    "StackUsage",
-    "measure_stack",
-    "parse_callgraph",
-    "worst_path",
-]
+__all__ = ["StackUsage", "measure_stack", "parse_callgraph", "worst_path"]
 
 STACK_FLAGS: tuple[str, ...] = ("-fstack-usage", "-fcallgraph-info=su")
 """GCC flags that write the frame sizes (``.su``) and the call graph with them (``.ci``)."""
@@ -189,12 +180,10 @@ def measure_stack(
         cmd += ["-c", str(src), "-o", str(obj)]
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            machine = subprocess.run(
-                [compiler, "-dumpmachine"], capture_output=True, text=True, check=False
-            ).stdout.strip()
-            version = subprocess.run(
-                [compiler, "-dumpfullversion"], capture_output=True, text=True, check=False
-            ).stdout.strip()
+            machine, version = (
+                subprocess.run([compiler, flag], capture_output=True, text=True).stdout.strip()
+                for flag in ("-dumpmachine", "-dumpfullversion")
+            )
         except OSError as e:
             raise CodegenError(f"could not run the C compiler {compiler!r}: {e}") from e
         if proc.returncode != 0:

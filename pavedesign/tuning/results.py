@@ -123,17 +123,14 @@ def count_text(study: optuna.Study, target: int | None = None) -> str:
     if n[TrialState.PRUNED]:
         text += f" and {n[TrialState.PRUNED]} pruned (they count towards the target)"
     last, beyond = beyond_target(study, target)
-    if target is None:
-        pass
-    elif last is None:
-        text += f", below the target of {target}"
-    elif not beyond:
-        text += f": the target of {target}"
+    if last is None:
+        text += "" if target is None else f", below the target of {target}"
     else:
+        text += f": the target of {target}"
+    if last is not None and beyond:
         numbers = ", ".join(str(t.number) for t in beyond)
-        text += (f": the target of {target}, and {len(beyond)} (trial{'s' * (len(beyond) > 1)} "
-                 f"{numbers}) that other workers were running when trial {last.number} "
-                 "reached it")  # fmt: skip
+        text += (f", and {len(beyond)} (trial{'s' * (len(beyond) > 1)} {numbers}) that other "
+                 f"workers were running when trial {last.number} reached it")  # fmt: skip
     if n[TrialState.RUNNING]:
         text += (
             f"; {n[TrialState.RUNNING]} running (in other workers, or left by a killed "

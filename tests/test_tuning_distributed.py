@@ -11,18 +11,26 @@ SQLite: tests/test_tuning.py::test_killed_worker_resumes_without_losing_a_trial.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import optuna
 from optuna.trial import TrialState
 from pg import PG_BIN
-from workers import SLOW_EVALUATOR, assert_killed_trial_retried_once, kill_inside_a_trial
+from workers import (
+    SLOW_EVALUATOR,
+    assert_killed_trial_retried_once,
+    assert_surplus_reported,
+    kill_inside_a_trial,
+)
 
+from pavedesign.tuning.results import count_text
 from pavedesign.tuning.study import make_storage
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "tuning.md"
@@ -87,7 +95,10 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
         assert running is not None, ("the slow worker never ran a trial", finish(k))
         killed = optuna.load_study(study_name=study_name, storage=storage).trials[running.number]
         assert killed.state == TrialState.RUNNING  # left running by the kill
-        # a fourth worker joins afterwards with the same command
+        # a fourth worker joins with the same command once the killed trial's heartbeat is
+        # older than the grace period (3 s; its last beat was before the kill): the first
+        # trial started from then on, by any worker, fails it and runs its retry
+        time.sleep(3.5)
         d = subprocess.Popen(tune(*command), cwd=machine(tmp_path, "d"), **popen)
         procs.append(d)
         results = {name: finish(p) for name, p in zip("abd", (a, b, d), strict=True)}
@@ -96,37 +107,51 @@ def test_cli_workers_on_postgres_survive_a_kill_and_extend(postgres, tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.wait()
+    ran = {}
     for name, (code, out, err) in results.items():
         assert code == 0, (name, out, err)
         assert "Traceback" not in err
         # each worker either ran trials or found the target reached and said so at once
-        assert f"{n} of {n} done" in out or out.strip() == (
-            f"study {study_name!r} already has {n} complete trials (target {n}): nothing to "
-            "run; give a larger --trials to extend it"
-        ), (name, out)
+        m = re.search(rf"ran (\d+) trials in .* \((\d+) of {n} done\)", out)
+        already = re.fullmatch(rf"study {study_name!r} already has (\d+) complete trials "
+                               rf"\(target {n}\): nothing to run; give a larger --trials to "
+                               r"extend it", out.strip())  # fmt: skip
+        assert m or already, (name, out)
+        ran[name] = int(m.group(1)) if m else 0
+        assert n <= int((m or already).group(2 if m else 1)) <= n + 3  # 4 workers: n + 3
     study = optuna.load_study(study_name=study_name, storage=storage)
-    assert_killed_trial_retried_once(study, running.number, n)
-    workers = {t.user_attrs["worker"] for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    # the study's complete trials: n to n + 3 (four workers), each counted once, by the
+    # worker that ran it ("ran N trials" is the worker's own count, the killed one's too)
+    assert n <= len(complete) <= n + 3
+    by_k = sum(t.user_attrs["worker"].endswith(f":{k.pid}") for t in complete)
+    assert sum(ran.values()) + by_k == len(complete), (ran, by_k)
+    assert_surplus_reported(study, n)
+    workers = {t.user_attrs["worker"] for t in complete}
     assert len(workers) >= 2  # several processes shared the study
+    first_count = count_text(study, n)
     retries = [t for t in study.trials if t.system_attrs.get("failed_trial") == running.number]
     print(  # the figures of the report (pytest -s)
         f"\npostgres kill test: {len(study.trials)} trials, "
-        f"{len(study.get_trials(states=(TrialState.COMPLETE,)))} complete, killed trial "
+        f"{len(complete)} complete ({first_count}), killed trial "
         f"{running.number}, retried by {[t.number for t in retries]}, "
         f"states {''.join(t.state.name[0] for t in study.trials)}, "
         f"workers {len(workers)}, trial seconds "
         f"{[round(t.duration.total_seconds(), 1) for t in study.trials if t.duration]}"
     )
 
-    # the same command with a larger --trials extends the same study to the new total
+    # the same command with a larger --trials extends the same study to the new total; the
+    # killed trial's retry, if no worker ran it above, runs first (its heartbeat is stale)
+    total = len(complete) + 3
     more = command.copy()
-    more[more.index("--trials") + 1] = str(n + 3)
+    more[more.index("--trials") + 1] = str(total)
     code, out, err = finish(subprocess.Popen(tune(*more), cwd=tmp_path / "a", **popen))
     assert code == 0, (out, err)
-    assert "ran 3 trials" in out and f"({n + 3} of {n + 3} done)" in out
+    assert "ran 3 trials" in out and f"({total} of {total} done)" in out
     study = optuna.load_study(study_name=study_name, storage=storage)
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == n + 3
-    assert study.user_attrs["target_trials"] == n + 3
+    assert study.user_attrs["target_trials"] == total
+    assert_killed_trial_retried_once(study, running.number, total, workers=1)
+    assert count_text(study) in out  # the summary's count line
 
 
 def _recipe() -> str:
@@ -180,7 +205,40 @@ def test_docs_recipe_for_several_machines_runs_as_written(postgres, tmp_path):
     res = subprocess.run(["bash", "-c", as_here(watch)], env=env, capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert res.stdout.count("COMPLETE") == 3, res.stdout  # one table row per complete trial
     study_name = re.search(r"--study (\S+)", tune_line).group(1)
     study = optuna.load_study(study_name=study_name, storage=env[name])
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) == 3
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    assert 3 <= len(complete) <= 4  # two machines: the target, or one beyond it
+    assert len(study.trials) == len(complete)  # nothing lost or left running
+    assert res.stdout.count("COMPLETE") == len(complete), res.stdout  # a row per trial
+    assert_surplus_reported(study, 3)
+
+
+SECRET = "Pw-S3cret-42"  # the trust authentication of the test server accepts any password
+
+
+def test_the_storage_password_is_never_printed(postgres, tmp_path):
+    """A URL with a password: the --json summary, the study-mismatch message, the "no such
+    study" message and a connection failure show it masked (``***``), never in clear."""
+    url = postgres.createdb("pavedesign_secret")
+    url = url.replace(f"://{postgres.user}@", f"://{postgres.user}:{SECRET}@")
+    fast = ("--duration", "12", "--space", "dt=0.1", "--no-progress", "--map-points", "0")
+    refused = f"postgresql+psycopg://tuner:{SECRET}@127.0.0.1:1/db"
+    runs = {
+        "json": tune("dmpc", "--storage", url, "--study", "s", "--trials", "1", "--json", *fast),
+        "mismatch": tune("dmpc", "--storage", url, "--study", "s", "--trials", "2", "--sampler",
+                         "random", *fast),
+        "no such study": tune("dmpc", "--storage", url, "--study", "nosuch", "--resume", *fast),
+        "refused": tune("dmpc", "--storage", refused, "--trials", "1", *fast),
+    }  # fmt: skip
+    out = {}
+    for name, cmd in runs.items():
+        res = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        out[name] = res
+        assert SECRET not in res.stdout + res.stderr, (name, res.stdout, res.stderr)
+        assert "Traceback" not in res.stderr, (name, res.stderr)
+    assert out["json"].returncode == 0, out["json"].stderr
+    assert json.loads(out["json"].stdout)["storage"] == url.replace(SECRET, "***")
+    for name in ("mismatch", "no such study", "refused"):
+        assert out[name].returncode == 2 and "***@" in out[name].stderr, (name, out[name].stderr)
+    assert "Check the host, port, user and password" in out["refused"].stderr

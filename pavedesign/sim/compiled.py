@@ -63,8 +63,8 @@ __all__ = ["CompiledLoop", "build_count", "cache_dir", "compiled_loop", "run_com
 
 log = logging.getLogger(__name__)
 
-_TEMPLATES = ("pave_cdmpc.c.tmpl", "pave_cdmpc.h.tmpl", "pave_cdmpc_run.c.tmpl",
-              "casadi_include.c.tmpl")  # fmt: skip
+_TEMPLATES = ("pave_cdmpc.c.tmpl", "pave_cdmpc.h.tmpl", "pave_cdmpc_run.c.tmpl", "guard.h.tmpl",
+              "guard.c.tmpl", "casadi_include.c.tmpl")  # fmt: skip
 _GENERATOR_MODULES = ("codegen/cdmpc.py", "codegen/source.py", "codegen/plant.py",
                       "codegen/build.py", "sim/compiled.py")  # fmt: skip
 

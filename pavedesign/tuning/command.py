@@ -10,12 +10,13 @@ machines, or started again after a kill, runs only what is missing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 from typing import Any
 
 from ..argtypes import nonnegative_float, nonnegative_int, positive_int
-from ..errors import SettingsError
+from ..errors import PavedesignError, SettingsError
 from .config import (
     CONTROLLERS,
     DEFAULT_GRACE_S,
@@ -42,8 +43,9 @@ _RUN_OPTIONS: dict[str, dict[str, Any]] = {
         "share it between machines, postgresql+psycopg://user:pw@host/db (pip install "
         "'pavedesign[postgres]')"),
     "--study": dict(default=None, help="study name (default: the controller's name)"),
-    "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine, each "
-        "running Optuna's optimize on the storage until the study holds --trials complete trials"),
+    "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine (at most "
+        "its CPU count), each running Optuna's optimize on the storage until the study holds "
+        "--trials complete trials; they stop with the command (Ctrl-C, SIGTERM, a killed parent)"),
     "--resume": dict(action="store_true", help="run with the settings stored with the study up "
         "to its stored target (the largest --trials so far); re-running the same command does "
         "the same with its own settings. A killed worker's trial is retried either way"),
@@ -91,7 +93,7 @@ _CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
     "--plant-seed": dict(dest="plant_seed", type=nonnegative_int, help="seed of the perturbed "
         "plants"),
     "--observer": dict(dest="observer", action="store_true", help="dmpc, dmpc_constrained: tune "
-        "the load-only output-feedback DMPC (a Kalman filter on the load, issue 15): the space "
+        "the load-only output-feedback DMPC (a Kalman filter on the load): the space "
         "gains process_noise, the filter's process-noise variance q in V^2 (log-uniform by "
         "default), and every run has the default transducer noise, seeded with --plant-seed "
         "(the same for every trial); dmpc_constrained then runs the Python loop (the compiled "
@@ -158,10 +160,28 @@ def _json_summary(result: Any, **more: Any) -> str:
     """The run as one JSON object (``--json``); non-finite floats as ``null``."""
     import json
 
-    fields = {"study": result.study.study_name, "storage": result.storage,
-              "trials_run": result.n_run, "trials_done": result.n_done, "target": result.target,
+    from .study import masked_url
+
+    fields = {"study": result.study.study_name, "storage": masked_url(result.storage),
+              "trials_run": result.ran, "trials_done": result.n_done, "target": result.target,
               "reached_before": result.reached_before, **more}  # fmt: skip
     return json.dumps(fields, indent=2, default=str)
+
+
+def _interrupted(e: Any) -> int:
+    """Report a study stopped by SIGINT or SIGTERM: its summary so far and one line."""
+    from .results import format_summary
+    from .study import count_done, stored_target
+
+    if e.study is not None:
+        with contextlib.suppress(PavedesignError):  # a study without pavedesign's settings
+            print(format_summary(e.study))
+        done = f"{count_done(e.study)} of {stored_target(e.study)} trials done; "
+    else:
+        done = ""
+    print(f"pavedesign tune: interrupted by {e.signal}: {done}the running trials were marked "
+          "FAIL; run the same command again to continue", file=sys.stderr)  # fmt: skip
+    return int(e.exit_code)
 
 
 def tune_command(args: argparse.Namespace) -> int:
@@ -173,8 +193,8 @@ def tune_command(args: argparse.Namespace) -> int:
     """
     from ..outdir import output_dir
     from .outputs import write_outputs
-    from .results import format_summary, summary_rows
-    from .study import run_study
+    from .results import count_text, format_summary, summary_rows
+    from .study import StudyInterrupted, run_study
 
     config = config_from_args(args)
     n_trials = args.trials
@@ -195,6 +215,8 @@ def tune_command(args: argparse.Namespace) -> int:
             if result.reached_before:  # leave no new, empty directory behind
                 raise _NothingToRunError(result)
             files, skipped = write_outputs(result.study, out, map_points=args.map_points)
+    except StudyInterrupted as e:
+        return _interrupted(e)
     except _NothingToRunError as e:
         done = e.result
         print(
@@ -217,6 +239,7 @@ def tune_command(args: argparse.Namespace) -> int:
                 n_plants=config.n_plants,
                 robust=config.robust,
                 retried=[list(p) for p in result.retried],
+                count=count_text(result.study, result.target),
                 elapsed_s=round(result.elapsed_s, 3),
                 out=str(out),
                 files={k: str(v) for k, v in files.items()},
@@ -227,8 +250,9 @@ def tune_command(args: argparse.Namespace) -> int:
     for interrupted, retry in result.retried:
         print(f"trial {interrupted} was interrupted (its worker died); trial {retry} re-ran it")
     print(
-        f"ran {result.n_run} trials in {result.elapsed_s:.1f} s ({result.n_done} of "
-        f"{result.target} done{'' if result.complete else '; the grid is exhausted'})"
+        f"ran {result.ran} trials in {result.elapsed_s:.1f} s "
+        f"({result.n_done} of {result.target} done"
+        f"{'' if result.complete else '; the grid is exhausted'})"
     )
     print(format_summary(result.study))
     print(f"wrote {', '.join(str(p) for p in files.values())}")

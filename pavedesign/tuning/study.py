@@ -4,11 +4,11 @@ Every worker -- a ``jobs`` process of :func:`run_study`, or ``pavedesign tune`` 
 machine against the same storage URL -- runs :meth:`optuna.study.Study.optimize` on one
 study (``load_if_exists``).  The objective sets the constraints with
 :meth:`optuna.trial.Trial.set_constraint` (``c <= 0`` feasible), which the samplers and
-``study.best_trials`` read.  ``n_trials`` is the study's total of ``COMPLETE`` trials:
-:class:`optuna.study.MaxTrialsCallback` stops each worker, and so that workers running at
-once do not overshoot, a trial first takes a place below the target
-(:meth:`TrialObjective.admit`) or ends ``PRUNED`` unsampled.  Killed workers: Optuna's
-heartbeat, :func:`optuna.storages.fail_stale_trials` and
+``study.best_trials`` read.  ``n_trials`` is the study's target of complete trials:
+:class:`optuna.study.MaxTrialsCallback` stops each worker after the trial with which it
+sees the target reached, so the trials other workers were running then complete too (at
+most ``workers - 1`` beyond the target; :func:`~pavedesign.tuning.results.count_text` says
+which).  Killed workers: Optuna's heartbeat, :func:`optuna.storages.fail_stale_trials` and
 :class:`optuna.storages.RetryHeartbeatStaleTrialCallback` re-run their trials; a worker
 *process* that ends abnormally is a :class:`~pavedesign.errors.TuningError`.  The whole
 story, with the user attributes each trial records: ``docs/tuning.md``.
@@ -17,12 +17,16 @@ story, with the user attributes each trial records: ``docs/tuning.md``.
 from __future__ import annotations
 
 import contextlib
-import datetime
 import math
 import multiprocessing
 import os
+import re
+import signal
 import socket
+import sys
+import threading
 import time
+import urllib.parse
 import warnings
 import zlib
 from collections.abc import Callable, Iterator, Sequence
@@ -39,9 +43,10 @@ from .evaluate import make_evaluator
 
 __all__ = [
     "DEFAULT_STORAGE",
+    "DONE_STATES",
     "MAX_RETRY",
-    "RETRY_ENQUEUE_WINDOW_S",
     "SQLITE_TIMEOUT_S",
+    "StudyInterrupted",
     "TrialObjective",
     "TuningResult",
     "constraint_names",
@@ -49,10 +54,12 @@ __all__ = [
     "load_config",
     "make_sampler",
     "make_storage",
+    "masked_url",
     "open_study",
     "retry_history",
     "run_study",
     "run_worker",
+    "stored_target",
     "study_config",
 ]
 
@@ -62,11 +69,9 @@ MAX_RETRY = 3
 #: Seconds a SQLite storage waits for the write lock when several processes share it.
 SQLITE_TIMEOUT_S = 120
 
-#: Seconds a trial failed by the heartbeat keeps its place while its retry is not yet
-#: enqueued: :func:`optuna.storages.fail_stale_trials` sets the trial ``FAIL`` and only
-#: then enqueues its retry; in between, a new trial would take the place and leave the
-#: retry to be pruned (the PostgreSQL kill test caught it in CI).
-RETRY_ENQUEUE_WINDOW_S = 30.0
+#: The trial states that count towards a study's target (:class:`optuna.study.MaxTrialsCallback`):
+#: the objective never prunes, so only a legacy study holds ``PRUNED`` trials.
+DONE_STATES: tuple[TrialState, ...] = (TrialState.COMPLETE, TrialState.PRUNED)
 
 _CONFIG_KEY = "pavedesign_config"
 _TARGET_KEY = "target_trials"
@@ -97,6 +102,24 @@ def retry_history(trial: FrozenTrial) -> list[int]:
 
 
 # --------------------------------------------------------------------------- storage
+_PASSWORD = re.compile(r"^([\w+.-]+://[^:/@]*:)(.*)@")
+
+
+def masked_url(url: str | None) -> str | None:
+    """``url`` with its password, if any, replaced by ``***``: how a storage URL is shown
+    in every message, in ``--json`` and in the summary."""
+    return None if url is None else _PASSWORD.sub(r"\1***@", url, count=1)
+
+
+def _hide_password(text: str, url: str) -> str:
+    """``text`` (a driver's message about ``url``) with the URL's password masked."""
+    m = _PASSWORD.match(url)
+    for secret in {m.group(2), urllib.parse.unquote(m.group(2))} if m else ():
+        if secret:
+            text = text.replace(secret, "***")
+    return text
+
+
 def make_storage(
     url: str | None = DEFAULT_STORAGE,
     *,
@@ -126,6 +149,7 @@ def make_storage(
             f"storage = {url!r} is not an SQLAlchemy URL; use e.g. {DEFAULT_STORAGE!r} or "
             "'postgresql://user:password@host/db'"
         )
+    shown = masked_url(url)
     for name, v in (("heartbeat_interval", heartbeat_interval), ("grace_period", grace_period)):
         if v is not None:
             check_positive_int(name, v, what="seconds, or None")
@@ -150,11 +174,15 @@ def make_storage(
                     time.sleep(0.5 * (attempt + 1))
             raise AssertionError("unreachable: the last attempt returns or raises")
     except Exception as e:  # SQLAlchemy ArgumentError, OperationalError, missing driver ...
-        raise SettingsError(
-            f"cannot open storage {url!r}: {type(e).__name__}: {e}. Use an SQLAlchemy URL such "
-            f"as {DEFAULT_STORAGE!r} (file in the working directory) or "
-            "'postgresql://user:password@host/db' with its driver installed"
-        ) from e
+        why = _hide_password(f"{type(e).__name__}: {e}", url)
+        fix = (
+            "Check the host, port, user and password, and that the server accepts this machine"
+            if isinstance(e, sqlalchemy.exc.OperationalError)
+            else f"Use an SQLAlchemy URL such as {DEFAULT_STORAGE!r} (file in the working "
+            "directory) or 'postgresql://user:password@host/db' with its driver installed"
+        )
+        # from None: the driver's exception may hold the password in its text or arguments
+        raise SettingsError(f"cannot open storage {shown!r}: {why}. {fix}") from None
 
 
 def make_sampler(config: StudyConfig, seed: int | None = None) -> optuna.samplers.BaseSampler:
@@ -190,6 +218,13 @@ def study_config(study: optuna.Study) -> StudyConfig:
     return StudyConfig.from_dict(stored)
 
 
+def stored_target(study: optuna.Study) -> int | None:
+    """The study's target of complete trials, as :func:`run_study` stored it (the largest
+    given so far; ``None`` before the first run)."""
+    stored = study.user_attrs.get(_TARGET_KEY)
+    return None if stored is None else int(stored)
+
+
 def constraint_names(study: optuna.Study) -> list[str]:
     """Names of the constraints of each trial (:attr:`FrozenTrial.constraints`), in order, as
     :func:`open_study` stored them."""
@@ -221,8 +256,9 @@ def open_study(
         study.set_user_attr(_CONFIG_KEY, config.to_dict())
         study.set_user_attr(_CONSTRAINTS_KEY, list(constraint_names))
     elif diff := config.mismatch(stored):
+        where = masked_url(getattr(storage, "url", None)) or "memory"
         raise SettingsError(
-            f"study {name!r} in {getattr(storage, 'url', 'memory')} was run with other "
+            f"study {name!r} in {where} was run with other "
             f"settings ({'; '.join(diff)}); its trials would not be comparable. Use the "
             "same settings, --resume to continue with the stored ones, or start a new "
             "study with --study NAME"
@@ -248,16 +284,17 @@ def load_config(storage: optuna.storages.BaseStorage, study_name: str) -> StudyC
     except KeyError as e:
         names = optuna.get_all_study_names(storage)
         raise SettingsError(
-            f"no study {study_name!r} in {getattr(storage, 'url', None)}; studies there: {names}"
+            f"no study {study_name!r} in {masked_url(getattr(storage, 'url', None))}; studies "
+            f"there: {names}"
         ) from e
     return study_config(study)
 
 
 def count_done(study: optuna.Study) -> int:
-    """Trials that count towards the target: the ``COMPLETE`` ones (what
-    :class:`optuna.study.MaxTrialsCallback` counts); interrupted trials (their retry counts
-    instead), design errors (``FAIL``) and surplus trials (``PRUNED``) do not."""
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    """Trials that count towards the target: those in :data:`DONE_STATES`, as
+    :class:`optuna.study.MaxTrialsCallback` counts them; interrupted trials (their retry
+    counts instead) and design errors (``FAIL``) do not."""
+    return len(study.get_trials(deepcopy=False, states=DONE_STATES))
 
 
 def _fail_stale_trials(study: optuna.Study) -> None:
@@ -265,9 +302,90 @@ def _fail_stale_trials(study: optuna.Study) -> None:
         optuna.storages.fail_stale_trials(study)
 
 
+# --------------------------------------------------------------------------- signals
+class StudyInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM during :func:`run_study`: its workers are stopped and their running
+    trials marked ``FAIL``.
+
+    Attributes
+    ----------
+    signal
+        ``"SIGINT"`` or ``"SIGTERM"``.
+    exit_code
+        ``128 +`` the signal number: 130 or 143.
+    study
+        The study as the workers left it (``None`` if it was not open yet).
+    """
+
+    def __init__(self, signum: int, study: optuna.Study | None = None) -> None:
+        self.signal = signal.Signals(signum).name
+        self.exit_code = 128 + int(signum)
+        self.study = study
+        super().__init__(self.signal)
+
+
+class _SignalGate:
+    """Where SIGINT and SIGTERM raise :class:`StudyInterrupted`: only inside
+    :meth:`opened` (an evaluation, the parent's wait for its workers).
+
+    Elsewhere -- in a storage call of Optuna or of this module -- a signal waits for the
+    next :meth:`opened` (or the end of :func:`_signals_interrupt`), so that it never breaks
+    a database transaction half way.
+    """
+
+    def __init__(self) -> None:
+        self.closed = False
+        self.pending: int | None = None
+
+    def handler(self, signum: int, _frame: object) -> None:
+        # the process is stopping: no warning with a traceback for the trial it fails
+        optuna.logging.set_verbosity(optuna.logging.ERROR)
+        if not self.closed:
+            self.closed = True
+            raise StudyInterrupted(signum)
+        self.pending = self.pending or signum
+
+    def raise_pending(self) -> None:
+        """Raise the signal that came while the gate was closed, if one did."""
+        if self.pending is not None:
+            signum, self.pending = self.pending, None
+            raise StudyInterrupted(signum)
+
+    @contextlib.contextmanager
+    def opened(self) -> Iterator[None]:
+        """Let signals raise in this block (a waiting one at once)."""
+        self.raise_pending()
+        self.closed = False
+        try:
+            yield
+        finally:
+            self.closed = True
+
+
+_GATE = _SignalGate()
+
+
+@contextlib.contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`StudyInterrupted` inside :meth:`_SignalGate.opened`
+    blocks, or at the end (installed in the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _GATE.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    _GATE.closed, _GATE.pending = True, None
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        _GATE.closed = False
+        _GATE.raise_pending()
+
+
 # --------------------------------------------------------------------------- objective
 class TrialObjective:
-    """The Optuna objective: admit, suggest, evaluate, set the constraints and figures.
+    """The Optuna objective: suggest, evaluate, set the constraints and figures.
 
     Parameters
     ----------
@@ -275,71 +393,19 @@ class TrialObjective:
         Study configuration (its search space suggests the parameters).
     evaluator
         An :class:`~pavedesign.tuning.evaluate.Evaluator`.
-    target
-        The study's target of complete trials; ``None``: every trial is evaluated.
-    poll_s
-        Seconds between two looks at the study while a trial waits for running ones;
-        ``None`` when the storage has no heartbeat (a killed worker's trial would never
-        end, so a trial does not wait but ends as surplus).
     """
 
-    def __init__(
-        self,
-        config: StudyConfig,
-        evaluator: Any,
-        target: int | None = None,
-        poll_s: float | None = 1.0,
-    ) -> None:
+    def __init__(self, config: StudyConfig, evaluator: Any) -> None:
         self.config = config
         self.evaluator = evaluator
-        self.target = None if target is None else int(target)
-        self.poll_s = None if poll_s is None else float(poll_s)
         self.worker = _worker_id()
-
-    def admit(self, trial: optuna.Trial) -> bool:
-        """Whether this trial has a place below the target.
-
-        Ahead of it: the complete trials, the waiting (retried) ones, a trial the heartbeat
-        failed whose retry is not enqueued yet (:data:`RETRY_ENQUEUE_WINDOW_S`) and the
-        running ones that are admitted or came first (retries before new trials, then by
-        number: a retry never waits for a new trial, so no deadlock).  While only running
-        trials stand in the way it waits, failing stale ones; otherwise it records the
-        reason in the user attribute ``"surplus"`` and returns ``False``.
-        """
-        if self.target is None:
-            return True
-        study = trial.study
-        while True:
-            trials = study.get_trials(deepcopy=False)
-            retry = any(t.number == trial.number and retry_history(t) for t in trials)
-            complete = sum(t.state == TrialState.COMPLETE for t in trials)
-            waiting = sum(t.state == TrialState.WAITING for t in trials)
-            running = sum(_ahead(t, trial.number, retry) for t in trials)
-            running += _awaiting_retry(trials)
-            if complete >= self.target:
-                reason = f"the study reached its target of {self.target} complete trials"
-            elif complete + waiting + running < self.target:
-                trial.set_user_attr("admitted", True)
-                return True
-            elif waiting:
-                reason = f"{waiting} waiting (retried) trial(s) take the last places"
-            elif self.poll_s is not None:
-                time.sleep(self.poll_s)
-                _fail_stale_trials(study)
-                continue
-            else:
-                reason = "running trials of other workers take the last places (no heartbeat)"
-                study.stop()
-            trial.set_user_attr("surplus", reason)
-            return False
 
     def __call__(self, trial: optuna.Trial) -> tuple[float, ...]:
         trial.set_user_attr("worker", self.worker)
-        if not self.admit(trial):
-            raise optuna.TrialPruned(trial.user_attrs["surplus"])
         params = self.config.search_space.suggest(trial)
         try:
-            ev = self.evaluator.evaluate(params)
+            with _GATE.opened():  # SIGINT and SIGTERM stop a trial here (Optuna fails it)
+                ev = self.evaluator.evaluate(params)
             values = tuple(float(ev.objectives[o]) for o in self.config.objectives)
             cons = {c: float(ev.constraints[c]) for c in self.evaluator.constraint_names}
             bad = [k for k, v in [*zip(self.config.objectives, values, strict=True),
@@ -357,36 +423,6 @@ class TrialObjective:
         info = {k: float(v) for k, v in ev.info.items()}
         trial.set_user_attr("info", {k: v for k, v in info.items() if math.isfinite(v)})
         return values
-
-
-def _ahead(t: FrozenTrial, number: int, retry: bool) -> bool:
-    """Whether the running trial ``t`` stands ahead of trial ``number`` (a ``retry`` or
-    not): it is evaluating (admitted), or it came first (see :meth:`TrialObjective.admit`)."""
-    if t.state != TrialState.RUNNING or t.number == number:
-        return False
-    if t.user_attrs.get("admitted"):
-        return True
-    t_retry = bool(retry_history(t))
-    return t_retry and t.number < number if retry else t_retry or t.number < number
-
-
-def _awaiting_retry(trials: Sequence[FrozenTrial]) -> int:
-    """Admitted trials failed by the heartbeat (``FAIL`` without ``"error"`` or
-    ``"aborted"``) whose retry is not enqueued yet: none lists them in its
-    ``retry_history``, they have fewer than :data:`MAX_RETRY` retries before them, and
-    they failed less than :data:`RETRY_ENQUEUE_WINDOW_S` ago."""
-    retried = {n for t in trials for n in retry_history(t)}
-    now = datetime.datetime.now()  # Optuna's datetime_complete: naive local time
-    return sum(
-        t.state == TrialState.FAIL
-        and bool(t.user_attrs.get("admitted"))
-        and not {"error", "aborted"} & set(t.user_attrs)
-        and t.number not in retried
-        and len(retry_history(t)) < MAX_RETRY
-        and t.datetime_complete is not None
-        and (now - t.datetime_complete).total_seconds() < RETRY_ENQUEUE_WINDOW_S
-        for t in trials
-    )
 
 
 class _DesignErrorLimit:
@@ -421,7 +457,10 @@ def run_worker(
     """One worker of a study in this process, until it holds ``n_trials`` complete trials.
 
     :meth:`optuna.study.Study.optimize` with :class:`optuna.study.MaxTrialsCallback`
-    (``states=(COMPLETE,)``) and :class:`TrialObjective`; other workers, in other processes
+    (``states=DONE_STATES``) and :class:`TrialObjective`: the worker stops after the trial
+    with which it sees the target reached, so a study with ``W`` workers ends with
+    ``n_trials`` to ``n_trials + W - 1`` complete trials (the trials other workers were
+    running when the target was reached complete too).  Other workers, in other processes
     or on other machines, may run on the same study at the same time.  The arguments are
     those of :func:`run_study`, with ``storage`` also an open storage, the sampler ``seed``
     of this worker and Optuna ``callbacks`` after each trial.
@@ -442,14 +481,12 @@ def run_worker(
                        constraint_names=tuple(evaluator.constraint_names))  # fmt: skip
     if count_done(study) >= n_trials:
         return
-    # a waiting trial looks at the study twice a second, if a heartbeat fails killed trials
-    poll_s = None if getattr(storage, "get_heartbeat_interval", lambda: None)() is None else 0.5
     limit = _DesignErrorLimit(max(n_trials, 10))
     study.optimize(
-        TrialObjective(config, evaluator, target=n_trials, poll_s=poll_s),
+        TrialObjective(config, evaluator),
         catch=(PavedesignError,),
-        callbacks=[optuna.study.MaxTrialsCallback(n_trials, states=(TrialState.COMPLETE,)),
-                   limit, *callbacks],
+        callbacks=[optuna.study.MaxTrialsCallback(n_trials, states=DONE_STATES), limit,
+                   *callbacks],
     )  # fmt: skip
     if limit.last is not None:
         raise SettingsError(
@@ -458,10 +495,35 @@ def run_worker(
         )
 
 
-def _worker_main(config: StudyConfig, n_trials: int, url: str, study_name: str, kw: dict) -> None:
+def _watch_parent(parent: int) -> None:
+    """SIGTERM to this process once its parent ``parent`` is gone (a killed parent)."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _worker_main(
+    config: StudyConfig, n_trials: int, url: str, study_name: str, kw: dict, parent: int
+) -> None:
+    """A worker process: :func:`run_worker`; SIGINT, SIGTERM or the parent's death fail its
+    running trial and end it with exit code 130 or 143, without a traceback."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run_worker(config, n_trials, url, study_name, **kw)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    try:
+        with _signals_interrupt():
+            run_worker(config, n_trials, url, study_name, **kw)
+    except StudyInterrupted as e:
+        sys.exit(e.exit_code)
+
+
+def _fail_running(store: optuna.storages.BaseStorage, name: str, workers: list[str]) -> Any:
+    """Mark the trials the ``workers`` left ``RUNNING`` as ``FAIL``; the study."""
+    study = optuna.load_study(study_name=name, storage=store)
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if t.user_attrs.get("worker") in workers:
+            study.tell(t.number, state=TrialState.FAIL, skip_if_finished=True)
+    return study
 
 
 @dataclass(frozen=True)
@@ -485,6 +547,8 @@ class TuningResult:
         Wall-clock time of the run (s).
     exit_codes
         Exit code of each worker process (empty when run in this process).
+    ran
+        Trials this run's own workers completed (:attr:`n_run` counts every worker's).
     """
 
     study: optuna.Study
@@ -496,6 +560,7 @@ class TuningResult:
     retried: tuple[tuple[int, int], ...] = ()
     elapsed_s: float = 0.0
     exit_codes: tuple[int, ...] = ()
+    ran: int = 0
 
     @property
     def n_run(self) -> int:
@@ -528,11 +593,23 @@ def _seed(base: int | None, worker: int, done: int, shared: bool) -> int | None:
     return (int(base) + 7919 * worker + done + salt) % 2**32
 
 
+def cpu_count() -> int:
+    """The CPUs this process may run on: the upper bound of ``jobs``."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def _check_run_arguments(
     n_trials: int | None, *, jobs: int, resume: bool, storage: str | None
 ) -> None:
     """Raise :class:`SettingsError` for the arguments :func:`run_study` cannot run."""
     check_positive_int("jobs", jobs, what="worker processes")
+    if jobs > cpu_count():
+        raise SettingsError(
+            f"jobs = {jobs} is more than the {cpu_count()} CPUs this process may use; give "
+            f"--jobs {cpu_count()} or fewer (more machines: the same command on each)"
+        )
     if n_trials is not None:
         check_positive_int("n_trials", n_trials, what="total target")
     elif not resume:
@@ -544,7 +621,7 @@ def _check_run_arguments(
 def _study_target(study: optuna.Study, n_trials: int | None) -> int:
     """The study's target of complete trials: ``n_trials``, or the stored one to resume;
     a larger target than the stored one is stored."""
-    stored: int | None = study.user_attrs.get(_TARGET_KEY)
+    stored = stored_target(study)
     if n_trials is None:
         if stored is None:
             raise SettingsError(
@@ -553,22 +630,27 @@ def _study_target(study: optuna.Study, n_trials: int | None) -> int:
             )
         n_trials = stored
     target = int(n_trials)
-    if stored is None or target > int(stored):
+    if stored is None or target > stored:
         study.set_user_attr(_TARGET_KEY, target)
     return target
 
 
-def _run_processes(worker_args: list[tuple], poll: Callable[[], None]) -> list[int]:
+def _run_processes(
+    worker_args: list[tuple], poll: Callable[[], None], workers: list[str]
+) -> list[int]:
     """Run :func:`_worker_main` once per argument tuple in spawned processes, calling
     ``poll`` every 0.5 s until all have ended (all are terminated if this is
-    interrupted); their exit codes."""
+    interrupted); their exit codes.  Their worker ids are appended to ``workers``."""
     ctx = multiprocessing.get_context("spawn")
-    procs = [ctx.Process(target=_worker_main, args=args) for args in worker_args]
-    for p in procs:
-        p.start()
+    parent = os.getpid()
+    procs = [ctx.Process(target=_worker_main, args=(*args, parent)) for args in worker_args]
     try:
+        for p in procs:
+            p.start()
+            workers.append(f"{socket.gethostname()}:{p.pid}")
         while any(p.is_alive() for p in procs):
-            time.sleep(0.5)
+            with _GATE.opened():  # SIGINT and SIGTERM stop the workers while this waits
+                time.sleep(0.5)
             poll()
     except BaseException:
         for p in procs:
@@ -576,7 +658,8 @@ def _run_processes(worker_args: list[tuple], poll: Callable[[], None]) -> list[i
         raise
     finally:
         for p in procs:
-            p.join()
+            if p.pid is not None:
+                p.join()
     return [int(p.exitcode or 0) for p in procs]
 
 
@@ -610,8 +693,9 @@ def run_study(
         SQLAlchemy URL (default ``sqlite:///tuning.db``) or ``None`` (memory, one job);
         default name: the controller's.
     jobs, progress
-        Worker processes (``1``: this process), each a :func:`run_worker`; a progress bar
-        of the complete trials (tqdm, on stderr).
+        Worker processes (``1``: this process; at most :func:`cpu_count`), each a
+        :func:`run_worker` that ends when this process does; a progress bar of the
+        complete trials (tqdm, on stderr).
     evaluator
         Custom evaluator (default from ``config``); with ``jobs > 1`` it must pickle.
     heartbeat_interval, grace_period
@@ -629,6 +713,9 @@ def run_study(
     TuningError
         When a worker process ended abnormally (its trial is retried by the next worker:
         run the same command again).
+    StudyInterrupted
+        On SIGINT or SIGTERM (a :class:`KeyboardInterrupt`): the worker processes are
+        stopped and the trials they left running marked ``FAIL``.
     """
     _check_run_arguments(n_trials, jobs=jobs, resume=resume, storage=storage)
     t0 = time.perf_counter()
@@ -636,22 +723,31 @@ def run_study(
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     beat = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period}
+    store: optuna.storages.BaseStorage | None = None
+    workers: list[str] = []
     try:
-        store = make_storage(storage, **beat)
-        ev = make_evaluator(config) if evaluator is None else evaluator
-        study = open_study(config, store, name, constraint_names=tuple(ev.constraint_names))
-        target = _study_target(study, n_trials)
-        done = count_done(study)
-        exit_codes: list[int] = []
-        if done < target:
-            _fail_stale_trials(study)
-            kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
-            exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
-                                      progress=progress, kw=kw)  # fmt: skip
-            study = optuna.load_study(study_name=name, storage=store)
-        n_done = count_done(study)
+        with _signals_interrupt():
+            store = make_storage(storage, **beat)
+            ev = make_evaluator(config) if evaluator is None else evaluator
+            study = open_study(config, store, name, constraint_names=tuple(ev.constraint_names))
+            target = _study_target(study, n_trials)
+            done = count_done(study)
+            exit_codes: list[int] = []
+            if done < target:
+                _fail_stale_trials(study)
+                kw = {**beat, "evaluator": evaluator}  # a worker process makes its own
+                exit_codes = _run_workers(study, config, target, storage, store, ev, jobs=jobs,
+                                          progress=progress, kw=kw, workers=workers)  # fmt: skip
+                study = optuna.load_study(study_name=name, storage=store)
+    except KeyboardInterrupt as e:  # Ctrl-C outside the handler (another thread), or ours
+        signum = signal.SIGTERM if getattr(e, "exit_code", 130) == 143 else signal.SIGINT
+        left = None if store is None else _fail_running(store, name, workers)
+        raise StudyInterrupted(signum, left) from None
     finally:
         optuna.logging.set_verbosity(verbosity)
+    n_done = count_done(study)
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    ran = sum(t.user_attrs.get("worker") in workers for t in complete)
     if any(exit_codes):
         raise TuningError(
             f"worker processes of study {name!r} ended with exit codes {exit_codes} (see "
@@ -660,7 +756,7 @@ def run_study(
             f"heartbeat is {grace_period} s old"
         )
     return TuningResult(study, config, storage, done, n_done, target, _retried(study),
-                        time.perf_counter() - t0, tuple(exit_codes))  # fmt: skip
+                        time.perf_counter() - t0, tuple(exit_codes), ran)  # fmt: skip
 
 
 def _run_workers(
@@ -674,10 +770,11 @@ def _run_workers(
     jobs: int,
     progress: bool,
     kw: dict[str, Any],
+    workers: list[str],
 ) -> list[int]:
     """The workers of :func:`run_study`: this process (``jobs == 1``) or ``jobs`` spawned
     ones on the storage ``url``, with one progress bar of the complete trials; the
-    processes' exit codes."""
+    processes' exit codes.  The workers' ids are appended to ``workers``."""
     from tqdm import tqdm
 
     done = count_done(study)
@@ -691,6 +788,7 @@ def _run_workers(
     exit_codes: list[int] = []
     with bar:
         if jobs == 1:
+            workers.append(_worker_id())
             seed = _seed(config.seed, 0, done, url is not None)
             run_worker(config, target, store, study.study_name, seed=seed, evaluator=evaluator,
                        callbacks=[show])  # fmt: skip
@@ -698,6 +796,6 @@ def _run_workers(
             name = study.study_name
             args = [(config, target, url, name, {**kw, "seed": _seed(config.seed, i, done, False)})
                     for i in range(jobs)]  # fmt: skip
-            exit_codes = _run_processes(args, show)
+            exit_codes = _run_processes(args, show, workers)
         show()
     return exit_codes

@@ -25,6 +25,7 @@ from .errors import DesignError, PavedesignError, SettingsError
 __all__ = [
     "DEFAULT_FAULT_AFTER",
     "DEFAULT_SENSOR_MARGIN",
+    "DEFAULT_VALVE_RANGE",
     "MeasurementGuard",
     "SignalLimits",
     "check_Np",
@@ -47,6 +48,7 @@ __all__ = [
     "check_scenario_times",
     "check_valve_limits",
     "check_vector",
+    "first_value",
 ]
 
 
@@ -165,6 +167,16 @@ def check_choice(
     if not isinstance(value, str) or value not in names:
         raise error(f"{name} = {value!r}; choose one of {names}" + (f" ({what})" if what else ""))
     return value
+
+
+#: The valve range (V) of a design or controller built without a plant: the paper's
+#: 0-24 V servo valve (a plant's own range comes from its model file).
+DEFAULT_VALVE_RANGE: tuple[float, float] = (0.0, 24.0)
+
+
+def first_value(value: object) -> float:
+    """The first entry of a scalar or array as a float (the one output of a SISO loop)."""
+    return float(np.ravel(np.asarray(value, dtype=float))[0])
 
 
 def check_valve_limits(
@@ -409,7 +421,7 @@ DEFAULT_SENSOR_MARGIN: float = 0.25
 
 @dataclass(frozen=True)
 class SignalLimits:
-    """Plausible measurement range and reachable references of one loop (issue 20).
+    """Plausible measurement range and reachable references of one loop.
 
     Attributes
     ----------
@@ -464,12 +476,8 @@ class SignalLimits:
         check_positive_int("fault_after", self.fault_after, what="consecutive bad samples")
 
 
-_isfinite = math.isfinite
-_INF = math.inf
-
-
 class MeasurementGuard:
-    """The one measurement plausibility check every controller runs (issue 20).
+    """The one measurement plausibility check every controller runs.
 
     Each sample, :meth:`measurement` passes the measured output through unchanged when
     it is plausible and returns NaN otherwise, so the controller takes its NaN path
@@ -539,9 +547,9 @@ class MeasurementGuard:
 
     def measurement(self, y: float) -> float:
         """``y`` when plausible, NaN otherwise (and the bad sample counted)."""
-        y = float(y)  # (_isfinite, _INF: module globals, read faster than math.<name>)
-        ok = _isfinite(y) and self._y_lo <= y <= self._y_hi
-        if ok and self._rate != _INF and self._y_last is not None:
+        y = float(y)
+        ok = math.isfinite(y) and self._y_lo <= y <= self._y_hi
+        if ok and math.isfinite(self._rate) and self._y_last is not None:
             ok = abs(y - self._y_last) <= self._rate * self.dt * (self.bad_run + 1)
         if not ok:
             self.bad_samples += 1
@@ -554,11 +562,10 @@ class MeasurementGuard:
     def reference(self, r: float) -> float:
         """``r`` clipped to the reachable range (``r_limited`` set when it was clipped)."""
         r = float(r)
-        if not _isfinite(r):
+        if not math.isfinite(r):
             self.r_limited = False
             return r
-        lo, hi = self._r_lo, self._r_hi  # min(max(r, lo), hi) for a finite r, faster
-        lim = lo if r < lo else (hi if r > hi else r)
+        lim = min(max(r, self._r_lo), self._r_hi)
         self.r_limited = lim != r
         return lim
 

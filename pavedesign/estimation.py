@@ -68,9 +68,11 @@ import scipy.linalg
 import scipy.signal
 
 from .checks import (
+    MeasurementGuard,
     check_covariance,
     check_measured_signals,
     check_observer_poles,
+    first_value,
 )
 from .dmpc.design import DMPCDesign
 from .errors import DesignError, SettingsError
@@ -740,13 +742,13 @@ def design_observer(
 class ObserverState:
     """The run-time state of an observer: :math:`\\bar\\chi(k) = \\hat\\chi(k|k-1)`.
 
-    Built by :meth:`ObserverDesign.runtime`; used by the controllers (the constrained
-    DMPC; the unconstrained one evaluates the same equations from the rows of
-    :meth:`ObserverDesign.law`).  Nothing raises in :meth:`correct` and
-    :meth:`predict`.
+    Built by :meth:`ObserverDesign.runtime`; the one observer run-time of both DMPC
+    controllers.  Nothing raises in :meth:`signals`, :meth:`correct` and :meth:`predict`.
 
     Attributes
     ----------
+    design
+        The :class:`ObserverDesign`.
     chi_bar
         The prediction :math:`\\bar\\chi` ``(n_o,)``.
     chi_hat
@@ -756,41 +758,70 @@ class ObserverState:
     """
 
     def __init__(self, obs: ObserverDesign) -> None:
-        self._A = np.asarray(obs.A)
-        self._B = np.asarray(obs.B)[:, 0]
-        self._L = np.asarray(obs.L)
-        self._L0 = np.ascontiguousarray(self._L[:, 0])
-        self._ns = obs.n_s
-        self._n = obs.n_o - obs.n_s
+        self.design = obs
+        d = obs.design
+        out = d.output_name
+        #: index of the controlled output among the measured signals (None: not measured)
+        self._i_guard = obs.measured.index(out) if out in obs.measured else None
         self.reset(np.zeros(obs.n_s))
 
     def reset(self, z0: np.ndarray) -> None:
         """Start at rest: :math:`\\bar\\chi = [0; z_0]`; ``skipped = 0``."""
-        self.chi_bar = np.zeros(self._n + self._ns)
-        z = np.asarray(z0, dtype=float).reshape(self._ns)
-        self.chi_bar[self._n :] = np.where(np.isfinite(z), z, 0.0)
+        obs = self.design
+        z = np.asarray(z0, dtype=float).reshape(obs.n_s)
+        self.chi_bar = np.concatenate(
+            [np.zeros(obs.n_o - obs.n_s), np.where(np.isfinite(z), z, 0.0)]
+        )
         self.chi_hat = self.chi_bar.copy()
         self.skipped = 0
+
+    def signals(
+        self, y_meas: float | np.ndarray, r: float | np.ndarray, guard: MeasurementGuard
+    ) -> tuple[float, np.ndarray]:
+        """``(r, z)``: the reference through ``guard.reference`` and the measured signals
+        ``(n_s,)``, the controlled output through ``guard.measurement`` (NaN when
+        implausible); NaN for input that cannot be read."""
+        ns = self.design.n_s
+        try:
+            rf = guard.reference(first_value(r))
+            z = np.array(y_meas, dtype=float).reshape(ns)
+            if self._i_guard is not None:
+                z[self._i_guard] = guard.measurement(float(z[self._i_guard]))
+        except (TypeError, ValueError, IndexError):
+            return math.nan, np.full(ns, math.nan)
+        return rf, z
 
     def correct(self, z: np.ndarray | float) -> bool:
         """:math:`\\hat\\chi = \\bar\\chi + L (z - C_o \\bar\\chi)`; a non-finite ``z`` skips
         it (:math:`\\hat\\chi = \\bar\\chi`, counted).  Returns whether it corrected.
         ``z`` is ``(n_s,)``, or a float for one signal."""
-        if isinstance(z, float):
-            if math.isfinite(z):
-                self.chi_hat = self.chi_bar + self._L0 * (z - self.chi_bar[-1])
-                return True
+        obs = self.design
+        z = np.asarray(z, dtype=float).reshape(obs.n_s)
+        if not np.isfinite(z).all():
             self.chi_hat = self.chi_bar.copy()
             self.skipped += 1
             return False
-        ok = bool(np.all(np.isfinite(z)))
-        if ok:
-            self.chi_hat = self.chi_bar + self._L @ (z - self.chi_bar[self._n :])
-        else:
-            self.chi_hat = self.chi_bar.copy()
-            self.skipped += 1
-        return ok
+        n = obs.n_o - obs.n_s  # C_o picks the signals out of [dx_m; z]
+        self.chi_hat = self.chi_bar + obs.L @ (z - self.chi_bar[n:])
+        return True
 
-    def predict(self, du: float) -> None:
+    def predict(self, du: float | np.ndarray) -> None:
         """:math:`\\bar\\chi^+ = A_o \\hat\\chi + B_o \\Delta u_a` (the applied increment)."""
-        self.chi_bar = self._A @ self.chi_hat + self._B * du
+        obs = self.design
+        self.chi_bar = obs.A @ self.chi_hat + obs.B @ np.atleast_1d(du)
+
+    @property
+    def y_hat(self) -> np.ndarray:
+        """The estimated controlled output :math:`\\hat y = M \\hat z` ``(n_y,)``."""
+        obs = self.design
+        return obs.M @ self.chi_hat[obs.n_o - obs.n_s :]
+
+    def telemetry(self) -> dict[str, float]:
+        """``skipped_corrections``, ``y_hat``, ``dx_hat[i]``, ``z_hat[<signal>]``."""
+        obs = self.design
+        n = obs.n_o - obs.n_s
+        chi = self.chi_hat
+        tele = {"skipped_corrections": float(self.skipped), "y_hat": float(self.y_hat[0])}
+        tele |= {f"dx_hat[{i}]": float(chi[i]) for i in range(n)}
+        tele |= {f"z_hat[{name}]": float(chi[n + j]) for j, name in enumerate(obs.measured)}
+        return tele

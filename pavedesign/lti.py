@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -525,40 +525,6 @@ def apply_rows(rows: Rows, v: list) -> list:
             s = t if s is None else s + t
         out.append(0.0 if s is None else s)
     return out
-
-
-def compile_rows(rows: Rows) -> Callable[[Sequence[float]], list[float]]:
-    """:func:`apply_rows` for floats, as one Python expression compiled once.
-
-    The function returned evaluates, for each row, the same terms in the same column
-    order as :func:`apply_rows` (``a * v[j]``, or ``v[j]`` itself for a coefficient of
-    one, summed left to right; a row without terms gives ``0.0``), so its result equals
-    ``apply_rows(rows, v)`` bit for bit; it only saves the interpreter's loop over the
-    terms (a controller's hot path).  The coefficients are written with ``repr``, which
-    round-trips a float exactly.  Rows with a non-finite coefficient (no design has
-    one) fall back to :func:`apply_rows`.
-
-    Parameters
-    ----------
-    rows
-        Rows of :func:`law_rows`.
-
-    Returns
-    -------
-    callable
-        ``f(v) -> list`` with ``f(v) == apply_rows(rows, v)`` for every float ``v``.
-    """
-    if not all(math.isfinite(a) for row in rows for _, a in row):
-        return lambda v: apply_rows(rows, list(v))
-
-    def term(j: int, a: float) -> str:
-        return f"v[{int(j)}]" if a == 1.0 else f"({float(a)!r}) * v[{int(j)}]"
-
-    exprs = [" + ".join(term(j, a) for j, a in row) if row else "0.0" for row in rows]
-    fn: Callable[[Sequence[float]], list[float]] = eval(  # noqa: S307
-        f"lambda v: [{', '.join(exprs)}]", {"__builtins__": {}}
-    )
-    return fn
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ import numpy as np
 import scipy.optimize
 
 from .checks import (
+    DEFAULT_VALVE_RANGE,
     MeasurementGuard,
     SignalLimits,
     check_ms_max,
@@ -149,8 +150,8 @@ class PID:
         gains: PIDGains = DEFAULT_GAINS,
         dt: float = DEFAULT_DT,
         *,
-        u_min: float = 0.0,
-        u_max: float = 24.0,
+        u_min: float = DEFAULT_VALVE_RANGE[0],
+        u_max: float = DEFAULT_VALVE_RANGE[1],
         Tt: float = 0.5,
         b: float = 1.0,
         name: str = "pid",

@@ -20,8 +20,7 @@ from pavedesign.dmpc import (
     design_for_plant,
 )
 from pavedesign.dmpc.constrained import INPUT_LIMIT
-from pavedesign.dmpc.qp import OSQP_INFTY
-from pavedesign.dmpc.qp_problem import SharedDataBackend
+from pavedesign.dmpc.qp_problem import OSQP_INFTY
 from pavedesign.errors import SettingsError
 from pavedesign.loop import Measurement, as_loop_controller
 
@@ -431,19 +430,19 @@ def test_wrong_polish_is_caught_by_the_certificate(plant, designs):
     finds the optimum, and every applied u equals DAQP's."""
     d, sd = designs["fast"]
     ctrl = ConstrainedDMPC(d, settings=QPSettings(eps_abs=0.5, eps_rel=0.5))
-    ws, backend = ctrl.backend._ws, ctrl.backend
+    ws, backend = ctrl.backend._osqp, ctrl.backend
     log = []
 
-    class Recording:  # the workspace, logging the stage and the residual of each solve
+    class Recording:  # the osqp.OSQP workspace, logging the stage and residual of a solve
         def __getattr__(self, k):
             return getattr(ws, k)
 
-        def solve(self):
-            ws.solve()
-            res = max(ws.info.prim_res, ws.info.dual_res)
-            log.append((backend._mode, res))
+        def solve(self, **kw):
+            res = ws.solve(**kw)
+            log.append((backend._mode, max(res.info.prim_res, res.info.dual_res)))
+            return res
 
-    backend._ws = Recording()
+    backend._osqp = Recording()
     n_active = 0
     for _u, tele, rec in active_run(plant, sd, ctrl, n=400):
         if tele["qp_skipped"] == 0.0:
@@ -522,102 +521,36 @@ class Delegating:
         return self.inner.solve(p1, cold=cold)
 
 
-def test_osqp_extension_is_reachable():
-    """osqp's private compiled workspace (``osqp.OSQP._solver``, read in one adapter,
-    pavedesign.dmpc.osqp_backend._extension_workspace) is there on the installed osqp.
-    If an osqp release removes or changes it, the back end silently uses the public API
-    (same answers, about 40 us slower per solve): this test says so loudly."""
-    import osqp
-
-    be = OSQPBackend()
-    be.setup(
-        ConstrainedQP(
-            P=np.eye(1), A=np.eye(1), q_map=np.zeros((1, 1)), l_map=-np.ones((1, 1)),
-            u_map=np.ones((1, 1)), z_free_map=np.zeros((1, 1)), du_free_map=np.zeros((1, 1)),
-            du_of_z=np.zeros((1, 1)), n_eta=1,
-        )
-    )  # fmt: skip
-    assert be.extension, (
-        f"osqp {osqp.__version__}: osqp.OSQP()._solver is missing or lacks update_data_vec/"
-        "solve/update_rho/warm_start/update_settings/get_settings; update "
-        "pavedesign.dmpc.osqp_backend._extension_workspace or drop it"
-    )
-
-
-@pytest.mark.parametrize("variant", ["public_api", "foreign_backend"])
-def test_osqp_paths_agree(plant, designs, variant):
-    """Direct workspace calls and the public osqp.OSQP API give the same inputs bit for bit;
-    an OSQPBackend behind a foreign object (the protocol alone, no special case in the
-    controller) gives the same too."""
+def test_a_foreign_backend_gives_the_same_inputs(plant, designs):
+    """An OSQPBackend behind a foreign object (the protocol alone, no special case in the
+    controller) gives the same inputs, statuses and solutions bit for bit."""
     d, sd = designs["fast"]
-    fast = ConstrainedDMPC(d)
-    assert fast.backend.extension
-    if variant == "public_api":
-        other = ConstrainedDMPC(d, backend=OSQPBackend(use_extension=False))
-        assert not other.backend.extension
-    else:
-        other = ConstrainedDMPC(d, backend=Delegating())
-        # solve_data on the stacked product / solve(p1)
-        assert fast._solve_data is not None and other._solve_data is None
-        assert isinstance(fast.backend, SharedDataBackend)
-        assert not isinstance(other.backend, SharedDataBackend)
-    # public_api: the same stacked product feeds both workspaces, so the data and hence
-    # the iterates are the same bit for bit.  foreign_backend: solve(p1) forms data_map @ p1
-    # on its own, and BLAS may round a row of that product differently from the same row
-    # inside the controller's taller stacked product (its blocking differs): the certified
-    # optimum then agrees to rounding, 1e-9 V (the KKT certificate's tolerance).
-    exact = variant == "public_api"
+    own, other = ConstrainedDMPC(d), ConstrainedDMPC(d, backend=Delegating())
     n_active = 0
     for (ua, ta, ra), (ub, tb, rb) in zip(
-        active_run(plant, sd, fast, n=250), active_run(plant, sd, other, n=250), strict=True
+        active_run(plant, sd, own, n=250), active_run(plant, sd, other, n=250), strict=True
     ):
-        assert ua == ub if exact else abs(ua - ub) <= 1e-9
-        assert ta["qp_status"] == tb["qp_status"] and ta["qp_certified"] == tb["qp_certified"]
-        if exact:
-            assert ta["qp_iterations"] == tb["qp_iterations"]
+        assert ua == ub and ta == tb
         if not ra.skipped:
             n_active += 1
-            if exact:
-                assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
-            else:
-                np.testing.assert_allclose(ra.z, rb.z, rtol=0, atol=1e-9)
+            assert np.array_equal(ra.z, rb.z) and np.array_equal(ra.y, rb.y)
     assert n_active >= 10
 
 
-def test_osqp_data_buffer_gives_the_solve_of_p1(plant, designs):
-    """OSQPBackend.solve_data on ``data_map @ p1`` written by the caller into the buffer of
-    use_data_buffer is solve(p1) bit for bit (two back ends, the same closed-loop QPs);
-    a wrong buffer, or data_map before setup, raises naming the fix."""
-    d, sd = designs["fast"]
-    ctrl = ConstrainedDMPC(d)
-    p1s = []
-    for _u, tele, _rec in active_run(plant, sd, ctrl, n=250):
-        if tele["qp_skipped"] == 0.0:
-            p1s.append(ctrl._p.copy())  # the step's p1, still in the controller's buffer
-    assert len(p1s) >= 10
-    with pytest.raises(SettingsError, match="call setup"):
-        OSQPBackend().data_map  # noqa: B018
-    a, b = OSQPBackend(), OSQPBackend()
-    a.setup(ctrl.qp)
-    b.setup(ctrl.qp)
-    St = b.data_map
-    assert not St.flags.writeable and St.shape[1] == ctrl.qp.n_param
-    for bad in (
-        np.empty(St.shape[0] + 1),
-        np.empty(2 * St.shape[0])[::2],
-        np.empty(St.shape[0], int),
-    ):
-        with pytest.raises(SettingsError, match="writable contiguous float64 vector"):
-            b.use_data_buffer(bad)
-    outer = np.zeros(St.shape[0] + 3)  # a slice of a larger buffer, as the controller's
-    b.use_data_buffer(outer[2 : 2 + St.shape[0]])
-    for i, p1 in enumerate(p1s):
-        ra = a.solve(p1, cold=i == 0)
-        np.dot(St, p1, out=outer[2 : 2 + St.shape[0]])
-        rb = b.solve_data(cold=i == 0)
-        assert ra.status == rb.status and ra.certified == rb.certified
-        assert np.array_equal(ra.x, rb.x) and np.array_equal(ra.y, rb.y)
-    assert outer[0] == outer[1] == outer[-1] == 0.0  # nothing written outside the slice
+def test_valve_limits_default_to_the_design(plant):
+    """ConstrainedDMPC(design) takes design.valve_range; explicit limits win."""
+    d = design_for_plant(plant, dt=0.1, r_w=1.0)
+    narrow = dataclasses.replace(d, valve_range=(2.0, 10.0))
+    c = ConstrainedDMPC(narrow)
+    assert (c.u_min[0], c.u_max[0]) == (2.0, 10.0)
+    assert np.max(c.qp.u_map[:10, -1]) == 10.0 and np.min(c.qp.l_map[:10, -1]) == 2.0
+    assert ConstrainedDMPC(narrow, 1.0, 12.0).u_max[0] == 12.0
+    c.reset(None, 5.0)
+    for _ in range(50):  # a reference far above what 10 V reaches: the limit holds
+        u = c.step(plant.steady_state(5.0), 0.5, 50.0)
+        assert 2.0 <= u <= 10.0
+    with pytest.raises(SettingsError, match="outside"):
+        c.reset(None, 11.0)
 
 
 def test_preconditioning_off_gives_the_same_optimum(plant, designs):
@@ -669,13 +602,6 @@ def test_osqp_backend_known_answer_and_psd_hessian():
     np.testing.assert_allclose(P @ res.x + q + A.T @ res.y, 0.0, atol=1e-10)
     np.testing.assert_allclose(res.y, [0.5, 0.5, 0.0], atol=1e-10)
     assert res.primal_residual <= 1e-9 and res.dual_residual <= 1e-9  # the certificate's
-    # the duals are formed when first read (issue 14), and stay the same frozen array
-    # (p1 = 2 doubles q and the bounds: x = (1, 4), y = (1, 1, 0))
-    first = be.solve(np.ones(1), cold=True)  # y not read before the next solve
-    second = be.solve(np.full(1, 2.0), cold=True)
-    np.testing.assert_allclose(first.y, [0.5, 0.5, 0.0], atol=1e-10)
-    np.testing.assert_allclose(second.y, [1.0, 1.0, 0.0], atol=1e-10)
-    assert isinstance(first, QPSolution) and first.y is first.y
     for name in ("y", "x", "found"):
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(res, name, None)
@@ -742,9 +668,26 @@ def test_from_settings_is_the_keyword_controller(plant, designs):
         ConstrainedDMPC.from_settings(d, {"window": 7})
 
 
-def test_qp_solution_is_frozen():
-    sol = QPSolution(True, QPStatus.SOLVED, np.zeros(2), np.zeros(1), 0.0, 0.0, True, 3)
+def test_qp_solution_owns_the_certificate():
+    """QPSolution is frozen; is_optimal is the one KKT rule (absolute, then relative to
+    1 + |q|_inf; NaN never passes); certified is that rule at the back end's tol; kkt
+    gives the residuals of a known answer."""
+    sol = QPSolution(True, QPStatus.SOLVED, np.zeros(2), np.zeros(1), 2e-9, 1e-10, 3, 1e-9, 9.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        sol.found = False
-    assert sol == QPSolution(True, QPStatus.SOLVED, sol.x, sol.y, 0.0, 0.0, True, 3)
-    assert math.isnan(QPSolution(False, QPStatus.MAX_ITER, None).primal_residual)
+        sol.found = False  # type: ignore[misc]
+    assert not sol.is_optimal(1e-9 / 10.1)  # 2e-9 > 1e-10 * (1 + 9)
+    assert sol.is_optimal(1e-9) and sol.certified  # 2e-9 <= 1e-9 * (1 + 9)
+    assert not dataclasses.replace(sol, q_norm=0.5).certified  # 2e-9 > 1.5e-9
+    assert not dataclasses.replace(sol, tol=math.nan).certified  # no certificate
+    assert not dataclasses.replace(sol, found=False).certified
+    assert not QPSolution(False, QPStatus.MAX_ITER, None).is_optimal(1.0)  # NaN residuals
+    # min x0^2/2 - x0 - x1 s.t. x0 <= 0.5, 2 x1 <= 4: x = (0.5, 2), y = (0.5, 0.5, 0)
+    P = np.diag([1.0, 0.0])
+    A = np.array([[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]])
+    qp = constant_qp(P, A, [-1.0, -1.0], [-OSQP_INFTY] * 3, [0.5, 4.0, OSQP_INFTY])
+    one = np.ones(1)
+    assert QPSolution.kkt(qp, one, np.array([0.5, 2.0]), np.array([0.5, 0.5, 0.0])) == (
+        0.0, 0.0, 1.0,
+    )  # fmt: skip
+    pr, dr, _ = QPSolution.kkt(qp, one, np.array([0.6, 2.0]), np.array([0.5, 0.5, 0.0]))
+    assert pr == pytest.approx(0.1, abs=1e-15) and dr == pytest.approx(0.1, abs=1e-15)

@@ -132,7 +132,7 @@ def test_design_needs_no_solver():
     [
         ({"u_min": 24.0, "u_max": 0.0}, "u_min"),
         ({"u_min": math.nan}, "u_min"),
-        ({"u_max": None}, "u_max"),
+        ({"u_max": math.inf}, "u_max"),
         ({"window": 0}, "window"),
         ({"y_window": 1.5}, "y_window"),
         ({"du_max": -0.1}, "du_max"),

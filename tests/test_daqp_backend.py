@@ -20,9 +20,8 @@ import pytest
 import qpsolvers
 
 from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
-from pavedesign.dmpc.daqp_backend import DAQP_STATUS, DaqpBackend
-from pavedesign.dmpc.qp import OSQP_INFTY, QPStatus
-from pavedesign.dmpc.qp_problem import ConstrainedQP, QPBackend
+from pavedesign.dmpc.backends.daqp import DAQP_STATUS, DaqpBackend
+from pavedesign.dmpc.qp_problem import OSQP_INFTY, ConstrainedQP, QPBackend, QPStatus
 from pavedesign.errors import SettingsError
 
 # Agreement with the references: both solvers stop at the exact optimum up to their

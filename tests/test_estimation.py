@@ -174,7 +174,7 @@ def test_controller_protocol_nan_and_telemetry(plant, design, kd):
     assert tele["z_hat[load_t]"] == pytest.approx(tele["y_hat"], rel=1e-14)
     assert 0.0 <= u1 <= 24.0 and 0.0 <= u2 <= 24.0
     # NaN: the correction is skipped, the law runs on the prediction
-    chi_bar = np.array(c._zeta[: kd.n_o])
+    chi_bar = c._obs.chi_bar.copy()  # the prediction the NaN sample falls back on
     u3 = c.step(math.nan, 4.0)
     tele = c.telemetry()
     assert tele["measurement_ok"] == 0.0 and tele["skipped_corrections"] == 1.0

@@ -83,23 +83,22 @@ def test_bad_inputs_named():
         sys.discretize(0.1, "tustin")
 
 
-def test_compiled_rows_equal_apply_rows_bit_for_bit(plant):
-    """compile_rows evaluates the law of law_rows exactly as apply_rows (the hot path of
-    DMPCController.step; apply_rows is what the generated C mirrors)."""
+def test_law_rows_are_the_law_term_by_term(plant):
+    """apply_rows(law_rows(law)) is the law's product [C, D] v, term by term (what the
+    generated C sums): equal to rounding, 1e-13 of the sum of the terms' magnitudes
+    (another summation order); a row without terms gives 0.0."""
     from pavedesign.dmpc import design_for_plant
-    from pavedesign.lti import apply_rows, compile_rows, law_rows
+    from pavedesign.lti import apply_rows, law_rows
 
-    u_rows, z_rows = law_rows(design_for_plant(plant, dt=0.01, r_w=1e-3).law())
-    # and a row without terms, a unit term between others, a subnormal coefficient
-    rows = (u_rows, z_rows, ((),), (((0, -2.5), (3, 1.0), (1, 5e-324)),))
+    law = design_for_plant(plant, dt=0.01, r_w=1e-3).law()
+    u_rows, z_rows = law_rows(law)
+    CD = np.hstack([law.C, law.D])[:, : law.n_states + law.n_inputs - law.n_outputs]
+    AB = np.hstack([law.A, law.B])
     rng = np.random.default_rng(0)
-    for rws in rows:
-        fn = compile_rows(rws)
-        width = 1 + max((j for row in rws for j, _ in row), default=0)
-        for scale in (1e-3, 1.0, 1e6, 1e300):
-            for _ in range(200):
-                v = (rng.standard_normal(width) * scale).tolist()
-                got, want = fn(v), apply_rows(rws, v)
-                assert [x.hex() for x in got] == [x.hex() for x in want]
-        v = [math.inf, math.nan] * width
-        assert np.array_equal(fn(v), apply_rows(rws, v), equal_nan=True)
+    for M, rows in ((CD, u_rows), (AB, z_rows)):
+        for scale in (1e-3, 1.0, 1e6):
+            v = rng.standard_normal(M.shape[1]) * scale
+            got = np.array(apply_rows(rows, v.tolist()))
+            tol = 1e-13 * (np.abs(M) @ np.abs(v)) + 1e-300
+            assert np.all(np.abs(got - M @ v) <= tol)
+    assert apply_rows(((),), [1.0]) == [0.0]

@@ -7,22 +7,21 @@
 - :func:`design_constrained` (:class:`ConstrainedSettings`) -> frozen
   :class:`ConstrainedQP`, the constrained law's QP as data (no solver);
 - :class:`ConstrainedDMPC`: the QP in the Laguerre coefficients every sample (OSQP, DAQP or
-  qpsolvers back ends of :class:`QPBackend`, :class:`QPStatus`), the valve range never left;
+  qpsolvers back ends of :mod:`.backends`, :class:`QPBackend`, :class:`QPStatus`), the
+  valve range never left;
 - :func:`classical_dmpc`: Wang's chapter-1 DMPC, the baseline of the comparisons.
 
 See ``docs/dmpc.md`` for the formulation and where it departs from the paper's print.
 """
 
 from .augmented import augmented_model
+from .backends import DaqpBackend, OSQPBackend, QPSettings, QpsolversBackend, make_backend
 from .classical import ClassicalDMPC, classical_dmpc
 from .constrained import ConstrainedDMPC, QPRecord
 from .constrained_design import ConstrainedSettings, design_constrained
 from .controller import DMPCController
 from .design import DEFAULT_R_W, DMPCDesign, design_dmpc, design_for_plant
-from .osqp_backend import OSQPBackend
-from .qp import QPSettings, make_backend
 from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
-from .qpsolvers_backend import QpsolversBackend
 
 __all__ = [
     "DEFAULT_R_W",
@@ -32,6 +31,7 @@ __all__ = [
     "ConstrainedSettings",
     "DMPCController",
     "DMPCDesign",
+    "DaqpBackend",
     "OSQPBackend",
     "QPBackend",
     "QPRecord",

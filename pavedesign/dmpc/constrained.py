@@ -35,43 +35,23 @@ whether the next solve starts cold, and its counters.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..checks import MeasurementGuard, SignalLimits
+from ..checks import MeasurementGuard, SignalLimits, first_value
 from ..errors import SettingsError
 from ..loop import Measurement
+from .backends import QPSettings, make_backend
 from .constrained_design import ConstrainedSettings, check_design, design_constrained
 from .design import DMPCDesign
-from .qp import QPSettings, make_backend
-from .qp_problem import (
-    USABLE,
-    ConstrainedQP,
-    QPBackend,
-    QPSolution,
-    QPStatus,
-    SharedDataBackend,
-)
+from .qp_problem import ConstrainedQP, QPBackend, QPSolution, QPStatus
 
 if TYPE_CHECKING:  # estimation imports dmpc.design: for the annotations only
     from ..estimation import ObserverDesign, ObserverState
 
 __all__ = ["INPUT_LIMIT", "ConstrainedDMPC", "QPRecord"]
-
-_subtract = np.subtract
-_isfinite = math.isfinite
-
-#: The statuses of the hot path as module constants (reading an attribute of the enum
-#: class, ``QPStatus.SOLVED``, costs 70 ns; a module global 7 ns).
-_SOLVED = QPStatus.SOLVED
-_NON_FINITE_INPUT = QPStatus.NON_FINITE_INPUT
-_SOLVER_ERROR = QPStatus.SOLVER_ERROR
-_F64 = np.dtype(float)
-#: ``_rec`` of a skipped step: no solution, solved, 0 iterations, skipped, certified.
-_SKIPPED = (None, _SOLVED, 0, True, True)
 
 INPUT_LIMIT = 1e100
 """Largest magnitude of a measured state component, of ``y - r`` and of ``r`` that
@@ -79,10 +59,9 @@ INPUT_LIMIT = 1e100
 +-1e100 is a bad sample (the previous input is held, status ``NON_FINITE_INPUT``).
 Physical values are many orders below it (the largest state, the pressure, is about
 1e7 Pa); it keeps every QP data value (``q``, ``l``, ``u``, a bounded linear map of the
-sample) many orders below overflow, so no solver's arithmetic overflows.  Issue 20: a
-measurement of about 1e265 overflowed the QP data of the generated C step, whose dense
-active set then wrote out of bounds.  The generated C (``PAVE_CDMPC_INPUT_LIMIT``) is
-given this value by :mod:`pavedesign.codegen.cdmpc`: the one rule of both."""
+sample) many orders below overflow, so no solver's arithmetic overflows.  The generated
+C (``PAVE_CDMPC_INPUT_LIMIT``) is given this value by :mod:`pavedesign.codegen.cdmpc`:
+the one rule of both."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +77,7 @@ class QPRecord:
         Primal solution ``[eta; s]`` and duals (OSQP sign convention), or ``None``
         when no solution was available.
     status
-        :class:`~pavedesign.dmpc.qp.QPStatus`.
+        :class:`~pavedesign.dmpc.qp_problem.QPStatus`.
     iterations
         Solver iterations (0 when the QP was skipped).
     skipped
@@ -106,9 +85,8 @@ class QPRecord:
         optimum (zero multipliers) and the solver was not called.
     certified
         The solution carries a KKT certificate: a skipped step (the unconstrained optimum
-        is admissible, so the multipliers are zero), or an OSQP solution whose residuals
-        passed the check of :class:`~pavedesign.dmpc.qp.QPSettings`.  ``False`` for
-        uncertified ADMM solutions and for other back ends (not checked).
+        is admissible, so the multipliers are zero), or a solution that passed its back
+        end's certificate (:attr:`~pavedesign.dmpc.qp_problem.QPSolution.certified`).
     """
 
     q: np.ndarray
@@ -122,6 +100,23 @@ class QPRecord:
     certified: bool = False
 
 
+@dataclass(frozen=True)
+class _Outcome:
+    """What one step decided (the telemetry of :meth:`ConstrainedDMPC.telemetry`)."""
+
+    status: QPStatus = QPStatus.NOT_RUN
+    iterations: int = 0
+    skipped: bool = False
+    clamped: bool = False
+    fallback: bool = False
+    du: float = 0.0
+    u_unconstrained: float = 0.0
+    slack: float = 0.0
+    certified: bool = False
+    solution: QPSolution | None = None  # the solver's answer (None: skipped or failed)
+    p1: np.ndarray | None = None  # the step's parameters (None: a bad sample)
+
+
 class ConstrainedDMPC:
     """Laguerre DMPC with input, rate and soft output constraints, one QP per sample.
 
@@ -129,22 +124,22 @@ class ConstrainedDMPC:
     ----------
     design
         A :class:`~pavedesign.dmpc.design.DMPCDesign` with ``dt``.
-    u_min, u_max, window, du_min, du_max, y_min, y_max, y_window
-        Limits and windows: the fields of
+    u_min, u_max
+        Valve limits (V, a number or one per input); ``None``: ``design.valve_range``.
+    window, du_min, du_max, y_min, y_max, y_window
+        Windows and the other limits: the fields of
         :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`.
     output_penalty, slack_weight, skip_inactive, fallback
         The other fields of :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`
-        (documented there; defaults 0-24 V, window 10, no rate or output limit, skip the
-        solver when the unconstrained optimum is admissible, unconstrained fallback).
-        NaN/inf in the measurement or reference, or a component beyond
-        :data:`INPUT_LIMIT` (1e100) in magnitude, always holds the previous input.
+        (documented there; defaults window 10, no rate or output limit, skip the solver
+        when the unconstrained optimum is admissible, unconstrained fallback).
     backend
-        ``"osqp"`` (default, :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`),
+        ``"osqp"`` (default, :class:`~pavedesign.dmpc.backends.osqp.OSQPBackend`),
         ``"daqp"`` (DAQP's own Python API), ``"qpsolvers:<solver>"`` or an object
-        following :class:`~pavedesign.dmpc.qp_problem.QPBackend` (:func:`make_backend`).
+        following :class:`~pavedesign.dmpc.qp_problem.QPBackend`
+        (:func:`~pavedesign.dmpc.backends.make_backend`).
     settings
-        :class:`~pavedesign.dmpc.qp.QPSettings` for OSQP (tolerances, the two-stage
-        solve and its KKT certificate, preconditioning).
+        :class:`~pavedesign.dmpc.backends.osqp.QPSettings` for OSQP.
     limits
         Plausible range of the measured output and reachable references
         (:meth:`pavedesign.plant.Plant.signal_limits`, one output only): an implausible
@@ -152,11 +147,10 @@ class ConstrainedDMPC:
         is clipped to the reachable range.  ``None``: only non-finite samples are bad.
     observer
         An observer of this design (:func:`pavedesign.estimation.design_kalman`): output
-        feedback, ``step(y_meas, r)`` (:meth:`step_output`).  Each sample the observer
-        corrects its prediction with the measured signals (skipped for a NaN or
-        implausible sample), the QP runs on the estimate
-        :math:`[\\Delta\\hat x_m; M\\hat z - r]`, and the observer predicts with the
-        increment applied.  ``None`` (default): full-state feedback.
+        feedback, ``step(y_meas, r)``.  Each sample the observer corrects its prediction
+        with the measured signals (skipped for a NaN or implausible sample), the QP runs
+        on the estimate :math:`[\\Delta\\hat x_m; M\\hat z - r]`, and the observer predicts
+        with the increment applied.  ``None`` (default): full-state feedback.
 
     Attributes
     ----------
@@ -167,34 +161,25 @@ class ConstrainedDMPC:
         The design, its :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`,
         the :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` built from both, and the
         back end set up with it.
+    u_min, u_max, du_min, du_max
+        The limits per input (read-only; absent rate limits are -+inf).
     measured
         The observer's signal names (``None`` without one).
     status
         :class:`~pavedesign.dmpc.qp_problem.QPStatus` of the last step.
-    last_qp
-        :class:`QPRecord` of the last step.
     clamp_count, fallback_count, step_count
         How often the final clamp changed the input, the fallback was used, and steps.
 
     Notes
     -----
-    Guarantees: :meth:`step` never raises and returns a finite input inside
-    ``[u_min, u_max]`` (a final clamp after the QP, counted in ``clamp_count``).  On a
-    fallback or a non-finite input the warm start is discarded, and the next QP starts
-    cold (``solve(p1, cold=True)``: primal from the unconstrained optimum, zero duals,
-    OSQP's ``rho`` reset), so the first clean step after a fault equals the step of a
-    fresh controller reset at the same ``x_m(k-1)``, ``u(k-1)``.  A bad input (NaN, inf
-    or beyond :data:`INPUT_LIMIT`) keeps the last valid ``x_m(k-1)``.  Between active
-    steps the back end keeps its own last solution as the warm start (OSQP: its iterate,
-    also across samples where the solver was skipped).
-
-    Hot path: one product with ``[margin_map; data_map; du_free_map]`` gives every
-    constraint margin of the unconstrained optimum (the skip test,
-    :attr:`~pavedesign.dmpc.qp_problem.ConstrainedQP.margin_map`), the back end's data
-    (``data_map`` of :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`; absent for other
-    back ends) and the unconstrained increment; only on an active sample is the back end
-    called: ``solve_data`` (its data already computed) or, for a back end without a data
-    map, ``solve`` with the parameter vector :math:`p_1 = [x_e; u(k-1); r; 1]` alone.
+    :meth:`step` reads top to bottom: the guard (:meth:`_measure`), the QP's parameters,
+    the skip test, the solve, the check of the solution (:meth:`_usable`), the fallback
+    and the final clamp (:meth:`_apply`).  It never raises and returns a finite input
+    inside ``[u_min, u_max]``.  On a fallback or a bad sample the warm start is
+    discarded and the next QP starts cold (``solve(p1, cold=True)``), so the first clean
+    step after a fault equals the step of a fresh controller reset at the same
+    ``x_m(k-1)``, ``u(k-1)``.  A bad sample (NaN, inf or beyond :data:`INPUT_LIMIT`)
+    keeps the last valid ``x_m(k-1)``.
     """
 
     name = "dmpc_constrained"
@@ -203,8 +188,8 @@ class ConstrainedDMPC:
     def __init__(
         self,
         design: DMPCDesign,
-        u_min: float | np.ndarray = 0.0,
-        u_max: float | np.ndarray = 24.0,
+        u_min: float | np.ndarray | None = None,
+        u_max: float | np.ndarray | None = None,
         *,
         window: int = 10,
         du_min: float | np.ndarray | None = None,
@@ -222,33 +207,43 @@ class ConstrainedDMPC:
         observer: ObserverDesign | None = None,
     ) -> None:
         check_design(design)
-        kw: dict[str, Any] = {
-            "u_min": u_min, "u_max": u_max, "window": window, "du_min": du_min,
-            "du_max": du_max, "y_min": y_min, "y_max": y_max, "y_window": y_window,
-            "output_penalty": output_penalty, "slack_weight": slack_weight,
-            "skip_inactive": skip_inactive, "fallback": fallback,
-        }  # fmt: skip
-        cs = ConstrainedSettings(**kw)  # converts and checks every field
+        cs = ConstrainedSettings(
+            u_min=u_min, u_max=u_max, window=window, du_min=du_min, du_max=du_max,
+            y_min=y_min, y_max=y_max, y_window=y_window, output_penalty=output_penalty,
+            slack_weight=slack_weight, skip_inactive=skip_inactive, fallback=fallback,
+        )  # fmt: skip
         self.design = design
         self.constraints = cs
         self.qp: ConstrainedQP = design_constrained(design, cs)
         self.dt = float(design.dt)  # type: ignore[arg-type]  # checked by check_design
-        m, q = design.n_u, design.n_y
-        if limits is not None and q != 1:
+        if limits is not None and design.n_y != 1:
             raise SettingsError(
-                f"limits describe one measured output; this design has {q} outputs "
-                "(pass limits=None)"
+                f"limits describe one measured output; this design has {design.n_y} "
+                "outputs (pass limits=None)"
             )
         self.guard = MeasurementGuard(limits, self.dt)
-        self._set_observer(observer)
-        self._u_lo, self._u_hi, self._du_lo, self._du_hi = cs.input_limits(m)
+        self.u_min, self.u_max, self.du_min, self.du_max = cs.input_limits(
+            design.n_u, design.valve_range
+        )
         self.backend: QPBackend = make_backend(backend, settings)
         self.backend.setup(self.qp)
-        self._set_buffers()
+        self.observer = observer
+        self.measured: tuple[str, ...] | None = None
+        self._obs: ObserverState | None = None
+        if observer is not None:
+            if getattr(observer, "design", None) is not design:
+                raise SettingsError(
+                    f"observer = {observer!r} was not designed for this design; pass "
+                    "design_kalman(plant, design) of the same DMPCDesign"
+                )
+            self.name = "dmpc_constrained_observer"
+            self.feedback = "output"
+            self.measured = tuple(observer.measured)
+            self._obs = observer.runtime()
         self.clamp_count = 0
         self.fallback_count = 0
         self.step_count = 0
-        self.reset()
+        self.reset(None, np.clip(0.0, self.u_min, self.u_max))  # at rest, in the valve range
 
     @classmethod
     def from_settings(
@@ -270,79 +265,6 @@ class ConstrainedDMPC:
         fields = {f.name: getattr(constraints, f.name) for f in dataclasses.fields(constraints)}
         return cls(design, **fields, **runtime)  # type: ignore[arg-type]
 
-    # ------------------------------------------------------------------ construction
-    def _set_observer(self, observer: ObserverDesign | None) -> None:
-        """Output feedback: keep the observer's run-time object, switch ``step``."""
-        self.observer = observer
-        self.measured: tuple[str, ...] | None = None
-        self._obs: ObserverState | None = None
-        if observer is None:
-            return
-        if getattr(observer, "design", None) is not self.design:
-            raise SettingsError(
-                f"observer = {observer!r} was not designed for this design; pass "
-                "design_kalman(plant, design) of the same DMPCDesign"
-            )
-        self.name = "dmpc_constrained_observer"
-        self.feedback = "output"
-        self.measured = tuple(observer.measured)
-        self._obs = observer.runtime()
-        self._Mrow = np.asarray(observer.M)[0]
-        out = self.design.output_name
-        self._i_guard = self.measured.index(out) if out in self.measured else None
-        self.step = self.step_output  # type: ignore[method-assign, assignment]
-
-    def _set_buffers(self) -> None:
-        """The step's work arrays: ``p1`` (with views) and ``v = [margins; du*]``."""
-        d, qp = self.design, self.qp
-        n, ne, m, nq, nc = d.n_x, d.n_e, d.n_u, d.n_y, qp.n_con
-        self._n, self._m, self._q = n, m, nq
-        self._siso = m == 1 and nq == 1
-        shared = self._shared_backend()
-        data = None if shared is None else np.asarray(shared.data_map, dtype=float)
-        nd = 0 if data is None else data.shape[0]
-        rows = [qp.margin_map] + ([] if data is None else [data]) + [qp.du_free_map]
-        self._S = np.ascontiguousarray(np.vstack(rows))
-        self._v = np.empty(self._S.shape[0])
-        self._vmg, self._vdu = self._v[: 2 * nc], self._v[2 * nc + nd :]
-        self._i_du = 2 * nc + nd
-        #: the back end's solve_data when its data comes from the product above, else None
-        self._solve_data = None if shared is None else shared.solve_data
-        if shared is not None:
-            shared.use_data_buffer(self._v[2 * nc : 2 * nc + nd])
-        self._p = np.zeros(qp.n_param)
-        self._p[-1] = 1.0
-        self._p_dx, self._p_e = self._p[:n], self._p[n:ne]
-        self._p_u, self._p_r = self._p[ne : ne + m], self._p[ne + m : ne + m + nq]
-        self._ie, self._iu, self._ir = n, ne, ne + m
-        self._xshape = (n,)
-        self._nz = qp.n_var
-        self._zshape = (qp.n_var,)
-        self._soft = qp.n_var > qp.n_eta
-        self._skip = self.constraints.skip_inactive
-        self._Nt = qp.n_eta
-        self._dz = np.ascontiguousarray(qp.du_of_z)
-        self._dz0 = self._dz[0].copy()
-        self._ulo, self._uhi = float(self._u_lo[0]), float(self._u_hi[0])
-        self._du_lo0, self._du_hi0 = float(self._du_lo[0]), float(self._du_hi[0])
-
-    def _shared_backend(self) -> SharedDataBackend | None:
-        """The back end when it takes its data from the controller's product, else ``None``.
-
-        A :class:`~pavedesign.dmpc.qp_problem.SharedDataBackend` (``data_map``,
-        ``use_data_buffer``, ``solve_data``), such as
-        :class:`~pavedesign.dmpc.osqp_backend.OSQPBackend`, whose ``data_map`` has a
-        column per parameter gets its rows stacked into the controller's one product
-        (between the margins and the unconstrained increment), which saves the back end's
-        own product on every active sample; any other back end is called with
-        ``solve(p1)``.
-        """
-        be = self.backend
-        if not isinstance(be, SharedDataBackend):
-            return None
-        data = np.asarray(be.data_map, dtype=float)
-        return be if data.ndim == 2 and data.shape[1] == self.qp.n_param else None
-
     # ------------------------------------------------------------------ the design's view
     @property
     def P(self) -> np.ndarray:
@@ -354,26 +276,6 @@ class ConstrainedDMPC:
     def A(self) -> np.ndarray:
         """Fixed constraint matrix (rows: input window, rate window, output, slack)."""
         return self.qp.A
-
-    @property
-    def u_min(self) -> np.ndarray:
-        """Valve lower limit per input (V)."""
-        return self._u_lo
-
-    @property
-    def u_max(self) -> np.ndarray:
-        """Valve upper limit per input (V)."""
-        return self._u_hi
-
-    @property
-    def du_min(self) -> np.ndarray:
-        """Rate lower limit per input (V per sample; ``-inf``: none)."""
-        return self._du_lo
-
-    @property
-    def du_max(self) -> np.ndarray:
-        """Rate upper limit per input (V per sample; ``inf``: none)."""
-        return self._du_hi
 
     @property
     def window(self) -> int:
@@ -408,7 +310,8 @@ class ConstrainedDMPC:
         ----------
         measurement
             Measurement at the start (``None``: the first step takes
-            :math:`\\Delta x_m = 0`).
+            :math:`\\Delta x_m = 0`).  With an observer: its start signals
+            (:meth:`~pavedesign.estimation.ObserverDesign.initial_signals`).
         u0
             Input the plant was held at (V), inside ``[u_min, u_max]``.
 
@@ -417,321 +320,176 @@ class ConstrainedDMPC:
         SettingsError
             For a wrong size, a non-finite value, or ``u0`` outside the valve range.
         """
+        m, n = self.design.n_u, self.design.n_x
         u = np.array(u0, dtype=float).ravel()
         if u.size == 1:
-            u = np.full(self._m, u[0])
-        if u.size != self._m or not np.all(np.isfinite(u)):
-            raise SettingsError(f"u0 = {u0!r} must be {self._m} finite value(s) (V)")
+            u = np.full(m, u[0])
+        if u.size != m or not np.all(np.isfinite(u)):
+            raise SettingsError(f"u0 = {u0!r} must be {m} finite value(s) (V)")
         if np.any(u < self.u_min - 1e-9) or np.any(u > self.u_max + 1e-9):
             raise SettingsError(
                 f"u0 = {u0!r} lies outside [u_min, u_max] = [{self.u_min}, {self.u_max}] V; "
                 "the valve cannot have been held there"
             )
         self._u_prev = np.clip(u, self.u_min, self.u_max)
-        self._u0 = float(self._u_prev[0])
-        if measurement is None or self.observer is not None:
-            self._x_prev = None
-        else:
+        self._x_prev: np.ndarray | None = None
+        if self._obs is not None and self.observer is not None:
+            self._obs.reset(self.observer.initial_signals(measurement))
+        elif measurement is not None:
             x = np.array(measurement.x, dtype=float).ravel()
-            if x.size != self._n or not np.all(np.isfinite(x)):
+            if x.size != n or not np.all(np.isfinite(x)):
                 raise SettingsError(
-                    f"measurement.x must be {self._n} finite values, got {measurement.x!r}"
+                    f"measurement.x must be {n} finite values, got {measurement.x!r}"
                 )
             self._x_prev = x
         self.guard.reset(None)  # as the C init, which takes no y0
-        if self._obs is not None and self.observer is not None:
-            self._obs.reset(self.observer.initial_signals(measurement))
-            self._x_prev = None
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
+        self._meas_ok = True
         self.status = QPStatus.NOT_RUN
-        self._rec: tuple | None = None  # (solution or None, status, iters, skipped, cert)
-        self._tele_vals = (QPStatus.NOT_RUN, 0, False, False, False, 0.0, float(u[0]), 0.0, False)
+        self._last = _Outcome(u_unconstrained=float(u[0]))
 
-    def _finish(
-        self, u: float | np.ndarray, status: QPStatus, iters: int, skipped: bool, fb: bool,
-        u_unc: float, slack: float, certified: bool,
-    ) -> float | np.ndarray:  # fmt: skip
-        """The final clamp, the counters and the telemetry of a step; the applied input."""
-        if self._m == 1:
-            # one input: u is a float (or a one-element array when there are more outputs)
-            u0 = u if type(u) is float else (float(u[0]) if isinstance(u, np.ndarray) else float(u))
-            return self._finish1(u0, status, iters, skipped, fb, u_unc, slack, certified)
-        uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
-        if not np.all(np.isfinite(uc)):
-            uc, fb = self._u_prev.copy(), True
-        clamp = bool(np.any(uc != u))
-        du = float(uc[0] - self._u_prev[0])
-        self._u_prev = uc
-        self._u0 = float(uc[0])
-        self._count(clamp, fb, status)
-        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
-        return uc.copy()
-
-    def _finish1(
-        self, u0: float, status: QPStatus, iters: int, skipped: bool, fb: bool,
-        u_unc: float, slack: float, certified: bool,
-    ) -> float:  # fmt: skip
-        """:meth:`_finish` of one input given as a float (the SISO hot path calls it)."""
-        lo, hi = self._ulo, self._uhi
-        uc0 = lo if u0 < lo else (hi if u0 > hi else u0)
-        if not math.isfinite(uc0):  # cannot happen with finite data; be safe
-            uc0, fb = self._u0, True
-        clamp = uc0 != u0
-        du = uc0 - self._u0
-        self._u0 = uc0
-        if not self._siso:
-            self._u_prev = np.array([uc0])
-        if clamp:
-            self.clamp_count += 1
-        if fb:
-            self.fallback_count += 1
-        self.step_count += 1
-        self.status = status
-        self._tele_vals = (status, iters, skipped, clamp, fb, du, u_unc, slack, certified)
-        return uc0
-
-    def _count(self, clamp: bool, fb: bool, status: QPStatus) -> None:
-        """Count the step (its clamp and fallback) and keep its status."""
-        if clamp:
-            self.clamp_count += 1
-        if fb:
-            self.fallback_count += 1
-        self.step_count += 1
-        self.status = status
-
-    def _fallback_u(self) -> float | np.ndarray:
-        """The fallback input (before the final clamp): hold, or the rate-limited law."""
-        if self._m == 1:
-            if self.fallback == "hold":
-                return self._u0
-            du = float(self._v[self._i_du])
-            lo, hi = self._du_lo0, self._du_hi0
-            return self._u0 + (lo if du < lo else (hi if du > hi else du))
-        if self.fallback == "hold":
-            return self._u_prev.copy()
-        du = np.minimum(np.maximum(self._vdu, self.du_min), self.du_max)
-        return self._u_prev + du
-
-    def step(
-        self, x_m: np.ndarray, y: float | np.ndarray, r: float | np.ndarray
-    ) -> float | np.ndarray:
+    def step(self, *signals: Any) -> float | np.ndarray:
         """One sample: build the QP from the measurement, solve, apply; never raises.
 
         Parameters
         ----------
-        x_m
-            Measured plant state ``(n,)``.
-        y
-            Measured output.
-        r
-            Reference (held over the horizon).
+        *signals
+            Full state: ``(x_m, y, r)``, the measured plant state ``(n,)``, the output
+            and the reference (held over the horizon).  With an observer:
+            ``(y_meas, r)``, the measured signals (a float for one, else in the order of
+            :attr:`measured`; NaN or an implausible load skips the correction) and the
+            reference.
 
         Returns
         -------
         float or numpy.ndarray
-            :math:`u(k)` inside ``[u_min, u_max]``.
+            :math:`u(k)` inside ``[u_min, u_max]`` (a float for one input).
         """
-        isfinite = math.isfinite
-        lim = INPUT_LIMIT
-        siso = self._siso
-        try:
-            # a float64 ndarray is its own np.asarray(x_m, dtype=float)
-            x = x_m if type(x_m) is np.ndarray and x_m.dtype is _F64 else np.asarray(x_m, float)
-            if x.shape != self._xshape:
-                x = x.reshape(self._n)
-            if siso:
-                if self._obs is not None:  # the guard was applied by step_output
-                    rf = float(r)
-                    ef = float(y) - rf
-                else:  # the one plausibility check (issue 20), then the overflow guard
-                    guard = self.guard
-                    rf = guard.reference(float(r))
-                    ef = guard.measurement(float(y)) - rf
-                # abs(v) <= lim is False for NaN.  The state: a finite sum means every
-                # component is finite (a NaN or inf makes it NaN or inf, and finite
-                # components overflow it only beyond lim), then max and min bound them.
-                # (Not x.dot(x) <= lim^2, 0.25 us faster: it warns of overflow on a huge x.)
-                xl = x.tolist()
-                ok = abs(ef) <= lim and abs(rf) <= lim and isfinite(sum(xl))
-                ok = ok and max(xl) <= lim and min(xl) >= -lim
-            else:
-                rv = np.asarray(r, dtype=float).reshape(self._q)
-                ev = np.asarray(y, dtype=float).reshape(self._q) - rv
-                ok = bool((np.abs(ev) <= lim).all() and (np.abs(rv) <= lim).all()) and bool(
-                    (np.abs(x) <= lim).all()
-                )
-        except (TypeError, ValueError, OverflowError):
-            ok = False
-        if not ok:
+        u_prev = self._u_prev
+        sample = self._measure(signals)
+        if sample is None:  # a bad sample: hold u(k-1), start the next QP cold
             self._cold = True
-            self._rec = None
-            u_hold = self._u0 if siso else self._u_prev.copy()
-            return self._finish(u_hold, _NON_FINITE_INPUT, 0, False, True, self._u0, 0.0, False)
-        p, v, u0 = self._p, self._v, self._u0
-        if siso:
-            p[self._ie] = ef
-            p[self._ir] = rf
-            p[self._iu] = u0
-        else:
-            self._p_e[:] = ev
-            self._p_r[:] = rv
-            self._p_u[:] = self._u_prev
-        x_prev = self._x_prev
-        if x_prev is None:
-            self._p_dx[:] = 0.0
-        else:
-            _subtract(x, x_prev, self._p_dx)  # positional out: 50 ns less than out=
-        self._S.dot(p, v)
-        self._x_prev = x.copy()
-        mg = self._vmg
-        feasible = mg[mg.argmin()] >= 0.0  # argmin + index: faster than min() here
-        u_unc0 = u0 + v.item(self._i_du)  # the float of float(v[i]), one call
-        if feasible and self._skip:
-            self._rec = _SKIPPED
-            if siso:
-                return self._finish1(u_unc0, _SOLVED, 0, True, False, u_unc0, 0.0, True)
-            u_unc = self._u_prev + self._vdu
-            return self._finish(u_unc, _SOLVED, 0, True, False, u_unc0, 0.0, True)
-        return self._solve(u_unc0)
-
-    def _solve(self, u_unc0: float) -> float | np.ndarray:
-        """The QP of this sample by the back end; the input, or the fallback."""
-        try:  # a foreign back end that raises or breaks the protocol must not stop the loop
-            solve_data = self._solve_data
-            if solve_data is not None:  # the data is in the controller's product already
-                sol = solve_data(cold=self._cold)
-            else:
-                sol = self.backend.solve(self._p, cold=self._cold)
-            if type(sol) is not QPSolution and not isinstance(sol, QPSolution):
-                raise TypeError(f"{type(sol).__name__} is not a QPSolution")
-            status, iters, certified = sol.status, int(sol.iterations), sol.certified is True
-            if type(status) is not QPStatus and not isinstance(status, QPStatus):
-                raise TypeError(f"status {status!r} is not a QPStatus")
-        except Exception:
-            sol, status, iters, certified = None, _SOLVER_ERROR, 0, False
-        z = None
-        if sol is not None and status in USABLE:
-            try:  # a certified SISO float64 solution: _checked's test inline, 0.2 us less
-                x = sol.x
-                fast = (
-                    certified
-                    and self._siso
-                    and isinstance(x, np.ndarray)
-                    and x.dtype is _F64
-                    and x.shape == self._zshape
-                    and sol.found is True
-                )
-            except Exception:
-                fast = False
-            if fast:
-                du = float(self._dz0.dot(x))  # its increment, finite
-                z = x if _isfinite(du) else None
-            else:
-                du, z = self._checked(sol, certified)
-            if z is None:
-                status = _SOLVER_ERROR
-        if z is not None:
-            self._rec = (sol, status, iters, False, certified)
+            out = _Outcome(QPStatus.NON_FINITE_INPUT, fallback=True,
+                           u_unconstrained=float(u_prev[0]))  # fmt: skip
+            return self._apply(u_prev, out)
+        x, e, r = sample
+        dx = x if self._x_prev is None else x - self._x_prev
+        self._x_prev = x
+        p1 = np.concatenate([dx, e, u_prev, r, [1.0]])
+        free = self.qp.free_map @ p1  # the unconstrained optimum: its margins, its increment
+        margins, du_free = free[: 2 * self.qp.n_con], free[2 * self.qp.n_con :]
+        u_unc = float(u_prev[0] + du_free[0])
+        if self.skip_inactive and margins.min() >= 0.0:
+            # the unconstrained optimum meets every row: it is the QP's optimum
+            out = _Outcome(QPStatus.SOLVED, skipped=True, u_unconstrained=u_unc,
+                           certified=True, p1=p1)  # fmt: skip
+            return self._apply(u_prev + du_free, out)
+        sol, status = self._solve(p1)
+        du = self._usable(sol)
+        if du is not None and sol is not None:
             self._cold = False
-            slack = float(z[self._Nt]) if self._soft else 0.0
-            if self._siso:
-                return self._finish1(
-                    self._u0 + du, status, iters, False, False, u_unc0, slack, certified
-                )
-            u_new = self._u_prev + du
-            return self._finish(u_new, status, iters, False, False, u_unc0, slack, certified)
-        self._rec = (None, status, iters, False, False)
-        self._cold = True
-        return self._finish(self._fallback_u(), status, iters, False, True, u_unc0, 0.0, False)
+            slack = float(sol.x[self.qp.n_eta]) if self.qp.soft else 0.0  # type: ignore[index]
+            out = _Outcome(status, sol.iterations, u_unconstrained=u_unc, slack=slack,
+                           certified=sol.certified, solution=sol, p1=p1)  # fmt: skip
+            return self._apply(u_prev + du, out)
+        self._cold = True  # the fallback: hold, or the rate-limited unconstrained law
+        if status.usable:
+            status = QPStatus.SOLVER_ERROR  # a usable status without a sane solution
+        iters = 0 if sol is None else sol.iterations
+        out = _Outcome(status, iters, fallback=True, u_unconstrained=u_unc, p1=p1)
+        if self.fallback == "hold":
+            return self._apply(u_prev, out)
+        return self._apply(u_prev + np.clip(du_free, self.du_min, self.du_max), out)
 
-    def _checked(self, sol: QPSolution, certified: bool) -> tuple[Any, np.ndarray | None]:
-        """``(du, z)`` of a solution said usable: the increment and the primal solution,
-        ``z = None`` when it is not sane.
-
-        A certified solution is checked through its increment (finite); any other through
-        the whole primal and dual solution (the sum of their squares finite)."""
+    def _measure(self, signals: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The guard: ``(x_m, y - r, r)`` of a good sample (with an observer: of the
+        corrected estimate), ``None`` for a bad one (NaN, inf, implausible, beyond
+        :data:`INPUT_LIMIT`, a wrong size)."""
+        d = self.design
         try:
-            z = sol.x
-            if sol.found is not True:
-                raise ValueError("a usable status without a solution")
-            if type(z) is not np.ndarray or z.shape != self._zshape:
-                z = np.asarray(z, dtype=float).reshape(self._nz)
-            if self._siso:
-                du: Any = float(self._dz0.dot(z))
-                ok = _isfinite(du)
+            if self._obs is not None:
+                r, z = self._obs.signals(*signals, self.guard)
+                self._meas_ok = self._obs.correct(z)
+                self._x_prev = None  # the QP's state increment is the estimate's
+                x, y = self._obs.chi_hat[: d.n_x], self._obs.y_hat
             else:
-                du = self._dz.dot(z)
-                ok = bool(np.isfinite(du).all())
-            if ok and not certified:
-                yd = sol.y  # a vector: dot (faster than @, the same sum); anything else: @
-                if yd is None:
-                    sy = 0.0
-                elif type(yd) is np.ndarray and yd.ndim == 1:
-                    sy = yd.dot(yd)  # a float64 scalar: the same sum as its float
-                else:
-                    sy = float(np.asarray(yd) @ yd)
-                ok = _isfinite(z.dot(z) + sy)
-            return (du, z) if ok else (0.0, None)
-        except (TypeError, ValueError, AttributeError):
-            return 0.0, None
+                x_m, y, r = signals
+                if d.n_y == 1:  # the one plausibility check
+                    r = self.guard.reference(first_value(r))
+                    y = self.guard.measurement(first_value(y))
+                x = np.array(x_m, dtype=float).reshape(d.n_x)
+            r = np.asarray(r, dtype=float).reshape(d.n_y)
+            e = np.asarray(y, dtype=float).reshape(d.n_y) - r
+        except (TypeError, ValueError, OverflowError, IndexError):
+            return None
+        ok = all(np.all(np.abs(v) <= INPUT_LIMIT) for v in (x, e, r))  # False for NaN
+        return (x, e, r) if ok else None
 
+    def _solve(self, p1: np.ndarray) -> tuple[QPSolution | None, QPStatus]:
+        """The back end's answer and its status (``SOLVER_ERROR`` for a back end that
+        raises or breaks the protocol: the loop must not stop)."""
+        try:
+            sol = self.backend.solve(p1, cold=self._cold)
+            if not isinstance(sol, QPSolution) or not isinstance(sol.status, QPStatus):
+                raise TypeError(f"{sol!r} is not a QPSolution with a QPStatus")
+            return sol, sol.status
+        except Exception:
+            return None, QPStatus.SOLVER_ERROR
+
+    def _usable(self, sol: QPSolution | None) -> np.ndarray | None:
+        """The increment :math:`L(0)^T\\eta` of a solution, or ``None`` when it is not
+        to be applied: an unusable status, no primal of the QP's size, a non-finite
+        increment, or (without a certificate) a non-finite primal or dual."""
+        if sol is None or not sol.status.usable or sol.found is not True:
+            return None
+        try:
+            z = np.asarray(sol.x, dtype=float).reshape(self.qp.n_var)
+            du = self.qp.du_of_z @ z
+            finite = np.isfinite(du).all()
+            if finite and not sol.certified:
+                y = np.zeros(0) if sol.y is None else np.asarray(sol.y, dtype=float)
+                finite = np.isfinite(z).all() and np.isfinite(y).all()
+        except (TypeError, ValueError, AttributeError):
+            return None
+        return du if finite else None
+
+    def _apply(self, u: np.ndarray, out: _Outcome) -> float | np.ndarray:
+        """The final clamp to the valve range, the counters and the observer's
+        prediction; the applied input."""
+        u_prev = self._u_prev
+        uc = np.clip(u, self.u_min, self.u_max)
+        fallback = out.fallback
+        if not np.isfinite(uc).all():  # cannot happen with finite data; be safe
+            uc, fallback = u_prev.copy(), True
+        clamped = bool(np.any(uc != u))
+        self._last = dataclasses.replace(
+            out, clamped=clamped, fallback=fallback, du=float(uc[0] - u_prev[0])
+        )
+        self.clamp_count += clamped
+        self.fallback_count += fallback
+        self.step_count += 1
+        self.status = out.status
+        if self._obs is not None:
+            self._obs.predict(uc - u_prev)
+        self._u_prev = uc
+        return float(uc[0]) if uc.size == 1 else uc.copy()
+
+    # ------------------------------------------------------------------ read-outs
     @property
     def last_qp(self) -> QPRecord | None:
         """The QP of the last step (``None`` before the first step or after a bad input)."""
-        if self._rec is None:
+        out = self._last
+        if out.p1 is None:
             return None
-        # _rec belongs to the last step, whose p1 is still in _p (a bad input, which
-        # returns before _p is written, sets _rec = None)
-        sol, status, iters, skipped, certified = self._rec
-        p1 = self._p.copy()
-        q, lo, hi = self.qp.data(p1)
+        q, lo, hi = self.qp.data(out.p1)
         z: np.ndarray | None = None
-        yd: np.ndarray | None = None
-        if skipped:
-            z, yd = self.qp.z_free_map @ p1, np.zeros(self.qp.n_con)
-        elif sol is not None:
-            z = np.array(sol.x, dtype=float).reshape(self._nz)
-            yd = None if sol.y is None else np.array(sol.y, dtype=float)
-        return QPRecord(q, lo, hi, z, yd, status, iters, skipped, certified)
-
-    def step_output(self, y_meas: float | np.ndarray, r: float) -> float | np.ndarray:
-        """One sample with the observer (output feedback); never raises.
-
-        Parameters
-        ----------
-        y_meas
-            The measured signals: a float for one, else an array in the order of
-            :attr:`measured`.  NaN (or an implausible load) skips the correction.
-        r
-            Reference of the controlled output.
-
-        Returns
-        -------
-        float
-            :math:`u(k)` inside ``[u_min, u_max]``.
-        """
-        obs = cast("ObserverState", self._obs)  # set by _set_observer, which binds this step
-        ns = len(self.measured or ())
-        z: float | np.ndarray
-        try:
-            if ns == 1 and self._i_guard == 0 and isinstance(y_meas, float | int):
-                rf = self.guard.reference(float(r))  # the SISO fast path
-                z = self.guard.measurement(float(y_meas))
-            else:
-                rf = self.guard.reference(float(np.ravel(np.asarray(r, dtype=float))[0]))
-                z = np.array(y_meas, dtype=float).reshape(ns)
-                if self._i_guard is not None:
-                    z[self._i_guard] = self.guard.measurement(float(z[self._i_guard]))
-        except (TypeError, ValueError, IndexError):
-            rf, z = math.nan, np.full(ns, np.nan)
-        self._meas_ok = obs.correct(z)
-        chi = obs.chi_hat
-        n = self._n
-        u_before = self._u0
-        self._x_prev = np.zeros(n)  # the QP's state increment is the estimate's
-        u = ConstrainedDMPC.step(self, chi[:n], float(self._Mrow @ chi[n:]), rf)
-        obs.predict(self._u0 - u_before)
-        return u
+        y: np.ndarray | None = None
+        if out.skipped:
+            z, y = self.qp.z_free_map @ out.p1, np.zeros(self.qp.n_con)
+        elif out.solution is not None and not out.fallback:
+            z = np.array(out.solution.x, dtype=float).reshape(self.qp.n_var)
+            y = None if out.solution.y is None else np.array(out.solution.y, dtype=float)
+        return QPRecord(q, lo, hi, z, y, out.status, out.iterations, out.skipped, out.certified)
 
     def telemetry(self) -> dict[str, float]:
         """Last step: ``qp_status`` (code of :class:`QPStatus`), ``qp_iterations``,
@@ -739,48 +497,30 @@ class ConstrainedDMPC:
         :attr:`QPRecord.certified`), ``clamp_used``, ``fallback_used`` (0/1), cumulative
         ``clamp_count``/``fallback_count``, ``du`` (V, applied increment),
         ``u_unconstrained`` (V, the unconstrained law's input), ``slack``; the guard's
-        ``bad_samples``, ``sensor_fault``, ``r_limited``."""
-        status, iters, skipped, clamp, fb, du, u_unc, slack, certified = self._tele_vals
-        return (
-            self.guard.telemetry()
-            | {
-                "qp_status": float(int(status)),
-                "qp_iterations": float(iters),
-                "qp_skipped": float(skipped),
-                "qp_certified": float(certified),
-                "clamp_used": float(clamp),
-                "fallback_used": float(fb),
-                "clamp_count": float(self.clamp_count),
-                "fallback_count": float(self.fallback_count),
-                "du": float(du),
-                "u_unconstrained": float(u_unc),
-                "slack": float(slack),
-            }
-            | self._observer_telemetry()
-        )
-
-    def _observer_telemetry(self) -> dict[str, float]:
-        """``measurement_ok``, ``skipped_corrections``, ``y_hat``, ``dx_hat[i]``,
-        ``z_hat[<signal>]`` with an observer; else nothing."""
-        if self._obs is None:
-            return {}
-        chi, n = self._obs.chi_hat, self._n
-        tele = {
-            "measurement_ok": float(getattr(self, "_meas_ok", True)),
-            "skipped_corrections": float(self._obs.skipped),
-            "y_hat": float(self._Mrow @ chi[n:]),
+        ``bad_samples``, ``sensor_fault``, ``r_limited``; with an observer
+        ``measurement_ok``, ``skipped_corrections``, ``y_hat``, ``dx_hat[i]``,
+        ``z_hat[<signal>]``."""
+        out = self._last
+        tele = self.guard.telemetry() | {
+            "qp_status": float(int(out.status)),
+            "qp_iterations": float(out.iterations),
+            "qp_skipped": float(out.skipped),
+            "qp_certified": float(out.certified),
+            "clamp_used": float(out.clamped),
+            "fallback_used": float(out.fallback),
+            "clamp_count": float(self.clamp_count),
+            "fallback_count": float(self.fallback_count),
+            "du": out.du,
+            "u_unconstrained": out.u_unconstrained,
+            "slack": out.slack,
         }
-        for i in range(n):
-            tele[f"dx_hat[{i}]"] = float(chi[i])
-        for j, name in enumerate(self.measured or ()):
-            tele[f"z_hat[{name}]"] = float(chi[n + j])
+        if self._obs is not None:
+            tele |= {"measurement_ok": float(self._meas_ok)} | self._obs.telemetry()
         return tele
 
     @property
     def u_prev(self) -> np.ndarray:
         """The input applied at the last step, :math:`u(k-1)`."""
-        if self._m == 1:
-            return np.array([self._u0])
         return self._u_prev.copy()
 
     @property

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..checks import (
+    DEFAULT_VALVE_RANGE,
     check_choice,
     check_limit_vector,
     check_positive,
@@ -71,7 +72,8 @@ class ConstrainedSettings:
     Attributes
     ----------
     u_min, u_max
-        Valve range (V), ``u_min < u_max`` (default 0 and 24 V).
+        Valve range (V), ``u_min < u_max``; ``None`` (default): the design's
+        ``valve_range``.
     window
         Constraint window :math:`N_w` (samples, >= 1; default 10 = 1 s at 0.1 s): the
         input (and rate) limits hold on :math:`u(k), \\dots, u(k+N_w-1)`.  The first row
@@ -105,8 +107,8 @@ class ConstrainedSettings:
         to the valve range; ``"hold"`` the previous input.
     """
 
-    u_min: Limit = 0.0
-    u_max: Limit = 24.0
+    u_min: Limit | None = None
+    u_max: Limit | None = None
     window: int = 10
     du_min: Limit | None = None
     du_max: Limit | None = None
@@ -120,12 +122,11 @@ class ConstrainedSettings:
 
     def __post_init__(self) -> None:
         put = object.__setattr__
-        for name in ("u_min", "u_max"):
-            put(self, name, _limit(name, getattr(self, name), None))
-        for name in ("du_min", "du_max", "y_min", "y_max"):
+        for name in ("u_min", "u_max", "du_min", "du_max", "y_min", "y_max"):
             put(self, name, _limit(name, getattr(self, name), math.nan))
-        for lo, hi in _pairs(self.u_min, self.u_max):
-            check_valve_limits(lo, hi)
+        if self.u_min is not None and self.u_max is not None:
+            for lo, hi in _pairs(self.u_min, self.u_max):
+                check_valve_limits(lo, hi)
         for lo, hi in _pairs(self.du_min, self.du_max):
             if lo > 0 or hi < 0:
                 raise SettingsError(
@@ -153,21 +154,25 @@ class ConstrainedSettings:
         """Whether the soft output rows and the slack are part of the QP."""
         return self.y_min is not None or self.y_max is not None
 
-    def input_limits(self, n_u: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def input_limits(
+        self, n_u: int, valve_range: tuple[float, float] = DEFAULT_VALVE_RANGE
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(u_min, u_max, du_min, du_max)`` with ``n_u`` entries each (read-only; absent
-        rate limits are -+inf).
+        rate limits are -+inf, an absent valve limit is that of ``valve_range``).
 
         Raises
         ------
         SettingsError
-            For a limit with another number of entries than ``n_u``.
+            For a limit with another number of entries than ``n_u``, or a valve range
+            with ``u_min >= u_max``.
         """
-        out = []
-        defaults = {"u_min": math.nan, "u_max": math.nan, "du_min": -math.inf, "du_max": math.inf}
-        for name, default in defaults.items():  # u_min, u_max are never None
-            arr = check_limit_vector(name, getattr(self, name), n_u, default)
+        lo, hi = valve_range
+        defaults = {"u_min": lo, "u_max": hi, "du_min": -math.inf, "du_max": math.inf}
+        out = [check_limit_vector(k, getattr(self, k), n_u, v) for k, v in defaults.items()]
+        for u_lo, u_hi in zip(out[0], out[1], strict=True):
+            check_valve_limits(u_lo, u_hi)
+        for arr in out:
             arr.setflags(write=False)
-            out.append(arr)
         return out[0], out[1], out[2], out[3]
 
     def output_limits(self, n_y: int) -> tuple[np.ndarray, np.ndarray]:
@@ -266,7 +271,7 @@ def design_constrained(design: DMPCDesign, settings: ConstrainedSettings) -> Con
     w, Ny = s.window, s.output_window
     rows = _Rows(nz, Nt, np_ + 1, soft)
     Lm = design.laguerre_matrices(w)  # (w, m, Nt)
-    u_lo, u_hi, du_lo, du_hi = s.input_limits(m)
+    u_lo, u_hi, du_lo, du_hi = s.input_limits(m, design.valve_range)
     P_u = np.zeros((w * m, np_))  # input window: bounds minus u(k-1)
     P_u[:, ne : ne + m] = -np.tile(np.eye(m), (w, 1))
     Ccum = np.cumsum(Lm, axis=0).reshape(w * m, Nt)

@@ -35,7 +35,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
-from ..checks import check_finite, check_Np, check_r_w, check_sampling_time, check_valve_limits
+from ..checks import (
+    DEFAULT_VALVE_RANGE,
+    check_finite,
+    check_Np,
+    check_r_w,
+    check_sampling_time,
+    check_valve_limits,
+)
 from ..errors import DesignError
 from ..laguerre import check_laguerre_parameters, laguerre_network
 from ..lti import StateSpace, feedback
@@ -155,7 +162,7 @@ class DMPCDesign:
     N_i: tuple[int, ...]
     r_w_i: tuple[float, ...]
     Np: int
-    valve_range: tuple[float, float] = (0.0, 24.0)
+    valve_range: tuple[float, float] = DEFAULT_VALVE_RANGE
     y_offset: float = 0.0
     output_name: str = "y"
     _owner: np.ndarray | None = field(default=None, repr=False)  # input of each coefficient
@@ -417,7 +424,7 @@ def design_dmpc(
     Np: int,
     r_w: float | Sequence[float],
     dt: float | None = None,
-    valve_range: tuple[float, float] = (0.0, 24.0),
+    valve_range: tuple[float, float] = DEFAULT_VALVE_RANGE,
     y_offset: float = 0.0,
     output_name: str = "y",
 ) -> DMPCDesign:

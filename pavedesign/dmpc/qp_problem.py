@@ -31,12 +31,10 @@ from ..errors import SettingsError
 
 __all__ = [
     "OSQP_INFTY",
-    "USABLE",
     "ConstrainedQP",
     "QPBackend",
     "QPSolution",
     "QPStatus",
-    "SharedDataBackend",
 ]
 
 
@@ -53,8 +51,9 @@ class QPStatus(IntEnum):
     reference, or a component beyond :data:`~pavedesign.dmpc.constrained.INPUT_LIMIT`:
     no QP is solved); ``SOLVER_ERROR`` (8, anything else, e.g. an exception
     in the solver or a non-finite solution).  With OSQP and polishing (the default),
-    ``SOLVED`` means the KKT certificate of :class:`~pavedesign.dmpc.qp.QPSettings` passed and
-    ``SOLVED_INACCURATE`` that OSQP converged but the certificate did not pass.
+    ``SOLVED`` means the KKT certificate of
+    :class:`~pavedesign.dmpc.backends.osqp.QPSettings` passed and ``SOLVED_INACCURATE``
+    that OSQP converged but the certificate did not pass.
     """
 
     NOT_RUN = 0
@@ -69,13 +68,8 @@ class QPStatus(IntEnum):
 
     @property
     def usable(self) -> bool:
-        """Whether the solution is applied (solved, or solved inaccurately: :data:`USABLE`)."""
-        return self in USABLE
-
-
-#: The statuses whose solution is applied (:attr:`QPStatus.usable`); ``status in USABLE``
-#: is the controller's hot-path form of the same test (a tuple: identity, no enum hash).
-USABLE = (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
+        """Whether the solution is applied (solved, or solved inaccurately)."""
+        return self in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE)
 
 
 @dataclass(frozen=True)
@@ -174,14 +168,23 @@ class ConstrainedQP:
         out.setflags(write=False)
         return out
 
+    @cached_property
+    def free_map(self) -> np.ndarray:
+        """``(2 nc + m, np1)``: :attr:`margin_map` over :attr:`du_free_map`, the unconstrained
+        optimum's margins and increment from one product."""
+        out = np.vstack([self.margin_map, self.du_free_map])
+        out.setflags(write=False)
+        return out
+
     def data(self, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, l, u)`` of the step with parameters ``p1``."""
         return self.q_map @ p1, self.l_map @ p1, self.u_map @ p1
 
 
-@dataclass(frozen=True, init=False)
+@dataclass(frozen=True)
 class QPSolution:
-    """Result of one QP solve (the fields of qpsolvers' ``Solution`` that a step needs).
+    r"""Result of one QP solve, as qpsolvers' ``Solution``: back ends fill in the fields,
+    the certificate is computed here (:meth:`is_optimal`, :attr:`certified`).
 
     Attributes
     ----------
@@ -192,48 +195,62 @@ class QPSolution:
     x
         Primal solution ``z`` (``None`` when none was returned).
     y
-        Duals of the rows ``l <= A z <= u`` (``None`` when not returned).
+        Duals of the rows ``l <= A z <= u`` (OSQP's signs; ``None`` when not returned).
     primal_residual, dual_residual
-        ``max`` norms of the primal and dual KKT residuals (``nan`` when not computed).
-    certified
-        The solution passed the back end's KKT certificate.
+        ``max`` norms of the primal and dual KKT residuals (``nan`` when not computed):
+        :meth:`kkt` in the QP's coordinates, or the solver's own (OSQP: of its
+        preconditioned QP).
     iterations
         Solver iterations (0 when not reported).
+    tol
+        :math:`\epsilon_{kkt}` of the back end's certificate (``nan``: the back end
+        certifies nothing).
+    q_norm
+        :math:`\|q\|_\infty` in the coordinates of the residuals (the scale of the
+        relative test of :meth:`is_optimal`).
     """
 
     found: bool
     status: QPStatus
     x: np.ndarray | None
     y: np.ndarray | None = None
-    primal_residual: float = float("nan")
-    dual_residual: float = float("nan")
-    certified: bool = False
+    primal_residual: float = math.nan
+    dual_residual: float = math.nan
     iterations: int = 0
+    tol: float = math.nan
+    q_norm: float = 0.0
 
-    def __init__(
-        self,
-        found: bool,
-        status: QPStatus,
-        x: np.ndarray | None,
-        y: np.ndarray | None = None,
-        primal_residual: float = math.nan,
-        dual_residual: float = math.nan,
-        certified: bool = False,
-        iterations: int = 0,
-    ) -> None:
-        # The dataclass's own frozen __init__ sets the eight fields one object.__setattr__
-        # at a time (1.5 us); eight stores into the instance dict take 0.3 us, on every
-        # active step of the controller.  Still frozen: assignment raises
-        # FrozenInstanceError.
-        d = self.__dict__
-        d["found"] = found
-        d["status"] = status
-        d["x"] = x
-        d["y"] = y
-        d["primal_residual"] = primal_residual
-        d["dual_residual"] = dual_residual
-        d["certified"] = certified
-        d["iterations"] = iterations
+    def is_optimal(self, eps: float) -> bool:
+        """The KKT certificate: both residuals at most ``eps``, or at most
+        ``eps * (1 + q_norm)`` (stationarity, feasibility, complementarity and the signs
+        of the multipliers then hold to that tolerance).  ``False`` for ``nan``."""
+        pr, dr = self.primal_residual, self.dual_residual
+        if pr <= eps and dr <= eps:
+            return True
+        eps *= 1.0 + self.q_norm
+        return pr <= eps and dr <= eps
+
+    @property
+    def certified(self) -> bool:
+        """The solution passed the back end's certificate, :meth:`is_optimal` at
+        :attr:`tol`."""
+        return self.found and self.is_optimal(self.tol)
+
+    @staticmethod
+    def kkt(
+        qp: ConstrainedQP, p1: np.ndarray, x: np.ndarray, y: np.ndarray
+    ) -> tuple[float, float, float]:
+        r"""``(primal, dual, q_norm)`` of ``(x, y)`` for the step with parameters ``p1``.
+
+        .. math::
+            r_p = \max(0, \max(A x - u), \max(l - A x)), \qquad
+            r_d = \|P x + q + A^T y\|_\infty .
+        """
+        q, lo, hi = qp.data(p1)
+        Ax = qp.A @ x
+        pr = max(0.0, float(np.max(Ax - hi, initial=0.0)), float(np.max(lo - Ax, initial=0.0)))
+        dr = float(np.max(np.abs(qp.P @ x + q + qp.A.T @ y)))
+        return pr, dr, float(np.max(np.abs(q)))
 
 
 @runtime_checkable
@@ -251,26 +268,3 @@ class QPBackend(Protocol):
         ``cold = True``: forget the previous solution and any internal adaptation, so that
         the result depends only on ``p1``.  ``cold = False``: warm start from the previous
         solution when the solver can."""
-
-
-@runtime_checkable
-class SharedDataBackend(QPBackend, Protocol):
-    """A :class:`QPBackend` whose data the controller computes inside its own product.
-
-    The controller stacks ``data_map`` (``data_map @ p1``: all the data of one solve) into
-    its one product of the sample, hands the back end the slice where that product lands
-    (``use_data_buffer``) and calls ``solve_data`` instead of ``solve(p1)``, which saves
-    the back end's own product on every active sample
-    (:class:`~pavedesign.dmpc.osqp_backend.OSQPBackend` is one).
-    """
-
-    @property
-    def data_map(self) -> np.ndarray:
-        """The matrix whose product with ``p1`` is the data of :meth:`solve_data`."""
-
-    def use_data_buffer(self, buf: np.ndarray) -> None:
-        """Read ``data_map @ p1`` from ``buf`` from now on."""
-
-    def solve_data(self, *, cold: bool = False) -> QPSolution:
-        """:meth:`QPBackend.solve` with ``data_map @ p1`` already in the buffer; never
-        raises."""

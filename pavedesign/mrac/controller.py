@@ -58,6 +58,7 @@ import math
 import numpy as np
 
 from ..checks import (
+    DEFAULT_VALVE_RANGE,
     SignalLimits,
     check_positive,
     check_valve_limits,
@@ -139,8 +140,8 @@ class MRAC(SampledMRAC):
         sigma: float = 0.0,
         sigma_s: float = DEFAULT_SIGMA_S,
         M0: tuple[float, float] = DEFAULT_M0,
-        u_min: float = 0.0,
-        u_max: float = 24.0,
+        u_min: float = DEFAULT_VALVE_RANGE[0],
+        u_max: float = DEFAULT_VALVE_RANGE[1],
         limits: SignalLimits | None = None,
         name: str = "mrac",
     ) -> None:

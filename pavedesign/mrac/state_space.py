@@ -33,6 +33,7 @@ import numpy as np
 import scipy.linalg
 
 from ..checks import (
+    DEFAULT_VALVE_RANGE,
     SignalLimits,
     check_positive,
     check_valve_limits,
@@ -118,8 +119,8 @@ class StateSpaceMRAC(SampledMRAC):
         sigma: float = 0.0,
         sigma_s: float = DEFAULT_SIGMA_S,
         M0: float = DEFAULT_SS_M0,
-        u_min: float = 0.0,
-        u_max: float = 24.0,
+        u_min: float = DEFAULT_VALVE_RANGE[0],
+        u_max: float = DEFAULT_VALVE_RANGE[1],
         limits: SignalLimits | None = None,
         name: str = "mrac_ss",
     ) -> None:

@@ -1,8 +1,8 @@
 """Any dense solver of qpsolvers as a back end of the constrained DMPC.
 
-:class:`QpsolversBackend` follows :class:`~pavedesign.dmpc.qp_problem.QPBackend`; it is
-the generic path (``backend="qpsolvers:<solver>"``), with the QP's data in the original
-coordinates and qpsolvers' own ``Problem`` / ``solve_problem`` API.
+:class:`QpsolversBackend` is the generic path (``backend="qpsolvers:<solver>"``): the
+QP's data in the original coordinates through qpsolvers' ``Problem`` and
+``solve_problem``.
 """
 
 from __future__ import annotations
@@ -11,12 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SettingsError
-from .qp_problem import OSQP_INFTY, ConstrainedQP, QPSolution, QPStatus
+from ...errors import SettingsError
+from ..qp_problem import OSQP_INFTY, ConstrainedQP, QPSolution, QPStatus
 
 __all__ = ["QpsolversBackend"]
-
-_FAILED = QPSolution(False, QPStatus.SOLVER_ERROR, None)
 
 
 class QpsolversBackend:
@@ -24,11 +22,11 @@ class QpsolversBackend:
 
     The two-sided constraints are passed as ``G z <= h`` (finite upper bounds) and
     ``-G z <= -l`` (finite lower bounds); a bound is absent when the constant column of
-    its map is at :data:`~pavedesign.dmpc.qp.OSQP_INFTY`.  qpsolvers reports only whether
+    its map is at :data:`~pavedesign.dmpc.qp_problem.OSQP_INFTY`.  qpsolvers reports only whether
     a solution was found: ``found`` maps to ``SOLVED``, anything else to
     ``SOLVER_ERROR``.  Its inequality multipliers are mapped to OSQP's sign convention
-    (``y > 0`` upper bound active); the residuals of :class:`QPSolution` are computed
-    here (``max`` norms); ``certified`` is ``False`` (no certificate is checked).
+    (``y > 0`` upper bound active); the residuals of :class:`QPSolution` are filled in
+    (:meth:`QPSolution.kkt`), but no certificate is checked (``certified`` is ``False``).
 
     Parameters
     ----------
@@ -77,7 +75,7 @@ class QpsolversBackend:
             sol = qpsolvers.solve_problem(prob, solver=self.solver, initvals=x0, **self.options)
             if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
                 self._x = None
-                return _FAILED
+                return QPSolution(False, QPStatus.SOLVER_ERROR, None)
             x = np.asarray(sol.x, dtype=float)
             y = np.zeros(qp.n_con)
             if sol.z is not None:
@@ -85,11 +83,9 @@ class QpsolversBackend:
                 n_up = int(self._up.sum())
                 y[self._up] += z[:n_up]
                 y[self._lo] -= z[n_up:]
-            Az = qp.A @ x
-            pr = float(max(0.0, np.max(lb - Az), np.max(Az - ub)))
-            dr = float(np.max(np.abs(qp.P @ x + q + qp.A.T @ y)))
+            pr, dr, q_norm = QPSolution.kkt(qp, p1, x, y)
             self._x = x
-            return QPSolution(True, QPStatus.SOLVED, x, y, pr, dr, False, 0)
+            return QPSolution(True, QPStatus.SOLVED, x, y, pr, dr, q_norm=q_norm)
         except Exception:  # a solver failure must not stop the control loop
             self._x = None
-            return _FAILED
+            return QPSolution(False, QPStatus.SOLVER_ERROR, None)

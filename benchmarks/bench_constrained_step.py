@@ -118,7 +118,7 @@ def closed_loop(plant, sd, ctrl, r, fd, repeats=1, record=False):
         iters[k] = tele["qp_iterations"]
         if record:
             recs.append(ctrl.last_qp)
-            p1s.append(ctrl._p.copy())  # the step's p1, still in the controller's buffer
+            p1s.append(ctrl.last_qp.p1)
 
     if isinstance(ctrl, ConstrainedDMPC):
         one_pass(plant, sd, ctrl, r, fd, after=probe)
@@ -252,16 +252,15 @@ def active_loop(plant, d, sd, key, repeats, ablation, med_plain_all):
         variants = [
             ("as shipped", {}, {}),
             ("no preconditioning (OSQP's Ruiz scaling only)", {"precondition": False}, {}),
-            ("public osqp.OSQP API (no direct workspace calls)", {}, {"use_extension": False}),
             ("one stage: eps 1e-7 + polishing", {"eps_abs": 1e-7, "eps_rel": 1e-7}, {}),
             ("stage 1 at eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, {}),
             ("stage 1 at eps 1e-2", {"eps_abs": 1e-2, "eps_rel": 1e-2}, {}),
             ("OSQP's Ruiz scaling on top (scaling = 10)", {"scaling": 10}, {}),
             ("check_termination = 1", {"check_termination": 1}, {}),
             (
-                "the issue-4 version's settings (eps 1e-7, no preconditioning, public API)",
+                "eps 1e-7, no preconditioning",
                 {"eps_abs": 1e-7, "eps_rel": 1e-7, "precondition": False},
-                {"use_extension": False},
+                {},
             ),
         ]
         for name, kw, bkw in variants:

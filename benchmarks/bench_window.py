@@ -35,7 +35,7 @@ from bench_constrained_step import closed_loop, references
 
 import pavedesign
 from pavedesign.dmpc import ConstrainedDMPC, design_for_plant
-from pavedesign.dmpc.daqp_backend import DaqpBackend
+from pavedesign.dmpc.backends.daqp import DaqpBackend
 
 WINDOWS = (10, 20, 30, 40, 60)
 DESIGNS = (("paper", 0.1, 1.0), ("fast", 0.01, 1e-3))

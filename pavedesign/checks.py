@@ -176,6 +176,8 @@ DEFAULT_VALVE_RANGE: tuple[float, float] = (0.0, 24.0)
 
 def first_value(value: object) -> float:
     """The first entry of a scalar or array as a float (the one output of a SISO loop)."""
+    if isinstance(value, float):
+        return float(value)
     return float(np.ravel(np.asarray(value, dtype=float))[0])
 
 

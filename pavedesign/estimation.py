@@ -58,6 +58,7 @@ Defaults (:data:`DEFAULT_PROCESS_NOISE`, :data:`PRESSURE_FULL_SCALE`,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -542,8 +543,7 @@ def _finish(
         **extra,
     )
     cl_eig = np.linalg.eigvals(obs.closed_loop().A)
-    object.__setattr__(obs, "closed_loop_eigenvalues", _readonly(cl_eig))
-    return obs
+    return dataclasses.replace(obs, closed_loop_eigenvalues=_readonly(cl_eig))
 
 
 def _check_design(design: object) -> DMPCDesign:

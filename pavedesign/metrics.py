@@ -719,7 +719,7 @@ def summarize(
 def qp_failures(telemetry: dict[str, np.ndarray]) -> int:
     """Samples at which a QP-based controller reported a failed solve.
 
-    Reads ``qp_status`` with the codes of :class:`pavedesign.dmpc.qp.QPStatus`
+    Reads ``qp_status`` with the codes of :class:`pavedesign.dmpc.QPStatus`
     (0 not run / skipped because no constraint was active, 1 solved, 2 solved
     inaccurately: usable; 3-8 max iterations, infeasible, time limit, non-finite input,
     solver error: failures, the fallback law is applied), or ``qp_ok`` (0 = failure).

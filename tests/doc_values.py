@@ -97,7 +97,7 @@ def _codegen() -> dict[str, float]:
     from pavedesign.defaults import default_controller
     from pavedesign.dmpc import ConstrainedDMPC
     from pavedesign.dmpc.constrained import INPUT_LIMIT
-    from pavedesign.dmpc.qp import OSQP_INFTY, QPStatus
+    from pavedesign.dmpc.qp_problem import OSQP_INFTY, QPStatus
 
     plant = _plant()
     ctrl = default_controller("dmpc_constrained", plant)
@@ -230,7 +230,7 @@ def _dmpc_constrained() -> dict[str, float]:
     window = inspect.signature(ConstrainedDMPC).parameters["window"].default
     import daqp
 
-    from pavedesign.dmpc.daqp_backend import DaqpBackend
+    from pavedesign.dmpc.backends.daqp import DaqpBackend
 
     return {
         "window": float(window),

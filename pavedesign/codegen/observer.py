@@ -15,7 +15,7 @@ the correction, prediction with the applied increment):
   ``pave_cdmpc`` (:func:`pavedesign.codegen.cdmpc.generate_cdmpc`) and a wrapper
   (``templates/pave_dmpc_obs_qp.c.tmpl``) that ``#include``s it and calls
   ``pave_cdmpc_solve`` (the constrained step without its own plausibility guard) on the
-  estimate, as :meth:`ConstrainedDMPC.step_output` calls ``ConstrainedDMPC.step``.
+  estimate, as :meth:`ConstrainedDMPC.step` runs its QP on the observer's estimate.
 
 Both share the header template ``pave_dmpc_obs.h.tmpl`` and the API::
 
@@ -89,7 +89,7 @@ def _finite(v: ca.SX) -> ca.SX:
 
 def obs_step_function(controller: DMPCController) -> ca.Function:
     """The observer-based DMPC step as a CasADi Function, equal to
-    ``DMPCController(design, observer=...).step_output`` after its guard.
+    ``DMPCController(design, observer=...).step`` after its guard.
 
     Parameters
     ----------

@@ -35,6 +35,7 @@ whether the next solve starts cold, and its counters.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -87,6 +88,8 @@ class QPRecord:
         The solution carries a KKT certificate: a skipped step (the unconstrained optimum
         is admissible, so the multipliers are zero), or a solution that passed its back
         end's certificate (:attr:`~pavedesign.dmpc.qp_problem.QPSolution.certified`).
+    p1
+        The step's parameters :math:`p_1 = [x_e; u(k-1); r; 1]` (``q = q_map p_1`` ...).
     """
 
     q: np.ndarray
@@ -98,11 +101,13 @@ class QPRecord:
     iterations: int
     skipped: bool
     certified: bool = False
+    p1: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Outcome:
-    """What one step decided (the telemetry of :meth:`ConstrainedDMPC.telemetry`)."""
+    """What one step decided (the telemetry of :meth:`ConstrainedDMPC.telemetry`); the
+    clamp fills in ``clamped``, ``du`` and a last-resort ``fallback``."""
 
     status: QPStatus = QPStatus.NOT_RUN
     iterations: int = 0
@@ -399,31 +404,33 @@ class ConstrainedDMPC:
         out = _Outcome(status, iters, fallback=True, u_unconstrained=u_unc, p1=p1)
         if self.fallback == "hold":
             return self._apply(u_prev, out)
-        return self._apply(u_prev + np.clip(du_free, self.du_min, self.du_max), out)
+        du = np.minimum(np.maximum(du_free, self.du_min), self.du_max)
+        return self._apply(u_prev + du, out)
 
-    def _measure(self, signals: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    def _measure(self, signals: tuple) -> tuple[np.ndarray, list[float], list[float]] | None:
         """The guard: ``(x_m, y - r, r)`` of a good sample (with an observer: of the
         corrected estimate), ``None`` for a bad one (NaN, inf, implausible, beyond
         :data:`INPUT_LIMIT`, a wrong size)."""
-        d = self.design
+        n, q = self.design.n_x, self.design.n_y
         try:
             if self._obs is not None:
-                r, z = self._obs.signals(*signals, self.guard)
+                r_obs, z = self._obs.signals(*signals, self.guard)
                 self._meas_ok = self._obs.correct(z)
                 self._x_prev = None  # the QP's state increment is the estimate's
-                x, y = self._obs.chi_hat[: d.n_x], self._obs.y_hat
+                x, y, r = self._obs.chi_hat[:n], self._obs.y_hat.tolist(), [r_obs]
             else:
                 x_m, y, r = signals
-                if d.n_y == 1:  # the one plausibility check
-                    r = self.guard.reference(first_value(r))
-                    y = self.guard.measurement(first_value(y))
-                x = np.array(x_m, dtype=float).reshape(d.n_x)
-            r = np.asarray(r, dtype=float).reshape(d.n_y)
-            e = np.asarray(y, dtype=float).reshape(d.n_y) - r
+                x = np.array(x_m, dtype=float).reshape(n)
+                if q == 1:  # the one plausibility check
+                    r = [self.guard.reference(first_value(r))]
+                    y = [self.guard.measurement(first_value(y))]
+                else:
+                    y, r = np.ravel(y).astype(float).tolist(), np.ravel(r).astype(float).tolist()
+            e = [yi - ri for yi, ri in zip(y, r, strict=True)]
         except (TypeError, ValueError, OverflowError, IndexError):
             return None
-        ok = all(np.all(np.abs(v) <= INPUT_LIMIT) for v in (x, e, r))  # False for NaN
-        return (x, e, r) if ok else None
+        ok = len(r) == q and all(abs(v) <= INPUT_LIMIT for v in [*x.tolist(), *e, *r])
+        return (x, e, r) if ok else None  # (abs(v) <= limit is False for NaN)
 
     def _solve(self, p1: np.ndarray) -> tuple[QPSolution | None, QPStatus]:
         """The back end's answer and its status (``SOLVER_ERROR`` for a back end that
@@ -445,10 +452,10 @@ class ConstrainedDMPC:
         try:
             z = np.asarray(sol.x, dtype=float).reshape(self.qp.n_var)
             du = self.qp.du_of_z @ z
-            finite = np.isfinite(du).all()
-            if finite and not sol.certified:
+            finite = all(map(math.isfinite, du.tolist()))
+            if finite and not sol.certified:  # the sums of squares: finite, no overflow
                 y = np.zeros(0) if sol.y is None else np.asarray(sol.y, dtype=float)
-                finite = np.isfinite(z).all() and np.isfinite(y).all()
+                finite = math.isfinite(z @ z + y @ y)
         except (TypeError, ValueError, AttributeError):
             return None
         return du if finite else None
@@ -457,16 +464,14 @@ class ConstrainedDMPC:
         """The final clamp to the valve range, the counters and the observer's
         prediction; the applied input."""
         u_prev = self._u_prev
-        uc = np.clip(u, self.u_min, self.u_max)
-        fallback = out.fallback
-        if not np.isfinite(uc).all():  # cannot happen with finite data; be safe
-            uc, fallback = u_prev.copy(), True
-        clamped = bool(np.any(uc != u))
-        self._last = dataclasses.replace(
-            out, clamped=clamped, fallback=fallback, du=float(uc[0] - u_prev[0])
-        )
-        self.clamp_count += clamped
-        self.fallback_count += fallback
+        uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        if not all(map(math.isfinite, uc.tolist())):  # cannot happen with finite data
+            uc, out.fallback = u_prev.copy(), True
+        out.clamped = uc.tolist() != u.tolist()
+        out.du = float(uc[0] - u_prev[0])
+        self._last = out
+        self.clamp_count += out.clamped
+        self.fallback_count += out.fallback
         self.step_count += 1
         self.status = out.status
         if self._obs is not None:
@@ -489,7 +494,8 @@ class ConstrainedDMPC:
         elif out.solution is not None and not out.fallback:
             z = np.array(out.solution.x, dtype=float).reshape(self.qp.n_var)
             y = None if out.solution.y is None else np.array(out.solution.y, dtype=float)
-        return QPRecord(q, lo, hi, z, y, out.status, out.iterations, out.skipped, out.certified)
+        return QPRecord(q, lo, hi, z, y, out.status, out.iterations, out.skipped, out.certified,
+                         out.p1.copy())  # fmt: skip
 
     def telemetry(self) -> dict[str, float]:
         """Last step: ``qp_status`` (code of :class:`QPStatus`), ``qp_iterations``,

@@ -8,7 +8,8 @@ plant state :math:`x_m(k)` and the output :math:`y(k)` and applies
     \\Delta u(k) = -K_x\\,(x_m(k) - x_m(k-1)) - K_y\\,(y(k) - r(k)),
 
 with the matrices of :meth:`~pavedesign.dmpc.DMPCDesign.law` (the one definition of the
-law, which the generated C evaluates too).
+law), summed term by term by :func:`pavedesign.lti.apply_rows` as the generated C sums
+them.
 
 The paper's law is unclamped; ``clamp=True`` clips ``u(k)`` to the valve range and
 stores the *applied* value as ``u(k-1)`` (so the increment form has no wind-up).
@@ -21,6 +22,7 @@ Output feedback: with ``observer=`` (a :class:`pavedesign.estimation.KalmanDesig
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,6 +36,7 @@ from ..checks import (
 )
 from ..errors import SettingsError
 from ..loop import Measurement
+from ..lti import apply_rows, law_rows
 from .design import DMPCDesign
 
 if TYPE_CHECKING:  # estimation imports dmpc.design: for the annotations only
@@ -124,9 +127,8 @@ class DMPCController:
         lo = design.valve_range[0] if u_min is None else u_min
         hi = design.valve_range[1] if u_max is None else u_max
         self.u_min, self.u_max = check_valve_limits(lo, hi)
-        law = design.law()  # u = C [x_m(k-1); u(k-1)] + D [x_m(k); y; r; u_a]
-        self._law_z = np.asarray(law.C)
-        self._law_w = np.asarray(law.D)[:, : law.n_inputs - design.n_u]  # u_a unused
+        # u = C [x_m(k-1); u(k-1)] + D [x_m(k); y; r], term by term as the generated C
+        self._u_rows = law_rows(design.law())[0]
         if limits is not None and design.n_y != 1:
             raise SettingsError(
                 f"limits describe one measured output; this design has {design.n_y} "
@@ -163,12 +165,13 @@ class DMPCController:
         u = check_vector("u0", u0, self.design.n_u)
         if self.clamp:
             u = np.clip(u, self.u_min, self.u_max)
-        self._u_prev = u
-        self._x_prev: np.ndarray | None = None
+        self._u_prev: list[float] = u.tolist()
+        self._x_prev: list[float] | None = None
         if self._obs is not None and self.observer is not None:
             self._obs.reset(self.observer.initial_signals(measurement))
         elif measurement is not None:
-            self._x_prev = check_vector("measurement.x", measurement.x, self.design.n_x)
+            x = check_vector("measurement.x", measurement.x, self.design.n_x)
+            self._x_prev = x.tolist()
         self.guard.reset(None)  # as the C init, which takes no y0
         # telemetry of the last step: du, u_unclamped, clamped, input_ok, y_error, meas_ok
         self._tele = (0.0, float(u[0]), False, True, 0.0, True)
@@ -191,63 +194,58 @@ class DMPCController:
             :math:`u(k)` (a float for one input), inside ``[u_min, u_max]`` when
             ``clamp``.
         """
-        meas_ok = True
-        if self._obs is not None:
-            r_obs, z = self._obs.signals(*signals, self.guard)
+        n = self.design.n_x
+        u_prev, x_prev, meas_ok = self._u_prev, self._x_prev, True
+        if self._obs is not None:  # the law on the estimate: x_m(k-1) = 0, x_m(k) = dx_hat
+            r, z = self._obs.signals(*signals, self.guard)
             meas_ok = self._obs.correct(z)
-            n = self.design.n_x
-            x_prev = np.zeros(n)  # the law's state increment is the estimate's
-            x, y, r = self._obs.chi_hat[:n], self._obs.y_hat, r_obs
+            x_prev = [0.0] * n
+            w = self._measure(self._obs.chi_hat[:n], self._obs.y_hat, r)
         else:
-            x_prev = self._x_prev
-            x, y, r = signals
-        sample = self._measure(x, y, r)
-        u_prev = self._u_prev
-        if sample is None:
-            return self._apply(u_prev, u_prev, (0.0, float(u_prev[0]), False, False, 0.0, meas_ok))
-        x, yv, rv = sample
-        z = np.concatenate([x if x_prev is None else x_prev, u_prev])
-        u_raw = self._law_z @ z + self._law_w @ np.concatenate([x, yv, rv])
-        if not np.isfinite(u_raw).all():  # cannot happen with finite data; be safe
-            return self._apply(u_prev, u_prev, (0.0, float(u_prev[0]), False, False, 0.0, meas_ok))
+            w = self._measure(*signals)
+        if w is None:  # a bad sample: hold u(k-1), keep x_m(k-1)
+            return self._apply(u_prev, u_prev, (0.0, u_prev[0], False, False, 0.0, meas_ok))
+        v = (w[:n] if x_prev is None else x_prev) + u_prev + w  # no x_m(k-1): dx = 0
+        u_raw = apply_rows(self._u_rows, v)
+        if not all(map(math.isfinite, u_raw)):  # overflow of finite data; be safe
+            return self._apply(u_prev, u_prev, (0.0, u_prev[0], False, False, 0.0, meas_ok))
         if self._obs is None:
-            self._x_prev = x
-        u = np.clip(u_raw, self.u_min, self.u_max) if self.clamp else u_raw
+            self._x_prev = w[:n]  # the law's state update: x_m(k-1) := x_m(k)
+        u = [min(max(ui, self.u_min), self.u_max) for ui in u_raw] if self.clamp else u_raw
         # du: the law's increment; with an observer the applied one (what it predicts with)
         du = (u if self._obs is not None else u_raw)[0] - u_prev[0]
-        tele = (float(du), float(u_raw[0]), bool(np.any(u != u_raw)), meas_ok,
-                float(yv[0] - rv[0]), meas_ok)  # fmt: skip
-        return self._apply(u, u_prev, tele)
+        e = w[n] - w[n + self.design.n_y]  # y - r of the first output
+        return self._apply(u, u_prev, (du, u_raw[0], u != u_raw, meas_ok, e, meas_ok))
 
-    def _measure(
-        self, x_m: object, y: object, r: object
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The guard: ``(x_m, y, r)`` as arrays, ``None`` for a bad sample (not finite,
-        implausible, a wrong size).  An observer's signals passed the guard in
-        :meth:`~pavedesign.estimation.ObserverState.signals`."""
-        d = self.design
+    def _measure(self, x_m: object, y: object, r: object) -> list[float] | None:
+        """The guard: the law's measurement :math:`w = [x_m(k); y; r]` as floats, or
+        ``None`` for a bad sample (not finite, implausible, a wrong size).  An observer's
+        signals passed the guard in :meth:`~pavedesign.estimation.ObserverState.signals`."""
+        n, q = self.design.n_x, self.design.n_y
         try:
-            if d.n_y == 1 and self._obs is None:  # the one plausibility check
-                r = self.guard.reference(first_value(r))
-                y = self.guard.measurement(first_value(y))
-            x = np.array(x_m, dtype=float).reshape(d.n_x)
-            yv = np.asarray(y, dtype=float).reshape(d.n_y)
-            rv = np.asarray(r, dtype=float).reshape(d.n_y)
-        except (TypeError, ValueError, IndexError):
+            if q == 1:
+                y, r = first_value(y), first_value(r)
+                if self._obs is None:  # the one plausibility check
+                    r, y = self.guard.reference(r), self.guard.measurement(y)
+                y, r = [y], [r]
+            else:
+                y, r = np.ravel(y).tolist(), np.ravel(r).tolist()
+            w = np.ravel(x_m).tolist() + y + r
+            ok = len(w) == n + 2 * q and all(map(math.isfinite, w))
+        except (TypeError, ValueError, IndexError):  # not numbers, or a wrong size
             return None
-        ok = np.isfinite(x).all() and np.isfinite(yv - rv).all()
-        return (x, yv, rv) if ok else None
+        return w if ok else None
 
-    def _apply(self, u: np.ndarray, u_prev: np.ndarray, tele: tuple) -> float | np.ndarray:
+    def _apply(self, u: list[float], u_prev: list[float], tele: tuple) -> float | np.ndarray:
         """Keep ``u`` (clipped with ``clamp``) as ``u(k-1)``, let the observer predict with
         the applied increment; the input."""
         if self.clamp:
-            u = np.clip(u, self.u_min, self.u_max)
+            u = [min(max(ui, self.u_min), self.u_max) for ui in u]
         if self._obs is not None:
-            self._obs.predict(u - u_prev)
-        self._u_prev = u
+            self._obs.predict(np.subtract(u, u_prev))
+        self._u_prev = u  # the law's state update: u(k-1) := u(k)
         self._tele = tele
-        return float(u[0]) if u.size == 1 else u.copy()
+        return u[0] if len(u) == 1 else np.array(u)
 
     @property
     def estimate(self) -> np.ndarray | None:
@@ -272,9 +270,9 @@ class DMPCController:
     @property
     def u_prev(self) -> np.ndarray:
         """The input applied at the last step, :math:`u(k-1)`."""
-        return self._u_prev.copy()
+        return np.array(self._u_prev)
 
     @property
     def x_prev(self) -> np.ndarray | None:
         """The last valid measured state, :math:`x_m(k-1)` (``None`` before the first)."""
-        return None if self._x_prev is None else self._x_prev.copy()
+        return None if self._x_prev is None else np.array(self._x_prev)

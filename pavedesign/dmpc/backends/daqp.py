@@ -43,6 +43,7 @@ multipliers follow OSQP's sign convention, so the KKT conditions read
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -156,15 +157,14 @@ class DaqpBackend:
                 M[absent, -1] = sign * OSQP_INFTY
             maps.append(M)
         self._M = np.vstack(maps)
-        self._cuts = [qp.n_var, qp.n_var + qp.n_con]
         # warm starts are safe when no gap u - l depends on p1 (see the module notes)
         self._warm_ok = not np.any((maps[1] - maps[2])[:, :-1])
         self._qp = qp
         model = self._daqp.Model()
         if self.settings:
             model.settings = self.settings
-        q, u, lo = np.split(np.zeros(qp.n_var + 2 * qp.n_con), self._cuts)  # a feasible QP
-        flag, _ = model.setup(P, q, A, u, lo)
+        q, bounds = np.zeros(qp.n_var), np.zeros(qp.n_con)  # a feasible QP
+        flag, _ = model.setup(P, q, A, bounds, bounds.copy())
         if flag < 0:
             raise SettingsError(
                 f"DAQP could not set up the QP (exit flag {flag}); P must be symmetric "
@@ -183,10 +183,13 @@ class DaqpBackend:
         self.last_flag = None
         self._failed = True  # until this solve succeeds
         try:
-            data = self._M.dot(p1)  # (dot: no floating-point warnings for inf * 0)
-            if not np.isfinite(data).all():  # NaN, inf or overflow in the data
+            if not math.isfinite(p1.sum()):  # NaN or inf in the parameters
                 return QPSolution(False, QPStatus.NON_FINITE_INPUT, None)
-            q, u, lo = np.split(data, self._cuts)
+            data = self._M @ p1
+            if not math.isfinite(data.sum()):  # an overflow in the data
+                return QPSolution(False, QPStatus.NON_FINITE_INPUT, None)
+            nz, nc = self._qp.n_var, self._qp.n_con
+            q, u, lo = data[:nz], data[nz : nz + nc], data[nz + nc :]
             if cold:
                 sense = np.zeros(lo.size, dtype=np.intc)
                 flag = self._model.update(f=q, bupper=u, blower=lo, sense=sense)

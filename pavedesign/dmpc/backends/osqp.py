@@ -189,11 +189,9 @@ class OSQPBackend:
 
         P_t, A_t = self._precondition(qp.P, qp.A)
         self._St = self._scaled_map(qp)
-        n, m1 = qp.n_var, qp.n_con + 1
-        self._cuts = [n, n + m1, n + 2 * m1]  # St @ p1 = [q~; l~; u~; x0~]
         p0 = np.zeros(qp.n_param)
         p0[-1] = 1.0  # the constant column: admissible bounds for the setup
-        q0, l0, u0, _ = np.split(self._St @ p0, self._cuts)
+        q0, l0, u0, _ = self._split(self._St @ p0)
         opts = self._osqp_options()
         solver = osqp.OSQP()
         try:
@@ -246,6 +244,11 @@ class OSQPBackend:
         St.setflags(write=False)
         return St
 
+    def _split(self, v: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(q~, l~, u~, x0~)`` of ``St @ p1``."""
+        n, m1 = self.R.shape[0], self.row_scale.size + 1
+        return v[:n], v[n : n + m1], v[n + m1 : n + 2 * m1], v[n + 2 * m1 :]
+
     def _osqp_options(self) -> dict[str, Any]:
         """The keyword settings of ``osqp.OSQP.setup`` from :class:`QPSettings`."""
         s = self.settings
@@ -283,7 +286,7 @@ class OSQPBackend:
         try:
             if self._osqp is None:
                 raise SettingsError("OSQPBackend.solve before setup()")
-            q_t, l_t, u_t, x0_t = np.split(self._St @ p1, self._cuts)
+            q_t, l_t, u_t, x0_t = self._split(self._St @ p1)
             self._osqp.update(q=q_t, l=l_t, u=u_t)
             if cold:  # forget the adapted rho and the previous iterate
                 self._osqp.update_settings(rho=self.settings.rho)

@@ -17,7 +17,7 @@ name                   controller (:func:`default_controller`)
                        plant's valve range in the QP, window 10 samples
 ``dmpc_observer``      :class:`~pavedesign.dmpc.DMPCController` on the same design with
                        the steady-state Kalman filter of
-                       :func:`~pavedesign.estimation.design_kalman` (issue 15): it
+                       :func:`~pavedesign.estimation.design_kalman`: it
                        measures the load only, clamps to the valve range
 =====================  =====================================================================
 
@@ -40,7 +40,7 @@ which :func:`default_parameters` reads, as for the other controllers):
     ``benchmarks/observer_monte_carlo.py``).
 
 Every controller gets the plant's valve range (``plant.valve_range``, 0-24 V for the
-paper's valve) and its signal limits (``plant.signal_limits()``, issue 20): a load
+paper's valve) and its signal limits (``plant.signal_limits()``): a load
 outside the sensor's plausible range of the model file is a bad sample, and the
 reference is clipped to the loads reachable at the valve limits.  The numbers
 themselves stay with the modules that define them (the

@@ -1,4 +1,4 @@
-"""Observers for the output-feedback DMPC: Kalman filter and pole placement (issue 15).
+"""Observers for the output-feedback DMPC: Kalman filter and pole placement.
 
 The paper's DMPC "requires the feedback of all system state variables"; a machine
 measures the load (a pressure transducer) and perhaps the piston stroke.  Following

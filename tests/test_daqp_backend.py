@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
 from pavedesign.dmpc.backends.daqp import DAQP_STATUS, DaqpBackend
+from pavedesign.dmpc.constrained_design import ConstrainedSettings, design_constrained
 from pavedesign.dmpc.qp_problem import OSQP_INFTY, ConstrainedQP, QPBackend, QPStatus
 from pavedesign.errors import SettingsError
 

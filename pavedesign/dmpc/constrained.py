@@ -168,6 +168,11 @@ class ConstrainedDMPC:
         back end set up with it.
     u_min, u_max, du_min, du_max
         The limits per input (read-only; absent rate limits are -+inf).
+    P, A
+        The QP's fixed Hessian ``blockdiag(Omega, w_s)`` and constraint matrix (rows:
+        input window, rate window, output, slack), read-only (:attr:`qp`).
+    window, y_window, output_penalty, skip_inactive, fallback
+        :math:`N_w`, :math:`N_y`, :math:`\\rho` and the rules of :attr:`constraints`.
     measured
         The observer's signal names (``None`` without one).
     status
@@ -212,11 +217,13 @@ class ConstrainedDMPC:
         observer: ObserverDesign | None = None,
     ) -> None:
         check_design(design)
-        cs = ConstrainedSettings(
-            u_min=u_min, u_max=u_max, window=window, du_min=du_min, du_max=du_max,
-            y_min=y_min, y_max=y_max, y_window=y_window, output_penalty=output_penalty,
-            slack_weight=slack_weight, skip_inactive=skip_inactive, fallback=fallback,
-        )  # fmt: skip
+        fields: dict[str, Any] = {
+            "u_min": u_min, "u_max": u_max, "window": window, "du_min": du_min,
+            "du_max": du_max, "y_min": y_min, "y_max": y_max, "y_window": y_window,
+            "output_penalty": output_penalty, "slack_weight": slack_weight,
+            "skip_inactive": skip_inactive, "fallback": fallback,
+        }  # fmt: skip
+        cs = ConstrainedSettings(**fields)  # converts and checks every field
         self.design = design
         self.constraints = cs
         self.qp: ConstrainedQP = design_constrained(design, cs)
@@ -230,6 +237,10 @@ class ConstrainedDMPC:
         self.u_min, self.u_max, self.du_min, self.du_max = cs.input_limits(
             design.n_u, design.valve_range
         )
+        self.P, self.A = self.qp.P, self.qp.A
+        self.window, self.y_window = cs.window, cs.output_window
+        self.skip_inactive, self.fallback = cs.skip_inactive, cs.fallback
+        self.output_penalty = cs.output_penalty
         self.backend: QPBackend = make_backend(backend, settings)
         self.backend.setup(self.qp)
         self.observer = observer
@@ -269,43 +280,6 @@ class ConstrainedDMPC:
             raise SettingsError(f"constraints = {constraints!r} must be a ConstrainedSettings")
         fields = {f.name: getattr(constraints, f.name) for f in dataclasses.fields(constraints)}
         return cls(design, **fields, **runtime)  # type: ignore[arg-type]
-
-    # ------------------------------------------------------------------ the design's view
-    @property
-    def P(self) -> np.ndarray:
-        """Fixed Hessian ``P = blockdiag(Omega, w_s)`` of the QP (:attr:`qp`; read-only:
-        ``np.array(ctrl.P)`` for a solver that needs a writable buffer, such as DAQP)."""
-        return self.qp.P
-
-    @property
-    def A(self) -> np.ndarray:
-        """Fixed constraint matrix (rows: input window, rate window, output, slack)."""
-        return self.qp.A
-
-    @property
-    def window(self) -> int:
-        """Constraint window :math:`N_w` (samples)."""
-        return self.constraints.window
-
-    @property
-    def y_window(self) -> int:
-        """Output window :math:`N_y` (samples)."""
-        return self.constraints.output_window
-
-    @property
-    def output_penalty(self) -> float:
-        """Exact-penalty weight :math:`\\rho` of the slack."""
-        return self.constraints.output_penalty
-
-    @property
-    def skip_inactive(self) -> bool:
-        """Skip the solver when the unconstrained optimum is admissible."""
-        return self.constraints.skip_inactive
-
-    @property
-    def fallback(self) -> str:
-        """``"unconstrained"`` or ``"hold"`` (what a failed solve applies)."""
-        return self.constraints.fallback
 
     # ------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement | None = None, u0: float | np.ndarray = 0.0) -> None:
@@ -414,7 +388,8 @@ class ConstrainedDMPC:
         n, q = self.design.n_x, self.design.n_y
         try:
             if self._obs is not None:
-                r_obs, z = self._obs.signals(*signals, self.guard)
+                y_meas, r_meas = signals
+                r_obs, z = self._obs.signals(y_meas, r_meas, self.guard)
                 self._meas_ok = self._obs.correct(z)
                 self._x_prev = None  # the QP's state increment is the estimate's
                 x, y, r = self._obs.chi_hat[:n], self._obs.y_hat.tolist(), [r_obs]

@@ -197,7 +197,8 @@ class DMPCController:
         n = self.design.n_x
         u_prev, x_prev, meas_ok = self._u_prev, self._x_prev, True
         if self._obs is not None:  # the law on the estimate: x_m(k-1) = 0, x_m(k) = dx_hat
-            r, z = self._obs.signals(*signals, self.guard)
+            y_meas, r_meas = signals
+            r, z = self._obs.signals(y_meas, r_meas, self.guard)
             meas_ok = self._obs.correct(z)
             x_prev = [0.0] * n
             w = self._measure(self._obs.chi_hat[:n], self._obs.y_hat, r)
@@ -217,7 +218,7 @@ class DMPCController:
         e = w[n] - w[n + self.design.n_y]  # y - r of the first output
         return self._apply(u, u_prev, (du, u_raw[0], u != u_raw, meas_ok, e, meas_ok))
 
-    def _measure(self, x_m: object, y: object, r: object) -> list[float] | None:
+    def _measure(self, x_m: Any, y: Any, r: Any) -> list[float] | None:
         """The guard: the law's measurement :math:`w = [x_m(k); y; r]` as floats, or
         ``None`` for a bad sample (not finite, implausible, a wrong size).  An observer's
         signals passed the guard in :meth:`~pavedesign.estimation.ObserverState.signals`."""

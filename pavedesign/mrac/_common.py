@@ -38,7 +38,7 @@ DEFAULT_SIGMA_S: float = 0.3
 #: its largest value on the paper's runs (2.1 V/t).  theta_2 (feedback) 0.5 V/t: the
 #: paper's runs use |theta_2| <= 0.31 V/t, while a static load feedback above 0.08 V/t
 #: already makes the sampled loop unstable (the 19.7 rad/s mode), which is how the
-#: unmodified MRAC ends in a limit cycle between the valve limits (issue 20).
+#: unmodified MRAC ends in a limit cycle between the valve limits.
 DEFAULT_M0: tuple[float, float] = (4.0, 0.5)
 #: Where the switching sigma starts for the state-space MRAC's gains (scaled to each box).
 DEFAULT_SS_M0: float = 4.0
@@ -97,7 +97,7 @@ def trapezoid_update(
 
 def keep_in_range(x_m0: float, r_lo: float, r_hi: float, y0: float | None) -> float:
     """The reference model's deviation ``x_m0`` kept so that ``y0 + x_m0`` lies in the
-    reachable range ``[r_lo, r_hi]`` (issue 20: the model's state never leaves it).
+    reachable range ``[r_lo, r_hi]`` (the model's state never leaves it).
 
     Fed references inside the range, the critically damped (or overdamped) model never
     leaves it on its own (its impulse response is non-negative); the clip acts only
@@ -162,7 +162,7 @@ def adaptation_step(
 ) -> tuple[np.ndarray, float, bool, bool]:
     """One sample of a Lyapunov MRAC with regressor ``phi`` and adaptation rate ``g``.
 
-    The order both MRACs of this package share (issue 20: an MRAC that recovers):
+    The order both MRACs of this package share (an MRAC that recovers):
 
     1. the gradient increment over the sample, :math:`\\Delta_g` (trapezoidal rule,
        :func:`trapezoid_update` without leakage);

@@ -37,7 +37,7 @@ Sampled implementation (``step`` at :math:`t_k`):
        + \\varphi_k e_k) - \\Delta t\\,\\sigma(\\theta_{k-1} - \\theta(0));
 
 3. **anti-windup for theta**: while the law with :math:`\\theta_{k-1}` lies beyond a
-   valve limit, the gradient term is dropped (issue 20) and only the leakage acts;
+   valve limit, the gradient term is dropped and only the leakage acts;
 4. **robust modification**: the switching sigma-modification (Ioannou & Sun 1996,
    Sec. 8.5.3; :func:`~pavedesign.mrac._common.switching_sigma`) pulls a parameter that
    has moved more than :math:`M_0` back to :math:`\\theta(0)`, then **projection** onto
@@ -45,7 +45,7 @@ Sampled implementation (``step`` at :math:`t_k`):
    u_{min}` (a fixed :math:`\\sigma`-modification is available, off by default);
 5. :math:`u_k` is clipped to :math:`[u_{min}, u_{max}]`.
 
-A measurement that is not finite or not plausible (``limits``, issue 20), or a
+A measurement that is not finite or not plausible (``limits``), or a
 reference that is not finite, makes ``step`` hold the last voltage without adapting
 (telemetry ``fallback = 1``); the reference is clipped to the reachable range and the
 reference model's load kept in it; ``step`` never raises.
@@ -99,7 +99,7 @@ class MRAC(SampledMRAC):
         Half-width of the projection box of ``theta_1, theta_2`` (V/t).  The static
         inverse gain of the plant is about 3 V/t; the default 10 V/t is a generous bound.
     sigma_s, M0
-        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        Switching sigma-modification (Ioannou & Sun 1996, Sec. 8.5.3): a
         parameter that moves more than ``M0 = (M0_1, M0_2)`` (V/t; the bias: 40 % of its
         box) from its initial value leaks back at up to ``sigma_s`` (1/s); inside ``M0``
         the law is the ideal one.  ``sigma_s = 0`` disables it.  Defaults

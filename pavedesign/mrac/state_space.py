@@ -78,7 +78,7 @@ class StateSpaceMRAC(SampledMRAC):
     K_max
         Half-width of the projection box of ``K_x1, K_x2, K_r``.
     sigma_s, M0
-        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        Switching sigma-modification (Ioannou & Sun 1996, Sec. 8.5.3): a
         parameter that moves more than ``M0`` (scaled to its box) from its initial value
         leaks back at up to ``sigma_s`` (1/s); inside ``M0`` the law is the ideal one.
         ``sigma_s = 0`` disables it.  See docs/mrac.md for the choice.

@@ -5,12 +5,10 @@ DAQP (Arnström, Bemporad and Axehill, 2022) is a dual active-set solver for den
 .. math::
     \\min_z\\ \\tfrac12 z^T P z + q^T z \\quad \\text{s.t.}\\quad l \\le A z \\le u ,
 
-the form of the constrained Laguerre DMPC (Wang 2009, Section 3.6).  :class:`DaqpBackend`
-follows :class:`~pavedesign.dmpc.qp_problem.QPBackend`: :meth:`~DaqpBackend.setup`
-factors the fixed ``P`` and ``A`` once in a ``daqp.Model`` (DAQP's public workspace
-class), and each :meth:`~DaqpBackend.solve` forms ``q, u, l`` from ``p_1`` with one
-product of a stacked matrix, hands them to ``Model.update`` and calls ``Model.solve``.
-This is DAQP's own Python API; ``backend="qpsolvers:daqp"`` goes through qpsolvers.
+the form of the constrained Laguerre DMPC (Wang 2009, Section 3.6).
+:meth:`DaqpBackend.setup` factors the fixed ``P`` and ``A`` once in a ``daqp.Model``;
+each :meth:`DaqpBackend.solve` forms ``q, u, l`` from ``p_1`` with one product, hands
+them to ``Model.update`` and calls ``Model.solve``.
 
 **Warm start.**  Between solves the workspace keeps the working set of the last solve,
 from which DAQP starts (its warm start); ``cold=True``, and every solve after a failure,
@@ -20,12 +18,9 @@ and keeps it marked while warm starting; a QP whose gap ``u - l`` depends on ``p
 could therefore carry a stale equality, and for such QPs every solve is cold (the
 DMPC's gaps are constants: the valve range, the rate range).
 
-**Status.**  DAQP's exit flags map onto :class:`~pavedesign.dmpc.qp_problem.QPStatus`:
-optimal (1) ``SOLVED``, soft-optimal (2) ``SOLVED_INACCURATE``, infeasible (-1)
-``PRIMAL_INFEASIBLE``, unbounded (-3) ``DUAL_INFEASIBLE``, iteration limit (-4)
-``MAX_ITER``, time limit (-7) ``TIME_LIMIT``, anything else (cycling, non-convex, a
-failed update) ``SOLVER_ERROR``; a non-finite ``p_1`` (or data that overflow) is
-``NON_FINITE_INPUT`` without a solve.  Nothing raises.
+**Status.**  DAQP's exit flags map onto :class:`~pavedesign.dmpc.qp_problem.QPStatus` by
+:data:`DAQP_STATUS` (anything else: ``SOLVER_ERROR``); a non-finite ``p_1`` (or data
+that overflow) is ``NON_FINITE_INPUT`` without a solve.  Nothing raises.
 
 **Primal tolerance.**  DAQP accepts a working set whose constraints are violated by up to
 its ``primal_tol`` (DAQP's default 1e-6).  The rows of a long constraint window are the

@@ -352,7 +352,7 @@ class ConstrainedDMPC:
                            u_unconstrained=float(u_prev[0]))  # fmt: skip
             return self._apply(u_prev, out)
         x, e, r = sample
-        dx = x if self._x_prev is None else x - self._x_prev
+        dx = np.zeros_like(x) if self._x_prev is None else x - self._x_prev  # no x_m(k-1): 0
         self._x_prev = x
         p1 = np.concatenate([dx, e, u_prev, r, [1.0]])
         free = self.qp.free_map @ p1  # the unconstrained optimum: its margins, its increment
@@ -391,7 +391,7 @@ class ConstrainedDMPC:
                 y_meas, r_meas = signals
                 r_obs, z = self._obs.signals(y_meas, r_meas, self.guard)
                 self._meas_ok = self._obs.correct(z)
-                self._x_prev = None  # the QP's state increment is the estimate's
+                self._x_prev = np.zeros(n)  # the QP's state increment is the estimate's
                 x, y, r = self._obs.chi_hat[:n], self._obs.y_hat.tolist(), [r_obs]
             else:
                 x_m, y, r = signals

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .checks import check_fraction
+from .checks import DEFAULT_VALVE_RANGE, check_fraction
 from .errors import SettingsError
 
 __all__ = [
@@ -660,7 +660,7 @@ def summarize(
     y = np.asarray(result.y, float)
     r = np.asarray(result.r, float)
     u = np.asarray(result.u, float)
-    lo, hi = getattr(result, "valve_range", (0.0, 24.0))
+    lo, hi = getattr(result, "valve_range", DEFAULT_VALVE_RANGE)
     events = detect_events(t, r, getattr(result, "d", None))
     piecewise_constant = bool(events) or float(np.ptp(r)) == 0.0
     rise, settle, over, dev = [], [], [], []

@@ -1,35 +1,12 @@
 """Constrained Laguerre DMPC: the QP in the coefficients solved every sample.
 
-The paper's controller (Eq. 39) is unconstrained, but the valve accepts only 0-24 V.
-Following Wang (2009), Section 3.6, each sample solves
-
-.. math::
-    \\min_{\\eta, s}\\ \\tfrac12\\eta^T\\Omega\\eta + \\eta^T\\Psi x(k)
-    + \\rho\\, s + \\tfrac12 w_s s^2
-
-subject to, for :math:`i = 0 \\dots N_w - 1` (the constraint window),
-
-.. math::
-    u_{min} \\le u(k-1) + \\sum_{j=0}^{i} L(j)^T\\eta \\le u_{max}, \\qquad
-    \\Delta u_{min} \\le L(i)^T\\eta \\le \\Delta u_{max} \\ \\text{(optional)},
-
-and, optionally, the output (load) limit as a *soft* constraint for
-:math:`m = 1 \\dots N_y`,
-
-.. math::
-    y_{min} - s \\le r(k) + h_m x(k) + g_m \\eta \\le y_{max} + s, \\qquad s \\ge 0,
-
-with :math:`x(k) = [x_m(k) - x_m(k-1);\\ y(k) - r(k)]` and :math:`g_m, h_m` of
-:meth:`~pavedesign.dmpc.design.DMPCDesign.prediction_matrices`.  The linear penalty
-:math:`\\rho s` is exact: when the hard problem is feasible and :math:`\\rho` exceeds
-the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied input is
-:math:`u(k) = u(k-1) + L(0)^T\\eta^*`.
-
-Design and run time apart: :func:`~pavedesign.dmpc.constrained_design.design_constrained`
-builds this QP as a frozen :class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` from the
-design and a :class:`~pavedesign.dmpc.constrained_design.ConstrainedSettings`; the
-:class:`ConstrainedDMPC` of this module holds the back end, ``u(k-1)``, ``x_m(k-1)``,
-whether the next solve starts cold, and its counters.
+The paper's controller (Eq. 39) is unconstrained, but the valve accepts only its range;
+following Wang (2009), Section 3.6, each sample solves the QP of
+:mod:`pavedesign.dmpc.constrained_design` (input, rate and soft output limits over a
+window).  Design and run time apart: the QP is a frozen
+:class:`~pavedesign.dmpc.qp_problem.ConstrainedQP`; the :class:`ConstrainedDMPC` of this
+module holds the back end, ``u(k-1)``, ``x_m(k-1)``, whether the next solve starts cold,
+and its counters.
 """
 
 from __future__ import annotations

@@ -3,8 +3,33 @@
 :class:`ConstrainedSettings` holds what the constrained law adds to a
 :class:`~pavedesign.dmpc.design.DMPCDesign` (limits, windows, the soft output limit, the
 skip rule, the fallback); :func:`design_constrained` turns both into the frozen
-:class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` of Wang (2009), Section 3.6 (see
-:mod:`pavedesign.dmpc.constrained` for the formulation).  No solver is imported here.
+:class:`~pavedesign.dmpc.qp_problem.ConstrainedQP` of Wang (2009), Section 3.6.  No
+solver is imported here.
+
+The paper's controller (Eq. 39) is unconstrained, but the valve accepts only its range.
+Following Wang (2009), Section 3.6, each sample solves
+
+.. math::
+    \\min_{\\eta, s}\\ \\tfrac12\\eta^T\\Omega\\eta + \\eta^T\\Psi x(k)
+    + \\rho\\, s + \\tfrac12 w_s s^2
+
+subject to, for :math:`i = 0 \\dots N_w - 1` (the constraint window),
+
+.. math::
+    u_{min} \\le u(k-1) + \\sum_{j=0}^{i} L(j)^T\\eta \\le u_{max}, \\qquad
+    \\Delta u_{min} \\le L(i)^T\\eta \\le \\Delta u_{max} \\ \\text{(optional)},
+
+and, optionally, the output (load) limit as a *soft* constraint for
+:math:`m = 1 \\dots N_y`,
+
+.. math::
+    y_{min} - s \\le r(k) + h_m x(k) + g_m \\eta \\le y_{max} + s, \\qquad s \\ge 0,
+
+with :math:`x(k) = [x_m(k) - x_m(k-1);\\ y(k) - r(k)]` and :math:`g_m, h_m` of
+:meth:`~pavedesign.dmpc.design.DMPCDesign.prediction_matrices`.  The linear penalty
+:math:`\\rho s` is exact: when the hard problem is feasible and :math:`\\rho` exceeds
+the sum of its output multipliers, the optimum has :math:`s = 0`.  The applied input is
+:math:`u(k) = u(k-1) + L(0)^T\\eta^*`.
 """
 
 from __future__ import annotations

@@ -42,6 +42,16 @@ C (``PAVE_CDMPC_INPUT_LIMIT``) is given this value by :mod:`pavedesign.codegen.c
 the one rule of both."""
 
 
+def _add(a: list[float], b: list[float]) -> list[float]:
+    """``a + b`` elementwise."""
+    return [ai + bi for ai, bi in zip(a, b, strict=True)]
+
+
+def _clip(v: list[float], lo: np.ndarray, hi: np.ndarray) -> list[float]:
+    """``v`` clipped elementwise to ``[lo, hi]``."""
+    return [min(max(vi, li), hi_) for vi, li, hi_ in zip(v, lo.tolist(), hi.tolist(), strict=True)]
+
+
 @dataclass(frozen=True)
 class QPRecord:
     """The last step's QP data and solution (for audits and KKT checks).
@@ -287,8 +297,9 @@ class ConstrainedDMPC:
                 f"u0 = {u0!r} lies outside [u_min, u_max] = [{self.u_min}, {self.u_max}] V; "
                 "the valve cannot have been held there"
             )
-        self._u_prev = np.clip(u, self.u_min, self.u_max)
-        self._x_prev: np.ndarray | None = None
+        # the run-time state as floats: u(k-1), x_m(k-1) (None: no previous state)
+        self._u_prev: list[float] = np.clip(u, self.u_min, self.u_max).tolist()
+        self._x_prev: list[float] | None = None
         if self._obs is not None and self.observer is not None:
             self._obs.reset(self.observer.initial_signals(measurement))
         elif measurement is not None:
@@ -297,7 +308,7 @@ class ConstrainedDMPC:
                 raise SettingsError(
                     f"measurement.x must be {n} finite values, got {measurement.x!r}"
                 )
-            self._x_prev = x
+            self._x_prev = x.tolist()
         self.guard.reset(None)  # as the C init, which takes no y0
         self._cold = True  # next QP: primal eta*, zero duals, rho reset
         self._meas_ok = True
@@ -325,21 +336,23 @@ class ConstrainedDMPC:
         sample = self._measure(signals)
         if sample is None:  # a bad sample: hold u(k-1), start the next QP cold
             self._cold = True
-            out = _Outcome(QPStatus.NON_FINITE_INPUT, fallback=True,
-                           u_unconstrained=float(u_prev[0]))  # fmt: skip
+            out = _Outcome(QPStatus.NON_FINITE_INPUT, fallback=True, u_unconstrained=u_prev[0])
             return self._apply(u_prev, out)
         x, e, r = sample
-        dx = np.zeros_like(x) if self._x_prev is None else x - self._x_prev  # no x_m(k-1): 0
-        self._x_prev = x
-        p1 = np.concatenate([dx, e, u_prev, r, [1.0]])
-        free = self.qp.free_map @ p1  # the unconstrained optimum: its margins, its increment
+        x_prev, self._x_prev = self._x_prev, x
+        if x_prev is None:  # no x_m(k-1): dx = 0
+            dx = [0.0] * len(x)
+        else:
+            dx = [xi - xp for xi, xp in zip(x, x_prev, strict=True)]
+        p1 = np.array(dx + e + u_prev + r + [1.0])
+        free = (self.qp.free_map @ p1).tolist()  # the unconstrained optimum's margins, du
         margins, du_free = free[: 2 * self.qp.n_con], free[2 * self.qp.n_con :]
-        u_unc = float(u_prev[0] + du_free[0])
-        if self.skip_inactive and margins.min() >= 0.0:
+        u_unc = u_prev[0] + du_free[0]
+        if self.skip_inactive and min(margins) >= 0.0:
             # the unconstrained optimum meets every row: it is the QP's optimum
             out = _Outcome(QPStatus.SOLVED, skipped=True, u_unconstrained=u_unc,
                            certified=True, p1=p1)  # fmt: skip
-            return self._apply(u_prev + du_free, out)
+            return self._apply(_add(u_prev, du_free), out)
         sol, status = self._solve(p1)
         du = self._usable(sol)
         if du is not None and sol is not None:
@@ -347,7 +360,7 @@ class ConstrainedDMPC:
             slack = float(sol.x[self.qp.n_eta]) if self.qp.soft else 0.0  # type: ignore[index]
             out = _Outcome(status, sol.iterations, u_unconstrained=u_unc, slack=slack,
                            certified=sol.certified, solution=sol, p1=p1)  # fmt: skip
-            return self._apply(u_prev + du, out)
+            return self._apply(_add(u_prev, du), out)
         self._cold = True  # the fallback: hold, or the rate-limited unconstrained law
         if status.usable:
             status = QPStatus.SOLVER_ERROR  # a usable status without a sane solution
@@ -355,10 +368,9 @@ class ConstrainedDMPC:
         out = _Outcome(status, iters, fallback=True, u_unconstrained=u_unc, p1=p1)
         if self.fallback == "hold":
             return self._apply(u_prev, out)
-        du = np.minimum(np.maximum(du_free, self.du_min), self.du_max)
-        return self._apply(u_prev + du, out)
+        return self._apply(_add(u_prev, _clip(du_free, self.du_min, self.du_max)), out)
 
-    def _measure(self, signals: tuple) -> tuple[np.ndarray, list[float], list[float]] | None:
+    def _measure(self, signals: tuple) -> tuple[list[float], list[float], list[float]] | None:
         """The guard: ``(x_m, y - r, r)`` of a good sample (with an observer: of the
         corrected estimate), ``None`` for a bad one (NaN, inf, implausible, beyond
         :data:`INPUT_LIMIT`, a wrong size)."""
@@ -368,11 +380,11 @@ class ConstrainedDMPC:
                 y_meas, r_meas = signals
                 r_obs, z = self._obs.signals(y_meas, r_meas, self.guard)
                 self._meas_ok = self._obs.correct(z)
-                self._x_prev = np.zeros(n)  # the QP's state increment is the estimate's
-                x, y, r = self._obs.chi_hat[:n], self._obs.y_hat.tolist(), [r_obs]
+                self._x_prev = [0.0] * n  # the QP's state increment is the estimate's
+                x, y, r = self._obs.chi_hat[:n].tolist(), self._obs.y_hat.tolist(), [r_obs]
             else:
                 x_m, y, r = signals
-                x = np.array(x_m, dtype=float).reshape(n)
+                x = np.ravel(np.asarray(x_m, dtype=float)).tolist()
                 if q == 1:  # the one plausibility check
                     r = [self.guard.reference(first_value(r))]
                     y = [self.guard.measurement(first_value(y))]
@@ -381,7 +393,7 @@ class ConstrainedDMPC:
             e = [yi - ri for yi, ri in zip(y, r, strict=True)]
         except (TypeError, ValueError, OverflowError, IndexError):
             return None
-        ok = len(r) == q and all(abs(v) <= INPUT_LIMIT for v in [*x.tolist(), *e, *r])
+        ok = len(x) == n and len(r) == q and all(abs(v) <= INPUT_LIMIT for v in x + e + r)
         return (x, e, r) if ok else None  # (abs(v) <= limit is False for NaN)
 
     def _solve(self, p1: np.ndarray) -> tuple[QPSolution | None, QPStatus]:
@@ -395,7 +407,7 @@ class ConstrainedDMPC:
         except Exception:
             return None, QPStatus.SOLVER_ERROR
 
-    def _usable(self, sol: QPSolution | None) -> np.ndarray | None:
+    def _usable(self, sol: QPSolution | None) -> list[float] | None:
         """The increment :math:`L(0)^T\\eta` of a solution, or ``None`` when it is not
         to be applied: an unusable status, no primal of the QP's size, a non-finite
         increment, or (without a certificate) a non-finite primal or dual."""
@@ -403,8 +415,8 @@ class ConstrainedDMPC:
             return None
         try:
             z = np.asarray(sol.x, dtype=float).reshape(self.qp.n_var)
-            du = self.qp.du_of_z @ z
-            finite = all(map(math.isfinite, du.tolist()))
+            du = (self.qp.du_of_z @ z).tolist()
+            finite = all(map(math.isfinite, du))
             if finite and not sol.certified:  # the sums of squares: finite, no overflow
                 y = np.zeros(0) if sol.y is None else np.asarray(sol.y, dtype=float)
                 finite = math.isfinite(z @ z + y @ y)
@@ -412,24 +424,24 @@ class ConstrainedDMPC:
             return None
         return du if finite else None
 
-    def _apply(self, u: np.ndarray, out: _Outcome) -> float | np.ndarray:
+    def _apply(self, u: list[float], out: _Outcome) -> float | np.ndarray:
         """The final clamp to the valve range, the counters and the observer's
         prediction; the applied input."""
         u_prev = self._u_prev
-        uc = np.minimum(np.maximum(u, self.u_min), self.u_max)
-        if not all(map(math.isfinite, uc.tolist())):  # cannot happen with finite data
-            uc, out.fallback = u_prev.copy(), True
-        out.clamped = uc.tolist() != u.tolist()
-        out.du = float(uc[0] - u_prev[0])
+        uc = _clip(u, self.u_min, self.u_max)
+        if not all(map(math.isfinite, uc)):  # cannot happen with finite data; be safe
+            uc, out.fallback = u_prev, True
+        out.clamped = uc != u
+        out.du = uc[0] - u_prev[0]
         self._last = out
         self.clamp_count += out.clamped
         self.fallback_count += out.fallback
         self.step_count += 1
         self.status = out.status
         if self._obs is not None:
-            self._obs.predict(uc - u_prev)
+            self._obs.predict(np.subtract(uc, u_prev))
         self._u_prev = uc
-        return float(uc[0]) if uc.size == 1 else uc.copy()
+        return uc[0] if len(uc) == 1 else np.array(uc)
 
     # ------------------------------------------------------------------ read-outs
     @property
@@ -479,9 +491,9 @@ class ConstrainedDMPC:
     @property
     def u_prev(self) -> np.ndarray:
         """The input applied at the last step, :math:`u(k-1)`."""
-        return self._u_prev.copy()
+        return np.array(self._u_prev)
 
     @property
     def x_prev(self) -> np.ndarray | None:
         """The last valid measured state :math:`x_m(k-1)`."""
-        return None if self._x_prev is None else self._x_prev.copy()
+        return None if self._x_prev is None else np.array(self._x_prev)

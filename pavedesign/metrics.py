@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .checks import check_fraction
+from .checks import DEFAULT_VALVE_RANGE, check_fraction
 from .errors import SettingsError
 
 __all__ = [
@@ -676,7 +676,7 @@ def summarize(
     y = np.asarray(result.y, float)
     r = np.asarray(result.r, float)
     u = np.asarray(result.u, float)
-    lo, hi = getattr(result, "valve_range", (0.0, 24.0))
+    lo, hi = getattr(result, "valve_range", DEFAULT_VALVE_RANGE)
     events = detect_events(t, r, getattr(result, "d", None))
     piecewise_constant = bool(events) or float(np.ptp(r)) == 0.0
     rise, settle, over, dev = [], [], [], []
@@ -735,7 +735,7 @@ def summarize(
 def qp_failures(telemetry: dict[str, np.ndarray]) -> int:
     """Samples at which a QP-based controller reported a failed solve.
 
-    Reads ``qp_status`` with the codes of :class:`pavedesign.dmpc.qp.QPStatus`
+    Reads ``qp_status`` with the codes of :class:`pavedesign.dmpc.QPStatus`
     (0 not run / skipped because no constraint was active, 1 solved, 2 solved
     inaccurately: usable; 3-8 max iterations, infeasible, time limit, non-finite input,
     solver error: failures, the fallback law is applied), or ``qp_ok`` (0 = failure).

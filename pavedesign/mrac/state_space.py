@@ -33,6 +33,7 @@ import numpy as np
 import scipy.linalg
 
 from ..checks import (
+    DEFAULT_VALVE_RANGE,
     SignalLimits,
     check_positive,
     check_valve_limits,
@@ -77,7 +78,7 @@ class StateSpaceMRAC(SampledMRAC):
     K_max
         Half-width of the projection box of ``K_x1, K_x2, K_r``.
     sigma_s, M0
-        Switching sigma-modification (issue 20, Ioannou & Sun 1996, Sec. 8.5.3): a
+        Switching sigma-modification (Ioannou & Sun 1996, Sec. 8.5.3): a
         parameter that moves more than ``M0`` (scaled to its box) from its initial value
         leaks back at up to ``sigma_s`` (1/s); inside ``M0`` the law is the ideal one.
         ``sigma_s = 0`` disables it.  See docs/mrac.md for the choice.
@@ -118,8 +119,8 @@ class StateSpaceMRAC(SampledMRAC):
         sigma: float = 0.0,
         sigma_s: float = DEFAULT_SIGMA_S,
         M0: float = DEFAULT_SS_M0,
-        u_min: float = 0.0,
-        u_max: float = 24.0,
+        u_min: float = DEFAULT_VALVE_RANGE[0],
+        u_max: float = DEFAULT_VALVE_RANGE[1],
         limits: SignalLimits | None = None,
         name: str = "mrac_ss",
     ) -> None:

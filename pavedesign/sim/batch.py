@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import DEFAULT_VALVE_RANGE
 from ..errors import SettingsError
 from ..lti import StateSpace
 from ..pid import PIDGains
@@ -559,8 +560,8 @@ def simulate_pid_batch(
     u0: float | np.ndarray,
     y0: float | np.ndarray,
     b: float = 1.0,
-    u_min: float = 0.0,
-    u_max: float = 24.0,
+    u_min: float = DEFAULT_VALVE_RANGE[0],
+    u_max: float = DEFAULT_VALVE_RANGE[1],
 ) -> BatchResult:
     """Many runs of the linear PID loop of :func:`pavedesign.pid.pid_loop` at once.
 

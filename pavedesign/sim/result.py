@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import DEFAULT_VALVE_RANGE
+
 __all__ = ["BatchResult", "SimResult"]
 
 
@@ -73,7 +75,7 @@ class SimResult:
     u_applied: np.ndarray | None = None
     y_measured: np.ndarray | None = None
     substeps: int = 1
-    valve_range: tuple[float, float] = field(default=(0.0, 24.0))
+    valve_range: tuple[float, float] = field(default=DEFAULT_VALVE_RANGE)
     engine: str = "python"
 
     @property

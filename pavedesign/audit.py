@@ -414,9 +414,9 @@ def mrac_rate_units() -> dict[str, str]:
     symbols = {"volt": "V", "force_metric_ton": "t", "second": "s"}
     out = {}
     for name, (theta, phi) in laws.items():
-        unit = (1 * theta / (s * phi * t)).to_reduced_units().units
+        rate = (1 * theta / (s * phi * t)).to_reduced_units()
         order = list(symbols)  # V, then t, then s
-        items = sorted(dict(unit._units).items(), key=lambda kv: order.index(kv[0]))
+        items = sorted(rate.unit_items(), key=lambda kv: order.index(kv[0]))
         part = [f"{symbols[k]}^{-p:g}" if -p != 1 else symbols[k] for k, p in items if p < 0]
         top = " ".join(symbols[k] if p == 1 else f"{symbols[k]}^{p:g}" for k, p in items if p > 0)
         out[name] = f"{top or '1'}/({' '.join(part)})" if len(part) > 1 else f"{top}/{part[0]}"

@@ -201,6 +201,21 @@ class Plant:
         """
         return Plant(self.spec, operating_load_t=float(load_t))
 
+    def operating_point(self, d: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """``(x0, u0)``: the state and voltage :meth:`linearize` linearises about by default.
+
+        The steady state that gives ``operating_load_t`` (:meth:`at_load`) when it is set;
+        otherwise ``u0 = 0`` and the zero state for an affine plant (its matrices do not
+        depend on the point), the steady state at 0 V for a nonlinear one.
+        """
+        d = self.nominal_disturbance if d is None else np.asarray(d, float)
+        if self.operating_load_t is not None:
+            u0 = self.voltage_for_load(self.operating_load_t, d=d)
+            return self.steady_state(u0, d), u0
+        if self.affine:
+            return np.zeros(len(STATE_NAMES)), 0.0
+        return self.steady_state(0.0, d), 0.0
+
     # ----------------------------------------------------------------- derived models
     def linearize(
         self,
@@ -249,7 +264,8 @@ class Plant:
             self._check_output(name)
         d0 = self.nominal_disturbance if d0 is None else np.asarray(d0, float)
         if at_load_t is None and x0 is None and u0 is None:
-            at_load_t = self.operating_load_t
+            x0, u = self.operating_point(d0)
+            u0 = np.array([u])
         if at_load_t is not None:
             if x0 is not None or u0 is not None:
                 raise DesignError(

@@ -36,6 +36,7 @@ __all__ = [
     "plot_responses",
     "plot_sensitivities",
     "plot_tracking",
+    "plot_validation",
 ]
 
 
@@ -97,6 +98,8 @@ CONTROLLER_STYLE: dict[str, dict[str, Any]] = {
                          "marker": "o", "markevery": (0.0, 0.08)},
     "dmpc_observer": {"color": "C9", "label": "DMPC measuring the load only (Kalman filter)",
                       "ls": ":", "lw": 1.8, "marker": "s", "markevery": (0.04, 0.08)},
+    "dmpc_constrained_observer": {"color": "C5", "label": "constrained DMPC measuring the load "
+                                  "only (Kalman filter)", "ls": "-."},
     "dmpc_fast": {"color": "C1", "label": "(a) fast DMPC, unconstrained law"},
     "dmpc_fast_clamped": {"color": "C4", "label": "(b) fast DMPC, law clamped to the range"},
     "dmpc_fast_constrained": {
@@ -237,6 +240,56 @@ def _valve_band(ax, lo: float, hi: float) -> None:
     ax.axhspan(lo, hi, color="C2", alpha=0.08, zorder=0, label=f"valve range {lo:g}-{hi:g} V")
     for v in (lo, hi):
         ax.axhline(v, color="C3", lw=1.0, ls=":", zorder=1)
+
+
+def plot_validation(
+    panels: Mapping[str, Sequence[tuple[Any, Any]]],
+    *,
+    title: str,
+    linear_labels: Mapping[str, str],
+) -> Figure:
+    """Each controller's set-point steps on its linear design model and on the nonlinear
+    plant, one panel per controller (:mod:`pavedesign.validation`).
+
+    Parameters
+    ----------
+    panels
+        Controller name -> ``(linear run, nonlinear run)`` of each set-point
+        (:class:`pavedesign.sim.SimResult`).
+    title
+        Figure title.
+    linear_labels
+        Controller name -> what its linear run is (``"Table I model"``, ...).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The nonlinear plant solid, the linear model dashed, in the controller's colour of
+        :data:`CONTROLLER_STYLE`; the set-points dotted black.
+    """
+    n = len(panels)
+    cols = 2 if n > 1 else 1
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(10, 3.2 * rows), layout="constrained",
+                             squeeze=False, sharex=True)  # fmt: skip
+    for ax, (name, pairs) in zip(axes.ravel(), panels.items(), strict=False):
+        st = _style(name, 0)
+        for j, (lin, non) in enumerate(pairs):
+            first = j == 0
+            ax.plot(non.t, non.r, color="k", ls=":", lw=1.0, label="set-point" if first else None)
+            ax.plot(lin.t, lin.y, color=st["color"], ls="--", lw=1.2,
+                    label=linear_labels[name] if first else None)  # fmt: skip
+            ax.plot(non.t, non.y, color=st["color"], ls="-", lw=1.6,
+                    label="physical plant, nonlinear" if first else None)  # fmt: skip
+        ax.set_title(st["label"], fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(_output_label(pairs[0][1]))
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7)
+    for ax in axes.ravel()[n:]:
+        ax.remove()
+    fig.suptitle(title)
+    return fig
 
 
 def plot_controls(results, *, title: str, labels: Mapping[str, str] | None = None) -> Figure:

@@ -9,13 +9,19 @@ that follows the protocol of :mod:`pavedesign.loop`.  At every sampling instant
 2. asks the controller for the valve voltage ``u(k) = step(measurement, r(k))``;
 3. applies it through the valve: clipped to the valve range, a non-finite command
    holds the previous voltage (the actuator never leaves [0, 24] V);
-4. holds ``u(k)`` and the disturbance ``d(k)`` over the sample and advances the plant
-   by the exact zero-order-hold model of Eq. 6,
+4. holds ``u(k)`` and the disturbance ``d(k)`` over the sample (zero-order hold) and
+   advances the plant: an affine plant (the paper's Eq. 6) by its exact zero-order-hold
+   model,
 
    .. math:: x(k+1) = A_d x(k) + B_d u(k) + E_d \\left(d_{nom} + \\Delta d(k)\\right),
 
-   or, with ``method="integrator"``, by the CasADi stiff integrator of
-   :meth:`pavedesign.plant.Plant.integrator` (for nonlinear variants of the plant);
+   a nonlinear plant (:attr:`pavedesign.plant.Plant.affine` false, the physical plant)
+   on its own equations, integrated continuously over the sample by one CasADi cvodes
+   integrator built for the run (:meth:`pavedesign.plant.Plant.integrator`, relative
+   tolerance :data:`NONLINEAR_RTOL`).  ``method`` chooses otherwise: ``"integrator"``
+   integrates an affine plant too, ``"zoh"`` runs a nonlinear plant's linearisation
+   about its operating point (:meth:`pavedesign.plant.Plant.operating_point`), in
+   deviations from it, from that linear model's own equilibrium at ``r(0)``;
 5. records the controller's telemetry (reference-model output, theta, QP status ...).
 
 With ``substeps > 1`` the plant is also recorded between samples (``dt/substeps``),
@@ -38,7 +44,12 @@ from ..plant import Plant
 from ..scenarios import LoopStart, Scenario
 from .result import SimResult, frozen
 
-__all__ = ["simulate"]
+__all__ = ["NONLINEAR_RTOL", "simulate"]
+
+#: Relative tolerance of the cvodes integrator of a nonlinear plant (the absolute one
+#: is 1e-2 of it on states scaled by the model file's ``[ranges]``): the open-loop
+#: benchmark's, where cvodes and scipy's Radau agree to 2e-6 of each state's peak.
+NONLINEAR_RTOL = 1e-8
 
 
 def _as_float(value: Any) -> float:
@@ -56,7 +67,7 @@ def simulate(
     output: str = "load_t",
     noise_std: float = 0.0,
     seed: int = 0,
-    method: str = "zoh",
+    method: str | None = None,
     substeps: int = 1,
     u0: float | None = None,
     x0: np.ndarray | None = None,
@@ -82,13 +93,17 @@ def simulate(
     seed
         Seed of the noise generator.
     method
-        ``"zoh"``: exact zero-order-hold model of the linear plant at ``dt/substeps``;
-        ``"integrator"``: the CasADi cvodes integrator over ``dt/substeps``.
+        ``None`` (default): ``"zoh"`` for an affine plant, ``"integrator"`` for a
+        nonlinear one.  ``"zoh"``: exact zero-order-hold model of the plant's
+        linearisation at ``dt/substeps`` (for a nonlinear plant about its operating
+        point, in deviations from it); ``"integrator"``: the plant's own equations,
+        integrated by CasADi's cvodes over ``dt/substeps``.
     substeps
         Plant steps (and records) per controller sample, u and d held over all of them.
     u0, x0
         Initial voltage and state.  Default: ``u0`` = the voltage whose static load is
-        ``r(0)`` (clipped to the valve range), ``x0`` = the equilibrium at ``u0``.
+        ``r(0)`` (clipped to the valve range), ``x0`` = the equilibrium at ``u0``, both of
+        the model that runs (the linearisation's for ``"zoh"`` on a nonlinear plant).
     sensor_noise
         For a controller that declares ``measured`` signals (the observer-based DMPC):
         the standard deviation of white Gaussian noise on each, in its unit, by name or
@@ -115,11 +130,15 @@ def simulate(
     """
     loop = as_loop_controller(controller)
     dt, substeps = _check_options(loop, noise_std, method, substeps)
-    start = LoopStart.of(plant, scenario, dt, output=output, u0=u0, x0=x0)
-    n, h = start.n_steps, dt / substeps
+    method = method or ("zoh" if plant.affine else "integrator")
+    h = dt / substeps
     sd = plant.linearize(output).discretize(h, warn=False)
+    if method == "zoh" and not plant.affine:
+        u0, x0 = _linear_start(plant, scenario, dt, output, u0, x0)
+    start = LoopStart.of(plant, scenario, dt, output=output, u0=u0, x0=x0)
+    n = start.n_steps
     if method == "zoh":
-        step_plant = _zoh_stepper(sd, start.d)
+        step_plant = _zoh_stepper(sd, start.d, _deviation_shift(plant, sd))
     else:
         step_plant = _integrator_stepper(plant, h, start.d)
     rng = np.random.default_rng(seed)
@@ -149,7 +168,7 @@ def _check_options(loop: Any, noise_std: float, method: str, substeps: int) -> t
         raise SettingsError(f"controller dt = {loop.dt!r} must be a positive number of seconds")
     if not (isinstance(noise_std, int | float) and math.isfinite(noise_std) and noise_std >= 0):
         raise SettingsError(f"noise_std = {noise_std!r} must be a finite number >= 0")
-    if method not in ("zoh", "integrator"):
+    if method not in (None, "zoh", "integrator"):
         raise SettingsError(f"method = {method!r}; choose 'zoh' (exact, linear) or 'integrator'")
     return dt, check_positive_int("substeps", substeps)
 
@@ -196,9 +215,52 @@ def _signal_model(
     return Cs, noise, measured.index(output) if output in measured else None
 
 
-def _zoh_stepper(sd: StateSpace, d: np.ndarray) -> Callable[[np.ndarray, float, int], np.ndarray]:
-    """``x(k+1) = A_d x(k) + B_d u + E_d d(k)`` over one step of ``sd`` (Eq. 6, exact ZOH)."""
-    W = d @ sd.E.T
+def _linear_start(
+    plant: Plant,
+    scenario: Scenario,
+    dt: float,
+    output: str,
+    u0: float | None,
+    x0: np.ndarray | None,
+) -> tuple[float, np.ndarray | None]:
+    """``(u0, x0)`` of a nonlinear plant's linearisation in equilibrium at ``r(0)``.
+
+    With :math:`(x_o, u_o, d_o)` the operating point and :math:`A, B, E, c` the
+    continuous linearisation, the equilibrium at :math:`u` is
+    :math:`x = x_o - A^{-1}(B (u - u_o) + E (d - d_o))`, and ``u0`` the one whose output
+    :math:`c x` is ``r(0)`` (clipped to the valve range); a given ``u0`` or ``x0`` is
+    kept.
+    """
+    if x0 is not None and u0 is not None:
+        return u0, x0
+    sys = plant.linearize(output)
+    x_op, u_op = plant.operating_point()
+    r0, dd0 = (np.asarray(s)[0] for s in scenario.signals(np.zeros(1)))
+    shift = np.linalg.solve(sys.A, sys.E @ dd0)  # d(0) - d_o = the scenario's deviation
+    if u0 is None:
+        gain = -float(sys.C[0] @ np.linalg.solve(sys.A, sys.B[:, 0]))
+        u_free = u_op + (float(r0) - float(sys.C[0] @ (x_op - shift))) / gain
+        u0 = float(np.clip(u_free, *plant.valve_range))
+    if x0 is None:
+        x0 = x_op - np.linalg.solve(sys.A, sys.B[:, 0]) * (u0 - u_op) - shift
+    return u0, x0
+
+
+def _deviation_shift(plant: Plant, sd: StateSpace) -> np.ndarray:
+    """The constant of the ZOH step in absolute states, :math:`(I - A_d) x_o - B_d u_o -
+    E_d d_o`: zero for an affine plant (Eq. 6 is linear in its own states)."""
+    if plant.affine:
+        return np.zeros(sd.n_states)
+    x_op, u_op = plant.operating_point()
+    return x_op - sd.A @ x_op - sd.B[:, 0] * u_op - sd.E @ plant.nominal_disturbance
+
+
+def _zoh_stepper(
+    sd: StateSpace, d: np.ndarray, shift: np.ndarray
+) -> Callable[[np.ndarray, float, int], np.ndarray]:
+    """``x(k+1) = A_d x(k) + B_d u + E_d d(k) + shift`` over one step of ``sd`` (Eq. 6,
+    exact ZOH; ``shift``: :func:`_deviation_shift`)."""
+    W = d @ sd.E.T + shift
     Ad, Bd = sd.A, sd.B[:, 0]
 
     def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
@@ -214,8 +276,9 @@ def _integrator_stepper(
     plant: Plant, h: float, d: np.ndarray
 ) -> Callable[[np.ndarray, float, int], np.ndarray]:
     """``x(k+1)`` from the CasADi integrator of :meth:`pavedesign.plant.Plant.integrator`
-    over ``h``, ``u`` and ``d(k)`` held."""
-    F = plant.integrator(h)
+    over ``h``, ``u`` and ``d(k)`` held (for a nonlinear plant at :data:`NONLINEAR_RTOL`)."""
+    F = plant.integrator(h) if plant.affine else plant.integrator(
+        h, reltol=NONLINEAR_RTOL, abstol=NONLINEAR_RTOL * 1e-2)  # fmt: skip
 
     def step_plant(xk: np.ndarray, uk: float, k: int) -> np.ndarray:
         return np.array(F(xk, uk, d[k])).reshape(-1)

@@ -1,4 +1,5 @@
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -203,3 +204,88 @@ def test_controller_without_protocol_raises(plant):
         simulate(plant, NoFeedback(), step_scenario())
     with pytest.raises(SettingsError, match="shorter than dt"):
         simulate(plant, Scripted([1.0], dt=2.0), Scenario("s", 1.0, lambda t: np.ones_like(t)))
+
+
+# --------------------------------------------------------------------------- nonlinear plant
+@pytest.fixture(scope="module")
+def phys():
+    import pavedesign
+
+    return pavedesign.load_model("apt_physical")
+
+
+def test_nonlinear_plant_runs_on_its_own_equations_by_default(phys):
+    """Open-loop voltages held over each 0.1 s sample, the spool driven onto its stop at
+    0 V: the default run equals the plant's integrator at its tight default tolerances
+    (checked against scipy's Radau in test_physical_plant.py), stepped by hand."""
+    volts = [8.0, 20.0, 0.0, 0.0, 4.0]
+    sc = step_scenario(0.5, 0.5, t_step=0.1, duration_s=0.1 * len(volts))
+    res = simulate(phys, Scripted(volts), sc)
+    F, d = phys.integrator(0.1), phys.nominal_disturbance
+    x = phys.steady_state(phys.voltage_for_load(0.5))
+    xs = [x]
+    for v in volts:
+        x = np.array(F(x, v, d)).ravel()
+        xs.append(x)
+    # cvodes at rtol 1e-8 (NONLINEAR_RTOL) against 1e-12: 1e-6 of each state's peak
+    xs = np.array(xs)
+    err = np.abs(res.x - xs).max(axis=0) / np.abs(xs).max(axis=0)
+    assert err.max() < 1e-6, err
+    np.testing.assert_allclose(res.u_applied[:-1], volts)
+    assert res.x[3:, 2].min() < 0.0 < res.x[:, 4].min()  # on the spool's seat, p > 0
+
+
+def test_zoh_on_a_nonlinear_plant_runs_its_linearisation_from_its_own_equilibrium(phys):
+    p4 = phys.at_load(4.0)
+    x_op, u_op = p4.operating_point()
+    held = simulate(p4, Scripted([u_op]), step_scenario(4.0, 4.0, duration_s=2.0), method="zoh")
+    np.testing.assert_allclose(held.x, np.tile(x_op, (held.t.size, 1)), rtol=1e-9, atol=1e-12)
+    assert held.u_applied[0] == pytest.approx(u_op, rel=1e-12)
+    # at 0.5 t the linear model's equilibrium is its own, not the nonlinear plant's
+    sc = step_scenario(0.5, 0.5, t_step=0.1, duration_s=0.2)
+    a, b = Scripted([0.0]), Scripted([0.0])
+    lin, non = simulate(p4, a, sc, method="zoh"), simulate(p4, b, sc)
+    assert lin.y[0] == pytest.approx(0.5, abs=1e-9) and non.y[0] == pytest.approx(0.5, abs=1e-9)
+    sys = p4.linearize()
+    gain = -float(sys.C[0] @ np.linalg.solve(sys.A, sys.B[:, 0]))
+    assert a.reset_with[1] == pytest.approx(u_op + (0.5 - 4.0) / gain, rel=1e-9)
+    assert abs(lin.x[0, 2] - non.x[0, 2]) > 1e-4  # the spool: 0.24 mm against 0.49 mm
+
+
+def test_a_small_step_agrees_with_the_linearisation(phys):
+    """4 t -> 4.05 t about the design point: the nonlinear loop and the linear model's loop
+    agree to 2 % of the step (what is left is second order in the deviation)."""
+    from pavedesign.defaults import default_controller
+
+    p4 = phys.at_load(4.0)
+    sc = step_scenario(4.0, 4.05, t_step=0.5, duration_s=4.0)
+    ctrl = default_controller("dmpc_observer", p4)
+    lin = simulate(p4, ctrl, sc, method="zoh")
+    non = simulate(p4, ctrl, sc)
+    assert np.max(np.abs(non.y - lin.y)) < 0.02 * 0.05
+    assert non.y[-1] == pytest.approx(4.05, abs=1e-4)
+
+
+@pytest.mark.parametrize("name", ["pid", "mrac", "dmpc", "dmpc_constrained", "dmpc_observer"])
+def test_every_controller_stays_in_the_valve_range_on_the_nonlinear_plant(phys, name):
+    """Noise on the load sensor and NaN samples, on a 0.5 t -> 7 t step: the command stays
+    inside 0-24 V (the DMPC with its law clamped, as codegen generates it), the spool and
+    the piston inside their stops (the seat's regularised penetration is at most 10.5 um,
+    docs/physical_plant.md) and the pressure >= 0."""
+    from pavedesign.defaults import default_controller
+    from pavedesign.loop import with_faults
+
+    p4 = phys.at_load(4.0)
+    ctrl = default_controller(name, p4, clamp=name == "dmpc")
+    steps = int(round(0.5 / ctrl.dt))
+    faulty = with_faults(ctrl, y={steps + 2 * k: math.nan for k in range(5)})
+    sc = step_scenario(0.5, 7.0, t_step=0.5, duration_s=6.0)
+    res = simulate(p4, faulty, sc, noise_std=0.02, seed=1)
+    assert np.all(np.isfinite(res.u)), name
+    assert res.u.min() >= 0.0 and res.u.max() <= 24.0, (name, res.u.min(), res.u.max())
+    P = phys.params
+    pen = 10.5e-6
+    assert -pen <= res.x[:, 2].min() and res.x[:, 2].max() <= P["y_max"] + pen
+    assert 0.0 <= res.x[:, 0].min() and res.x[:, 0].max() <= P["x_max"]
+    assert res.x[:, 4].min() >= 0.0
+    assert res.y[-1] > 2.0  # on its way to 7 t despite the faults (the MRAC follows its 20 s model)

@@ -271,7 +271,7 @@ def plot_validation(
     cols = 2 if n > 1 else 1
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(10, 3.2 * rows), layout="constrained",
-                             squeeze=False, sharex=True)  # fmt: skip
+                             squeeze=False)  # fmt: skip
     for ax, (name, pairs) in zip(axes.ravel(), panels.items(), strict=False):
         st = _style(name, 0)
         for j, (lin, non) in enumerate(pairs):

@@ -18,6 +18,7 @@ NAMES = [
     "06_tuning_study",
     "07_output_feedback",
     "08_controller_comparison",
+    "09_physical_plant",
 ]
 
 

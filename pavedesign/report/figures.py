@@ -9,6 +9,7 @@ import numpy as np
 
 from ..sim import SimResult
 from .study import CONTROLLERS, Study
+from .validation import VALIDATION_FIGURES, write_validation_figures
 
 if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
     from matplotlib.figure import Figure
@@ -47,6 +48,7 @@ BEYOND_FIGURES: tuple[str, ...] = (
     "fig14_monte_carlo.png",
     CONSTRAINT_FIGURE,
     "fig16_loops.png",
+    *VALIDATION_FIGURES,
 )
 #: Time window (s) of the zoom on the DMPC's transient in Fig. 5 (the step is at 1 s).
 STEP_ZOOM_S = (0.5, 4.0)
@@ -155,6 +157,8 @@ def write_figures(study: Study, out: Path) -> list[Path]:
         paths.append(write_loops_figure(study.loops, study.plant, out))
     for name, fig in figs.items():
         paths.append(save_figure(fig, out / name))
+    if study.validation is not None:
+        paths += write_validation_figures(study.validation, out)
     return paths
 
 

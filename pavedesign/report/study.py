@@ -80,6 +80,9 @@ class ReproduceSettings:
         The runs the claims need beyond the paper's table: the MRAC with Table II's
         adaptation gains on the step and block, and every controller on the step at the
         fast sampling time :data:`FAST_SAMPLING_DT` (``False`` skips them).
+    validation
+        The controllers designed on linear models run on the physical nonlinear plant
+        (:func:`pavedesign.validation.validate`; ``False`` skips it).
     """
 
     model: str = "apt_load_system"
@@ -92,6 +95,7 @@ class ReproduceSettings:
         default_factory=ConstraintStudySettings
     )
     side_runs: bool = True
+    validation: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.monte_carlo_runs, bool) or not isinstance(self.monte_carlo_runs, int):
@@ -140,6 +144,8 @@ class Study:
         ``(controller, "step_fast")``, the step at :data:`FAST_SAMPLING_DT`.
     loops
         ``(controller, dt) -> LoopAnalysis`` of :mod:`pavedesign.report.loops`.
+    validation
+        The :class:`pavedesign.validation.Validation` (``None`` when not run).
     """
 
     plant: Plant
@@ -157,6 +163,7 @@ class Study:
     side: dict[tuple[str, str], SimResult] = field(default_factory=dict)
     side_metrics: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
     loops: dict[tuple[str, float | None], Any] = field(default_factory=dict)
+    validation: Any = None
 
 
 # --------------------------------------------------------------------------- controllers
@@ -247,7 +254,7 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
     )
     n_tasks += len(CONSTRAINT_VARIANTS) if settings.constraint_study is not None else 0
     n_tasks += (2 + len(CONTROLLERS)) if settings.side_runs else 0
-    n_tasks += 1  # the loop analysis
+    n_tasks += 1 + bool(settings.validation)  # the loop analysis, the validation
     bar = tqdm(total=n_tasks, desc="reproduce", unit="run", disable=not progress, leave=False)
     with _task(bar, "open loop"):
         open_loop = open_loop_step(plant)
@@ -296,6 +303,11 @@ def run_study(settings: ReproduceSettings | None = None, *, progress: bool = Tru
                 res = run_scenario(plant, make(), scenarios[sc], settings.noise_std)
                 study.side[label] = res
                 study.side_metrics[label] = scenario_metrics(plant, res)
+    if settings.validation:
+        with _task(bar, "validation on the physical plant"):
+            from ..validation import validate
+
+            study.validation = validate()
     bar.close()
     return study
 

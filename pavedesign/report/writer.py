@@ -18,6 +18,7 @@ from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .study import CONTROLLERS, SCENARIOS, Study
 from .text import render, render_text
+from .validation import validation_csv_rows, validation_section
 
 __all__ = [
     "CONSTRAINT_COLUMNS",
@@ -155,7 +156,8 @@ def write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) 
 
 def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) -> list[Path]:
     """Write ``metrics.csv`` (``rows``) and, where run, ``metrics_beyond.csv``,
-    ``monte_carlo.csv`` and ``metrics_constraints.csv``; return the paths."""
+    ``monte_carlo.csv``, ``metrics_constraints.csv`` and ``validation.csv``; return the
+    paths."""
     files = [write_csv(out / "metrics.csv", rows, METRIC_COLUMNS)]
     if study.beyond_metrics:
         brows = [metrics_row(c, s, m, BEYOND_COLUMNS) for (c, s), m in study.beyond_metrics.items()]
@@ -166,6 +168,9 @@ def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) ->
     if study.constraints is not None:
         crows = constraints_table(study.constraints)
         files.append(write_csv(out / "metrics_constraints.csv", crows, CONSTRAINT_COLUMNS))
+    if study.validation is not None:
+        vrows = validation_csv_rows(study.validation)
+        files.append(write_csv(out / "validation.csv", vrows, tuple(vrows[0])))
     return files
 
 
@@ -577,6 +582,7 @@ REPORT_SECTIONS: list[Section] = [
     leakage_section,
     sampling_section,
     controllers_section,
+    validation_section,
 ]
 
 

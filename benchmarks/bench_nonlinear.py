@@ -12,6 +12,12 @@ both at the same relative tolerance.  Prints each wall time, the ratio scipy / C
 measured in the same run, and the largest difference of each state relative to its
 peak over the run.
 
+Then a 60 s closed loop on the nonlinear plant (target 0.5 s): the default
+``dmpc_observer`` designed on the physical plant's linearisation at 4 t, a step
+0.5 t -> 7 t at 1 s, run by ``pavedesign.simulate`` (its nonlinear path: cvodes at
+``NONLINEAR_RTOL``), beside the same loop with each sample integrated by scipy's Radau
+at the same tolerance, with the ratio and the largest load difference.
+
 Run: ``python benchmarks/bench_nonlinear.py [--quick] [--rtol 1e-8]`` (``--quick``: 10 s).
 """
 
@@ -83,6 +89,57 @@ def main() -> None:
     names = plant.state_names
     print("  largest difference / peak: " + ", ".join(
         f"{n} {e:.1e}" for n, e in zip(names, err, strict=True)))  # fmt: skip
+    closed_loop(10.0 if args.quick else 60.0)
+
+
+def closed_loop_scipy(plant: pavedesign.Plant, ctrl, scenario, rtol: float) -> np.ndarray:
+    """The loads of the closed loop of ``simulate``, each sample integrated by Radau."""
+    from pavedesign.loop import Measurement, as_loop_controller
+    from pavedesign.scenarios import LoopStart
+
+    loop = as_loop_controller(ctrl)
+    start = LoopStart.of(plant, scenario, loop.dt)
+    c = plant.linearize().C[0]
+    d, x = plant.nominal_disturbance, np.array(start.x0)
+    jac = ca.Function("J", [plant.x, plant.u], [ca.jacobian(plant.f(plant.x, plant.u, d), plant.x)])
+    atol = rtol * 1e-2 * plant.state_scale()
+    loop.reset(Measurement(0.0, x.copy(), float(c @ x), np.array([c @ x])), start.u0)
+    ys = []
+    for k, (tk, rk) in enumerate(zip(start.t, start.r, strict=True)):
+        y = float(c @ x)
+        ys.append(y)
+        u = loop.step(Measurement(tk, x.copy(), y, np.array([y])), rk)
+        u = min(max(u, 0.0), 24.0)
+        if k < start.n_steps:
+            x = scipy.integrate.solve_ivp(
+                lambda t, z, u=u: np.array(plant.f(z, u, d)).ravel(), (0.0, loop.dt), x,
+                method="Radau", rtol=rtol, atol=atol, jac=lambda t, z, u=u: np.array(jac(z, u)),
+            ).y[:, -1]  # fmt: skip
+    return np.array(ys)
+
+
+def closed_loop(duration_s: float) -> None:
+    from pavedesign.defaults import default_controller
+    from pavedesign.scenarios import step_scenario
+    from pavedesign.sim.python import NONLINEAR_RTOL
+
+    plant = pavedesign.load_model("apt_physical").at_load(4.0)
+    ctrl = default_controller("dmpc_observer", plant)
+    sc = step_scenario(0.5, 7.0, t_step=1.0, duration_s=duration_s)
+    pavedesign.simulate(plant, ctrl, step_scenario(0.5, 0.6, t_step=0.1, duration_s=0.2))
+    t0 = time.perf_counter()
+    res = pavedesign.simulate(plant, ctrl, sc)
+    t_casadi = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ys = closed_loop_scipy(plant, ctrl, sc, NONLINEAR_RTOL)
+    t_scipy = time.perf_counter() - t0
+    print(
+        f"closed loop, dmpc_observer, {duration_s:g} s at dt {ctrl.dt} s, rtol {NONLINEAR_RTOL:g}"
+    )
+    print(f"  pavedesign.simulate (cvodes) {t_casadi:8.2f} s   (target 0.5 s for 60 s)")
+    print(f"  same loop, scipy Radau       {t_scipy:8.2f} s")
+    print(f"  ratio scipy/simulate         {t_scipy / t_casadi:8.1f}")
+    print(f"  largest load difference      {np.max(np.abs(res.y - ys)):.1e} t")
 
 
 if __name__ == "__main__":

@@ -143,7 +143,7 @@ def validation_section(study: Study, claims: list[Any]) -> dict[str, str]:
         "run: its states are Table I's, whose piston travels 20 m at 4 t, and mean "
         "something else on the physical plant.  The load-only DMPC with its Kalman filter "
         f"is designed on the physical plant's linearisation at {DESIGN_LOAD_T:g} t.\n\n"
-        + md_table(["controller", "designed on", "linear model", *_HEADER, "holds"], a)
+        + md_table(["controller", "designed on", "linear model", *_HEADER, "design holds"], a)
         + "\n\n![Designed on Table I, run on the physical plant]"
         f"({VALIDATION_FIGURES[0]})\n"
     )
@@ -152,7 +152,7 @@ def validation_section(study: Study, claims: list[Any]) -> dict[str, str]:
         "The DMPC and the constrained DMPC (OSQP), both measuring the load only through "
         "the default Kalman filter, designed on the linearisation; the PID and the MRAC "
         "as above (their laws take no model).\n\n"
-        + md_table(["controller", "set-point (t)", *_HEADER, "holds"], b)
+        + md_table(["controller", "set-point (t)", *_HEADER, "design holds"], b)
         + f"\n\n{_verdict(v)}\n\n"
         f"![Designed at {DESIGN_LOAD_T:g} t, on set-point steps]({VALIDATION_FIGURES[1]})\n"
     )

@@ -161,7 +161,9 @@ def simulate(
     )  # fmt: skip
 
 
-def _check_options(loop: Any, noise_std: float, method: str, substeps: int) -> tuple[float, int]:
+def _check_options(
+    loop: Any, noise_std: float, method: str | None, substeps: int
+) -> tuple[float, int]:
     """Check the options of :func:`simulate`; the sampling time and substeps."""
     dt = float(loop.dt)
     if not (math.isfinite(dt) and dt > 0):

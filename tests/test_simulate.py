@@ -238,6 +238,8 @@ def test_nonlinear_plant_runs_on_its_own_equations_by_default(phys):
 def test_zoh_on_a_nonlinear_plant_runs_its_linearisation_from_its_own_equilibrium(phys):
     p4 = phys.at_load(4.0)
     x_op, u_op = p4.operating_point()
+    assert p4.output("load_t", x_op) == pytest.approx(4.0, rel=1e-9)  # Newton's tolerance
+    np.testing.assert_array_equal(p4.linearize().A, p4.linearize(x0=x_op, u0=[u_op]).A)
     held = simulate(p4, Scripted([u_op]), step_scenario(4.0, 4.0, duration_s=2.0), method="zoh")
     np.testing.assert_allclose(held.x, np.tile(x_op, (held.t.size, 1)), rtol=1e-9, atol=1e-12)
     assert held.u_applied[0] == pytest.approx(u_op, rel=1e-12)

@@ -100,3 +100,18 @@ def test_holds_is_read_from_the_rows(validation):
     assert set(validation.failures()) == {
         (n, r) for n in CONTROLLERS for r in LOADS_T if not validation.holds(n, r)
     }
+
+
+def test_the_report_section_says_where_the_design_does_not_hold(validation):
+    from pavedesign.report.validation import validation_text
+    from pavedesign.report.writer import md_table
+
+    text = validation_text(validation, md_table)
+    fails = validation.failures()
+    assert ("does **not** hold" in text) == bool(fails)
+    for name, r1 in fails:
+        assert f"`{name}` at {r1:g} t" in text
+    assert text.count("| **no** |") == len(fails) + sum(
+        not validation.holds(n, DESIGN_LOAD_T, "table_i") for n in ("pid", "mrac", "dmpc_observer")
+    )
+    assert validation_text(None, md_table) == "(not run)"

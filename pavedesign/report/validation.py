@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..validation import (
     CONTROLLERS,
@@ -20,13 +21,10 @@ from ..validation import (
     ValidationRow,
 )
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .study import Study
-
 __all__ = [
     "VALIDATION_FIGURES",
     "validation_csv_rows",
-    "validation_section",
+    "validation_text",
     "write_validation_figures",
 ]
 
@@ -113,13 +111,13 @@ def _verdict(v: Validation) -> str:
     )
 
 
-def validation_section(study: Study, claims: list[Any]) -> dict[str, str]:
-    """``validation`` of report.md: both studies' tables, the verdict and the figures."""
-    from .writer import md_table
-
-    v = study.validation
+def validation_text(
+    v: Validation | None, md_table: Callable[[list[str], list[list[str]]], str]
+) -> str:
+    """The validation section of report.md: both studies' tables (drawn by
+    ``md_table``), the verdict and the figures; ``"(not run)"`` without a validation."""
     if v is None:
-        return {"validation": "(not run)"}
+        return "(not run)"
     a, b = _tables(v)
     runs = ", ".join(f"the {n.upper()}'s {s:g} s" for n, s in DURATION_S.items())
     intro = (
@@ -156,7 +154,7 @@ def validation_section(study: Study, claims: list[Any]) -> dict[str, str]:
         + f"\n\n{_verdict(v)}\n\n"
         f"![Designed at {DESIGN_LOAD_T:g} t, on set-point steps]({VALIDATION_FIGURES[1]})\n"
     )
-    return {"validation": f"{intro}\n\n{table_a}\n{table_b}"}
+    return f"{intro}\n\n{table_a}\n{table_b}"
 
 
 def write_validation_figures(v: Validation, out: Path) -> list[Path]:

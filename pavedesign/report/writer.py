@@ -18,7 +18,7 @@ from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .study import CONTROLLERS, SCENARIOS, Study
 from .text import render, render_text
-from .validation import validation_csv_rows, validation_section
+from .validation import validation_csv_rows, validation_text
 
 __all__ = [
     "CONSTRAINT_COLUMNS",
@@ -32,6 +32,7 @@ __all__ = [
     "leakage_section",
     "sampling_section",
     "constraints_section",
+    "validation_section",
     "constraints_table",
     "md_table",
     "metrics_markdown",
@@ -570,6 +571,12 @@ def validity_section(study: Study, claims: list[Claim]) -> dict[str, str]:
             + operating_points_markdown(audit)
         )
     }
+
+
+def validation_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``validation``: the controllers designed on linear models, run on the physical
+    nonlinear plant (:mod:`pavedesign.report.validation`)."""
+    return {"validation": validation_text(study.validation, md_table)}
 
 
 #: The sections of report.md: each returns the values of its placeholders in

@@ -18,6 +18,7 @@ from .constraints import CONSTRAINT_EXTRA_COLUMNS, ConstraintStudy, paper_design
 from .figures import CONSTRAINT_FIGURE, PAPER_FIGURE_CAPTIONS
 from .study import CONTROLLERS, SCENARIOS, Study
 from .text import render, render_text
+from .validation import validation_csv_rows, validation_text
 
 __all__ = [
     "CONSTRAINT_COLUMNS",
@@ -31,6 +32,7 @@ __all__ = [
     "leakage_section",
     "sampling_section",
     "constraints_section",
+    "validation_section",
     "constraints_table",
     "md_table",
     "metrics_markdown",
@@ -155,7 +157,8 @@ def write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) 
 
 def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) -> list[Path]:
     """Write ``metrics.csv`` (``rows``) and, where run, ``metrics_beyond.csv``,
-    ``monte_carlo.csv`` and ``metrics_constraints.csv``; return the paths."""
+    ``monte_carlo.csv``, ``metrics_constraints.csv`` and ``validation.csv``; return the
+    paths."""
     files = [write_csv(out / "metrics.csv", rows, METRIC_COLUMNS)]
     if study.beyond_metrics:
         brows = [metrics_row(c, s, m, BEYOND_COLUMNS) for (c, s), m in study.beyond_metrics.items()]
@@ -166,6 +169,9 @@ def write_tables(study: Study, rows: list[dict[str, float | str]], out: Path) ->
     if study.constraints is not None:
         crows = constraints_table(study.constraints)
         files.append(write_csv(out / "metrics_constraints.csv", crows, CONSTRAINT_COLUMNS))
+    if study.validation is not None:
+        vrows = validation_csv_rows(study.validation)
+        files.append(write_csv(out / "validation.csv", vrows, tuple(vrows[0])))
     return files
 
 
@@ -567,6 +573,12 @@ def validity_section(study: Study, claims: list[Claim]) -> dict[str, str]:
     }
 
 
+def validation_section(study: Study, claims: list[Claim]) -> dict[str, str]:
+    """``validation``: the controllers designed on linear models, run on the physical
+    nonlinear plant (:mod:`pavedesign.report.validation`)."""
+    return {"validation": validation_text(study.validation, md_table)}
+
+
 #: The sections of report.md: each returns the values of its placeholders in
 #: ``templates/report.md``.  A new section is a function here and its placeholder there.
 REPORT_SECTIONS: list[Section] = [
@@ -577,6 +589,7 @@ REPORT_SECTIONS: list[Section] = [
     leakage_section,
     sampling_section,
     controllers_section,
+    validation_section,
 ]
 
 

@@ -7,7 +7,12 @@ from pavedesign.errors import SettingsError
 from pavedesign.review import step_response
 from pavedesign.scenarios import disturbance_scenario, perturbed_plants, step_scenario
 from pavedesign.sim import simulate
-from pavedesign.sim.batch import discrete_models, simulate_batch, simulate_batch_scenario
+from pavedesign.sim.batch import (
+    discrete_models,
+    simulate_batch,
+    simulate_batch_scenario,
+    simulate_pid_batch,
+)
 
 
 def test_one_run_equals_the_simulator(plant, incremental_controller):
@@ -168,3 +173,49 @@ def test_closed_loop_state_space_runs_like_the_simulator(plant):
         assert abs(yu[0] + d.y_offset - resp.y[k]) < 1e-12
         assert abs(yu[1] - resp.u[k]) < 1e-12
         xi = cl.A @ xi + cl.B[:, 0] * r
+
+
+def test_between_samples_is_the_zoh_over_each_part_of_the_sample(plant, incremental_controller):
+    """x(t_k + j h) from the sample's state by the ZOH model over j h, input and
+    disturbance held: the recursion at h against the discretisation at j h itself, on
+    the samples of a step run.  Tolerance: two exact ZOH maps that differ by rounding,
+    1e-12 relative; the velocities at rest (1e-11 m/s) are rounding of the pressure
+    terms (1.5e6 Pa) alone, hence an absolute floor of 1e-9."""
+    from pavedesign.sim.record import between_samples, hold_index
+
+    dt, s = 0.1, 5
+    run = simulate(plant, incremental_controller(), step_scenario(duration_s=3.0))
+    x, u, d = run.x[None], run.u_applied[None], run.d[None]
+    lin = plant.linearize("load_t")
+    fine = lin.discretize(dt / s, warn=False)
+    X = between_samples(fine.A, fine.B[:, 0], x, u, s, Eh=fine.E, d=d)
+    T = run.t.size
+    assert X.shape == (1, (T - 1) * s + 1, 5)
+    np.testing.assert_array_equal(X[:, ::s], x)
+    for j in range(1, s):
+        part = lin.discretize(j * dt / s, warn=False)
+        want = x[:, :-1] @ part.A.T + u[:, :-1, None] * part.B[:, 0] + d[:, :-1] @ part.E.T
+        np.testing.assert_allclose(X[:, j::s], want, rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(between_samples(fine.A, fine.B[:, 0], x, u, 1), x)
+    np.testing.assert_array_equal(hold_index(4, s), np.minimum(np.arange(16) // s, 3))
+    with pytest.raises(SettingsError, match="both Eh and d"):
+        between_samples(fine.A, fine.B[:, 0], x, u, s, Eh=fine.E)
+
+
+def test_pid_batch_records_its_states_from_the_equilibrium(plant):
+    """With x0 the linear PID batch records the plant states, x0 plus its deviation: the
+    states of the per-sample loop (rounding: measured 2e-14 relative on the pressure,
+    3e-12 m/s on velocities of 9 m/s; 1e-9 as for the load)."""
+    from pavedesign.pid import PID
+    from pavedesign.scenarios import LoopStart
+
+    sc = step_scenario(duration_s=10.0)
+    pid = PID()
+    start = LoopStart.of(plant, sc, pid.dt)
+    Ad, Bd, Cd, _ = discrete_models(plant, pid.dt)
+    y0 = float(Cd[0] @ start.x0)
+    kw = {"dt": pid.dt, "u0": start.u0, "y0": y0, "b": pid.b}
+    res = simulate_pid_batch(Ad, Bd, Cd, pid.gains, start.r, x0=start.x0, **kw)
+    ref = simulate(plant, PID(), sc)
+    np.testing.assert_allclose(res.x[0], ref.x, rtol=1e-9, atol=1e-9)
+    assert simulate_pid_batch(Ad, Bd, Cd, pid.gains, start.r, **kw).x is None

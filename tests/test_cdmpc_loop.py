@@ -221,3 +221,29 @@ def test_one_build_serves_every_trial_of_one_shape(plant, fresh, monkeypatch, c_
         assert c.constraints == pytest.approx(dict(py.constraints), rel=1e-9, abs=1e-12)
         assert c.info["qp_active_share"] == py.info["qp_active_share"] > 0
     assert compiled.build_count() - builds == 2
+
+
+@pytest.mark.parametrize(("case", "substeps"), [("paper", 10), ("fast_both_ways", 4)])
+def test_compiled_runs_record_between_samples_as_python(case, substeps, plant, c_compiler):
+    """With substeps the compiled run is recorded between its samples (pavedesign.sim.record)
+    as the Python loop records it with the exact QP solver: every record of x, y, u and the
+    QP telemetry held over the sample.  Tolerance: TOL_V, as on the samples (the QP answers
+    agree to 3.4e-12 V; the plant models at dt and dt/substeps to rounding, 8e-12 t)."""
+    design_kw, ctrl_kw, scenario = CASES[case]
+    make = _controller(plant, design_kw, ctrl_kw)
+    exact = _controller(plant, design_kw, {**ctrl_kw, "backend": "daqp"})
+    sc = scenario()
+    res_c = run(make, sc, plants=plant, substeps=substeps)
+    res_d = simulate(plant, exact(), sc, substeps=substeps)
+    assert res_c.engine == "compiled" and res_c.substeps == res_d.substeps == substeps
+    np.testing.assert_array_equal(res_c.t, res_d.t)
+    np.testing.assert_array_equal(res_c.r, res_d.r)
+    np.testing.assert_array_equal(res_c.d, res_d.d)
+    assert float(np.max(np.abs(res_c.u - res_d.u))) <= TOL_V
+    assert float(np.max(np.abs(res_c.y - res_d.y))) <= TOL_V
+    np.testing.assert_allclose(res_c.x, res_d.x, rtol=1e-9, atol=1e-9)
+    for key in ("qp_skipped", "fallback_used", "qp_status"):
+        np.testing.assert_array_equal(res_c.telemetry[key], res_d.telemetry[key])
+    # between the samples the load moves: the record is not the samples held
+    held = np.repeat(res_c.y[::substeps][:-1], substeps)
+    assert float(np.max(np.abs(res_c.y[:-1] - held))) > 1e-3

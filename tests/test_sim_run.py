@@ -125,3 +125,71 @@ def test_every_engine_starts_from_the_loop_start(plant, plants):
     np.testing.assert_array_equal(one.x[0], start.x0)
     np.testing.assert_array_equal(one.d, start.d)
     assert one.u[0] == pytest.approx(start.u0, abs=1e-9)  # bumpless: the first u is u0
+
+
+# The batch and compiled engines run on the samples with the plant's ZOH model at dt and
+# record between them with the model at dt/substeps; the Python loop steps the model at
+# dt/substeps throughout.  The two models agree to rounding, which the loop carries:
+# measured 8e-12 t on the load and 3e-10 of the state (relative, with a floor of 1 SI
+# unit for the velocities near zero) over these runs; 1e-9 leaves an order of margin.
+TOL_FINE = 1e-9
+
+
+def _pump_and_force():
+    return disturbance_scenario(t_pump=2.0, t_force=5.0, duration_s=10.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "substeps", "scenario"),
+    [
+        ("pid", 5, lambda: step_scenario(duration_s=20.0)),  # exact: no disturbance
+        ("dmpc", 10, _pump_and_force),
+        ("dmpc_constrained", 10, _pump_and_force),
+        ("dmpc_observer", 10, _pump_and_force),
+    ],
+)
+def test_the_batch_records_between_samples_as_the_python_loop(plant, plants, name, substeps,
+                                                              scenario):  # fmt: skip
+    """Every record of the batch on the grid of dt/substeps equals the Python loop's
+    substeps record of the same controller on the same plant (module pavedesign.sim.record)."""
+    from pavedesign.defaults import default_controller
+
+    sc = scenario()
+    make = lambda: default_controller(name, plant)  # noqa: E731
+    res = run(make, sc, plants=plants, substeps=substeps)
+    assert res.engines == ("batch",) * len(plants) and bool(np.all(res.exact))
+    dt = float(make().dt)
+    assert res.t.size == round(sc.duration_s / dt) * substeps + 1
+    for i, p in enumerate(plants):
+        ref = simulate(p, make(), sc, substeps=substeps)
+        np.testing.assert_array_equal(res.t, ref.t)
+        np.testing.assert_array_equal(res.r[i], ref.r)
+        assert float(np.max(np.abs(res.y[i] - ref.y))) <= TOL_FINE
+        assert float(np.max(np.abs(res.u[i] - ref.u))) <= TOL_FINE
+        np.testing.assert_allclose(res.x[i], ref.x, rtol=TOL_FINE, atol=TOL_FINE)
+    # on its samples the fine record is the sampled run
+    coarse = run(make, sc, plants=plants)
+    # (k substeps) h against k dt: the rounding of the two products, below 1e-15 s
+    np.testing.assert_allclose(res.t[::substeps], coarse.t, rtol=0.0, atol=1e-12)
+    assert float(np.max(np.abs(res.y[:, ::substeps] - coarse.y))) <= TOL_FINE
+
+
+def test_substeps_records_every_engine_and_chooses_none(plant, plants, c_compiler):
+    """The engine of a run with substeps is the one it has without; a substeps record of the
+    MRAC (the Python loop) holds its telemetry over the sample."""
+    sc = step_scenario(duration_s=4.0)
+    design = design_for_plant(plant)
+    one = run(DMPCController(design), sc, plants=plant, substeps=10)
+    assert one.engine == "python" and one.substeps == 10 and one.t.size == 401
+    np.testing.assert_array_equal(one.y, simulate(plant, DMPCController(design), sc,
+                                                  substeps=10).y)  # fmt: skip
+    qp = run(lambda: ConstrainedDMPC(design, 0.0, 24.0), sc, plants=plant, substeps=10)
+    assert qp.engine == "compiled" and qp.substeps == 10 and qp.t.size == 401
+    many = run(lambda: ConstrainedDMPC(design, 0.0, 24.0), sc, plants=plants, substeps=10)
+    assert many.engines == ("batch",) * len(plants) and many.t.size == 401
+    mrac = run(MRAC, sc, plants=plants[:2], substeps=10)
+    assert mrac.engines == ("python", "python") and mrac.y.shape == (2, 401)
+    y_m = mrac.telemetry["y_m"]
+    np.testing.assert_array_equal(y_m[:, 10:20], np.repeat(y_m[:, 10:11], 10, axis=1))
+    with pytest.raises(SettingsError, match="substeps = 0"):
+        run(PID(), sc, plants=plant, substeps=0)

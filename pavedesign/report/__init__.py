@@ -24,8 +24,9 @@ The controllers are the packages' defaults (see ``docs/simulation.md``): the PID
 :mod:`pavedesign.pid` (MIGO tuning, 0.01 s), the MRAC of :mod:`pavedesign.mrac`
 (Table II reference model, 0.1 s), the Laguerre DMPC with Table II settings (a = 0.5,
 N = 5, Np = 120, 0.1 s) unconstrained and constrained to 0-24 V with OSQP.  Every run
-is recorded every 0.01 s (the plant between samples by exact ZOH), so the figures and
-metrics see the lightly damped modes that a 0.1 s sampling would alias.
+is recorded every 0.01 s (the plant between samples by exact ZOH), the Monte Carlo's
+too, so the figures and metrics see the lightly damped modes that a 0.1 s sampling
+would alias.
 
 Modules: :mod:`~pavedesign.report.study` (settings, controllers, the study),
 :mod:`~pavedesign.report.runs` (one run and its metrics),
@@ -47,6 +48,7 @@ from .constraints import (
     run_constraint_study,
 )
 from .figures import BEYOND_FIGURES, CONSTRAINT_FIGURE, FIGURES, write_figures
+from .monte_carlo import monte_carlo_step
 from .pipeline import ReproduceSummary, reproduce
 from .runs import reference_model_output, static_power_function
 from .study import (
@@ -87,6 +89,7 @@ __all__ = [
     "controller_factories",
     "evaluate_claims",
     "metrics_table",
+    "monte_carlo_step",
     "qp_counts",
     "reference_model_output",
     "reproduce",

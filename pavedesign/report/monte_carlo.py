@@ -1,10 +1,12 @@
 """Monte Carlo of ``pavedesign reproduce``: the step on perturbed Table I plants.
 
 Every controller is designed on the nominal plant and run on each perturbed plant
-(:func:`pavedesign.scenarios.perturbed_plants`) by :func:`pavedesign.sim.run`: the
-linear loops on the vectorised batch for all plants at once, exact while the voltage
-stays inside the valve range; the runs that leave it (and every MRAC run) are simulated
-with the controller itself.
+(:func:`pavedesign.sim.run`): the linear loops on the vectorised batch for all plants
+at once, exact while the voltage stays inside the valve range; the runs that leave it
+(and every MRAC run) are simulated with the controller itself.  Every run is recorded
+every :data:`~pavedesign.metrics.RECORD_DT` (the plant between the controller's samples
+by exact ZOH, :mod:`pavedesign.sim.record`), the grid of ``metrics.csv``: on the nominal
+plant a run gives the step row of ``metrics.csv``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ..errors import SettingsError
 from ..metrics import (
     detect_events,
     overshoot_pct_batch,
+    record_substeps,
     settling_time_batch,
     steady_state_error_batch,
 )
@@ -152,7 +155,8 @@ def monte_carlo_step(
     Elsewhere the controller itself is simulated.
     """
     sc = step_scenario()
-    res = run(factory, sc, plants=plants)
+    substeps = record_substeps(float(factory().dt))  # the record grid of every metric
+    res = run(factory, sc, plants=plants, substeps=substeps)
     full = sum(e != "batch" for e in res.engines)
     Ys, Us = list(res.y), list(res.u)
     return step_distribution(res.t, Ys, Us, full=full), _runs(res.t, Ys, sc)

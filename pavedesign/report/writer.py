@@ -673,12 +673,20 @@ def _monte_carlo_parts(study: Study) -> list[str]:
         ),  # fmt: skip
     ]
     grids = {c: float(m.t[1] - m.t[0]) for c, m in study.monte_carlo_runs.items()}
+    on = sorted({f"{g:g}" for g in grids.values() if abs(g - RECORD_DT) <= 1e-12})
     off = {c: g for c, g in grids.items() if abs(g - RECORD_DT) > 1e-12}
+    if on:
+        parts.append(
+            f"\nEvery run above is recorded every {', '.join(on)} s, the record of "
+            "metrics.csv (the plant between the controller's samples by exact ZOH, the "
+            "input held): the t_s and overshoot see the ringing between samples, and on "
+            "the nominal plant a run gives metrics.csv's step row.\n"
+        )
     if off:
         parts.append(
-            "\nThe Monte Carlo records each run at its controller's sampling time ("
+            "\nThe Monte Carlo records these runs at their controller's sampling time ("
             + ", ".join(f"{c} {g:g} s" for c, g in off.items())
-            + f"), not on the {RECORD_DT:g} s record of metrics.csv: its t_s and overshoot "
+            + f"), not on the {RECORD_DT:g} s record of metrics.csv: their t_s and overshoot "
             "read those samples only, so on the nominal plant they differ from "
             "metrics.csv's row (the ringing between samples is not seen).\n"
         )

@@ -3,6 +3,8 @@
 - :func:`simulate` (:mod:`pavedesign.sim.python`): the per-sample loop of any controller;
 - :mod:`pavedesign.sim.batch`: the vectorised linear simulator, many runs at once;
 - :mod:`pavedesign.sim.compiled`: the constrained DMPC's loop in compiled C;
+- :mod:`pavedesign.sim.record`: the plant between the samples, the one record grid of
+  every engine;
 - :func:`run`: chooses one of them (its docstring gives the rule) and says which ran.
 
 Every engine starts its runs from :class:`pavedesign.scenarios.LoopStart`.

@@ -561,6 +561,7 @@ def simulate_pid_batch(
     b: float = 1.0,
     u_min: float = 0.0,
     u_max: float = 24.0,
+    x0: np.ndarray | None = None,
 ) -> BatchResult:
     """Many runs of the linear PID loop of :func:`pavedesign.pid.pid_loop` at once.
 
@@ -590,11 +591,14 @@ def simulate_pid_batch(
         Set-point weight of the proportional term.
     u_min, u_max
         Valve range, for the saturation count.
+    x0
+        The equilibrium state of each run at ``u0`` (``(n,)`` or ``(R, n)``): given, the
+        states are recorded, ``x0`` plus the deviation.
 
     Returns
     -------
     BatchResult
-        ``x`` is ``None``.
+        ``x`` is ``None`` without ``x0``.
     """
     from ..pid import pid_law
 
@@ -616,9 +620,13 @@ def simulate_pid_batch(
         z0=np.zeros(3),
         clamp=False,
         dt=dt,
+        record_states=x0 is not None,
     )
+    X = None
+    if x0 is not None and res.x is not None:
+        X = res.x + _as_batched("x0", x0, (n,))[:, None, :]
     Y = res.y + y0_b[:, None]
     U = res.u + u0_b[:, None]
     R = Y.shape[0]
     n_clamped = np.count_nonzero((U < u_min) | (U > u_max), axis=1)
-    return BatchResult(res.t, Y, U, np.broadcast_to(r, (R, r.size)), None, n_clamped, res.diverged)
+    return BatchResult(res.t, Y, U, np.broadcast_to(r, (R, r.size)), X, n_clamped, res.diverged)

@@ -8,7 +8,9 @@ ZOH step, the controller's step, the record -- loops in C (``pave_cdmpc_run.c.tm
 :func:`run_compiled` gives the :class:`~pavedesign.sim.SimResult` of
 :func:`pavedesign.sim.simulate` (``method="zoh"``, no noise; telemetry ``qp_status``,
 ``qp_skipped``, ``qp_stage``, ``fallback_used``, ``u_unconstrained``), equal on every
-sample to the Python loop with an exact QP solver (``backend="daqp"``) to 1e-9 V.
+sample to the Python loop with an exact QP solver (``backend="daqp"``) to 1e-9 V; with
+``substeps`` the C runs on the samples and the plant between them is recorded by
+:func:`pavedesign.sim.record.expand_run`, as the Python loop records it.
 
 Builds are keyed by the SHA-256 of everything their source depends on (the shape, the
 templates and generator modules, the pavedesign and CasADi versions, the compiler and
@@ -57,6 +59,7 @@ from ..plant import Plant
 from ..scenarios import LoopStart, Scenario
 from ..version import __version__
 from .python import simulate
+from .record import expand_run
 from .result import SimResult, frozen
 
 __all__ = ["CompiledLoop", "build_count", "cache_dir", "compiled_loop", "run_compiled"]
@@ -327,6 +330,7 @@ def run_compiled(
     scenario: Scenario,
     *,
     output: str = "load_t",
+    substeps: int = 1,
 ) -> list[SimResult]:
     """One closed-loop run per plant of the :class:`~pavedesign.dmpc.ConstrainedDMPC`
     ``factory()`` (Wang 2009 Section 3.6): through the compiled loop when possible (module
@@ -339,25 +343,27 @@ def run_compiled(
     factory
         ``() -> controller``; called once for the compiled loop, once per plant for the
         Python loop (which changes a controller's counters).
-    scenario, output
-        As :func:`pavedesign.sim.simulate`.
+    scenario, output, substeps
+        As :func:`pavedesign.sim.simulate`; the compiled loop runs on the samples and its
+        record is expanded to ``dt / substeps`` (:func:`pavedesign.sim.record.expand_run`).
 
     Returns
     -------
     list of SimResult
-        As ``[simulate(p, factory(), scenario, output=output) for p in plants]``, with
-        the telemetry of the module docstring from the compiled loop.
+        As ``[simulate(p, factory(), scenario, output=output, substeps=substeps) for p in
+        plants]``, with the telemetry of the module docstring from the compiled loop.
     """
     ctrl = factory()
     loop_c = compiled_loop(ctrl) if isinstance(ctrl, ConstrainedDMPC) else None
     if loop_c is None:
-        return [simulate(p, ctrl if i == 0 else factory(), scenario, output=output)
-                for i, p in enumerate(plants)]  # fmt: skip
+        return [simulate(p, ctrl if i == 0 else factory(), scenario, output=output,
+                         substeps=substeps) for i, p in enumerate(plants)]  # fmt: skip
     data = CACHE.get("data", (ctrl,), lambda: runtime_data(ctrl))
     results = []
     dt = float(ctrl.dt)
     for p in plants:
         args = lambda p=p: _plant_args(p, scenario, dt, output)  # noqa: E731
         start, arrays = CACHE.get("plant", (p, scenario), args, extra=(dt, output))
-        results.append(_result(loop_c.run(data, start, arrays), start, ctrl, scenario, output))
+        res = _result(loop_c.run(data, start, arrays), start, ctrl, scenario, output)
+        results.append(expand_run(res, p, scenario, substeps))
     return results

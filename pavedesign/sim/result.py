@@ -99,7 +99,8 @@ class BatchResult:
     Attributes
     ----------
     t
-        Sampling instants (s), ``(T,)`` (``k * dt``; ``dt = 1`` if none was given).
+        Time (s), ``(T,)``: the sampling instants ``k * dt`` (``dt = 1`` if none was
+        given), or the record grid of ``dt / substeps`` (:func:`pavedesign.sim.run`).
     y
         Plant output, ``(R, T)``.
     u
@@ -154,7 +155,8 @@ class BatchResult:
 
 
 def stack_runs(results: Sequence[SimResult]) -> BatchResult:
-    """The :class:`BatchResult` of per-sample runs on one time grid."""
+    """The :class:`BatchResult` of per-sample runs on one time grid (``n_clamped``
+    counts their samples, as the linear batch's)."""
     stack = lambda get: frozen(np.stack([get(res) for res in results]))  # noqa: E731
     keys = sorted({k for res in results for k in res.telemetry})
     nan = np.full(results[0].t.size, np.nan)
@@ -162,7 +164,8 @@ def stack_runs(results: Sequence[SimResult]) -> BatchResult:
     ua = stack(lambda s: s.u if s.u_applied is None else s.u_applied)
     return BatchResult(
         t=results[0].t, y=y, u=u, r=stack(lambda s: s.r), x=stack(lambda s: s.x),
-        n_clamped=np.count_nonzero(ua != u, axis=1), diverged=~np.all(np.isfinite(y), axis=1),
+        n_clamped=np.count_nonzero((ua != u)[:, :: results[0].substeps], axis=1),
+        diverged=~np.all(np.isfinite(y), axis=1),
         telemetry={k: stack(lambda s, k=k: s.telemetry.get(k, nan)) for k in keys},
         engines=tuple(res.engine for res in results), exact=np.ones(len(results), dtype=bool),
     )  # fmt: skip

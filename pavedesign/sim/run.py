@@ -7,6 +7,7 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
+from ..checks import check_positive_int
 from ..errors import SettingsError
 from ..plant import Plant, load_model
 from ..scenarios import Scenario
@@ -18,6 +19,7 @@ from .batch import (
     stacked_starts,
 )
 from .python import simulate
+from .record import expand_batch
 from .result import BatchResult, SimResult, stack_runs
 
 __all__ = ["ENGINES", "run"]
@@ -34,6 +36,7 @@ def run(
     plants: Plant | None = None,
     engine: Literal["auto", "python", "compiled"] = "auto",
     output: str = "load_t",
+    substeps: int = 1,
     **options: Any,
 ) -> SimResult: ...
 
@@ -46,6 +49,7 @@ def run(
     plants: Sequence[Plant],
     engine: str = "auto",
     output: str = "load_t",
+    substeps: int = 1,
     **options: Any,
 ) -> BatchResult: ...
 
@@ -58,6 +62,7 @@ def run(
     plants: Plant | Sequence[Plant] | None = None,
     engine: str = "auto",
     output: str = "load_t",
+    substeps: int = 1,
     **options: Any,
 ) -> SimResult | BatchResult: ...
 
@@ -69,6 +74,7 @@ def run(
     plants: Plant | Sequence[Plant] | None = None,
     engine: str = "auto",
     output: str = "load_t",
+    substeps: int = 1,
     **options: Any,
 ) -> SimResult | BatchResult:
     """Run ``scenario`` in closed loop (paper Fig. 4) on one plant or many.
@@ -76,7 +82,7 @@ def run(
     The engines:
 
     - ``"python"``: :func:`pavedesign.sim.simulate`, the per-sample loop, any controller
-      and every option (noise, substeps, the integrator ...);
+      and every option (noise, the integrator ...);
     - ``"compiled"``: the constrained DMPC's loop in C (:mod:`pavedesign.sim.compiled`)
       for a :class:`~pavedesign.dmpc.ConstrainedDMPC`; where the C does not cover the
       controller or no compiler is present, the Python loop (the result says so);
@@ -87,6 +93,11 @@ def run(
       ``u`` stays in the valve range), the observer-based DMPC's law with its clamp, the
       linear :class:`~pavedesign.pid.PID` loop (unclamped, no disturbance).
       ``BatchResult.exact`` marks the runs equal to the controller's own loop.
+
+    Every engine records its runs on the same grid: the samples, or with ``substeps``
+    the plant between them every ``dt / substeps`` (exact ZOH, the held input and
+    disturbance: :mod:`pavedesign.sim.record`), as :func:`~pavedesign.sim.simulate`
+    records it; ``substeps`` does not choose the engine.
 
     ``engine="auto"`` chooses:
 
@@ -109,9 +120,12 @@ def run(
         One of :data:`ENGINES`.
     output
         Controlled output.
+    substeps
+        Records per controller sample, every engine (1: the samples;
+        :func:`pavedesign.metrics.record_substeps` gives the metrics' grid).
     **options
         Options of :func:`pavedesign.sim.simulate` (``noise_std``, ``seed``, ``method``,
-        ``substeps``, ``u0``, ``x0``, ``sensor_noise``): the Python loop only.
+        ``u0``, ``x0``, ``sensor_noise``): the Python loop only.
 
     Returns
     -------
@@ -134,21 +148,23 @@ def run(
         seq = list(plants)
     if not seq:
         raise SettingsError("plants is empty; give at least one Plant")
+    substeps = check_positive_int("substeps", substeps)
     ctrl = factory()
     chosen = _choose(ctrl, engine, one, options)
     if chosen == "batch":
-        res = _batch(ctrl, seq, scenario, output)
+        res = _batch(ctrl, seq, scenario, output, substeps)
         if engine == "auto":
-            res = _rerun_inexact(res, factory, scenario, seq, output)
+            res = _rerun_inexact(res, factory, scenario, seq, output, substeps)
         return res
     given = [ctrl]
     make = lambda: given.pop() if given else factory()  # noqa: E731  # the first run: ctrl
     if chosen == "compiled":
         from .compiled import run_compiled
 
-        results = run_compiled(seq, make, scenario, output=output)
+        results = run_compiled(seq, make, scenario, output=output, substeps=substeps)
     else:
-        results = [simulate(p, make(), scenario, output=output, **options) for p in seq]
+        results = [simulate(p, make(), scenario, output=output, substeps=substeps, **options)
+                   for p in seq]  # fmt: skip
     return results[0] if one else stack_runs(results)
 
 
@@ -208,9 +224,11 @@ def _law_kind(ctrl: Any) -> str | None:
     return "pid" if isinstance(ctrl, PID) else None
 
 
-def _batch(ctrl: Any, plants: list[Plant], scenario: Scenario, output: str) -> BatchResult:
+def _batch(
+    ctrl: Any, plants: list[Plant], scenario: Scenario, output: str, substeps: int
+) -> BatchResult:
     """The linear batch of the controller's law on every plant, ``exact`` and ``engines``
-    set (:func:`run`)."""
+    set, recorded with ``substeps`` (:func:`run`)."""
     kind, dt = _law_kind(ctrl), float(ctrl.dt)
     r, u0, x0, d = stacked_starts(plants, scenario, dt, output)
     lo, hi = plants[0].valve_range
@@ -218,9 +236,10 @@ def _batch(ctrl: Any, plants: list[Plant], scenario: Scenario, output: str) -> B
         Ad, Bd, Cd, _ = discrete_models(plants, dt, output)
         y0 = np.einsum("rn,rn->r", Cd, x0)
         res = simulate_pid_batch(Ad, Bd, Cd, ctrl.gains, r, dt=dt, u0=u0, y0=y0, b=ctrl.b,
-                                 u_min=lo, u_max=hi)  # fmt: skip
+                                 u_min=lo, u_max=hi, x0=x0 if substeps > 1 else None)  # fmt: skip
         nominal = np.stack([p.nominal_disturbance for p in plants])[:, None, :]
         exact = (res.n_clamped == 0) & bool(np.all(d == nominal))
+        d = np.broadcast_to(nominal, d.shape)  # the linear PID loop's disturbance
     elif kind == "observer":
         res = _observer_batch(ctrl, plants, r, u0, x0, d, output)
         exact = (res.n_clamped == 0) | bool(ctrl.clamp)
@@ -236,10 +255,11 @@ def _batch(ctrl: Any, plants: list[Plant], scenario: Scenario, output: str) -> B
                     and getattr(limits, "y_max", None) is None):  # fmt: skip
                 lo, hi = np.inf, -np.inf  # rate or output limits: never the linear law
         exact = np.all((res.u >= lo) & (res.u <= hi), axis=1)
-    return BatchResult(
+    res = BatchResult(
         res.t, res.y, res.u, res.r, res.x, res.n_clamped, res.diverged,
         engines=("batch",) * res.n_runs, exact=np.asarray(exact & ~res.diverged, dtype=bool),
     )  # fmt: skip
+    return expand_batch(res, plants, scenario, d, dt, substeps, output=output)
 
 
 def _observer_batch(
@@ -275,12 +295,14 @@ def _rerun_inexact(
     scenario: Scenario,
     plants: list[Plant],
     output: str,
+    substeps: int,
 ) -> BatchResult:
     """``res`` with its runs that are not exact replaced by the one-plant engine's."""
     idx = np.nonzero(~np.asarray(res.exact))[0]
     if not idx.size:
         return res
-    again = stack_runs([run(factory, scenario, plants=plants[i], output=output) for i in idx])
+    again = stack_runs([run(factory, scenario, plants=plants[i], output=output,
+                            substeps=substeps) for i in idx])  # fmt: skip
 
     def put(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         out = np.array(a)

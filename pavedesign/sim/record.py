@@ -25,6 +25,7 @@ import numpy as np
 
 from ..checks import check_positive_int
 from ..errors import SettingsError
+from ..lti import StateSpace
 from ..plant import Plant
 from ..scenarios import Scenario
 from .result import BatchResult, SimResult, frozen
@@ -92,12 +93,31 @@ def between_samples(
     return np.concatenate([out.reshape(R, (T - 1) * s, n), x[:, -1:]], axis=1)
 
 
+#: The models at ``h`` of the plants seen, by ``(id, h, output)``, with the plant itself
+#: (an id is reused once its object is gone); a Monte Carlo runs every controller on the
+#: same plants.  Beyond 1024 entries it starts over.
+_MODELS: dict[tuple[int, float, str], tuple[Plant, StateSpace]] = {}
+
+
+def _fine_model(plant: Plant, h: float, output: str) -> StateSpace:
+    """``plant``'s exact ZOH model at ``h`` (Eq. 6), once per process."""
+    key = (id(plant), h, output)
+    hit = _MODELS.get(key)
+    if hit is not None and hit[0] is plant:
+        return hit[1]
+    if len(_MODELS) >= 1024:
+        _MODELS.clear()
+    model = plant.linearize(output).discretize(h, warn=False)
+    _MODELS[key] = (plant, model)
+    return model
+
+
 def _fine_models(
     plants: Sequence[Plant], h: float, output: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``A_h, B_h, C, E_h`` of each plant, stacked (one model for a shared plant)."""
     unique = {id(p): p for p in plants}
-    models = {i: p.linearize(output).discretize(h, warn=False) for i, p in unique.items()}
+    models = {i: _fine_model(p, h, output) for i, p in unique.items()}
     if len(models) == 1:
         (m,) = models.values()
         return m.A, m.B[:, 0], m.C[0], m.E

@@ -362,6 +362,17 @@ def test_monte_carlo_csv(reproduced):
         assert 0 <= float(r["u_min_V"]) and float(r["u_max_V"]) <= 24
 
 
+def test_the_monte_carlo_section_says_its_grid_from_its_runs(reproduced):
+    """The section reads the grid off the runs (t[1] - t[0]): the record of metrics.csv."""
+    from pavedesign.metrics import RECORD_DT
+
+    text = (reproduced / "report.md").read_text(encoding="utf-8")
+    section = text[text.index("### Monte Carlo") :].split("\n## ")[0]
+    said = f"Every run above is recorded every {RECORD_DT:g} s, the record of metrics.csv"
+    assert said in section
+    assert "sampling time" not in section
+
+
 def test_every_controller_keeps_u_in_the_valve_range_in_every_scenario(plant):
     factories, notes = controller_factories(plant)
     assert set(factories) == set(CONTROLLERS) == set(notes)

@@ -635,12 +635,16 @@ def _study_target(study: optuna.Study, n_trials: int | None) -> int:
     return target
 
 
+#: Seconds a worker process is given to stop after SIGTERM before it is killed.
+WORKER_STOP_S = 20.0
+
+
 def _run_processes(
     worker_args: list[tuple], poll: Callable[[], None], workers: list[str]
 ) -> list[int]:
     """Run :func:`_worker_main` once per argument tuple in spawned processes, calling
-    ``poll`` every 0.5 s until all have ended (all are terminated if this is
-    interrupted); their exit codes.  Their worker ids are appended to ``workers``."""
+    ``poll`` every 0.5 s until all have ended (if this is interrupted, all get SIGTERM, and
+    SIGKILL after :data:`WORKER_STOP_S`); their exit codes.  Their worker ids are appended to ``workers``."""
     ctx = multiprocessing.get_context("spawn")
     parent = os.getpid()
     procs = [ctx.Process(target=_worker_main, args=(*args, parent)) for args in worker_args]
@@ -659,7 +663,10 @@ def _run_processes(
     finally:
         for p in procs:
             if p.pid is not None:
-                p.join()
+                p.join(timeout=WORKER_STOP_S)
+                if p.is_alive():  # it did not stop on SIGTERM within the time: SIGKILL
+                    p.kill()
+                    p.join()
     return [int(p.exitcode or 0) for p in procs]
 
 

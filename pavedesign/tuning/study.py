@@ -644,7 +644,8 @@ def _run_processes(
 ) -> list[int]:
     """Run :func:`_worker_main` once per argument tuple in spawned processes, calling
     ``poll`` every 0.5 s until all have ended (if this is interrupted, all get SIGTERM, and
-    SIGKILL after :data:`WORKER_STOP_S`); their exit codes.  Their worker ids are appended to ``workers``."""
+    SIGKILL after :data:`WORKER_STOP_S`); their exit codes.  Their worker ids are appended
+    to ``workers``."""
     ctx = multiprocessing.get_context("spawn")
     parent = os.getpid()
     procs = [ctx.Process(target=_worker_main, args=(*args, parent)) for args in worker_args]

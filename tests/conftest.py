@@ -13,6 +13,9 @@ import pavedesign
 from pavedesign.modelfile import resolve_model_path
 from pavedesign.scenarios import Scenario
 
+# pytester: tests/test_ci_skips.py runs small suites; ci_skips: under CI=true a skip fails
+pytest_plugins = ("pytester", "ci_skips")
+
 DEFAULT_MODEL_TEXT = resolve_model_path("apt_load_system").read_text(encoding="utf-8")
 
 # The numerical dependencies whose releases can move a result; their versions head every

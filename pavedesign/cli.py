@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from .argtypes import HELP_FORMATTER, nonnegative_float, nonnegative_int
@@ -70,8 +73,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         wheel_pass=not args.no_wheel_pass,
         noise_std=args.noise,
     )
-    with output_dir(args.out, field="--out") as out:
-        summary = reproduce(out, settings, progress=not args.no_progress)
+    with output_dir(args.out, field="--out", staged=True) as staging:
+        summary = reproduce(staging, settings, progress=not args.no_progress)
+    out = Path(args.out)  # the staging folder's files now live here
+    files = [out / f.relative_to(staging) for f in summary.files]
     held = sum(c.holds for c in summary.claims)
     step = [row for row in summary.metrics if row.get("scenario") == "step"]
     headline = {
@@ -81,8 +86,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(
             {
-                "out": str(summary.out),
-                "files": [str(f) for f in summary.files],
+                "out": str(out),
+                "files": [str(f) for f in files],
                 "runtime_s": round(summary.runtime_s, 3),
                 "claims_held": held,
                 "claims": [
@@ -93,8 +98,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             }
         )
         return 0
-    print(f"wrote {len(summary.files)} files to {summary.out} in {summary.runtime_s:.1f} s")
-    print(f"  report: {summary.out / 'report.md'}, metrics: {summary.out / 'metrics.csv'}")
+    print(f"wrote {len(files)} files to {out} in {summary.runtime_s:.1f} s")
+    print(f"  report: {out / 'report.md'}, metrics: {out / 'metrics.csv'}")
     print(tally_text(summary.claims))
     for c in summary.claims:
         print(f"  [{c.verdict}] {c.claim}")
@@ -222,15 +227,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like SIGINT's ``KeyboardInterrupt``, so that the
+    same clean-up runs (:func:`pavedesign.outdir.output_dir` removes unfinished output)."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _system_error(e: BaseException) -> str:
+    """One line for an error of the machine rather than of pavedesign's input."""
+    if isinstance(e, MemoryError):
+        return (
+            "out of memory; give a smaller run (fewer --monte-carlo plants, a shorter --duration)"
+        )
+    if isinstance(e, UnicodeDecodeError):
+        return f"a file is not UTF-8 text ({e.reason} at byte {e.start}); save it as UTF-8"
+    if isinstance(e, OSError) and e.filename is not None:
+        return f"{e.filename}: {e.strerror or e}"
+    return f"{type(e).__name__}: {e}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``pavedesign`` console script."""
+    """Entry point of the ``pavedesign`` console script.
+
+    Every error ends in one line on stderr: exit 2 for a :class:`PavedesignError` or an
+    error of the machine (``OSError``, ``UnicodeDecodeError``, ``MemoryError``); 130 for
+    SIGINT, 143 for SIGTERM (an unfinished output directory is removed).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    command = f"pavedesign {args.command}"
+    in_main = threading.current_thread() is threading.main_thread()  # where signals land
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
     try:
         return int(args.func(args))
     except PavedesignError as e:
-        print(f"pavedesign {args.command}: error: {e}", file=sys.stderr)
+        print(f"{command}: error: {e}", file=sys.stderr)
         return 2
+    except (OSError, UnicodeDecodeError, MemoryError) as e:
+        print(f"{command}: error: {_system_error(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        name, code = ("SIGTERM", 143) if isinstance(e, Terminated) else ("SIGINT", 130)
+        print(f"{command}: interrupted by {name}; no unfinished output kept", file=sys.stderr)
+        return code
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

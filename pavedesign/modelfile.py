@@ -325,6 +325,10 @@ def _read_toml(path: Path) -> dict[str, Any]:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise ModelFileError(path, None, f"not valid TOML ({e}); fix the syntax") from e
+    except UnicodeDecodeError as e:
+        raise ModelFileError(
+            path, None, f"is not UTF-8 text ({e.reason} at byte {e.start}); save it as UTF-8"
+        ) from e
     except OSError as e:
         raise ModelFileError(path, None, f"cannot be read ({e})") from e
 

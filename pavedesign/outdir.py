@@ -2,13 +2,17 @@
 
 Every command that writes files (``reproduce``, ``codegen``, ``tune``) takes its directory
 from here, so that a bad ``--out`` is refused at once with one line, and a failed command
-leaves no empty directory behind.
+leaves no empty directory behind.  A staged directory (``reproduce``) is written in a
+temporary folder beside it and moved in only when complete, so that an interrupted command
+leaves either the complete output or none.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import signal
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -73,32 +77,73 @@ def check_output_dir(path: str | os.PathLike[str], *, field: str = "out") -> Pat
 
 
 @contextmanager
-def output_dir(path: str | os.PathLike[str], *, field: str = "out") -> Iterator[Path]:
+def output_dir(
+    path: str | os.PathLike[str], *, field: str = "out", staged: bool = False
+) -> Iterator[Path]:
     """Create the output directory for a command; remove what was created if it fails.
 
     The directory is checked with :func:`check_output_dir` first.  Directories that did
-    not exist before are created; if the body raises, they are removed again with what was
-    written into them (directories that existed before are left as they were).
+    not exist before are created; if the body raises (an error, or ``KeyboardInterrupt``
+    for a signal), they are removed again with what was written into them (directories
+    that existed before are left as they were).
 
     Parameters
     ----------
     path, field
         As for :func:`check_output_dir`.
+    staged
+        Yield a new temporary folder beside ``path`` instead (``.NAME.partial-XXXX``).
+        When the body returns, the folder is renamed to ``path``, or, if ``path`` exists,
+        each of its entries replaces the entry of the same name there (other files are
+        kept), with SIGINT and SIGTERM held back until that is done.  When the body raises,
+        the folder is removed and ``path`` is left as it was.
 
     Yields
     ------
     Path
-        The directory, existing.
+        The directory to write into, existing.
     """
     out = check_output_dir(path, field=field)
     created = _missing_parents(out)
+    final = out.resolve()
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        if staged:  # beside the output directory: moved into place by a rename
+            final.parent.mkdir(parents=True, exist_ok=True)
+            work = Path(tempfile.mkdtemp(prefix=f".{final.name}.partial-", dir=final.parent))
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            work = out
     except OSError as e:  # a race or a file system that refuses (read-only, full)
+        if created:
+            shutil.rmtree(created[0], ignore_errors=True)
         raise SettingsError(f"{field} {str(out)!r}: cannot create it ({e.strerror})") from e
     try:
-        yield out
+        yield work
+        if staged:
+            _move_into(work, final)
     except BaseException:
+        if staged:
+            shutil.rmtree(work, ignore_errors=True)
         if created:
             shutil.rmtree(created[0], ignore_errors=True)
         raise
+
+
+def _move_into(work: Path, out: Path) -> None:
+    """Rename ``work`` to ``out``; into an existing ``out``, move each entry of ``work``
+    (replacing the same names) and remove ``work``.  SIGINT and SIGTERM wait until it is
+    done."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        if not out.exists():
+            os.replace(work, out)
+            return
+        for entry in sorted(work.iterdir()):
+            target = out / entry.name
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            os.replace(entry, target)
+        work.rmdir()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

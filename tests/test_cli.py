@@ -228,3 +228,88 @@ def test_reproduce_ends_with_a_summary_and_json(tmp_path):
     for name, headline in data["step"].items():  # the summary is metrics.csv's step rows
         assert headline["iae"] == pytest.approx(float(step[name]["iae"]), rel=1e-5)  # 6 digits
     assert data["claims_held"] == sum(c["holds"] for c in data["claims"])
+
+
+# ------------------------------------------------- tracebacks and leftovers (issue 28, item 8)
+def test_a_non_utf8_model_file_is_a_named_one_line_error(tmp_path, model_file):
+    from pavedesign.errors import ModelFileError
+    from pavedesign.modelfile import read_model_file
+
+    path = model_file(("Rod-piston mass", "Rod-piston mass"))
+    path.write_bytes(path.read_bytes().replace(b"Rod-piston", b"Rod-piston \xe9"))  # Latin-1
+    with pytest.raises(ModelFileError, match=r"model\.toml: is not UTF-8 text.*save it as UTF-8"):
+        read_model_file(path)
+    res = run_cli("audit", "--model", str(path))
+    assert_clean_error(res, "model.toml: is not UTF-8 text")
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("error", "needle"),
+    [
+        (MemoryError(), "out of memory"),
+        (OSError(28, "No space left on device", "results/fig05_step.png"),
+         "results/fig05_step.png: No space left on device"),
+        (UnicodeDecodeError("utf-8", b"\xe9", 0, 1, "invalid continuation byte"),
+         "is not UTF-8 text (invalid continuation byte at byte 0)"),
+    ],
+)  # fmt: skip
+def test_machine_errors_of_any_command_are_one_line_and_exit_2(monkeypatch, capsys, error, needle):
+    import pavedesign.cli as cli
+
+    def fail(args):
+        raise error
+
+    for name in ("_cmd_audit", "_cmd_verify", "_cmd_tune", "_cmd_reproduce", "_cmd_codegen"):
+        monkeypatch.setattr(cli, name, fail)
+    for argv in (["audit"], ["verify"], ["tune", "pid", "--trials", "1"], ["reproduce"],
+                 ["codegen", "--controller", "pid"]):  # fmt: skip
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"pavedesign {argv[0]}: error: ") and needle in err, err
+        assert len(err.strip().splitlines()) == 1
+
+
+def _interrupt_reproduce(cwd, signum):
+    """Start ``reproduce --out r``, send ``signum`` once its first figure is written (in the
+    staging folder), and return the finished process."""
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pavedesign.cli", "reproduce", "--out", "r", "--monte-carlo", "2",
+         "--no-wheel-pass", "--no-progress"],
+        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list(cwd.glob(".r.partial-*/*.png")):  # mid-run: figures being written
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, out, err
+
+
+@pytest.mark.parametrize(("signame", "code"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_during_reproduce_leaves_no_new_output(tmp_path, signame, code):
+    import signal
+
+    rc, out, err = _interrupt_reproduce(tmp_path, getattr(signal, signame))
+    assert rc == code, err
+    assert (
+        err.strip() == f"pavedesign reproduce: interrupted by {signame}; no unfinished output kept"
+    )
+    assert list(tmp_path.iterdir()) == []  # neither r nor its staging folder
+
+
+def test_a_signal_into_an_existing_out_leaves_it_as_it_was(tmp_path):
+    import signal
+
+    old = tmp_path / "r"
+    old.mkdir()
+    (old / "report.md").write_text("the previous run", encoding="utf-8")
+    (old / "metrics.csv").write_text("old", encoding="utf-8")
+    rc, _, err = _interrupt_reproduce(tmp_path, signal.SIGINT)
+    assert rc == 130, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+    assert sorted(p.name for p in old.iterdir()) == ["metrics.csv", "report.md"]
+    assert (old / "report.md").read_text(encoding="utf-8") == "the previous run"

@@ -133,8 +133,11 @@ RANGE_RULES: dict[str, RangeRule] = {
     "piston_flow": RangeRule("m^3/s", "the cylinder's flow term", signed=True),
 }
 
-_TOP_KEYS = ("meta", "parameters", "limits", "ranges", "sensors", "corrections", "notes")
+_TOP_KEYS = (
+    "meta", "parameters", "limits", "ranges", "plausible", "sensors", "corrections", "notes"
+)  # fmt: skip
 _RANGE_KEYS = ("description", "min", "max", "unit", "per")
+_PLAUSIBLE_KEYS = ("description", "min", "max", "unit")
 _SENSOR_KEYS = ("description", "margin", "min", "max", "unit", "rate_max", "rate_unit")
 _PARAM_KEYS = ("description", "value", "unit", "printed_value", "printed_unit", "source")
 _LIMIT_KEYS = ("description", "min", "max", "unit", "printed")
@@ -201,6 +204,9 @@ class ModelSpec:
         The plant's equations, a key of :data:`pavedesign.equations.STRUCTURES`.
     ranges
         Quantity of :data:`RANGE_RULES` -> ``(min, max)`` in SI, from ``[ranges]``.
+    plausible
+        Parameter or limit name -> its plausible ``(min, max)`` in SI, from
+        ``[plausible]`` (every value of the file lies within it, unless ``as_printed``).
     sensor_load
         The load sensor's plausible range, :class:`SensorSpec` (default: the reachable
         range widened by :data:`~pavedesign.checks.DEFAULT_SENSOR_MARGIN`).
@@ -222,6 +228,7 @@ class ModelSpec:
     sensor_load: SensorSpec = field(default_factory=SensorSpec)
     structure: str = "table_i"
     ranges: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    plausible: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
 
 
 def model_directories() -> list[Path]:
@@ -272,7 +279,7 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         Use ``printed_value``/``printed_unit`` (converted to SI) instead of the
         corrected ``value``/``unit``.  The dimension check is then skipped, since
         the print is known to be inconsistent; :func:`pavedesign.audit.audit_equations`
-        reports it.
+        reports it, and so is the plausibility check (the print's K_l is absurd).
 
     Returns
     -------
@@ -282,8 +289,8 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
     ------
     ModelFileError
         For a missing file, bad TOML, a missing or unknown field, a non-numeric,
-        NaN or infinite value, a non-positive mass/area/stiffness/bulk modulus or an
-        empty range.
+        NaN or infinite value, a non-positive mass/area/stiffness/bulk modulus, a value
+        or limit outside its plausible range (``[plausible]``) or an empty range.
     UnitDimensionError
         For a unit of the wrong dimension.
     """
@@ -294,6 +301,9 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
     structure = str(meta.get("structure", "table_i"))
     params, units, printed, descriptions = _read_parameters(path, data, as_printed, structure)
     ranges = _read_limits(path, data)
+    plausible = _read_plausible(path, data, STRUCTURE_RULES[structure])
+    if not as_printed:
+        _check_plausible(path, plausible, params, units, ranges, data)
     physical = _read_ranges(path, data.get("ranges", {}), params)
     corrections = _read_corrections(path, data)
     notes = _read_notes(path, data)
@@ -313,6 +323,7 @@ def read_model_file(name_or_path: str | Path, *, as_printed: bool = False) -> Mo
         sensor_load=sensor_load,
         structure=structure,
         ranges=MappingProxyType(physical),
+        plausible=MappingProxyType(plausible),
     )
 
 
@@ -458,6 +469,63 @@ def _read_ranges(
             )  # fmt: skip
         out[name] = (lo_si, hi_si)
     return out
+
+
+def _read_plausible(
+    path: Path, data: dict[str, Any], rules: dict[str, ParameterRule]
+) -> dict[str, tuple[float, float]]:
+    """The ``[plausible]`` table: every parameter's and limit's plausible range in SI."""
+    table = data.get("plausible", {})
+    _check_table(path, "plausible", table)
+    units = {**{k: r.si_unit for k, r in rules.items()}, **LIMIT_RULES}
+    _check_keys(path, "plausible", table, tuple(units), required=units)
+    out = {}
+    for name, si_unit in units.items():
+        where, entry = f"plausible.{name}", table[name]
+        _check_table(path, where, entry)
+        _check_keys(path, where, entry, _PLAUSIBLE_KEYS, required=_PLAUSIBLE_KEYS)
+        _string(path, f"{where}.description", entry["description"])  # the reason
+        unit = _string(path, f"{where}.unit", entry["unit"])
+        kind = ParameterRule(si_unit, f"plausible range of {name}", positive=False)
+        lo, hi = (
+            _to_si(path, f"{where}.unit", _quantity(path, f"{where}.unit", _number(
+                path, f"{where}.{k}", entry[k]), unit), kind)
+            for k in ("min", "max")
+        )  # fmt: skip
+        if not lo < hi:
+            raise ModelFileError(
+                path, where, f"empty range: min = {entry['min']!r} is not below max = "
+                f"{entry['max']!r} {unit}; give min < max"
+            )  # fmt: skip
+        out[name] = (lo, hi)
+    return out
+
+
+def _check_plausible(
+    path: Path,
+    plausible: dict[str, tuple[float, float]],
+    params: dict[str, float],
+    units: dict[str, str],
+    limits: dict[str, tuple[float, float]],
+    data: dict[str, Any],
+) -> None:
+    """Every parameter value and both ends of every limit within its plausible range."""
+    values = {f"parameters.{k}.value": (k, v, data["parameters"][k]["value"], units[k])
+              for k, v in params.items()}  # fmt: skip
+    for k, (lo, hi) in limits.items():
+        entry = data["limits"][k]
+        values[f"limits.{k}.min"] = (k, lo, entry["min"], entry["unit"])
+        values[f"limits.{k}.max"] = (k, hi, entry["max"], entry["unit"])
+    for where, (name, si, given, unit) in values.items():
+        lo, hi = plausible[name]
+        if not lo <= si <= hi:
+            entry = data["plausible"][name]
+            raise ModelFileError(
+                path, where, f"{name} = {given!r} {unit} is outside its plausible range "
+                f"{entry['min']!r} to {entry['max']!r} {entry['unit']} ({entry['description']}); "
+                f"check the value and its unit (an exponent?), or widen [plausible.{name}] "
+                "with a reason"
+            )  # fmt: skip
 
 
 def _si_unit_of(name: str) -> pint.Unit:

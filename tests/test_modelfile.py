@@ -191,3 +191,54 @@ def test_structures_of_the_equations_and_the_model_files_agree():
     from pavedesign.modelfile import STRUCTURE_RULES
 
     assert set(STRUCTURES) == set(STRUCTURE_RULES)
+
+
+# ------------------------------------------------------ [plausible] (issue 28, item 9)
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (r"(\[parameters\.beta_e\].*?)value = 1\.2e9", r"\1value = 1e300",
+         r"parameters\.beta_e\.value.*beta_e = 1e\+300 Pa is outside its plausible range "
+         r"100000000\.0 to 3000000000\.0 Pa \(Bulk modulus of a hydraulic fluid"),
+        (r"(\[parameters\.M\].*?)value = 1\.63", r"\1value = 1e-300",
+         r"parameters\.M\.value.*M = 1e-300 kg is outside its plausible range 0\.01 to 1000\.0"),
+        (r"(\[limits\.valve_voltage\].*?)max = 24\.0", r"\1max = 1e12",
+         r"limits\.valve_voltage\.max.*valve_voltage = 1000000000000\.0 V is outside its plausible range"),
+        (r"(\[parameters\.Q_B\].*?)value = 0\.36", r"\1value = 3.6e5",
+         r"parameters\.Q_B\.value.*Q_B = 360000\.0 L/s is outside"),
+    ],
+)  # fmt: skip
+def test_an_absurd_magnitude_is_refused_at_load(model_file, old, new, match):
+    with pytest.raises(ModelFileError, match=match):
+        read_model_file(model_file((old, new)))
+
+
+def test_a_plausible_range_is_compared_in_si(model_file):
+    path = model_file((r'(\[plausible\.beta_e\].*?)min = .*?unit = "Pa"',
+                       r'\1min = 0.1\nmax = 3.0\nunit = "GPa"'))  # fmt: skip
+    assert read_model_file(path).plausible["beta_e"] == pytest.approx((1e8, 3e9))
+    path = model_file((r'(\[plausible\.beta_e\].*?)unit = "Pa"', r'\1unit = "m"'))
+    with pytest.raises(UnitDimensionError, match=r"plausible\.beta_e\.unit"):
+        read_model_file(path)
+
+
+def test_every_parameter_and_limit_needs_a_plausible_range_with_a_reason(model_file):
+    for name in ("apt_load_system", "apt_physical"):
+        spec = read_model_file(name)
+        assert set(spec.plausible) == {*spec.params, "valve_voltage", "load"}
+        for k, v in spec.params.items():
+            lo, hi = spec.plausible[k]
+            assert lo <= v <= hi
+    path = model_file((r"\[plausible\.k_v\].*?(\[plausible\.Q_B\])", r"\1"))
+    with pytest.raises(ModelFileError, match=r"plausible\.k_v.*missing"):
+        read_model_file(path)
+    path = model_file((r'(\[plausible\.k_v\]\n)description = "[^"]*"\n', r"\1"))
+    with pytest.raises(ModelFileError, match=r"plausible\.k_v\.description.*missing"):
+        read_model_file(path)
+
+
+def test_the_print_is_read_without_the_plausibility_check():
+    # the printed K_l (8.3e-3 m^3/(s*Pa) in SI) is far outside its plausible range, and
+    # as_printed exists to show its consequences
+    spec = read_model_file("apt_load_system", as_printed=True)
+    assert spec.params["K_l"] > spec.plausible["K_l"][1] * 1e7

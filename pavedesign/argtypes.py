@@ -13,10 +13,19 @@ from typing import Any
 
 __all__ = [
     "HELP_FORMATTER",
+    "MAX_DURATION_S",
+    "MAX_MONTE_CARLO",
+    "MAX_NOISE_T",
+    "MAX_TRIALS",
     "DefaultsHelpFormatter",
+    "monte_carlo_runs",
+    "noise_std_t",
+    "nonempty_name",
     "nonnegative_float",
     "nonnegative_int",
     "positive_int",
+    "run_duration_s",
+    "trial_count",
 ]
 
 
@@ -68,3 +77,35 @@ nonnegative_int = number_type(int, "an integer >= 0", lambda v: v >= 0)
 nonnegative_float = number_type(
     float, "a finite number >= 0", lambda v: math.isfinite(v) and v >= 0
 )
+
+
+#: Largest ``reproduce --monte-carlo``: 100 times the paper's 100 plants.
+MAX_MONTE_CARLO = 10_000
+#: Largest ``reproduce --noise`` (t): an eighth of the machine's 8 t load range; a
+#: transducer noisier than that measures nothing the report's verdicts could rest on.
+MAX_NOISE_T = 1.0
+#: Largest ``tune --trials``: each trial is a closed-loop run of seconds, so this is days of
+#: a worker; the study's target is stored in the study's storage as an integer.
+MAX_TRIALS = 100_000
+#: Largest ``tune --duration`` (s): an hour, 60 times the scenarios' 60 s; the run's signals
+#: are allocated for the whole duration.
+MAX_DURATION_S = 3600.0
+
+monte_carlo_runs = number_type(
+    int, f"an integer from 0 to {MAX_MONTE_CARLO}", lambda v: 0 <= v <= MAX_MONTE_CARLO
+)
+noise_std_t = number_type(
+    float, f"a number from 0 to {MAX_NOISE_T:g} (t)", lambda v: 0 <= v <= MAX_NOISE_T
+)
+trial_count = number_type(int, f"an integer from 1 to {MAX_TRIALS}", lambda v: 1 <= v <= MAX_TRIALS)
+run_duration_s = number_type(
+    float, f"a number of seconds above 0 and at most {MAX_DURATION_S:g}",
+    lambda v: 0 < v <= MAX_DURATION_S,
+)  # fmt: skip
+
+
+def nonempty_name(text: str) -> str:
+    """An argparse ``type=`` for a name (``--study``): refuse an empty or blank one."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"must be a non-empty name, got {text!r}")
+    return text

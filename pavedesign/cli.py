@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .argtypes import HELP_FORMATTER, nonnegative_float, nonnegative_int
+from .argtypes import HELP_FORMATTER, MAX_MONTE_CARLO, MAX_NOISE_T, monte_carlo_runs, noise_std_t
 from .errors import PavedesignError
 
 __all__ = ["build_parser", "main"]
@@ -207,13 +207,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="apt_load_system", help=model_help)
     p.add_argument(
         "--monte-carlo",
-        type=nonnegative_int,
+        type=monte_carlo_runs,
         default=100,
         metavar="N",
-        help="perturbed plants of the Monte Carlo (0 skips it)",
+        help=f"perturbed plants of the Monte Carlo (0 skips it, at most {MAX_MONTE_CARLO})",
     )
     p.add_argument("--no-wheel-pass", action="store_true", help="skip the wheel-pass scenario")
-    p.add_argument("--noise", type=nonnegative_float, default=0.0, help="load-sensor noise std (t)")
+    p.add_argument(
+        "--noise",
+        type=noise_std_t,
+        default=0.0,
+        help=f"load-sensor noise std (t, at most {MAX_NOISE_T:g})",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_reproduce)

@@ -44,6 +44,22 @@ def test_bad_model_file_gives_error_exit(tmp_path, capsys):
     assert "missing" in capsys.readouterr().err
 
 
+def test_the_upper_limits_are_stated_in_the_messages():
+    from pavedesign.argtypes import monte_carlo_runs, noise_std_t, run_duration_s, trial_count
+
+    for parse, text, limit in [(monte_carlo_runs, "10001", "from 0 to 10000"),
+                               (noise_std_t, "1.01", r"from 0 to 1 \(t\)"),
+                               (trial_count, "100001", "from 1 to 100000"),
+                               (run_duration_s, "3601", "at most 3600")]:  # fmt: skip
+        with pytest.raises(Exception, match=limit):
+            parse(text)
+    # the limits themselves are accepted
+    assert (monte_carlo_runs("10000"), noise_std_t("1"), trial_count("100000")) == (
+        10000, 1.0, 100000,
+    )  # fmt: skip
+    assert run_duration_s("3600") == 3600.0
+
+
 def test_help_lists_commands():
     out = subprocess.run(
         [sys.executable, "-m", "pavedesign.cli", "--help"],
@@ -135,11 +151,20 @@ def test_codegen_help_describes_the_constrained_solver_as_it_is():
         (("reproduce", "--monte-carlo", "-5"), "--monte-carlo", "-5"),
         (("reproduce", "--noise", "-0.1"), "--noise", "-0.1"),
         (("reproduce", "--noise", "nan"), "--noise", "nan"),
+        # the upper limits (issue 28, item 9): refused before any work or allocation
+        (("reproduce", "--noise", "1e308"), "--noise", "1e308"),
+        (("reproduce", "--noise", "1.5"), "--noise", "1.5"),
+        (("reproduce", "--monte-carlo", "1000000000000"), "--monte-carlo", "1000000000000"),
+        (("tune", "dmpc", "--trials", str(2**70)), "--trials", str(2**70)),
+        (("tune", "dmpc", "--trials", "2", "--duration", "1e12"), "--duration", "1e12"),
+        (("tune", "dmpc", "--trials", "2", "--duration", "0"), "--duration", "0"),
+        (("tune", "dmpc", "--trials", "2", "--study", ""), "--study", "''"),
+        (("tune", "dmpc", "--trials", "2", "--study", "  "), "--study", "'  '"),
     ],
 )
 def test_errors_name_the_flag_the_user_typed(tmp_path, args, flag, value):
     res = run_cli(*args, cwd=tmp_path)
-    assert_clean_error(res, f"argument {flag}: must be", f"got {value}")
+    assert_clean_error(res, f"argument {flag}: must be", f"got {value}\n")
     assert list(tmp_path.iterdir()) == []  # refused before anything was written
 
 

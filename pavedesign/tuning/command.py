@@ -14,7 +14,14 @@ import dataclasses
 import sys
 from typing import Any
 
-from ..argtypes import nonnegative_float, nonnegative_int, positive_int
+from ..argtypes import (
+    nonempty_name,
+    nonnegative_float,
+    nonnegative_int,
+    positive_int,
+    run_duration_s,
+    trial_count,
+)
 from ..errors import SettingsError
 from .config import (
     CONTROLLERS,
@@ -34,14 +41,15 @@ __all__ = ["add_tune_arguments", "tune_command"]
 
 #: The options of the run (not stored with the study), then those of its output.
 _RUN_OPTIONS: dict[str, dict[str, Any]] = {
-    "--trials": dict(type=positive_int, default=None, help="the study's total target of "
+    "--trials": dict(type=trial_count, default=None, help="the study's total target of "
         "complete trials, shared by every worker that joins it (on any machine): a command "
         "that finds it reached runs nothing, a larger N extends the study to N (required, "
         "except for a grid sweep, whose default is the grid size, and for --resume)"),
     "--storage": dict(default=DEFAULT_STORAGE, help="SQLAlchemy URL of the study storage; to "
         "share it between machines, postgresql+psycopg://user:pw@host/db (pip install "
         "'pavedesign[postgres]')"),
-    "--study": dict(default=None, help="study name (default: the controller's name)"),
+    "--study": dict(type=nonempty_name, default=None, help="study name (default: the "
+        "controller's name)"),
     "--jobs": dict(type=positive_int, default=1, help="worker processes on this machine, each "
         "running Optuna's optimize on the storage until the study holds --trials complete trials"),
     "--resume": dict(action="store_true", help="run with the settings stored with the study up "
@@ -76,7 +84,7 @@ _CONFIG_OPTIONS: dict[str, dict[str, Any]] = {
         "NAME=value (fixed); repeatable"),
     "--scenario": dict(dest="scenario", choices=list(SCENARIOS), help="evaluation scenario "
         "(step: the paper's 0.5 t -> 4 t step)"),
-    "--duration": dict(dest="duration_s", type=nonnegative_float, metavar="S", help="run length "
+    "--duration": dict(dest="duration_s", type=run_duration_s, metavar="S", help="run length "
         "in s (default: the scenario's own)"),
     "--plants": dict(dest="n_plants", type=positive_int, metavar="K", help="evaluate every "
         "trial on K plants: the nominal one and K - 1 seeded Monte Carlo plants with each "

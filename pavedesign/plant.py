@@ -34,7 +34,7 @@ from .equations import (
 )
 from .errors import DesignError, SettingsError
 from .lti import StateSpace
-from .modelfile import PARAMETER_RULES, ModelSpec, read_model_file
+from .modelfile import PARAMETER_RULES, STRUCTURE_RULES, ModelSpec, read_model_file
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -48,6 +48,11 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(PARAMETER_RULES)
 #: Time the plant is integrated from rest before Newton's method polishes a steady
 #: state of a nonlinear plant (s): several times its slowest mode's time constant.
 SETTLING_TIME = 10.0
+
+#: Largest magnitude of an entry of a linear model's ``A``, ``B``, ``E`` (SI): far above any
+#: hydraulic plant (Table I's largest is 5.6e11), and far enough below the ~1e37 at which
+#: scipy's matrix exponential overflows that every sampling time up to 1e6 s discretises.
+MAX_MATRIX_ENTRY = 1e30
 
 
 class Plant:
@@ -264,6 +269,7 @@ class Plant:
         x0 = np.asarray(x0, float)
         theta0 = self.parameter_vector
         A, B, E, _ = (np.array(m) for m in self._jacobians(x0, u0, d0, theta0))
+        self._check_matrices({"A": A, "B": B, "E": E}, x0, u0, d0)
         return StateSpace(
             A,
             B,
@@ -276,6 +282,49 @@ class Plant:
             DISTURBANCE_NAMES,
             names,
             tuple(OUTPUTS[o].unit for o in names),
+        )
+
+    def _check_matrices(self, mats: dict[str, np.ndarray], x0, u0, d0) -> None:
+        """Raise a DesignError naming the parameter that makes an entry of the linear model
+        non-finite or beyond :data:`MAX_MATRIX_ENTRY`: the one outside its plausible range
+        (``[plausible]`` of the model file) whose return into it fixes the entry."""
+
+        def usable(m: np.ndarray) -> bool:
+            return bool(np.all(np.isfinite(m)) and np.max(np.abs(m)) <= MAX_MATRIX_ENTRY)
+
+        bad = {k: m for k, m in mats.items() if not usable(m)}
+        if not bad:
+            return
+        name, m = next(iter(bad.items()))
+        i, j = np.unravel_index(
+            np.argmax(~np.isfinite(m) | (np.abs(m) > MAX_MATRIX_ENTRY)), m.shape
+        )
+        theta = self.parameter_vector
+        ranges = self.spec.plausible
+        outside = [k for k, p in enumerate(self.parameter_names)
+                   if p in ranges and not ranges[p][0] <= theta[k] <= ranges[p][1]]  # fmt: skip
+        fixing = []
+        for k in outside:
+            trial = theta.copy()
+            trial[k] = np.clip(theta[k], *ranges[self.parameter_names[k]])
+            if all(usable(np.array(x)) for x in self._jacobians(x0, u0, d0, trial)[:3]):
+                fixing.append(k)
+        rules = STRUCTURE_RULES[self.spec.structure]
+
+        def described(k: int) -> str:
+            p = self.parameter_names[k]
+            lo, hi, unit = *ranges[p], rules[p].si_unit
+            return f"{p} = {theta[k]:g} {unit} (plausible {lo:g} to {hi:g} {unit})"
+
+        culprits = ", ".join(described(k) for k in (fixing or outside))
+        cause = (
+            f"it comes from {culprits}: bring it into its plausible range"
+            if culprits
+            else "every parameter is within its plausible range: check the operating point"
+        )
+        raise DesignError(
+            f"model {self.spec.name!r}: the linear model's {name}[{i}, {j}] = {m[i, j]:g} is "
+            f"not finite or beyond {MAX_MATRIX_ENTRY:g}, so no run can use it; {cause}"
         )
 
     def parameter_jacobian(

@@ -90,3 +90,31 @@ def test_parameter_jacobian_matches_finite_differences(plant):
 def test_unknown_output_named(plant):
     with pytest.raises(DesignError, match="output = 'load'.*load_t"):
         plant.linearize("load")
+
+
+# ------------------------------------------- matrices that are not finite (issue 28, item 9)
+@pytest.mark.parametrize(
+    ("model", "name", "value", "needle"),
+    [
+        ("apt_load_system", "beta_e", 1e300, "beta_e = 1e+300 Pa (plausible 1e+08 to 3e+09 Pa)"),
+        ("apt_load_system", "M", 1e-300, "M = 1e-300 kg (plausible 0.01 to 1000 kg)"),
+        ("apt_load_system", "V_b", 1e-300, "V_b = 1e-300 m^3 (plausible 1e-06 to 1 m^3)"),
+        ("apt_physical", "beta_e", 1e300, "beta_e = 1e+300 Pa"),
+    ],
+)
+def test_a_linear_model_that_is_not_finite_names_its_parameter(model, name, value, needle):
+    """A plant built around the model file's check (its parameters replaced in the API):
+    the linearisation names the parameter, instead of "A contains NaN or inf"."""
+    import dataclasses
+    from types import MappingProxyType
+
+    from pavedesign.modelfile import read_model_file
+    from pavedesign.plant import Plant
+
+    spec = read_model_file(model)
+    params = {**spec.params, name: value}
+    plant = Plant(dataclasses.replace(spec, params=MappingProxyType(params)))
+    with pytest.raises(DesignError, match=r"the linear model's [ABE]\[\d, \d\] = ") as err:
+        plant.linearize("load_t", u0=[12.0], x0=np.zeros(5))
+    assert f"it comes from {needle}" in str(err.value)
+    assert "bring it into its plausible range" in str(err.value)

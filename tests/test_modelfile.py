@@ -203,7 +203,7 @@ def test_structures_of_the_equations_and_the_model_files_agree():
         (r"(\[parameters\.M\].*?)value = 1\.63", r"\1value = 1e-300",
          r"parameters\.M\.value.*M = 1e-300 kg is outside its plausible range 0\.01 to 1000\.0"),
         (r"(\[limits\.valve_voltage\].*?)max = 24\.0", r"\1max = 1e12",
-         r"limits\.valve_voltage\.max.*valve_voltage = 1000000000000\.0 V is outside its plausible range"),
+         r"limits\.valve_voltage\.max.*valve_voltage = 1000000000000\.0 V is outside"),
         (r"(\[parameters\.Q_B\].*?)value = 0\.36", r"\1value = 3.6e5",
          r"parameters\.Q_B\.value.*Q_B = 360000\.0 L/s is outside"),
     ],

@@ -284,7 +284,9 @@ class Plant:
             tuple(OUTPUTS[o].unit for o in names),
         )
 
-    def _check_matrices(self, mats: dict[str, np.ndarray], x0, u0, d0) -> None:
+    def _check_matrices(
+        self, mats: dict[str, np.ndarray], x0: np.ndarray, u0: np.ndarray, d0: np.ndarray
+    ) -> None:
         """Raise a DesignError naming the parameter that makes an entry of the linear model
         non-finite or beyond :data:`MAX_MATRIX_ENTRY`: the one outside its plausible range
         (``[plausible]`` of the model file) whose return into it fixes the entry."""
@@ -313,7 +315,7 @@ class Plant:
 
         def described(k: int) -> str:
             p = self.parameter_names[k]
-            lo, hi, unit = *ranges[p], rules[p].si_unit
+            (lo, hi), unit = ranges[p], rules[p].si_unit
             return f"{p} = {theta[k]:g} {unit} (plausible {lo:g} to {hi:g} {unit})"
 
         culprits = ", ".join(described(k) for k in (fixing or outside))

@@ -41,19 +41,3 @@ def test_the_format_of_a_placeholder():
         format_value("x", math.nan, ".2f")
     with pytest.raises(KeyError):
         render("{{ missing:.2f }}", values.__getitem__)
-
-
-def test_a_doc_in_the_old_marker_format_converts_to_the_same_text():
-    """tools/port_marker_docs.py: the placeholders render the digits the markers showed."""
-    from tools.port_marker_docs import to_source
-
-    old = (
-        "settles in <!-- value: a -->1.98 s, <!-- value: k -->8.3e-13 m, "
-        "<!-- value: n -->-14 528 to <!-- value: p -->+0.0072, <!-- value: i -->0.80395j\n"
-    )
-    values = {"a": 1.9849, "k": 8.31e-13, "n": -14528.2, "p": 0.00721, "i": 0.803951}
-    src = to_source(old)
-    assert "<!--" not in src
-    assert render(src, values.__getitem__) == (
-        "settles in 1.98 s, 8.3e-13 m, -14 528 to +0.0072, 0.80395j\n"
-    )

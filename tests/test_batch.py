@@ -191,6 +191,7 @@ def test_between_samples_is_the_zoh_over_each_part_of_the_sample(plant, incremen
     X = between_samples(fine.A, fine.B[:, 0], x, u, s, Eh=fine.E, d=d)
     T = run.t.size
     assert X.shape == (1, (T - 1) * s + 1, 5)
+    # the fine record holds the sample states themselves (copies, no arithmetic): exact
     np.testing.assert_array_equal(X[:, ::s], x)
     for j in range(1, s):
         part = lin.discretize(j * dt / s, warn=False)

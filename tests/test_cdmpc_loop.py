@@ -176,6 +176,7 @@ def test_without_compiler_the_python_loop_runs_and_says_so_once(
         res = run(make, sc, plants=[plant, plant], engine="compiled")
         assert res.engines == ("python", "python")
         ref = simulate(plant, make(), sc)
+        # the fallback is that same Python loop on the same inputs: equal bit for bit
         for i in range(2):
             np.testing.assert_array_equal(res.u[i], ref.u)
             np.testing.assert_array_equal(res.y[i], ref.y)
